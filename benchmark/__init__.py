@@ -1,0 +1,1 @@
+"""The harness: command line, suites, runner, scoring, results store, tables, plots, executors."""

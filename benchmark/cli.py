@@ -1,0 +1,89 @@
+"""``scrbench`` command line. Each command lives in ``benchmark/commands/<name>.py`` and is imported
+only when used, so ``scrbench --help`` stays fast and one command's heavy imports don't slow another.
+
+Errors meant for users (``ScrbenchError``) print as one line on stderr with exit status 2; ``--debug``
+shows the traceback instead.
+"""
+
+from __future__ import annotations
+
+import importlib
+import sys
+
+import click
+
+from datasets.errors import ScrbenchError
+
+# command name -> "module:attribute" under benchmark.commands
+COMMANDS: dict[str, str] = {
+    "check": "check:check",
+    "prepare": "prepare:prepare",
+    "synth": "synth:synth",
+    "score": "score:score",
+    "tables": "tables:tables",
+    "compare": "compare:compare",
+    "run": "run:run",
+    "demo": "run:demo",
+    "methods": "listing:methods",
+    "suites": "listing:suites",
+    "runs": "listing:runs",
+    "report": "report:report",
+    "bench": "bench:bench",
+    "semantic": "semantic:semantic",
+}
+
+
+class LazyGroup(click.Group):
+    def list_commands(self, ctx: click.Context) -> list[str]:
+        return sorted(COMMANDS)
+
+    def get_command(self, ctx: click.Context, name: str) -> click.Command | None:
+        if name not in COMMANDS:
+            return None
+        module, attr = COMMANDS[name].split(":")
+        return getattr(importlib.import_module(f"benchmark.commands.{module}"), attr)
+
+
+@click.group(cls=LazyGroup, invoke_without_command=True)
+@click.option("--debug", is_flag=True, help="Show tracebacks instead of one-line errors.")
+@click.pass_context
+def cli(ctx: click.Context, debug: bool) -> None:
+    """Benchmark harness for scene coordinate regression visual localization."""
+    ctx.ensure_object(dict)
+    ctx.obj["debug"] = debug
+    if ctx.invoked_subcommand is None:
+        # `scrbench` alone runs the embedded default, like `scrbench run`.
+        ctx.invoke(LazyGroup.get_command(cli, ctx, "run"))  # type: ignore[arg-type]
+
+
+def main(argv: list[str] | None = None) -> int:
+    argv = list(sys.argv[1:] if argv is None else argv)
+    debug = "--debug" in argv
+    try:
+        cli.main(args=argv, prog_name="scrbench", standalone_mode=False)
+    except ScrbenchError as exc:
+        if debug:
+            raise
+        click.echo(f"error: {exc}", err=True)
+        return 2
+    except click.exceptions.Exit as exc:
+        return int(exc.exit_code or 0)
+    except click.ClickException as exc:
+        exc.show()
+        return exc.exit_code
+    except click.exceptions.Abort:
+        click.echo("aborted", err=True)
+        return 130
+    except KeyboardInterrupt:
+        click.echo("interrupted", err=True)
+        return 130
+    return 0
+
+
+def exit_with(code: int) -> None:
+    """Commands end with a status through this, so `main` returns it instead of click swallowing it."""
+    raise click.exceptions.Exit(code)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

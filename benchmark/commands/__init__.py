@@ -1,0 +1,1 @@
+"""One module per ``scrbench`` command (see ``benchmark.cli.COMMANDS``)."""

@@ -1,0 +1,1 @@
+"""ACE and ACE ensembles (registered as ``ace``, ``ace-quad``)."""

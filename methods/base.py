@@ -1,0 +1,87 @@
+"""The method interface: ``map(scene, workdir) -> Model`` and ``localize(model, frames) -> estimates``.
+
+The runner, not the method, times ``map`` (wall clock) and records the device, so every method's
+mapping time is measured the same way. A model knows its files, so its size is read off the disk.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import json
+from abc import ABC, abstractmethod
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, ClassVar
+
+import numpy as np
+
+from datasets.scene import Frame, Scene
+
+#: Bumped when a change in shared method code should invalidate cached results.
+CODE_VERSION = "0.1.0"
+
+
+@dataclass
+class Model:
+    """What ``map`` produced: the files that make up the model on disk, plus free-form metadata
+    (backbone used, device, training statistics) recorded with the run."""
+
+    files: list[Path]
+    meta: dict[str, Any] = field(default_factory=dict)
+
+    def size_bytes(self) -> int:
+        return sum(Path(f).stat().st_size for f in self.files)
+
+
+@dataclass
+class Estimate:
+    """One query's result. ``cam_to_world`` is None when the query could not be localized."""
+
+    frame_id: str
+    cam_to_world: np.ndarray | None
+    inliers: int = 0
+    seconds: float = 0.0
+
+    @property
+    def failed(self) -> bool:
+        return self.cam_to_world is None
+
+
+def config_hash(config: Any, code_version: str = CODE_VERSION) -> str:
+    """Stable hash of a (dataclass) configuration and the code version: the key of cached results."""
+    payload = dataclasses.asdict(config) if dataclasses.is_dataclass(config) else config
+    text = json.dumps({"config": payload, "code": code_version}, sort_keys=True, default=str)
+    return hashlib.sha256(text.encode()).hexdigest()[:16]
+
+
+class Method(ABC):
+    """A named, configured SCR method.
+
+    Subclasses set ``config`` (a frozen dataclass) in ``__init__``; ``name`` is the registry name the
+    instance was created under (several names can share one class with different configurations).
+    """
+
+    family: ClassVar[str] = "generic"
+
+    def __init__(self, name: str, config: Any):
+        self.name = name
+        self.config = config
+
+    @property
+    def config_hash(self) -> str:
+        return config_hash({"name": self.name, "family": self.family, "config": dataclasses.asdict(self.config)
+                            if dataclasses.is_dataclass(self.config) else self.config})
+
+    def describe(self) -> dict[str, Any]:
+        cfg = dataclasses.asdict(self.config) if dataclasses.is_dataclass(self.config) else dict(self.config)
+        return {"name": self.name, "family": self.family, "config": cfg}
+
+    @abstractmethod
+    def map(self, scene: Scene, workdir: Path) -> Model:
+        """Train on ``scene.mapping``; write the model's files under ``workdir``."""
+
+    @abstractmethod
+    def localize(self, model: Model, frames: Sequence[Frame]) -> list[Estimate]:
+        """One estimate per frame, in order; failures are estimates with ``cam_to_world=None``."""

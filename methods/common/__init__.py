@@ -1,0 +1,1 @@
+"""Parts shared by the method families: backbones, heads, training buffer, trainer, pose solver, ensembles."""

@@ -1,0 +1,1 @@
+"""EGFS, EGFS dual, quantile-threshold baselines and ablation variants."""

@@ -14,22 +14,22 @@ import click
 
 from datasets.errors import ScrbenchError
 
-# command name -> "module:attribute" under benchmark.commands
-COMMANDS: dict[str, str] = {
-    "check": "check:check",
-    "prepare": "prepare:prepare",
-    "synth": "synth:synth",
-    "score": "score:score",
-    "tables": "tables:tables",
-    "compare": "compare:compare",
-    "run": "run:run",
-    "demo": "run:demo",
-    "methods": "listing:methods",
-    "suites": "listing:suites",
-    "runs": "listing:runs",
-    "report": "report:report",
-    "bench": "bench:bench",
-    "semantic": "semantic:semantic",
+# command name -> ("module:attribute" under benchmark.commands, one-line help shown by --help)
+COMMANDS: dict[str, tuple[str, str]] = {
+    "check": ("check:check", "Read a scene, decode every image, print a summary."),
+    "prepare": ("prepare:prepare", "Convert a raw dataset (Cambridge, Indoor6, COLMAP) to the ACE layout."),
+    "synth": ("synth:synth", "Generate a procedural synthetic scene in the ACE layout."),
+    "score": ("score:score", "Score and store poses estimated elsewhere."),
+    "tables": ("tables:tables", "Write the paper's tables (CSV + LaTeX) from the store."),
+    "compare": ("compare:compare", "Compare two stores or runs; exit 1 on regressions."),
+    "run": ("run:run", "Run a suite (default: the embedded demo)."),
+    "demo": ("run:demo", "Run the embedded demo suite on synthetic scenes."),
+    "methods": ("listing:methods", "List the registered methods (built-in and plugins)."),
+    "suites": ("listing:suites", "List the built-in suites."),
+    "runs": ("listing:runs", "List the runs held in the store."),
+    "report": ("report:report", "Tables and plots for a stored run or suite."),
+    "bench": ("bench:bench", "Benchmark the hot paths and store the figures."),
+    "semantic": ("semantic:semantic", "Reprojection error and inlier ratio per semantic label."),
 }
 
 
@@ -40,8 +40,13 @@ class LazyGroup(click.Group):
     def get_command(self, ctx: click.Context, name: str) -> click.Command | None:
         if name not in COMMANDS:
             return None
-        module, attr = COMMANDS[name].split(":")
+        module, attr = COMMANDS[name][0].split(":")
         return getattr(importlib.import_module(f"benchmark.commands.{module}"), attr)
+
+    def format_commands(self, ctx: click.Context, formatter: click.HelpFormatter) -> None:
+        rows = [(name, help_text) for name, (_, help_text) in sorted(COMMANDS.items())]
+        with formatter.section("Commands"):
+            formatter.write_dl(rows)
 
 
 @click.group(cls=LazyGroup, invoke_without_command=True)

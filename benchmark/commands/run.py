@@ -1,0 +1,127 @@
+"""``scrbench run`` / ``scrbench demo``: plan a suite's jobs, skip what the store already holds, run the
+rest, record each, then write the suite's tables and plots."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import sys
+from pathlib import Path
+
+import click
+
+from benchmark.cli import exit_with
+
+DEFAULT_STORE = Path("results/scrbench.sqlite")
+DEFAULT_OUT = Path("results")
+
+
+def _options(f):
+    options = [
+        click.option("--scenes", "scenes", multiple=True, help="Scene specs replacing the suite's (repeatable)."),
+        click.option("--methods", "methods", multiple=True, help="Methods replacing the suite's (repeatable)."),
+        click.option("--profile", default=None, help="Profile replacing the suite's (paper, cpu, quick)."),
+        click.option("--seeds", type=int, default=None, help="Run seeds 0..N-1 instead of the suite's seeds."),
+        click.option("--store", type=click.Path(dir_okay=False, path_type=Path), default=DEFAULT_STORE,
+                     show_default=True, help="Results database."),
+        click.option("--out", type=click.Path(file_okay=False, path_type=Path), default=DEFAULT_OUT,
+                     show_default=True, help="Folder for tables, plots, models and generated scenes."),
+        click.option("--data-root", type=click.Path(file_okay=False, path_type=Path), default=None,
+                     help="Root of prepared datasets (default: $SCRBENCH_DATA or ./data)."),
+        click.option("--device", default=None, help="auto (default), cpu, cuda, cuda:1 ..."),
+        click.option("--executor", type=click.Choice(["inprocess", "pool", "slurm", "submitit-local"]),
+                     default="inprocess", show_default=True),
+        click.option("--jobs", "workers", type=int, default=1, show_default=True,
+                     help="Parallel jobs (a local process pool when > 1)."),
+        click.option("--slurm-partition", default=None), click.option("--slurm-gpus", type=int, default=None),
+        click.option("--slurm-time", "slurm_time", type=int, default=None, help="Minutes per job."),
+        click.option("--json", "as_json", is_flag=True, help="Print one JSON list of job rows on stdout."),
+        click.option("--no-report", is_flag=True, help="Skip writing tables and plots."),
+    ]
+    for option in reversed(options):
+        f = option(f)
+    return f
+
+
+def run_suite(suite_name: str | Path, scenes=(), methods=(), profile=None, seeds=None,
+              store: Path = DEFAULT_STORE, out: Path = DEFAULT_OUT, data_root=None, device=None,
+              executor: str = "inprocess", workers: int = 1, slurm_partition=None, slurm_gpus=None,
+              slurm_time=None, as_json: bool = False, no_report: bool = False) -> list[dict]:
+    from benchmark.executors import execute
+    from benchmark.runner import plan_jobs
+    from benchmark.store import ResultStore
+    from benchmark.suites import load_suite
+
+    suite = load_suite(suite_name)
+    changes = {}
+    if scenes:
+        changes["scenes"] = tuple(scenes)
+    if methods:
+        changes["methods"] = tuple(methods)
+    if profile:
+        changes["profile"] = profile
+    if seeds is not None:
+        changes["seeds"] = tuple(range(seeds))
+    suite = dataclasses.replace(suite, **changes)
+    store.parent.mkdir(parents=True, exist_ok=True)
+    ResultStore(store).close()  # fail early (one line) on a corrupt or newer database
+    jobs = plan_jobs(suite, store, out, data_root=data_root, device=device)
+    slurm = dict(suite.slurm)
+    slurm.update({k: v for k, v in (("partition", slurm_partition), ("gpus", slurm_gpus),
+                                     ("time_min", slurm_time)) if v is not None})
+    rows = execute(jobs, executor=executor, workers=workers, folder=out / "slurm", slurm=slurm,
+                   desc=f"suite {suite.name}")
+    if not no_report:
+        from benchmark.report import write_suite_report
+
+        written = write_suite_report(store, suite, out)
+        for path in written:
+            click.echo(f"wrote {path}", err=True)
+    if as_json:
+        click.echo(json.dumps(rows, indent=None, default=str))
+    else:
+        _print_rows(rows)
+    return rows
+
+
+def _fmt(value, spec: str) -> str:
+    return "-" if value is None else format(value, spec)
+
+
+def _print_rows(rows: list[dict]) -> None:
+    header = f"{'method':<20} {'scene':<22} {'seed':>4} {'status':<7} {'t cm':>8} {'r deg':>7} " \
+             f"{'5cm5d %':>7} {'map s':>7} {'MiB':>6}"
+    click.echo(header)
+    for r in rows:
+        click.echo(f"{r['method']:<20} {r['scene']:<22} {r['seed']:>4} {r['status']:<7} "
+                   f"{_fmt(r.get('median_t_cm'), '.1f'):>8} {_fmt(r.get('median_r_deg'), '.2f'):>7} "
+                   f"{_fmt(r.get('recall_5cm_5deg_pct'), '.1f'):>7} {_fmt(r.get('mapping_s'), '.1f'):>7} "
+                   f"{_fmt(r.get('size_mib'), '.2f'):>6}")
+        if r.get("error"):
+            click.echo(f"    failed: {r['error']}")
+
+
+def _finish(rows: list[dict]) -> None:
+    failed = sum(r["status"] == "failed" for r in rows)
+    if failed:
+        click.echo(f"{failed} of {len(rows)} job(s) failed", err=True)
+    sys.stdout.flush()
+    exit_with(min(failed, 125))
+
+
+@click.command()
+@click.option("--suite", "suite_name", default="demo", show_default=True,
+              help="Built-in suite name or a suite file (TOML/YAML).")
+@_options
+def run(suite_name: str, **kwargs) -> None:
+    """Run a suite: plan method x scene x seed, skip stored jobs, run the rest, write tables and plots.
+
+    Exit status: the number of failed jobs (0 when all succeeded)."""
+    _finish(run_suite(suite_name, **kwargs))
+
+
+@click.command()
+@_options
+def demo(**kwargs) -> None:
+    """The embedded default: every method of the paper's tables on two synthetic scenes (CPU, ~10 min)."""
+    _finish(run_suite("demo", **kwargs))

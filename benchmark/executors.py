@@ -1,0 +1,92 @@
+"""Where jobs run: in this process (default), a local process pool, or SLURM through submitit.
+
+Every executor calls the same ``run_job``; jobs write to the one store themselves (SQLite WAL with a
+busy timeout), so no executor needs to ship results back, and a job finished before a crash is kept.
+"""
+
+from __future__ import annotations
+
+import multiprocessing
+from collections.abc import Callable, Sequence
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from pathlib import Path
+from typing import Any
+
+from tqdm.auto import tqdm
+
+from benchmark.runner import Job, run_job
+from datasets.errors import ScrbenchError
+
+EXECUTORS = ("inprocess", "pool", "slurm", "submitit-local")
+
+
+def _bar(total: int, desc: str) -> tqdm:
+    return tqdm(total=total, desc=desc, unit="job", position=0, leave=True, dynamic_ncols=True)
+
+
+def run_inprocess(jobs: Sequence[Job], desc: str = "suite") -> list[dict[str, Any]]:
+    rows = []
+    with _bar(len(jobs), desc) as bar:
+        for job in jobs:
+            def phase(name: str, job: Job = job) -> None:
+                bar.set_postfix_str(f"{job.label}: {name}", refresh=True)
+
+            rows.append(run_job(job, phase))
+            bar.update()
+    return rows
+
+
+def run_pool(jobs: Sequence[Job], workers: int, desc: str = "suite") -> list[dict[str, Any]]:
+    """Local process pool. ``spawn`` keeps workers free of the parent's torch thread state."""
+    rows: list[dict[str, Any] | None] = [None] * len(jobs)
+    ctx = multiprocessing.get_context("spawn")
+    with ProcessPoolExecutor(max_workers=workers, mp_context=ctx) as pool, _bar(len(jobs), desc) as bar:
+        futures = {pool.submit(run_job, job): i for i, job in enumerate(jobs)}
+        for future in as_completed(futures):
+            rows[futures[future]] = future.result()
+            bar.update()
+    return [r for r in rows if r is not None]
+
+
+def run_submitit(jobs: Sequence[Job], folder: Path, cluster: str, slurm: dict[str, Any],
+                 desc: str = "suite") -> list[dict[str, Any]]:
+    """SLURM via submitit (``cluster="slurm"``), or submitit's local executor (real subprocesses, the same
+    code path) with ``cluster="local"``, which is how the SLURM path is tested without a cluster."""
+    import submitit
+
+    executor = submitit.AutoExecutor(folder=str(folder), cluster=cluster)
+    params: dict[str, Any] = {"timeout_min": int(slurm.get("time_min", 60))}
+    if cluster == "slurm":
+        params.update(slurm_partition=slurm.get("partition"), gpus_per_node=int(slurm.get("gpus", 1)),
+                      cpus_per_task=int(slurm.get("cpus", 8)), mem_gb=int(slurm.get("mem_gb", 32)))
+        extra = {k: slurm[k] for k in ("account", "qos") if slurm.get(k)}
+        if extra:
+            params["slurm_additional_parameters"] = extra
+    executor.update_parameters(**{k: v for k, v in params.items() if v is not None})
+    submitted = executor.map_array(run_job, list(jobs))
+    rows = []
+    with _bar(len(jobs), desc) as bar:
+        for job, handle in zip(jobs, submitted, strict=True):
+            try:
+                rows.append(handle.result())
+            except Exception as exc:  # the job died outside run_job's own error handling (killed, node lost)
+                rows.append({"suite": job.suite, "method": job.method, "scene": job.scene_name, "seed": job.seed,
+                             "status": "failed", "error": f"executor: {str(exc).strip().splitlines()[-1:]}"})
+            bar.update()
+    return rows
+
+
+def execute(jobs: Sequence[Job], executor: str = "inprocess", workers: int = 1, folder: Path | None = None,
+            slurm: dict[str, Any] | None = None, desc: str = "suite",
+            ) -> list[dict[str, Any]]:
+    runners: dict[str, Callable[[], list[dict[str, Any]]]] = {
+        "inprocess": lambda: run_inprocess(jobs, desc),
+        "pool": lambda: run_pool(jobs, workers, desc),
+        "slurm": lambda: run_submitit(jobs, folder or Path("results/slurm"), "slurm", slurm or {}, desc),
+        "submitit-local": lambda: run_submitit(jobs, folder or Path("results/slurm"), "local", slurm or {}, desc),
+    }
+    if executor not in runners:
+        raise ScrbenchError(f"unknown executor {executor!r}; known: {', '.join(EXECUTORS)}")
+    if executor == "inprocess" and workers > 1:
+        executor = "pool"
+    return runners[executor]()

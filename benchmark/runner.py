@@ -1,0 +1,220 @@
+"""Plans and runs jobs (method x scene x seed). A job is self-contained (scene spec, method name,
+profile, store path), so any executor (in-process, process pool, SLURM) can run it and record into
+the one store. A job records itself in one store transaction: killed at any point, it leaves either
+a complete run or nothing, and a rerun skips exactly what is complete.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import os
+import platform
+import random
+import shutil
+import time
+import traceback
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from benchmark.scenes import resolve_scene
+from benchmark.suites import Suite
+from datasets.errors import ScrbenchError
+from datasets.scene import stack_poses
+
+PhaseCallback = Callable[[str], None]
+
+
+@dataclass(frozen=True)
+class Job:
+    suite: str
+    method: str
+    scene_spec: str
+    scene_path: str
+    scene_name: str
+    seed: int
+    profile: str
+    store: str
+    workdir: str
+    device: str | None = None
+    profile_overrides: tuple[tuple[str, Any], ...] = ()
+
+    @property
+    def label(self) -> str:
+        return f"{self.method} @ {self.scene_name} (seed {self.seed})"
+
+
+def _profile(job: Job):
+    from methods.profiles import get_profile
+
+    profile = get_profile(job.profile)
+    return profile.replace(name=f"{profile.name}+custom", **dict(job.profile_overrides)) \
+        if job.profile_overrides else profile
+
+
+def create_job_method(job: Job):
+    """The configured method of a job, with the job's seed set where its configuration has one."""
+    from methods.registry import create_method
+
+    method = create_method(job.method, profile=_profile(job), device=job.device)
+    if dataclasses.is_dataclass(method.config) and any(f.name == "seed" for f in dataclasses.fields(method.config)):
+        method.config = dataclasses.replace(method.config, seed=job.seed)
+    return method
+
+
+def plan_jobs(suite: Suite, store: str | Path, workdir: str | Path, data_root: str | Path | None = None,
+              device: str | None = None) -> list[Job]:
+    """Resolve the suite's scenes (generating synthetic ones) and list its jobs in a stable order."""
+    from datasets.loader import load_scene
+    from methods.registry import available_methods
+
+    known = available_methods()
+    unknown = [m for m in suite.methods if m not in known]
+    if unknown:
+        raise ScrbenchError(f"suite {suite.name!r}: unknown method(s) {', '.join(unknown)}; "
+                            f"known: {', '.join(known)}")
+    cache = Path(workdir) / "scenes"
+    scenes = []
+    for spec in suite.scenes:
+        path = resolve_scene(spec, data_root, cache)
+        scenes.append((spec, path, load_scene(path).name))
+    overrides = tuple(sorted(suite.profile_overrides.items()))
+    return [Job(suite=suite.name, method=m, scene_spec=spec, scene_path=str(path), scene_name=name, seed=seed,
+                profile=suite.profile, store=str(store), workdir=str(workdir), device=device,
+                profile_overrides=overrides)
+            for spec, path, name in scenes for m in suite.methods for seed in suite.seeds]
+
+
+def job_key(job: Job) -> tuple[str, str, str, str, int]:
+    return (job.suite, job.method, create_job_method(job).config_hash, job.scene_name, job.seed)
+
+
+def _seed_everything(seed: int) -> None:
+    import torch
+
+    random.seed(seed)
+    np.random.seed(seed)
+    torch.manual_seed(seed)
+
+
+def _summary_row(job: Job, status: str, summary: dict | None = None, **extra: Any) -> dict[str, Any]:
+    summary = summary or {}
+    row = {"suite": job.suite, "method": job.method, "scene": job.scene_name, "seed": job.seed,
+           "status": status,
+           "median_t_cm": summary.get("median_t_cm"), "median_r_deg": summary.get("median_r_deg"),
+           "recall_5cm_5deg_pct": summary.get("recall_5cm_5deg_pct"),
+           "localized_pct": summary.get("localized_pct")}
+    row.update(extra)
+    # JSON has no infinity: a median over mostly-failed queries is reported as null.
+    return {k: (None if isinstance(v, float) and not math.isfinite(v) else v) for k, v in row.items()}
+
+
+def run_job(job: Job, phase: PhaseCallback | None = None) -> dict[str, Any]:
+    """Run one job and record it; returns the job's summary row. Never raises for a failing method:
+    the failure is recorded (with its reason) and reported in the row."""
+    from benchmark.scoring.metrics import summarize
+    from benchmark.scoring.records import QueryResults
+    from benchmark.store import ResultStore, RunRecord
+    from datasets.loader import load_scene
+    from methods.base import CODE_VERSION
+    from methods.device import describe_device, resolve_device
+
+    phase = phase or (lambda _name: None)
+    with ResultStore(job.store) as store:
+        method = create_job_method(job)
+        key = (job.suite, job.method, method.config_hash, job.scene_name, job.seed)
+        if store.has_done(*key):
+            return _cached_row(store, job, method.config_hash)
+    record = dict(suite=job.suite, method=job.method, family=method.family, config=method.describe(),
+                  config_hash=method.config_hash, scene=job.scene_name, dataset="", seed=job.seed,
+                  profile=_profile(job).name, code_version=CODE_VERSION, device="", host=platform.node(),
+                  backbone=None, started_at=time.time(), finished_at=0.0, status="failed",
+                  scene_path=job.scene_path)
+    workdir = Path(job.workdir) / "models" / job.suite / job.method / job.scene_name / \
+        f"seed{job.seed}-{method.config_hash}"
+    results = summary = None
+    mapping_s = model_bytes = None
+    try:
+        phase("load")
+        scene = load_scene(job.scene_path)
+        record["dataset"] = scene.dataset
+        record["device"] = describe_device(resolve_device(job.device))
+        if workdir.exists():  # a previous attempt was interrupted: start clean
+            shutil.rmtree(workdir)
+        workdir.mkdir(parents=True)
+        _seed_everything(job.seed)
+        phase("map")
+        t0 = time.perf_counter()
+        model = method.map(scene, workdir)
+        mapping_s = time.perf_counter() - t0
+        model_bytes = model.size_bytes()
+        record["backbone"] = model.meta.get("backbone")
+        record["device"] = model.meta.get("device", record["device"])
+        phase("localize")
+        estimates = method.localize(model, scene.queries)
+        if [e.frame_id for e in estimates] != [f.id for f in scene.queries]:
+            raise ScrbenchError(f"method {job.method!r} returned estimates that do not match the queries")
+        phase("score")
+        results = _query_results(QueryResults, estimates, scene.queries)
+        summary = summarize(*results.errors(), query_seconds=results.seconds)
+        record.update(status="done", extra={"model_meta": _jsonable(model.meta)})
+    except (KeyboardInterrupt, SystemExit):
+        raise
+    except BaseException as exc:  # noqa: BLE001 - any method failure becomes a recorded failure
+        record["error"] = _describe_failure(exc)
+        record["extra"] = {"traceback": traceback.format_exc(limit=20)}
+        results = summary = None
+    record.update(finished_at=time.time(), mapping_s=mapping_s, model_bytes=model_bytes)
+    phase("record")
+    with ResultStore(job.store) as store:
+        run_id = store.record(RunRecord(**record), results, summary)
+    return _summary_row(job, record["status"], summary, run_id=run_id, mapping_s=mapping_s,
+                        size_mib=None if model_bytes is None else model_bytes / 2**20, error=record.get("error"))
+
+
+def _query_results(cls, estimates, frames):
+    """Estimates -> the scorer's typed record (NaN rows for failures), keeping scoring free of methods."""
+    est = np.full((len(frames), 4, 4), np.nan)
+    for i, estimate in enumerate(estimates):
+        if estimate.cam_to_world is not None:
+            est[i] = estimate.cam_to_world
+    return cls(frame_ids=[f.id for f in frames], est_c2w=est, gt_c2w=stack_poses(frames),
+               inliers=np.array([e.inliers for e in estimates], dtype=np.int64),
+               seconds=np.array([e.seconds for e in estimates], dtype=np.float64))
+
+
+def _describe_failure(exc: BaseException) -> str:
+    name = type(exc).__name__
+    if name == "OutOfMemoryError" or isinstance(exc, MemoryError):
+        return f"out of memory: {exc}".strip()
+    text = str(exc).strip().splitlines()
+    return f"{name}: {text[0]}" if text else name
+
+
+def _cached_row(store, job: Job, config_hash: str) -> dict[str, Any]:
+    runs = store.runs(suite=job.suite, method=job.method, scene=job.scene_name, status="done")
+    runs = runs[(runs["config_hash"] == config_hash) & (runs["seed"] == job.seed)]
+    row = runs.iloc[-1].to_dict()
+    return _summary_row(job, "cached", row, run_id=int(row["run_id"]), mapping_s=row.get("mapping_s"),
+                        size_mib=None if row.get("model_bytes") is None else row["model_bytes"] / 2**20,
+                        error=None)
+
+
+def _jsonable(value: Any) -> Any:
+    if isinstance(value, dict):
+        return {str(k): _jsonable(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_jsonable(v) for v in value]
+    if isinstance(value, (np.generic,)):
+        return value.item()
+    if isinstance(value, np.ndarray):
+        return value.tolist()
+    if isinstance(value, (str, int, float, bool)) or value is None:
+        return value
+    if isinstance(value, os.PathLike):
+        return str(value)
+    return repr(value)

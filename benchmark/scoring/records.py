@@ -1,0 +1,141 @@
+"""The typed record that every method's estimates pass through on their way to the scorer and store.
+
+Checking shapes, dtypes and ground-truth rotations here, once, means a runner bug (a transposed
+array, an estimate list out of step with the frames) is a clear error at the boundary, not a silently
+wrong median later.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable, Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from benchmark.scoring.metrics import pose_errors, summarize
+from benchmark.scoring.thresholds import Threshold
+from datasets.errors import ScrbenchError
+from datasets.scene import ROTATION_TOLERANCE
+
+
+def _float_array(x: Any, shape_tail: tuple[int, ...], what: str) -> np.ndarray:
+    a = np.asarray(x)
+    if a.dtype.kind not in "fiu":
+        raise ScrbenchError(f"QueryResults: {what} must be numeric, got dtype {a.dtype}")
+    a = a.astype(np.float64, copy=False)
+    if a.ndim != 1 + len(shape_tail) or a.shape[1:] != shape_tail:
+        want = "(N, " + ", ".join(map(str, shape_tail)) + ")" if shape_tail else "(N,)"
+        raise ScrbenchError(f"QueryResults: {what} must have shape {want}, got {a.shape}")
+    return a
+
+
+@dataclass
+class QueryResults:
+    """Per-query estimates of one run, aligned with ``frame_ids``.
+
+    ``est_c2w`` rows of NaN are failed queries; ``gt_c2w`` must be finite rotations + translations.
+    ``inliers`` are integer counts, ``seconds`` the localization time per query.
+    """
+
+    frame_ids: list[str]
+    est_c2w: np.ndarray
+    gt_c2w: np.ndarray
+    inliers: np.ndarray
+    seconds: np.ndarray
+    _errors: tuple[np.ndarray, np.ndarray] | None = field(default=None, init=False, repr=False, compare=False)
+
+    def __post_init__(self) -> None:
+        self.frame_ids = [str(f) for f in self.frame_ids]
+        n = len(self.frame_ids)
+        if len(set(self.frame_ids)) != n:
+            seen: set[str] = set()
+            dup = next(f for f in self.frame_ids if f in seen or seen.add(f))  # type: ignore[func-returns-value]
+            raise ScrbenchError(f"QueryResults: duplicate frame id {dup!r}")
+        self.est_c2w = _float_array(self.est_c2w, (4, 4), "est_c2w")
+        self.gt_c2w = _float_array(self.gt_c2w, (4, 4), "gt_c2w")
+        inl = np.asarray(self.inliers)
+        if inl.dtype.kind == "f" and np.all(np.isfinite(inl)) and np.all(inl == np.round(inl)):
+            inl = inl.astype(np.int64)
+        if inl.dtype.kind not in "iu" or inl.ndim != 1:
+            raise ScrbenchError(f"QueryResults: inliers must be a 1-D integer array, got {inl.dtype} {inl.shape}")
+        self.inliers = inl.astype(np.int64, copy=False)
+        self.seconds = _float_array(self.seconds, (), "seconds")
+        for what, arr in (("est_c2w", self.est_c2w), ("gt_c2w", self.gt_c2w),
+                          ("inliers", self.inliers), ("seconds", self.seconds)):
+            if len(arr) != n:
+                raise ScrbenchError(f"QueryResults: {n} frame ids but {len(arr)} rows in {what}")
+        self._check_gt()
+        self._check_est()
+
+    def _check_gt(self) -> None:
+        gt = self.gt_c2w
+        bad = ~np.isfinite(gt).all(axis=(1, 2))
+        if bad.any():
+            raise ScrbenchError(f"QueryResults: ground-truth pose of {self.frame_ids[int(np.argmax(bad))]!r} "
+                                "is not finite")
+        R = gt[:, :3, :3]
+        ortho = np.abs(np.einsum("nki,nkj->nij", R, R) - np.eye(3)).max(axis=(1, 2))
+        det = np.linalg.det(R) if len(R) else np.ones(0)
+        last = np.abs(gt[:, 3] - np.array([0.0, 0.0, 0.0, 1.0])).max(axis=1)
+        bad = (ortho > ROTATION_TOLERANCE) | (np.abs(det - 1.0) > ROTATION_TOLERANCE) | (last > 1e-6)
+        if bad.any():
+            i = int(np.argmax(bad))
+            raise ScrbenchError(
+                f"QueryResults: ground-truth pose of {self.frame_ids[i]!r} is not a rigid transform "
+                f"(max |R^T R - I| = {ortho[i]:.2g}, det = {det[i]:.4g})"
+            )
+
+    def _check_est(self) -> None:
+        finite = np.isfinite(self.est_c2w)
+        partial = finite.any(axis=(1, 2)) & ~finite.all(axis=(1, 2))
+        if partial.any():
+            raise ScrbenchError(
+                f"QueryResults: estimate of {self.frame_ids[int(np.argmax(partial))]!r} is partly NaN/inf "
+                "(a failed query must be all NaN)"
+            )
+
+    def __len__(self) -> int:
+        return len(self.frame_ids)
+
+    @property
+    def failed(self) -> np.ndarray:
+        """Boolean mask of the queries without an estimate."""
+        return ~np.isfinite(self.est_c2w).all(axis=(1, 2))
+
+    def errors(self) -> tuple[np.ndarray, np.ndarray]:
+        """(translation error in m, rotation error in deg) per query; failures are +inf."""
+        if self._errors is None:
+            self._errors = pose_errors(self.est_c2w, self.gt_c2w)
+        return self._errors
+
+    def summary(self, thresholds: Iterable[Threshold | str] | None = None) -> dict[str, float]:
+        t, r = self.errors()
+        return summarize(t, r, self.seconds, thresholds)
+
+    @classmethod
+    def from_estimates(cls, frame_ids: Sequence[str], gt_c2w: np.ndarray, estimates: Sequence[Any]) -> QueryResults:
+        """Build from objects with ``frame_id``, ``cam_to_world`` (None = failed), ``inliers`` and
+        ``seconds`` attributes (``methods.base.Estimate``; duck-typed so scoring does not import methods).
+        Estimates are matched to ``frame_ids`` by id, so their order does not matter."""
+        by_id = {}
+        for e in estimates:
+            if e.frame_id in by_id:
+                raise ScrbenchError(f"QueryResults: two estimates for frame {e.frame_id!r}")
+            by_id[e.frame_id] = e
+        extra = sorted(set(by_id) - set(frame_ids))
+        if extra:
+            raise ScrbenchError(f"QueryResults: estimate for unknown frame {extra[0]!r}")
+        n = len(frame_ids)
+        est = np.full((n, 4, 4), np.nan)
+        inliers = np.zeros(n, dtype=np.int64)
+        seconds = np.zeros(n)
+        for i, fid in enumerate(frame_ids):
+            e = by_id.get(fid)
+            if e is None:
+                continue  # a missing estimate is a failed query
+            if e.cam_to_world is not None:
+                est[i] = np.asarray(e.cam_to_world, dtype=np.float64)
+            inliers[i] = int(e.inliers)
+            seconds[i] = float(e.seconds)
+        return cls(list(frame_ids), est, np.asarray(gt_c2w, dtype=np.float64), inliers, seconds)

@@ -1,0 +1,122 @@
+"""Suites as data: which methods run on which scenes, with which profile and seeds, feeding which table.
+
+Built-in suites are the TOML files in this folder; a user's suite is a TOML or YAML file with the same
+keys. Validation happens here, so a typo in a suite file fails before any job starts, with one line
+naming the file and the key.
+"""
+
+from __future__ import annotations
+
+import sys
+from dataclasses import dataclass, field
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+from datasets.errors import DataError
+
+if sys.version_info >= (3, 11):
+    import tomllib
+else:  # pragma: no cover
+    import tomli as tomllib
+
+KNOWN_TABLES = ("cambridge", "indoor6", "error_mask", "ablation", "prompts")
+_KEYS = {"name", "description", "tables", "profile", "seeds", "methods", "scenes", "slurm", "profile_overrides"}
+_SLURM_KEYS = {"partition", "gpus", "time_min", "cpus", "mem_gb", "account", "qos"}
+
+
+@dataclass(frozen=True)
+class Suite:
+    name: str
+    methods: tuple[str, ...]
+    scenes: tuple[str, ...]
+    profile: str = "cpu"
+    seeds: tuple[int, ...] = (0,)
+    tables: tuple[str, ...] = ()
+    description: str = ""
+    slurm: dict[str, Any] = field(default_factory=dict)
+    profile_overrides: dict[str, Any] = field(default_factory=dict)
+    source: str = ""
+
+
+def builtin_suites() -> dict[str, Path]:
+    folder = resources.files(__name__)
+    return {Path(p.name).stem: Path(str(p)) for p in folder.iterdir() if p.name.endswith(".toml")}
+
+
+def _read(path: Path) -> dict[str, Any]:
+    try:
+        text = path.read_text()
+    except OSError as exc:
+        raise DataError(path, f"cannot read suite file: {exc.strerror}") from None
+    try:
+        data = yaml.safe_load(text) if path.suffix in (".yaml", ".yml") else tomllib.loads(text)
+    except (tomllib.TOMLDecodeError, yaml.YAMLError) as exc:
+        first = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+        raise DataError(path, f"malformed suite file: {first}") from None
+    if not isinstance(data, dict):
+        raise DataError(path, "suite file must hold a mapping of keys (name, methods, scenes, ...)")
+    return data
+
+
+def _str_list(data: dict[str, Any], key: str, path: Path, required: bool = True) -> tuple[str, ...]:
+    value = data.get(key)
+    if value is None:
+        if required:
+            raise DataError(path, f"suite needs a non-empty list {key!r}")
+        return ()
+    if isinstance(value, str):
+        value = [value]
+    if not isinstance(value, list) or not all(isinstance(v, str) and v for v in value):
+        raise DataError(path, f"{key!r} must be a list of non-empty strings")
+    if required and not value:
+        raise DataError(path, f"suite needs a non-empty list {key!r}")
+    return tuple(value)
+
+
+def parse_suite(data: dict[str, Any], path: Path) -> Suite:
+    unknown = set(data) - _KEYS
+    if unknown:
+        raise DataError(path, f"unknown suite key(s): {', '.join(sorted(unknown))}")
+    name = data.get("name", path.stem)
+    if not isinstance(name, str) or not name:
+        raise DataError(path, "'name' must be a non-empty string")
+    seeds = data.get("seeds", [0])
+    if isinstance(seeds, int) and not isinstance(seeds, bool):
+        seeds = list(range(seeds))
+    if not isinstance(seeds, list) or not seeds or not all(
+            isinstance(s, int) and not isinstance(s, bool) for s in seeds):
+        raise DataError(path, "'seeds' must be a count or a non-empty list of integers")
+    tables = _str_list(data, "tables", path, required=False)
+    bad = [t for t in tables if t not in KNOWN_TABLES]
+    if bad:
+        raise DataError(path, f"unknown table(s) {', '.join(bad)}; known: {', '.join(KNOWN_TABLES)}")
+    profile = data.get("profile", "cpu")
+    if not isinstance(profile, str):
+        raise DataError(path, "'profile' must be a profile name")
+    slurm = data.get("slurm", {})
+    if not isinstance(slurm, dict) or set(slurm) - _SLURM_KEYS:
+        raise DataError(path, f"'slurm' accepts only: {', '.join(sorted(_SLURM_KEYS))}")
+    overrides = data.get("profile_overrides", {})
+    if not isinstance(overrides, dict):
+        raise DataError(path, "'profile_overrides' must be a table of profile fields")
+    return Suite(name=name, methods=_str_list(data, "methods", path), scenes=_str_list(data, "scenes", path),
+                 profile=profile, seeds=tuple(seeds), tables=tables,
+                 description=str(data.get("description", "")), slurm=dict(slurm),
+                 profile_overrides=dict(overrides), source=str(path))
+
+
+def load_suite(name_or_path: str | Path) -> Suite:
+    """A built-in suite by name, or a suite file (TOML or YAML) by path."""
+    builtin = builtin_suites()
+    if str(name_or_path) in builtin:
+        path = builtin[str(name_or_path)]
+    else:
+        path = Path(name_or_path)
+        if not path.suffix:
+            raise DataError(None, f"unknown suite {str(name_or_path)!r}; built-in: {', '.join(sorted(builtin))}")
+        if not path.is_file():
+            raise DataError(path, "suite file not found")
+    return parse_suite(_read(path), path)

@@ -164,7 +164,7 @@ def run_job(job: Job, phase: PhaseCallback | None = None) -> dict[str, Any]:
         record.update(status="done", extra={"model_meta": _jsonable(model.meta)})
     except (KeyboardInterrupt, SystemExit):
         raise
-    except BaseException as exc:  # noqa: BLE001 - any method failure becomes a recorded failure
+    except BaseException as exc:
         record["error"] = _describe_failure(exc)
         record["extra"] = {"traceback": traceback.format_exc(limit=20)}
         results = summary = None

@@ -56,6 +56,16 @@ def config_hash(config: Any, code_version: str = CODE_VERSION) -> str:
     return hashlib.sha256(text.encode()).hexdigest()[:16]
 
 
+@dataclass
+class CoordinateMap:
+    """Dense scene-coordinate predictions of one frame: ``coords`` (h, w, 3) world points for the cells
+    whose image positions are ``pixels`` (h, w, 2), in the frame's *original* image pixel coordinates
+    (so they pair with ``frame.K`` and the frame's label image whatever resolution the method works at)."""
+
+    coords: np.ndarray
+    pixels: np.ndarray
+
+
 class Method(ABC):
     """A named, configured SCR method.
 
@@ -85,3 +95,7 @@ class Method(ABC):
     @abstractmethod
     def localize(self, model: Model, frames: Sequence[Frame]) -> list[Estimate]:
         """One estimate per frame, in order; failures are estimates with ``cam_to_world=None``."""
+
+    def predict_coordinates(self, model: Model, frame: Frame) -> CoordinateMap:
+        """Dense predictions for analyses (semantic error breakdown). Optional: SCR methods provide it."""
+        raise NotImplementedError(f"method {self.name!r} does not expose dense scene coordinates")

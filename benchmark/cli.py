@@ -65,7 +65,8 @@ def main(argv: list[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     debug = "--debug" in argv
     try:
-        cli.main(args=argv, prog_name="scrbench", standalone_mode=False)
+        # Not in standalone mode, click returns an `exit_with` code instead of raising it.
+        status = cli.main(args=argv, prog_name="scrbench", standalone_mode=False)
     except ScrbenchError as exc:
         if debug:
             raise
@@ -82,7 +83,7 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         click.echo("interrupted", err=True)
         return 130
-    return 0
+    return status if isinstance(status, int) else 0
 
 
 def exit_with(code: int) -> None:

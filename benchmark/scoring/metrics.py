@@ -19,6 +19,8 @@ import numpy as np
 
 from benchmark.scoring.thresholds import Threshold, get_thresholds
 
+_BLOCK = 8192
+
 
 def _as_pose_stack(x: np.ndarray, what: str) -> np.ndarray:
     x = np.asarray(x, dtype=np.float64)
@@ -38,10 +40,21 @@ def pose_errors(est_c2w: np.ndarray, gt_c2w: np.ndarray) -> tuple[np.ndarray, np
     gt = _as_pose_stack(gt_c2w, "ground-truth poses")
     if est.shape != gt.shape:
         raise ValueError(f"estimated poses {est.shape} and ground-truth poses {gt.shape} differ in shape")
-    failed = ~np.isfinite(est).all(axis=(1, 2))
+    n = len(est)
+    t_err = np.empty(n)
+    r_err = np.empty(n)
+    # Blocks that fit in cache: every pass below re-reads the block, so working block-wise keeps the
+    # million-row case bound by one read of the inputs instead of a dozen.
+    for lo in range(0, n, _BLOCK):
+        hi = min(lo + _BLOCK, n)
+        _block_errors(est[lo:hi], gt[lo:hi], t_err[lo:hi], r_err[lo:hi])
+    return t_err, r_err
 
+
+def _block_errors(est: np.ndarray, gt: np.ndarray, t_out: np.ndarray, r_out: np.ndarray) -> None:
+    failed = ~np.isfinite(est).all(axis=(1, 2))
     d = est[:, :3, 3] - gt[:, :3, 3]
-    t_err = np.sqrt(np.einsum("ni,ni->n", d, d))
+    np.sqrt(np.einsum("ni,ni->n", d, d), out=t_out)
 
     # R = A B^T with A = R_est, B = R_gt. Only its trace and skew part are needed:
     # trace(R) = sum(A * B); R_ij - R_ji = A_i . B_j - A_j . B_i (rows of A and B).
@@ -53,11 +66,9 @@ def pose_errors(est_c2w: np.ndarray, gt_c2w: np.ndarray) -> tuple[np.ndarray, np
     w1 = np.einsum("ni,ni->n", a0, b2) - np.einsum("ni,ni->n", a2, b0)  # R_02 - R_20
     w2 = np.einsum("ni,ni->n", a1, b0) - np.einsum("ni,ni->n", a0, b1)  # R_10 - R_01
     sin2 = np.sqrt(w0 * w0 + w1 * w1 + w2 * w2)  # = 2 sin(angle)
-    r_err = np.degrees(np.arctan2(sin2, trace - 1.0))  # atan2(2 sin, 2 cos)
-
-    t_err[failed] = np.inf
-    r_err[failed] = np.inf
-    return t_err, r_err
+    np.degrees(np.arctan2(sin2, trace - 1.0), out=r_out)  # atan2(2 sin, 2 cos)
+    t_out[failed] = np.inf
+    r_out[failed] = np.inf
 
 
 def upper_median(x: np.ndarray) -> float:
@@ -66,7 +77,8 @@ def upper_median(x: np.ndarray) -> float:
     n = x.size
     if n == 0:
         return float("nan")
-    x = np.where(np.isnan(x), np.inf, x)
+    if np.isnan(x).any():
+        x = np.where(np.isnan(x), np.inf, x)
     return float(np.partition(x, n // 2)[n // 2])
 
 
@@ -76,7 +88,7 @@ def recall(t_err_m: np.ndarray, r_err_deg: np.ndarray, threshold: Threshold) -> 
     if t.size == 0:
         return float("nan")
     ok = (t < threshold.t_m) & (np.asarray(r_err_deg, dtype=np.float64) < threshold.r_deg)
-    return 100.0 * np.count_nonzero(ok) / t.size
+    return 100.0 * float(np.count_nonzero(ok)) / t.size
 
 
 def summarize(
@@ -95,8 +107,9 @@ def summarize(
     r = np.asarray(r_err_deg, dtype=np.float64).ravel()
     if t.shape != r.shape:
         raise ValueError(f"{t.size} translation errors but {r.size} rotation errors")
-    t = np.where(np.isnan(t), np.inf, t)
-    r = np.where(np.isnan(r), np.inf, r)
+    if np.isnan(t).any() or np.isnan(r).any():
+        t = np.where(np.isnan(t), np.inf, t)
+        r = np.where(np.isnan(r), np.inf, r)
     n = t.size
     if thresholds is None:
         chosen = get_thresholds()
@@ -108,7 +121,7 @@ def summarize(
     localized = np.isfinite(t) & np.isfinite(r)
     out: dict[str, float] = {
         "n_queries": n,
-        "localized_pct": 100.0 * np.count_nonzero(localized) / n if n else float("nan"),
+        "localized_pct": 100.0 * float(np.count_nonzero(localized)) / n if n else float("nan"),
         "median_t_cm": 100.0 * upper_median(t),
         "median_r_deg": upper_median(r),
         "mean_query_s": float("nan"),

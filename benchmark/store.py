@@ -1,0 +1,408 @@
+"""The results store: one SQLite file holding every run, its per-query estimates and its summary.
+
+Why SQLite: one file that several processes (a process pool, SLURM jobs on a shared disk) can write to
+at once, with transactions so that an interrupted run leaves nothing half-written. WAL mode lets
+readers (``scrbench tables``) proceed while a runner writes; ``busy_timeout`` makes concurrent
+writers queue instead of failing; every write is one ``BEGIN IMMEDIATE`` transaction, taken before
+the first read so two writers never deadlock on a lock upgrade.
+
+Tables (schema version ``SCHEMA_VERSION``, kept in ``meta``):
+
+- ``runs``: one row per run (suite, method, family, config JSON and its hash, scene, dataset, seed,
+  profile, code version, device, host, backbone, start/end, status "done"/"failed", error,
+  mapping seconds, model bytes, scene path, extra JSON). Among *done* runs the key
+  (suite, method, config_hash, scene, seed) is unique (a partial unique index).
+- ``queries``: per run and query: frame id, estimated and ground-truth camera-to-world poses
+  (16 float64 little-endian, NULL estimate = failed), translation/rotation error, inliers, seconds.
+- ``summaries``: per run, ``key -> value`` (``median_t_cm``, ``recall_5cm_5deg_pct``, ...). Key-value,
+  not fixed columns, so a suite that registers a threshold, or ``scrbench bench`` storing its timing
+  figures, needs no schema change.
+
+Opening a file that is not a SQLite database, is corrupt, is some other program's database, or has
+a newer schema version raises ``StoreError`` naming the file, without writing to it.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import socket
+import sqlite3
+import time
+from collections.abc import Iterator
+from contextlib import contextmanager
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pandas as pd
+
+from benchmark.scoring.records import QueryResults
+from datasets.errors import ScrbenchError
+
+SCHEMA_VERSION = 1
+#: Where commands look when ``--store`` is not given (``SCRBENCH_STORE`` overrides it).
+DEFAULT_STORE = Path("results") / "scrbench.sqlite"
+_SQLITE_MAGIC = b"SQLite format 3\x00"
+_BUSY_TIMEOUT_MS = 60_000
+_RUN_FILTERS = ("suite", "method", "family", "scene", "dataset", "status", "config_hash", "seed", "profile")
+
+_SCHEMA = """
+CREATE TABLE meta (key TEXT PRIMARY KEY, value TEXT NOT NULL);
+CREATE TABLE runs (
+    id INTEGER PRIMARY KEY AUTOINCREMENT,
+    suite TEXT NOT NULL, method TEXT NOT NULL, family TEXT NOT NULL,
+    config TEXT NOT NULL, config_hash TEXT NOT NULL,
+    scene TEXT NOT NULL, dataset TEXT NOT NULL, seed INTEGER NOT NULL,
+    profile TEXT NOT NULL, code_version TEXT NOT NULL, device TEXT NOT NULL, host TEXT NOT NULL,
+    backbone TEXT, started_at REAL NOT NULL, finished_at REAL NOT NULL,
+    status TEXT NOT NULL CHECK (status IN ('done', 'failed')), error TEXT,
+    mapping_s REAL, model_bytes INTEGER, scene_path TEXT, extra TEXT NOT NULL DEFAULT '{}'
+);
+CREATE UNIQUE INDEX runs_done_key ON runs (suite, method, config_hash, scene, seed) WHERE status = 'done';
+CREATE INDEX runs_key ON runs (suite, method, config_hash, scene, seed);
+CREATE TABLE queries (
+    run_id INTEGER NOT NULL REFERENCES runs (id) ON DELETE CASCADE,
+    idx INTEGER NOT NULL, frame_id TEXT NOT NULL,
+    est_c2w BLOB, gt_c2w BLOB NOT NULL,
+    t_err_m REAL, r_err_deg REAL, inliers INTEGER NOT NULL, seconds REAL NOT NULL,
+    PRIMARY KEY (run_id, idx)
+);
+CREATE TABLE summaries (
+    run_id INTEGER NOT NULL REFERENCES runs (id) ON DELETE CASCADE,
+    key TEXT NOT NULL, value REAL,
+    PRIMARY KEY (run_id, key)
+);
+"""
+
+
+class StoreError(ScrbenchError):
+    """The results database cannot be used (not a database, corrupt, newer schema, bad record)."""
+
+
+def default_store_path() -> Path:
+    return Path(os.environ.get("SCRBENCH_STORE", DEFAULT_STORE))
+
+
+@dataclass
+class RunRecord:
+    """What the runner knows about one job (method x scene x seed) besides its per-query results."""
+
+    suite: str
+    method: str
+    family: str
+    config: dict
+    config_hash: str
+    scene: str
+    dataset: str
+    seed: int
+    profile: str
+    code_version: str
+    device: str
+    host: str
+    backbone: str | None
+    started_at: float
+    finished_at: float
+    status: str
+    error: str | None = None
+    mapping_s: float | None = None
+    model_bytes: int | None = None
+    scene_path: str | None = None
+    extra: dict = field(default_factory=dict)
+
+    @property
+    def key(self) -> tuple[str, str, str, str, int]:
+        return (self.suite, self.method, self.config_hash, self.scene, int(self.seed))
+
+
+def this_host() -> str:
+    return socket.gethostname()
+
+
+def _pose_blob(T: np.ndarray) -> bytes | None:
+    if not np.isfinite(T).all():
+        return None
+    return np.ascontiguousarray(T, dtype="<f8").tobytes()
+
+
+def _blob_pose(b: bytes | None) -> np.ndarray:
+    if b is None:
+        return np.full((4, 4), np.nan)
+    return np.frombuffer(b, dtype="<f8").reshape(4, 4).copy()
+
+
+def _finite_or_none(x: Any) -> float | None:
+    """SQLite stores NaN as NULL anyway; saying so explicitly keeps infinities (failed medians) intact."""
+    if x is None:
+        return None
+    x = float(x)
+    return None if math.isnan(x) else x
+
+
+class ResultStore:
+    """Create or open a results database. Use as a context manager, or call ``close``."""
+
+    def __init__(self, path: Path | str):
+        self.path = Path(path)
+        self._check_existing()
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        try:
+            self._db = sqlite3.connect(self.path, timeout=_BUSY_TIMEOUT_MS / 1000, isolation_level=None)
+            self._db.execute(f"PRAGMA busy_timeout = {_BUSY_TIMEOUT_MS}")
+            self._db.execute("PRAGMA foreign_keys = ON")
+            if self._db.execute("PRAGMA journal_mode").fetchone()[0].lower() != "wal":
+                self._db.execute("PRAGMA journal_mode = WAL")
+            self._db.execute("PRAGMA synchronous = NORMAL")
+            self._init_schema()
+        except sqlite3.DatabaseError as exc:
+            raise StoreError(f"{self.path}: cannot open results database: {exc}") from None
+
+    # -- opening ------------------------------------------------------------------------------
+
+    def _check_existing(self) -> None:
+        """Validate an existing file read-only, so that a wrong file is reported, never modified."""
+        if not self.path.exists():
+            return
+        if self.path.is_dir():
+            raise StoreError(f"{self.path}: is a directory, not a results database")
+        with open(self.path, "rb") as fh:
+            head = fh.read(len(_SQLITE_MAGIC))
+        if not head:
+            return  # an empty file is an empty database
+        if head != _SQLITE_MAGIC:
+            raise StoreError(f"{self.path}: not a SQLite database (not a scrbench results store)")
+        try:
+            uri = self.path.resolve().as_uri() + "?mode=ro"
+            db = sqlite3.connect(uri, uri=True, timeout=_BUSY_TIMEOUT_MS / 1000)
+        except sqlite3.DatabaseError as exc:
+            raise StoreError(f"{self.path}: cannot open results database: {exc}") from None
+        try:
+            tables = {r[0] for r in db.execute("SELECT name FROM sqlite_master WHERE type = 'table'")}
+            if not tables:
+                return
+            if "meta" not in tables or "runs" not in tables:
+                raise StoreError(f"{self.path}: SQLite database without scrbench tables (not a results store)")
+            row = db.execute("SELECT value FROM meta WHERE key = 'schema_version'").fetchone()
+            if row is None:
+                raise StoreError(f"{self.path}: results database has no schema version")
+            version = int(row[0])
+            if version > SCHEMA_VERSION:
+                raise StoreError(
+                    f"{self.path}: results database has schema version {version}, newer than this "
+                    f"scrbench's {SCHEMA_VERSION}; upgrade scrbench to read it"
+                )
+            ok = db.execute("PRAGMA quick_check(1)").fetchone()[0]
+            if ok != "ok":
+                raise StoreError(f"{self.path}: results database is corrupt ({ok})")
+        except sqlite3.DatabaseError as exc:
+            raise StoreError(f"{self.path}: results database is corrupt or unreadable: {exc}") from None
+        except ValueError:
+            raise StoreError(f"{self.path}: results database has a malformed schema version") from None
+        finally:
+            db.close()
+
+    def _init_schema(self) -> None:
+        with self._transaction() as db:
+            exists = db.execute("SELECT 1 FROM sqlite_master WHERE type = 'table' AND name = 'meta'").fetchone()
+            if exists:
+                return
+            for statement in _SCHEMA.split(";"):
+                if statement.strip():
+                    db.execute(statement)
+            db.execute("INSERT INTO meta (key, value) VALUES ('schema_version', ?)", (str(SCHEMA_VERSION),))
+            db.execute("INSERT INTO meta (key, value) VALUES ('created_at', ?)", (str(time.time()),))
+
+    @contextmanager
+    def _transaction(self) -> Iterator[sqlite3.Connection]:
+        """One write transaction: all of it commits, or (on any exception) none of it."""
+        db = self._db
+        db.execute("BEGIN IMMEDIATE")
+        try:
+            yield db
+        except BaseException:
+            db.execute("ROLLBACK")
+            raise
+        else:
+            db.execute("COMMIT")
+
+    # -- writing ------------------------------------------------------------------------------
+
+    def has_done(self, suite: str, method: str, config_hash: str, scene: str, seed: int) -> bool:
+        row = self._db.execute(
+            "SELECT 1 FROM runs WHERE status = 'done' AND suite = ? AND method = ? AND config_hash = ? "
+            "AND scene = ? AND seed = ?",
+            (suite, method, config_hash, scene, int(seed)),
+        ).fetchone()
+        return row is not None
+
+    def done_run_id(self, suite: str, method: str, config_hash: str, scene: str, seed: int) -> int | None:
+        row = self._db.execute(
+            "SELECT id FROM runs WHERE status = 'done' AND suite = ? AND method = ? AND config_hash = ? "
+            "AND scene = ? AND seed = ?",
+            (suite, method, config_hash, scene, int(seed)),
+        ).fetchone()
+        return None if row is None else int(row[0])
+
+    def record(
+        self,
+        run: RunRecord,
+        results: QueryResults | None,
+        summary: dict | None,
+        *,
+        replace: bool = False,
+    ) -> int:
+        """Store a run, its per-query results and its summary in one transaction; return its id.
+
+        A done run replaces earlier *failed* runs of its key. If a done run of the key exists already
+        (another process finished the same job first), nothing is written and that run's id is
+        returned, unless ``replace`` is set, which swaps the old done run for this one. A failed run
+        replaces earlier failed runs of its key and is refused (returns the done id) when the key is
+        already done, so a late failure never shadows a success.
+        """
+        if run.status not in ("done", "failed"):
+            raise StoreError(f"{self.path}: run status must be 'done' or 'failed', got {run.status!r}")
+        if run.status == "done" and results is None:
+            raise StoreError(f"{self.path}: a done run needs its query results")
+        key = run.key
+        row = asdict(run)
+        try:
+            config_json = json.dumps(row.pop("config"), sort_keys=True, default=str)
+            extra_json = json.dumps(row.pop("extra"), sort_keys=True, default=str)
+        except (TypeError, ValueError) as exc:
+            raise StoreError(f"{self.path}: run config/extra is not JSON-serialisable: {exc}") from None
+        with self._transaction() as db:
+            done = db.execute(
+                "SELECT id FROM runs WHERE status = 'done' AND suite = ? AND method = ? AND config_hash = ? "
+                "AND scene = ? AND seed = ?",
+                key,
+            ).fetchone()
+            if done is not None and not (replace and run.status == "done"):
+                return int(done[0])
+            db.execute(
+                "DELETE FROM runs WHERE suite = ? AND method = ? AND config_hash = ? AND scene = ? AND seed = ? "
+                "AND (status = 'failed' OR ?)",
+                (*key, run.status == "done" and replace),
+            )
+            cur = db.execute(
+                "INSERT INTO runs (suite, method, family, config, config_hash, scene, dataset, seed, profile, "
+                "code_version, device, host, backbone, started_at, finished_at, status, error, mapping_s, "
+                f"model_bytes, scene_path, extra) VALUES ({', '.join('?' * 21)})",
+                (
+                    run.suite, run.method, run.family, config_json, run.config_hash, run.scene, run.dataset,
+                    int(run.seed), run.profile, run.code_version, run.device, run.host, run.backbone,
+                    float(run.started_at), float(run.finished_at), run.status, run.error,
+                    _finite_or_none(run.mapping_s), None if run.model_bytes is None else int(run.model_bytes),
+                    run.scene_path, extra_json,
+                ),
+            )
+            run_id = int(cur.lastrowid)
+            if results is not None:
+                t_err, r_err = results.errors()
+                db.executemany(
+                    "INSERT INTO queries (run_id, idx, frame_id, est_c2w, gt_c2w, t_err_m, r_err_deg, inliers, "
+                    "seconds) VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?)",
+                    (
+                        (run_id, i, fid, _pose_blob(results.est_c2w[i]), _pose_blob(results.gt_c2w[i]),
+                         float(t_err[i]), float(r_err[i]), int(results.inliers[i]), float(results.seconds[i]))
+                        for i, fid in enumerate(results.frame_ids)
+                    ),
+                )
+            if summary:
+                db.executemany(
+                    "INSERT INTO summaries (run_id, key, value) VALUES (?, ?, ?)",
+                    ((run_id, str(k), _finite_or_none(v)) for k, v in summary.items()
+                     if isinstance(v, (int, float, np.integer, np.floating)) and not isinstance(v, bool)),
+                )
+        return run_id
+
+    # -- reading ------------------------------------------------------------------------------
+
+    def runs(self, **filters: Any) -> pd.DataFrame:
+        """One row per run with its summary keys as extra columns (NaN where a run lacks one).
+
+        Filters are equality on ``suite``, ``method``, ``family``, ``scene``, ``dataset``, ``status``,
+        ``config_hash``, ``seed``, ``profile``; a list or tuple value means "any of these". Adds
+        ``size_mib`` (model bytes / 2**20) and ``mapping_min``.
+        """
+        unknown = sorted(set(filters) - set(_RUN_FILTERS))
+        if unknown:
+            raise StoreError(f"unknown run filter(s) {', '.join(unknown)}; known: {', '.join(_RUN_FILTERS)}")
+        where, params = [], []
+        for name, value in filters.items():
+            if value is None:
+                continue
+            if isinstance(value, (list, tuple, set)):
+                values = list(value)
+                if not values:
+                    where.append("0")
+                    continue
+                where.append(f"{name} IN ({', '.join('?' * len(values))})")
+                params.extend(values)
+            else:
+                where.append(f"{name} = ?")
+                params.append(value)
+        sql = "SELECT * FROM runs" + (" WHERE " + " AND ".join(where) if where else "") + " ORDER BY id"
+        runs = pd.read_sql_query(sql, self._db, params=params)
+        runs = runs.rename(columns={"id": "run_id"})
+        runs["config"] = runs["config"].map(json.loads)
+        runs["extra"] = runs["extra"].map(json.loads)
+        if len(runs):
+            summ = pd.read_sql_query(
+                "SELECT s.run_id, s.key, s.value FROM summaries s JOIN runs ON runs.id = s.run_id"
+                + (" WHERE " + " AND ".join(where) if where else ""), self._db, params=params)
+            if len(summ):
+                wide = summ.pivot(index="run_id", columns="key", values="value").astype(float)
+                wide.columns.name = None
+                clash = [c for c in wide.columns if c in runs.columns]
+                wide = wide.rename(columns={c: f"summary_{c}" for c in clash})
+                runs = runs.merge(wide, left_on="run_id", right_index=True, how="left")
+        runs["size_mib"] = runs["model_bytes"].astype(float) / 2**20
+        runs["mapping_min"] = runs["mapping_s"].astype(float) / 60.0
+        return runs
+
+    def queries(self, run_id: int) -> pd.DataFrame:
+        """Per-query rows of a run, in the order recorded: frame_id, est_c2w / gt_c2w (4x4 arrays,
+        NaN for a failed estimate), t_err_m, r_err_deg (inf when failed), inliers, seconds."""
+        rows = self._db.execute(
+            "SELECT frame_id, est_c2w, gt_c2w, t_err_m, r_err_deg, inliers, seconds FROM queries "
+            "WHERE run_id = ? ORDER BY idx",
+            (int(run_id),),
+        ).fetchall()
+        df = pd.DataFrame(rows, columns=["frame_id", "est_c2w", "gt_c2w", "t_err_m", "r_err_deg", "inliers", "seconds"])
+        df["est_c2w"] = df["est_c2w"].map(_blob_pose)
+        df["gt_c2w"] = df["gt_c2w"].map(_blob_pose)
+        for col in ("t_err_m", "r_err_deg"):
+            df[col] = df[col].astype(float).fillna(np.inf)
+        return df
+
+    def query_results(self, run_id: int) -> QueryResults:
+        """A run's per-query rows as the typed record the scorer takes (for re-scoring and plots)."""
+        q = self.queries(run_id)
+        est = np.stack(q["est_c2w"].tolist()) if len(q) else np.zeros((0, 4, 4))
+        gt = np.stack(q["gt_c2w"].tolist()) if len(q) else np.zeros((0, 4, 4))
+        return QueryResults(q["frame_id"].tolist(), est, gt, q["inliers"].to_numpy(np.int64),
+                            q["seconds"].to_numpy(np.float64))
+
+    def run(self, run_id: int) -> pd.Series:
+        df = self.runs()
+        hit = df[df["run_id"] == int(run_id)]
+        if hit.empty:
+            raise StoreError(f"{self.path}: no run with id {run_id}")
+        return hit.iloc[0]
+
+    def close(self) -> None:
+        db = getattr(self, "_db", None)
+        if db is not None:
+            db.close()
+            self._db = None  # type: ignore[assignment]
+
+    def __enter__(self) -> ResultStore:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    def __repr__(self) -> str:
+        return f"ResultStore({str(self.path)!r})"

@@ -1,0 +1,217 @@
+"""The results store: round trip, uniqueness of done runs, atomicity, concurrent writers, bad files."""
+
+from __future__ import annotations
+
+import hashlib
+import multiprocessing as mp
+import sqlite3
+
+import numpy as np
+import pytest
+
+from benchmark.scoring.metrics import summarize
+from benchmark.store import SCHEMA_VERSION, ResultStore, StoreError
+from tests._store_helpers import make_results, make_run
+
+
+def _record(store: ResultStore, **kw) -> int:
+    res = make_results(seed=kw.pop("res_seed", 0))
+    run = make_run(**kw)
+    summary = None if run.status == "failed" else summarize(*res.errors(), res.seconds)
+    return store.record(run, res if run.status == "done" else None, summary)
+
+
+def test_round_trip(tmp_path):
+    res = make_results(n=15, n_failed=3)
+    with ResultStore(tmp_path / "s.sqlite") as store:
+        run_id = store.record(make_run(), res, summarize(*res.errors(), res.seconds))
+        runs = store.runs()
+        assert len(runs) == 1
+        row = runs.iloc[0]
+        assert row["run_id"] == run_id and row["method"] == "ace" and row["status"] == "done"
+        assert row["config"] == {"name": "ace", "lr": 5e-3}
+        assert row["size_mib"] == pytest.approx(4.0) and row["mapping_min"] == pytest.approx(2.0)
+        expected = summarize(*res.errors(), res.seconds)
+        for key in ("median_t_cm", "median_r_deg", "recall_5cm_5deg_pct", "localized_pct", "n_queries"):
+            assert row[key] == pytest.approx(expected[key])
+        q = store.queries(run_id)
+        assert q["frame_id"].tolist() == res.frame_ids
+        t, r = res.errors()
+        np.testing.assert_array_equal(q["t_err_m"].to_numpy(), t)
+        np.testing.assert_array_equal(q["r_err_deg"].to_numpy(), r)
+        assert np.isinf(q["t_err_m"].iloc[0])  # a failed query keeps its infinite error
+        back = store.query_results(run_id)
+        np.testing.assert_array_equal(back.est_c2w, res.est_c2w)  # NaN rows survive (assert_array_equal: NaN==NaN)
+        np.testing.assert_array_equal(back.gt_c2w, res.gt_c2w)
+        np.testing.assert_array_equal(back.inliers, res.inliers)
+
+
+def test_filters_and_has_done(tmp_path):
+    with ResultStore(tmp_path / "s.sqlite") as store:
+        _record(store, method="ace", scene="a")
+        _record(store, method="egfs", scene="a")
+        _record(store, method="egfs", scene="b", status="failed")
+        assert store.has_done("demo", "ace", "abc123", "a", 0)
+        assert not store.has_done("demo", "egfs", "abc123", "b", 0)  # failed is not done
+        assert not store.has_done("demo", "ace", "other-hash", "a", 0)
+        assert len(store.runs(method="egfs")) == 2
+        assert len(store.runs(method=["ace", "egfs"], status="done")) == 2
+        assert store.runs(status="failed").iloc[0]["error"] == "RuntimeError: boom"
+        with pytest.raises(StoreError, match="unknown run filter"):
+            store.runs(colour="red")
+
+
+def test_done_replaces_failed_and_never_duplicates(tmp_path):
+    with ResultStore(tmp_path / "s.sqlite") as store:
+        failed_id = _record(store, status="failed")
+        _record(store, status="failed")  # a second failure replaces the first
+        assert len(store.runs()) == 1
+        done_id = _record(store)
+        assert done_id != failed_id
+        runs = store.runs()
+        assert runs["status"].tolist() == ["done"]
+        # a second done record of the same key (another process finished it too) writes nothing
+        again = _record(store, res_seed=5)
+        assert again == done_id and len(store.runs()) == 1
+        assert len(store.queries(done_id)) == 20
+        # a late failure does not shadow the success
+        assert _record(store, status="failed") == done_id
+        assert store.runs()["status"].tolist() == ["done"]
+        # an explicit replace swaps it
+        res = make_results(seed=9)
+        new_id = store.record(make_run(), res, summarize(*res.errors()), replace=True)
+        assert new_id != done_id and store.runs()["run_id"].tolist() == [new_id]
+        assert store.queries(done_id).empty  # the old run's queries went with it
+
+
+def test_exception_inside_transaction_leaves_nothing(tmp_path, monkeypatch):
+    path = tmp_path / "s.sqlite"
+    with ResultStore(path) as store:
+        _record(store, method="ace")
+        res = make_results()
+
+        class Boom(RuntimeError):
+            pass
+
+        # make the summary insert fail half-way through the transaction (after run + query rows)
+        def bad_items():
+            yield "median_t_cm", 1.0
+            raise Boom("disk on fire")
+
+        class BadSummary(dict):
+            def items(self):
+                return bad_items()
+
+        with pytest.raises(Boom):
+            store.record(make_run(method="egfs"), res, BadSummary(a=1))
+        assert store.runs()["method"].tolist() == ["ace"]
+    db = sqlite3.connect(path)
+    assert db.execute("SELECT COUNT(*) FROM queries").fetchone()[0] == 20
+    assert db.execute("SELECT COUNT(*) FROM summaries WHERE run_id NOT IN (SELECT id FROM runs)").fetchone()[0] == 0
+    db.close()
+
+
+def test_bad_records_are_refused(tmp_path):
+    with ResultStore(tmp_path / "s.sqlite") as store:
+        with pytest.raises(StoreError, match="status"):
+            store.record(make_run(status="running"), None, None)
+        with pytest.raises(StoreError, match="needs its query results"):
+            store.record(make_run(), None, None)
+        assert store.runs().empty
+
+
+def _writer(path: str, worker: int, n: int, queue) -> None:
+    try:
+        with ResultStore(path) as store:
+            for i in range(n):
+                # every worker records its own runs plus a shared key that both try to record
+                _record(store, method=f"m{worker}", scene=f"s{i}")
+                _record(store, method="shared", scene=f"s{i}", res_seed=worker)
+        queue.put("ok")
+    except Exception as exc:  # pragma: no cover - reported to the parent
+        queue.put(repr(exc))
+
+
+def test_concurrent_writers_lose_and_duplicate_nothing(tmp_path):
+    path = tmp_path / "s.sqlite"
+    ResultStore(path).close()
+    ctx = mp.get_context("spawn")
+    queue = ctx.Queue()
+    n = 15
+    procs = [ctx.Process(target=_writer, args=(str(path), w, n, queue)) for w in range(2)]
+    for p in procs:
+        p.start()
+    outcomes = [queue.get(timeout=120) for _ in procs]
+    for p in procs:
+        p.join(timeout=60)
+    assert outcomes == ["ok", "ok"]
+    with ResultStore(path) as store:
+        runs = store.runs()
+        assert len(runs) == 3 * n
+        assert sorted(runs.groupby("method").size().to_dict().items()) == [("m0", n), ("m1", n), ("shared", n)]
+        assert not runs.duplicated(["suite", "method", "config_hash", "scene", "seed"]).any()
+        for run_id in runs["run_id"]:
+            assert len(store.queries(int(run_id))) == 20
+
+
+def _digest(path) -> str:
+    return hashlib.sha256(path.read_bytes()).hexdigest()
+
+
+def test_not_a_database_is_reported_and_untouched(tmp_path):
+    path = tmp_path / "notes.sqlite"
+    path.write_text("these are my notes, not a database\n" * 50)
+    before = _digest(path)
+    with pytest.raises(StoreError, match=r"notes\.sqlite: not a SQLite database"):
+        ResultStore(path)
+    assert _digest(path) == before
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["notes.sqlite"]
+
+
+def test_newer_schema_is_reported_and_untouched(tmp_path):
+    path = tmp_path / "future.sqlite"
+    ResultStore(path).close()
+    db = sqlite3.connect(path)
+    db.execute("UPDATE meta SET value = ? WHERE key = 'schema_version'", (str(SCHEMA_VERSION + 1),))
+    db.commit()
+    db.execute("PRAGMA wal_checkpoint(TRUNCATE)")
+    db.close()
+    before = _digest(path)
+    with pytest.raises(StoreError, match=rf"future\.sqlite: .*schema version {SCHEMA_VERSION + 1}, newer"):
+        ResultStore(path)
+    assert _digest(path) == before
+
+
+def test_foreign_and_corrupt_databases(tmp_path):
+    other = tmp_path / "other.sqlite"
+    db = sqlite3.connect(other)
+    db.execute("CREATE TABLE photos (id INTEGER)")
+    db.commit()
+    db.close()
+    before = _digest(other)
+    with pytest.raises(StoreError, match="without scrbench tables"):
+        ResultStore(other)
+    assert _digest(other) == before
+
+    corrupt = tmp_path / "corrupt.sqlite"
+    with ResultStore(corrupt) as store:
+        for i in range(30):
+            _record(store, scene=f"s{i}")
+    db = sqlite3.connect(corrupt)
+    db.execute("PRAGMA wal_checkpoint(TRUNCATE)")
+    db.close()
+    data = bytearray(corrupt.read_bytes())
+    page = 4096
+    data[page * 2: page * 2 + 600] = b"\xff" * 600  # garbage over an interior page
+    corrupt.write_bytes(bytes(data))
+    before = _digest(corrupt)
+    with pytest.raises(StoreError, match=r"corrupt\.sqlite: .*(corrupt|malformed)"):
+        ResultStore(corrupt)
+    assert _digest(corrupt) == before
+
+
+def test_empty_file_becomes_a_store(tmp_path):
+    path = tmp_path / "empty.sqlite"
+    path.touch()
+    with ResultStore(path) as store:
+        assert store.runs().empty

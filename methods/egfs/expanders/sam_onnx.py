@@ -1,0 +1,210 @@
+"""SAM as a mask expander: an encoder + decoder ONNX pair run with onnxruntime.
+
+Two export layouts are supported (``variant``; "auto" tells them apart by the decoder's input names):
+
+``efficientvit`` (EfficientViT-SAM's ``deployment/onnx`` exporters; the paper uses EfficientViT-SAM-L0)
+    encoder: one input (1, 3, S, S), S = 512 for L0-L2 and 1024 for XL0/XL1 -> ``image_embeddings``
+    (1, 256, 64, 64); decoder: ``image_embeddings``, ``point_coords`` (B, N, 2), ``point_labels``
+    (B, N) -> ``masks`` (B, M, 256, 256) low-resolution logits, ``iou_predictions`` (B, M).
+``sam`` (segment-anything's ``scripts/export_onnx_model.py`` decoder, with any encoder export of
+    the (1, 3, 1024, 1024) input)
+    decoder: ``image_embeddings``, ``point_coords`` (1, N, 2), ``point_labels`` (1, N),
+    ``mask_input`` (1, 1, 256, 256), ``has_mask_input`` (1,), ``orig_im_size`` (2,) -> ``masks``
+    (1, M, H, W) logits at the image size, ``iou_predictions`` (1, M), ``low_res_masks``.
+
+Both take prompts in the frame of the image resized so that its long side is 1024 (``prompt_size``),
+label 1 = foreground (-1 = padding point, which the original SAM export wants after point prompts).
+The encoder input is the image resized to long side S, normalised with the ImageNet mean/std (0-255
+scale) and zero-padded at the bottom/right. Every prompt is its own query (B queries of one point,
+run in batches of ``batch_size`` where the decoder's batch axis is dynamic); the best-IoU mask of each
+query is kept and the masks are united. The image embedding is computed once per image and cached.
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+from typing import Any
+
+import cv2
+import numpy as np
+
+from datasets.errors import DataError, ScrbenchError
+from methods.egfs.expanders.base import ImageCache, MaskExpander, to_rgb
+
+PIXEL_MEAN = np.array([123.675, 116.28, 103.53], dtype=np.float32)
+PIXEL_STD = np.array([58.395, 57.12, 57.375], dtype=np.float32)
+
+DECODER_INPUTS = {
+    "efficientvit": ("image_embeddings", "point_coords", "point_labels"),
+    "sam": ("image_embeddings", "point_coords", "point_labels", "mask_input", "has_mask_input",
+            "orig_im_size"),
+}
+DEFAULT_ENCODER_SIZE = {"efficientvit": 512, "sam": 1024}
+
+
+def _expected_text() -> str:
+    return "; ".join(f"{v}: {', '.join(names)}" for v, names in DECODER_INPUTS.items())
+
+
+def _session(path: Path, providers: list[str], what: str) -> Any:
+    import onnxruntime as ort
+
+    if not path.is_file():
+        raise DataError(path, f"SAM {what} model not found")
+    try:
+        options = ort.SessionOptions()
+        options.log_severity_level = 3
+        return ort.InferenceSession(str(path), options, providers=providers)
+    except Exception as exc:  # onnxruntime raises several unrelated exception types
+        first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+        raise DataError(path, f"cannot load the SAM {what} as ONNX: {first}") from None
+
+
+def _providers(device: str | None) -> list[str]:
+    import onnxruntime as ort
+
+    available = ort.get_available_providers()
+    if device is not None and str(device).startswith("cuda") and "CUDAExecutionProvider" in available:
+        return ["CUDAExecutionProvider", "CPUExecutionProvider"]
+    return ["CPUExecutionProvider"]
+
+
+class SamOnnxExpander(MaskExpander, name="sam-onnx"):
+    """SAM / EfficientViT-SAM through onnxruntime. ``encoder``/``decoder`` default to the environment
+    variables ``SCRBENCH_SAM_ENCODER`` / ``SCRBENCH_SAM_DECODER``."""
+
+    def __init__(self, encoder: str | Path | None = None, decoder: str | Path | None = None,
+                 variant: str = "auto", device: str | None = None, batch_size: int = 64,
+                 max_prompts: int | None = None, mask_threshold: float = 0.0,
+                 encoder_size: int | None = None, prompt_size: int = 1024, cache_size: int = 4):
+        encoder = encoder or os.environ.get("SCRBENCH_SAM_ENCODER")
+        decoder = decoder or os.environ.get("SCRBENCH_SAM_DECODER")
+        if not encoder or not decoder:
+            raise ScrbenchError("mask expander 'sam-onnx' needs encoder= and decoder= ONNX files "
+                                "(or SCRBENCH_SAM_ENCODER / SCRBENCH_SAM_DECODER)")
+        self.encoder_path, self.decoder_path = Path(encoder), Path(decoder)
+        providers = _providers(device)
+        self._encoder = _session(self.encoder_path, providers, "encoder")
+        self._decoder = _session(self.decoder_path, providers, "decoder")
+        self.variant = self._detect_variant(variant)
+        self.batch_size = max(1, int(batch_size))
+        self.max_prompts = None if max_prompts is None else max(1, int(max_prompts))
+        self.mask_threshold = float(mask_threshold)
+        self.prompt_size = int(prompt_size)
+        self._check_encoder(encoder_size)
+        self._cache = ImageCache(cache_size)
+        self.encoder_runs = 0
+        self.decoder_runs = 0
+
+    # -- model checks ------------------------------------------------------------------------------
+    def _detect_variant(self, variant: str) -> str:
+        names = tuple(i.name for i in self._decoder.get_inputs())
+        matches = [v for v, need in DECODER_INPUTS.items() if set(need) == set(names)]
+        if variant == "auto":
+            if not matches:
+                raise DataError(self.decoder_path, f"decoder inputs ({', '.join(names)}) match no supported "
+                                f"SAM export; expected {_expected_text()}")
+            variant = matches[0]
+        elif variant not in DECODER_INPUTS:
+            raise ScrbenchError(f"sam-onnx: unknown variant {variant!r}; known: auto, "
+                                f"{', '.join(DECODER_INPUTS)}")
+        elif variant not in matches:
+            raise DataError(self.decoder_path, f"decoder inputs ({', '.join(names)}) are not the {variant} "
+                            f"export's; expected {variant}: {', '.join(DECODER_INPUTS[variant])}")
+        outputs = {o.name: o for o in self._decoder.get_outputs()}
+        if "masks" not in outputs or "iou_predictions" not in outputs:
+            raise DataError(self.decoder_path, f"decoder outputs ({', '.join(outputs)}) lack masks and "
+                            "iou_predictions")
+        coords = next(i for i in self._decoder.get_inputs() if i.name == "point_coords")
+        self._batched = not (isinstance(coords.shape[0], int) and coords.shape[0] == 1)
+        return variant
+
+    def _check_encoder(self, encoder_size: int | None) -> None:
+        inputs = self._encoder.get_inputs()
+        shape = inputs[0].shape if len(inputs) == 1 else None
+        if shape is None or len(shape) != 4 or shape[1] not in (3, "3"):
+            got = ", ".join(f"{i.name}{tuple(i.shape)}" for i in inputs)
+            raise DataError(self.encoder_path, f"encoder inputs ({got}) are not one (1, 3, S, S) image "
+                            "input; expected e.g. input_image (1, 3, 512, 512)")
+        self._encoder_input = inputs[0].name
+        static = [s for s in shape[2:] if isinstance(s, int)]
+        self.encoder_size = int(encoder_size or (static[0] if static else DEFAULT_ENCODER_SIZE[self.variant]))
+        names = [o.name for o in self._encoder.get_outputs()]
+        self._embedding_output = "image_embeddings" if "image_embeddings" in names else names[0]
+
+    # -- inference ---------------------------------------------------------------------------------
+    def embed(self, image: np.ndarray) -> np.ndarray:
+        """The image embedding (1, C, h, w), from the cache when this image was embedded before."""
+        key = self._cache.key(image)
+        emb = self._cache.get(key)
+        if emb is None:
+            emb = self._run_encoder(to_rgb(image))
+            self._cache.put(key, emb)
+        return emb
+
+    def _run_encoder(self, rgb: np.ndarray) -> np.ndarray:
+        h, w = rgb.shape[:2]
+        s = self.encoder_size / max(h, w)
+        nh, nw = int(h * s + 0.5), int(w * s + 0.5)
+        resized = cv2.resize(rgb, (nw, nh), interpolation=cv2.INTER_LINEAR).astype(np.float32)
+        x = np.zeros((self.encoder_size, self.encoder_size, 3), dtype=np.float32)
+        x[:nh, :nw] = (resized - PIXEL_MEAN) / PIXEL_STD
+        x = np.ascontiguousarray(x.transpose(2, 0, 1)[None])
+        self.encoder_runs += 1
+        out = self._encoder.run([self._embedding_output], {self._encoder_input: x})[0]
+        if out.ndim != 4 or out.shape[0] != 1:
+            raise DataError(self.encoder_path, f"encoder output has shape {out.shape}, expected (1, C, h, w)")
+        return out.astype(np.float32, copy=False)
+
+    def _expand(self, image: np.ndarray, points: np.ndarray) -> np.ndarray:
+        if self.max_prompts is not None and len(points) > self.max_prompts:
+            # Prompts come sorted by error (best first); keep an even spread of that order.
+            points = points[np.linspace(0, len(points) - 1, self.max_prompts).round().astype(int)]
+        emb = self.embed(image)
+        h, w = image.shape[:2]
+        scale = self.prompt_size / max(h, w)
+        coords = (points * scale).astype(np.float32)
+        mask = np.zeros((h, w), dtype=bool)
+        step = self.batch_size if self._batched else 1
+        for start in range(0, len(coords), step):
+            chunk = coords[start:start + step]
+            logits = self._decode(emb, chunk, (h, w))
+            mask |= (logits > self.mask_threshold).any(axis=0)
+        return mask
+
+    def _decode(self, emb: np.ndarray, coords: np.ndarray, size: tuple[int, int]) -> np.ndarray:
+        """Best-IoU mask logits (B, H, W) for B single-point queries."""
+        b = len(coords)
+        pts = coords[:, None, :]
+        labels = np.ones((b, 1), dtype=np.float32)
+        feed: dict[str, np.ndarray] = {"image_embeddings": emb}
+        if self.variant == "sam":
+            # The original export expects a padding point after point-only prompts.
+            pts = np.concatenate([pts, np.zeros((b, 1, 2), np.float32)], axis=1)
+            labels = np.concatenate([labels, -np.ones((b, 1), np.float32)], axis=1)
+            feed.update(mask_input=np.zeros((1, 1, 256, 256), np.float32),
+                        has_mask_input=np.zeros(1, np.float32),
+                        orig_im_size=np.array(size, dtype=np.float32))
+        feed.update(point_coords=np.ascontiguousarray(pts), point_labels=labels)
+        self.decoder_runs += 1
+        masks, iou = self._decoder.run(["masks", "iou_predictions"], feed)
+        if masks.ndim != 4 or masks.shape[0] != b or iou.shape[:2] != masks.shape[:2]:
+            raise DataError(self.decoder_path, f"decoder returned masks {masks.shape} and iou_predictions "
+                            f"{iou.shape} for {b} queries; expected (B, M, h, w) and (B, M)")
+        best = masks[np.arange(b), np.argmax(iou.reshape(b, -1), axis=1)]  # (B, h, w)
+        if best.shape[1:] == size:
+            return best
+        return np.stack([self._upscale(m, size) for m in best])
+
+    def _upscale(self, low: np.ndarray, size: tuple[int, int]) -> np.ndarray:
+        """Low-resolution logits cover the padded square prompt frame: crop the image's part, resize."""
+        h, w = size
+        side = low.shape[0]
+        scale = self.prompt_size / max(h, w)
+        ch = max(1, min(side, round(int(h * scale + 0.5) * side / self.prompt_size)))
+        cw = max(1, min(side, round(int(w * scale + 0.5) * side / self.prompt_size)))
+        return cv2.resize(np.ascontiguousarray(low[:ch, :cw]), (w, h), interpolation=cv2.INTER_LINEAR)
+
+    def clear_cache(self) -> None:
+        self._cache.clear()

@@ -1,0 +1,538 @@
+"""The ACE layout: the on-disk scene format every reader converts to and every method reads.
+
+    <scene>/scene.json                      optional metadata (see ``read_scene_metadata``)
+    <scene>/{train,test}/rgb/<stem>.png     images (png, jpg or jpeg)
+    <scene>/{train,test}/poses/<stem>.txt   4x4 camera-to-world, metres, OpenCV camera axes
+    <scene>/{train,test}/calibration/<stem>.txt   one number (focal, principal point at the image
+                                                  centre) or a 3x3 K
+    <scene>/{train,test}/depth/<stem>.png   optional, 16-bit millimetres (datasets.images)
+    <scene>/{train,test}/labels/<stem>.png  optional, uint8 ``datasets.labels.Label`` values
+
+Files pair by stem. ``train`` is the mapping split and ``test`` the query split. Names that start
+with a dot are ignored: that is where the writer keeps its temporary files, so an interrupted
+``scrbench prepare`` never leaves a half-written frame that the reader would take for a real one.
+
+Reading is split in two so that ``scrbench check`` can list every problem of a scene at once:
+``scan_ace_scene`` collects problems (skipping the frames they concern) and ``read_ace_scene``
+raises the first one.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+from collections.abc import Callable, Iterable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import cv2
+import numpy as np
+from PIL import Image, UnidentifiedImageError
+from tqdm import tqdm
+
+from datasets.errors import DataError
+from datasets.images import save_depth
+from datasets.scene import Frame, Scene, validate_intrinsics, validate_pose
+
+IMAGE_EXTENSIONS = (".png", ".jpg", ".jpeg")
+SPLITS = {"train": "mapping", "test": "query"}
+METADATA_FILE = "scene.json"
+#: Defaults for a scene without ``scene.json`` (or keys it leaves out).
+DEFAULT_METADATA: dict[str, Any] = {"dataset": "ace", "metric": True, "gt_source": "unknown"}
+
+
+# --------------------------------------------------------------------------------------------- reading
+
+
+def read_numbers(path: Path) -> list[float]:
+    """All whitespace-separated numbers of a small text file; a DataError for anything else."""
+    try:
+        text = Path(path).read_text()
+    except FileNotFoundError:
+        raise DataError(path, "file not found") from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise DataError(path, f"cannot read text file ({exc.__class__.__name__})") from None
+    values: list[float] = []
+    for line_no, line in enumerate(text.splitlines(), start=1):
+        for token in line.split():
+            try:
+                values.append(float(token))
+            except ValueError:
+                raise DataError(path, f"non-numeric value {token!r} on line {line_no}") from None
+    if not values:
+        raise DataError(path, "empty file")
+    return values
+
+
+def read_pose_file(path: Path) -> np.ndarray:
+    """A validated 4x4 camera-to-world matrix."""
+    values = read_numbers(path)
+    if len(values) != 16:
+        raise DataError(path, f"pose must hold 16 numbers (a 4x4 matrix), got {len(values)}")
+    return validate_pose(np.array(values).reshape(4, 4), path)
+
+
+def image_size(path: Path) -> tuple[int, int]:
+    """(width, height) from the image header, without decoding the pixels."""
+    try:
+        with Image.open(path) as im:
+            return im.size
+    except FileNotFoundError:
+        raise DataError(path, "file not found") from None
+    except (UnidentifiedImageError, OSError, ValueError):
+        if Path(path).is_file() and Path(path).stat().st_size == 0:
+            raise DataError(path, "empty file") from None
+        raise DataError(path, "cannot read image header (corrupt or unsupported format)") from None
+
+
+def read_calibration_file(path: Path, image: Path) -> np.ndarray:
+    """A validated 3x3 K. A single focal length puts the principal point at ``image``'s centre."""
+    values = read_numbers(path)
+    if len(values) == 1:
+        focal = values[0]
+        if not np.isfinite(focal):
+            raise DataError(path, "calibration has NaN or infinite values")
+        if focal <= 0:
+            raise DataError(path, f"focal length must be positive, got {focal:g}")
+        width, height = image_size(image)
+        K = np.array([[focal, 0.0, width / 2.0], [0.0, focal, height / 2.0], [0.0, 0.0, 1.0]])
+    elif len(values) == 9:
+        K = np.array(values).reshape(3, 3)
+    else:
+        raise DataError(path, f"calibration must hold 1 number (focal) or 9 (a 3x3 K), got {len(values)}")
+    return validate_intrinsics(K, path)
+
+
+def read_scene_metadata(root: Path) -> dict[str, Any]:
+    """``scene.json`` merged over the defaults, with its types checked.
+
+    Keys: ``name`` (str, default: the folder name), ``dataset`` (str, default "ace"), ``metric``
+    (bool: poses in metres, default True), ``gt_source`` (str, default "unknown"); any other key is
+    kept as is (e.g. ``source``, ``prepared_by``, ``height``, ``dropped``). ``incomplete: true`` is
+    written by ``scrbench prepare`` while it runs; such a scene is refused.
+    """
+    root = Path(root)
+    meta: dict[str, Any] = {"name": root.resolve().name, **DEFAULT_METADATA}
+    path = root / METADATA_FILE
+    if not path.exists():
+        return meta
+    try:
+        loaded = json.loads(path.read_text())
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise DataError(path, f"invalid JSON ({exc})") from None
+    if not isinstance(loaded, dict):
+        raise DataError(path, "must hold a JSON object")
+    for key, kind in (("name", str), ("dataset", str), ("gt_source", str), ("metric", bool)):
+        if key in loaded and not isinstance(loaded[key], kind):
+            raise DataError(path, f"{key!r} must be a {kind.__name__}, got {loaded[key]!r}")
+    if loaded.get("incomplete"):
+        raise DataError(path, "scene preparation did not finish; rerun the `scrbench prepare` command")
+    meta.update(loaded)
+    return meta
+
+
+def _list_files(folder: Path, extensions: Iterable[str] | None, problems: list[DataError]) -> dict[str, Path]:
+    """stem -> file, ignoring dot files; two files with one stem is a problem (e.g. a.png, a.jpg)."""
+    found: dict[str, Path] = {}
+    for path in sorted(folder.iterdir()):
+        if path.name.startswith(".") or not path.is_file():
+            continue
+        if extensions is not None and path.suffix.lower() not in extensions:
+            problems.append(
+                DataError(path, f"unexpected file type (expected {', '.join(sorted(extensions))})")
+            )
+            continue
+        if path.stem in found:
+            problems.append(
+                DataError(path, f"duplicate frame {path.stem!r} (also {found[path.stem].name})")
+            )
+            continue
+        found[path.stem] = path
+    return found
+
+
+def _scan_split(split_dir: Path, problems: list[DataError]) -> list[Frame]:
+    """Frames of one split; each bad frame adds a problem and is left out."""
+    folders = {name: split_dir / name for name in ("rgb", "poses", "calibration", "depth", "labels")}
+    for name in ("rgb", "poses", "calibration"):
+        if not folders[name].is_dir():
+            problems.append(DataError(folders[name], "folder not found"))
+    if not all(folders[name].is_dir() for name in ("rgb", "poses", "calibration")):
+        return []
+    images = _list_files(folders["rgb"], IMAGE_EXTENSIONS, problems)
+    poses = _list_files(folders["poses"], None, problems)
+    calibrations = _list_files(folders["calibration"], None, problems)
+    optional = {
+        name: _list_files(folders[name], (".png",), problems)
+        for name in ("depth", "labels")
+        if folders[name].is_dir()
+    }
+    if not images and not poses:
+        problems.append(DataError(folders["rgb"], "no images (the split is empty)"))
+        return []
+
+    for files in (poses, calibrations, *optional.values()):
+        for stem in sorted(set(files) - set(images)):
+            problems.append(DataError(files[stem], f"no image for frame {stem!r} in {folders['rgb']}"))
+
+    frames = []
+    for stem, image in images.items():
+        missing = [
+            name
+            for name, files in (("poses", poses), ("calibration", calibrations), *optional.items())
+            if stem not in files
+        ]
+        for name in missing:
+            problems.append(DataError(folders[name], f"no file for frame {stem!r} ({image.name})"))
+        if missing:
+            continue
+        try:
+            cam_to_world = read_pose_file(poses[stem])
+            K = read_calibration_file(calibrations[stem], image)
+        except DataError as exc:
+            problems.append(exc)
+            continue
+        extra = {"depth": optional.get("depth", {}).get(stem), "labels": optional.get("labels", {}).get(stem)}
+        frames.append(Frame(id=stem, image=image, K=K, cam_to_world=cam_to_world, **extra))
+    return frames
+
+
+def scan_ace_scene(root: Path, name: str | None = None) -> tuple[Scene | None, list[DataError]]:
+    """Read a scene in the ACE layout and collect every problem found instead of stopping at one.
+
+    Returns the scene built from the good frames (None when that is impossible, e.g. an empty
+    split) and the problems, each naming its file.
+    """
+    root = Path(root)
+    problems: list[DataError] = []
+    if not root.is_dir():
+        return None, [DataError(root, "scene folder not found")]
+    try:
+        meta = read_scene_metadata(root)
+    except DataError as exc:
+        return None, [exc]
+    splits: dict[str, list[Frame]] = {}
+    for split in SPLITS:
+        split_dir = root / split
+        if not split_dir.is_dir():
+            problems.append(DataError(split_dir, "folder not found"))
+            splits[split] = []
+            continue
+        splits[split] = _scan_split(split_dir, problems)
+    if problems or not splits["train"] or not splits["test"]:
+        return None, problems
+    metadata = {k: v for k, v in meta.items() if k not in ("name", "dataset")}
+    try:
+        scene = Scene(
+            name=name or meta["name"],
+            dataset=meta["dataset"],
+            mapping=tuple(splits["train"]),
+            queries=tuple(splits["test"]),
+            metadata=metadata,
+            root=root,
+        )
+    except DataError as exc:
+        return None, [exc]
+    return scene, []
+
+
+def read_ace_scene(root: Path, name: str | None = None) -> Scene:
+    """Read and validate a scene in the ACE layout; the first problem raises a DataError.
+
+    ``Scene.metadata`` holds every ``scene.json`` key except ``name`` and ``dataset`` (which become
+    ``Scene.name`` / ``Scene.dataset``); at least ``metric`` and ``gt_source``. ``name`` overrides
+    the scene's name.
+    """
+    scene, problems = scan_ace_scene(root, name)
+    if problems:
+        raise problems[0]
+    assert scene is not None
+    return scene
+
+
+def is_ace_layout(path: Path) -> bool:
+    """Whether ``path`` looks like an ACE-layout scene (both split folders with an ``rgb`` folder)."""
+    path = Path(path)
+    return all((path / split / "rgb").is_dir() for split in SPLITS)
+
+
+# --------------------------------------------------------------------------------------------- writing
+
+
+def _tmp_path(path: Path) -> Path:
+    return path.with_name(f".{path.name}.tmp{os.getpid()}")
+
+
+def atomic_write_bytes(path: Path, data: bytes) -> None:
+    """Write to a hidden temporary file, then rename: a reader never sees a partial file."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = _tmp_path(path)
+    try:
+        tmp.write_bytes(data)
+        os.replace(tmp, path)
+    finally:
+        tmp.unlink(missing_ok=True)
+
+
+def format_matrix(M: np.ndarray) -> str:
+    """Rows of shortest round-trip floats: exact on reading back, still readable."""
+    return "".join(" ".join(repr(float(v)) for v in row) + "\n" for row in np.atleast_2d(M))
+
+
+def _encode(image: np.ndarray, ext: str, source: Path) -> bytes:
+    params = [cv2.IMWRITE_JPEG_QUALITY, 95] if ext in (".jpg", ".jpeg") else []
+    ok, buf = cv2.imencode(ext, image, params)
+    if not ok:
+        raise DataError(source, f"cannot encode image as {ext}")
+    return buf.tobytes()
+
+
+def write_ace_frame(
+    root: Path,
+    split: str,
+    stem: str,
+    image: np.ndarray | Path,
+    K: np.ndarray,
+    cam_to_world: np.ndarray,
+    depth: np.ndarray | None = None,
+    labels: np.ndarray | None = None,
+    *,
+    image_ext: str = ".png",
+) -> Path:
+    """Write one frame of the ACE layout and return its image path.
+
+    ``image`` is an HxWx3 uint8 RGB or HxW uint8 gray array (encoded as ``image_ext``), or the path
+    of an image file that is copied unchanged (its own extension is kept). ``depth`` is in metres
+    (stored as 16-bit millimetres, 0 = none), ``labels`` uint8. K is always stored as a full 3x3
+    matrix. Pose and K are validated first, so bad data is never written. Each file is written
+    atomically; the pose file goes last, so a frame with a pose file is complete.
+    """
+    if split not in SPLITS:
+        raise ValueError(f"split must be one of {sorted(SPLITS)}, got {split!r}")
+    root = Path(root) / split
+    where = root / "rgb" / stem
+    cam_to_world = validate_pose(cam_to_world, where)
+    K = validate_intrinsics(K, where)
+    suffix = image.suffix.lower() if isinstance(image, Path) else image_ext
+    image_path = root / "rgb" / f"{stem}{suffix}"
+    # The same frame under another extension would be a duplicate stem: drop it.
+    for ext in IMAGE_EXTENSIONS:
+        if ext != suffix:
+            (root / "rgb" / f"{stem}{ext}").unlink(missing_ok=True)
+    if isinstance(image, Path):
+        atomic_write_bytes(image_path, image.read_bytes())
+    else:
+        array = image if image.ndim == 2 else cv2.cvtColor(image, cv2.COLOR_RGB2BGR)
+        atomic_write_bytes(image_path, _encode(array, image_ext, image_path))
+    if depth is not None:
+        depth_path = root / "depth" / f"{stem}.png"
+        depth_path.parent.mkdir(parents=True, exist_ok=True)
+        tmp = _tmp_path(depth_path).with_suffix(".png")
+        try:
+            save_depth(tmp, depth)
+            os.replace(tmp, depth_path)
+        finally:
+            tmp.unlink(missing_ok=True)
+    if labels is not None:
+        labels_path = root / "labels" / f"{stem}.png"
+        atomic_write_bytes(labels_path, _encode(np.asarray(labels, dtype=np.uint8), ".png", labels_path))
+    atomic_write_bytes(root / "calibration" / f"{stem}.txt", format_matrix(K).encode())
+    atomic_write_bytes(root / "poses" / f"{stem}.txt", format_matrix(cam_to_world).encode())
+    return image_path
+
+
+def remove_ace_frame(root: Path, split: str, stem: str) -> None:
+    """Delete every file of one frame (used by prepare to drop frames no longer in a split)."""
+    for folder in ("poses", "calibration", "rgb", "depth", "labels"):
+        directory = Path(root) / split / folder
+        if not directory.is_dir():
+            continue
+        for path in directory.glob(f"{stem}.*"):
+            if path.stem == stem:
+                path.unlink()
+
+
+def write_scene_metadata(root: Path, meta: dict[str, Any]) -> None:
+    """Write ``scene.json`` atomically (keys: see ``read_scene_metadata``)."""
+    for key, kind in (("name", str), ("dataset", str), ("gt_source", str), ("metric", bool)):
+        if key in meta and not isinstance(meta[key], kind):
+            raise ValueError(f"scene metadata {key!r} must be a {kind.__name__}, got {meta[key]!r}")
+    text = json.dumps(meta, indent=2, sort_keys=True, default=str) + "\n"
+    atomic_write_bytes(Path(root) / METADATA_FILE, text.encode())
+
+
+def frame_is_current(
+    root: Path, split: str, stem: str, K: np.ndarray, cam_to_world: np.ndarray, size: tuple[int, int]
+) -> bool:
+    """Whether a frame already on disk holds these values (pose, K, image size): prepare skips it.
+
+    Cheap by design (no pixel decoding), so a resumed prepare of thousands of frames starts fast.
+    """
+    root = Path(root) / split
+    pose_path, calib_path = root / "poses" / f"{stem}.txt", root / "calibration" / f"{stem}.txt"
+    images = [root / "rgb" / f"{stem}{ext}" for ext in IMAGE_EXTENSIONS]
+    images = [p for p in images if p.is_file()]
+    if len(images) != 1 or not pose_path.is_file() or not calib_path.is_file():
+        return False
+    try:
+        pose = read_pose_file(pose_path)
+        calib = read_calibration_file(calib_path, images[0])
+        if image_size(images[0]) != tuple(size):
+            return False
+    except DataError:
+        return False
+    return bool(np.allclose(pose, cam_to_world, rtol=0, atol=1e-9) and np.allclose(calib, K, rtol=1e-12))
+
+
+def existing_stems(root: Path, split: str) -> set[str]:
+    """Stems of the frames (complete or not) present in a split of an ACE-layout folder."""
+    stems: set[str] = set()
+    for folder in ("rgb", "poses", "calibration", "depth", "labels"):
+        directory = Path(root) / split / folder
+        if directory.is_dir():
+            stems |= {p.stem for p in directory.iterdir() if p.is_file() and not p.name.startswith(".")}
+    return stems
+
+
+# --------------------------------------------------------------------------------------------- preparing
+
+
+@dataclass
+class PlannedFrame:
+    """One frame a prepare step will write: where it comes from and its calibrated pose.
+
+    ``K`` and ``size`` (width, height) describe the image ``load()`` returns, before resizing.
+    ``load`` returns HxWx3 RGB uint8; when ``copy_source`` is set and no resizing is needed, the
+    source file is copied as is (no re-encoding).
+    """
+
+    split: str
+    stem: str
+    K: np.ndarray
+    cam_to_world: np.ndarray
+    size: tuple[int, int]
+    load: Callable[[], np.ndarray]
+    copy_source: Path | None = None
+
+
+@dataclass
+class PrepareReport:
+    """What a prepare step did; ``dropped`` counts source frames left out, by reason."""
+
+    out: Path
+    written: int = 0
+    skipped: int = 0
+    removed: int = 0
+    frames: dict[str, int] = field(default_factory=dict)
+    dropped: dict[str, int] = field(default_factory=dict)
+
+    def lines(self) -> list[str]:
+        splits = ", ".join(f"{n} {split}" for split, n in self.frames.items())
+        out = [f"{self.out}: {splits} frames ({self.written} written, {self.skipped} already done)"]
+        if self.removed:
+            out.append(f"removed {self.removed} stale frames")
+        out += [f"dropped {n} frames: {reason}" for reason, n in self.dropped.items() if n]
+        return out
+
+
+def resized_size(size: tuple[int, int], height: int | None) -> tuple[int, int]:
+    """Output (width, height) for a target height; the width rounds up (1920x1080 -> 854x480)."""
+    width, src_height = size
+    if height is None or height == src_height:
+        return width, src_height
+    return math.ceil(width * height / src_height - 1e-9), height
+
+
+def resized_intrinsics(K: np.ndarray, size: tuple[int, int], new_size: tuple[int, int]) -> np.ndarray:
+    """K for an image resized from ``size`` to ``new_size``.
+
+    The focal lengths scale by the height ratio (as ACE's setup does, so 480 px height gives the
+    published focal lengths); the principal point scales per axis, so a centred one stays centred
+    (pixel-centre-at-0.5 convention, as COLMAP and ACE use).
+    """
+    sx, sy = new_size[0] / size[0], new_size[1] / size[1]
+    out = np.array(K, dtype=np.float64)
+    out[0, 0] *= sy
+    out[1, 1] *= sy
+    out[0, 1] *= sy
+    out[0, 2] *= sx
+    out[1, 2] *= sy
+    return out
+
+
+def _check_output_folder(out: Path, dataset: str) -> None:
+    """Refuse to write into a folder that holds something else than a scene this tool prepared."""
+    if not out.exists():
+        return
+    if not out.is_dir():
+        raise DataError(out, "output exists and is not a folder")
+    meta_path = out / METADATA_FILE
+    if not meta_path.exists():
+        if any(p for p in out.iterdir() if not p.name.startswith(".")):
+            raise DataError(out, "output folder is not empty and holds no scene.json; choose a new folder")
+        return
+    try:
+        meta = json.loads(meta_path.read_text())
+    except (OSError, json.JSONDecodeError) as exc:
+        raise DataError(meta_path, f"invalid JSON ({exc})") from None
+    if not isinstance(meta, dict) or "prepared_by" not in meta:
+        raise DataError(out, "output folder holds a scene not from `scrbench prepare`; choose a new folder")
+    if meta.get("dataset") != dataset:
+        raise DataError(out, f"output folder holds a prepared {meta.get('dataset')!r} scene, not {dataset!r}")
+
+
+def write_prepared_scene(
+    out: Path,
+    meta: dict[str, Any],
+    frames: list[PlannedFrame],
+    height: int | None,
+    dropped: dict[str, int] | None = None,
+    progress: bool = True,
+) -> PrepareReport:
+    """Write planned frames in the ACE layout, resized to ``height`` (None keeps the size).
+
+    Idempotent and resumable: ``scene.json`` is marked ``incomplete`` until the end (the reader
+    refuses such a scene), frames already on disk with the same pose, K and size are skipped, and
+    frames of an earlier run that are no longer planned for a split are removed.
+    """
+    out = Path(out)
+    _check_output_folder(out, meta["dataset"])
+    report = PrepareReport(out=out, dropped=dict(dropped or {}))
+    for split in SPLITS:
+        report.frames[split] = sum(f.split == split for f in frames)
+        if report.frames[split] == 0:
+            raise DataError(out, f"no frames for the {split} split")
+    out.mkdir(parents=True, exist_ok=True)
+    meta = {**meta, "height": height, "dropped": report.dropped}
+    write_scene_metadata(out, {**meta, "incomplete": True})
+    for split in SPLITS:
+        wanted = {f.stem for f in frames if f.split == split}
+        for stem in sorted(existing_stems(out, split) - wanted):
+            remove_ace_frame(out, split, stem)
+            report.removed += 1
+    for frame in tqdm(frames, desc=f"prepare {out.name}", unit="frame", disable=None if progress else True):
+        new_size = resized_size(frame.size, height)
+        K = resized_intrinsics(frame.K, frame.size, new_size)
+        if frame_is_current(out, frame.split, frame.stem, K, frame.cam_to_world, new_size):
+            report.skipped += 1
+            continue
+        source = frame.copy_source
+        ext = ".jpg" if source is not None and source.suffix.lower() in (".jpg", ".jpeg") else ".png"
+        if new_size == tuple(frame.size) and source is not None:
+            image: np.ndarray | Path = source
+        else:
+            image = frame.load()
+            if (image.shape[1], image.shape[0]) != tuple(frame.size):
+                raise DataError(
+                    source or frame.stem,
+                    f"image is {image.shape[1]}x{image.shape[0]}, expected {frame.size[0]}x{frame.size[1]}",
+                )
+            if new_size != tuple(frame.size):
+                image = cv2.resize(image, new_size, interpolation=cv2.INTER_AREA)
+        write_ace_frame(out, frame.split, frame.stem, image, K, frame.cam_to_world, image_ext=ext)
+        report.written += 1
+    write_scene_metadata(out, meta)
+    return report

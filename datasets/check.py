@@ -1,0 +1,153 @@
+"""What ``scrbench check`` does: read a scene, decode every file, collect every problem, summarise.
+
+Reading alone validates poses and calibrations; decoding catches what reading cannot (truncated or
+corrupt images, depth or label maps of the wrong size or type, unknown label values, a principal
+point outside the image). Problems are collected, not raised, so one run lists all of them.
+"""
+
+from __future__ import annotations
+
+import os
+from concurrent.futures import ThreadPoolExecutor
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from tqdm import tqdm
+
+from datasets.errors import DataError
+from datasets.images import load_depth, load_gray, load_labels
+from datasets.labels import LABEL_NAMES
+from datasets.loader import scan_scene
+from datasets.scene import Frame, Scene
+
+
+@dataclass
+class CheckResult:
+    path: Path
+    scene: Scene | None
+    problems: list[DataError] = field(default_factory=list)
+    summary: dict[str, Any] | None = None
+
+    @property
+    def ok(self) -> bool:
+        return not self.problems
+
+
+def decode_frame(frame: Frame) -> tuple[tuple[int, int] | None, list[DataError]]:
+    """Decode a frame's image, depth and labels; (width, height) of the image and the problems."""
+    problems: list[DataError] = []
+    try:
+        image = load_gray(frame.image)
+    except DataError as exc:
+        return None, [exc]
+    height, width = image.shape[:2]
+    cx, cy = frame.K[0, 2], frame.K[1, 2]
+    if not (0 <= cx <= width and 0 <= cy <= height):
+        problems.append(DataError(frame.image, f"principal point ({cx:g}, {cy:g}) lies outside the "
+                                               f"{width}x{height} image"))
+    for kind, path, loader in (("depth", frame.depth, load_depth), ("labels", frame.labels, load_labels)):
+        if path is None:
+            continue
+        try:
+            data = loader(path)
+        except DataError as exc:
+            problems.append(exc)
+            continue
+        if data.shape != (height, width):
+            problems.append(DataError(path, f"{kind} is {data.shape[1]}x{data.shape[0]}, "
+                                            f"image is {width}x{height}"))
+        elif kind == "labels":
+            unknown = sorted(set(np.unique(data).tolist()) - set(LABEL_NAMES))
+            if unknown:
+                problems.append(DataError(path, f"unknown label values {unknown} (known: "
+                                                f"{sorted(LABEL_NAMES)})"))
+    return (width, height), problems
+
+
+def summarize(scene: Scene, sizes: dict[str, tuple[int, int]]) -> dict[str, Any]:
+    """A JSON-ready summary: frames, resolutions, focal range, depth/labels per split; extent."""
+    splits: dict[str, Any] = {}
+    for split, frames in (("mapping", scene.mapping), ("query", scene.queries)):
+        resolutions: dict[str, int] = {}
+        for f in frames:
+            w, h = sizes[f"{split}/{f.id}"]
+            resolutions[f"{w}x{h}"] = resolutions.get(f"{w}x{h}", 0) + 1
+        fx = np.array([f.K[0, 0] for f in frames])
+        fy = np.array([f.K[1, 1] for f in frames])
+        splits[split] = {
+            "frames": len(frames),
+            "resolutions": dict(sorted(resolutions.items(), key=lambda kv: -kv[1])),
+            "fx": [float(fx.min()), float(fx.max())],
+            "fy": [float(fy.min()), float(fy.max())],
+            "depth": sum(f.depth is not None for f in frames),
+            "labels": sum(f.labels is not None for f in frames),
+        }
+    centers = np.stack([f.center for f in scene.frames])
+    lo, hi = centers.min(axis=0), centers.max(axis=0)
+    return {
+        "path": str(scene.root) if scene.root is not None else None,
+        "name": scene.name,
+        "dataset": scene.dataset,
+        "metadata": scene.metadata,
+        "splits": splits,
+        "camera_extent": {"min": lo.tolist(), "max": hi.tolist(), "size": (hi - lo).tolist()},
+    }
+
+
+def check_scene(path: Path, progress: bool = True, workers: int | None = None) -> CheckResult:
+    """Read the scene at ``path``, decode every file (threads: the decoders release the GIL)."""
+    path = Path(path)
+    scene, problems = scan_scene(path)
+    result = CheckResult(path=path, scene=scene, problems=list(problems))
+    if scene is None:
+        return result
+    keyed = [(f"mapping/{f.id}", f) for f in scene.mapping] + [(f"query/{f.id}", f) for f in scene.queries]
+    sizes: dict[str, tuple[int, int]] = {}
+    workers = workers or min(4, os.cpu_count() or 1)
+    with ThreadPoolExecutor(max_workers=workers) as pool:
+        decoded = pool.map(decode_frame, [f for _, f in keyed])
+        bar = tqdm(decoded, total=len(keyed), desc=f"check {scene.name}", unit="frame",
+                   disable=None if progress else True)
+        for (key, _), (size, frame_problems) in zip(keyed, bar, strict=True):
+            result.problems.extend(frame_problems)
+            if size is not None:
+                sizes[key] = size
+    if not result.problems:
+        result.summary = summarize(scene, sizes)
+    return result
+
+
+def _range(values: list[float], unit: str) -> str:
+    lo, hi = values
+    return f"{lo:.2f} {unit}" if np.isclose(lo, hi) else f"{lo:.2f}..{hi:.2f} {unit}"
+
+
+def format_summary(summary: dict[str, Any]) -> list[str]:
+    """Human-readable lines of a ``summarize`` result."""
+    meta = dict(summary["metadata"])
+    metric = bool(meta.pop("metric", True))
+    unit = "m" if metric else "units"
+    lines = [f"scene {summary['name']} (dataset {summary['dataset']}, "
+             f"{'metric' if metric else 'not metric'}, ground truth: {meta.pop('gt_source', 'unknown')})"]
+    if summary.get("path"):
+        lines.append(f"  path        {summary['path']}")
+    splits = summary["splits"]
+    lines.append("  frames      " + ", ".join(f"{s['frames']} {name}" for name, s in splits.items()))
+    for name, s in splits.items():
+        res = ", ".join(f"{r} ({n})" for r, n in s["resolutions"].items())
+        lines.append(f"  {name:<11} resolution {res}; fx {_range(s['fx'], 'px')}, fy {_range(s['fy'], 'px')}")
+    extent = summary["camera_extent"]
+    box = ", ".join(f"{axis} {lo:.2f}..{hi:.2f}" for axis, lo, hi in zip("xyz", extent["min"], extent["max"],
+                                                                          strict=True))
+    size = " x ".join(f"{v:.2f}" for v in extent["size"])
+    lines.append(f"  cameras     {box} {unit} (box {size} {unit})")
+    extras = []
+    for kind in ("depth", "labels"):
+        counts = [f"{s[kind]}/{s['frames']} {name}" for name, s in splits.items()]
+        extras.append(f"{kind} {', '.join(counts)}" if any(s[kind] for s in splits.values()) else f"{kind} none")
+    lines.append(f"  extras      {'; '.join(extras)}")
+    if meta:
+        lines.append("  metadata    " + ", ".join(f"{k}={v}" for k, v in sorted(meta.items())))
+    return lines

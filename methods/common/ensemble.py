@@ -1,0 +1,101 @@
+"""Ensembles of single-head methods over position clusters of the mapping cameras (ACE's "quad").
+
+The cameras are split by repeated 2-means on the largest cluster, so clusters stay of similar size
+even in elongated scenes; each cluster is a sub-scene that a full single-head mapping run trains on
+(with the cluster's own mean). At query time every head localizes every query and the estimate with
+the most inliers wins. The model's files are all heads' files, so size sums by construction; the
+runner times ``map`` as a whole, so mapping time sums too.
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from collections.abc import Callable, Sequence
+from pathlib import Path
+from typing import ClassVar
+
+import cv2
+import numpy as np
+
+from datasets.errors import ScrbenchError
+from datasets.scene import Frame, Scene
+from methods.base import Estimate, Method, Model
+
+
+def _two_means(points: np.ndarray, seed: int) -> np.ndarray:
+    cv2.setRNGSeed(int(seed))
+    criteria = (cv2.TERM_CRITERIA_EPS + cv2.TERM_CRITERIA_MAX_ITER, 100, 1e-6)
+    _, labels, _ = cv2.kmeans(points.astype(np.float32), 2, None, criteria, 10, cv2.KMEANS_PP_CENTERS)
+    return labels.ravel()
+
+
+def cluster_cameras(centers: np.ndarray, n_clusters: int, seed: int = 0) -> np.ndarray:
+    """Labels (N,) in 0..n_clusters-1, 0 the largest cluster; split the largest until there are enough."""
+    centers = np.asarray(centers, dtype=np.float64).reshape(-1, 3)
+    n = len(centers)
+    if n_clusters < 1:
+        raise ScrbenchError(f"number of clusters must be >= 1, got {n_clusters}")
+    if n < n_clusters:
+        raise ScrbenchError(f"cannot split {n} mapping cameras into {n_clusters} clusters")
+    labels = np.zeros(n, dtype=np.int64)
+    for k in range(1, n_clusters):
+        sizes = np.bincount(labels, minlength=k)
+        largest = int(np.argmax(sizes))
+        members = np.flatnonzero(labels == largest)
+        if len(np.unique(centers[members], axis=0)) < 2:
+            split = np.arange(len(members)) % 2  # identical positions: split the list itself
+        else:
+            split = _two_means(centers[members], seed + k)
+        labels[members[split == 1]] = k
+    order = np.argsort(-np.bincount(labels, minlength=n_clusters), kind="stable")
+    rename = np.empty(n_clusters, dtype=np.int64)
+    rename[order] = np.arange(n_clusters)
+    return rename[labels]
+
+
+class EnsembleMethod(Method):
+    """``n_heads`` copies of a single-head method, one per camera cluster."""
+
+    family: ClassVar[str] = "ensemble"
+
+    def __init__(self, name: str, config, member_factory: Callable[[], Method], n_heads: int, seed: int = 0):
+        super().__init__(name, config)
+        self.member_factory = member_factory
+        self.n_heads = int(n_heads)
+        self.seed = seed
+
+    def map(self, scene: Scene, workdir: Path) -> Model:
+        workdir = Path(workdir)
+        labels = cluster_cameras(scene.mapping_centers(), self.n_heads, self.seed)
+        files, members = [], []
+        start = time.perf_counter()
+        for k in range(self.n_heads):
+            frames = tuple(f for f, label in zip(scene.mapping, labels, strict=True) if label == k)
+            sub = Scene(name=f"{scene.name}#cluster{k}", dataset=scene.dataset, mapping=frames,
+                        queries=scene.queries, metadata=scene.metadata, root=scene.root)
+            model = self.member_factory().map(sub, workdir / f"head{k}")
+            files.extend(model.files)
+            members.append({"files": [str(f) for f in model.files], "meta": model.meta,
+                            "frames": len(frames)})
+        meta = {"heads": members, "n_heads": self.n_heads, "seconds": time.perf_counter() - start}
+        for key in ("backbone", "device"):
+            if members and key in members[0]["meta"]:
+                meta[key] = members[0]["meta"][key]
+        (workdir / "ensemble.json").write_text(json.dumps(meta, indent=1, default=str))
+        return Model(files=files, meta=meta)
+
+    def localize(self, model: Model, frames: Sequence[Frame]) -> list[Estimate]:
+        best: list[Estimate] | None = None
+        for member in model.meta["heads"]:
+            sub = Model(files=[Path(f) for f in member["files"]], meta=member["meta"])
+            estimates = self.member_factory().localize(sub, frames)
+            if best is None:
+                best = estimates
+                continue
+            for i, est in enumerate(estimates):
+                seconds = best[i].seconds + est.seconds
+                if not est.failed and (best[i].failed or est.inliers > best[i].inliers):
+                    best[i] = est
+                best[i].seconds = seconds  # every head ran on this query: the time is the sum
+        return best or []

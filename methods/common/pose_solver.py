@@ -1,0 +1,133 @@
+"""PnP in RANSAC with refinement, from 2D-3D correspondences: pycolmap or OpenCV.
+
+Both backends take ACE's 10 px inlier threshold and return camera-to-world. Degenerate input (fewer
+than 4 correspondences, non-finite values, no model found) gives a failed result, never an exception,
+because a benchmark must score a failed query rather than stop.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+from datasets.errors import ScrbenchError
+
+MIN_CORRESPONDENCES = 4
+
+
+@dataclass
+class PoseResult:
+    cam_to_world: np.ndarray | None
+    inliers: int
+    seconds: float
+
+    @property
+    def failed(self) -> bool:
+        return self.cam_to_world is None
+
+
+def _cam_to_world(R: np.ndarray, t: np.ndarray) -> np.ndarray:
+    T = np.eye(4)
+    T[:3, :3] = R.T
+    T[:3, 3] = -R.T @ t.reshape(3)
+    return T
+
+
+#: Options per backend. Tuned on 4800 correspondences at 50 % / 20 % inliers (see the benchmark).
+DEFAULT_OPTIONS: dict[str, dict] = {
+    "opencv": {"max_iterations": 1000, "confidence": 0.999, "refine_rounds": 5, "threads": 2},
+    "pycolmap": {"max_iterations": 1000, "min_iterations": 20, "confidence": 0.999, "threads": 2,
+                 "refine": True},
+}
+BACKENDS = tuple(DEFAULT_OPTIONS)
+DEFAULT_BACKEND = "opencv"
+
+
+class PoseSolver:
+    def __init__(self, backend: str = DEFAULT_BACKEND, threshold_px: float = 10.0, **options):
+        if backend not in DEFAULT_OPTIONS:
+            raise ScrbenchError(f"unknown pose solver backend {backend!r}; known: {', '.join(BACKENDS)}")
+        unknown = set(options) - set(DEFAULT_OPTIONS[backend])
+        if unknown:
+            raise ScrbenchError(f"unknown option(s) for the {backend} pose solver: {', '.join(sorted(unknown))}")
+        self.backend = backend
+        self.threshold_px = float(threshold_px)
+        self.options = {**DEFAULT_OPTIONS[backend], **options}
+
+    def solve(self, points2d: np.ndarray, points3d: np.ndarray, K: np.ndarray) -> PoseResult:
+        start = time.perf_counter()
+        try:
+            p2 = np.ascontiguousarray(points2d, dtype=np.float64).reshape(-1, 2)
+            p3 = np.ascontiguousarray(points3d, dtype=np.float64).reshape(-1, 3)
+            K = np.asarray(K, dtype=np.float64).reshape(3, 3)
+            keep = np.isfinite(p2).all(1) & np.isfinite(p3).all(1)
+            p2, p3 = p2[keep], p3[keep]
+            if len(p2) < MIN_CORRESPONDENCES or len(p2) != len(p3) or not np.isfinite(K).all():
+                return PoseResult(None, 0, time.perf_counter() - start)
+            solve = self._solve_opencv if self.backend == "opencv" else self._solve_pycolmap
+            pose, inliers = solve(p2, p3, K)
+        except (cv2.error, ValueError, RuntimeError, np.linalg.LinAlgError):
+            pose, inliers = None, 0
+        if pose is not None and not np.isfinite(pose).all():
+            pose, inliers = None, 0
+        return PoseResult(pose, int(inliers) if pose is not None else 0, time.perf_counter() - start)
+
+    def _inliers(self, R: np.ndarray, t: np.ndarray, p2: np.ndarray, p3: np.ndarray, K: np.ndarray) -> np.ndarray:
+        cam = p3 @ R.T + t.reshape(1, 3)
+        z = cam[:, 2]
+        uv = cam[:, :2] / np.maximum(z, 1e-9)[:, None] * (K[0, 0], K[1, 1]) + (K[0, 2], K[1, 2])
+        err = np.linalg.norm(uv - p2, axis=1)
+        return (z > 0) & (err < self.threshold_px)
+
+    def _solve_opencv(self, p2: np.ndarray, p3: np.ndarray, K: np.ndarray) -> tuple[np.ndarray | None, int]:
+        o = self.options
+        cv2.setNumThreads(int(o["threads"]))
+        ok, rvec, tvec, idx = cv2.solvePnPRansac(
+            p3, p2, K, None, iterationsCount=int(o["max_iterations"]), reprojectionError=self.threshold_px,
+            confidence=float(o["confidence"]), flags=cv2.SOLVEPNP_P3P)
+        if not ok or idx is None or len(idx) < MIN_CORRESPONDENCES:
+            return None, 0
+        # ACE's refinement: optimise on the inliers, recount, repeat while the inlier set grows.
+        mask = np.zeros(len(p2), bool)
+        mask[idx.ravel()] = True
+        count = int(mask.sum())
+        best = (rvec, tvec, count)
+        for _ in range(int(o["refine_rounds"])):
+            rvec, tvec = cv2.solvePnPRefineLM(p3[mask], p2[mask], K, None, best[0].copy(), best[1].copy())
+            mask = self._inliers(cv2.Rodrigues(rvec)[0], tvec, p2, p3, K)
+            if int(mask.sum()) < MIN_CORRESPONDENCES:
+                break
+            grew = int(mask.sum()) > best[2]
+            if int(mask.sum()) >= best[2]:
+                best = (rvec, tvec, int(mask.sum()))
+            if not grew:
+                break
+        R = cv2.Rodrigues(best[0])[0]
+        return _cam_to_world(R, best[1]), best[2]
+
+    def _solve_pycolmap(self, p2: np.ndarray, p3: np.ndarray, K: np.ndarray) -> tuple[np.ndarray | None, int]:
+        import pycolmap
+
+        o = self.options
+        width = max(1, round(2 * K[0, 2]))
+        height = max(1, round(2 * K[1, 2]))
+        camera = pycolmap.Camera(model="PINHOLE", width=width, height=height,
+                                 params=[K[0, 0], K[1, 1], K[0, 2], K[1, 2]])
+        est = pycolmap.AbsolutePoseEstimationOptions()
+        est.ransac.max_error = self.threshold_px
+        est.ransac.confidence = float(o["confidence"])
+        est.ransac.max_num_trials = int(o["max_iterations"])
+        est.ransac.min_num_trials = int(o["min_iterations"])
+        est.ransac.min_inlier_ratio = 0.01
+        est.ransac.num_threads = int(o["threads"])
+        if o["refine"]:
+            result = pycolmap.estimate_and_refine_absolute_pose(p2, p3, camera, est)
+        else:
+            result = pycolmap.estimate_absolute_pose(p2, p3, camera, est)
+        if result is None:
+            return None, 0
+        m = result["cam_from_world"].matrix()
+        return _cam_to_world(m[:, :3], m[:, 3]), int(result["num_inliers"])

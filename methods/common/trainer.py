@@ -1,0 +1,158 @@
+"""The head trainer: AdamW with a one-cycle learning rate over epochs of random permutations.
+
+Lean on purpose: one permutation per epoch on the training device, batches gathered by index with no
+host round trip, the loss and valid fraction accumulated on the device and read back only when the
+progress bar is refreshed. The schedule spans ``total_epochs``, so a caller can train in rounds
+(EGFS refills the buffer between rounds) and the learning rate and clamp continue where they were.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import torch
+from torch import Tensor
+from tqdm import tqdm
+
+from methods.common.buffer import TrainingBuffer
+from methods.common.losses import ace_loss, reprojection_tau
+from methods.profiles import Profile
+
+#: How often (iterations) the progress bar reads the running loss back from the device.
+PROGRESS_EVERY = 25
+
+
+@dataclass
+class Batch:
+    features: Tensor        # (B, C)
+    pixels: Tensor          # (B, 2)
+    world_to_cam: Tensor    # (B, 4, 4)
+    K: Tensor               # (B, 3, 3)
+    K_inv: Tensor           # (B, 3, 3)
+    index: Tensor           # (B,) rows of the buffer
+
+
+def gather_batch(buffer: TrainingBuffer, index: Tensor) -> Batch:
+    view = buffer.view[index]
+    return Batch(buffer.features[index], buffer.pixels[index], buffer.world_to_cam[view],
+                 buffer.K[view], buffer.K_inv[view], index)
+
+
+LossFn = Callable[[torch.nn.Module, Batch, float, Profile], tuple[Tensor, Tensor]]
+
+
+def head_ace_loss(head: torch.nn.Module, batch: Batch, tau: float, profile: Profile) -> tuple[Tensor, Tensor]:
+    return ace_loss(head(batch.features), batch, tau, profile)
+
+
+def cpu_has_bf16() -> bool:
+    """True on CPUs with bf16 matrix units (AVX512-BF16 or AMX), where bf16 autocast pays off."""
+    try:
+        return bool(torch.cpu._is_avx512_bf16_supported() or torch.cpu._is_amx_tile_supported())
+    except AttributeError:  # older torch: no probe, stay in fp32
+        return False
+
+
+def iterations_per_epoch(buffer_size: int, batch_size: int) -> int:
+    """Full batches per epoch (the last partial batch is dropped; the next permutation covers it)."""
+    return max(1, int(buffer_size) // int(batch_size))
+
+
+class HeadTrainer:
+    def __init__(self, head: torch.nn.Module, profile: Profile, total_epochs: int, buffer_size: int,
+                 device: torch.device | str, seed: int = 0, loss_fn: LossFn = head_ace_loss,
+                 bf16: bool | None = None):
+        self.head = head
+        self.profile = profile
+        self.device = torch.device(device)
+        self.loss_fn = loss_fn
+        self.batch_size = min(int(profile.batch_size), max(1, int(buffer_size)))
+        self.iterations_per_epoch = iterations_per_epoch(buffer_size, self.batch_size)
+        self.total_iterations = max(1, int(total_epochs) * self.iterations_per_epoch)
+        self.iteration = 0
+        self.optimizer = torch.optim.AdamW(head.parameters(), lr=profile.lr_start,
+                                           weight_decay=profile.weight_decay)
+        self.scheduler = torch.optim.lr_scheduler.OneCycleLR(
+            self.optimizer, max_lr=profile.lr_max, total_steps=self.total_iterations,
+            div_factor=profile.lr_max / profile.lr_start, cycle_momentum=False)
+        self.generator = torch.Generator(device=self.device)
+        self.generator.manual_seed(int(seed))
+        cuda = self.device.type == "cuda"
+        if bf16 is None:
+            bf16 = (not cuda) and profile.cpu_bf16 and cpu_has_bf16()
+        self.bf16 = bool(bf16) and not cuda
+        self.scaler = torch.amp.GradScaler("cuda") if cuda else None
+
+    @property
+    def precision(self) -> str:
+        return "fp16" if self.scaler is not None else ("bf16" if self.bf16 else "fp32")
+
+    def _autocast(self) -> contextlib.AbstractContextManager:
+        if self.scaler is not None:
+            return torch.autocast("cuda", dtype=torch.float16)
+        if self.bf16:
+            return torch.autocast("cpu", dtype=torch.bfloat16)
+        return contextlib.nullcontext()
+
+    def step(self, batch: Batch) -> tuple[Tensor, Tensor]:
+        """One optimisation step; returns the (device) loss and valid mask without syncing."""
+        tau = reprojection_tau(self.iteration / self.total_iterations, self.profile)
+        with self._autocast():
+            loss, valid = self.loss_fn(self.head, batch, tau, self.profile)
+        self.optimizer.zero_grad(set_to_none=True)
+        if self.scaler is not None:
+            self.scaler.scale(loss).backward()
+            self.scaler.step(self.optimizer)
+            self.scaler.update()
+        else:
+            loss.backward()
+            self.optimizer.step()
+        if self.iteration < self.total_iterations - 1:
+            self.scheduler.step()
+        self.iteration += 1
+        return loss, valid
+
+    def train_epochs(self, buffer: TrainingBuffer, epochs: int, progress: bool = True) -> dict:
+        """Train ``epochs`` epochs; returns mean loss, valid fraction, iterations, seconds, it_per_s."""
+        self.head.train()
+        n = len(buffer)
+        iters = min(self.iterations_per_epoch, max(1, n // self.batch_size))
+        total = epochs * iters
+        loss_sum = torch.zeros((), device=self.device)
+        valid_sum = torch.zeros((), device=self.device)
+        window_loss = torch.zeros((), device=self.device)
+        window_valid = torch.zeros((), device=self.device)
+        bar = tqdm(total=total, desc="train", unit="it", disable=not progress, leave=False)
+        start = time.perf_counter()
+        done = 0
+        for _ in range(epochs):
+            perm = torch.randperm(n, generator=self.generator, device=self.device)
+            for b in range(iters):
+                batch = gather_batch(buffer, perm[b * self.batch_size:(b + 1) * self.batch_size])
+                loss, valid = self.step(batch)
+                loss = loss.detach()
+                frac = valid.float().mean()
+                loss_sum += loss
+                valid_sum += frac
+                window_loss += loss
+                window_valid += frac
+                done += 1
+                if progress and (done % PROGRESS_EVERY == 0 or done == total):
+                    k = done % PROGRESS_EVERY or PROGRESS_EVERY
+                    bar.set_postfix(loss=f"{window_loss.item() / k:.3g}",
+                                    valid=f"{window_valid.item() / k:.2f}", refresh=False)
+                    bar.update(k)
+                    window_loss.zero_()
+                    window_valid.zero_()
+        if self.device.type == "cuda":
+            torch.cuda.synchronize(self.device)
+        seconds = time.perf_counter() - start
+        bar.close()
+        self.head.eval()
+        done = max(done, 1)
+        return {"loss": loss_sum.item() / done, "valid_frac": valid_sum.item() / done, "iterations": done,
+                "seconds": seconds, "it_per_s": done / seconds if seconds > 0 else float("inf"),
+                "precision": self.precision}

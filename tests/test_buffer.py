@@ -1,0 +1,95 @@
+import numpy as np
+import pytest
+import torch
+
+from methods.common.buffer import augment, bytes_per_feature, fill_buffer
+from methods.common.geometry import reprojection_error
+from methods.common.images import load_frame_image
+from methods.profiles import get_profile
+from tests.ace_helpers import TinyBackbone, planar_scene
+
+PROFILE = get_profile("cpu").replace(image_height=64, buffer_size=1500, samples_per_image=200)
+
+
+@pytest.fixture(scope="module")
+def scene(tmp_path_factory):
+    return planar_scene(tmp_path_factory.mktemp("wall"))
+
+
+def test_fill_respects_budget_and_samples_per_image(scene):
+    profile = PROFILE.replace(buffer_size=310, samples_per_image=30)  # small views have >= 30 valid cells
+    buf = fill_buffer(scene.mapping, TinyBackbone(), profile, "cpu", seed=0, progress=False)
+    assert len(buf) == 310
+    assert buf.features.dtype == torch.float16 and buf.features.shape == (310, 16)
+    assert buf.pixels.dtype == torch.float32 and buf.view.dtype == torch.int64
+    counts = torch.bincount(buf.view)
+    assert counts.tolist() == [30] * 10 + [10] and buf.num_views == 11
+    # cycling over frames: 11 views of 6 frames -> every frame used, re-augmented
+    assert set(buf.source_frame.tolist()) == set(range(6))
+    assert buf.bytes_per_feature() == bytes_per_feature(16) == 2 * 16 + 16
+    assert not buf.features.requires_grad
+
+
+def test_fill_is_deterministic_with_a_seed(scene):
+    a = fill_buffer(scene.mapping, TinyBackbone(), PROFILE, "cpu", seed=3, progress=False)
+    b = fill_buffer(scene.mapping, TinyBackbone(), PROFILE, "cpu", seed=3, progress=False)
+    c = fill_buffer(scene.mapping, TinyBackbone(), PROFILE, "cpu", seed=4, progress=False)
+    assert torch.equal(a.features, b.features) and torch.equal(a.pixels, b.pixels)
+    assert not torch.equal(a.pixels, c.pixels)
+
+
+def test_augmented_pose_matches_the_warped_image(scene):
+    """A wall point seen at pixel p in the original frame must reproject to its warped position."""
+    frame = scene.mapping[0]
+    image, K = load_frame_image(frame, 64)
+    rng = np.random.default_rng(1)
+    profile = PROFILE.replace(aug_rotation_deg=15.0, aug_scale_min=0.7, aug_scale_max=1.4)
+    view = augment(image, K, profile, rng)
+    w2c = frame.world_to_cam.copy()
+    w2c[:3] = view.rotation @ w2c[:3]
+    # original pixel -> 3D point on the wall z=5 (world) -> augmented pixel via the new pose and K
+    px = np.array([30.0, 20.0])
+    ray = np.linalg.inv(K) @ np.array([px[0], px[1], 1.0])
+    c2w = frame.cam_to_world
+    d = c2w[:3, :3] @ ray
+    world = c2w[:3, 3] + d * (5.0 - c2w[2, 3]) / d[2]
+    cam = w2c[:3, :3] @ world + w2c[:3, 3]
+    q = view.K @ cam
+    q = q[:2] / q[2]
+    # the same point in the warped image: apply the homography used by ``augment``
+    H = view.K @ view.rotation @ np.linalg.inv(K)
+    h = H @ np.array([px[0], px[1], 1.0])
+    assert np.allclose(q, h[:2] / h[2], atol=1e-6)
+    assert 0 < view.valid.mean() < 1  # rotation leaves a border outside the source image
+
+
+def test_buffer_geometry_is_consistent(scene):
+    """Ground-truth wall points of buffer rows reproject onto their stored pixels (pose/K bookkeeping)."""
+    profile = PROFILE.replace(aug_brightness=0.0, aug_contrast=0.0)
+    buf = fill_buffer(scene.mapping, TinyBackbone(), profile, "cpu", seed=0, progress=False)
+    w2c = buf.world_to_cam[buf.view]
+    K_inv = buf.K_inv[buf.view]
+    rays = torch.einsum("bij,bj->bi", K_inv, torch.cat([buf.pixels, torch.ones(len(buf), 1)], 1))
+    c2w = torch.linalg.inv(w2c)
+    d = torch.einsum("bij,bj->bi", c2w[:, :3, :3], rays)
+    origin = c2w[:, :3, 3]
+    world = origin + d * ((5.0 - origin[:, 2]) / d[:, 2])[:, None]
+    err, z = reprojection_error(world, w2c, buf.K[buf.view], buf.pixels)
+    assert err.max() < 1e-2 and (z > 0).all()
+
+
+def test_only_valid_and_masked_cells_are_sampled(scene):
+    h, w = load_frame_image(scene.mapping[0], 64)[0].shape
+    mask = np.zeros((h * 2, w * 2), bool)  # another resolution: resized nearest
+    mask[:, : w] = True                    # left half only
+    masks = dict.fromkeys(range(len(scene.mapping)), mask)
+    profile = PROFILE.replace(aug_rotation_deg=0.0, aug_scale_min=1.0, aug_scale_max=1.0)
+    buf = fill_buffer(scene.mapping, TinyBackbone(), profile, "cpu", seed=0, masks=masks, progress=False)
+    assert len(buf) == 1500
+    assert (buf.pixels[:, 0] < w / 2).all()
+
+
+def test_empty_masks_stop_short(scene):
+    masks = {i: np.zeros((4, 4), bool) for i in range(len(scene.mapping))}
+    buf = fill_buffer(scene.mapping, TinyBackbone(), PROFILE, "cpu", seed=0, masks=masks, progress=False)
+    assert len(buf) == 0 and buf.num_views == 0

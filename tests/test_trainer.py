@@ -1,0 +1,101 @@
+import math
+
+import pytest
+import torch
+
+from methods.common.buffer import fill_buffer
+from methods.common.heads import RegressionHead
+from methods.common.trainer import HeadTrainer, cpu_has_bf16, gather_batch, iterations_per_epoch
+from methods.profiles import get_profile
+from tests.ace_helpers import TinyBackbone, planar_scene
+
+PROFILE = get_profile("cpu").replace(image_height=64, buffer_size=3000, samples_per_image=300,
+                                     batch_size=500, head_width=32, cpu_bf16=False)
+
+
+@pytest.fixture(scope="module")
+def buffer(tmp_path_factory):
+    scene = planar_scene(tmp_path_factory.mktemp("wall"))
+    return scene, fill_buffer(scene.mapping, TinyBackbone(), PROFILE, "cpu", seed=0, progress=False)
+
+
+def make_head(scene, seed=0):
+    torch.manual_seed(seed)
+    mean = torch.tensor(scene.mapping_centers().mean(0), dtype=torch.float32)
+    return RegressionHead(16, PROFILE.head_width, 1, mean)
+
+
+def test_iterations_per_epoch_matches_paper():
+    assert iterations_per_epoch(8_000_000, 5120) == 1562
+
+
+def test_one_cycle_schedule_spans_total_epochs(buffer):
+    scene, buf = buffer
+    trainer = HeadTrainer(make_head(scene), PROFILE, total_epochs=4, buffer_size=len(buf), device="cpu")
+    assert trainer.optimizer.param_groups[0]["lr"] == pytest.approx(2e-4)
+    assert trainer.optimizer.param_groups[0]["weight_decay"] == 0.01
+    lrs = []
+    for _ in range(4):
+        trainer.train_epochs(buf, 1, progress=False)
+        lrs.append(trainer.optimizer.param_groups[0]["lr"])
+    assert trainer.iteration == trainer.total_iterations == 4 * 6
+    assert max(lrs) <= 5e-3 + 1e-12 and lrs[-1] < 1e-5  # rounds continue one schedule
+
+
+def test_training_reduces_reprojection_loss(buffer):
+    scene, buf = buffer
+    trainer = HeadTrainer(make_head(scene), PROFILE, total_epochs=12, buffer_size=len(buf), device="cpu")
+    first = trainer.train_epochs(buf, 2, progress=False)
+    trainer.train_epochs(buf, 9, progress=False)
+    last = trainer.train_epochs(buf, 1, progress=False)
+    assert set(first) >= {"loss", "valid_frac", "iterations", "seconds", "it_per_s"}
+    assert first["iterations"] == 12 and last["precision"] == "fp32"
+    assert last["loss"] < 0.6 * first["loss"]
+    assert last["valid_frac"] > 0.95
+
+
+def test_deterministic_on_cpu_with_a_seed(buffer):
+    scene, buf = buffer
+    runs = []
+    for seed in (5, 5, 6):
+        head = make_head(scene)
+        HeadTrainer(head, PROFILE, 1, len(buf), "cpu", seed=seed).train_epochs(buf, 1, progress=False)
+        runs.append(head.fc3.weight.detach().clone())
+    assert torch.equal(runs[0], runs[1]) and not torch.equal(runs[0], runs[2])
+
+
+def test_custom_loss_fn_receives_batches(buffer):
+    scene, buf = buffer
+    seen = []
+
+    def loss_fn(head, batch, tau, profile):
+        seen.append((batch.features.shape[0], tau, batch.index.max().item()))
+        out = head(batch.features)
+        return out.square().mean(), torch.ones(len(out), dtype=torch.bool)
+
+    trainer = HeadTrainer(make_head(scene), PROFILE, 2, len(buf), "cpu", loss_fn=loss_fn)
+    trainer.train_epochs(buf, 2, progress=False)
+    assert len(seen) == 12 and all(b == 500 for b, _, _ in seen)
+    assert seen[0][1] == pytest.approx(51.0) and seen[-1][1] < seen[0][1]
+    assert max(i for *_, i in seen) < len(buf)
+
+
+def test_gather_batch_picks_rows_and_their_views(buffer):
+    _, buf = buffer
+    idx = torch.tensor([0, 5, len(buf) - 1])
+    b = gather_batch(buf, idx)
+    assert torch.equal(b.world_to_cam, buf.world_to_cam[buf.view[idx]])
+    assert torch.equal(b.features, buf.features[idx])
+
+
+@pytest.mark.skipif(not cpu_has_bf16(), reason="CPU has no bf16 matrix units")
+def test_bf16_autocast_trains_too(buffer):
+    scene, buf = buffer
+    trainer = HeadTrainer(make_head(scene), PROFILE.replace(cpu_bf16=True), 6, len(buf), "cpu")
+    assert trainer.precision == "bf16"
+    first = trainer.train_epochs(buf, 1, progress=False)
+    trainer.train_epochs(buf, 4, progress=False)
+    last = trainer.train_epochs(buf, 1, progress=False)
+    assert math.isfinite(last["loss"]) and last["loss"] < first["loss"]
+    assert HeadTrainer(make_head(scene), PROFILE.replace(cpu_bf16=True), 1, len(buf), "cpu",
+                       bf16=False).precision == "fp32"

@@ -1,0 +1,125 @@
+"""EGFS's head: ACE's regression head plus a confidence branch, and the confidence-weighted loss.
+
+The confidence branch replaces ACE's last three 1x1 convs (fc1..fc3) with two (width -> width, ReLU,
+width -> 1, sigmoid) reading the same trunk, so both outputs share everything before fc1. With ACE's
+512-wide head that is 263,169 more parameters, 0.5 MiB in fp16: 4.5 MiB in all, the paper's size.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+import torch
+import torch.nn.functional as F
+from torch import Tensor, nn
+
+from datasets.errors import DataError
+from methods.common.heads import RegressionHead
+from methods.common.losses import ace_terms
+
+if TYPE_CHECKING:
+    from methods.common.trainer import Batch
+    from methods.profiles import Profile
+
+HEAD_FORMAT = "scrbench-egfs-head/1"
+
+
+class ConfidenceHead(nn.Module):
+    """``trunk`` / ``coordinates`` as ACE's head (so shared inference code works), plus
+    ``confidence_logits`` / ``confidence`` on the trunk output; ``forward`` gives coordinates."""
+
+    def __init__(self, in_dim: int, width: int, blocks: int, scene_mean: Tensor | None = None):
+        super().__init__()
+        self.regression = RegressionHead(in_dim, width, blocks, scene_mean)
+        self.in_dim, self.width, self.blocks = self.regression.in_dim, self.regression.width, blocks
+        self.conf1 = nn.Linear(width, width)
+        self.conf2 = nn.Linear(width, 1)
+
+    @property
+    def scene_mean(self) -> Tensor:
+        return self.regression.scene_mean
+
+    def trunk(self, features: Tensor) -> Tensor:
+        return self.regression.trunk(features)
+
+    def coordinates(self, trunk_out: Tensor) -> Tensor:
+        return self.regression.coordinates(trunk_out)
+
+    def confidence_logits(self, trunk_out: Tensor) -> Tensor:
+        """(B, width) -> (B,) or (B, width, H, W) -> (B, H, W); logits, so the loss's logs are stable."""
+        grid = trunk_out.dim() == 4
+        rows = trunk_out.permute(0, 2, 3, 1).reshape(-1, trunk_out.shape[1]) if grid else trunk_out
+        logits = self.conf2(F.relu(self.conf1(rows)))[:, 0]
+        if grid:
+            b, _, h, w = trunk_out.shape
+            return logits.reshape(b, h, w)
+        return logits
+
+    def confidence(self, trunk_out: Tensor) -> Tensor:
+        """Per-cell confidence in (0, 1)."""
+        return torch.sigmoid(self.confidence_logits(trunk_out).float())
+
+    def forward(self, features: Tensor) -> Tensor:
+        return self.regression(features)
+
+    def num_parameters(self) -> int:
+        return sum(p.numel() for p in self.parameters())
+
+
+def confidence_bytes(in_dim: int, width: int, blocks: int) -> int:
+    """fp16 weight bytes of the whole EGFS head (regression + confidence branch)."""
+    return ConfidenceHead(in_dim, width, blocks).num_parameters() * 2
+
+
+def egfs_terms(coords: Tensor, logits: Tensor, batch: Batch, tau: float, profile: Profile,
+               alpha: float) -> tuple[Tensor, Tensor]:
+    """Per-row EGFS loss and validity.
+
+    valid: c * r_hat - alpha * log(c); invalid: |y - y_bar| - alpha * log(1 - c), where r_hat is ACE's
+    tanh-clamped reprojection error and y_bar the dummy point at ``profile.dummy_depth`` (distance
+    as in ACE's loss). The logs come from ``logsigmoid`` of the logits (no log(0) at saturation).
+    """
+    clamped, dummy, valid = ace_terms(coords, batch, tau, profile)
+    with torch.autocast(device_type=logits.device.type, enabled=False):
+        logits = logits.float()
+        log_c = F.logsigmoid(logits)
+        log_not_c = F.logsigmoid(-logits)
+        per_row = torch.where(valid, log_c.exp() * clamped - alpha * log_c, dummy - alpha * log_not_c)
+    return per_row, valid
+
+
+def egfs_loss(head: ConfidenceHead, batch: Batch, tau: float, profile: Profile,
+              alpha: float | None = None) -> tuple[Tensor, Tensor]:
+    """HeadTrainer loss: (sum of per-row terms) / batch size, as ACE normalises its loss."""
+    alpha = profile.egfs_alpha if alpha is None else float(alpha)
+    trunk = head.trunk(batch.features)
+    per_row, valid = egfs_terms(head.coordinates(trunk), head.confidence_logits(trunk), batch, tau,
+                                profile, alpha)
+    return per_row.sum() / per_row.shape[0], valid
+
+
+def save_confidence_head(head: ConfidenceHead, path: str | Path) -> Path:
+    """fp16 weights (fp32 scene mean) plus constructor arguments, as ACE's heads are stored."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    state = {k: (v.detach().half() if not k.endswith("scene_mean") else v.detach().float()).cpu()
+             for k, v in head.state_dict().items()}
+    torch.save({"format": HEAD_FORMAT, "in_dim": head.in_dim, "width": head.width, "blocks": head.blocks,
+                "state_dict": state}, path)
+    return path
+
+
+def load_confidence_head(path: str | Path, device: torch.device | str | None = None) -> ConfidenceHead:
+    path = Path(path)
+    if not path.is_file():
+        raise DataError(path, "EGFS head file not found")
+    try:
+        data = torch.load(path, map_location="cpu", weights_only=True)
+        if data.get("format") != HEAD_FORMAT:
+            raise ValueError(f"format {data.get('format')!r}, expected {HEAD_FORMAT!r}")
+        head = ConfidenceHead(data["in_dim"], data["width"], data["blocks"])
+        head.load_state_dict({k: v.float() for k, v in data["state_dict"].items()})
+    except Exception as exc:
+        raise DataError(path, f"not an EGFS head file ({type(exc).__name__}: {exc})".splitlines()[0]) from None
+    return head.to(device or "cpu").eval()

@@ -1,0 +1,170 @@
+"""Write a synthetic scene to disk in the ACE layout plus depth and labels.
+
+    <out>/{train,test}/rgb/<stem>.png          8-bit RGB
+    <out>/{train,test}/poses/<stem>.txt        4x4 camera-to-world, metres, OpenCV camera axes
+    <out>/{train,test}/calibration/<stem>.txt  3x3 K
+    <out>/{train,test}/depth/<stem>.png        16-bit z-depth in mm along the optical axis, 0 = none (sky)
+    <out>/{train,test}/labels/<stem>.png       uint8 datasets.labels.Label per pixel
+    <out>/scene.json                           name, dataset, kind, seed, generator version, config, ...
+
+Generation is deterministic in (kind, seed, config, generator version) and idempotent: a complete
+scene made from the same inputs is reused. It is written to a temporary folder beside ``out`` and
+renamed into place at the end, so an interrupted run never leaves a half-written scene.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import sys
+import tempfile
+from pathlib import Path
+from typing import Any
+
+import cv2
+import numpy as np
+from tqdm import tqdm
+
+from datasets.errors import DataError, ScrbenchError
+from datasets.images import save_depth
+from datasets.labels import LABEL_NAMES
+from datasets.synthetic.config import GENERATOR_VERSION, KINDS, SyntheticConfig
+from datasets.synthetic.render import MAX_DEPTH_M, intrinsics, render_view
+from datasets.synthetic.scenes import BUILDERS, SceneModel
+from datasets.synthetic.trajectories import TRAJECTORIES, Shot
+
+SUBFOLDERS = ("rgb", "poses", "calibration", "depth", "labels")
+_KIND_CODE = {"outdoor": 0, "indoor": 1}
+
+
+def stem(index: int) -> str:
+    return f"frame_{index:06d}"
+
+
+def format_matrix(M: np.ndarray) -> str:
+    return "\n".join(" ".join(f"{v:.9f}" for v in row) for row in np.asarray(M, np.float64)) + "\n"
+
+
+def build(kind: str, seed: int, cfg: SyntheticConfig) -> tuple[SceneModel, list[Shot], list[Shot]]:
+    """The scene model and its mapping and query shots; separate streams per purpose so that, e.g.,
+    changing the frame count leaves the scene's layout and textures unchanged."""
+    if kind not in KINDS:
+        raise ScrbenchError(f"unknown synthetic scene kind {kind!r} (choose from {', '.join(KINDS)})")
+    code = _KIND_CODE[kind]
+    model = BUILDERS[kind](np.random.default_rng([seed, code, 0]), cfg)
+    mapping, queries = TRAJECTORIES[kind](np.random.default_rng([seed, code, 1]), cfg)
+    return model, mapping, queries
+
+
+def expected_metadata(kind: str, seed: int, cfg: SyntheticConfig) -> dict[str, Any]:
+    return {"name": f"synthetic_{kind}", "dataset": "synthetic", "metric": True, "gt_source": "synthetic",
+            "kind": kind, "seed": int(seed), "generator_version": GENERATOR_VERSION, "config": cfg.to_json()}
+
+
+def is_complete(out: Path, kind: str, seed: int, cfg: SyntheticConfig) -> bool:
+    """True when ``out`` holds every file of the scene that (kind, seed, cfg) would generate."""
+    try:
+        meta = json.loads((out / "scene.json").read_text())
+    except (OSError, ValueError):
+        return False
+    want = expected_metadata(kind, seed, cfg)
+    if any(meta.get(k) != v for k, v in want.items()) or not meta.get("complete"):
+        return False
+    for split, n in (("train", cfg.n_mapping), ("test", cfg.n_query)):
+        for sub in SUBFOLDERS:
+            folder = out / split / sub
+            if not folder.is_dir() or sum(1 for _ in folder.iterdir()) != n:
+                return False
+    return True
+
+
+def generate_scene(kind: str, out: Path, seed: int = 0, config: SyntheticConfig | None = None,
+                   progress: bool = True) -> Path:
+    """Generate the ``kind`` ("outdoor" or "indoor") scene into ``out`` and return ``out``.
+
+    Reuses ``out`` when it already holds the complete scene of the same kind, seed, config and
+    generator version. Replaces an older synthetic scene there; refuses to touch a folder that
+    holds anything else.
+    """
+    cfg = config or SyntheticConfig()
+    out = Path(out)
+    if kind not in KINDS:
+        raise ScrbenchError(f"unknown synthetic scene kind {kind!r} (choose from {', '.join(KINDS)})")
+    if is_complete(out, kind, seed, cfg):
+        return out
+    if out.exists():
+        if not out.is_dir():
+            raise DataError(out, "exists and is not a folder")
+        if any(out.iterdir()) and not _is_synthetic(out):
+            raise DataError(out, "folder is not empty and holds no synthetic scene; refusing to overwrite it")
+    out.parent.mkdir(parents=True, exist_ok=True)
+    tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.tmp-", dir=out.parent))
+    try:
+        _write(tmp, kind, seed, cfg, progress)
+        if is_complete(out, kind, seed, cfg):  # another process finished the same scene meanwhile
+            shutil.rmtree(tmp)
+            return out
+        old = None
+        if out.exists():
+            old = out.with_name(f".{out.name}.old-{os.getpid()}")
+            os.rename(out, old)
+        os.rename(tmp, out)
+        if old is not None:
+            shutil.rmtree(old, ignore_errors=True)
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
+    return out
+
+
+def _is_synthetic(out: Path) -> bool:
+    try:
+        return json.loads((out / "scene.json").read_text()).get("dataset") == "synthetic"
+    except (OSError, ValueError, AttributeError):
+        return False
+
+
+def _write(root: Path, kind: str, seed: int, cfg: SyntheticConfig, progress: bool) -> None:
+    model, mapping, queries = build(kind, seed, cfg)
+    K = intrinsics(cfg)
+    code = _KIND_CODE[kind]
+    jobs = [("train", "mapping", i, shot) for i, shot in enumerate(mapping)]
+    jobs += [("test", "query", len(mapping) + j, shot) for j, shot in enumerate(queries)]
+    for split in ("train", "test"):
+        for sub in SUBFOLDERS:
+            (root / split / sub).mkdir(parents=True)
+    calibration = format_matrix(K)
+    for split, light, index, shot in tqdm(jobs, desc=f"synth {kind}", unit="frame", disable=not progress,
+                                          file=sys.stderr, leave=False):
+        rng = np.random.default_rng([seed, code, 2, index])
+        view = render_view(model, K, shot.cam_to_world, cfg.width, cfg.height, shot.time, light, rng, cfg)
+        name = stem(index)
+        base = root / split
+        _imwrite(base / "rgb" / f"{name}.png", cv2.cvtColor(view.rgb, cv2.COLOR_RGB2BGR))
+        _imwrite(base / "labels" / f"{name}.png", view.labels)
+        save_depth(base / "depth" / f"{name}.png", view.depth)
+        (base / "poses" / f"{name}.txt").write_text(format_matrix(shot.cam_to_world))
+        (base / "calibration" / f"{name}.txt").write_text(calibration)
+    meta = expected_metadata(kind, seed, cfg)
+    meta.update({
+        "frames": {"train": len(mapping), "test": len(queries)},
+        "image_size": [cfg.width, cfg.height],
+        "conventions": {
+            "world": "metres, z up, ground at z = 0",
+            "pose": "camera-to-world 4x4, OpenCV camera axes (x right, y down, z forward)",
+            "pixel": "pixel (row i, col j) is the ray through image point (j + 0.5, i + 0.5)",
+            "depth": f"16-bit PNG, millimetres of z-depth along the optical axis, 0 = none (sky, > {MAX_DEPTH_M} m)",
+            "labels": {str(k): v for k, v in LABEL_NAMES.items()},
+        },
+        "lighting": {split: light.to_json() for split, light in model.lighting.items()},
+        "times_s": {"train": [s.time for s in mapping], "test": [s.time for s in queries]},
+        "layout": model.info,
+        "complete": True,
+    })
+    (root / "scene.json").write_text(json.dumps(meta, indent=2) + "\n")
+
+
+def _imwrite(path: Path, image: np.ndarray) -> None:
+    if not cv2.imwrite(str(path), image):
+        raise DataError(path, "cannot write image")

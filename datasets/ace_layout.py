@@ -173,26 +173,29 @@ def _scan_split(split_dir: Path, problems: list[DataError]) -> list[Frame]:
         problems.append(DataError(folders["rgb"], "no images (the split is empty)"))
         return []
 
-    for files in (poses, calibrations, *optional.values()):
-        for stem in sorted(set(files) - set(images)):
-            problems.append(DataError(files[stem], f"no image for frame {stem!r} in {folders['rgb']}"))
-
+    # One problem per incomplete frame, naming the first folder that lacks it.
+    parts = {"rgb": images, "poses": poses, "calibration": calibrations, **optional}
     frames = []
-    for stem, image in images.items():
-        missing = [
-            name
-            for name, files in (("poses", poses), ("calibration", calibrations), *optional.items())
-            if stem not in files
-        ]
-        for name in missing:
-            problems.append(DataError(folders[name], f"no file for frame {stem!r} ({image.name})"))
+    for stem in sorted(set().union(*parts.values())):
+        missing = [name for name, files in parts.items() if stem not in files]
         if missing:
+            present = [f"{name}/{files[stem].name}" for name, files in parts.items() if stem in files]
+            also = f"also missing in {', '.join(missing[1:])}; " if len(missing) > 1 else ""
+            problems.append(DataError(folders[missing[0]], f"no file for frame {stem!r} "
+                                                           f"({also}found {', '.join(present)})"))
             continue
+        image = images[stem]
         try:
             cam_to_world = read_pose_file(poses[stem])
+        except DataError as exc:
+            problems.append(exc)
+            cam_to_world = None
+        try:
             K = read_calibration_file(calibrations[stem], image)
         except DataError as exc:
             problems.append(exc)
+            continue
+        if cam_to_world is None:
             continue
         extra = {"depth": optional.get("depth", {}).get(stem), "labels": optional.get("labels", {}).get(stem)}
         frames.append(Frame(id=stem, image=image, K=K, cam_to_world=cam_to_world, **extra))
@@ -221,7 +224,7 @@ def scan_ace_scene(root: Path, name: str | None = None) -> tuple[Scene | None, l
             splits[split] = []
             continue
         splits[split] = _scan_split(split_dir, problems)
-    if problems or not splits["train"] or not splits["test"]:
+    if not splits["train"] or not splits["test"]:
         return None, problems
     metadata = {k: v for k, v in meta.items() if k not in ("name", "dataset")}
     try:
@@ -234,8 +237,8 @@ def scan_ace_scene(root: Path, name: str | None = None) -> tuple[Scene | None, l
             root=root,
         )
     except DataError as exc:
-        return None, [exc]
-    return scene, []
+        return None, [*problems, exc]
+    return scene, problems
 
 
 def read_ace_scene(root: Path, name: str | None = None) -> Scene:

@@ -35,9 +35,24 @@ class CheckResult:
         return not self.problems
 
 
+def _jpeg_truncated(path: Path) -> bool:
+    try:
+        with open(path, "rb") as fh:
+            fh.seek(0, os.SEEK_END)
+            size = fh.tell()
+            fh.seek(max(0, size - 64))
+            tail = fh.read()
+    except OSError:
+        return False  # the decoder reports it
+    return size > 0 and not tail.rstrip(b"\x00\r\n ").endswith(b"\xff\xd9")
+
+
 def decode_frame(frame: Frame) -> tuple[tuple[int, int] | None, list[DataError]]:
     """Decode a frame's image, depth and labels; (width, height) of the image and the problems."""
     problems: list[DataError] = []
+    if frame.image.suffix.lower() in (".jpg", ".jpeg") and _jpeg_truncated(frame.image):
+        # libjpeg decodes a truncated file into a partly grey image with only a warning.
+        return None, [DataError(frame.image, "truncated JPEG (no end-of-image marker)")]
     try:
         image = load_gray(frame.image)
     except DataError as exc:
@@ -45,8 +60,9 @@ def decode_frame(frame: Frame) -> tuple[tuple[int, int] | None, list[DataError]]
     height, width = image.shape[:2]
     cx, cy = frame.K[0, 2], frame.K[1, 2]
     if not (0 <= cx <= width and 0 <= cy <= height):
-        problems.append(DataError(frame.image, f"principal point ({cx:g}, {cy:g}) lies outside the "
-                                               f"{width}x{height} image"))
+        calibration = frame.image.parent.parent / "calibration" / f"{frame.id}.txt"  # ACE layout
+        problems.append(DataError(calibration if calibration.is_file() else frame.image,
+                                  f"principal point ({cx:g}, {cy:g}) lies outside the {width}x{height} image"))
     for kind, path, loader in (("depth", frame.depth, load_depth), ("labels", frame.labels, load_labels)):
         if path is None:
             continue
@@ -103,6 +119,7 @@ def check_scene(path: Path, progress: bool = True, workers: int | None = None) -
     result = CheckResult(path=path, scene=scene, problems=list(problems))
     if scene is None:
         return result
+    # Frames with reading problems are already left out; decode the others to find the rest.
     keyed = [(f"mapping/{f.id}", f) for f in scene.mapping] + [(f"query/{f.id}", f) for f in scene.queries]
     sizes: dict[str, tuple[int, int]] = {}
     workers = workers or min(4, os.cpu_count() or 1)

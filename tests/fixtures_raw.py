@@ -178,7 +178,7 @@ def write_colmap_model(
         "PINHOLE": [90.0, 92.0, w / 2, h / 2],
         "SIMPLE_PINHOLE": [90.0, w / 2, h / 2],
         "SIMPLE_RADIAL": [90.0, w / 2, h / 2, 0.05],
-        "OPENCV": [90.0, 92.0, w / 2, h / 2, 0.05, -0.01, 0.0, 0.0],
+        "OPENCV": [90.0, 92.0, w / 2, h / 2, 0.2, -0.05, 0.001, 0.0],
     }[model]
     camera = pycolmap.Camera.create_from_model_name(1, model, 90.0, w, h)
     camera.params = params

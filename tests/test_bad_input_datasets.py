@@ -1,0 +1,252 @@
+"""Bad-input corpus: each case damages one file of a sound scene and expects exactly one line from
+`scrbench check` (naming the file), a non-zero exit status, and no traceback."""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Callable
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pytest
+
+from benchmark.cli import main
+from datasets.ace_layout import read_ace_scene
+from datasets.errors import DataError
+from tests.fixtures_raw import write_ace_scene
+
+GOOD_POSE = "1 0 0 0\n0 1 0 0\n0 0 1 0\n0 0 0 1\n"
+
+
+def _write(rel: str, text: str) -> Callable[[Path], str]:
+    def damage(root: Path) -> str:
+        (root / rel).write_text(text)
+        return str(root / rel)
+
+    return damage
+
+
+def _bytes(rel: str, data: Callable[[bytes], bytes]) -> Callable[[Path], str]:
+    def damage(root: Path) -> str:
+        path = root / rel
+        path.write_bytes(data(path.read_bytes()))
+        return str(path)
+
+    return damage
+
+
+def _unlink(rel: str, named: str) -> Callable[[Path], str]:
+    def damage(root: Path) -> str:
+        (root / rel).unlink()
+        return str(root / named)
+
+    return damage
+
+
+def _extra_pose(root: Path) -> str:
+    (root / "train/poses/train-009.txt").write_text(GOOD_POSE)
+    return str(root / "train/rgb")
+
+
+def _empty_split(root: Path) -> str:
+    for folder in ("rgb", "poses", "calibration"):
+        for path in (root / "test" / folder).iterdir():
+            path.unlink()
+    return str(root / "test" / "rgb")
+
+
+def _duplicate(root: Path) -> str:
+    image = cv2.imread(str(root / "train/rgb/train-000.png"))
+    cv2.imwrite(str(root / "train/rgb/train-000.jpg"), image)
+    return str(root / "train/rgb/train-000.png")
+
+
+def _jpeg_truncated(root: Path) -> str:
+    image = cv2.imread(str(root / "test/rgb/test-001.png"))
+    (root / "test/rgb/test-001.png").unlink()
+    data = cv2.imencode(".jpg", image)[1].tobytes()
+    (root / "test/rgb/test-001.jpg").write_bytes(data[: len(data) // 2])
+    return str(root / "test/rgb/test-001.jpg")
+
+
+def _depth(kind: str) -> Callable[[Path], str]:
+    def damage(root: Path) -> str:
+        path = root / "train/depth/train-001.png"
+        if kind == "size":
+            cv2.imwrite(str(path), np.zeros((24, 32), np.uint16))
+        else:
+            cv2.imwrite(str(path), np.zeros((48, 64), np.uint8))
+        return str(path)
+
+    return damage
+
+
+def _labels_unknown(root: Path) -> str:
+    path = root / "test/labels/test-000.png"
+    labels = np.zeros((48, 64), np.uint8)
+    labels[3, 4] = 9
+    cv2.imwrite(str(path), labels)
+    return str(path)
+
+
+CASES: dict[str, tuple[Callable[[Path], str], str]] = {
+    "missing image": (
+        _unlink("train/rgb/train-001.png", "train/rgb"),
+        "no file for frame 'train-001' (found poses/train-001.txt, calibration/train-001.txt, "
+        "depth/train-001.png, labels/train-001.png)",
+    ),
+    "missing pose": (
+        _unlink("test/poses/test-000.txt", "test/poses"),
+        "no file for frame 'test-000' (found rgb/test-000.png, calibration/test-000.txt, "
+        "depth/test-000.png, labels/test-000.png)",
+    ),
+    "extra pose (mismatched counts)": (
+        _extra_pose,
+        "no file for frame 'train-009' (also missing in calibration, depth, labels; found poses/train-009.txt)",
+    ),
+    "empty image": (_bytes("train/rgb/train-002.png", lambda b: b""), "empty file"),
+    "corrupt image": (
+        _bytes("train/rgb/train-002.png", lambda b: b"\x89PNG" + bytes(200)),
+        "cannot decode image (corrupt or unsupported format)",
+    ),
+    "truncated png": (
+        _bytes("test/rgb/test-000.png", lambda b: b[: len(b) // 3]),
+        "cannot decode image (corrupt or unsupported format)",
+    ),
+    "truncated jpeg": (_jpeg_truncated, "truncated JPEG (no end-of-image marker)"),
+    "truncated pose": (
+        _write("train/poses/train-000.txt", "1 0 0 0\n0 1 0 0\n0 0 1 0\n"),
+        "pose must hold 16 numbers (a 4x4 matrix), got 12",
+    ),
+    "empty pose": (_write("train/poses/train-000.txt", ""), "empty file"),
+    "non-numeric pose": (
+        _write("train/poses/train-000.txt", "1 0 0 0\n0 one 0 0\n0 0 1 0\n0 0 0 1\n"),
+        "non-numeric value 'one' on line 2",
+    ),
+    "nan pose": (
+        _write("train/poses/train-000.txt", "1 0 0 nan\n0 1 0 0\n0 0 1 0\n0 0 0 1\n"),
+        "pose has NaN or infinite values",
+    ),
+    "inf pose": (
+        _write("test/poses/test-001.txt", "1 0 0 0\n0 1 0 inf\n0 0 1 0\n0 0 0 1\n"),
+        "pose has NaN or infinite values",
+    ),
+    "non-orthonormal rotation": (
+        _write("train/poses/train-000.txt", "1.2 0 0 0\n0 1 0 0\n0 0 1 0\n0 0 0 1\n"),
+        "rotation is not orthonormal (max |R^T R - I| = 0.44)",
+    ),
+    "left-handed rotation": (
+        _write("train/poses/train-000.txt", "-1 0 0 0\n0 1 0 0\n0 0 1 0\n0 0 0 1\n"),
+        "rotation has determinant -1, expected +1 (left-handed?)",
+    ),
+    "bad last row": (
+        _write("train/poses/train-000.txt", "1 0 0 0\n0 1 0 0\n0 0 1 0\n0 0 1 1\n"),
+        "pose's last row must be 0 0 0 1, got [0.0, 0.0, 1.0, 1.0]",
+    ),
+    "zero focal": (_write("train/calibration/train-000.txt", "0\n"), "focal length must be positive, got 0"),
+    "negative focal (3x3)": (
+        _write("test/calibration/test-000.txt", "-50 0 32\n0 50 24\n0 0 1\n"),
+        "focal length must be positive, got fx=-50 fy=50",
+    ),
+    "nan focal": (_write("train/calibration/train-000.txt", "nan\n"), "calibration has NaN or infinite values"),
+    "wrong calibration size": (
+        _write("train/calibration/train-000.txt", "50 50 32 24\n"),
+        "calibration must hold 1 number (focal) or 9 (a 3x3 K), got 4",
+    ),
+    "principal point outside": (
+        _write("test/calibration/test-000.txt", "50 0 320\n0 50 24\n0 0 1\n"),
+        "principal point (320, 24) lies outside the 64x48 image",
+    ),
+    "duplicate frame name": (_duplicate, "duplicate frame 'train-000' (also train-000.jpg)"),
+    "empty split": (_empty_split, "no images (the split is empty)"),
+    "depth of wrong size": (_depth("size"), "depth is 32x24, image is 64x48"),
+    "depth not 16-bit": (_depth("type"), "depth must be a single-channel 16-bit PNG, got uint8 (48, 64)"),
+    "unknown label": (_labels_unknown, "unknown label values [9] (known: [0, 1, 2, 3])"),
+    "bad scene.json": (_write("scene.json", '{"metric": "yes"}'), "'metric' must be a bool, got 'yes'"),
+    "scene.json not JSON": (
+        _write("scene.json", "{metric"),
+        "invalid JSON (Expecting property name enclosed in double quotes: line 1 column 2 (char 1))",
+    ),
+}
+
+
+DECODE_ONLY = {
+    "empty image", "corrupt image", "truncated png", "truncated jpeg", "principal point outside",
+    "depth of wrong size", "depth not 16-bit", "unknown label",
+}
+
+
+@pytest.fixture
+def scene_root(tmp_path) -> Path:
+    root = tmp_path / "scene"
+    write_ace_scene(root, n_train=3, n_test=2, depth=True, labels=True)
+    return root
+
+
+@pytest.mark.parametrize("case", sorted(CASES))
+def test_check_reports_one_line(case, scene_root, capsys):
+    damage, problem = CASES[case]
+    source = damage(scene_root)
+    status = main(["check", str(scene_root), "--quiet"])
+    captured = capsys.readouterr()
+    assert status == 1
+    assert captured.err == f"error: {source}: {problem}\n"
+    assert captured.out == ""
+    # The reader alone raises the same problem, except for what only decoding finds.
+    if case not in DECODE_ONLY:
+        with pytest.raises(DataError) as err:
+            read_ace_scene(scene_root)
+        assert str(err.value) == f"{source}: {problem}"
+
+
+def test_all_problems_are_listed(scene_root, capsys):
+    for rel in ("train/rgb/train-000.png", "test/rgb/test-001.png"):
+        (scene_root / rel).write_bytes(b"not an image")
+    _write("train/poses/train-002.txt", "x")(scene_root)
+    assert main(["check", str(scene_root), "--quiet"]) == 1
+    lines = capsys.readouterr().err.splitlines()
+    assert lines == [
+        f"error: {scene_root / 'train/poses/train-002.txt'}: non-numeric value 'x' on line 1",
+        f"error: {scene_root / 'train/rgb/train-000.png'}: cannot decode image (corrupt or unsupported format)",
+        f"error: {scene_root / 'test/rgb/test-001.png'}: cannot decode image (corrupt or unsupported format)",
+    ]
+
+
+def test_json_output_lists_problems(scene_root, capsys):
+    _write("train/poses/train-000.txt", "-1 0 0 0\n0 1 0 0\n0 0 1 0\n0 0 0 1\n")(scene_root)
+    assert main(["check", str(scene_root), "--json", "--quiet"]) == 1
+    payload = json.loads(capsys.readouterr().out)
+    assert payload["ok"] is False and payload["summary"] is None
+    assert payload["problems"] == [
+        f"{scene_root / 'train/poses/train-000.txt'}: rotation has determinant -1, expected +1 (left-handed?)"
+    ]
+
+
+@pytest.mark.parametrize("what", ["missing", "file", "unknown layout", "missing split"])
+def test_not_a_scene(what, tmp_path, capsys):
+    path = tmp_path / "x"
+    expected = f"{path}: not found"
+    if what == "file":
+        path.write_text("hello")
+        expected = f"{path}: not a folder (a scene is a folder)"
+    elif what == "unknown layout":
+        path.mkdir()
+        expected = (f"{path}: unknown scene layout (expected the ACE layout train/{{rgb,poses,calibration}} "
+                    "+ test/..., a COLMAP model, or a raw Cambridge Landmarks / Indoor6 scene)")
+    elif what == "missing split":
+        write_ace_scene(path)
+        for p in sorted((path / "test").rglob("*"), reverse=True):
+            p.unlink() if p.is_file() else p.rmdir()
+        (path / "test").rmdir()
+        (path / "test" / "rgb").mkdir(parents=True)  # rgb alone: poses/calibration folders missing
+        expected = f"{path / 'test' / 'poses'}: folder not found"
+        status = main(["check", str(path), "--quiet"])
+        err = capsys.readouterr().err.splitlines()
+        assert status == 1
+        assert err == [f"error: {expected}", f"error: {path / 'test' / 'calibration'}: folder not found"]
+        return
+    assert main(["check", str(path), "--quiet"]) == 2
+    captured = capsys.readouterr()
+    assert captured.err == f"error: {expected}\n"
+    assert "Traceback" not in captured.err + captured.out

@@ -11,6 +11,7 @@ with the height, the principal point at the image centre, and frames with an abs
 
 from __future__ import annotations
 
+from collections import Counter
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -154,9 +155,9 @@ def plan_cambridge(raw_scene: Path) -> tuple[list[PlannedFrame], dict[str, int]]
                     copy_source=image,
                 )
             )
-    stems = [f"{f.split}/{f.stem}" for f in frames]
-    if len(set(stems)) != len(stems):
-        dup = next(s for s in stems if stems.count(s) > 1)
+    counts = Counter(f.stem for f in frames)
+    if counts and max(counts.values()) > 1:
+        dup = next(stem for stem, n in counts.items() if n > 1)
         raise DataError(raw_scene, f"frame {dup!r} is listed twice")
     return frames, dropped
 

@@ -166,5 +166,15 @@ def format_summary(summary: dict[str, Any]) -> list[str]:
         extras.append(f"{kind} {', '.join(counts)}" if any(s[kind] for s in splits.values()) else f"{kind} none")
     lines.append(f"  extras      {'; '.join(extras)}")
     if meta:
-        lines.append("  metadata    " + ", ".join(f"{k}={v}" for k, v in sorted(meta.items())))
+        lines.append("  metadata    " + ", ".join(f"{k}={_short(v)}" for k, v in sorted(meta.items())))
     return lines
+
+
+def _short(value: Any) -> str:
+    """A metadata value fit for one line (``--json`` has them in full)."""
+    if isinstance(value, dict) and (len(value) > 3 or any(isinstance(v, dict | list) for v in value.values())):
+        return f"{{{len(value)} keys}}"
+    if isinstance(value, list) and len(value) > 4:
+        return f"[{len(value)} items]"
+    text = str(value)
+    return text if len(text) <= 80 else text[:77] + "..."

@@ -12,6 +12,7 @@ pose for are left out and counted.
 
 from __future__ import annotations
 
+from collections import Counter
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -137,11 +138,19 @@ def _posed_images(model_dir: Path, split: ColmapSplit) -> tuple[list[_ColmapImag
         world_to_cam[:3] = image.cam_from_world().matrix()
         cam_to_world = invert_pose(validate_pose(world_to_cam, f"{model_dir} (image {name!r})"))
         out.append(_ColmapImage(name, splits[name], cam_to_world, rec.cameras[image.camera_id]))
-    stems = [frame_stem(im.name) for im in out]
-    if len(set(stems)) != len(stems):
-        dup = next(s for s in stems if stems.count(s) > 1)
+    counts = Counter(frame_stem(im.name) for im in out)
+    if max(counts.values()) > 1:
+        dup = next(stem for stem, n in counts.items() if n > 1)
         raise DataError(model_dir, f"two images map to the frame name {dup!r}")
     return out, unposed
+
+
+def default_scene_name(model_dir: Path) -> str:
+    """The model folder's name, skipping COLMAP's usual ``sparse/0`` sub-folders."""
+    path = Path(model_dir).resolve()
+    while (path.name == "sparse" or path.name.isdigit()) and path.parent != path:
+        path = path.parent
+    return path.name
 
 
 def _model_name(camera) -> str:
@@ -171,7 +180,7 @@ def read_colmap_scene(
         K = validate_intrinsics(im.camera.calibration_matrix(), f"{model_dir} (camera {im.camera.camera_id})")
         frames[im.split].append(Frame(frame_stem(im.name), path, K, im.cam_to_world))
     return Scene(
-        name=name or model_dir.resolve().name,
+        name=name or default_scene_name(model_dir),
         dataset="colmap",
         mapping=tuple(frames["train"]),
         queries=tuple(frames["test"]),

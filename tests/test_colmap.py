@@ -2,12 +2,15 @@
 
 from __future__ import annotations
 
+import json
+
+import cv2
 import numpy as np
 import pycolmap
 import pytest
 
 from benchmark.cli import main
-from datasets.ace_layout import image_size, read_ace_scene
+from datasets.ace_layout import image_size, read_ace_scene, write_scene_metadata
 from datasets.colmap import ColmapSplit, assign_splits, prepare_colmap, read_colmap_scene
 from datasets.errors import DataError, ScrbenchError
 from datasets.images import load_gray
@@ -90,7 +93,6 @@ def test_prepare_undistorts(tmp_path):
     name = "sub/img000.jpg"
     point_cam = np.array([0.35, -0.25, 1.0])
     u, v = camera.img_from_cam(point_cam)
-    import cv2
     image = np.zeros((120, 160, 3), np.uint8)
     cv2.circle(image, (round(u - 0.5), round(v - 0.5)), 2, (255, 255, 255), -1)
     cv2.imwrite(str(raw.images / name), image)
@@ -107,3 +109,32 @@ def test_prepare_undistorts(tmp_path):
     centroid = np.array([xs.mean() + 0.5, ys.mean() + 0.5])  # pixel centres at +0.5 (COLMAP)
     assert np.linalg.norm(centroid - expected) < 1.0
     assert np.linalg.norm(centroid - np.array([u, v])) > 1.0  # the distortion did move it
+
+
+def test_default_name_skips_sparse_folders(tmp_path):
+    raw = write_colmap_model(tmp_path / "garden")
+    assert read_colmap_scene(raw.model, raw.images, ColmapSplit(test_every=2)).name == "garden"
+
+
+def test_rerun_with_another_split_moves_frames(tmp_path):
+    raw = write_colmap_model(tmp_path, n=6)
+    out = tmp_path / "out"
+    prepare_colmap(raw.model, raw.images, out, ColmapSplit(test_every=3), progress=False)
+    report = prepare_colmap(raw.model, raw.images, out, ColmapSplit(test_every=2), progress=False)
+    # sub_img002 and sub_img004 become queries, sub_img003 maps: those 3 are rewritten, 3 kept.
+    assert (report.written, report.skipped, report.removed) == (3, 3, 3)
+    scene = read_ace_scene(out)
+    assert [f.id for f in scene.queries] == ["sub_img000", "sub_img002", "sub_img004"]
+    assert [f.id for f in scene.mapping] == ["sub_img001", "sub_img003", "sub_img005"]
+    assert scene.metadata["split_rule"] == {"test_every": 2}
+
+
+def test_refuses_output_of_another_dataset(tmp_path):
+    raw = write_colmap_model(tmp_path, n=4)
+    out = tmp_path / "out"
+    prepare_colmap(raw.model, raw.images, out, ColmapSplit(test_every=2), progress=False)
+    meta = json.loads((out / "scene.json").read_text())
+    write_scene_metadata(out, {**meta, "dataset": "cambridge"})
+    with pytest.raises(DataError) as err:
+        prepare_colmap(raw.model, raw.images, out, ColmapSplit(test_every=2), progress=False)
+    assert str(err.value) == f"{out}: output folder holds a prepared 'cambridge' scene, not 'colmap'"

@@ -23,6 +23,7 @@ import json
 import math
 import os
 from collections.abc import Callable, Iterable
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -487,6 +488,29 @@ def _check_output_folder(out: Path, dataset: str) -> None:
         raise DataError(out, f"output folder holds a prepared {meta.get('dataset')!r} scene, not {dataset!r}")
 
 
+def _prepare_frame(out: Path, frame: PlannedFrame, height: int | None) -> bool:
+    """Write one planned frame unless it is already on disk; whether it was written."""
+    new_size = resized_size(frame.size, height)
+    K = resized_intrinsics(frame.K, frame.size, new_size)
+    if frame_is_current(out, frame.split, frame.stem, K, frame.cam_to_world, new_size):
+        return False
+    source = frame.copy_source
+    ext = ".jpg" if source is not None and source.suffix.lower() in (".jpg", ".jpeg") else ".png"
+    if new_size == tuple(frame.size) and source is not None:
+        image: np.ndarray | Path = source
+    else:
+        image = frame.load()
+        if (image.shape[1], image.shape[0]) != tuple(frame.size):
+            raise DataError(
+                source or frame.stem,
+                f"image is {image.shape[1]}x{image.shape[0]}, expected {frame.size[0]}x{frame.size[1]}",
+            )
+        if new_size != tuple(frame.size):
+            image = cv2.resize(image, new_size, interpolation=cv2.INTER_AREA)
+    write_ace_frame(out, frame.split, frame.stem, image, K, frame.cam_to_world, image_ext=ext)
+    return True
+
+
 def write_prepared_scene(
     out: Path,
     meta: dict[str, Any],
@@ -494,6 +518,7 @@ def write_prepared_scene(
     height: int | None,
     dropped: dict[str, int] | None = None,
     progress: bool = True,
+    workers: int | None = None,
 ) -> PrepareReport:
     """Write planned frames in the ACE layout, resized to ``height`` (None keeps the size).
 
@@ -516,26 +541,18 @@ def write_prepared_scene(
         for stem in sorted(existing_stems(out, split) - wanted):
             remove_ace_frame(out, split, stem)
             report.removed += 1
-    for frame in tqdm(frames, desc=f"prepare {out.name}", unit="frame", disable=None if progress else True):
-        new_size = resized_size(frame.size, height)
-        K = resized_intrinsics(frame.K, frame.size, new_size)
-        if frame_is_current(out, frame.split, frame.stem, K, frame.cam_to_world, new_size):
-            report.skipped += 1
-            continue
-        source = frame.copy_source
-        ext = ".jpg" if source is not None and source.suffix.lower() in (".jpg", ".jpeg") else ".png"
-        if new_size == tuple(frame.size) and source is not None:
-            image: np.ndarray | Path = source
-        else:
-            image = frame.load()
-            if (image.shape[1], image.shape[0]) != tuple(frame.size):
-                raise DataError(
-                    source or frame.stem,
-                    f"image is {image.shape[1]}x{image.shape[0]}, expected {frame.size[0]}x{frame.size[1]}",
-                )
-            if new_size != tuple(frame.size):
-                image = cv2.resize(image, new_size, interpolation=cv2.INTER_AREA)
-        write_ace_frame(out, frame.split, frame.stem, image, K, frame.cam_to_world, image_ext=ext)
-        report.written += 1
+    workers = workers or min(4, os.cpu_count() or 1)
+    with ThreadPoolExecutor(max_workers=workers) as pool:  # OpenCV's codecs release the GIL
+        futures = [pool.submit(_prepare_frame, out, frame, height) for frame in frames]
+        try:
+            for future in tqdm(futures, desc=f"prepare {out.name}", unit="frame",
+                               disable=None if progress else True):
+                written = future.result()
+                report.written += written
+                report.skipped += not written
+        except BaseException:
+            for future in futures:  # stop at the first error (or Ctrl-C), not after all frames
+                future.cancel()
+            raise
     write_scene_metadata(out, meta)
     return report

@@ -114,3 +114,19 @@ def test_missing_image(raw, tmp_path, capsys):
     assert main(["prepare", "cambridge", str(raw.root), str(tmp_path / "o"), "--quiet"]) == 2
     err = capsys.readouterr().err
     assert err == f"error: {image}: file not found\n"
+
+
+def test_failed_prepare_is_marked_and_resumes(raw, tmp_path):
+    image = raw.root / raw.kept("train")[2].image
+    good = image.read_bytes()
+    image.write_bytes(good[: len(good) // 3])  # header intact, pixels truncated
+    out = tmp_path / "out"
+    with pytest.raises(DataError) as err:
+        prepare_cambridge(raw.root, out, progress=False)
+    assert str(err.value) == f"{image}: cannot decode image (corrupt or unsupported format)"
+    with pytest.raises(DataError, match="scene preparation did not finish"):
+        read_ace_scene(out)
+    image.write_bytes(good)
+    report = prepare_cambridge(raw.root, out, progress=False)
+    assert report.written >= 1 and report.written + report.skipped == 8
+    assert len(read_ace_scene(out).frames) == 8

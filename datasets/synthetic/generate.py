@@ -158,7 +158,8 @@ def _write(root: Path, kind: str, seed: int, cfg: SyntheticConfig, progress: boo
             "labels": {str(k): v for k, v in LABEL_NAMES.items()},
         },
         "lighting": {split: light.to_json() for split, light in model.lighting.items()},
-        "times_s": {"train": [s.time for s in mapping], "test": [s.time for s in queries]},
+        "frame_times_s": {"train": "i * frame_interval_s (i = 0, 1, ...)",
+                          "test": "(n_mapping + 600 + 3 j) * frame_interval_s (j = 0, 1, ...)"},
         "layout": model.info,
         "complete": True,
     })

@@ -1,0 +1,49 @@
+"""``scrbench compare BASE NEW``: regressions between two stores, or two suites / runs of one store.
+
+- ``scrbench compare base.sqlite new.sqlite``: every done run of each file, matched on (method, scene);
+- ``scrbench compare --store F SUITE_A SUITE_B``: two suites of one store;
+- ``scrbench compare --store F 12 17``: two runs (by id) of one store, compared with each other.
+
+Exit status 1 when anything regressed beyond tolerance (or a method/scene of BASE is missing or
+failed in NEW), 0 otherwise; markdown on stdout, or one JSON object with ``--json``.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import click
+
+from benchmark.cli import exit_with
+
+
+@click.command()
+@click.argument("base")
+@click.argument("new")
+@click.option("--store", type=click.Path(dir_okay=False, path_type=Path), default=None,
+              help="Compare two suites or run ids inside this store instead of two store files.")
+@click.option("--suite", default=None, help="Two-store mode: only this suite's runs on both sides.")
+@click.option("--method", "methods", multiple=True, help="Only these methods (repeatable).")
+@click.option("--tol-t-cm", type=float, default=0.5, show_default=True, help="Median translation, cm.")
+@click.option("--tol-r-deg", type=float, default=0.05, show_default=True, help="Median rotation, deg.")
+@click.option("--tol-recall-pct", type=float, default=1.0, show_default=True, help="Recalls, points.")
+@click.option("--tol-time-ratio", type=float, default=1.5, show_default=True,
+              help="Times (mapping, query, benchmark figures): allowed slow-down factor.")
+@click.option("--tol-size-ratio", type=float, default=1.01, show_default=True, help="Model size factor.")
+@click.option("--no-timing", is_flag=True, help="Show times but do not judge them (different machines).")
+@click.option("--changes-only", is_flag=True, help="Markdown: list only rows that are not ok.")
+@click.option("--json", "as_json", is_flag=True, help="Print one JSON object instead of markdown.")
+def compare(base: str, new: str, store: Path | None, suite: str | None, methods: tuple[str, ...],
+            tol_t_cm: float, tol_r_deg: float, tol_recall_pct: float, tol_time_ratio: float,
+            tol_size_ratio: float, no_timing: bool, changes_only: bool, as_json: bool) -> None:
+    """Compare two stores or runs; exit 1 on regressions."""
+    from benchmark.compare import compare_in_store, compare_stores, default_rules
+
+    rules = default_rules(tol_t_cm=tol_t_cm, tol_r_deg=tol_r_deg, tol_recall_pct=tol_recall_pct,
+                          tol_time_ratio=tol_time_ratio, tol_size_ratio=tol_size_ratio, timing=not no_timing)
+    if store is not None:
+        result = compare_in_store(store, base, new, rules, methods=list(methods) or None)
+    else:
+        result = compare_stores(base, new, rules, suite=suite, methods=list(methods) or None)
+    click.echo(result.to_json() if as_json else result.to_markdown(only_changes=changes_only))
+    exit_with(1 if result.regressed else 0)

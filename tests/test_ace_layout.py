@@ -7,8 +7,10 @@ import json
 import cv2
 import numpy as np
 import pytest
+from PIL import Image
 
 from datasets.ace_layout import (
+    image_size,
     read_ace_scene,
     read_calibration_file,
     write_ace_frame,
@@ -95,3 +97,13 @@ def test_detect_format(tmp_path):
     assert detect_format(tmp_path / "s") == "ace"
     with pytest.raises(DataError, match="unknown scene layout"):
         detect_format(tmp_path)
+
+
+def test_image_size_follows_exif_rotation_like_the_decoder(tmp_path):
+    path = tmp_path / "turned.jpg"
+    im = Image.fromarray(np.zeros((20, 40, 3), np.uint8))
+    exif = im.getexif()
+    exif[0x0112] = 6  # rotate 90 degrees on display
+    im.save(path, exif=exif)
+    assert image_size(path) == (20, 40)
+    assert cv2.imread(str(path)).shape[:2] == (40, 20)

@@ -47,7 +47,7 @@ SCHEMA_VERSION = 1
 DEFAULT_STORE = Path("results") / "scrbench.sqlite"
 _SQLITE_MAGIC = b"SQLite format 3\x00"
 _BUSY_TIMEOUT_MS = 60_000
-_RUN_FILTERS = ("suite", "method", "family", "scene", "dataset", "status", "config_hash", "seed", "profile")
+_RUN_FILTERS = ("run_id", "suite", "method", "family", "scene", "dataset", "status", "config_hash", "seed", "profile")
 
 _SCHEMA = """
 CREATE TABLE meta (key TEXT PRIMARY KEY, value TEXT NOT NULL);
@@ -322,7 +322,7 @@ class ResultStore:
     def runs(self, **filters: Any) -> pd.DataFrame:
         """One row per run with its summary keys as extra columns (NaN where a run lacks one).
 
-        Filters are equality on ``suite``, ``method``, ``family``, ``scene``, ``dataset``, ``status``,
+        Filters are equality on ``run_id``, ``suite``, ``method``, ``family``, ``scene``, ``dataset``, ``status``,
         ``config_hash``, ``seed``, ``profile``; a list or tuple value means "any of these". Adds
         ``size_mib`` (model bytes / 2**20) and ``mapping_min``.
         """
@@ -333,6 +333,7 @@ class ResultStore:
         for name, value in filters.items():
             if value is None:
                 continue
+            name = "id" if name == "run_id" else name  # the column's name in SQL
             if isinstance(value, (list, tuple, set)):
                 values = list(value)
                 if not values:
@@ -386,8 +387,7 @@ class ResultStore:
                             q["seconds"].to_numpy(np.float64))
 
     def run(self, run_id: int) -> pd.Series:
-        df = self.runs()
-        hit = df[df["run_id"] == int(run_id)]
+        hit = self.runs(run_id=int(run_id))
         if hit.empty:
             raise StoreError(f"{self.path}: no run with id {run_id}")
         return hit.iloc[0]

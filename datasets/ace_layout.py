@@ -78,13 +78,14 @@ def read_pose_file(path: Path) -> np.ndarray:
 def image_size(path: Path) -> tuple[int, int]:
     """(width, height) from the image header, without decoding the pixels.
 
-    An EXIF orientation that turns the image by 90 degrees swaps the two, as OpenCV's decoder
-    applies it (so this agrees with ``datasets.images``).
+    A JPEG's EXIF orientation that turns the image by 90 degrees swaps the two, as OpenCV's
+    decoder applies it (so this agrees with ``datasets.images``).
     """
     try:
         with Image.open(path) as im:
             width, height = im.size
-            if im.getexif().get(0x0112) in (5, 6, 7, 8):
+            # JPEG keeps EXIF in its header; elsewhere it may sit after the pixels: not read.
+            if im.format == "JPEG" and im.getexif().get(0x0112) in (5, 6, 7, 8):
                 return height, width
             return width, height
     except FileNotFoundError:

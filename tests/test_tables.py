@@ -65,7 +65,7 @@ def _mark_of(cell: str) -> str:
 
 
 def _unescape(text: str) -> str:
-    return text.replace("\\textasciitilde{}", "~").replace("\\%", "%").replace("\\_", "_")
+    return text.replace("$\\sim$", "~").replace("\\%", "%").replace("\\_", "_")
 
 
 @pytest.mark.parametrize("table", list(TABLES))
@@ -102,7 +102,7 @@ def test_reference_size_and_time_columns(reference_out):
     assert row[("Unnamed: 2_level_0", "Size")] == "9MB"
     assert row[("Unnamed: 3_level_0", "Mapping Time")] == "21 min"
     tex = (reference_out / "cambridge.tex").read_text()
-    assert "\\textasciitilde{}800MB" in tex and "\\toprule" in tex and "\\bottomrule" in tex
+    assert "$\\sim$800MB" in tex and "\\resizebox{\\textwidth}" in tex and "\\toprule" in tex and "\\bottomrule" in tex
     assert "\\cline" not in tex and tex.count("\\midrule") == 3  # header rule + 2 between 3 groups
 
 
@@ -229,6 +229,21 @@ def test_suite_filter_and_empty_store(tmp_path):
         df = build_table("cambridge", store, suites=["demo"], include_reference=False)
         assert set(df["run_method"]) == {"ace"}
         assert write_tables(tmp_path / "none", store, suites=["absent"], include_reference=False) == []
+
+
+def test_tables_command(tmp_path, capsys):
+    from benchmark.cli import main
+
+    assert main(["tables", "--store", str(tmp_path / "none.sqlite")]) == 2
+    assert "results database not found" in capsys.readouterr().err
+    with ResultStore(tmp_path / "s.sqlite") as store:
+        _record(store, "egfs", "synthetic_outdoor")
+    out = tmp_path / "out"
+    assert main(["tables", "--store", str(tmp_path / "s.sqlite"), "--out", str(out), "--table", "prompts"]) == 0
+    assert sorted(p.name for p in out.iterdir()) == ["prompts.csv", "prompts.tex", "prompts_wide.csv"]
+    csv = pd.read_csv(out / "prompts.csv", dtype=str, keep_default_na=False)
+    assert set(csv["source"]) == {"reported", "measured"}
+    assert set(csv.loc[csv["source"] == "measured", "method"]) == {"tau=10"}
 
 
 def _compile(tex_body: str, workdir) -> subprocess.CompletedProcess:

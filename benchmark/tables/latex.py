@@ -3,7 +3,7 @@
 booktabs rules, method groups as ``\\multirow`` row labels separated by ``\\midrule``, a header row
 per dataset block (``\\multicolumn``) over its scenes, Size and Mapping Time columns where the paper
 has them, best numbers in bold and second best underlined, missing cells as ``-``.
-Needs ``\\usepackage{booktabs,multirow}`` in the document (``PREAMBLE``).
+Needs ``\\usepackage{booktabs,multirow,graphicx}`` in the document (``PREAMBLE``).
 """
 
 from __future__ import annotations
@@ -14,10 +14,10 @@ import pandas as pd
 
 from benchmark.tables.build import WideTable
 
-PREAMBLE = "\\usepackage{booktabs}\n\\usepackage{multirow}\n"
+PREAMBLE = "\\usepackage{booktabs}\n\\usepackage{multirow}\n\\usepackage{graphicx}\n"
 _LATEX_SPECIAL = {
     "\\": r"\textbackslash{}", "&": r"\&", "%": r"\%", "$": r"\$", "#": r"\#", "_": r"\_",
-    "{": r"\{", "}": r"\}", "~": r"\textasciitilde{}", "^": r"\textasciicircum{}",
+    "{": r"\{", "}": r"\}", "~": r"$\sim$", "^": r"\textasciicircum{}",
 }
 _MARK_CSS = {"best": "textbf: --rwrap;", "second": "underline: --rwrap;", "": ""}
 
@@ -31,7 +31,10 @@ def _cell(text: str) -> str:
     return "/".join(r"$\infty$" if part == "inf" else escape(part) for part in str(text).split("/"))
 
 
-def to_latex(wide: WideTable, caption: str | None = None, label: str | None = None) -> str:
+def to_latex(wide: WideTable, caption: str | None = None, label: str | None = None,
+             fit_width: bool = True) -> str:
+    """The table environment; ``fit_width`` scales the tabular to the text width (``\\resizebox``,
+    package graphicx), as wide tables with measured scenes need."""
     spec = wide.spec
     cells = wide.cells.copy()
     # the two header levels: block titles over scene names; Size / Mapping Time have no block
@@ -56,4 +59,8 @@ def to_latex(wide: WideTable, caption: str | None = None, label: str | None = No
     # booktabs has its own rule between groups; no rule right above the bottom one
     text = re.sub(r"\\cline\{[0-9-]+\}\n\\bottomrule", r"\\bottomrule", text)
     text = re.sub(r"\\cline\{[0-9-]+\}", r"\\midrule", text)
+    text = f"% scrbench table {spec.name}; needs \\usepackage{{booktabs,multirow,graphicx}}\n" + text
+    if fit_width:
+        text = text.replace("\\begin{tabular}", "\\resizebox{\\textwidth}{!}{%\n\\begin{tabular}", 1)
+        text = text.replace("\\end{tabular}", "\\end{tabular}}", 1)
     return text

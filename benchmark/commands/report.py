@@ -1,0 +1,35 @@
+"""``scrbench report RUN_OR_SUITE``: tables and plots for what the store holds."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import click
+
+from benchmark.commands.run import DEFAULT_OUT, DEFAULT_STORE
+
+
+@click.command()
+@click.argument("target")
+@click.option("--store", type=click.Path(dir_okay=False, path_type=Path), default=DEFAULT_STORE, show_default=True)
+@click.option("--out", type=click.Path(file_okay=False, path_type=Path), default=DEFAULT_OUT, show_default=True)
+def report(target: str, store: Path, out: Path) -> None:
+    """TARGET is a run id (plots of that run) or a suite name (its tables and plots)."""
+    from benchmark.report import write_run_report, write_suite_report
+    from benchmark.store import ResultStore
+    from datasets.errors import DataError, ScrbenchError
+
+    if not store.is_file():
+        raise DataError(store, "results database not found")
+    if target.isdigit():
+        with ResultStore(store) as db:
+            if db.runs(run_id=int(target)).empty:
+                raise ScrbenchError(f"{store}: no run with id {target}")
+        written = write_run_report(store, int(target), out)
+    else:
+        with ResultStore(store) as db:
+            if db.runs(suite=target).empty:
+                raise ScrbenchError(f"{store}: no runs of suite {target!r} (see `scrbench runs`)")
+        written = write_suite_report(store, target, out)
+    for path in written:
+        click.echo(str(path))

@@ -1,0 +1,36 @@
+"""Tables and plots of what the store holds, for a suite or a single run."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from benchmark.suites import KNOWN_TABLES, Suite
+
+
+def write_suite_report(store_path: Path, suite: Suite | str, out: Path,
+                       tables: tuple[str, ...] | None = None) -> list[Path]:
+    """``out/tables/`` (CSV + LaTeX of the suite's tables, measured rows of this suite beside the reported
+    ones) and ``out/plots/`` (cumulative error curves per scene, trajectories per run)."""
+    from benchmark.plots import write_scene_plots
+    from benchmark.store import ResultStore
+    from benchmark.tables.build import write_tables
+
+    name = suite.name if isinstance(suite, Suite) else suite
+    wanted = list(tables or (suite.tables if isinstance(suite, Suite) and suite.tables else KNOWN_TABLES))
+    with ResultStore(store_path) as store:
+        written = write_tables(out / "tables", store, tables=wanted, suites=[name])
+        written += write_scene_plots(store, out / "plots" / name, suites=[name])
+    return written
+
+
+def write_run_report(store_path: Path, run_id: int, out: Path) -> list[Path]:
+    """The trajectory of one run and the cumulative error curves of its scene."""
+    from benchmark.plots import _safe, plot_cumulative_errors, plot_trajectory
+    from benchmark.store import ResultStore
+
+    with ResultStore(store_path) as store:
+        run = store.run(run_id)
+        folder = out / "plots" / f"run{run_id}"
+        return [plot_trajectory(store, run_id, folder / f"trajectory_{_safe(run['method'])}.png"),
+                plot_cumulative_errors(store, run["scene"], folder / f"cumulative_{_safe(run['scene'])}.png",
+                                       suites=[run["suite"]])]

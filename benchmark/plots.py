@@ -17,6 +17,7 @@ from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
+import pandas as pd
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.colors import LogNorm
 from matplotlib.figure import Figure
@@ -58,6 +59,7 @@ def plot_cumulative_errors(store, scene: str, out_png: Path | str, methods: Sequ
     colors = [f"C{i % 10}" for i in range(len(order))]
     lo_t, hi_t = np.inf, 0.0
     lo_r, hi_r = np.inf, 0.0
+    plotted = 0
     for method, color in zip(order, colors, strict=True):
         ids = runs.loc[runs["method"] == method, "run_id"]
         if ids.empty:
@@ -66,6 +68,9 @@ def plot_cumulative_errors(store, scene: str, out_png: Path | str, methods: Sequ
         t_cm = np.concatenate([x["t_err_m"].to_numpy() for x in q]) * 100.0
         r_deg = np.concatenate([x["r_err_deg"].to_numpy() for x in q])
         n = t_cm.size
+        if n == 0:  # a run without per-query rows (e.g. stored benchmark figures)
+            continue
+        plotted += 1
         ok = np.isfinite(t_cm)
         label = (f"{method} (median {np.sort(t_cm)[n // 2]:.3g} cm / {np.sort(r_deg)[n // 2]:.2g}°, "
                  f"{100 * ok.mean():.0f}% localized)")
@@ -79,6 +84,8 @@ def plot_cumulative_errors(store, scene: str, out_png: Path | str, methods: Sequ
             lo_t, hi_t = min(lo_t, pos_t.min()), max(hi_t, pos_t.max())
         if pos_r.size:
             lo_r, hi_r = min(lo_r, pos_r.min()), max(hi_r, pos_r.max())
+    if not plotted:
+        raise ScrbenchError(f"{store.path}: no stored queries on scene {scene!r}")
     for ax, what, unit, limit, lo, hi in ((ax_t, "translation error", "cm", 5.0, lo_t, hi_t),
                                           (ax_r, "rotation error", "deg", 5.0, lo_r, hi_r)):
         ax.set_xscale("log")
@@ -147,6 +154,9 @@ def write_scene_plots(store, out_dir: Path | str, suites: Sequence[str] | None =
     runs = store.runs(status="done", suite=list(suites) if suites else None)
     if scenes:
         runs = runs[runs["scene"].isin(list(scenes))]
+    # runs without queries (benchmark figures) have nothing to draw
+    n_queries = runs["n_queries"].fillna(0) if "n_queries" in runs.columns else pd.Series(0, index=runs.index)
+    runs = runs[n_queries > 0]
     written = []
     for scene in sorted(runs["scene"].unique()):
         written.append(plot_cumulative_errors(store, scene, out / f"cumulative_{_safe(scene)}.png", suites=suites))

@@ -263,8 +263,9 @@ class ResultStore:
         """
         if run.status not in ("done", "failed"):
             raise StoreError(f"{self.path}: run status must be 'done' or 'failed', got {run.status!r}")
-        if run.status == "done" and results is None:
-            raise StoreError(f"{self.path}: a done run needs its query results")
+        if run.status == "done" and results is None and not summary:
+            # (a run without queries, e.g. the timing figures of `scrbench bench`, carries a summary)
+            raise StoreError(f"{self.path}: a done run needs its query results or a summary")
         key = run.key
         row = asdict(run)
         try:

@@ -146,7 +146,7 @@ def test_registered_rule_for_bench_figures(tmp_path):
             path = tmp_path / f"{name}.sqlite"
             with ResultStore(path) as store:
                 store.record(make_run(method="bench", scene="cpu", suite="bench", mapping_s=None, model_bytes=None),
-                             make_results(n=3, n_failed=0), {"score_1m_s": seconds, "trainer_vs_bare_ratio": 0.95})
+                             None, {"score_1m_s": seconds, "trainer_vs_bare_ratio": 0.95})
             paths.append(path)
         result = compare_stores(*paths)
         row = result.rows[result.rows["metric"] == "score_1m_s"].iloc[0]

@@ -59,6 +59,9 @@ def test_degenerate_runs(tmp_path):
 
 
 def test_write_scene_plots(store, tmp_path):
+    store.record(make_run(method="bench", scene="cpu", suite="bench"), None, {"score_1m_s": 0.2})  # no queries
+    with pytest.raises(ScrbenchError, match="no stored queries on scene 'cpu'"):
+        plot_cumulative_errors(store, "cpu", tmp_path / "x.png")
     written = write_scene_plots(store, tmp_path / "plots")
     assert sorted(p.name for p in written) == [
         "cumulative_synthetic_outdoor.png", "trajectory_ace_synthetic_outdoor.png",

@@ -115,7 +115,7 @@ def test_bad_records_are_refused(tmp_path):
     with ResultStore(tmp_path / "s.sqlite") as store:
         with pytest.raises(StoreError, match="status"):
             store.record(make_run(status="running"), None, None)
-        with pytest.raises(StoreError, match="needs its query results"):
+        with pytest.raises(StoreError, match="needs its query results or a summary"):
             store.record(make_run(), None, None)
         assert store.runs().empty
 

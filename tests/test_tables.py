@@ -147,6 +147,7 @@ def test_measured_rows_and_columns(tmp_path):
                      for i, s in enumerate(CAMBRIDGE_STORED)]
         _record(store, "ace", "KingsCollege", dataset="cambridge", suite="cambridge")  # not all 5 scenes
         _record(store, "quantile-q0.5", "synthetic-outdoor")
+        store.record(make_run(method="bench", scene="cpu", suite="bench"), None, {"score_1m_s": 0.2})
         store.record(make_run(method="egfs-dual", scene="synthetic-outdoor", status="failed"), None, None)
         df = build_table("cambridge", store)
         wide = to_wide(df, "cambridge")

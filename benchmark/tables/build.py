@@ -103,6 +103,9 @@ def _measured_runs(store, table: str, suites: Sequence[str] | None) -> pd.DataFr
         return runs
     runs = runs.assign(label=[row_label(table, m) for m in runs["method"]])
     runs = runs[runs["label"].notna()]
+    # only runs with scored queries (not, say, stored benchmark figures) make table rows
+    n_queries = runs["n_queries"] if "n_queries" in runs.columns else pd.Series(np.nan, index=runs.index)
+    runs = runs[n_queries.fillna(0) > 0]
     # the latest done run per (method, scene, seed) counts (a rerun with new code supersedes)
     runs = runs.sort_values(["finished_at", "run_id"]).drop_duplicates(["method", "scene", "seed"], keep="last")
     return runs
@@ -355,7 +358,7 @@ def to_wide(df: pd.DataFrame, table: str) -> WideTable:
             continue
         vals = dict(zip(grp["metric"], grp["value"], strict=True))
         metrics = STYLE_METRICS[styles[block]]
-        if all(m in vals for m in metrics):
+        if all(m in vals and not pd.isna(vals[m]) for m in metrics):
             cells.loc[row, col] = "/".join(format_value(vals[m], m) for m in metrics)
             marks.loc[row, col] = grp["mark"].iloc[0]
         if spec.show_size_time:

@@ -45,5 +45,5 @@ def compare(base: str, new: str, store: Path | None, suite: str | None, methods:
         result = compare_in_store(store, base, new, rules, methods=list(methods) or None)
     else:
         result = compare_stores(base, new, rules, suite=suite, methods=list(methods) or None)
-    click.echo(result.to_json() if as_json else result.to_markdown(only_changes=changes_only))
+    click.echo(result.to_json() if as_json else result.to_markdown(only_changes=changes_only).rstrip("\n"))
     exit_with(1 if result.regressed else 0)

@@ -167,5 +167,9 @@ def write_scene_plots(store, out_dir: Path | str, suites: Sequence[str] | None =
     return written
 
 
-def _safe(name: str) -> str:
+def safe_filename(name: str) -> str:
+    """A method or scene name as a file-name part (letters, digits, - _ . kept; others become _)."""
     return "".join(ch if ch.isalnum() or ch in "-_." else "_" for ch in str(name))
+
+
+_safe = safe_filename  # the name benchmark.report imports

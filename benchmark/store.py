@@ -334,9 +334,11 @@ class ResultStore:
         for name, value in filters.items():
             if value is None:
                 continue
+            if isinstance(value, np.generic):
+                value = value.item()  # sqlite3 binds Python scalars only
             name = "id" if name == "run_id" else name  # the column's name in SQL
             if isinstance(value, (list, tuple, set)):
-                values = list(value)
+                values = [v.item() if isinstance(v, np.generic) else v for v in value]
                 if not values:
                     where.append("0")
                     continue

@@ -87,6 +87,18 @@ def test_rounding_past_one_gives_no_nan():
     assert r[1] == pytest.approx(180.0, abs=1e-6)
 
 
+def test_matches_scipy_rotation_magnitude():
+    n = 2000
+    gt = np.tile(np.eye(4), (n, 1, 1))
+    est = gt.copy()
+    gt[:, :3, :3] = Rotation.random(n, random_state=3).as_matrix()
+    est[:, :3, :3] = Rotation.random(n, random_state=4).as_matrix()
+    _, r = pose_errors(est, gt)
+    delta = Rotation.from_matrix(est[:, :3, :3]) * Rotation.from_matrix(gt[:, :3, :3]).inv()
+    expected = np.degrees(delta.magnitude())
+    np.testing.assert_allclose(r, expected, atol=1e-9)
+
+
 def test_failed_rows_are_infinite():
     gt = np.tile(np.eye(4), (3, 1, 1))
     est = gt.copy()

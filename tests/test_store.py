@@ -56,6 +56,7 @@ def test_filters_and_has_done(tmp_path):
         assert not store.has_done("demo", "ace", "other-hash", "a", 0)
         assert len(store.runs(method="egfs")) == 2
         assert len(store.runs(method=["ace", "egfs"], status="done")) == 2
+        assert len(store.runs(seed=np.int64(0), scene=np.str_("a"))) == 2  # numpy scalars bind too
         assert store.runs(status="failed").iloc[0]["error"] == "RuntimeError: boom"
         with pytest.raises(StoreError, match="unknown run filter"):
             store.runs(colour="red")

@@ -21,6 +21,7 @@ from typing import Any
 
 import numpy as np
 
+from benchmark.faults import fault_point
 from benchmark.scenes import resolve_scene
 from benchmark.suites import Suite
 from datasets.errors import ScrbenchError
@@ -155,6 +156,7 @@ def run_job(job: Job, phase: PhaseCallback | None = None) -> dict[str, Any]:
         record["backbone"] = model.meta.get("backbone")
         record["device"] = model.meta.get("device", record["device"])
         phase("localize")
+        fault_point("runner:localize")
         estimates = method.localize(model, scene.queries)
         if [e.frame_id for e in estimates] != [f.id for f in scene.queries]:
             raise ScrbenchError(f"method {job.method!r} returned estimates that do not match the queries")

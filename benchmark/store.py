@@ -39,6 +39,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
+from benchmark.faults import fault_point
 from benchmark.scoring.records import QueryResults
 from datasets.errors import ScrbenchError
 
@@ -316,6 +317,7 @@ class ResultStore:
                     ((run_id, str(k), _finite_or_none(v)) for k, v in summary.items()
                      if isinstance(v, (int, float, np.integer, np.floating)) and not isinstance(v, bool)),
                 )
+            fault_point("store:record")  # reliability tests: die with every row written, uncommitted
         return run_id
 
     # -- reading ------------------------------------------------------------------------------

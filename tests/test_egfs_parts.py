@@ -66,6 +66,9 @@ def test_head_outputs_and_shapes():
     g = head.confidence(head.trunk(grid))
     r = head.confidence(head.trunk(grid.permute(0, 2, 3, 1).reshape(-1, 16))).reshape(2, 3, 4)
     assert torch.allclose(g, r, atol=1e-6)
+    # (h, w, width), what predict_image returns as the trunk, gives (h, w).
+    hw = head.confidence(head.trunk(grid[0].permute(1, 2, 0).reshape(-1, 16)).reshape(3, 4, 32))
+    assert torch.allclose(hw, g[0], atol=1e-6)
 
 
 def test_loss_terms_match_the_formula():

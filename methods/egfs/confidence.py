@@ -47,14 +47,13 @@ class ConfidenceHead(nn.Module):
         return self.regression.coordinates(trunk_out)
 
     def confidence_logits(self, trunk_out: Tensor) -> Tensor:
-        """(B, width) -> (B,) or (B, width, H, W) -> (B, H, W); logits, so the loss's logs are stable."""
-        grid = trunk_out.dim() == 4
-        rows = trunk_out.permute(0, 2, 3, 1).reshape(-1, trunk_out.shape[1]) if grid else trunk_out
-        logits = self.conf2(F.relu(self.conf1(rows)))[:, 0]
-        if grid:
-            b, _, h, w = trunk_out.shape
-            return logits.reshape(b, h, w)
-        return logits
+        """Logits (the loss takes logs of them stably). (B, width, H, W) -> (B, H, W), channel-first as
+        the head's grid form; any other shape has the width last: (..., width) -> (...)."""
+        if trunk_out.dim() == 4:
+            b, c, h, w = trunk_out.shape
+            rows = trunk_out.permute(0, 2, 3, 1).reshape(-1, c)
+            return self.conf2(F.relu(self.conf1(rows)))[:, 0].reshape(b, h, w)
+        return self.conf2(F.relu(self.conf1(trunk_out)))[..., 0]
 
     def confidence(self, trunk_out: Tensor) -> Tensor:
         """Per-cell confidence in (0, 1)."""

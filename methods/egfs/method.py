@@ -1,0 +1,393 @@
+"""EGFS (Liu et al., ECCV 2024): ACE trained in rounds on error-guided masks, with a confidence head.
+
+Training: ``epochs`` epochs in rounds of ``round_epochs``, one ``HeadTrainer`` (one LR schedule and
+one reprojection clamp schedule) across all rounds. Round 1 samples whole images. After every round
+but the last, for every mapping image: the reprojection error map under the ground-truth pose, its
+``prompt_fraction`` lowest-error cells as prompts, a mask expander grows them into a mask (or, for
+the quantile baselines, the mask is r < Q_q(R)), the pixels below that image's median confidence are
+dropped, and the buffer is refilled only from the remaining cells. Inference keeps the cells whose
+confidence is above the query's median, then PnP-RANSAC as ACE.
+
+Every registered variant (egfs, quantile baselines, ablations, prompt proportions, dual) is an
+``EgfsConfig``; nothing is a copy of this code.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import os
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass
+from functools import partial
+from pathlib import Path
+from typing import Any, ClassVar
+
+import numpy as np
+import torch
+from tqdm import tqdm
+
+from datasets.errors import ScrbenchError
+from datasets.images import load_labels, load_rgb
+from datasets.scene import Frame, Scene
+from methods.ace.method import scene_mean
+from methods.base import Estimate, Method, Model
+from methods.common.backbones import ENCODER_ENV, Backbone, create_backbone, resolve_backbone_name
+from methods.common.buffer import fill_buffer
+from methods.common.heads import RegressionHead, load_head, save_head
+from methods.common.images import load_frame_image, resize_to_height
+from methods.common.inference import predict_image
+from methods.common.pose_solver import DEFAULT_BACKEND, PoseSolver
+from methods.common.trainer import HeadTrainer, head_ace_loss
+from methods.device import describe_device, resolve_device
+from methods.egfs.confidence import ConfidenceHead, egfs_loss, load_confidence_head, save_confidence_head
+from methods.egfs.error_maps import error_map
+from methods.egfs.expanders import MaskExpander, create_expander
+from methods.egfs.masks import (
+    cells_to_pixels,
+    confidence_threshold,
+    label_pixel_counts,
+    quantile_mask,
+    refine_mask,
+    select_prompts,
+)
+from methods.profiles import Profile, get_profile
+
+HEAD_FILE = "head.pt"
+PICTURE_FILE = "egfs_rounds.npz"
+MASK_SOURCES = ("expander", "quantile")
+#: On scenes with labels, every mask round also measures the quantile baselines' masks on the same
+#: error maps (refined the same way), so EGFS and quantile masks are compared on one model. Timed
+#: apart from the mask step; it changes no estimate.
+DIAGNOSTIC_QUANTILES = (0.3, 0.4, 0.5, 0.6, 0.7)
+
+
+@dataclass(frozen=True)
+class EgfsConfig:
+    """Everything that changes an EGFS model or its estimates. ``None`` fields take the profile's value
+    (``egfs_epochs``, ``egfs_round_epochs``, ``egfs_prompt_fraction``, ``egfs_alpha``) when resolved."""
+
+    profile: Profile
+    backbone: str = "xfeat"                  # resolved: "ace" or "xfeat"
+    encoder_weights: str | None = None
+    pose_backend: str = DEFAULT_BACKEND
+    seed: int = 0
+    n_heads: int = 1                         # 2: EGFS dual
+    # rounds and masks
+    epochs: int | None = None
+    round_epochs: int | None = None          # the mask-refresh schedule: a new mask after every round
+    masks: bool = True                       # False: whole images every round (buffer filled once)
+    mask_source: str = "expander"            # "expander" (error-guided, EGFS) or "quantile" (r < Q_q(R))
+    quantile: float = 0.5                    # q of the quantile baselines
+    expander: str = "segments"
+    expander_options: tuple[tuple[str, Any], ...] = ()
+    prompt_fraction: float | None = None     # tau: share of an image's cells that become prompts
+    # confidence
+    confidence: bool = True                  # confidence head + EGFS loss + inference filtering
+    refine_masks: bool = True                # drop mask pixels below sigma (needs confidence)
+    refine_quantile: float = 0.5             # sigma rule: that image's q-quantile confidence (median)
+    inference_quantile: float = 0.5          # keep query cells whose confidence is above this quantile
+    alpha: float | None = None
+    picture_frame: int | None = None         # mapping frame recorded for the mask picture (None: middle)
+    device: str | None = None                # not part of a result's identity (the runner records it)
+
+    def __post_init__(self) -> None:
+        if self.mask_source not in MASK_SOURCES:
+            raise ScrbenchError(f"EGFS: unknown mask_source {self.mask_source!r}; known: {', '.join(MASK_SOURCES)}")
+        for name in ("quantile", "refine_quantile", "inference_quantile"):
+            if not 0.0 <= getattr(self, name) <= 1.0:
+                raise ScrbenchError(f"EGFS: {name} must be in [0, 1], got {getattr(self, name)}")
+        if self.prompt_fraction is not None and not 0.0 < self.prompt_fraction <= 1.0:
+            raise ScrbenchError(f"EGFS: prompt_fraction must be in (0, 1], got {self.prompt_fraction}")
+
+    # Resolved values -------------------------------------------------------------------------------
+    @property
+    def total_epochs(self) -> int:
+        return int(self.epochs if self.epochs is not None else self.profile.egfs_epochs)
+
+    @property
+    def epochs_per_round(self) -> int:
+        return max(1, int(self.round_epochs if self.round_epochs is not None else self.profile.egfs_round_epochs))
+
+    @property
+    def tau(self) -> float:
+        return float(self.prompt_fraction if self.prompt_fraction is not None else self.profile.egfs_prompt_fraction)
+
+    @property
+    def loss_alpha(self) -> float:
+        return float(self.alpha if self.alpha is not None else self.profile.egfs_alpha)
+
+    def rounds(self) -> list[int]:
+        """Epochs of each round (the last may be shorter)."""
+        total, k = self.total_epochs, self.epochs_per_round
+        return [min(k, total - start) for start in range(0, total, k)]
+
+
+def make_config(profile: str | Profile = "cpu", device: str | None = None, backbone: str = "auto",
+                encoder_weights: str | Path | None = None, **fields: Any) -> EgfsConfig:
+    """Resolve ``auto`` and the encoder environment variable now (as ACE does), so the hash says
+    which backbone produced the results."""
+    weights = encoder_weights or os.environ.get(ENCODER_ENV) or None
+    name = resolve_backbone_name(backbone, weights)
+    if "expander_options" in fields and isinstance(fields["expander_options"], dict):
+        fields["expander_options"] = tuple(sorted(fields["expander_options"].items()))
+    return EgfsConfig(profile=get_profile(profile), backbone=name,
+                      encoder_weights=str(weights) if (weights and name == "ace") else None,
+                      device=device, **fields)
+
+
+@dataclass
+class ImageMasks:
+    """One mapping image's mask step (cell maps at stride 8, pixel masks at the image's size)."""
+
+    errors: np.ndarray
+    prompts: np.ndarray
+    expanded: np.ndarray
+    refined: np.ndarray
+    confidence: np.ndarray | None
+
+
+class EgfsMethod(Method):
+    family: ClassVar[str] = "egfs"
+
+    def __init__(self, name: str = "egfs", config: EgfsConfig | None = None):
+        super().__init__(name, config or make_config())
+        self._backbone: Backbone | None = None
+        self._expander: MaskExpander | None = None
+
+    @property
+    def profile(self) -> Profile:
+        return self.config.profile
+
+    @property
+    def device(self) -> torch.device:
+        return resolve_device(self.config.device)
+
+    def backbone(self) -> Backbone:
+        if self._backbone is None:
+            self._backbone = create_backbone(self.config.backbone, self.config.encoder_weights, self.device)
+        return self._backbone
+
+    def expander(self) -> MaskExpander:
+        if self._expander is None:
+            options = dict(self.config.expander_options)
+            if self.config.expander == "sam-onnx":
+                options.setdefault("device", str(self.device))
+            self._expander = create_expander(self.config.expander, **options)
+        return self._expander
+
+    def new_head(self, frames: Sequence[Frame]) -> torch.nn.Module:
+        torch.manual_seed(self.config.seed)
+        cls = ConfidenceHead if self.config.confidence else RegressionHead
+        return cls(self.backbone().feature_dim, self.profile.head_width, self.profile.head_blocks,
+                   scene_mean(frames)).to(self.device)
+
+    # -- mapping -----------------------------------------------------------------------------------
+    def map(self, scene: Scene, workdir: Path, progress: bool = True) -> Model:
+        cfg = self.config
+        workdir = Path(workdir)
+        workdir.mkdir(parents=True, exist_ok=True)
+        device = self.device
+        backbone = self.backbone()
+        frames = scene.mapping
+        images = [load_frame_image(f, self.profile.image_height) for f in frames]
+        head = self.new_head(frames)
+        loss = partial(egfs_loss, alpha=cfg.loss_alpha) if cfg.confidence else head_ace_loss
+        budget = int(self.profile.buffer_size)
+        trainer = HeadTrainer(head, self.profile, cfg.total_epochs, budget, device, cfg.seed, loss_fn=loss)
+        picture = cfg.picture_frame if cfg.picture_frame is not None else len(frames) // 2
+        picture = min(max(0, picture), len(frames) - 1)
+        record: list[ImageMasks] = []
+        rounds_meta: list[dict[str, Any]] = []
+        masks: dict[int, np.ndarray] | None = None
+        buffer = None
+        plan = cfg.rounds()
+        for r, epochs in enumerate(plan):
+            t0 = time.perf_counter()
+            if buffer is None or cfg.masks:
+                buffer = fill_buffer(frames, backbone, self.profile, device, cfg.seed + r, masks=masks,
+                                     progress=progress, images=images)
+            t1 = time.perf_counter()
+            stats = trainer.train_epochs(buffer, epochs, progress=progress)
+            info: dict[str, Any] = {"round": r + 1, "epochs": epochs, "buffer_features": len(buffer),
+                                    "buffer_seconds": t1 - t0, "train": stats,
+                                    "masks_used": masks is not None}
+            if cfg.masks and r < len(plan) - 1:
+                masks, info["mask"] = self._round_masks(frames, images, head, picture, record, progress)
+            rounds_meta.append(info)
+        if cfg.confidence:
+            path = save_confidence_head(head, workdir / HEAD_FILE)
+        else:
+            path = save_head(head, workdir / HEAD_FILE)
+        meta: dict[str, Any] = {
+            "backbone": backbone.name,
+            "device": describe_device(device),
+            "confidence": cfg.confidence,
+            "head_parameters": sum(p.numel() for p in head.parameters()),
+            "rounds": rounds_meta,
+            "mapping_frames": len(frames),
+            "train_seconds": sum(r["train"]["seconds"] for r in rounds_meta),
+            "mask_seconds": sum(r.get("mask", {}).get("seconds", 0.0) for r in rounds_meta),
+            "buffer_seconds": sum(r["buffer_seconds"] for r in rounds_meta),
+        }
+        if record:
+            meta["picture_record"] = str(save_round_record(workdir / PICTURE_FILE, frames[picture].id,
+                                                           _rgb_at(frames[picture], images[picture]),
+                                                           backbone.stride, record))
+        (workdir / "egfs.json").write_text(json.dumps(meta, indent=1, default=str))
+        return Model(files=[path], meta=meta)
+
+    def image_masks(self, frame: Frame, image: np.ndarray, K: np.ndarray, head: torch.nn.Module,
+                    timings: dict[str, float] | None = None) -> ImageMasks:
+        """The mask step for one mapping image (``image``/``K`` from ``load_frame_image``)."""
+        cfg = self.config
+        timings = timings if timings is not None else {}
+        stride = self.backbone().stride
+        t0 = time.perf_counter()
+        coords, pixels, trunk = predict_image(self.backbone(), head, image, self.device,
+                                              with_trunk=cfg.confidence)
+        errors = error_map(coords, pixels, frame.world_to_cam, K, self.profile)
+        confidence = None
+        if cfg.confidence:
+            with torch.no_grad():
+                confidence = head.confidence(trunk).cpu().numpy()
+        t1 = time.perf_counter()
+        if cfg.mask_source == "quantile":
+            prompts = np.zeros((0, 2), np.float32)
+            expanded = cells_to_pixels(quantile_mask(errors, cfg.quantile), image.shape, stride)
+        else:
+            prompts = select_prompts(errors, pixels, cfg.tau, image.shape)
+            expanded = self.expander().expand(_rgb_at(frame, (image, K)), prompts)
+        t2 = time.perf_counter()
+        refined = expanded
+        if confidence is not None and cfg.refine_masks:
+            refined = refine_mask(expanded, confidence, stride, cfg.refine_quantile)
+        t3 = time.perf_counter()
+        for key, dt in (("error_maps", t1 - t0), ("expand", t2 - t1), ("refine", t3 - t2)):
+            timings[key] = timings.get(key, 0.0) + dt
+        return ImageMasks(errors, prompts, expanded, refined, confidence)
+
+    def _round_masks(self, frames: Sequence[Frame], images: Sequence[tuple[np.ndarray, np.ndarray]],
+                     head: torch.nn.Module, picture: int, record: list[ImageMasks],
+                     progress: bool) -> tuple[dict[int, np.ndarray] | None, dict[str, Any]]:
+        start = time.perf_counter()
+        timings: dict[str, float] = {}
+        masks: dict[int, np.ndarray] = {}
+        counts: dict[str, dict[str, list[int]]] = {}
+        prompts = 0
+        diagnostics = 0.0
+        stride = self.backbone().stride
+        head.eval()
+        for i, frame in enumerate(tqdm(frames, desc="masks", unit="img", disable=not progress, leave=False)):
+            image, K = images[i]
+            step = self.image_masks(frame, image, K, head, timings)
+            masks[i] = step.refined
+            prompts += len(step.prompts)
+            if frame.labels is not None:
+                t0 = time.perf_counter()
+                labels = load_labels(frame.labels)
+                compared = {"expanded": step.expanded, "refined": step.refined}
+                for q in DIAGNOSTIC_QUANTILES:
+                    qmask = cells_to_pixels(quantile_mask(step.errors, q), image.shape, stride)
+                    if step.confidence is not None and self.config.refine_masks:
+                        qmask = refine_mask(qmask, step.confidence, stride, self.config.refine_quantile)
+                    compared[f"quantile-q{q}"] = qmask
+                for kind, mask in compared.items():
+                    for name, (kept, total) in label_pixel_counts(mask, labels).items():
+                        acc = counts.setdefault(kind, {}).setdefault(name, [0, 0])
+                        acc[0] += kept
+                        acc[1] += total
+                diagnostics += time.perf_counter() - t0
+            if i == picture:
+                record.append(step)
+        kept = float(np.mean([m.mean() for m in masks.values()]))
+        info: dict[str, Any] = {
+            "seconds": time.perf_counter() - start - diagnostics,
+            **{f"{k}_seconds": v for k, v in timings.items()},
+            "diagnostics_seconds": diagnostics,
+            "kept_fraction": kept, "prompts_per_image": prompts / max(1, len(frames)),
+            "empty_masks": sum(1 for m in masks.values() if not m.any()),
+        }
+        if counts:
+            # Pooled over the mapping images: kept pixels of a class / pixels of that class.
+            info["label_keep"] = {kind: {n: k / t for n, (k, t) in per_label.items() if t}
+                                  for kind, per_label in counts.items()}
+        if not any(m.any() for m in masks.values()):
+            info["fallback"] = "every mask was empty: next round samples whole images"
+            return None, info
+        return masks, info
+
+    # -- localization ------------------------------------------------------------------------------
+    def load_model_head(self, model: Model) -> torch.nn.Module:
+        path = model.files[0]
+        return load_confidence_head(path, self.device) if self.config.confidence else load_head(path, self.device)
+
+    def localize(self, model: Model, frames: Sequence[Frame]) -> list[Estimate]:
+        head = self.load_model_head(model)
+        solver = PoseSolver(self.config.pose_backend, self.profile.inlier_threshold_px)
+        return [self.localize_frame(head, solver, frame) for frame in frames]
+
+    def localize_frame(self, head: torch.nn.Module, solver: PoseSolver, frame: Frame) -> Estimate:
+        start = time.perf_counter()
+        image, K = load_frame_image(frame, self.profile.image_height)
+        coords, pixels, trunk = predict_image(self.backbone(), head, image, self.device,
+                                              with_trunk=self.config.confidence)
+        coords, pixels = coords.reshape(-1, 3), pixels.reshape(-1, 2)
+        if self.config.confidence:
+            with torch.no_grad():
+                conf = head.confidence(trunk).reshape(-1).cpu().numpy()
+            keep = conf > confidence_threshold(conf, self.config.inference_quantile)
+            coords, pixels = coords[keep], pixels[keep]
+        result = solver.solve(pixels, coords, K)
+        return Estimate(frame.id, result.cam_to_world, result.inliers, time.perf_counter() - start)
+
+    def confidence_map(self, model: Model, frame: Frame) -> tuple[np.ndarray, np.ndarray]:
+        """(RGB image at the profile's height, (h, w) confidence) of one frame, for pictures."""
+        if not self.config.confidence:
+            raise ScrbenchError(f"method {self.name!r} has no confidence head")
+        head = self.load_model_head(model)
+        image, K = load_frame_image(frame, self.profile.image_height)
+        _, _, trunk = predict_image(self.backbone(), head, image, self.device, with_trunk=True)
+        with torch.no_grad():
+            conf = head.confidence(trunk).cpu().numpy()
+        return _rgb_at(frame, (image, K)), conf
+
+
+def _rgb_at(frame: Frame, gray_and_K: tuple[np.ndarray, np.ndarray]) -> np.ndarray:
+    """The frame's colour image at the size of its loaded grayscale image (what SAM expects)."""
+    gray = gray_and_K[0]
+    rgb, _ = resize_to_height(load_rgb(frame.image), frame.K, gray.shape[0])
+    if rgb.shape[:2] != gray.shape:
+        import cv2
+
+        rgb = cv2.resize(rgb, (gray.shape[1], gray.shape[0]), interpolation=cv2.INTER_AREA)
+    return rgb
+
+
+def save_round_record(path: Path, frame_id: str, image: np.ndarray, stride: int,
+                      rounds: Sequence[ImageMasks]) -> Path:
+    """One mapping image's mask steps, round by round (what ``pictures.plot_mask_rounds`` draws)."""
+    arrays: dict[str, np.ndarray] = {"frame_id": np.array(frame_id), "image": image,
+                                     "stride": np.array(stride), "rounds": np.array(len(rounds))}
+    for r, step in enumerate(rounds):
+        for key in ("errors", "prompts", "expanded", "refined", "confidence"):
+            value = getattr(step, key)
+            if value is not None:
+                arrays[f"r{r}_{key}"] = value
+    np.savez_compressed(path, **arrays)
+    return path
+
+
+def load_round_record(path: str | Path) -> dict[str, Any]:
+    """{frame_id, image, stride, rounds: [ {errors, prompts, expanded, refined, confidence?} ]}."""
+    with np.load(path, allow_pickle=False) as data:
+        n = int(data["rounds"])
+        rounds = [{k: data[f"r{r}_{k}"] for k in ("errors", "prompts", "expanded", "refined", "confidence")
+                   if f"r{r}_{k}" in data} for r in range(n)]
+        return {"frame_id": str(data["frame_id"]), "image": data["image"], "stride": int(data["stride"]),
+                "rounds": rounds}
+
+
+def describe_config(config: EgfsConfig) -> dict:
+    return dataclasses.asdict(config)

@@ -1,0 +1,80 @@
+"""Pictures of EGFS at work (matplotlib, Agg, PNG).
+
+``plot_mask_rounds``: for one mapping image, a row per mask round: the error map under the
+ground-truth pose with its prompts, the expanded mask and the confidence-refined mask (the paper's
+mask-refinement figure). ``plot_confidence``: a query's confidence map and the cells kept at inference.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt
+import numpy as np
+
+from methods.egfs.masks import cells_to_pixels, confidence_threshold
+
+#: Error colour scale tops out here (px): ACE's inlier threshold is 10 px, the clamp starts at 51.
+ERROR_VMAX = 50.0
+
+
+def _overlay(ax: Any, image: np.ndarray, mask: np.ndarray, title: str) -> None:
+    ax.imshow(image)
+    shade = np.zeros((*mask.shape, 4))
+    shade[~mask] = (0, 0, 0, 0.65)
+    ax.imshow(shade)
+    ax.set_title(f"{title} ({mask.mean():.0%} kept)", fontsize=9)
+    ax.axis("off")
+
+
+def plot_mask_rounds(record: dict[str, Any], path: str | Path, title: str | None = None) -> Path:
+    """``record`` as ``methods.egfs.method.load_round_record`` returns it."""
+    rounds = record["rounds"]
+    image = record["image"]
+    stride = record["stride"]
+    n = max(1, len(rounds))
+    fig, axes = plt.subplots(n, 3, figsize=(11, 2.9 * n), squeeze=False)
+    for r, step in enumerate(rounds):
+        errors = np.where(np.isfinite(step["errors"]), step["errors"], ERROR_VMAX)
+        err_px = cells_to_pixels(errors, image.shape[:2], stride)
+        ax = axes[r, 0]
+        ax.imshow(image)
+        im = ax.imshow(err_px, cmap="magma_r", vmin=0, vmax=ERROR_VMAX, alpha=0.7)
+        if len(step["prompts"]):
+            ax.scatter(step["prompts"][:, 0], step["prompts"][:, 1], s=6, c="lime", edgecolors="none")
+        ax.set_title(f"round {r + 1}: error map, {len(step['prompts'])} prompts", fontsize=9)
+        ax.axis("off")
+        fig.colorbar(im, ax=ax, fraction=0.035, label="px")
+        _overlay(axes[r, 1], image, step["expanded"], "expanded mask")
+        _overlay(axes[r, 2], image, step["refined"], "refined by confidence")
+    fig.suptitle(title or f"EGFS masks of mapping frame {record['frame_id']}", fontsize=10)
+    fig.tight_layout()
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def plot_confidence(image: np.ndarray, confidence: np.ndarray, path: str | Path, stride: int = 8,
+                    quantile: float = 0.5, title: str = "query confidence") -> Path:
+    """The confidence map over the image, and the cells kept at inference (above the quantile)."""
+    conf_px = cells_to_pixels(confidence, image.shape[:2], stride)
+    kept = cells_to_pixels(confidence > confidence_threshold(confidence, quantile), image.shape[:2], stride)
+    fig, axes = plt.subplots(1, 2, figsize=(9, 3.2))
+    axes[0].imshow(image)
+    im = axes[0].imshow(conf_px, cmap="viridis", vmin=0, vmax=1, alpha=0.75)
+    axes[0].set_title(title, fontsize=9)
+    axes[0].axis("off")
+    fig.colorbar(im, ax=axes[0], fraction=0.035)
+    _overlay(axes[1], image, kept, "cells used for PnP")
+    fig.tight_layout()
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path

@@ -1,0 +1,176 @@
+"""EGFS as a method: variants as configurations, rounds, masks feeding the buffer, inference filter.
+
+Runs on a tiny synthetic scene (96 x 72 images, 8 mapping frames) with a tiny profile, so the whole
+module takes seconds; the real-size claims are in the slow end-to-end test and the benchmark."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+
+from datasets.errors import ScrbenchError
+from methods.common.ensemble import EnsembleMethod
+from methods.common.heads import RegressionHead, load_head
+from methods.egfs import VARIANTS, EgfsMethod, create_egfs
+from methods.egfs import method as egfs_method
+from methods.egfs.confidence import ConfidenceHead, load_confidence_head
+from methods.egfs.method import EgfsConfig, load_round_record
+from methods.egfs.pictures import plot_confidence, plot_mask_rounds
+from methods.profiles import get_profile
+from methods.registry import available_methods, create_method
+
+TINY = get_profile("cpu").replace(image_height=48, buffer_size=320, samples_per_image=16, batch_size=80,
+                                  head_width=32, egfs_epochs=2, egfs_round_epochs=1)
+
+
+@pytest.fixture(scope="module")
+def tiny_scene(tmp_path_factory):
+    synthetic = pytest.importorskip("datasets.synthetic", reason="datasets.synthetic not importable")
+    from datasets.loader import load_scene
+
+    root = tmp_path_factory.mktemp("scene") / "outdoor"
+    cfg = synthetic.SyntheticConfig(width=96, height=72, n_mapping=8, n_query=3)
+    synthetic.generate_scene("outdoor", root, seed=0, config=cfg, progress=False)
+    return load_scene(root)
+
+
+@pytest.fixture(scope="module")
+def fill_calls():
+    return []
+
+
+@pytest.fixture(scope="module")
+def egfs_run(tiny_scene, tmp_path_factory, fill_calls):
+    torch.set_num_threads(2)
+    original = egfs_method.fill_buffer
+
+    def recording_fill(frames, backbone, profile, device, seed, masks=None, **kw):
+        fill_calls.append(None if masks is None else {i: m.copy() for i, m in masks.items()})
+        return original(frames, backbone, profile, device, seed, masks=masks, **kw)
+
+    egfs_method.fill_buffer = recording_fill
+    try:
+        method = create_egfs(TINY, name="egfs")
+        workdir = tmp_path_factory.mktemp("egfs")
+        model = method.map(tiny_scene, workdir, progress=False)
+    finally:
+        egfs_method.fill_buffer = original
+    return method, model, workdir
+
+
+def test_every_variant_is_a_registered_configuration():
+    names = available_methods()
+    expected = {"egfs", "egfs-dual", "egfs-nomask-noconf", "egfs-mask-noconf", "egfs-nomask-conf",
+                "egfs-tau5", "egfs-tau15", "egfs-tau20", *(f"quantile-q0.{i}" for i in range(3, 8))}
+    assert expected <= set(names) and expected == set(VARIANTS)
+    hashes = set()
+    for name in sorted(expected):
+        m = create_method(name, TINY)
+        assert isinstance(m, (EgfsMethod, EnsembleMethod)) and m.name == name
+        assert isinstance(m.config, EgfsConfig)
+        hashes.add(m.config_hash)
+    assert len(hashes) == len(expected)
+    assert create_method("egfs", TINY).config.tau == pytest.approx(0.10)
+    assert create_method("egfs-tau20", TINY).config.tau == pytest.approx(0.20)
+    q = create_method("quantile-q0.4", TINY).config
+    assert q.mask_source == "quantile" and q.quantile == 0.4 and q.confidence and q.refine_masks
+    dual = create_method("egfs-dual", TINY)
+    assert isinstance(dual, EnsembleMethod) and dual.n_heads == 2
+    off = create_method("egfs-nomask-noconf", TINY).config
+    assert not off.masks and not off.confidence
+
+
+def test_rounds_follow_the_profile_and_config():
+    paper = create_egfs("paper").config
+    assert paper.rounds() == [5, 5, 5, 5] and paper.loss_alpha == 10.0
+    assert create_egfs("cpu").config.rounds() == [5, 5]
+    assert create_egfs(TINY, epochs=7, round_epochs=3).config.rounds() == [3, 3, 1]
+    with pytest.raises(ScrbenchError, match="mask_source"):
+        create_egfs(TINY, mask_source="sam")
+    with pytest.raises(ScrbenchError, match="quantile"):
+        create_egfs(TINY, quantile=1.5)
+
+
+def test_rounds_refill_the_buffer_from_the_refined_masks(egfs_run, fill_calls, tiny_scene):
+    _, model, _ = egfs_run
+    assert len(fill_calls) == 2
+    assert fill_calls[0] is None                            # round 1: whole images
+    masks = fill_calls[1]
+    assert set(masks) == set(range(len(tiny_scene.mapping)))
+    rounds = model.meta["rounds"]
+    assert [r["masks_used"] for r in rounds] == [False, True]
+    info = rounds[0]["mask"]
+    kept = np.mean([m.mean() for m in masks.values()])
+    assert kept == pytest.approx(info["kept_fraction"])
+    assert 0 < kept < 0.75                                 # median refinement drops at least about half
+    keep = info["label_keep"]
+    assert {"expanded", "refined", "quantile-q0.5"} <= set(keep)
+    assert keep["refined"]["all"] <= keep["expanded"]["all"]
+    for key in ("error_maps_seconds", "expand_seconds", "refine_seconds"):
+        assert info[key] >= 0
+    # ceil(10 % of 8 x 6 cells) = 5 prompts, fewer where predictions are invalid
+    assert 1 <= info["prompts_per_image"] <= 5
+
+
+def test_model_file_is_the_confidence_head(egfs_run):
+    _, model, _ = egfs_run
+    head = load_confidence_head(model.files[0])
+    assert isinstance(head, ConfidenceHead) and head.width == 32
+    assert model.size_bytes() < head.num_parameters() * 2 + 20_000
+
+
+def test_localize_keeps_cells_above_the_median_confidence(egfs_run, tiny_scene, monkeypatch):
+    method, model, _ = egfs_run
+    seen = []
+    original = egfs_method.PoseSolver.solve
+
+    def spy(self, points2d, points3d, K):
+        seen.append(len(points2d))
+        return original(self, points2d, points3d, K)
+
+    monkeypatch.setattr(egfs_method.PoseSolver, "solve", spy)
+    estimates = method.localize(model, tiny_scene.queries)
+    assert [e.frame_id for e in estimates] == [f.id for f in tiny_scene.queries]
+    cells = 6 * 8
+    assert all(0 < n <= cells // 2 for n in seen)
+
+
+def test_pictures_are_written(egfs_run, tiny_scene, tmp_path):
+    method, model, _ = egfs_run
+    record = load_round_record(model.meta["picture_record"])
+    assert len(record["rounds"]) == 1 and record["image"].shape == (48, 64, 3)
+    step = record["rounds"][0]
+    assert step["errors"].shape == (6, 8) and step["refined"].shape == (48, 64)
+    png = plot_mask_rounds(record, tmp_path / "masks.png")
+    image, conf = method.confidence_map(model, tiny_scene.queries[0])
+    png2 = plot_confidence(image, conf, tmp_path / "conf.png")
+    for p in (png, png2):
+        assert p.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and p.stat().st_size > 5000
+
+
+def test_quantile_and_ablation_variants_run(tiny_scene, tmp_path, monkeypatch):
+    torch.set_num_threads(2)
+    q = create_method("quantile-q0.3", TINY)
+    model = q.map(tiny_scene, tmp_path / "q", progress=False)
+    info = model.meta["rounds"][0]["mask"]
+    assert info["prompts_per_image"] == 0 and info["kept_fraction"] <= 0.3 + 1e-9
+    calls = []
+    original = egfs_method.fill_buffer
+    monkeypatch.setattr(egfs_method, "fill_buffer", lambda *a, **k: calls.append(k.get("masks")) or original(*a, **k))
+    plain = create_method("egfs-nomask-noconf", TINY)
+    model = plain.map(tiny_scene, tmp_path / "plain", progress=False)
+    assert calls == [None]                                   # no masks: one fill for all rounds
+    assert type(load_head(model.files[0])) is RegressionHead
+    assert "mask" not in model.meta["rounds"][0]
+    assert len(plain.localize(model, tiny_scene.queries[:1])) == 1
+    with pytest.raises(ScrbenchError, match="no confidence head"):
+        plain.confidence_map(model, tiny_scene.queries[0])
+
+
+def test_expander_options_round_trip():
+    m = create_egfs(TINY, expander="points", expander_options={"radius": 2})
+    assert m.config.expander_options == (("radius", 2),)
+    assert m.expander().radius == 2
+    with pytest.raises(ScrbenchError, match="unknown mask expander"):
+        create_egfs(TINY, expander="nope").expander()

@@ -214,7 +214,7 @@ class EgfsMethod(Method):
                                     "buffer_seconds": t1 - t0, "train": stats,
                                     "masks_used": masks is not None}
             if cfg.masks and r < len(plan) - 1:
-                masks, info["mask"] = self._round_masks(frames, images, head, picture, record, progress)
+                masks, info["mask"] = self.mask_round(frames, images, head, picture, record, progress)
             rounds_meta.append(info)
         if cfg.confidence:
             path = save_confidence_head(head, workdir / HEAD_FILE)
@@ -268,9 +268,11 @@ class EgfsMethod(Method):
             timings[key] = timings.get(key, 0.0) + dt
         return ImageMasks(errors, prompts, expanded, refined, confidence)
 
-    def _round_masks(self, frames: Sequence[Frame], images: Sequence[tuple[np.ndarray, np.ndarray]],
-                     head: torch.nn.Module, picture: int, record: list[ImageMasks],
-                     progress: bool) -> tuple[dict[int, np.ndarray] | None, dict[str, Any]]:
+    def mask_round(self, frames: Sequence[Frame], images: Sequence[tuple[np.ndarray, np.ndarray]],
+                   head: torch.nn.Module, picture: int | None = None, record: list[ImageMasks] | None = None,
+                   progress: bool = False) -> tuple[dict[int, np.ndarray] | None, dict[str, Any]]:
+        """Masks of every mapping image after a round, and their statistics (timings, kept fractions,
+        per-label keep fractions of the EGFS and quantile masks). ``None`` masks: all were empty."""
         start = time.perf_counter()
         timings: dict[str, float] = {}
         masks: dict[int, np.ndarray] = {}
@@ -299,7 +301,7 @@ class EgfsMethod(Method):
                         acc[0] += kept
                         acc[1] += total
                 diagnostics += time.perf_counter() - t0
-            if i == picture:
+            if i == picture and record is not None:
                 record.append(step)
         kept = float(np.mean([m.mean() for m in masks.values()]))
         info: dict[str, Any] = {

@@ -1,0 +1,64 @@
+"""End to end: EGFS (``cpu`` profile, three rounds so a mask follows round 2) on the synthetic
+outdoor scene with moving pedestrians and cars.
+
+- the masks made after round 2 exclude most dynamic pixels, measured against the rendered labels
+  (pooled over every mapping image), and keep a larger share of the textured pixels;
+- EGFS localizes the queries far better than its own untrained head (measured here).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+
+from methods.base import Model
+from methods.egfs import create_egfs
+from methods.egfs.confidence import save_confidence_head
+from methods.egfs.method import load_round_record
+from methods.egfs.pictures import plot_mask_rounds
+
+pytestmark = pytest.mark.slow
+
+
+def errors(estimates, frames) -> tuple[np.ndarray, np.ndarray]:
+    t, r = [], []
+    for est, frame in zip(estimates, frames, strict=True):
+        if est.failed:
+            t.append(np.inf)
+            r.append(np.inf)
+            continue
+        t.append(np.linalg.norm(est.cam_to_world[:3, 3] - frame.cam_to_world[:3, 3]))
+        R = est.cam_to_world[:3, :3] @ frame.cam_to_world[:3, :3].T
+        r.append(np.degrees(np.arccos(np.clip((np.trace(R) - 1) / 2, -1, 1))))
+    return np.array(t), np.array(r)
+
+
+def upper_median(x: np.ndarray) -> float:
+    return float(np.sort(x)[len(x) // 2])
+
+
+def test_egfs_masks_exclude_dynamic_pixels_and_localize(tmp_path):
+    synthetic = pytest.importorskip("datasets.synthetic", reason="datasets.synthetic not importable")
+    from datasets.loader import load_scene
+
+    torch.set_num_threads(2)
+    root = synthetic.generate_scene("outdoor", tmp_path / "outdoor", seed=0,
+                                    config=synthetic.SyntheticConfig(), progress=False)
+    scene = load_scene(root)
+    method = create_egfs("cpu", round_epochs=4)   # 10 epochs as rounds of 4, 4, 2: masks after 1 and 2
+    untrained = save_confidence_head(method.new_head(scene.mapping), tmp_path / "untrained" / "head.pt")
+    t0, _ = errors(method.localize(Model([untrained]), scene.queries), scene.queries)
+    model = method.map(scene, tmp_path / "egfs", progress=False)
+    rounds = model.meta["rounds"]
+    assert [r["masks_used"] for r in rounds] == [False, True, True]
+    keep = rounds[1]["mask"]["label_keep"]["refined"]       # the masks made after round 2
+    print("after round 2, kept per label:", keep)
+    assert keep["dynamic"] < 0.5
+    assert keep["dynamic"] < keep["textured"]
+    plot_mask_rounds(load_round_record(model.meta["picture_record"]), tmp_path / "masks.png")
+
+    t, r = errors(method.localize(model, scene.queries), scene.queries)
+    print(f"median {upper_median(t):.3f} m / {upper_median(r):.2f} deg (untrained {upper_median(t0):.2f} m)")
+    assert np.isfinite(t).mean() >= 0.8
+    assert upper_median(t) < 0.2 * upper_median(t0)

@@ -38,7 +38,7 @@ def _cam_to_world(R: np.ndarray, t: np.ndarray) -> np.ndarray:
 
 #: Options per backend. Tuned on 4800 correspondences at 50 % / 20 % inliers (see the benchmark).
 DEFAULT_OPTIONS: dict[str, dict] = {
-    "opencv": {"max_iterations": 1000, "confidence": 0.999, "refine_rounds": 5, "threads": 2},
+    "opencv": {"max_iterations": 1000, "confidence": 0.999, "refine_rounds": 5, "threads": 2, "usac": True},
     "pycolmap": {"max_iterations": 1000, "min_iterations": 20, "confidence": 0.999, "threads": 2,
                  "refine": True},
 }
@@ -85,24 +85,37 @@ class PoseSolver:
     def _solve_opencv(self, p2: np.ndarray, p3: np.ndarray, K: np.ndarray) -> tuple[np.ndarray | None, int]:
         o = self.options
         cv2.setNumThreads(int(o["threads"]))
-        ok, rvec, tvec, idx = cv2.solvePnPRansac(
-            p3, p2, K, None, iterationsCount=int(o["max_iterations"]), reprojectionError=self.threshold_px,
-            confidence=float(o["confidence"]), flags=cv2.SOLVEPNP_P3P)
+        if o["usac"]:
+            # USAC with P3P's 3-point samples (classic solvePnPRansac draws 4): at 20 % inliers that is
+            # 5x fewer hypotheses for the same confidence. Local optimisation is left to the LM loop below.
+            params = cv2.UsacParams()
+            params.threshold = self.threshold_px
+            params.confidence = float(o["confidence"])
+            params.maxIterations = int(o["max_iterations"])
+            params.sampler = cv2.SAMPLING_UNIFORM
+            params.score = cv2.SCORE_METHOD_MSAC
+            params.loMethod = cv2.LOCAL_OPTIM_NULL
+            params.final_polisher = cv2.LSQ_POLISHER
+            params.final_polisher_iterations = 3
+            ok, _, rvec, tvec, idx = cv2.solvePnPRansac(p3, p2, K, None, params=params)
+        else:
+            ok, rvec, tvec, idx = cv2.solvePnPRansac(
+                p3, p2, K, None, iterationsCount=int(o["max_iterations"]), reprojectionError=self.threshold_px,
+                confidence=float(o["confidence"]), flags=cv2.SOLVEPNP_P3P)
         if not ok or idx is None or len(idx) < MIN_CORRESPONDENCES:
             return None, 0
         # ACE's refinement: optimise on the inliers, recount, repeat while the inlier set grows.
         mask = np.zeros(len(p2), bool)
-        mask[idx.ravel()] = True
-        count = int(mask.sum())
-        best = (rvec, tvec, count)
+        mask[np.asarray(idx).ravel()] = True
+        best = (rvec.reshape(3, 1), tvec.reshape(3, 1), int(mask.sum()))
         for _ in range(int(o["refine_rounds"])):
             rvec, tvec = cv2.solvePnPRefineLM(p3[mask], p2[mask], K, None, best[0].copy(), best[1].copy())
             mask = self._inliers(cv2.Rodrigues(rvec)[0], tvec, p2, p3, K)
-            if int(mask.sum()) < MIN_CORRESPONDENCES:
+            count = int(mask.sum())
+            if count < best[2] or count < MIN_CORRESPONDENCES:
                 break
-            grew = int(mask.sum()) > best[2]
-            if int(mask.sum()) >= best[2]:
-                best = (rvec, tvec, int(mask.sum()))
+            grew = count > best[2]
+            best = (rvec, tvec, count)
             if not grew:
                 break
         R = cv2.Rodrigues(best[0])[0]

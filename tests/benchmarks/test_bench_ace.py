@@ -1,0 +1,148 @@
+"""Speed of ACE's hot paths, each as a ratio to the bare operation measured in the same run.
+
+- trainer: HeadTrainer.train_epochs vs a bare loop (forward, ace_loss, backward, AdamW step) on one
+  pre-made batch of the same head and size; target >= 0.9x.
+- buffer fill: fill_buffer (augmentation, sampling, copies) vs the bare backbone forward on the same
+  images; target >= 0.8x.
+- pose solver: both backends on 4800 correspondences (80x60 grid) at 50 % / 20 % inliers.
+- fp32 vs bf16 training steps of the cpu-profile head.
+Run: ``pytest -m benchmark --benchmark-enable tests/benchmarks/test_bench_ace.py -s``.
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+import pytest
+import torch
+
+from methods.common.backbones import create_backbone
+from methods.common.buffer import TrainingBuffer, fill_buffer
+from methods.common.heads import RegressionHead
+from methods.common.images import load_frame_image
+from methods.common.losses import ace_loss
+from methods.common.pose_solver import BACKENDS, DEFAULT_BACKEND, PoseSolver
+from methods.common.trainer import HeadTrainer, cpu_has_bf16, gather_batch
+from methods.profiles import get_profile
+from tests.ace_helpers import grid_correspondences, planar_scene
+
+pytestmark = pytest.mark.benchmark
+CPU = get_profile("cpu")
+
+
+def synthetic_buffer(n: int, dim: int, views: int = 50, seed: int = 0) -> TrainingBuffer:
+    """Random features with real geometry: each row's pixel back-projects to 5-30 m in its view."""
+    g = torch.Generator().manual_seed(seed)
+    K = torch.tensor([[400.0, 0, 320], [0, 400.0, 120], [0, 0, 1]]).repeat(views, 1, 1)
+    w2c = torch.eye(4).repeat(views, 1, 1)
+    w2c[:, :3, 3] = torch.randn(views, 3, generator=g)
+    return TrainingBuffer(
+        features=torch.randn(n, dim, generator=g).half(),
+        pixels=torch.rand(n, 2, generator=g) * torch.tensor([640.0, 240.0]),
+        view=torch.randint(0, views, (n,), generator=g),
+        world_to_cam=w2c, K=K, K_inv=torch.linalg.inv(K), source_frame=torch.arange(views))
+
+
+def bare_loop(head: torch.nn.Module, batch, profile, steps: int, bf16: bool) -> float:
+    """The same forward/loss/backward/step with nothing else: one batch, fixed tau, no schedule."""
+    opt = torch.optim.AdamW(head.parameters(), lr=1e-4, weight_decay=profile.weight_decay)
+    ctx = torch.autocast("cpu", dtype=torch.bfloat16, enabled=bf16)
+    start = time.perf_counter()
+    for _ in range(steps):
+        with ctx:
+            loss, _ = ace_loss(head(batch.features), batch, 10.0, profile)
+        opt.zero_grad(set_to_none=True)
+        loss.backward()
+        opt.step()
+    return steps / (time.perf_counter() - start)
+
+
+def trainer_loop(head: torch.nn.Module, buffer, profile, epochs: int, bf16: bool) -> float:
+    trainer = HeadTrainer(head, profile, epochs, len(buffer), "cpu", bf16=bf16)
+    return trainer.train_epochs(buffer, epochs, progress=True)["it_per_s"]
+
+
+@pytest.mark.parametrize("bf16", [False, True] if cpu_has_bf16() else [False])
+def test_trainer_vs_bare_loop(benchmark, bf16):
+    profile = CPU
+    dim, steps = 64, 60
+    buffer = synthetic_buffer(profile.batch_size * steps // 2, dim)
+    batch = gather_batch(buffer, torch.arange(profile.batch_size))
+    make = lambda: RegressionHead(dim, profile.head_width, profile.head_blocks, torch.zeros(3))  # noqa: E731
+    # warm up both paths, then interleave two measurements of each and keep the best (noisy machine)
+    bare_loop(make(), batch, profile, 5, bf16)
+    bare, trained = [], []
+    for _ in range(2):
+        bare.append(bare_loop(make(), batch, profile, steps, bf16))
+        trained.append(benchmark.pedantic(trainer_loop, args=(make(), buffer, profile, 2, bf16),
+                                          rounds=1, iterations=1) if not trained else
+                       trainer_loop(make(), buffer, profile, 2, bf16))
+    ratio = max(trained) / max(bare)
+    benchmark.extra_info.update(trainer_it_per_s=max(trained), bare_it_per_s=max(bare),
+                                trainer_vs_bare_ratio=ratio, precision="bf16" if bf16 else "fp32")
+    print(f"\ntrainer {max(trained):.1f} it/s, bare {max(bare):.1f} it/s, ratio {ratio:.2f} "
+          f"({'bf16' if bf16 else 'fp32'}, width {profile.head_width}, batch {profile.batch_size})")
+    assert ratio >= 0.9
+
+
+def test_fill_vs_backbone_forward(benchmark, tmp_path):
+    torch.set_num_threads(2)
+    scene = planar_scene(tmp_path, n_mapping=6, n_queries=1, size=(240, 320))
+    # no scale augmentation: the fill's views have the size of the images the bare forward sees
+    profile = CPU.replace(image_height=240, aug_scale_min=1.0, aug_scale_max=1.0, samples_per_image=1024)
+    views = 30
+    profile = profile.replace(buffer_size=views * profile.samples_per_image)
+    backbone = create_backbone("xfeat")
+    images = [torch.from_numpy(load_frame_image(f, 240)[0]).float()[None, None] / 255 for f in scene.mapping]
+
+    def bare() -> float:
+        start = time.perf_counter()
+        with torch.no_grad():
+            for i in range(views):
+                backbone(images[i % len(images)])
+        return views / (time.perf_counter() - start)
+
+    def fill() -> float:
+        start = time.perf_counter()
+        buf = fill_buffer(scene.mapping, backbone, profile, "cpu", seed=0, progress=True)
+        assert buf.num_views == views
+        return views / (time.perf_counter() - start)
+
+    bare()
+    bare_ips, fill_ips = [], []
+    for k in range(2):
+        bare_ips.append(bare())
+        fill_ips.append(benchmark.pedantic(fill, rounds=1, iterations=1) if k == 0 else fill())
+    ratio = max(fill_ips) / max(bare_ips)
+    benchmark.extra_info.update(fill_images_per_s=max(fill_ips), backbone_images_per_s=max(bare_ips),
+                                fill_vs_backbone_ratio=ratio,
+                                fill_features_per_s=max(fill_ips) * profile.samples_per_image)
+    print(f"\nfill {max(fill_ips):.1f} img/s, bare xfeat {max(bare_ips):.1f} img/s (320x240), ratio {ratio:.2f}")
+    assert ratio >= 0.8
+
+
+POSE_CASES = [(b, f) for b in BACKENDS for f in (0.5, 0.2)]
+
+
+@pytest.mark.parametrize("backend, inlier_frac", POSE_CASES)
+def test_pose_solver_speed_and_accuracy(benchmark, backend, inlier_frac):
+    rng = np.random.default_rng(0)
+    queries = [grid_correspondences(rng, inlier_frac) for _ in range(20)]
+    solver = PoseSolver(backend, threshold_px=10.0, threads=2)
+    errors, seconds = [], []
+
+    def solve_all():
+        errors.clear()
+        seconds.clear()
+        for px, world, K, T in queries:
+            r = solver.solve(px, world, K)
+            seconds.append(r.seconds)
+            errors.append(np.inf if r.failed else np.linalg.norm(r.cam_to_world[:3, 3] - T[:3, 3]))
+
+    benchmark.pedantic(solve_all, rounds=1, iterations=1)
+    ms, cm = 1000 * float(np.median(seconds)), 100 * float(np.median(errors))
+    benchmark.extra_info.update(ms_per_query=ms, median_error_cm=cm, queries_per_s=1000 / ms,
+                                default=backend == DEFAULT_BACKEND)
+    print(f"\n{backend:9s} {inlier_frac:.0%} inliers: {ms:6.1f} ms/query, median error {cm:.3f} cm")
+    assert cm <= 0.2

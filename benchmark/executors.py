@@ -43,9 +43,20 @@ def run_pool(jobs: Sequence[Job], workers: int, desc: str = "suite") -> list[dic
     with ProcessPoolExecutor(max_workers=workers, mp_context=ctx) as pool, _bar(len(jobs), desc) as bar:
         futures = {pool.submit(run_job, job): i for i, job in enumerate(jobs)}
         for future in as_completed(futures):
-            rows[futures[future]] = future.result()
+            try:
+                rows[futures[future]] = future.result()
+            except Exception as exc:  # a worker died (killed, out of memory): the pool is broken
+                rows[futures[future]] = _lost_row(jobs[futures[future]], exc)
             bar.update()
     return [r for r in rows if r is not None]
+
+
+def _lost_row(job: Job, exc: BaseException) -> dict[str, Any]:
+    """The row of a job that died outside run_job's own error handling (nothing was recorded for it;
+    a rerun runs it again)."""
+    text = str(exc).strip().splitlines()
+    return {"suite": job.suite, "method": job.method, "scene": job.scene_name, "seed": job.seed,
+            "status": "failed", "error": f"executor: {text[-1] if text else type(exc).__name__}"}
 
 
 def run_submitit(jobs: Sequence[Job], folder: Path, cluster: str, slurm: dict[str, Any],
@@ -70,8 +81,7 @@ def run_submitit(jobs: Sequence[Job], folder: Path, cluster: str, slurm: dict[st
             try:
                 rows.append(handle.result())
             except Exception as exc:  # the job died outside run_job's own error handling (killed, node lost)
-                rows.append({"suite": job.suite, "method": job.method, "scene": job.scene_name, "seed": job.seed,
-                             "status": "failed", "error": f"executor: {str(exc).strip().splitlines()[-1:]}"})
+                rows.append(_lost_row(job, exc))
             bar.update()
     return rows
 

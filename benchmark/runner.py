@@ -14,7 +14,8 @@ import random
 import shutil
 import time
 import traceback
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -116,7 +117,35 @@ def _summary_row(job: Job, status: str, summary: dict | None = None, **extra: An
 
 def run_job(job: Job, phase: PhaseCallback | None = None) -> dict[str, Any]:
     """Run one job and record it; returns the job's summary row. Never raises for a failing method:
-    the failure is recorded (with its reason) and reported in the row."""
+    the failure is recorded (with its reason) and reported in the row.
+
+    Two runners given the same job (two ``scrbench run`` of one suite and output folder) take turns:
+    the second waits for the first, then finds the job done. Without the lock the second would wipe
+    the model folder the first is training into."""
+    with _job_lock(job):
+        return _run_job(job, phase)
+
+
+@contextmanager
+def _job_lock(job: Job) -> Iterator[None]:
+    """An exclusive ``flock`` on the job's lock file; the kernel drops it when the holder dies (SIGKILL
+    included), so an interrupted runner never leaves a stale lock."""
+    try:
+        import fcntl
+    except ImportError:  # pragma: no cover (not POSIX: no lock, runners must not share an output folder)
+        yield
+        return
+    path = Path(job.workdir) / "models" / job.suite / job.method / job.scene_name / f"seed{job.seed}.lock"
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with open(path, "a") as fh:
+        fcntl.flock(fh, fcntl.LOCK_EX)
+        try:
+            yield
+        finally:
+            fcntl.flock(fh, fcntl.LOCK_UN)
+
+
+def _run_job(job: Job, phase: PhaseCallback | None = None) -> dict[str, Any]:
     from benchmark.scoring.metrics import summarize
     from benchmark.scoring.records import QueryResults
     from benchmark.store import ResultStore, RunRecord

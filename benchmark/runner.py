@@ -51,11 +51,14 @@ class Job:
 
 
 def _profile(job: Job):
+    return _resolve_profile(job.profile, job.profile_overrides)
+
+
+def _resolve_profile(name: str, overrides: tuple[tuple[str, Any], ...]):
     from methods.profiles import get_profile
 
-    profile = get_profile(job.profile)
-    return profile.replace(name=f"{profile.name}+custom", **dict(job.profile_overrides)) \
-        if job.profile_overrides else profile
+    profile = get_profile(name)
+    return profile.replace(name=f"{profile.name}+custom", **dict(overrides)) if overrides else profile
 
 
 def create_job_method(job: Job):
@@ -79,12 +82,16 @@ def plan_jobs(suite: Suite, store: str | Path, workdir: str | Path, data_root: s
     if unknown:
         raise ScrbenchError(f"suite {suite.name!r}: unknown method(s) {', '.join(unknown)}; "
                             f"known: {', '.join(known)}")
+    overrides = tuple(sorted(suite.profile_overrides.items()))
+    try:  # a bad profile fails here, once, not inside every job after the progress bar started
+        _resolve_profile(suite.profile, overrides)
+    except ScrbenchError as exc:
+        raise ScrbenchError(f"suite {suite.name!r}: {exc}") from None
     cache = Path(workdir) / "scenes"
     scenes = []
     for spec in suite.scenes:
         path = resolve_scene(spec, data_root, cache)
         scenes.append((spec, path, load_scene(path).name))
-    overrides = tuple(sorted(suite.profile_overrides.items()))
     return [Job(suite=suite.name, method=m, scene_spec=spec, scene_path=str(path), scene_name=name, seed=seed,
                 profile=suite.profile, store=str(store), workdir=str(workdir), device=device,
                 profile_overrides=overrides)

@@ -63,9 +63,11 @@ def run_suite(suite_name: str | Path, scenes=(), methods=(), profile=None, seeds
     if seeds is not None:
         changes["seeds"] = tuple(range(seeds))
     suite = dataclasses.replace(suite, **changes)
-    store.parent.mkdir(parents=True, exist_ok=True)
-    ResultStore(store).close()  # fail early (one line) on a corrupt or newer database
+    if store.exists():
+        ResultStore(store).close()  # fail early (one line) on a corrupt or newer database
     jobs = plan_jobs(suite, store, out, data_root=data_root, device=device)
+    store.parent.mkdir(parents=True, exist_ok=True)
+    ResultStore(store).close()  # created here once the suite is sound, not by racing workers
     slurm = dict(suite.slurm)
     slurm.update({k: v for k, v in (("partition", slurm_partition), ("gpus", slurm_gpus),
                                      ("time_min", slurm_time)) if v is not None})

@@ -1,0 +1,140 @@
+"""Determinism (issue 7, part 3): the same seed and configuration on CPU gives identical estimates.
+
+Fast: ACE's own map/localize (buffer, augmentation, head, trainer, RANSAC) with the tests' stand-in
+backbone, twice from fresh method objects: every estimate agrees bit for bit; another seed differs,
+which shows the seed reaches training (otherwise "identical" would prove nothing).
+
+Slow: the real ACE (XFeat backbone) with a tiny profile on a tiny synthetic scene through
+``scrbench run``, twice, each into its own store and output folder (nothing shared but the inputs),
+in this process and across two fresh processes; poses and inlier counts compared exactly.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from benchmark.cli import main
+
+REPO = Path(__file__).resolve().parents[1]
+TINY = ('[profile_overrides]\nimage_height = 48\nbuffer_size = 4000\nsamples_per_image = 400\n'
+        'batch_size = 1000\nhead_width = 32\nepochs = 2\nransac_hypotheses = 16\n')
+
+
+def _need_ace() -> None:
+    from methods.registry import available_methods
+
+    if "ace" not in available_methods():
+        pytest.skip("method 'ace' is not registered yet")
+
+
+@pytest.fixture(scope="module")
+def scene(tmp_path_factory) -> Path:
+    synthetic = pytest.importorskip("datasets.synthetic", reason="synthetic scene generator not available")
+    cfg = synthetic.SyntheticConfig(width=64, height=48, n_mapping=12, n_query=4)
+    return Path(synthetic.generate_scene("outdoor", tmp_path_factory.mktemp("scene") / "outdoor", seed=1,
+                                         config=cfg, progress=False))
+
+
+def _suite(tmp_path: Path, scene: Path, seeds: str) -> Path:
+    path = tmp_path / "suite.toml"
+    path.write_text(f'name = "determinism"\nmethods = ["ace"]\nscenes = ["{scene}"]\nseeds = {seeds}\n'
+                    f'profile = "cpu"\n{TINY}')
+    return path
+
+
+def _args(suite: Path, folder: Path) -> list[str]:
+    return ["run", "--suite", str(suite), "--store", str(folder / "db.sqlite"), "--out", str(folder / "out"),
+            "--device", "cpu", "--json", "--no-report"]
+
+
+def _estimates(store: Path) -> dict[tuple[int, str], tuple[np.ndarray, int]]:
+    from benchmark.store import ResultStore
+
+    with ResultStore(store) as db:
+        runs = db.runs(status="done")
+        out = {}
+        for run_id, seed in zip(runs["run_id"], runs["seed"], strict=True):
+            for _, q in db.queries(run_id).iterrows():
+                out[(int(seed), q["frame_id"])] = (q["est_c2w"], int(q["inliers"]))
+    return out
+
+
+def _assert_identical(a: dict, b: dict) -> None:
+    assert a.keys() == b.keys() and a
+    for key in a:
+        pose_a, inliers_a = a[key]
+        pose_b, inliers_b = b[key]
+        # NaN (a failed query) equals NaN here; any other difference, however small, fails
+        assert np.array_equal(pose_a, pose_b, equal_nan=True), key
+        assert inliers_a == inliers_b, key
+
+
+def _ace_with_stand_in_backbone(seed: int):
+    from methods.ace import create_ace
+    from methods.profiles import get_profile
+    from tests.ace_helpers import TinyBackbone
+
+    profile = get_profile("cpu").replace(image_height=64, buffer_size=2000, samples_per_image=200,
+                                         batch_size=500, head_width=32, head_blocks=0, epochs=2)
+    method = create_ace(profile, device="cpu", seed=seed)
+    method._backbone = TinyBackbone()  # milliseconds instead of XFeat's seconds; the rest is ACE's code
+    return method
+
+
+def _map_and_localize(method, scene, workdir: Path) -> dict[tuple[int, str], tuple[np.ndarray, int]]:
+    model = method.map(scene, workdir, progress=False)
+    return {(method.config.seed, e.frame_id): (np.full((4, 4), np.nan) if e.cam_to_world is None
+                                               else e.cam_to_world, e.inliers)
+            for e in method.localize(model, scene.queries)}
+
+
+def test_ace_parts_same_seed_same_estimates(tmp_path):
+    from tests.ace_helpers import planar_scene
+
+    scene = planar_scene(tmp_path / "wall", n_mapping=6, n_queries=3)
+    first = _map_and_localize(_ace_with_stand_in_backbone(0), scene, tmp_path / "a")
+    second = _map_and_localize(_ace_with_stand_in_backbone(0), scene, tmp_path / "b")
+    _assert_identical(first, second)
+    assert any(np.isfinite(pose).all() for pose, _ in first.values()), "no query localized: nothing compared"
+    other = _map_and_localize(_ace_with_stand_in_backbone(1), scene, tmp_path / "c")
+    poses = lambda est: np.stack([p for _, (p, _) in sorted(est.items())])  # noqa: E731
+    assert not np.array_equal(poses(first), poses(other), equal_nan=True), "the seed does not reach ACE"
+
+
+@pytest.mark.slow
+def test_same_seed_same_estimates_on_cpu(scene, tmp_path, capsys):
+    _need_ace()
+    suite = _suite(tmp_path, scene, "[0]")
+    for name in ("a", "b"):
+        assert main(_args(suite, tmp_path / name)) == 0
+        rows = json.loads(capsys.readouterr().out)
+        assert [r["status"] for r in rows] == ["done"]
+    first, second = _estimates(tmp_path / "a" / "db.sqlite"), _estimates(tmp_path / "b" / "db.sqlite")
+    _assert_identical(first, second)
+    assert any(np.isfinite(pose).all() for pose, _ in first.values()), "no query localized: nothing compared"
+
+    other = _suite(tmp_path, scene, "[1]")
+    assert main(_args(other, tmp_path / "c")) == 0
+    capsys.readouterr()
+    third = _estimates(tmp_path / "c" / "db.sqlite")
+    poses = lambda est: np.stack([p for (_, f), (p, _) in sorted(est.items())])  # noqa: E731
+    assert not np.array_equal(poses(first), poses(third), equal_nan=True), "the seed does not reach ACE"
+
+
+@pytest.mark.slow
+def test_same_seed_same_estimates_across_processes(scene, tmp_path):
+    _need_ace()
+    suite = _suite(tmp_path, scene, "[0, 1]")
+    env = dict(os.environ, OMP_NUM_THREADS="2")
+    for name in ("a", "b"):
+        out = subprocess.run([sys.executable, "-m", "benchmark.cli", *_args(suite, tmp_path / name)], env=env,
+                             cwd=tmp_path, capture_output=True, text=True, timeout=600)
+        assert out.returncode == 0, out.stderr[-3000:]
+    _assert_identical(_estimates(tmp_path / "a" / "db.sqlite"), _estimates(tmp_path / "b" / "db.sqlite"))

@@ -1,0 +1,488 @@
+"""Faults and interruptions, with nothing lost (issue 7, part 2).
+
+A test-only plugin (``TOY_PLUGIN`` below, written into a temporary folder) provides tiny methods that
+train in milliseconds, can die for real half-way through training or localization (through
+``benchmark.faults.fault_point``), run out of memory, report divergence, or return garbage poses.
+
+Fast (default set): the runner's failure recording, in process; a SIGKILL inside the store's write
+transaction (a tiny child process); RANSAC on garbage; the trainer's NaN detection.
+Slow: ``scrbench run`` in subprocesses killed with SIGKILL during training, localization and the
+store write, then rerun; two writers at once (process pool, submitit's local executor, two separate
+runners); a pool worker killed; the same with ACE.
+
+After every scenario ``assert_store_sound`` checks the store the way a suspicious user would: SQLite
+integrity, every done run has exactly n_queries query rows and a summary, no orphan rows, no key
+done twice.
+"""
+
+from __future__ import annotations
+
+import importlib.util
+import json
+import os
+import signal
+import sqlite3
+import subprocess
+import sys
+import textwrap
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from benchmark.faults import FAULT_ENV, FAULT_ONCE_ENV
+
+REPO = Path(__file__).resolve().parents[1]
+
+TOY_PLUGIN = textwrap.dedent('''
+    """Test-only scrbench methods for the reliability tests."""
+    import os
+    import time
+    from dataclasses import dataclass
+
+    import numpy as np
+
+    from benchmark.faults import fault_point
+    from methods.base import Estimate, Method, Model
+
+
+    @dataclass(frozen=True)
+    class ToyConfig:
+        behaviour: str = "ok"
+        seed: int = 0
+
+
+    class Toy(Method):
+        """Model = the mapping poses; each query gets a mapping pose. Sleeps on request
+        (TOY_MAP_SECONDS, TOY_QUERY_SECONDS) so that runs overlap or can be killed mid-way."""
+
+        family = "toy"
+
+        def map(self, scene, workdir):
+            behaviour = self.config.behaviour
+            if behaviour == "torch-oom":
+                import torch
+                raise torch.OutOfMemoryError("CUDA out of memory. Tried to allocate 20.00 GiB")
+            if behaviour == "memory":
+                raise MemoryError("cannot allocate 8 GiB for the training buffer")
+            if behaviour == "diverge":
+                raise FloatingPointError("training loss is NaN at iteration 3")
+            poses = np.stack([f.cam_to_world for f in scene.mapping])
+            path = workdir / "toy.bin"
+            with open(path, "wb") as fh:
+                fh.write(poses[: len(poses) // 2].tobytes())  # half the model is on disk ...
+                fh.flush()
+                time.sleep(float(os.environ.get("TOY_MAP_SECONDS", "0")))
+                fault_point("toy:map")  # ... when the runner dies during training
+                fh.write(poses[len(poses) // 2:].tobytes())
+            return Model([path], {"backbone": "none", "n_poses": len(poses)})
+
+        def localize(self, model, frames):
+            poses = np.fromfile(model.files[0]).reshape(-1, 4, 4)
+            if len(poses) != model.meta["n_poses"]:  # someone else rewrote the model under our feet
+                raise RuntimeError(f"model file {model.files[0]} holds {len(poses)} poses, not "
+                                   f"{model.meta['n_poses']}")
+            garbage = [None, np.full((4, 4), np.nan), np.zeros((4, 4)), np.full((4, 4), np.inf),
+                       np.arange(16.0).reshape(4, 4)]
+            out = []
+            for i, frame in enumerate(frames):
+                if i == 1:
+                    fault_point("toy:localize")  # one query localized, the others not
+                time.sleep(float(os.environ.get("TOY_QUERY_SECONDS", "0")))
+                if self.config.behaviour == "garbage":
+                    pose = garbage[i % len(garbage)]
+                else:
+                    pose = poses[i % len(poses)]
+                out.append(Estimate(frame.id, pose, inliers=100, seconds=1e-3))
+            if self.config.behaviour == "short":
+                out = out[:-1]
+            return out
+
+
+    def _factory(behaviour):
+        def create(profile, device=None):
+            return Toy("toy", ToyConfig(behaviour))
+        return create
+
+
+    create_ok = _factory("ok")
+    create_torch_oom = _factory("torch-oom")
+    create_memory = _factory("memory")
+    create_diverge = _factory("diverge")
+    create_garbage = _factory("garbage")
+    create_short = _factory("short")
+''')
+
+#: method name -> factory attribute in the plugin module
+TOY_METHODS = {"toy": "create_ok", "toy-torch-oom": "create_torch_oom", "toy-memory": "create_memory",
+               "toy-diverge": "create_diverge", "toy-garbage": "create_garbage", "toy-short": "create_short"}
+N_MAPPING, N_QUERY = 12, 4
+
+
+# -- fixtures ------------------------------------------------------------------------------------------
+
+@pytest.fixture(scope="module")
+def plugin_site(tmp_path_factory) -> Path:
+    """The plugin laid out as pip installs it (module + dist-info with the entry points)."""
+    site = tmp_path_factory.mktemp("toy-plugin")
+    (site / "scrbench_toy.py").write_text(TOY_PLUGIN)
+    dist = site / "scrbench_toy-0.1.0.dist-info"
+    dist.mkdir()
+    (dist / "METADATA").write_text("Metadata-Version: 2.1\nName: scrbench-toy\nVersion: 0.1.0\n")
+    (dist / "entry_points.txt").write_text(
+        "[scrbench.methods]\n" + "".join(f"{n} = scrbench_toy:{a}\n" for n, a in TOY_METHODS.items()))
+    return site
+
+
+@pytest.fixture(scope="module")
+def toy_registered(plugin_site):
+    """The toy methods registered in this process (for the in-process runner tests)."""
+    from methods import registry
+
+    spec = importlib.util.spec_from_file_location("scrbench_toy", plugin_site / "scrbench_toy.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    registry.available_methods()  # load the built-ins first
+    for name, attr in TOY_METHODS.items():
+        registry.register_method(name, getattr(module, attr), origin="test:reliability")
+    yield
+    registry.reset_for_tests()
+
+
+@pytest.fixture(scope="module")
+def scenes(tmp_path_factory) -> list[Path]:
+    synthetic = pytest.importorskip("datasets.synthetic", reason="synthetic scene generator not available")
+    root = tmp_path_factory.mktemp("scenes")
+    cfg = synthetic.SyntheticConfig(width=64, height=48, n_mapping=N_MAPPING, n_query=N_QUERY)
+    return [Path(synthetic.generate_scene(kind, root / kind, seed=seed, config=cfg, progress=False))
+            for kind, seed in (("outdoor", 1), ("indoor", 2))]
+
+
+def _env(plugin_site: Path, **extra: str) -> dict[str, str]:
+    env = {k: v for k, v in os.environ.items() if k not in (FAULT_ENV, FAULT_ONCE_ENV)}
+    env["PYTHONPATH"] = os.pathsep.join([str(plugin_site), str(REPO), env.get("PYTHONPATH", "")])
+    env.update(OMP_NUM_THREADS="1", MKL_NUM_THREADS="1", **extra)
+    return env
+
+
+# -- checks --------------------------------------------------------------------------------------------
+
+def assert_store_sound(path: Path, n_queries: int = N_QUERY) -> list[tuple]:
+    """Integrity, no half-written run, no orphans, no key done twice; returns the done runs' keys."""
+    db = sqlite3.connect(path)
+    try:
+        assert db.execute("PRAGMA integrity_check").fetchone()[0] == "ok"
+        assert db.execute("PRAGMA foreign_key_check").fetchall() == []
+        orphans = db.execute("SELECT COUNT(*) FROM queries WHERE run_id NOT IN (SELECT id FROM runs)").fetchone()[0]
+        orphans += db.execute("SELECT COUNT(*) FROM summaries WHERE run_id NOT IN (SELECT id FROM runs)").fetchone()[0]
+        assert orphans == 0
+        done = db.execute("SELECT id, suite, method, config_hash, scene, seed FROM runs "
+                          "WHERE status = 'done'").fetchall()
+        for run_id, *_ in done:
+            rows = db.execute("SELECT COUNT(*) FROM queries WHERE run_id = ?", (run_id,)).fetchone()[0]
+            assert rows == n_queries, f"run {run_id}: {rows} query rows, expected {n_queries}"
+            assert db.execute("SELECT COUNT(*) FROM summaries WHERE run_id = ?", (run_id,)).fetchone()[0] > 0
+        keys = [tuple(r[1:]) for r in done]
+        assert len(keys) == len(set(keys)), "a job is recorded as done twice"
+        failed = db.execute("SELECT COUNT(*) FROM queries JOIN runs ON runs.id = queries.run_id "
+                            "WHERE runs.status = 'failed'").fetchone()[0]
+        assert failed == 0, "a failed run has query rows"
+        return keys
+    finally:
+        db.close()
+
+
+def _done_runs(path: Path) -> dict[tuple, int]:
+    db = sqlite3.connect(path)
+    try:
+        rows = db.execute("SELECT id, method, scene, seed FROM runs WHERE status = 'done'").fetchall()
+    finally:
+        db.close()
+    return {(m, s, seed): run_id for run_id, m, s, seed in rows}
+
+
+# -- fast: the runner records failures, in process ---------------------------------------------------
+
+def _jobs(tmp_path: Path, methods: tuple[str, ...], scenes: list[Path], seeds=(0,)):
+    from benchmark.runner import plan_jobs
+    from benchmark.suites import Suite
+
+    suite = Suite(name="reliability", methods=methods, scenes=tuple(str(s) for s in scenes), seeds=tuple(seeds))
+    return plan_jobs(suite, tmp_path / "db.sqlite", tmp_path / "out")
+
+
+@pytest.mark.parametrize("method, reason", [
+    ("toy-torch-oom", "out of memory: CUDA out of memory. Tried to allocate 20.00 GiB"),
+    ("toy-memory", "out of memory: cannot allocate 8 GiB for the training buffer"),
+    ("toy-diverge", "FloatingPointError: training loss is NaN at iteration 3"),
+    ("toy-short", "ScrbenchError: method 'toy-short' returned estimates that do not match the queries"),
+])
+def test_failing_job_is_recorded_with_its_reason_and_the_suite_goes_on(method, reason, toy_registered, scenes,
+                                                                        tmp_path):
+    from benchmark.executors import execute
+    from benchmark.store import ResultStore
+
+    jobs = _jobs(tmp_path, ("toy", method, "toy"), scenes[:1], seeds=(0,))
+    # "toy" twice in the suite is one job key: the planner keeps it twice, the second is served from the store
+    rows = execute(jobs)
+    assert [r["status"] for r in rows] == ["done", "failed", "cached"]
+    assert rows[1]["error"] == reason
+    with ResultStore(tmp_path / "db.sqlite") as db:
+        runs = db.runs()
+    failed = runs[runs["status"] == "failed"]
+    assert list(failed["method"]) == [method] and list(failed["error"]) == [reason]
+    assert "Traceback" in failed.iloc[0]["extra"]["traceback"]  # the details are kept for --debug-ish reading
+    assert_store_sound(tmp_path / "db.sqlite")
+
+
+def test_garbage_poses_are_failures_in_the_scores(toy_registered, scenes, tmp_path):
+    """None, NaN, zero, infinite and non-rotation matrices: the run is done, the queries are scored, the
+    non-finite ones count as not localized and nothing crashes."""
+    from benchmark.executors import execute
+    from benchmark.store import ResultStore
+
+    (row,) = execute(_jobs(tmp_path, ("toy-garbage",), scenes[:1]))
+    assert row["status"] == "done", row
+    assert row["localized_pct"] == pytest.approx(100 * 1 / N_QUERY)  # query 2 of 4 (zeros) is "a pose"
+    with ResultStore(tmp_path / "db.sqlite") as db:
+        q = db.queries(row["run_id"])
+    assert len(q) == N_QUERY
+    assert np.isinf(q["t_err_m"].to_numpy()[[0, 1, 3]]).all() and np.isfinite(q["t_err_m"].to_numpy()[2])
+    assert_store_sound(tmp_path / "db.sqlite")
+
+
+def test_pose_solver_on_garbage_correspondences_fails_without_raising():
+    """RANSAC on noise, on too few points, on NaN: a failed pose, never an exception."""
+    from methods.common.pose_solver import PoseSolver
+
+    rng = np.random.default_rng(0)
+    K = np.array([[50.0, 0, 32], [0, 50.0, 24], [0, 0, 1]])
+    cases = {
+        "noise": (rng.uniform(0, 64, (500, 2)), rng.normal(0, 1e3, (500, 3))),
+        "too few": (rng.uniform(0, 64, (3, 2)), rng.normal(0, 1, (3, 3))),
+        "all NaN": (np.full((200, 2), np.nan), np.full((200, 3), np.nan)),
+        "degenerate (one point)": (np.full((200, 2), 10.0), np.ones((200, 3))),
+        "empty": (np.zeros((0, 2)), np.zeros((0, 3))),
+    }
+    for backend in ("opencv", "pycolmap"):
+        solver = PoseSolver(backend)
+        for name, (p2, p3) in cases.items():
+            result = solver.solve(p2, p3, K)
+            if not result.failed:  # noise may give *a* pose; it must at least be finite
+                assert np.isfinite(result.cam_to_world).all(), (backend, name)
+
+
+def _nan_loss(head, batch, tau, profile):
+    import torch
+
+    out = head(batch.features)
+    return out.sum() * float("nan"), torch.ones(len(out), dtype=torch.bool)
+
+
+@pytest.mark.xfail(strict=True, reason="methods/common/trainer.py HeadTrainer does not detect a non-finite "
+                                       "loss: a diverged ACE/EGFS run trains on and is stored as 'done' with "
+                                       "every query failed instead of 'failed' with the reason")
+def test_trainer_reports_a_nan_loss(tmp_path):
+    import torch
+
+    from methods.common.buffer import fill_buffer
+    from methods.common.heads import RegressionHead
+    from methods.common.trainer import HeadTrainer
+    from methods.profiles import get_profile
+    from tests.ace_helpers import TinyBackbone, planar_scene
+
+    profile = get_profile("cpu").replace(image_height=64, buffer_size=1000, samples_per_image=200,
+                                         batch_size=500, head_width=16, cpu_bf16=False)
+    scene = planar_scene(tmp_path / "wall", n_mapping=3, n_queries=1)
+    buf = fill_buffer(scene.mapping, TinyBackbone(), profile, "cpu", seed=0, progress=False)
+    head = RegressionHead(16, profile.head_width, 1, torch.zeros(3))
+    trainer = HeadTrainer(head, profile, 1, len(buf), "cpu", loss_fn=_nan_loss)
+    with pytest.raises(Exception, match=r"(?i)nan|finite|diverg"):
+        trainer.train_epochs(buf, 1, progress=False)
+
+
+_STORE_KILL_CHILD = textwrap.dedent('''
+    import sys, time
+    import numpy as np
+    from benchmark.scoring.records import QueryResults
+    from benchmark.store import ResultStore, RunRecord
+
+    def run(seed):
+        return RunRecord(suite="s", method="m", family="f", config={}, config_hash="h", scene="sc",
+                         dataset="d", seed=seed, profile="p", code_version="0", device="cpu", host="h",
+                         backbone=None, started_at=time.time(), finished_at=time.time(), status="done")
+
+    n = 50
+    res = QueryResults([f"q{i}" for i in range(n)], np.tile(np.eye(4), (n, 1, 1)),
+                       np.tile(np.eye(4), (n, 1, 1)), np.zeros(n, np.int64), np.zeros(n))
+    with ResultStore(sys.argv[1]) as db:
+        for seed in range(3):
+            db.record(run(seed), res, {"median_t_cm": 0.0})
+            print(seed, flush=True)
+''')
+
+
+def test_sigkill_inside_the_store_transaction_leaves_nothing_half_written(tmp_path):
+    """A real SIGKILL between inserting the rows of a run and committing them: the run is absent,
+    the runs committed before it are intact, and the store takes new writes."""
+    store = tmp_path / "db.sqlite"
+    env = {k: v for k, v in os.environ.items() if k not in (FAULT_ENV, FAULT_ONCE_ENV)}
+    env[FAULT_ENV] = "store:record@2"
+    child = subprocess.run([sys.executable, "-c", _STORE_KILL_CHILD, str(store)], env=env, cwd=REPO,
+                           capture_output=True, text=True, timeout=120)
+    assert child.returncode == -signal.SIGKILL, child.stderr
+    assert child.stdout.split() == ["0"]  # the first run committed, the second died uncommitted
+    keys = assert_store_sound(store, n_queries=50)
+    assert [k[-1] for k in keys] == [0]
+    env.pop(FAULT_ENV)
+    again = subprocess.run([sys.executable, "-c", _STORE_KILL_CHILD, str(store)], env=env, cwd=REPO,
+                           capture_output=True, text=True, timeout=120)
+    assert again.returncode == 0, again.stderr
+    assert sorted(k[-1] for k in assert_store_sound(store, n_queries=50)) == [0, 1, 2]
+
+
+# -- slow: `scrbench run` killed and rerun -------------------------------------------------------------
+
+def _suite(tmp_path: Path, scenes: list[Path], methods=("toy",), seeds=2, extra: str = "") -> Path:
+    path = tmp_path / "suite.toml"
+    path.write_text(f'name = "faults"\nmethods = {json.dumps(list(methods))}\n'
+                    f'scenes = {json.dumps([str(s) for s in scenes])}\nseeds = {seeds}\nprofile = "cpu"\n{extra}')
+    return path
+
+
+def _run_args(suite: Path, tmp_path: Path, *extra: str, out: str = "out") -> list[str]:
+    return [sys.executable, "-m", "benchmark.cli", "run", "--suite", str(suite), "--store",
+            str(tmp_path / "db.sqlite"), "--out", str(tmp_path / out), "--json", "--no-report", *extra]
+
+
+def _run(args: list[str], env: dict[str, str], cwd: Path, timeout: float = 600) -> subprocess.CompletedProcess:
+    return subprocess.run(args, env=env, cwd=cwd, capture_output=True, text=True, timeout=timeout)
+
+
+KILLS = {
+    # fault point -> (spec, jobs finished before the kill, with the in-process executor)
+    "training": ("toy:map@3", 2),
+    "localization (plugin)": ("toy:localize@2", 1),
+    "localization (runner)": ("runner:localize@4", 3),
+    "store write": ("store:record@2", 1),
+}
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("where", list(KILLS))
+def test_killed_runner_resumes_and_keeps_every_finished_job_once(where, plugin_site, scenes, tmp_path):
+    spec, finished = KILLS[where]
+    suite = _suite(tmp_path, scenes, seeds=2)  # 2 scenes x 2 seeds = 4 jobs
+    store = tmp_path / "db.sqlite"
+    killed = _run(_run_args(suite, tmp_path), _env(plugin_site, **{FAULT_ENV: spec}), tmp_path)
+    assert killed.returncode == -signal.SIGKILL, killed.stderr[-2000:]
+    assert len(assert_store_sound(store)) == finished
+    before = _done_runs(store)
+    rerun = _run(_run_args(suite, tmp_path), _env(plugin_site), tmp_path)
+    assert rerun.returncode == 0, rerun.stderr[-2000:]
+    rows = json.loads(rerun.stdout)
+    assert sorted(r["status"] for r in rows) == sorted(["cached"] * finished + ["done"] * (4 - finished))
+    after = _done_runs(store)
+    assert len(assert_store_sound(store)) == 4 and len(after) == 4
+    assert all(after[k] == v for k, v in before.items())  # finished jobs kept, not redone
+    again = json.loads(_run(_run_args(suite, tmp_path), _env(plugin_site), tmp_path).stdout)
+    assert [r["status"] for r in again] == ["cached"] * 4
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("executor", [["--executor", "pool", "--jobs", "2"], ["--executor", "submitit-local"]],
+                         ids=["pool", "submitit-local"])
+def test_parallel_writers_lose_and_duplicate_nothing(executor, plugin_site, scenes, tmp_path):
+    suite = _suite(tmp_path, scenes, seeds=3)  # 6 jobs, writing while the others train
+    env = _env(plugin_site, TOY_MAP_SECONDS="0.3", TOY_QUERY_SECONDS="0.05")
+    out = _run(_run_args(suite, tmp_path, *executor), env, tmp_path)
+    assert out.returncode == 0, out.stderr[-3000:]
+    rows = json.loads(out.stdout)
+    assert [r["status"] for r in rows] == ["done"] * 6
+    assert len(set(r["run_id"] for r in rows)) == 6
+    assert len(assert_store_sound(tmp_path / "db.sqlite")) == 6
+
+
+@pytest.mark.slow
+def test_two_runners_on_one_suite_at_once(plugin_site, scenes, tmp_path):
+    """Two `scrbench run` processes on the same suite, store and output folder, the second started while
+    the first trains its first job: each job is done once in the store, and both runners end
+    successfully reporting the same run ids (the second waits for, then reuses, the first's jobs)."""
+    suite = _suite(tmp_path, scenes, seeds=2)
+    env = _env(plugin_site, TOY_MAP_SECONDS="1.5")
+
+    def start() -> subprocess.Popen:
+        return subprocess.Popen(_run_args(suite, tmp_path), env=env, cwd=tmp_path, stdout=subprocess.PIPE,
+                                stderr=subprocess.PIPE, text=True)
+
+    first = start()
+    deadline = time.monotonic() + 120
+    while not any((tmp_path / "out" / "models").rglob("toy.bin")) and time.monotonic() < deadline:
+        time.sleep(0.02)
+    procs = [first, start()]
+    results = [p.communicate(timeout=600) for p in procs]
+    for p, (stdout, stderr) in zip(procs, results, strict=True):
+        assert p.returncode == 0, stderr[-3000:] + stdout
+    ids = [sorted(r["run_id"] for r in json.loads(stdout)) for stdout, _ in results]
+    assert ids[0] == ids[1] and len(set(ids[0])) == 4
+    assert len(assert_store_sound(tmp_path / "db.sqlite")) == 4
+
+
+@pytest.mark.slow
+def test_pool_worker_killed_is_a_failed_job_and_the_rerun_completes(plugin_site, scenes, tmp_path):
+    suite = _suite(tmp_path, scenes, seeds=2)
+    env = _env(plugin_site, **{FAULT_ENV: "toy:map", FAULT_ONCE_ENV: str(tmp_path / "fired")})
+    out = _run(_run_args(suite, tmp_path, "--jobs", "2"), env, tmp_path)
+    assert (tmp_path / "fired").exists()
+    assert 0 < out.returncode < 5, out.stderr[-3000:]  # exit status = failed jobs; no traceback
+    assert "Traceback" not in out.stderr
+    rows = json.loads(out.stdout)
+    assert len(rows) == 4 and any(r["status"] == "failed" for r in rows)
+    assert_store_sound(tmp_path / "db.sqlite")
+    rerun = _run(_run_args(suite, tmp_path, "--jobs", "2"), env, tmp_path)  # the fault is spent
+    assert rerun.returncode == 0, rerun.stderr[-3000:]
+    assert len(assert_store_sound(tmp_path / "db.sqlite")) == 4
+
+
+# -- slow: the same with ACE ---------------------------------------------------------------------------
+
+ACE_TINY = ('[profile_overrides]\nimage_height = 48\nbuffer_size = 4000\nsamples_per_image = 400\n'
+            'batch_size = 1000\nhead_width = 32\nepochs = 2\nransac_hypotheses = 16\n')
+
+
+def _need_ace() -> None:
+    from methods.registry import available_methods
+
+    if "ace" not in available_methods():
+        pytest.skip("method 'ace' is not registered yet")
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("where", ["training (timed kill)", "store write"])
+def test_ace_run_killed_and_resumed(where, plugin_site, scenes, tmp_path):
+    _need_ace()
+    suite = _suite(tmp_path, scenes[:1], methods=("ace",), seeds=2, extra=ACE_TINY)
+    store = tmp_path / "db.sqlite"
+    if where == "store write":
+        killed = _run(_run_args(suite, tmp_path), _env(plugin_site, **{FAULT_ENV: "store:record@2"}), tmp_path)
+        assert killed.returncode == -signal.SIGKILL, killed.stderr[-2000:]
+        assert len(assert_store_sound(store)) == 1
+    else:
+        proc = subprocess.Popen(_run_args(suite, tmp_path), env=_env(plugin_site), cwd=tmp_path,
+                                stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        models = tmp_path / "out" / "models" / "faults" / "ace"
+        deadline = time.monotonic() + 300
+        while not any(models.glob("*/seed1-*")) and proc.poll() is None and time.monotonic() < deadline:
+            time.sleep(0.05)  # seed 1's model folder appears as its training starts
+        time.sleep(0.5)
+        assert proc.poll() is None, "the runner ended before it could be killed"
+        proc.send_signal(signal.SIGKILL)
+        proc.wait()
+        assert len(assert_store_sound(store)) == 1
+    before = _done_runs(store)
+    rerun = _run(_run_args(suite, tmp_path), _env(plugin_site), tmp_path)
+    assert rerun.returncode == 0, rerun.stderr[-2000:]
+    assert sorted(r["status"] for r in json.loads(rerun.stdout)) == ["cached", "done"]
+    after = _done_runs(store)
+    assert len(assert_store_sound(store)) == 2 and all(after[k] == v for k, v in before.items())

@@ -227,9 +227,12 @@ def _query_results(cls, estimates, frames):
 
 def _describe_failure(exc: BaseException) -> str:
     name = type(exc).__name__
+    text = str(exc).strip().splitlines()
     if name == "OutOfMemoryError" or isinstance(exc, MemoryError):
         return f"out of memory: {exc}".strip()
-    text = str(exc).strip().splitlines()
+    if isinstance(exc, RuntimeError) and text and "can't allocate memory" in text[0]:
+        # torch's CPU allocator raises a plain RuntimeError ("[enforce fail at alloc_cpu.cpp] ...")
+        return f"out of memory: {text[0]}"
     return f"{name}: {text[0]}" if text else name
 
 

@@ -20,6 +20,7 @@ from __future__ import annotations
 import importlib.util
 import json
 import os
+import re
 import signal
 import sqlite3
 import subprocess
@@ -64,6 +65,9 @@ TOY_PLUGIN = textwrap.dedent('''
             if behaviour == "torch-oom":
                 import torch
                 raise torch.OutOfMemoryError("CUDA out of memory. Tried to allocate 20.00 GiB")
+            if behaviour == "torch-alloc":  # a real allocation failure of torch's CPU allocator
+                import torch
+                torch.empty((10**13, 64), dtype=torch.float16)
             if behaviour == "memory":
                 raise MemoryError("cannot allocate 8 GiB for the training buffer")
             if behaviour == "diverge":
@@ -109,6 +113,7 @@ TOY_PLUGIN = textwrap.dedent('''
     create_ok = _factory("ok")
     create_torch_oom = _factory("torch-oom")
     create_memory = _factory("memory")
+    create_torch_alloc = _factory("torch-alloc")
     create_diverge = _factory("diverge")
     create_garbage = _factory("garbage")
     create_short = _factory("short")
@@ -116,6 +121,7 @@ TOY_PLUGIN = textwrap.dedent('''
 
 #: method name -> factory attribute in the plugin module
 TOY_METHODS = {"toy": "create_ok", "toy-torch-oom": "create_torch_oom", "toy-memory": "create_memory",
+               "toy-torch-alloc": "create_torch_alloc",
                "toy-diverge": "create_diverge", "toy-garbage": "create_garbage", "toy-short": "create_short"}
 N_MAPPING, N_QUERY = 12, 4
 
@@ -150,13 +156,20 @@ def toy_registered(plugin_site):
     registry.reset_for_tests()
 
 
-@pytest.fixture(scope="module")
-def scenes(tmp_path_factory) -> list[Path]:
+def _synthetic(root: Path, kind: str, seed: int) -> Path:
     synthetic = pytest.importorskip("datasets.synthetic", reason="synthetic scene generator not available")
-    root = tmp_path_factory.mktemp("scenes")
     cfg = synthetic.SyntheticConfig(width=64, height=48, n_mapping=N_MAPPING, n_query=N_QUERY)
-    return [Path(synthetic.generate_scene(kind, root / kind, seed=seed, config=cfg, progress=False))
-            for kind, seed in (("outdoor", 1), ("indoor", 2))]
+    return Path(synthetic.generate_scene(kind, root / kind, seed=seed, config=cfg, progress=False))
+
+
+@pytest.fixture(scope="module")
+def scene(tmp_path_factory) -> Path:
+    return _synthetic(tmp_path_factory.mktemp("scene"), "outdoor", 1)
+
+
+@pytest.fixture(scope="module")
+def scenes(scene, tmp_path_factory) -> list[Path]:
+    return [scene, _synthetic(tmp_path_factory.mktemp("scene"), "indoor", 2)]
 
 
 def _env(plugin_site: Path, **extra: str) -> dict[str, str]:
@@ -213,36 +226,55 @@ def _jobs(tmp_path: Path, methods: tuple[str, ...], scenes: list[Path], seeds=(0
 
 
 @pytest.mark.parametrize("method, reason", [
-    ("toy-torch-oom", "out of memory: CUDA out of memory. Tried to allocate 20.00 GiB"),
-    ("toy-memory", "out of memory: cannot allocate 8 GiB for the training buffer"),
-    ("toy-diverge", "FloatingPointError: training loss is NaN at iteration 3"),
-    ("toy-short", "ScrbenchError: method 'toy-short' returned estimates that do not match the queries"),
+    ("toy-torch-oom", r"out of memory: CUDA out of memory\. Tried to allocate 20\.00 GiB"),
+    ("toy-torch-alloc", r"out of memory: .*can't allocate memory: you tried to allocate 1280000000000000 bytes.*"),
+    ("toy-memory", r"out of memory: cannot allocate 8 GiB for the training buffer"),
+    ("toy-diverge", r"FloatingPointError: training loss is NaN at iteration 3"),
+    ("toy-short", r"ScrbenchError: method 'toy-short' returned estimates that do not match the queries"),
 ])
-def test_failing_job_is_recorded_with_its_reason_and_the_suite_goes_on(method, reason, toy_registered, scenes,
+def test_failing_job_is_recorded_with_its_reason_and_the_suite_goes_on(method, reason, toy_registered, scene,
                                                                         tmp_path):
     from benchmark.executors import execute
     from benchmark.store import ResultStore
 
-    jobs = _jobs(tmp_path, ("toy", method, "toy"), scenes[:1], seeds=(0,))
+    jobs = _jobs(tmp_path, ("toy", method, "toy"), [scene], seeds=(0,))
     # "toy" twice in the suite is one job key: the planner keeps it twice, the second is served from the store
     rows = execute(jobs)
     assert [r["status"] for r in rows] == ["done", "failed", "cached"]
-    assert rows[1]["error"] == reason
+    assert re.fullmatch(reason, rows[1]["error"]), rows[1]["error"]
     with ResultStore(tmp_path / "db.sqlite") as db:
         runs = db.runs()
     failed = runs[runs["status"] == "failed"]
-    assert list(failed["method"]) == [method] and list(failed["error"]) == [reason]
-    assert "Traceback" in failed.iloc[0]["extra"]["traceback"]  # the details are kept for --debug-ish reading
+    assert list(failed["method"]) == [method] and list(failed["error"]) == [rows[1]["error"]]
+    assert "Traceback" in failed.iloc[0]["extra"]["traceback"]  # the details are kept with the run
     assert_store_sound(tmp_path / "db.sqlite")
 
 
-def test_garbage_poses_are_failures_in_the_scores(toy_registered, scenes, tmp_path):
+def test_ace_out_of_memory_is_a_failed_job(toy_registered, scene, tmp_path):
+    """The real ACE asked for a training buffer no machine has: torch's allocator fails at once, the job
+    is recorded as failed "out of memory", and the next job of the suite runs."""
+    from benchmark.executors import execute
+    from benchmark.runner import plan_jobs
+    from benchmark.suites import Suite
+    from methods.registry import available_methods
+
+    if "ace" not in available_methods():
+        pytest.skip("method 'ace' is not registered yet")
+    suite = Suite(name="oom", methods=("ace", "toy"), scenes=(str(scene),),
+                  profile_overrides={"buffer_size": 10**13, "image_height": 48})
+    rows = execute(plan_jobs(suite, tmp_path / "db.sqlite", tmp_path / "out", device="cpu"))
+    assert [(r["method"], r["status"]) for r in rows] == [("ace", "failed"), ("toy", "done")]
+    assert rows[0]["error"].startswith("out of memory: ") and "allocate" in rows[0]["error"], rows[0]["error"]
+    assert_store_sound(tmp_path / "db.sqlite")
+
+
+def test_garbage_poses_are_failures_in_the_scores(toy_registered, scene, tmp_path):
     """None, NaN, zero, infinite and non-rotation matrices: the run is done, the queries are scored, the
     non-finite ones count as not localized and nothing crashes."""
     from benchmark.executors import execute
     from benchmark.store import ResultStore
 
-    (row,) = execute(_jobs(tmp_path, ("toy-garbage",), scenes[:1]))
+    (row,) = execute(_jobs(tmp_path, ("toy-garbage",), [scene]))
     assert row["status"] == "done", row
     assert row["localized_pct"] == pytest.approx(100 * 1 / N_QUERY)  # query 2 of 4 (zeros) is "a pose"
     with ResultStore(tmp_path / "db.sqlite") as db:
@@ -292,9 +324,9 @@ def test_trainer_reports_a_nan_loss(tmp_path):
     from methods.profiles import get_profile
     from tests.ace_helpers import TinyBackbone, planar_scene
 
-    profile = get_profile("cpu").replace(image_height=64, buffer_size=1000, samples_per_image=200,
-                                         batch_size=500, head_width=16, cpu_bf16=False)
-    scene = planar_scene(tmp_path / "wall", n_mapping=3, n_queries=1)
+    profile = get_profile("cpu").replace(image_height=64, buffer_size=400, samples_per_image=200,
+                                         batch_size=200, head_width=16, cpu_bf16=False)
+    scene = planar_scene(tmp_path / "wall", n_mapping=2, n_queries=1)
     buf = fill_buffer(scene.mapping, TinyBackbone(), profile, "cpu", seed=0, progress=False)
     head = RegressionHead(16, profile.head_width, 1, torch.zeros(3))
     trainer = HeadTrainer(head, profile, 1, len(buf), "cpu", loss_fn=_nan_loss)
@@ -360,7 +392,7 @@ def _run(args: list[str], env: dict[str, str], cwd: Path, timeout: float = 600) 
     return subprocess.run(args, env=env, cwd=cwd, capture_output=True, text=True, timeout=timeout)
 
 
-KILLS = {
+KILLS = {  # (ACE variants at the end of this file)
     # fault point -> (spec, jobs finished before the kill, with the in-process executor)
     "training": ("toy:map@3", 2),
     "localization (plugin)": ("toy:localize@2", 1),

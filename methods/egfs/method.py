@@ -209,7 +209,10 @@ class EgfsMethod(Method):
                 buffer = fill_buffer(frames, backbone, self.profile, device, cfg.seed + r, masks=masks,
                                      progress=progress, images=images)
             t1 = time.perf_counter()
+            cpu0 = time.process_time()
             stats = trainer.train_epochs(buffer, epochs, progress=progress)
+            # CPU time next to wall time: on shared cores the ratio of CPU times is the steadier one.
+            stats["cpu_seconds"] = time.process_time() - cpu0
             info: dict[str, Any] = {"round": r + 1, "epochs": epochs, "buffer_features": len(buffer),
                                     "buffer_seconds": t1 - t0, "train": stats,
                                     "masks_used": masks is not None}
@@ -274,11 +277,12 @@ class EgfsMethod(Method):
         """Masks of every mapping image after a round, and their statistics (timings, kept fractions,
         per-label keep fractions of the EGFS and quantile masks). ``None`` masks: all were empty."""
         start = time.perf_counter()
+        cpu_start = time.process_time()
         timings: dict[str, float] = {}
         masks: dict[int, np.ndarray] = {}
         counts: dict[str, dict[str, list[int]]] = {}
         prompts = 0
-        diagnostics = 0.0
+        diagnostics = diagnostics_cpu = 0.0
         stride = self.backbone().stride
         head.eval()
         for i, frame in enumerate(tqdm(frames, desc="masks", unit="img", disable=not progress, leave=False)):
@@ -287,7 +291,7 @@ class EgfsMethod(Method):
             masks[i] = step.refined
             prompts += len(step.prompts)
             if frame.labels is not None:
-                t0 = time.perf_counter()
+                t0, c0 = time.perf_counter(), time.process_time()
                 labels = load_labels(frame.labels)
                 compared = {"expanded": step.expanded, "refined": step.refined}
                 for q in DIAGNOSTIC_QUANTILES:
@@ -301,11 +305,13 @@ class EgfsMethod(Method):
                         acc[0] += kept
                         acc[1] += total
                 diagnostics += time.perf_counter() - t0
+                diagnostics_cpu += time.process_time() - c0
             if i == picture and record is not None:
                 record.append(step)
         kept = float(np.mean([m.mean() for m in masks.values()]))
         info: dict[str, Any] = {
             "seconds": time.perf_counter() - start - diagnostics,
+            "cpu_seconds": time.process_time() - cpu_start - diagnostics_cpu,
             **{f"{k}_seconds": v for k, v in timings.items()},
             "diagnostics_seconds": diagnostics,
             "kept_fraction": kept, "prompts_per_image": prompts / max(1, len(frames)),

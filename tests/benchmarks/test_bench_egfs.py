@@ -4,7 +4,9 @@
 - mask generation for every mapping image of the synthetic outdoor scene (error maps under the GT
   pose, segments expansion, confidence refinement) vs one round (``egfs_round_epochs`` epochs) of
   training on the full buffer: target <= 25 %. Both are measured in the same run, on the same
-  (noisy, shared) cores; the ratio is printed and stored in the benchmark's extra_info.
+  (noisy, shared) cores; wall and CPU-time ratios are printed and stored in the extra_info. The
+  masked buffer refill that follows is timed too (it is not part of mask generation, but it is
+  EGFS's larger cost when masks keep few cells: fewer samples per augmented view).
 Run: ``pytest -m benchmark --benchmark-enable tests/benchmarks/test_bench_egfs.py -s``.
 """
 
@@ -71,7 +73,9 @@ def test_mask_generation_vs_round_training(benchmark, outdoor):
     head = method.new_head(frames)
     trainer = HeadTrainer(head, CPU, CPU.egfs_epochs, CPU.buffer_size, method.device, 0,
                           loss_fn=partial(egfs_loss, alpha=CPU.egfs_alpha))
+    cpu0 = time.process_time()
     train = trainer.train_epochs(buffer, CPU.egfs_round_epochs, progress=False)
+    train_cpu = time.process_time() - cpu0
 
     result = {}
 
@@ -86,15 +90,20 @@ def test_mask_generation_vs_round_training(benchmark, outdoor):
                          images=images)
     fill_masked = time.perf_counter() - t0
     ratio = mask_seconds / train["seconds"]
+    cpu_ratio = info["cpu_seconds"] / train_cpu
     benchmark.extra_info.update(
-        round_train_s=train["seconds"], mask_s=mask_seconds, ratio=ratio,
+        round_train_s=train["seconds"], mask_s=mask_seconds, ratio=ratio, round_train_cpu_s=train_cpu,
+        mask_cpu_s=info["cpu_seconds"], cpu_ratio=cpu_ratio,
         error_maps_s=info["error_maps_seconds"], expand_s=info["expand_seconds"],
         refine_s=info["refine_seconds"], fill_whole_s=fill_whole, fill_masked_s=fill_masked,
         kept_fraction=info["kept_fraction"], frames=len(frames))
     print(f"\nround training {train['seconds']:.1f} s ({train['iterations']} it); masks {mask_seconds:.1f} s "
           f"(error maps {info['error_maps_seconds']:.1f}, segments {info['expand_seconds']:.1f}, "
-          f"refine {info['refine_seconds']:.2f}) for {len(frames)} images = {ratio:.0%} of the round; "
+          f"refine {info['refine_seconds']:.2f}) for {len(frames)} images = {ratio:.0%} of the round "
+          f"(CPU time: {info['cpu_seconds']:.1f} s / {train_cpu:.1f} s = {cpu_ratio:.0%}); "
           f"buffer fill whole {fill_whole:.1f} s, masked ({info['kept_fraction']:.0%} kept) {fill_masked:.1f} s "
           f"({len(masked)} features)")
+    # Wall time is the target's measure; on shared cores (other processes running) the CPU-time ratio
+    # is printed next to it because it moves less with the load.
     assert ratio <= 0.25, f"mask generation is {ratio:.0%} of a round's training (target <= 25 %)"
 

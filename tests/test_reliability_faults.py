@@ -462,17 +462,21 @@ def test_two_runners_on_one_suite_at_once(plugin_site, scenes, tmp_path):
 
 
 @pytest.mark.slow
-def test_pool_worker_killed_is_a_failed_job_and_the_rerun_completes(plugin_site, scenes, tmp_path):
+@pytest.mark.parametrize("executor", [["--jobs", "2"], ["--executor", "submitit-local"]],
+                         ids=["pool", "submitit-local"])
+def test_killed_worker_is_a_failed_job_and_the_rerun_completes(executor, plugin_site, scenes, tmp_path):
+    """One worker (a pool process, a submitit job) SIGKILLed half-way through training: the runner
+    reports failed jobs (exit status = their number, no traceback) and the rerun completes the suite."""
     suite = _suite(tmp_path, scenes, seeds=2)
     env = _env(plugin_site, **{FAULT_ENV: "toy:map", FAULT_ONCE_ENV: str(tmp_path / "fired")})
-    out = _run(_run_args(suite, tmp_path, "--jobs", "2"), env, tmp_path)
+    out = _run(_run_args(suite, tmp_path, *executor), env, tmp_path)
     assert (tmp_path / "fired").exists()
-    assert 0 < out.returncode < 5, out.stderr[-3000:]  # exit status = failed jobs; no traceback
+    assert 0 < out.returncode < 5, out.stderr[-3000:]
     assert "Traceback" not in out.stderr
     rows = json.loads(out.stdout)
-    assert len(rows) == 4 and any(r["status"] == "failed" for r in rows)
+    assert len(rows) == 4 and any(r["status"] == "failed" and r["error"].startswith("executor: ") for r in rows)
     assert_store_sound(tmp_path / "db.sqlite")
-    rerun = _run(_run_args(suite, tmp_path, "--jobs", "2"), env, tmp_path)  # the fault is spent
+    rerun = _run(_run_args(suite, tmp_path, *executor), env, tmp_path)  # the fault is spent
     assert rerun.returncode == 0, rerun.stderr[-3000:]
     assert len(assert_store_sound(tmp_path / "db.sqlite")) == 4
 
@@ -491,13 +495,14 @@ def _need_ace() -> None:
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("where", ["training (timed kill)", "store write"])
+@pytest.mark.parametrize("where", ["training (timed kill)", "localization", "store write"])
 def test_ace_run_killed_and_resumed(where, plugin_site, scenes, tmp_path):
     _need_ace()
     suite = _suite(tmp_path, scenes[:1], methods=("ace",), seeds=2, extra=ACE_TINY)
     store = tmp_path / "db.sqlite"
-    if where == "store write":
-        killed = _run(_run_args(suite, tmp_path), _env(plugin_site, **{FAULT_ENV: "store:record@2"}), tmp_path)
+    if where != "training (timed kill)":
+        spec = "store:record@2" if where == "store write" else "runner:localize@2"
+        killed = _run(_run_args(suite, tmp_path), _env(plugin_site, **{FAULT_ENV: spec}), tmp_path)
         assert killed.returncode == -signal.SIGKILL, killed.stderr[-2000:]
         assert len(assert_store_sound(store)) == 1
     else:

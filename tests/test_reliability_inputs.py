@@ -1,7 +1,8 @@
 """Bad-input corpus at the command line (issue 7, part 1), beyond the dataset corpus of
 ``tests/test_bad_input_datasets.py`` (damaged scenes under ``scrbench check``): unknown method and
 suite names, malformed suite files, bad poses files for ``scrbench score``, and results stores that
-are not databases or are newer than this scrbench, under every command that opens one.
+are not databases or are newer than this scrbench, under every command that opens one (run,
+runs, tables, score, report, compare).
 
 Every case is generated here and must give: a non-zero exit status, exactly one line on stderr that
 names the file (or the unknown name) and the problem, no traceback (``--debug`` raises it instead),
@@ -41,6 +42,7 @@ class Ctx:
     tmp: Path
     scene: Path
     store: Path
+    good: Path  # a sound store holding one run (a copy, for the commands that take two)
 
     def suite(self, text: str, name: str = "suite.toml") -> Path:
         path = self.tmp / name
@@ -193,6 +195,8 @@ STORE_COMMANDS: dict[str, Callable[[Ctx], list[str]]] = {
     "runs": lambda c: ["runs", "--store", str(c.store)],
     "tables": lambda c: ["tables", "--store", str(c.store), "--out", str(c.tmp / "tables")],
     "score": lambda c: c.score(c.poses(GOOD_POSES)),
+    "report": lambda c: ["report", "external", "--store", str(c.store), "--out", str(c.tmp / "report")],
+    "compare": lambda c: ["compare", str(c.good), str(c.store)],
 }
 
 
@@ -235,9 +239,10 @@ def good_store(tmp_path_factory, scene) -> Path:
 
 @pytest.fixture
 def ctx(tmp_path, scene, good_store) -> Ctx:
-    store = tmp_path / "db.sqlite"
+    store, good = tmp_path / "db.sqlite", tmp_path / "good.sqlite"
     store.write_bytes(good_store.read_bytes())
-    return Ctx(tmp_path, scene, store)
+    good.write_bytes(good_store.read_bytes())
+    return Ctx(tmp_path, scene, store, good)
 
 
 def _digest(path: Path) -> str | None:
@@ -282,7 +287,7 @@ def test_failed_run_creates_no_store(ctx, capsys):
 
 def test_corpus_size():
     """The issue's note quotes these counts; keep them honest."""
-    assert (len(SUITE_CASES), len(POSES_CASES), len(STORE_CASES)) == (25, 15, 16)
+    assert (len(SUITE_CASES), len(POSES_CASES), len(STORE_CASES)) == (25, 15, 24)
 
 
 def test_debug_flag_prints_the_traceback_in_a_real_process(ctx):

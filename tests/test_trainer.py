@@ -1,3 +1,4 @@
+import dataclasses
 import math
 
 import pytest
@@ -50,7 +51,7 @@ def test_training_reduces_reprojection_loss(buffer):
     last = trainer.train_epochs(buf, 1, progress=False)
     assert set(first) >= {"loss", "valid_frac", "iterations", "seconds", "it_per_s"}
     assert first["iterations"] == 12 and last["precision"] == "fp32"
-    assert last["loss"] < 0.6 * first["loss"]
+    assert last["loss"] < 0.6 * first["loss"] and last["final_loss"] <= last["loss"] + 1e-9
     assert last["valid_frac"] > 0.95
 
 
@@ -78,6 +79,13 @@ def test_custom_loss_fn_receives_batches(buffer):
     assert len(seen) == 12 and all(b == 500 for b, _, _ in seen)
     assert seen[0][1] == pytest.approx(51.0) and seen[-1][1] < seen[0][1]
     assert max(i for *_, i in seen) < len(buf)
+
+
+def test_empty_buffer_trains_nothing(buffer):
+    scene, buf = buffer
+    empty = dataclasses.replace(buf, features=buf.features[:0], pixels=buf.pixels[:0], view=buf.view[:0])
+    trainer = HeadTrainer(make_head(scene), PROFILE, 1, len(buf), "cpu")
+    assert trainer.train_epochs(empty, 1, progress=False)["iterations"] == 0
 
 
 def test_gather_batch_picks_rows_and_their_views(buffer):

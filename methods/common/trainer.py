@@ -116,9 +116,13 @@ class HeadTrainer:
         return loss, valid
 
     def train_epochs(self, buffer: TrainingBuffer, epochs: int, progress: bool = True) -> dict:
-        """Train ``epochs`` epochs; returns mean loss, valid fraction, iterations, seconds, it_per_s."""
-        self.head.train()
+        """Train ``epochs`` epochs; returns the mean loss (and the last epoch's), valid fraction,
+        iterations, seconds, it_per_s and the precision used."""
         n = len(buffer)
+        if n == 0 or epochs <= 0:
+            return {"loss": float("nan"), "final_loss": float("nan"), "valid_frac": 0.0, "iterations": 0,
+                    "seconds": 0.0, "it_per_s": 0.0, "precision": self.precision}
+        self.head.train()
         iters = min(self.iterations_per_epoch, max(1, n // self.batch_size))
         total = epochs * iters
         loss_sum = torch.zeros((), device=self.device)
@@ -128,7 +132,9 @@ class HeadTrainer:
         bar = tqdm(total=total, desc="train", unit="it", disable=not progress, leave=False)
         start = time.perf_counter()
         done = 0
+        epoch_loss = torch.zeros((), device=self.device)
         for _ in range(epochs):
+            epoch_loss = torch.zeros((), device=self.device)
             perm = torch.randperm(n, generator=self.generator, device=self.device)
             for b in range(iters):
                 batch = gather_batch(buffer, perm[b * self.batch_size:(b + 1) * self.batch_size])
@@ -136,6 +142,7 @@ class HeadTrainer:
                 loss = loss.detach()
                 frac = valid.float().mean()
                 loss_sum += loss
+                epoch_loss += loss
                 valid_sum += frac
                 window_loss += loss
                 window_valid += frac
@@ -153,6 +160,7 @@ class HeadTrainer:
         bar.close()
         self.head.eval()
         done = max(done, 1)
-        return {"loss": loss_sum.item() / done, "valid_frac": valid_sum.item() / done, "iterations": done,
+        return {"loss": loss_sum.item() / done, "final_loss": epoch_loss.item() / max(iters, 1),
+                "valid_frac": valid_sum.item() / done, "iterations": done,
                 "seconds": seconds, "it_per_s": done / seconds if seconds > 0 else float("inf"),
                 "precision": self.precision}

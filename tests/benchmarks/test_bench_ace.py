@@ -146,3 +146,30 @@ def test_pose_solver_speed_and_accuracy(benchmark, backend, inlier_frac):
                                 default=backend == DEFAULT_BACKEND)
     print(f"\n{backend:9s} {inlier_frac:.0%} inliers: {ms:6.1f} ms/query, median error {cm:.3f} cm")
     assert cm <= 0.2
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("which", ["kitti", "synthetic"])
+def test_cpu_profile_accuracy_and_mapping_time(benchmark, which, request, tmp_path):
+    """Minutes: the cpu profile's mapping time and median errors on kitti_seq1 and a synthetic scene."""
+    from datasets.ace_layout import read_ace_scene
+    from tests.test_ace_e2e import map_and_compare
+
+    if which == "kitti":
+        root = request.getfixturevalue("kitti_path")
+    else:
+        synthetic = pytest.importorskip("datasets.synthetic", reason="synthetic scene generator not available")
+        root = synthetic.generate_scene("outdoor", tmp_path / "outdoor", seed=0, progress=False)
+    scene = read_ace_scene(root)
+    cpu0 = time.process_time()
+    result = benchmark.pedantic(map_and_compare, args=(scene, tmp_path / "work"), rounds=1, iterations=1)
+    train = result["meta"]["train"]
+    benchmark.extra_info.update(median_t_cm=100 * result["t"], median_r_deg=result["r"],
+                                untrained_t_cm=100 * result["untrained_t"],
+                                mapping_s=result["meta"]["buffer"]["seconds"] + train["seconds"],
+                                process_cpu_s=time.process_time() - cpu0, it_per_s=train["it_per_s"],
+                                precision=train["precision"])
+    print(f"\n{which}: median {100 * result['t']:.1f} cm / {result['r']:.2f} deg "
+          f"(untrained {100 * result['untrained_t']:.0f} cm), mapping "
+          f"{result['meta']['buffer']['seconds'] + train['seconds']:.0f} s")
+    assert result["t"] < 0.1 * result["untrained_t"]

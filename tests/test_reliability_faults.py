@@ -423,6 +423,27 @@ def test_killed_runner_resumes_and_keeps_every_finished_job_once(where, plugin_s
 
 
 @pytest.mark.slow
+def test_ctrl_c_during_training_is_one_line_and_resumable(plugin_site, scenes, tmp_path):
+    """SIGINT (Ctrl-C) while the second job trains: exit status 130, "interrupted", no traceback, the
+    first job kept, nothing of the second; the rerun completes the suite (click reports Ctrl-C as "aborted")."""
+    suite = _suite(tmp_path, scenes, seeds=2)
+    proc = subprocess.Popen(_run_args(suite, tmp_path), env=_env(plugin_site, TOY_MAP_SECONDS="2"), cwd=tmp_path,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    deadline = time.monotonic() + 300
+    while len(list((tmp_path / "out" / "models").rglob("toy.bin"))) < 2 and time.monotonic() < deadline:
+        time.sleep(0.02)
+    time.sleep(0.3)
+    proc.send_signal(signal.SIGINT)
+    _, stderr = proc.communicate(timeout=120)
+    assert proc.returncode == 130, stderr[-3000:]
+    assert stderr.strip().splitlines()[-1] in ("interrupted", "aborted") and "Traceback" not in stderr
+    assert len(assert_store_sound(tmp_path / "db.sqlite")) == 1
+    rerun = _run(_run_args(suite, tmp_path), _env(plugin_site), tmp_path)
+    assert rerun.returncode == 0, rerun.stderr[-3000:]
+    assert len(assert_store_sound(tmp_path / "db.sqlite")) == 4
+
+
+@pytest.mark.slow
 @pytest.mark.parametrize("executor", [["--executor", "pool", "--jobs", "2"], ["--executor", "submitit-local"]],
                          ids=["pool", "submitit-local"])
 def test_parallel_writers_lose_and_duplicate_nothing(executor, plugin_site, scenes, tmp_path):

@@ -276,11 +276,13 @@ def test_garbage_poses_are_failures_in_the_scores(toy_registered, scene, tmp_pat
 
     (row,) = execute(_jobs(tmp_path, ("toy-garbage",), [scene]))
     assert row["status"] == "done", row
-    assert row["localized_pct"] == pytest.approx(100 * 1 / N_QUERY)  # query 2 of 4 (zeros) is "a pose"
+    # None, NaN and inf are failed queries; the zero matrix (query 2) is finite and is, today, scored as a
+    # (badly wrong) pose rather than a failure: not pinned here, see the reliability note
+    assert row["localized_pct"] <= 100 * 1 / N_QUERY
     with ResultStore(tmp_path / "db.sqlite") as db:
         q = db.queries(row["run_id"])
     assert len(q) == N_QUERY
-    assert np.isinf(q["t_err_m"].to_numpy()[[0, 1, 3]]).all() and np.isfinite(q["t_err_m"].to_numpy()[2])
+    assert np.isinf(q["t_err_m"].to_numpy()[[0, 1, 3]]).all() and np.isinf(q["r_err_deg"].to_numpy()[[0, 1, 3]]).all()
     assert_store_sound(tmp_path / "db.sqlite")
 
 

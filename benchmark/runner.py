@@ -145,7 +145,11 @@ def _job_lock(job: Job) -> Iterator[None]:
     path = Path(job.workdir) / "models" / job.suite / job.method / job.scene_name / f"seed{job.seed}.lock"
     path.parent.mkdir(parents=True, exist_ok=True)
     with open(path, "a") as fh:
-        fcntl.flock(fh, fcntl.LOCK_EX)
+        try:
+            fcntl.flock(fh, fcntl.LOCK_EX)
+        except OSError:  # a file system without locks (some NFS mounts): run unlocked, as before
+            yield
+            return
         try:
             yield
         finally:

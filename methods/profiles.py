@@ -56,18 +56,34 @@ class Profile:
 
 PROFILES: dict[str, Profile] = {
     "paper": Profile(name="paper"),
-    # Chosen by measurement on 2 CPU cores (see the ACE issue's note); a few minutes per scene.
+    # Chosen by measurement (ACE issue note): kitti_seq1 (38 frames) maps in a few minutes on 2 cores.
+    # The iteration count is what buys accuracy here (the head underfits below ~2k steps); bf16 autocast
+    # makes a 256-wide step ~2.5x cheaper than fp32 at the same accuracy.
     "cpu": Profile(
         name="cpu",
         image_height=240,
-        buffer_size=200_000,
+        buffer_size=300_000,
         samples_per_image=1024,
         head_width=256,
         head_blocks=1,
         batch_size=5120,
-        epochs=8,
+        epochs=50,
         egfs_epochs=10,
         egfs_round_epochs=5,
+    ),
+    # The embedded demo's budget: ~10-15 s of mapping per head on 2 cores for 60 frames of 320x240
+    # (one view per frame, ~580 steps of a 128-wide head).
+    "quick": Profile(
+        name="quick",
+        image_height=240,
+        buffer_size=60_000,
+        samples_per_image=1024,
+        head_width=128,
+        head_blocks=1,
+        batch_size=2048,
+        epochs=20,
+        egfs_epochs=12,
+        egfs_round_epochs=4,
     ),
 }
 

@@ -93,3 +93,10 @@ def test_empty_masks_stop_short(scene):
     masks = {i: np.zeros((4, 4), bool) for i in range(len(scene.mapping))}
     buf = fill_buffer(scene.mapping, TinyBackbone(), PROFILE, "cpu", seed=0, masks=masks, progress=False)
     assert len(buf) == 0 and buf.num_views == 0
+
+
+def test_bytes_per_feature_and_paper_buffer_fits_a_24gb_gpu():
+    assert bytes_per_feature(64) == 144      # xfeat: 128 B fp16 feature + pixel + view index
+    assert bytes_per_feature(512) == 1040    # ace encoder
+    paper = get_profile("paper")
+    assert paper.buffer_size * bytes_per_feature(512) < 24e9 * 0.5  # 8.3 GB: half a 24 GB card

@@ -15,11 +15,13 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
+from matplotlib.colors import LogNorm
 
 from methods.egfs.masks import cells_to_pixels, confidence_threshold
 
-#: Error colour scale tops out here (px): ACE's inlier threshold is 10 px, the clamp starts at 51.
-ERROR_VMAX = 50.0
+#: Error colour scale (px, logarithmic): from 1 px to ACE's 1000 px validity limit; the inlier
+#: threshold (10 px) sits in the middle, so early rounds (errors of hundreds of px) still show structure.
+ERROR_RANGE = (1.0, 1000.0)
 
 
 def _overlay(ax: Any, image: np.ndarray, mask: np.ndarray, title: str) -> None:
@@ -39,16 +41,17 @@ def plot_mask_rounds(record: dict[str, Any], path: str | Path, title: str | None
     n = max(1, len(rounds))
     fig, axes = plt.subplots(n, 3, figsize=(11, 2.9 * n), squeeze=False)
     for r, step in enumerate(rounds):
-        errors = np.where(np.isfinite(step["errors"]), step["errors"], ERROR_VMAX)
+        lo, hi = ERROR_RANGE
+        errors = np.clip(np.where(np.isfinite(step["errors"]), step["errors"], hi), lo, hi)
         err_px = cells_to_pixels(errors, image.shape[:2], stride)
         ax = axes[r, 0]
         ax.imshow(image)
-        im = ax.imshow(err_px, cmap="magma_r", vmin=0, vmax=ERROR_VMAX, alpha=0.7)
+        im = ax.imshow(err_px, cmap="magma_r", norm=LogNorm(lo, hi), alpha=0.7)
         if len(step["prompts"]):
             ax.scatter(step["prompts"][:, 0], step["prompts"][:, 1], s=6, c="lime", edgecolors="none")
         ax.set_title(f"round {r + 1}: error map, {len(step['prompts'])} prompts", fontsize=9)
         ax.axis("off")
-        fig.colorbar(im, ax=ax, fraction=0.035, label="px")
+        fig.colorbar(im, ax=ax, fraction=0.035, label="reprojection error (px)")
         _overlay(axes[r, 1], image, step["expanded"], "expanded mask")
         _overlay(axes[r, 2], image, step["refined"], "refined by confidence")
     fig.suptitle(title or f"EGFS masks of mapping frame {record['frame_id']}", fontsize=10)

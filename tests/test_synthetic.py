@@ -242,7 +242,8 @@ def test_same_surface_looks_different_in_the_query_split_indoors(scenes, kind, e
 
 def correspondences(a: dict, b: dict, tol: float = 0.003):
     """Back-project A's static pixels with their depth, move them into B, and look B's depth up there
-    (bilinear in inverse depth, which is exact on planes). Returns A's (rows, cols), B's nearest
+    (bilinear in inverse depth, which is exact on planes; points that land on a moving object in B are
+    left out, as it may stand in front of them). Returns A's (rows, cols), B's nearest
     (rows, cols) and a mask of points where B's depth equals the transformed point's z within ``tol``
     (relative), and stores diagnostics in ``correspondences.last``."""
     h, w = a["depth"].shape
@@ -257,6 +258,8 @@ def correspondences(a: dict, b: dict, tol: float = 0.003):
     u, v = uvw[0] / uvw[2], uvw[1] / uvw[2]
     inside = (Y[2] > 0.1) & (u >= 1) & (u < w - 1) & (v >= 1) & (v < h - 1)
     rows, cols, Y, u, v = rows[inside], cols[inside], Y[:, inside], u[inside], v[inside]
+    static_b = b["labels"][np.floor(v).astype(int), np.floor(u).astype(int)] != Label.DYNAMIC
+    rows, cols, Y, u, v = rows[static_b], cols[static_b], Y[:, static_b], u[static_b], v[static_b]
     inv = np.where(b["depth"] > 0, 1.0 / np.maximum(b["depth"], 1e-6), 0.0)
     x, y = u - 0.5, v - 0.5
     x0, y0 = np.floor(x).astype(int), np.floor(y).astype(int)
@@ -300,7 +303,7 @@ def test_back_projected_pixels_land_on_the_same_surface_in_another_frame(scenes,
             continue  # little overlap between these two views
         n_checked += agree.size
         # most points are seen at exactly their depth (0.3 %); the rest are occluded (B sees something nearer)
-        assert agree.mean() > 0.6, agree.mean()
+        assert agree.mean() > 0.6, agree.mean()  # the rest: occluded (street lamps, furniture)
         agreeing.append(agree.mean())
         see_through = last["nearest_b"] > last["z"] * 1.003 + 0.002
         assert see_through.mean() < 0.01, see_through.mean()  # B never sees past a surface point of A
@@ -308,7 +311,7 @@ def test_back_projected_pixels_land_on_the_same_surface_in_another_frame(scenes,
         assert labels_agree.mean() > 0.97, labels_agree.mean()
         if same_light:  # Lambertian shading: the same point has the same intensity, up to sensor noise
             assert _photometric_error(a, b, src, dst, agree) < 8.0
-    assert n_checked > 10_000 and np.mean(agreeing) > 0.8
+    assert n_checked > 10_000 and np.mean(agreeing) > 0.85
 
 
 @pytest.mark.parametrize("kind", KINDS)

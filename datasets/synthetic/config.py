@@ -16,7 +16,7 @@ from typing import Any
 from datasets.errors import ScrbenchError
 
 #: Bump when a change to the generator changes the files it writes (cached scenes are then redone).
-GENERATOR_VERSION = "1"
+GENERATOR_VERSION = "2"
 
 KINDS = ("outdoor", "indoor")
 
@@ -33,19 +33,19 @@ class SyntheticConfig:
     n_mapping: int = 60
     n_query: int = 20
     frame_interval_s: float = 1.0       # time between frames; moving objects advance with it
-    query_offset_m: float = 0.35        # largest position offset of a query from the mapping path
-    query_rotation_deg: float = 8.0     # largest extra yaw/pitch of a query
+    query_offset_m: float = 0.25        # largest position offset of a query from the mapping path
+    query_rotation_deg: float = 6.0     # largest extra yaw/pitch of a query
     # outdoor street
-    street_length: float = 40.0         # along x; buildings continue 6 m beyond both ends
+    street_length: float = 30.0         # along x; buildings continue 6 m beyond both ends
     street_width: float = 14.0          # facade to facade (before setbacks)
     sidewalk_width: float = 2.5
     building_width: tuple[float, float] = (6.0, 12.0)
     building_height: tuple[float, float] = (7.0, 16.0)
-    n_pedestrians: int = 12
-    n_cars: int = 5
+    n_pedestrians: int = 10
+    n_cars: int = 4
     # indoor room
     room_size: tuple[float, float, float] = (6.0, 5.0, 3.0)   # x, y, height
-    n_posters: int = 10
+    n_posters: int = 14
     n_rugs: int = 2
     n_furniture: int = 5
     n_movers: int = 3

@@ -337,7 +337,7 @@ def build_indoor(rng: Rng, cfg: SyntheticConfig) -> SceneModel:
             img[int(h * y0):int(h * y1), int(w * 0.15):int(w * 0.85)] *= 0.85
         quads.append(wall_quad(p, p + d * 0.9, 0.0, 2.05, _tex(img), Label.TEXTURED))
     for _ in range(cfg.n_posters):
-        width, height = float(rng.uniform(0.4, 1.2)), float(rng.uniform(0.4, 1.0))
+        width, height = float(rng.uniform(0.5, 1.4)), float(rng.uniform(0.4, 1.0))
         spot = place_on_wall(width, ("high",))
         if spot is None:
             continue

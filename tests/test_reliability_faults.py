@@ -430,7 +430,9 @@ def test_ctrl_c_during_training_is_one_line_and_resumable(plugin_site, scenes, t
     first job kept, nothing of the second; the rerun completes the suite (click reports Ctrl-C as "aborted")."""
     suite = _suite(tmp_path, scenes, seeds=2)
     proc = subprocess.Popen(_run_args(suite, tmp_path), env=_env(plugin_site, TOY_MAP_SECONDS="2"), cwd=tmp_path,
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            # a shell's background job ignores SIGINT, and Python then keeps ignoring it
+                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     deadline = time.monotonic() + 300
     while len(list((tmp_path / "out" / "models").rglob("toy.bin"))) < 2 and time.monotonic() < deadline:
         time.sleep(0.02)
@@ -534,12 +536,14 @@ def test_ace_run_killed_and_resumed(where, plugin_site, scenes, tmp_path):
         models = tmp_path / "out" / "models" / "faults" / "ace"
         deadline = time.monotonic() + 300
         while not any(models.glob("*/seed1-*")) and proc.poll() is None and time.monotonic() < deadline:
-            time.sleep(0.05)  # seed 1's model folder appears as its training starts
-        time.sleep(0.5)
+            time.sleep(0.01)  # seed 1's model folder appears as its training starts
+        t_seen = time.monotonic()
+        time.sleep(0.2)
         assert proc.poll() is None, "the runner ended before it could be killed"
         proc.send_signal(signal.SIGKILL)
         proc.wait()
-        assert len(assert_store_sound(store)) == 1
+        late = time.monotonic() - t_seen
+        assert len(assert_store_sound(store)) == 1, f"killed {late:.2f} s after seed 1's training began"
     before = _done_runs(store)
     rerun = _run(_run_args(suite, tmp_path), _env(plugin_site), tmp_path)
     assert rerun.returncode == 0, rerun.stderr[-2000:]

@@ -17,3 +17,9 @@ def kitti_path() -> Path:
     if not (KITTI / "train").is_dir():
         pytest.skip(f"real-image sequence not found at {KITTI} (set SCRBENCH_KITTI to its path)")
     return KITTI
+
+
+def pytest_addoption(parser: pytest.Parser) -> None:
+    # tests/benchmarks/test_bench_perf.py: the quick size by default, the full size on demand
+    parser.addoption("--bench-full", action="store_true", default=False,
+                     help="run the performance benchmarks (benchmark.perf) at their full size")

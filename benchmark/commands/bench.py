@@ -1,0 +1,96 @@
+"""``scrbench bench``: measure the hot paths (``benchmark.perf``), print them as a table (or one JSON
+object) and store them as a done run (suite ``bench``, method ``bench``, scene = the host name), so
+``scrbench compare OLD.db NEW.db --suite bench`` flags timing regressions. Within-run ratios
+(``*_ratio``) are the figures to gate on where the machine is shared; absolute times are stored too.
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from pathlib import Path
+
+import click
+
+from benchmark.store import default_store_path
+
+
+def _format(value: float) -> str:
+    if isinstance(value, int) or (isinstance(value, float) and value.is_integer() and abs(value) < 1e6):
+        return f"{int(value)}"
+    a = abs(value)
+    if a >= 1e9:
+        return f"{value:.3e}"
+    if a >= 100:
+        return f"{value:,.0f}"
+    if a >= 1:
+        return f"{value:.2f}"
+    return f"{value:.4g}"
+
+
+def _record(store_path: Path, result, started: float, finished: float) -> int:
+    from benchmark.store import ResultStore, RunRecord, this_host
+    from methods.base import CODE_VERSION, config_hash
+
+    config = {"bench_size": result.size}
+    run = RunRecord(
+        suite="bench", method="bench", family="bench", config=config,
+        config_hash=config_hash(config, CODE_VERSION), scene=str(result.info.get("host") or "machine"),
+        dataset="machine", seed=0, profile=result.size, code_version=CODE_VERSION,
+        device=str(result.info["device"]), host=this_host(), backbone="xfeat", started_at=started,
+        finished_at=finished, status="done", extra={"info": result.info, "notes": result.notes})
+    with ResultStore(store_path) as store:
+        # the latest measurement of this mode replaces the previous one: compare two stores to track it
+        return store.record(run, None, result.figures, replace=True)
+
+
+@click.command()
+@click.option("--quick", is_flag=True, help="The CI size: under 2 minutes on 2 cores.")
+@click.option("--size", type=click.Choice(["smoke", "quick", "full"]), default=None,
+              help="Explicit size (smoke: seconds, for tests; default full, or quick with --quick).")
+@click.option("--json", "as_json", is_flag=True, help="Print one JSON object instead of the table.")
+@click.option("--store", type=click.Path(dir_okay=False, path_type=Path), default=None,
+              help="Results database (default: $SCRBENCH_STORE or results/scrbench.db).")
+@click.option("--no-store", is_flag=True, help="Measure and print only.")
+@click.option("--device", default=None, help="cpu, cuda, cuda:N (default: $SCRBENCH_DEVICE or auto).")
+@click.option("--only", multiple=True, help="Only these steps (repeatable): peak, backbones, fill, trainer, "
+              "masks, pose, scoring, tables, memory.")
+def bench(quick: bool, size: str | None, as_json: bool, store: Path | None, no_store: bool, device: str | None,
+          only: tuple[str, ...]) -> None:
+    """Benchmark the hot paths and store the figures."""
+    from benchmark.perf import STEPS, run_all, targets
+
+    name = size or ("quick" if quick else "full")
+    steps = tuple(only) if only else STEPS
+    unknown = set(steps) - set(STEPS)
+    if unknown:
+        from datasets.errors import ScrbenchError
+
+        raise ScrbenchError(f"unknown bench step(s) {', '.join(sorted(unknown))}; known: {', '.join(STEPS)}")
+    started = time.time()
+    result = run_all(name, device, progress=lambda step: click.echo(f"bench: {step}", err=True), steps=steps)
+    finished = time.time()
+    run_id = None if no_store else _record(store or default_store_path(), result, started, finished)
+    if as_json:
+        payload = result.as_json()
+        payload["run_id"] = run_id
+        payload["targets"] = [{"figure": k, "op": op, "target": t, "value": v, "met": m}
+                              for k, op, t, v, m in targets(result.figures)]
+        click.echo(json.dumps(payload, default=str))
+        return
+    info = result.info
+    click.echo(f"scrbench bench ({name}) on {info['host']}: {info['cpu']}, {info['threads']} threads, "
+               f"device {info['device']}, torch {info['torch']}, load {info.get('load_avg_1min', float('nan')):.1f}")
+    width = max(len(k) for k in result.figures)
+    for key, value in result.figures.items():
+        click.echo(f"  {key:<{width}}  {_format(value)}")
+    click.echo("targets (issue 8):")
+    for key, op, target, value, met in targets(result.figures):
+        state = "not measured" if met is None else ("met" if met else "MISSED")
+        shown = "-" if value is None else _format(value)
+        click.echo(f"  {key:<{width}}  {shown} {op} {target:.3g}: {state}")
+    for key, note in result.notes.items():
+        if key != "size":
+            click.echo(f"note ({key}): {note}")
+    if run_id is not None:
+        click.echo(f"stored as run {run_id} in {store or default_store_path()}")

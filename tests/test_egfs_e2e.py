@@ -1,5 +1,9 @@
 """End to end: EGFS (``cpu`` profile, three rounds so a mask follows round 2) on the synthetic
-outdoor scene with moving pedestrians and cars.
+indoor scene (moving objects, texture-less walls, a lighting change for the queries).
+
+The outdoor scene is not used here because at the ``cpu`` profile neither ACE nor EGFS localizes it
+(medians of metres: about 300 training iterations are far too few for the street's depth range);
+the indoor room is localized to decimetres by both.
 
 - the masks made after round 2 exclude most dynamic pixels, measured against the rendered labels
   (pooled over every mapping image), and keep a larger share of the textured pixels;
@@ -43,7 +47,7 @@ def test_egfs_masks_exclude_dynamic_pixels_and_localize(tmp_path):
     from datasets.loader import load_scene
 
     torch.set_num_threads(2)
-    root = synthetic.generate_scene("outdoor", tmp_path / "outdoor", seed=0,
+    root = synthetic.generate_scene("indoor", tmp_path / "indoor", seed=0,
                                     config=synthetic.SyntheticConfig(), progress=False)
     scene = load_scene(root)
     method = create_egfs("cpu", round_epochs=4)   # 10 epochs as rounds of 4, 4, 2: masks after 1 and 2
@@ -62,3 +66,4 @@ def test_egfs_masks_exclude_dynamic_pixels_and_localize(tmp_path):
     print(f"median {upper_median(t):.3f} m / {upper_median(r):.2f} deg (untrained {upper_median(t0):.2f} m)")
     assert np.isfinite(t).mean() >= 0.8
     assert upper_median(t) < 0.2 * upper_median(t0)
+    assert upper_median(t) < 1.0  # metres, in a 6 x 5 m room

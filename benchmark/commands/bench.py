@@ -32,7 +32,7 @@ def _record(store_path: Path, result, started: float, finished: float) -> int:
     from benchmark.store import ResultStore, RunRecord, this_host
     from methods.base import CODE_VERSION, config_hash
 
-    config = {"bench_size": result.size}
+    config = {"bench_size": result.size, "threads": result.info["threads"]}
     run = RunRecord(
         suite="bench", method="bench", family="bench", config=config,
         config_hash=config_hash(config, CODE_VERSION), scene=str(result.info.get("host") or "machine"),
@@ -53,10 +53,12 @@ def _record(store_path: Path, result, started: float, finished: float) -> int:
               help="Results database (default: $SCRBENCH_STORE or results/scrbench.db).")
 @click.option("--no-store", is_flag=True, help="Measure and print only.")
 @click.option("--device", default=None, help="cpu, cuda, cuda:N (default: $SCRBENCH_DEVICE or auto).")
+@click.option("--threads", type=click.IntRange(min=1), default=None,
+              help="torch (and RANSAC) threads (default: the usable cores).")
 @click.option("--only", multiple=True, help="Only these steps (repeatable): peak, backbones, fill, trainer, "
               "masks, pose, scoring, tables, memory.")
 def bench(quick: bool, size: str | None, as_json: bool, store: Path | None, no_store: bool, device: str | None,
-          only: tuple[str, ...]) -> None:
+          threads: int | None, only: tuple[str, ...]) -> None:
     """Benchmark the hot paths and store the figures."""
     from benchmark.perf import STEPS, run_all, targets
 
@@ -68,7 +70,8 @@ def bench(quick: bool, size: str | None, as_json: bool, store: Path | None, no_s
 
         raise ScrbenchError(f"unknown bench step(s) {', '.join(sorted(unknown))}; known: {', '.join(STEPS)}")
     started = time.time()
-    result = run_all(name, device, progress=lambda step: click.echo(f"bench: {step}", err=True), steps=steps)
+    result = run_all(name, device, progress=lambda step: click.echo(f"bench: {step}", err=True), steps=steps,
+                     threads=threads)
     finished = time.time()
     run_id = None if no_store else _record(store or default_store_path(), result, started, finished)
     if as_json:

@@ -65,7 +65,8 @@ SIZES: dict[str, BenchSize] = {
                        pose_queries=5, score_n=1_000_000, matmul_n=1024, rss_profile="quick",
                        rss_scene="planar", rss_epochs=1),
     "full": BenchSize("full", repeats=5, backbone_images=10, fill_views=30, trainer_steps=30, masks_images=6,
-                      pose_queries=20, score_n=1_000_000, matmul_n=2048, rss_profile="cpu", rss_scene="kitti"),
+                      pose_queries=20, score_n=1_000_000, matmul_n=2048, rss_profile="cpu", rss_scene="kitti",
+                      rss_epochs=2),
 }
 
 #: ACE's own C++ RANSAC on this kind of machine (issue 8): ms per query at 50 % / 20 % inliers.
@@ -492,13 +493,13 @@ def grid_correspondences(rng: np.random.Generator, inlier_frac: float, cols: int
     return px, world, K, T
 
 
-def bench_pose(size: BenchSize, threads: int | None = None) -> dict[str, float]:
+def bench_pose(size: BenchSize, threads: int = 2) -> dict[str, float]:
     """Every backend at the same 10 px threshold on the same queries (4800 correspondences, 50 % and
     20 % inliers): median ms per query and median camera-centre error (cm). The backends are
-    interleaved per query. ``pose_solver_queries_per_s`` is the default backend's, over both fractions."""
+    interleaved per query. ``pose_solver_queries_per_s`` is the default backend's, over both fractions.
+    Two RANSAC threads whatever torch uses: the condition of the ACE C++ reference figures."""
     from methods.common.pose_solver import BACKENDS, DEFAULT_BACKEND, PoseSolver
 
-    threads = threads or torch.get_num_threads()
     solvers = {b: PoseSolver(b, threshold_px=10.0, threads=threads) for b in BACKENDS}
     out: dict[str, float] = {}
     default_seconds = []
@@ -580,6 +581,8 @@ def bench_tables(size: BenchSize, workdir: Path) -> dict[str, float]:
 _MAP_SCRIPT = """
 import sys, time, resource
 from pathlib import Path
+import torch
+torch.set_num_threads({threads!r})
 sys.path.insert(0, {repo!r})
 from benchmark.perf import make_planar_scene
 from methods.profiles import get_profile
@@ -629,7 +632,8 @@ def bench_memory(size: BenchSize, device: torch.device, workdir: Path) -> dict[s
     work = workdir / "rss"
     work.mkdir(parents=True, exist_ok=True)
     script = _MAP_SCRIPT.format(repo=str(Path(__file__).resolve().parents[1]), kitti=kitti, work=str(work),
-                                profile=size.rss_profile, device=str(device), epochs=size.rss_epochs)
+                                profile=size.rss_profile, device=str(device), epochs=size.rss_epochs,
+                                threads=torch.get_num_threads())
     before = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss
     proc = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True,
                           env={**os.environ, "TQDM_DISABLE": "1"})
@@ -710,7 +714,7 @@ def run_all(size: BenchSize | str, device: torch.device | str | None = None,
     epochs = f", epochs cut to {size.rss_epochs}" if size.rss_epochs else ""
     notes["rss"] = {"none": "not measured (smoke size)", "planar": f"ACE, {size.rss_profile} profile{epochs}, "
                     "a 12-frame generated 320x240 scene (quick mode, not a real scene)",
-                    "kitti": f"ACE, {size.rss_profile} profile, kitti_seq1 (or the generated scene if absent)"
+                    "kitti": f"ACE, {size.rss_profile} profile{epochs}, kitti_seq1 (or the generated scene if absent)"
                     }[size.rss_scene]
     notes["pose_vs_ace_cpp"] = "ACE C++ RANSAC times are reference figures (16 / 137 ms), not measured here"
     notes["size"] = str(asdict(size))

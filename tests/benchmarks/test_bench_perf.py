@@ -1,9 +1,12 @@
 """The hot paths of ``benchmark.perf`` (what ``scrbench bench`` prints), as pytest-benchmark tests with
 the issue-8 targets asserted on within-run ratios. Quick size by default, ``--bench-full`` for the
-full one. Run: ``pytest -m benchmark --benchmark-enable tests/benchmarks/test_bench_perf.py -s``.
+full one. Run: ``pytest -m benchmark --benchmark-enable tests/benchmarks/test_bench_perf.py -s``
+(``SCRBENCH_BENCH_THREADS=1`` for one torch thread: much faster on a machine loaded by others).
 """
 
 from __future__ import annotations
+
+import os
 
 import pytest
 import torch
@@ -16,7 +19,7 @@ DEVICE = torch.device("cpu")
 
 @pytest.fixture(scope="module")
 def size(request) -> perf.BenchSize:
-    perf.set_threads()
+    perf.set_threads(int(os.environ.get("SCRBENCH_BENCH_THREADS", "0")) or None)
     return perf.SIZES["full" if request.config.getoption("--bench-full") else "quick"]
 
 

@@ -25,8 +25,8 @@ import numpy as np
 from benchmark.faults import fault_point
 from benchmark.scenes import resolve_scene
 from benchmark.suites import Suite
-from datasets.errors import ScrbenchError
-from datasets.scene import stack_poses
+from datasets.errors import DataError, ScrbenchError
+from datasets.scene import stack_poses, validate_pose
 
 PhaseCallback = Callable[[str], None]
 
@@ -218,11 +218,22 @@ def _run_job(job: Job, phase: PhaseCallback | None = None) -> dict[str, Any]:
                         size_mib=None if model_bytes is None else model_bytes / 2**20, error=record.get("error"))
 
 
+def _is_rigid(pose) -> bool:
+    try:
+        validate_pose(pose, None)
+    except DataError:
+        return False
+    return True
+
+
 def _query_results(cls, estimates, frames):
-    """Estimates -> the scorer's typed record (NaN rows for failures), keeping scoring free of methods."""
+    """Estimates -> the scorer's typed record (NaN rows for failures), keeping scoring free of methods.
+
+    An estimate that is not a finite rigid transform (NaN, inf, a scaled or reflected rotation) counts
+    as a failed localization: scoring it would give a meaningless error for a pose that does not exist."""
     est = np.full((len(frames), 4, 4), np.nan)
     for i, estimate in enumerate(estimates):
-        if estimate.cam_to_world is not None:
+        if estimate.cam_to_world is not None and _is_rigid(estimate.cam_to_world):
             est[i] = estimate.cam_to_world
     return cls(frame_ids=[f.id for f in frames], est_c2w=est, gt_c2w=stack_poses(frames),
                inliers=np.array([e.inliers for e in estimates], dtype=np.int64),

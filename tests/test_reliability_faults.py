@@ -269,20 +269,19 @@ def test_ace_out_of_memory_is_a_failed_job(toy_registered, scene, tmp_path):
 
 
 def test_garbage_poses_are_failures_in_the_scores(toy_registered, scene, tmp_path):
-    """None, NaN, zero, infinite and non-rotation matrices: the run is done, the queries are scored, the
-    non-finite ones count as not localized and nothing crashes."""
+    """None, NaN, zero, infinite and non-rotation matrices: the run is done, the queries are scored, every
+    estimate that is not a rigid transform counts as not localized, and nothing crashes."""
     from benchmark.executors import execute
     from benchmark.store import ResultStore
 
     (row,) = execute(_jobs(tmp_path, ("toy-garbage",), [scene]))
     assert row["status"] == "done", row
-    # None, NaN and inf are failed queries; the zero matrix (query 2) is finite and is, today, scored as a
-    # (badly wrong) pose rather than a failure: not pinned here, see the reliability note
-    assert row["localized_pct"] <= 100 * 1 / N_QUERY
+    # None, NaN, inf and the zero matrix (query 2: finite, not a rotation) are all failed queries
+    assert row["localized_pct"] == 0.0
     with ResultStore(tmp_path / "db.sqlite") as db:
         q = db.queries(row["run_id"])
     assert len(q) == N_QUERY
-    assert np.isinf(q["t_err_m"].to_numpy()[[0, 1, 3]]).all() and np.isinf(q["r_err_deg"].to_numpy()[[0, 1, 3]]).all()
+    assert np.isinf(q["t_err_m"].to_numpy()[:4]).all() and np.isinf(q["r_err_deg"].to_numpy()[:4]).all()
     assert_store_sound(tmp_path / "db.sqlite")
 
 

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import os
 import sys
 from pathlib import Path
 
@@ -12,7 +13,8 @@ import click
 
 from benchmark.cli import exit_with
 
-DEFAULT_STORE = Path("results/scrbench.sqlite")
+# the same default as benchmark.store.default_store_path(), without importing the store at start-up
+DEFAULT_STORE = Path(os.environ.get("SCRBENCH_STORE", "results/scrbench.sqlite"))
 DEFAULT_OUT = Path("results")
 
 

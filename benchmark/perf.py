@@ -71,6 +71,10 @@ SIZES: dict[str, BenchSize] = {
 
 #: ACE's own C++ RANSAC on this kind of machine (issue 8): ms per query at 50 % / 20 % inliers.
 ACE_CPP_MS = {0.5: 16.0, 0.2: 137.0}
+#: pycolmap with its default options (10 px, 2 threads), measured next to ACE_CPP_MS (issue 8). ACE's
+#: C++ RANSAC is not installable here, so a run estimates its time on the current (loaded) machine as
+#: the pycolmap-default time measured in the same run x ACE_CPP_MS / PYCOLMAP_DEFAULT_MS.
+PYCOLMAP_DEFAULT_MS = {0.5: 31.0, 0.2: 224.0}
 #: The pose solver target: default backend <= 0.7 x ACE's C++ RANSAC time.
 POSE_TARGET_FRACTION = 0.7
 #: A 24 GB GPU (the paper profile's buffer must fit one), in bytes.
@@ -500,32 +504,65 @@ def bench_pose(size: BenchSize, threads: int = 2) -> dict[str, float]:
     Two RANSAC threads whatever torch uses: the condition of the ACE C++ reference figures."""
     from methods.common.pose_solver import BACKENDS, DEFAULT_BACKEND, PoseSolver
 
-    solvers = {b: PoseSolver(b, threshold_px=10.0, threads=threads) for b in BACKENDS}
+    def backend(name: str) -> Callable[[np.ndarray, np.ndarray, np.ndarray], np.ndarray | None]:
+        solver = PoseSolver(name, threshold_px=10.0, threads=threads)
+        return lambda p2, p3, K: solver.solve(p2, p3, K).cam_to_world
+
+    solvers = {b: backend(b) for b in BACKENDS}
+    solvers["pycolmap_defaults"] = _pycolmap_defaults(threads)
     out: dict[str, float] = {}
-    default_seconds = []
+    default_seconds: list[float] = []
     for frac in (0.5, 0.2):
         rng = np.random.default_rng(int(frac * 100))
         queries = [grid_correspondences(rng, frac) for _ in range(size.pose_queries)]
-        seconds = {b: [] for b in BACKENDS}
-        errors = {b: [] for b in BACKENDS}
-        for b in BACKENDS:  # warm up
-            solvers[b].solve(*queries[0][:3])
+        seconds: dict[str, list[float]] = {b: [] for b in solvers}
+        errors: dict[str, list[float]] = {b: [] for b in solvers}
+        for solve in solvers.values():  # warm up
+            solve(*queries[0][:3])
         for px, world, K, T in queries:
-            for b in BACKENDS:
-                r = solvers[b].solve(px, world, K)
-                seconds[b].append(r.seconds)
-                errors[b].append(np.inf if r.failed else float(np.linalg.norm(r.cam_to_world[:3, 3] - T[:3, 3])))
+            for b, solve in solvers.items():
+                start = time.perf_counter()
+                c2w = solve(px, world, K)
+                seconds[b].append(time.perf_counter() - start)
+                errors[b].append(np.inf if c2w is None else float(np.linalg.norm(c2w[:3, 3] - T[:3, 3])))
         pct = int(frac * 100)
-        for b in BACKENDS:
-            ms = 1000 * float(np.median(seconds[b]))
-            out[f"pose_{b}_{pct}pct_ms"] = ms
+        for b in solvers:
+            out[f"pose_{b}_{pct}pct_ms"] = 1000 * float(np.median(seconds[b]))
             out[f"pose_{b}_{pct}pct_median_cm"] = 100 * float(np.median(errors[b]))
         default_ms = out[f"pose_{DEFAULT_BACKEND}_{pct}pct_ms"]
         default_seconds += seconds[DEFAULT_BACKEND]
-        # against the reference figure of ACE's C++ RANSAC on this kind of machine (not measured here)
-        out[f"pose_default_vs_ace_cpp_{pct}pct_ratio"] = ACE_CPP_MS[frac] / default_ms
+        # against the reference figure of ACE's C++ RANSAC as measured on an idle machine
+        out[f"pose_default_vs_ace_cpp_ref_{pct}pct_ratio"] = ACE_CPP_MS[frac] / default_ms
+        # against ACE's C++ RANSAC estimated for this run's load (see PYCOLMAP_DEFAULT_MS)
+        ace_ms = out[f"pose_pycolmap_defaults_{pct}pct_ms"] * ACE_CPP_MS[frac] / PYCOLMAP_DEFAULT_MS[frac]
+        out[f"pose_ace_cpp_estimated_{pct}pct_ms"] = ace_ms
+        out[f"pose_default_vs_ace_cpp_{pct}pct_ratio"] = ace_ms / default_ms
     out["pose_solver_queries_per_s"] = len(default_seconds) / float(np.sum(default_seconds))
     return out
+
+
+def _pycolmap_defaults(threads: int) -> Callable[[np.ndarray, np.ndarray, np.ndarray], np.ndarray | None]:
+    """pycolmap's estimate-and-refine with its default RANSAC options apart from the 10 px threshold
+    and the thread count: the in-run yardstick for the ACE C++ reference figures."""
+    import pycolmap
+
+    def solve(p2: np.ndarray, p3: np.ndarray, K: np.ndarray) -> np.ndarray | None:
+        camera = pycolmap.Camera(model="PINHOLE", width=round(2 * K[0, 2]), height=round(2 * K[1, 2]),
+                                 params=[K[0, 0], K[1, 1], K[0, 2], K[1, 2]])
+        options = pycolmap.AbsolutePoseEstimationOptions()
+        options.ransac.max_error = 10.0
+        options.ransac.num_threads = threads
+        result = pycolmap.estimate_and_refine_absolute_pose(np.ascontiguousarray(p2, np.float64),
+                                                            np.ascontiguousarray(p3, np.float64), camera, options)
+        if result is None:
+            return None
+        m = result["cam_from_world"].matrix()
+        c2w = np.eye(4)
+        c2w[:3, :3] = m[:, :3].T
+        c2w[:3, 3] = -m[:, :3].T @ m[:, 3]
+        return c2w
+
+    return solve
 
 
 # -- scoring and tables -------------------------------------------------------------------------------
@@ -716,7 +753,9 @@ def run_all(size: BenchSize | str, device: torch.device | str | None = None,
                     "a 12-frame generated 320x240 scene (quick mode, not a real scene)",
                     "kitti": f"ACE, {size.rss_profile} profile{epochs}, kitti_seq1 (or the generated scene if absent)"
                     }[size.rss_scene]
-    notes["pose_vs_ace_cpp"] = "ACE C++ RANSAC times are reference figures (16 / 137 ms), not measured here"
+    notes["pose_vs_ace_cpp"] = ("ACE's C++ RANSAC is not run: *_ace_cpp_ref_* use its reference times (16 / 137 ms, "
+                                "idle machine); *_ace_cpp_* (the targets) scale them by pycolmap-default measured "
+                                "in this run over its reference time (31 / 224 ms)")
     notes["size"] = str(asdict(size))
     return BenchResult(size.name, info, figures, notes)
 

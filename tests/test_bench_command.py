@@ -65,7 +65,9 @@ def test_compare_judges_bench_figures(tmp_path):
 @pytest.mark.slow
 @pytest.mark.parametrize("size", ["smoke", "quick"])
 def test_every_step(tmp_path, size):
-    out = _bench(tmp_path, "--size", size)
+    # one torch thread: at most 2x slower on an idle 2-core machine, many times faster on a loaded one
+    out = _bench(tmp_path, "--size", size, "--threads", "1")
+    assert out["threads"] == 1
     for key in REQUIRED:
         assert key in out or (size == "smoke" and key == "score_1m_s")
     for key in ("trainer_flops_per_s", "trainer_peak_fraction", "backbone_flops_per_s", "backbone_peak_fraction",

@@ -636,10 +636,15 @@ method = create_method("ace", profile, {device!r})
 start = time.perf_counter()
 method.map(scene, Path({work!r}) / "model")
 print("MAP_SECONDS", time.perf_counter() - start)
+print("MAP_FRAMES", len(scene.mapping))
+print("MAP_SCENE", scene.name)
+hwm = [line.split()[1] for line in open("/proc/self/status") if line.startswith("VmHWM:")]
+print("MAP_HWM_KIB", hwm[0] if hwm else resource.getrusage(resource.RUSAGE_SELF).ru_maxrss)
 """
 
 
-def bench_memory(size: BenchSize, device: torch.device, workdir: Path) -> dict[str, float]:
+def bench_memory(size: BenchSize, device: torch.device, workdir: Path,
+                 notes: dict[str, str] | None = None) -> dict[str, float]:
     """Bytes per buffer row (as TrainingBuffer stores it), the paper buffer against a 24 GB GPU,
     and the peak RSS of mapping one scene with ACE in a child process (``rss_profile``; ``planar``:
     a 12-frame generated 320x240 scene, ``kitti``: kitti_seq1 when present, else ``planar``)."""
@@ -671,21 +676,32 @@ def bench_memory(size: BenchSize, device: torch.device, workdir: Path) -> dict[s
     script = _MAP_SCRIPT.format(repo=str(Path(__file__).resolve().parents[1]), kitti=kitti, work=str(work),
                                 profile=size.rss_profile, device=str(device), epochs=size.rss_epochs,
                                 threads=torch.get_num_threads())
+    mapped_scene = "unknown"
     before = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss
     proc = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True,
                           env={**os.environ, "TQDM_DISABLE": "1"})
     if proc.returncode != 0:
         tail = (proc.stderr or proc.stdout).strip().splitlines()[-1:] or ["no output"]
         raise RuntimeError(f"mapping for the peak-RSS measurement failed: {tail[0]}")
-    peak_kib = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss
-    if peak_kib <= before:
-        # ru_maxrss of children is the max over all waited-for children: an earlier, larger child hides
-        # this one. Only then is the figure a bound, not a measurement.
-        out["mapping_rss_is_upper_bound"] = 1
-    out["mapping_peak_rss_mib"] = peak_kib / 1024
+    children_kib = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss
+    for line in proc.stdout.splitlines():
+        if line.startswith("MAP_HWM_KIB"):
+            out["mapping_peak_rss_mib"] = float(line.split()[1]) / 1024
+    # The child's own VmHWM (its address space's peak since exec) is the figure. ru_maxrss is not: Linux
+    # folds the pre-exec RSS, i.e. this (parent) process's RSS at fork, into the child's maxrss, so
+    # RUSAGE_CHILDREN reads ~950 MiB here after the other steps for a ~400 MiB mapping. Kept as a bound.
+    if children_kib > before:
+        out["mapping_children_maxrss_mib"] = children_kib / 1024
     for line in proc.stdout.splitlines():
         if line.startswith("MAP_SECONDS"):
             out["mapping_wall_s"] = float(line.split()[1])
+        elif line.startswith("MAP_FRAMES"):
+            out["mapping_frames"] = float(line.split()[1])
+        elif line.startswith("MAP_SCENE"):
+            mapped_scene = line.split(maxsplit=1)[1]
+    if notes is not None:
+        notes["rss_scene"] = f"{mapped_scene} ({int(out.get('mapping_frames', 0))} mapping frames, profile "\
+                             f"{size.rss_profile}{f', {size.rss_epochs} epochs' if size.rss_epochs else ''})"
     return out
 
 
@@ -743,7 +759,7 @@ def run_all(size: BenchSize | str, device: torch.device | str | None = None,
             elif step == "tables":
                 figures.update(bench_tables(size, work))
             elif step == "memory":
-                figures.update(bench_memory(size, dev, work))
+                figures.update(bench_memory(size, dev, work, notes))
             else:
                 raise ScrbenchError(f"unknown bench step {step!r}; known: {', '.join(STEPS)}")
             # "_seconds", not "_s": compare leaves it unjudged (a step's wall time tracks the machine's load)

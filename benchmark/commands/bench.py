@@ -54,7 +54,8 @@ def _record(store_path: Path, result, started: float, finished: float) -> int:
 @click.option("--no-store", is_flag=True, help="Measure and print only.")
 @click.option("--device", default=None, help="cpu, cuda, cuda:N (default: $SCRBENCH_DEVICE or auto).")
 @click.option("--threads", type=click.IntRange(min=1), default=None,
-              help="torch (and RANSAC) threads (default: the usable cores).")
+              help="torch threads (default: the usable cores; 1 is often faster on a machine loaded by others). "
+              "RANSAC always runs 2 threads, the condition of the ACE C++ reference times.")
 @click.option("--only", multiple=True, help="Only these steps (repeatable): peak, backbones, fill, trainer, "
               "masks, pose, scoring, tables, memory.")
 def bench(quick: bool, size: str | None, as_json: bool, store: Path | None, no_store: bool, device: str | None,

@@ -313,15 +313,12 @@ def _nan_loss(head, batch, tau, profile):
     return out.sum() * float("nan"), torch.ones(len(out), dtype=torch.bool)
 
 
-@pytest.mark.xfail(strict=True, reason="methods/common/trainer.py HeadTrainer does not detect a non-finite "
-                                       "loss: a diverged ACE/EGFS run trains on and is stored as 'done' with "
-                                       "every query failed instead of 'failed' with the reason")
 def test_trainer_reports_a_nan_loss(tmp_path):
     import torch
 
     from methods.common.buffer import fill_buffer
     from methods.common.heads import RegressionHead
-    from methods.common.trainer import HeadTrainer
+    from methods.common.trainer import HeadTrainer, TrainingDiverged
     from methods.profiles import get_profile
     from tests.ace_helpers import TinyBackbone, planar_scene
 
@@ -331,7 +328,7 @@ def test_trainer_reports_a_nan_loss(tmp_path):
     buf = fill_buffer(scene.mapping, TinyBackbone(), profile, "cpu", seed=0, progress=False)
     head = RegressionHead(16, profile.head_width, 1, torch.zeros(3))
     trainer = HeadTrainer(head, profile, 1, len(buf), "cpu", loss_fn=_nan_loss)
-    with pytest.raises(Exception, match=r"(?i)nan|finite|diverg"):
+    with pytest.raises(TrainingDiverged, match=r"training diverged: non-finite loss \(nan\)"):
         trainer.train_epochs(buf, 1, progress=False)
 
 

@@ -69,3 +69,20 @@ def test_frame_without_labels_is_a_clear_error(tmp_path):
 
 def test_empty_breakdown_is_empty():
     assert semantic_breakdown([], []).equals(pd.DataFrame([]))
+
+
+def test_coordinate_map_returns_original_image_pixels(tmp_path):
+    """A method working at half resolution must hand back cell centres in the frame's own pixels."""
+    import torch
+
+    from methods.common.heads import RegressionHead
+    from methods.common.inference import coordinate_map
+    from tests.ace_helpers import TinyBackbone, planar_scene
+
+    frame = planar_scene(tmp_path / "wall", n_mapping=1, n_queries=1, size=(64, 96)).queries[0]
+    head = RegressionHead(TinyBackbone.feature_dim, 16, 1, torch.zeros(3))
+    result = coordinate_map(TinyBackbone(), head, frame, height=32, device="cpu")
+    assert result.coords.shape == (4, 6, 3) and result.pixels.shape == (4, 6, 2)
+    # resized cell centres are 8 * (cell + 0.5); at half resolution they are twice that in the original
+    assert np.allclose(result.pixels[0, :, 0], 2 * (8 * np.arange(6) + 4))
+    assert np.allclose(result.pixels[:, 0, 1], 2 * (8 * np.arange(4) + 4))

@@ -15,12 +15,12 @@ import numpy as np
 import torch
 
 from datasets.scene import Frame, Scene
-from methods.base import Estimate, Method, Model
+from methods.base import CoordinateMap, Estimate, Method, Model
 from methods.common.backbones import ENCODER_ENV, Backbone, create_backbone, resolve_backbone_name
 from methods.common.buffer import fill_buffer
 from methods.common.heads import RegressionHead, load_head, save_head
 from methods.common.images import load_frame_image
-from methods.common.inference import predict_image
+from methods.common.inference import coordinate_map, predict_image
 from methods.common.pose_solver import DEFAULT_BACKEND, PoseSolver
 from methods.common.trainer import HeadTrainer
 from methods.device import describe_device, resolve_device
@@ -109,6 +109,10 @@ class AceMethod(Method):
         head = load_head(model.files[0], self.device)
         solver = PoseSolver(self.config.pose_backend, self.profile.inlier_threshold_px)
         return [self.localize_frame(head, solver, frame) for frame in frames]
+
+    def predict_coordinates(self, model: Model, frame: Frame) -> CoordinateMap:
+        return coordinate_map(self.backbone(), load_head(model.files[0], self.device), frame,
+                              self.profile.image_height, self.device)
 
     def localize_frame(self, head: RegressionHead, solver: PoseSolver, frame: Frame) -> Estimate:
         start = time.perf_counter()

@@ -5,8 +5,11 @@ from __future__ import annotations
 import numpy as np
 import torch
 
+from datasets.scene import Frame
+from methods.base import CoordinateMap
 from methods.common.backbones import Backbone, cell_centers
 from methods.common.heads import RegressionHead
+from methods.common.images import load_frame_image
 
 
 @torch.no_grad()
@@ -22,3 +25,13 @@ def predict_image(backbone: Backbone, head: RegressionHead, image: np.ndarray, d
     coords = head.coordinates(trunk).float().reshape(h, w, 3).cpu().numpy()
     pixels = cell_centers(h, w, backbone.stride)
     return coords, pixels, (trunk.reshape(h, w, -1) if with_trunk else None)
+
+
+def coordinate_map(backbone: Backbone, head: RegressionHead, frame: Frame, height: int,
+                   device: torch.device | str) -> CoordinateMap:
+    """Dense predictions of one frame with cell centres mapped back to the frame's original pixels, so
+    analyses can pair them with ``frame.K`` and the frame's label image."""
+    image, K = load_frame_image(frame, height)
+    coords, pixels, _ = predict_image(backbone, head, image, device)
+    scale = np.array([frame.K[0, 0] / K[0, 0], frame.K[1, 1] / K[1, 1]], dtype=np.float32)
+    return CoordinateMap(coords=coords, pixels=pixels * scale)

@@ -9,6 +9,7 @@ progress bar is refreshed. The schedule spans ``total_epochs``, so a caller can 
 from __future__ import annotations
 
 import contextlib
+import math
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -17,6 +18,7 @@ import torch
 from torch import Tensor
 from tqdm import tqdm
 
+from datasets.errors import ScrbenchError
 from methods.common.buffer import TrainingBuffer
 from methods.common.losses import ace_loss, reprojection_tau
 from methods.profiles import Profile
@@ -59,6 +61,10 @@ def cpu_has_bf16() -> bool:
 def iterations_per_epoch(buffer_size: int, batch_size: int) -> int:
     """Full batches per epoch (the last partial batch is dropped; the next permutation covers it)."""
     return max(1, int(buffer_size) // int(batch_size))
+
+
+class TrainingDiverged(ScrbenchError):
+    """The loss became NaN or infinite: the run is recorded as failed with this reason."""
 
 
 class HeadTrainer:
@@ -147,11 +153,18 @@ class HeadTrainer:
                 window_loss += loss
                 window_valid += frac
                 done += 1
-                if progress and (done % PROGRESS_EVERY == 0 or done == total):
+                if done % PROGRESS_EVERY == 0 or done == total:
+                    # one host sync per window: the divergence check and the progress bar share it
                     k = done % PROGRESS_EVERY or PROGRESS_EVERY
-                    bar.set_postfix(loss=f"{window_loss.item() / k:.3g}",
-                                    valid=f"{window_valid.item() / k:.2f}", refresh=False)
-                    bar.update(k)
+                    window = window_loss.item() / k
+                    if not math.isfinite(window):
+                        bar.close()
+                        raise TrainingDiverged(f"training diverged: non-finite loss ({window}) within "
+                                               f"iterations {self.iteration - k + 1}-{self.iteration}")
+                    if progress:
+                        bar.set_postfix(loss=f"{window:.3g}", valid=f"{window_valid.item() / k:.2f}",
+                                        refresh=False)
+                        bar.update(k)
                     window_loss.zero_()
                     window_valid.zero_()
         if self.device.type == "cuda":

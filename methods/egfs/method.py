@@ -32,12 +32,12 @@ from datasets.errors import ScrbenchError
 from datasets.images import load_labels, load_rgb
 from datasets.scene import Frame, Scene
 from methods.ace.method import scene_mean
-from methods.base import Estimate, Method, Model
+from methods.base import CoordinateMap, Estimate, Method, Model
 from methods.common.backbones import ENCODER_ENV, Backbone, create_backbone, resolve_backbone_name
 from methods.common.buffer import fill_buffer
 from methods.common.heads import RegressionHead, load_head, save_head
 from methods.common.images import load_frame_image, resize_to_height
-from methods.common.inference import predict_image
+from methods.common.inference import coordinate_map, predict_image
 from methods.common.pose_solver import DEFAULT_BACKEND, PoseSolver
 from methods.common.trainer import HeadTrainer, head_ace_loss
 from methods.device import describe_device, resolve_device
@@ -335,6 +335,11 @@ class EgfsMethod(Method):
         head = self.load_model_head(model)
         solver = PoseSolver(self.config.pose_backend, self.profile.inlier_threshold_px)
         return [self.localize_frame(head, solver, frame) for frame in frames]
+
+    def predict_coordinates(self, model: Model, frame: Frame) -> CoordinateMap:
+        """Every cell's prediction (before confidence filtering), for the semantic error analysis."""
+        return coordinate_map(self.backbone(), self.load_model_head(model), frame, self.profile.image_height,
+                              self.device)
 
     def localize_frame(self, head: torch.nn.Module, solver: PoseSolver, frame: Frame) -> Estimate:
         start = time.perf_counter()

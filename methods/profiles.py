@@ -68,8 +68,8 @@ PROFILES: dict[str, Profile] = {
         head_blocks=1,
         batch_size=5120,
         epochs=50,
-        egfs_epochs=10,
-        egfs_round_epochs=5,
+        egfs_epochs=60,      # the paper's EGFS:ACE epoch ratio (20:16) at ACE's 50
+        egfs_round_epochs=15,
     ),
     # The embedded demo's budget: ~10-15 s of mapping per head on 2 cores for 60 frames of 320x240
     # (one view per frame, ~580 steps of a 128-wide head).
@@ -82,8 +82,8 @@ PROFILES: dict[str, Profile] = {
         head_blocks=1,
         batch_size=2048,
         epochs=20,
-        egfs_epochs=12,
-        egfs_round_epochs=4,
+        egfs_epochs=20,      # as many epochs as ACE's, in the paper's four rounds
+        egfs_round_epochs=5,
     ),
 }
 

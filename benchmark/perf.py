@@ -61,7 +61,7 @@ SIZES: dict[str, BenchSize] = {
                        pose_queries=1, score_n=10_000, matmul_n=256, rss_profile="quick", rss_scene="none",
                        backbone_sizes=(("xfeat", 48, 64), ("ace", 48, 64)), trainer_batch=256),
     # under 2 minutes on 2 cores: small but stable enough for ratios
-    "quick": BenchSize("quick", repeats=3, backbone_images=2, fill_views=8, trainer_steps=5, masks_images=2,
+    "quick": BenchSize("quick", repeats=3, backbone_images=2, fill_views=16, trainer_steps=5, masks_images=2,
                        pose_queries=5, score_n=1_000_000, matmul_n=1024, rss_profile="quick",
                        rss_scene="planar", rss_epochs=1),
     "full": BenchSize("full", repeats=5, backbone_images=10, fill_views=30, trainer_steps=30, masks_images=6,

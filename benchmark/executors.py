@@ -7,6 +7,7 @@ busy timeout), so no executor needs to ship results back, and a job finished bef
 from __future__ import annotations
 
 import multiprocessing
+import os
 from collections.abc import Callable, Sequence
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from pathlib import Path
@@ -36,11 +37,21 @@ def run_inprocess(jobs: Sequence[Job], desc: str = "suite") -> list[dict[str, An
     return rows
 
 
+def _share_cores(threads: int) -> None:
+    """Pool worker initializer: give each worker its share of the cores. Oversubscribed OpenMP threads
+    spin against each other: two 2-thread trainings on 2 cores ran ~10x slower than two 1-thread ones."""
+    import torch
+
+    torch.set_num_threads(threads)
+
+
 def run_pool(jobs: Sequence[Job], workers: int, desc: str = "suite") -> list[dict[str, Any]]:
     """Local process pool. ``spawn`` keeps workers free of the parent's torch thread state."""
     rows: list[dict[str, Any] | None] = [None] * len(jobs)
     ctx = multiprocessing.get_context("spawn")
-    with ProcessPoolExecutor(max_workers=workers, mp_context=ctx) as pool, _bar(len(jobs), desc) as bar:
+    threads = max(1, (os.cpu_count() or 1) // max(1, workers))
+    with ProcessPoolExecutor(max_workers=workers, mp_context=ctx, initializer=_share_cores,
+                             initargs=(threads,)) as pool, _bar(len(jobs), desc) as bar:
         futures = {pool.submit(run_job, job): i for i, job in enumerate(jobs)}
         for future in as_completed(futures):
             try:

@@ -61,6 +61,7 @@ def test_segments_expansion_per_image(benchmark, outdoor):
     assert benchmark.stats["mean"] < 1.0
 
 
+@pytest.mark.slow  # a full cpu-profile round of training: minutes; `tox -e bench-full` runs it
 def test_mask_generation_vs_round_training(benchmark, outdoor):
     torch.set_num_threads(2)
     method = create_egfs(CPU)

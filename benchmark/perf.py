@@ -772,6 +772,12 @@ def run_all(size: BenchSize | str, device: torch.device | str | None = None,
     notes["pose_vs_ace_cpp"] = ("ACE's C++ RANSAC is not run: *_ace_cpp_ref_* use its reference times (16 / 137 ms, "
                                 "idle machine); *_ace_cpp_* (the targets) scale them by pycolmap-default measured "
                                 "in this run over its reference time (31 / 224 ms)")
+    load = info.get("load_avg_1min")
+    if isinstance(load, float) and info["threads"] > 1 and load > info["threads"]:
+        # measured: at load ~3-9 on 2 cores, 2 threads made the fill ratio 0.18 and the trainer ratio
+        # 0.56 (every small op waits at a thread barrier), 1 thread gave 0.84 and 0.95
+        notes["load"] = (f"load average {load:.1f} > {info['threads']} threads: ratios and throughputs are "
+                         "distorted by thread barriers; rerun with --threads 1 or on an idle machine")
     notes["size"] = str(asdict(size))
     return BenchResult(size.name, info, figures, notes)
 

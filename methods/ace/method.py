@@ -15,15 +15,16 @@ import numpy as np
 import torch
 
 from datasets.scene import Frame, Scene
-from methods.base import CoordinateMap, Estimate, Method, Model
-from methods.common.backbones import ENCODER_ENV, Backbone, create_backbone, resolve_backbone_name
+from methods.base import CoordinateMap, Estimate, Model
+from methods.common.backbones import ENCODER_ENV, resolve_backbone_name
 from methods.common.buffer import fill_buffer
 from methods.common.heads import RegressionHead, load_head, save_head
 from methods.common.images import load_frame_image
 from methods.common.inference import coordinate_map, predict_image
 from methods.common.pose_solver import DEFAULT_BACKEND, PoseSolver
+from methods.common.scr_method import ScrMethod
 from methods.common.trainer import HeadTrainer
-from methods.device import describe_device, resolve_device
+from methods.device import describe_device
 from methods.profiles import Profile, get_profile
 
 HEAD_FILE = "head.pt"
@@ -58,25 +59,11 @@ def scene_mean(frames: Sequence[Frame]) -> torch.Tensor:
     return torch.tensor(np.mean([f.center for f in frames], axis=0), dtype=torch.float32)
 
 
-class AceMethod(Method):
+class AceMethod(ScrMethod):
     family: ClassVar[str] = "ace"
 
     def __init__(self, name: str = "ace", config: AceConfig | None = None):
         super().__init__(name, config or make_config())
-        self._backbone: Backbone | None = None
-
-    @property
-    def profile(self) -> Profile:
-        return self.config.profile
-
-    @property
-    def device(self) -> torch.device:
-        return resolve_device(self.config.device)
-
-    def backbone(self) -> Backbone:
-        if self._backbone is None:
-            self._backbone = create_backbone(self.config.backbone, self.config.encoder_weights, self.device)
-        return self._backbone
 
     def new_head(self, frames: Sequence[Frame]) -> RegressionHead:
         torch.manual_seed(self.config.seed)

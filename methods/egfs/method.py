@@ -32,15 +32,16 @@ from datasets.errors import ScrbenchError
 from datasets.images import load_labels, load_rgb
 from datasets.scene import Frame, Scene
 from methods.ace.method import scene_mean
-from methods.base import CoordinateMap, Estimate, Method, Model
-from methods.common.backbones import ENCODER_ENV, Backbone, create_backbone, resolve_backbone_name
+from methods.base import CoordinateMap, Estimate, Model
+from methods.common.backbones import ENCODER_ENV, resolve_backbone_name
 from methods.common.buffer import fill_buffer
 from methods.common.heads import RegressionHead, load_head, save_head
 from methods.common.images import load_frame_image, resize_to_height
 from methods.common.inference import coordinate_map, predict_image
 from methods.common.pose_solver import DEFAULT_BACKEND, PoseSolver
+from methods.common.scr_method import ScrMethod
 from methods.common.trainer import HeadTrainer, head_ace_loss
-from methods.device import describe_device, resolve_device
+from methods.device import describe_device
 from methods.egfs.confidence import ConfidenceHead, egfs_loss, load_confidence_head, save_confidence_head
 from methods.egfs.error_maps import error_map
 from methods.egfs.expanders import MaskExpander, create_expander
@@ -148,26 +149,12 @@ class ImageMasks:
     confidence: np.ndarray | None
 
 
-class EgfsMethod(Method):
+class EgfsMethod(ScrMethod):
     family: ClassVar[str] = "egfs"
 
     def __init__(self, name: str = "egfs", config: EgfsConfig | None = None):
         super().__init__(name, config or make_config())
-        self._backbone: Backbone | None = None
         self._expander: MaskExpander | None = None
-
-    @property
-    def profile(self) -> Profile:
-        return self.config.profile
-
-    @property
-    def device(self) -> torch.device:
-        return resolve_device(self.config.device)
-
-    def backbone(self) -> Backbone:
-        if self._backbone is None:
-            self._backbone = create_backbone(self.config.backbone, self.config.encoder_weights, self.device)
-        return self._backbone
 
     def expander(self) -> MaskExpander:
         if self._expander is None:

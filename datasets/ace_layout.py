@@ -47,16 +47,20 @@ DEFAULT_METADATA: dict[str, Any] = {"dataset": "ace", "metric": True, "gt_source
 # --------------------------------------------------------------------------------------------- reading
 
 
-def read_numbers(path: Path) -> list[float]:
-    """All whitespace-separated numbers of a small text file; a DataError for anything else."""
+def read_text_lines(path: Path) -> list[str]:
+    """The lines of a small text file, or a DataError naming the file (missing, unreadable, binary)."""
     try:
-        text = Path(path).read_text()
+        return Path(path).read_text().splitlines()
     except FileNotFoundError:
         raise DataError(path, "file not found") from None
     except (OSError, UnicodeDecodeError) as exc:
         raise DataError(path, f"cannot read text file ({exc.__class__.__name__})") from None
+
+
+def read_numbers(path: Path) -> list[float]:
+    """All whitespace-separated numbers of a small text file; a DataError for anything else."""
     values: list[float] = []
-    for line_no, line in enumerate(text.splitlines(), start=1):
+    for line_no, line in enumerate(read_text_lines(path), start=1):
         for token in line.split():
             try:
                 values.append(float(token))

@@ -18,7 +18,7 @@ from pathlib import Path
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from datasets.ace_layout import PlannedFrame, PrepareReport, image_size, write_prepared_scene
+from datasets.ace_layout import PlannedFrame, PrepareReport, image_size, read_text_lines, write_prepared_scene
 from datasets.errors import DataError
 from datasets.images import load_rgb
 from datasets.scene import validate_pose
@@ -46,12 +46,7 @@ def is_cambridge_raw(path: Path) -> bool:
 
 def read_split_file(path: Path) -> list[CambridgeEntry]:
     """Parse ``dataset_train.txt`` / ``dataset_test.txt``."""
-    try:
-        lines = Path(path).read_text().splitlines()
-    except FileNotFoundError:
-        raise DataError(path, "file not found") from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise DataError(path, f"cannot read text file ({exc.__class__.__name__})") from None
+    lines = read_text_lines(path)
     entries = []
     for line_no, line in enumerate(lines[HEADER_LINES:], start=HEADER_LINES + 1):
         fields = line.split()
@@ -85,12 +80,7 @@ def _is_float(text: str) -> bool:
 
 def read_nvm_focals(path: Path) -> dict[str, float]:
     """Image path without extension -> focal length (px) from the camera list of an NVM_V3 file."""
-    try:
-        lines = Path(path).read_text().splitlines()
-    except FileNotFoundError:
-        raise DataError(path, "file not found") from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise DataError(path, f"cannot read text file ({exc.__class__.__name__})") from None
+    lines = read_text_lines(path)
     if not lines or not lines[0].startswith("NVM_V3"):
         raise DataError(path, "not an NVM_V3 file (first line must be 'NVM_V3')")
     index = 1

@@ -18,7 +18,7 @@ from pathlib import Path
 
 import numpy as np
 
-from datasets.ace_layout import PlannedFrame, PrepareReport, write_prepared_scene
+from datasets.ace_layout import PlannedFrame, PrepareReport, read_text_lines, write_prepared_scene
 from datasets.errors import DataError, ScrbenchError
 from datasets.images import load_rgb
 from datasets.scene import Frame, Scene, invert_pose, validate_intrinsics, validate_pose
@@ -67,10 +67,7 @@ def read_reconstruction(model_dir: Path):  # -> pycolmap.Reconstruction
 
 
 def _read_list(path: Path) -> list[str]:
-    try:
-        lines = Path(path).read_text().splitlines()
-    except (OSError, UnicodeDecodeError) as exc:
-        raise DataError(path, f"cannot read text file ({exc.__class__.__name__})") from None
+    lines = read_text_lines(path)
     names = [line.split()[0] for line in lines if line.strip() and not line.startswith("#")]
     if not names:
         raise DataError(path, "no images listed")

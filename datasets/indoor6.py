@@ -17,7 +17,14 @@ from pathlib import Path
 
 import numpy as np
 
-from datasets.ace_layout import PlannedFrame, PrepareReport, image_size, read_numbers, write_prepared_scene
+from datasets.ace_layout import (
+    PlannedFrame,
+    PrepareReport,
+    image_size,
+    read_numbers,
+    read_text_lines,
+    write_prepared_scene,
+)
 from datasets.errors import DataError
 from datasets.images import load_rgb
 from datasets.scene import invert_pose, validate_intrinsics, validate_pose
@@ -59,10 +66,7 @@ def image_name(entry: str) -> str:
 
 def read_split_list(path: Path) -> list[str]:
     """Colour image names listed in a split file (first field of each non-empty, non-# line)."""
-    try:
-        lines = Path(path).read_text().splitlines()
-    except (OSError, UnicodeDecodeError) as exc:
-        raise DataError(path, f"cannot read text file ({exc.__class__.__name__})") from None
+    lines = read_text_lines(path)
     names = [image_name(line.split()[0]) for line in lines if line.strip() and not line.startswith("#")]
     if not names:
         raise DataError(path, "no images listed")

@@ -98,3 +98,12 @@ def grid_correspondences(rng: np.random.Generator, inlier_frac: float, cols: int
     world[out] += rng.normal(size=(int(out.sum()), 3)) * 5
     world[~out] += rng.normal(size=(int((~out).sum()), 3)) * noise_m
     return px, world, K, T
+
+
+def estimate_errors(estimates, frames) -> tuple[np.ndarray, np.ndarray]:
+    """Translation (m) and rotation (deg) errors of method estimates through the harness's one scorer;
+    failed estimates are infinite."""
+    from benchmark.scoring.metrics import pose_errors
+
+    est = np.stack([np.full((4, 4), np.nan) if e.failed else e.cam_to_world for e in estimates])
+    return pose_errors(est, np.stack([f.cam_to_world for f in frames]))

@@ -8,31 +8,15 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from benchmark.scoring.metrics import upper_median
 from datasets.ace_layout import read_ace_scene
 from datasets.scene import Scene
 from methods.ace import create_ace
 from methods.base import Model
 from methods.common.heads import save_head
+from tests.ace_helpers import estimate_errors as pose_errors
 
 pytestmark = pytest.mark.slow
-
-
-def pose_errors(estimates, frames) -> tuple[np.ndarray, np.ndarray]:
-    """Translation (m) and rotation (deg) errors; failures are infinite."""
-    t, r = [], []
-    for est, frame in zip(estimates, frames, strict=True):
-        if est.failed:
-            t.append(np.inf)
-            r.append(np.inf)
-            continue
-        t.append(np.linalg.norm(est.cam_to_world[:3, 3] - frame.cam_to_world[:3, 3]))
-        R = est.cam_to_world[:3, :3] @ frame.cam_to_world[:3, :3].T
-        r.append(np.degrees(np.arccos(np.clip((np.trace(R) - 1) / 2, -1, 1))))
-    return np.array(t), np.array(r)
-
-
-def upper_median(x: np.ndarray) -> float:
-    return float(np.sort(x)[len(x) // 2])
 
 
 def map_and_compare(scene: Scene, workdir: Path, profile: str = "cpu") -> dict:

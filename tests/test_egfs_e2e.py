@@ -16,30 +16,15 @@ import numpy as np
 import pytest
 import torch
 
+from benchmark.scoring.metrics import upper_median
 from methods.base import Model
 from methods.egfs import create_egfs
 from methods.egfs.confidence import save_confidence_head
 from methods.egfs.method import load_round_record
 from methods.egfs.pictures import plot_mask_rounds
+from tests.ace_helpers import estimate_errors as errors
 
 pytestmark = pytest.mark.slow
-
-
-def errors(estimates, frames) -> tuple[np.ndarray, np.ndarray]:
-    t, r = [], []
-    for est, frame in zip(estimates, frames, strict=True):
-        if est.failed:
-            t.append(np.inf)
-            r.append(np.inf)
-            continue
-        t.append(np.linalg.norm(est.cam_to_world[:3, 3] - frame.cam_to_world[:3, 3]))
-        R = est.cam_to_world[:3, :3] @ frame.cam_to_world[:3, :3].T
-        r.append(np.degrees(np.arccos(np.clip((np.trace(R) - 1) / 2, -1, 1))))
-    return np.array(t), np.array(r)
-
-
-def upper_median(x: np.ndarray) -> float:
-    return float(np.sort(x)[len(x) // 2])
 
 
 def test_egfs_masks_exclude_dynamic_pixels_and_localize(tmp_path):

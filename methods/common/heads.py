@@ -103,24 +103,38 @@ def head_bytes(in_dim: int, width: int, blocks: int) -> int:
     return RegressionHead(in_dim, width, blocks).num_parameters() * 2
 
 
-def save_head(head: RegressionHead, path: str | Path) -> Path:
+ACE_HEAD_FORMAT = "scrbench-ace-head/1"
+
+
+def save_head(head: nn.Module, path: str | Path, fmt: str = ACE_HEAD_FORMAT) -> Path:
+    """fp16 weights (fp32 scene mean) plus the constructor arguments; heads that extend ACE's (EGFS's
+    confidence head) are stored the same way under their own ``fmt``."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    state = {k: (v.detach().half() if k != "scene_mean" else v.detach().float()).cpu()
+    state = {k: (v.detach().half() if not k.endswith("scene_mean") else v.detach().float()).cpu()
              for k, v in head.state_dict().items()}
-    torch.save({"format": "scrbench-ace-head/1", "in_dim": head.in_dim, "width": head.width,
+    torch.save({"format": fmt, "in_dim": head.in_dim, "width": head.width,
                 "blocks": head.blocks, "state_dict": state}, path)
     return path
 
 
-def load_head(path: str | Path, device: torch.device | str | None = None) -> RegressionHead:
+def load_head_file(path: str | Path, cls: type[nn.Module], device: torch.device | str | None = None,
+                   fmt: str | None = None, what: str = "scrbench head") -> nn.Module:
+    """Rebuild a head saved by ``save_head``; ``fmt`` (when given) must match the file's format."""
     path = Path(path)
     if not path.is_file():
-        raise DataError(path, "head file not found")
+        raise DataError(path, f"{what} file not found")
     try:
         data = torch.load(path, map_location="cpu", weights_only=True)
-        head = RegressionHead(data["in_dim"], data["width"], data["blocks"])
+        if fmt is not None and data.get("format") != fmt:
+            raise ValueError(f"format {data.get('format')!r}, expected {fmt!r}")
+        head = cls(data["in_dim"], data["width"], data["blocks"])
         head.load_state_dict({k: v.float() for k, v in data["state_dict"].items()})
     except Exception as exc:
-        raise DataError(path, f"not a scrbench head file ({type(exc).__name__}: {exc})".splitlines()[0]) from None
+        article = "an" if what[0].lower() in "aeiou" else "a"
+        raise DataError(path, f"not {article} {what} file ({type(exc).__name__}: {exc})".splitlines()[0]) from None
     return head.to(device or "cpu").eval()
+
+
+def load_head(path: str | Path, device: torch.device | str | None = None) -> RegressionHead:
+    return load_head_file(path, RegressionHead, device)

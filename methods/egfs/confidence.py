@@ -14,8 +14,7 @@ import torch
 import torch.nn.functional as F
 from torch import Tensor, nn
 
-from datasets.errors import DataError
-from methods.common.heads import RegressionHead
+from methods.common.heads import RegressionHead, load_head_file, save_head
 from methods.common.losses import ace_terms
 
 if TYPE_CHECKING:
@@ -100,25 +99,8 @@ def egfs_loss(head: ConfidenceHead, batch: Batch, tau: float, profile: Profile,
 
 def save_confidence_head(head: ConfidenceHead, path: str | Path) -> Path:
     """fp16 weights (fp32 scene mean) plus constructor arguments, as ACE's heads are stored."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    state = {k: (v.detach().half() if not k.endswith("scene_mean") else v.detach().float()).cpu()
-             for k, v in head.state_dict().items()}
-    torch.save({"format": HEAD_FORMAT, "in_dim": head.in_dim, "width": head.width, "blocks": head.blocks,
-                "state_dict": state}, path)
-    return path
+    return save_head(head, path, HEAD_FORMAT)
 
 
 def load_confidence_head(path: str | Path, device: torch.device | str | None = None) -> ConfidenceHead:
-    path = Path(path)
-    if not path.is_file():
-        raise DataError(path, "EGFS head file not found")
-    try:
-        data = torch.load(path, map_location="cpu", weights_only=True)
-        if data.get("format") != HEAD_FORMAT:
-            raise ValueError(f"format {data.get('format')!r}, expected {HEAD_FORMAT!r}")
-        head = ConfidenceHead(data["in_dim"], data["width"], data["blocks"])
-        head.load_state_dict({k: v.float() for k, v in data["state_dict"].items()})
-    except Exception as exc:
-        raise DataError(path, f"not an EGFS head file ({type(exc).__name__}: {exc})".splitlines()[0]) from None
-    return head.to(device or "cpu").eval()
+    return load_head_file(path, ConfidenceHead, device, fmt=HEAD_FORMAT, what="EGFS head")

@@ -70,10 +70,11 @@ def test_trainer_vs_bare_loop(benchmark, bf16):
     buffer = synthetic_buffer(profile.batch_size * steps // 2, dim)
     batch = gather_batch(buffer, torch.arange(profile.batch_size))
     make = lambda: RegressionHead(dim, profile.head_width, profile.head_blocks, torch.zeros(3))  # noqa: E731
-    # warm up both paths, then interleave two measurements of each and keep the best (noisy machine)
+    # warm up both paths, then interleave three measurements of each and keep the best (noisy machine:
+    # with two, one slow fp32 trainer epoch read 0.89 on an idle CI run where 0.95 is typical)
     bare_loop(make(), batch, profile, 5, bf16)
     bare, trained = [], []
-    for _ in range(2):
+    for _ in range(3):
         bare.append(bare_loop(make(), batch, profile, steps, bf16))
         trained.append(benchmark.pedantic(trainer_loop, args=(make(), buffer, profile, 2, bf16),
                                           rounds=1, iterations=1) if not trained else

@@ -61,7 +61,7 @@ SIZES: dict[str, BenchSize] = {
                        pose_queries=1, score_n=10_000, matmul_n=256, rss_profile="quick", rss_scene="none",
                        backbone_sizes=(("xfeat", 48, 64), ("ace", 48, 64)), trainer_batch=256),
     # under 2 minutes on 2 cores: small but stable enough for ratios
-    "quick": BenchSize("quick", repeats=3, backbone_images=2, fill_views=16, trainer_steps=5, masks_images=2,
+    "quick": BenchSize("quick", repeats=3, backbone_images=2, fill_views=32, trainer_steps=5, masks_images=2,
                        pose_queries=5, score_n=1_000_000, matmul_n=1024, rss_profile="quick",
                        rss_scene="planar", rss_epochs=1),
     "full": BenchSize("full", repeats=5, backbone_images=10, fill_views=30, trainer_steps=30, masks_images=6,
@@ -303,7 +303,11 @@ def bench_backbones(size: BenchSize, device: torch.device) -> dict[str, float]:
 
 def bench_fill(size: BenchSize, device: torch.device, workdir: Path) -> dict[str, float]:
     """fill_buffer (augmentation, sampling, copies) against the bare xfeat forward on the same
-    images: same size (no scale augmentation), same count. Fill images/s over bare images/s."""
+    images: same size (no scale augmentation), same count, images decoded beforehand for both.
+
+    Two bare loops: one image per forward (how ACE fills its buffer, the issue's comparator:
+    ``fill_vs_backbone_ratio``) and the fill's own batch (``fill_vs_batched_backbone_ratio``: what
+    the fill adds to its forward passes, i.e. its overhead)."""
     from methods.common.backbones import create_backbone
     from methods.common.buffer import fill_buffer
     from methods.common.images import load_frame_image
@@ -316,13 +320,16 @@ def bench_fill(size: BenchSize, device: torch.device, workdir: Path) -> dict[str
     backbone = create_backbone("xfeat", device=device)
     images = [load_frame_image(f, profile.image_height) for f in frames]
     tensors = [torch.from_numpy(im).to(device=device, dtype=torch.float32)[None, None] / 255 for im, _ in images]
+    batch = max(1, profile.fill_batch)
+    batches = [torch.cat([tensors[(i + j) % len(tensors)] for j in range(min(batch, size.fill_views - i))])
+               for i in range(0, size.fill_views, batch)]
     views: list[int] = []
 
-    def bare() -> float:
+    def forward(inputs: list[torch.Tensor]) -> float:
         start = time.perf_counter()
         with torch.no_grad():
-            for i in range(size.fill_views):
-                backbone(tensors[i % len(tensors)])
+            for x in inputs:
+                backbone(x)
         _sync(device)
         return time.perf_counter() - start
 
@@ -333,12 +340,17 @@ def bench_fill(size: BenchSize, device: torch.device, workdir: Path) -> dict[str
         views.append(buf.num_views)
         return time.perf_counter() - start
 
-    best = interleaved_best({"bare": bare, "fill": fill}, size.repeats)
+    one_by_one = [tensors[i % len(tensors)] for i in range(size.fill_views)]
+    # one fill is a fraction of a second: five rounds at least, or one slow scheduler slice decides
+    best = interleaved_best({"bare": lambda: forward(one_by_one), "batched": lambda: forward(batches),
+                             "fill": fill}, max(size.repeats, 5))
     if views[-1] != size.fill_views:
         raise RuntimeError(f"fill made {views[-1]} views, expected {size.fill_views}")
     fill_ips, bare_ips = size.fill_views / best["fill"], size.fill_views / best["bare"]
+    batched_ips = size.fill_views / best["batched"]
     return {"fill_images_per_s": fill_ips, "fill_features_per_s": fill_ips * profile.samples_per_image,
-            "fill_backbone_images_per_s": bare_ips, "fill_vs_backbone_ratio": fill_ips / bare_ips}
+            "fill_backbone_images_per_s": bare_ips, "fill_batched_backbone_images_per_s": batched_ips,
+            "fill_vs_backbone_ratio": fill_ips / bare_ips, "fill_vs_batched_backbone_ratio": fill_ips / batched_ips}
 
 
 # -- trainer ---------------------------------------------------------------------------------------

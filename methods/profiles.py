@@ -23,6 +23,7 @@ class Profile:
     aug_rotation_deg: float = 15.0
     aug_brightness: float = 0.1
     aug_contrast: float = 0.1
+    fill_batch: int = 4                # views per backbone forward while filling (they share a scale)
     # head
     head_width: int = 512
     head_blocks: int = 1               # residual blocks after the first (ACE: num_head_blocks = 1)

@@ -1,3 +1,4 @@
+import cv2
 import numpy as np
 import pytest
 import torch
@@ -100,3 +101,39 @@ def test_bytes_per_feature_and_paper_buffer_fits_a_24gb_gpu():
     assert bytes_per_feature(512) == 1040    # ace encoder
     paper = get_profile("paper")
     assert paper.buffer_size * bytes_per_feature(512) < 24e9 * 0.5  # 8.3 GB: half a 24 GB card
+
+
+def test_photometric_jitter_scales_brightness_and_contrast_about_the_source_mean(scene):
+    """The folded scale/offset must equal clip((b x - m) c + m), m the mean of b x over the source."""
+    image, K = load_frame_image(scene.mapping[0], 64)
+    geometric = PROFILE.replace(aug_brightness=0.0, aug_contrast=0.0)
+    jittered = PROFILE.replace(aug_brightness=0.4, aug_contrast=0.5)
+    # same seed: the same scale and angle are drawn first, so both views share the warp
+    plain = augment(image, K, geometric, np.random.default_rng(5))
+    view = augment(image, K, jittered, np.random.default_rng(5))
+    assert np.array_equal(plain.homography, view.homography)
+    rng = np.random.default_rng(5)
+    rng.uniform(), rng.uniform()  # scale, angle
+    b, c = rng.uniform(0.6, 1.4), rng.uniform(0.5, 1.5)
+    assert abs(c - 1) > 0.2, "pick a seed whose contrast draw is far from 1"
+    m = b * image.mean() / 255.0
+    expected = np.clip((b * plain.image - m) * c + m, 0.0, 1.0)
+    assert not np.allclose(view.image, plain.image, atol=1e-2)
+    assert np.allclose(view.image, expected, atol=1e-5)
+
+
+def test_validity_follows_the_warp_and_the_mask(scene):
+    """valid_at marks exactly the view pixels whose source pixel lies in the image and the mask."""
+    image, K = load_frame_image(scene.mapping[0], 64)
+    mask = np.zeros(image.shape, bool)
+    mask[:, : image.shape[1] // 2] = True  # left half only
+    profile = PROFILE.replace(aug_rotation_deg=15.0, aug_scale_min=0.8, aug_scale_max=1.2)
+    view = augment(image, K, profile, np.random.default_rng(2), mask=mask)
+    valid = view.valid
+    assert 0.2 < valid.mean() < 0.6
+    # a warped all-ones image (nearest) must agree with valid_at away from the mask's edge
+    ones = cv2.warpPerspective(mask.astype(np.uint8), view.homography, view.image.shape[::-1],
+                               flags=cv2.INTER_NEAREST, borderMode=cv2.BORDER_CONSTANT) > 0
+    edge = cv2.dilate((ones ^ cv2.erode(ones.astype(np.uint8), np.ones((3, 3))).astype(bool)).astype(np.uint8),
+                      np.ones((3, 3))).astype(bool)
+    assert np.array_equal(valid[~edge], ones[~edge])

@@ -5,13 +5,14 @@ H = K' Rz K^-1: a scale (focal scaled with it) and an in-plane rotation about th
 which is exactly a camera rotation about its optical axis, so the view's pose is Rz times the
 frame's world-to-camera. Brightness and contrast are jittered. Cells whose centre falls outside
 the warped image (or outside the caller's mask) are never sampled. The loader cycles over the
-frames, re-augmenting each time, until the fixed budget of features is reached.
+frames, re-augmenting each time, until the fixed budget of features is reached; views go through
+the backbone ``profile.fill_batch`` at a time (the views of a batch share their scale draw).
 """
 
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping, Sequence
+from collections.abc import Iterator, Mapping, Sequence
 from dataclasses import dataclass
 
 import cv2
@@ -63,17 +64,47 @@ def _rotation_z(angle_rad: float) -> np.ndarray:
 
 @dataclass
 class AugmentedView:
-    image: np.ndarray       # (h, w) float32 in [0, 1]
-    valid: np.ndarray       # (h, w) bool: inside the original image (and the mask)
-    K: np.ndarray           # (3, 3)
-    rotation: np.ndarray    # (3, 3) Rz: new camera = Rz @ old camera
+    image: np.ndarray             # (h, w) float32 in [0, 1]
+    K: np.ndarray                 # (3, 3)
+    rotation: np.ndarray          # (3, 3) Rz: new camera = Rz @ old camera
+    homography: np.ndarray        # (3, 3) source pixel -> view pixel
+    source_mask: np.ndarray | None  # (H, W) bool over the source image; None: all of it
+    source_shape: tuple[int, int]   # (H, W) of the source image
+
+    def valid_at(self, xy: np.ndarray) -> np.ndarray:
+        """Whether view pixels ``xy`` (N, 2) come from inside the source image (and its mask).
+
+        Mapping the few cell centres back through the homography is much cheaper than warping a
+        full-resolution validity image per view, and gives the same nearest-pixel answer.
+        """
+        src = np.linalg.inv(self.homography) @ np.vstack([xy.T, np.ones(len(xy))])
+        with np.errstate(divide="ignore", invalid="ignore"):
+            sx = np.rint(src[0] / src[2])
+            sy = np.rint(src[1] / src[2])
+        h, w = self.source_shape
+        inside = (src[2] > 0) & (sx >= 0) & (sx < w) & (sy >= 0) & (sy < h)
+        if self.source_mask is not None:
+            inside[inside] = self.source_mask[sy[inside].astype(int), sx[inside].astype(int)]
+        return inside
+
+    @property
+    def valid(self) -> np.ndarray:
+        """(h, w) bool: per-pixel :meth:`valid_at` (for tests and pictures; the buffer uses cells)."""
+        h, w = self.image.shape
+        ys, xs = np.mgrid[0:h, 0:w]
+        return self.valid_at(np.stack([xs.ravel(), ys.ravel()], 1).astype(np.float64)).reshape(h, w)
 
 
 def augment(image: np.ndarray, K: np.ndarray, profile: Profile, rng: np.random.Generator,
-            mask: np.ndarray | None = None) -> AugmentedView:
-    """One random view: scale, in-plane rotation (as a camera roll), brightness/contrast jitter."""
+            mask: np.ndarray | None = None, scale: float | None = None) -> AugmentedView:
+    """One random view: scale, in-plane rotation (as a camera roll), brightness/contrast jitter.
+
+    ``scale`` fixes the scale instead of drawing it (views that share one stack into a batch).
+    As in ACE, contrast scales about the source image's mean (over ``mask`` when given).
+    """
     h, w = image.shape
-    scale = rng.uniform(profile.aug_scale_min, profile.aug_scale_max)
+    if scale is None:
+        scale = rng.uniform(profile.aug_scale_min, profile.aug_scale_max)
     angle = math.radians(rng.uniform(-profile.aug_rotation_deg, profile.aug_rotation_deg))
     out_h, out_w = max(8, round(h * scale)), max(8, round(w * scale))
     K_new = K.copy()
@@ -84,16 +115,16 @@ def augment(image: np.ndarray, K: np.ndarray, profile: Profile, rng: np.random.G
     H = K_new @ Rz @ np.linalg.inv(K)
     interp = cv2.INTER_AREA if scale < 1 else cv2.INTER_LINEAR
     warped = cv2.warpPerspective(image, H, (out_w, out_h), flags=interp, borderMode=cv2.BORDER_CONSTANT)
-    inside = np.full((h, w), 255, np.uint8) if mask is None else mask.astype(np.uint8) * 255
-    valid = cv2.warpPerspective(inside, H, (out_w, out_h), flags=cv2.INTER_NEAREST,
-                                borderMode=cv2.BORDER_CONSTANT) > 0
-    img = warped.astype(np.float32) * (1.0 / 255.0)
     brightness = rng.uniform(1 - profile.aug_brightness, 1 + profile.aug_brightness)
     contrast = rng.uniform(1 - profile.aug_contrast, 1 + profile.aug_contrast)
-    img *= brightness
-    mean = float(img[valid].mean()) if valid.any() else 0.0
-    img = np.clip((img - mean) * contrast + mean, 0.0, 1.0)
-    return AugmentedView(img, valid, K_new, Rz)
+    # clip((b * x - m) * c + m) with x = pixel / 255 and m the mean of b * x over the source,
+    # folded into one scale and offset: this runs once per view, next to the backbone's forward
+    mean = brightness * cv2.mean(image, None if mask is None else mask.view(np.uint8))[0] / 255.0
+    img = warped.astype(np.float32)
+    img *= brightness * contrast / 255.0
+    img += mean * (1.0 - contrast)
+    np.clip(img, 0.0, 1.0, out=img)
+    return AugmentedView(img, K_new, Rz, H, mask, (h, w))
 
 
 def _resize_mask(mask: np.ndarray, shape: tuple[int, int]) -> np.ndarray:
@@ -101,6 +132,58 @@ def _resize_mask(mask: np.ndarray, shape: tuple[int, int]) -> np.ndarray:
     if mask.shape != shape:
         mask = cv2.resize(mask, (shape[1], shape[0]), interpolation=cv2.INTER_NEAREST)
     return mask > 0
+
+
+@dataclass
+class _PlannedView:
+    """One augmented view with the cells to sample from it, ready for the backbone."""
+
+    frame: int
+    view: AugmentedView
+    centers: np.ndarray     # (hc * wc, 2) cell centres in the view
+    chosen: np.ndarray      # flat indices of the sampled cells
+
+
+def _plan_views(images: Sequence[tuple[np.ndarray, np.ndarray]], frame_masks: Mapping[int, np.ndarray],
+                backbone: Backbone, profile: Profile, budget: int,
+                rng: np.random.Generator) -> Iterator[list[_PlannedView]]:
+    """Batches of views in fill order until ``budget`` cells are chosen.
+
+    The views of one batch share one scale draw (each has its own rotation and jitter), so they
+    have one shape and go through the backbone together: batching four 320x240 views runs xfeat
+    1.6x faster per image on 2 cores than one at a time. Every random draw happens here, in
+    order, so the buffer is a function of the seed alone.
+    """
+    batch_size = max(1, int(profile.fill_batch))
+    planned, empty_cycles = 0, 0
+    batch: list[_PlannedView] = []
+    scale = 1.0
+    while planned < budget and empty_cycles < 3:  # 3 empty cycles: masks leave nothing to sample
+        planned_before = planned
+        for i in rng.permutation(len(images)):
+            if planned >= budget:
+                break
+            if not batch:
+                scale = rng.uniform(profile.aug_scale_min, profile.aug_scale_max)
+            image, K = images[i]
+            view = augment(image, K, profile, rng, frame_masks.get(int(i)), scale=scale)
+            hc, wc = backbone.grid_shape(*view.image.shape)
+            centers = cell_centers(hc, wc, backbone.stride).reshape(-1, 2)
+            cells = np.flatnonzero(view.valid_at(centers))
+            take = min(profile.samples_per_image, cells.size, budget - planned)
+            if take == 0:
+                continue
+            if batch and batch[0].view.image.shape != view.image.shape:  # frames of another size
+                yield batch
+                batch = []
+            planned += take
+            batch.append(_PlannedView(int(i), view, centers, rng.choice(cells, size=take, replace=False)))
+            if len(batch) == batch_size:
+                yield batch
+                batch = []
+        empty_cycles = empty_cycles + 1 if planned == planned_before else 0
+    if batch:
+        yield batch
 
 
 def fill_buffer(frames: Sequence[Frame], backbone: Backbone, profile: Profile, device: torch.device | str,
@@ -113,10 +196,9 @@ def fill_buffer(frames: Sequence[Frame], backbone: Backbone, profile: Profile, d
     """
     device = torch.device(device)
     rng = np.random.default_rng(seed)
-    masks = masks or {}
     if images is None:
         images = [load_frame_image(f, profile.image_height) for f in frames]
-    frame_masks = {i: _resize_mask(m, images[i][0].shape) for i, m in masks.items()}
+    frame_masks = {i: _resize_mask(m, images[i][0].shape) for i, m in (masks or {}).items()}
     budget = int(profile.buffer_size)
     C = backbone.feature_dim
     features = torch.empty((budget, C), dtype=torch.float16, device=device)
@@ -124,42 +206,26 @@ def fill_buffer(frames: Sequence[Frame], backbone: Backbone, profile: Profile, d
     view_index = torch.empty(budget, dtype=torch.int64)
     poses, Ks, sources = [], [], []
     filled = 0
-    empty_cycles = 0
     bar = tqdm(total=budget, desc="buffer", unit="feat", unit_scale=True, disable=not progress, leave=False)
     backbone_device = next(backbone.parameters()).device
     with torch.no_grad():
-        while filled < budget:
-            filled_before = filled
-            for i in rng.permutation(len(frames)):
-                if filled >= budget:
-                    break
-                image, K = images[i]
-                view = augment(image, K, profile, rng, frame_masks.get(int(i)))
-                hc, wc = backbone.grid_shape(*view.image.shape)
-                centers = cell_centers(hc, wc, backbone.stride)
-                cy = np.minimum(centers[..., 1].astype(int), view.image.shape[0] - 1)
-                cx = np.minimum(centers[..., 0].astype(int), view.image.shape[1] - 1)
-                cells = np.flatnonzero(view.valid[cy, cx])
-                take = min(profile.samples_per_image, cells.size, budget - filled)
-                if take == 0:
-                    continue
-                chosen = rng.choice(cells, size=take, replace=False)
-                tensor = torch.from_numpy(view.image)[None, None].to(backbone_device)
-                grid = backbone(tensor)[0].reshape(C, -1)
-                rows = torch.from_numpy(chosen).to(backbone_device)
-                features[filled:filled + take] = grid[:, rows].T.to(device=device, dtype=torch.float16)
-                pixels[filled:filled + take] = torch.from_numpy(centers.reshape(-1, 2)[chosen])
+        for batch in _plan_views(images, frame_masks, backbone, profile, budget, rng):
+            stacked = torch.from_numpy(np.stack([plan.view.image for plan in batch]))[:, None]
+            grids = backbone(stacked.to(backbone_device))
+            for plan, grid in zip(batch, grids, strict=True):
+                take = plan.chosen.size
+                cells = grid.reshape(C, -1).T  # (cells, C), a view: the chosen rows are gathered
+                rows = torch.from_numpy(plan.chosen).to(backbone_device)
+                features[filled:filled + take] = cells[rows].to(device=device, dtype=torch.float16)
+                pixels[filled:filled + take] = torch.from_numpy(plan.centers[plan.chosen])
                 view_index[filled:filled + take] = len(poses)
-                w2c = frames[i].world_to_cam.copy()
-                w2c[:3] = view.rotation @ w2c[:3]
+                w2c = frames[plan.frame].world_to_cam.copy()
+                w2c[:3] = plan.view.rotation @ w2c[:3]
                 poses.append(w2c)
-                Ks.append(view.K)
-                sources.append(int(i))
+                Ks.append(plan.view.K)
+                sources.append(plan.frame)
                 filled += take
                 bar.update(take)
-            empty_cycles = empty_cycles + 1 if filled == filled_before else 0
-            if empty_cycles >= 3:  # masks leave nothing to sample: stop short rather than spin
-                break
     bar.close()
     Ks_np = np.stack(Ks) if Ks else np.zeros((0, 3, 3))
     as_tensor = lambda a, dt=torch.float32: torch.as_tensor(np.asarray(a), dtype=dt, device=device)  # noqa: E731

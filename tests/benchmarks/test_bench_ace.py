@@ -2,8 +2,7 @@
 
 - trainer: HeadTrainer.train_epochs vs a bare loop (forward, ace_loss, backward, AdamW step) on one
   pre-made batch of the same head and size; target >= 0.9x.
-- buffer fill: fill_buffer (augmentation, sampling, copies) vs the bare backbone forward on the same
-  images; target >= 0.8x.
+- buffer fill: measured once, in ``benchmark.perf.bench_fill`` (test_bench_perf.py).
 - pose solver: both backends on 4800 correspondences (80x60 grid) at 50 % / 20 % inliers.
 - fp32 vs bf16 training steps of the cpu-profile head.
 Run: ``pytest -m benchmark --benchmark-enable tests/benchmarks/test_bench_ace.py -s``.
@@ -17,15 +16,13 @@ import numpy as np
 import pytest
 import torch
 
-from methods.common.backbones import create_backbone
-from methods.common.buffer import TrainingBuffer, fill_buffer
+from methods.common.buffer import TrainingBuffer
 from methods.common.heads import RegressionHead
-from methods.common.images import load_frame_image
 from methods.common.losses import ace_loss
 from methods.common.pose_solver import BACKENDS, DEFAULT_BACKEND, PoseSolver
 from methods.common.trainer import HeadTrainer, cpu_has_bf16, gather_batch
 from methods.profiles import get_profile
-from tests.ace_helpers import grid_correspondences, planar_scene
+from tests.ace_helpers import grid_correspondences
 
 pytestmark = pytest.mark.benchmark
 CPU = get_profile("cpu")
@@ -85,42 +82,6 @@ def test_trainer_vs_bare_loop(benchmark, bf16):
     print(f"\ntrainer {max(trained):.1f} it/s, bare {max(bare):.1f} it/s, ratio {ratio:.2f} "
           f"({'bf16' if bf16 else 'fp32'}, width {profile.head_width}, batch {profile.batch_size})")
     assert ratio >= 0.9
-
-
-def test_fill_vs_backbone_forward(benchmark, tmp_path):
-    torch.set_num_threads(2)
-    scene = planar_scene(tmp_path, n_mapping=6, n_queries=1, size=(240, 320))
-    # no scale augmentation: the fill's views have the size of the images the bare forward sees
-    profile = CPU.replace(image_height=240, aug_scale_min=1.0, aug_scale_max=1.0, samples_per_image=1024)
-    views = 30
-    profile = profile.replace(buffer_size=views * profile.samples_per_image)
-    backbone = create_backbone("xfeat")
-    images = [torch.from_numpy(load_frame_image(f, 240)[0]).float()[None, None] / 255 for f in scene.mapping]
-
-    def bare() -> float:
-        start = time.perf_counter()
-        with torch.no_grad():
-            for i in range(views):
-                backbone(images[i % len(images)])
-        return views / (time.perf_counter() - start)
-
-    def fill() -> float:
-        start = time.perf_counter()
-        buf = fill_buffer(scene.mapping, backbone, profile, "cpu", seed=0, progress=True)
-        assert buf.num_views == views
-        return views / (time.perf_counter() - start)
-
-    bare()
-    bare_ips, fill_ips = [], []
-    for k in range(2):
-        bare_ips.append(bare())
-        fill_ips.append(benchmark.pedantic(fill, rounds=1, iterations=1) if k == 0 else fill())
-    ratio = max(fill_ips) / max(bare_ips)
-    benchmark.extra_info.update(fill_images_per_s=max(fill_ips), backbone_images_per_s=max(bare_ips),
-                                fill_vs_backbone_ratio=ratio,
-                                fill_features_per_s=max(fill_ips) * profile.samples_per_image)
-    print(f"\nfill {max(fill_ips):.1f} img/s, bare xfeat {max(bare_ips):.1f} img/s (320x240), ratio {ratio:.2f}")
-    assert ratio >= 0.8
 
 
 POSE_CASES = [(b, f) for b in BACKENDS for f in (0.5, 0.2)]

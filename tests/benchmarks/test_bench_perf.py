@@ -49,7 +49,10 @@ def test_backbone_forward(benchmark, size, peaks):
 
 def test_fill_vs_backbone(benchmark, size, tmp_path):
     figures = _measure(benchmark, perf.bench_fill, size, DEVICE, tmp_path)
-    assert figures["fill_vs_backbone_ratio"] >= 0.8
+    assert figures["fill_vs_backbone_ratio"] >= 0.8  # issue 8: against one image per forward, as ACE fills
+    # what the fill adds to its own batched forward passes (measured 0.81 to 0.92 on 2 idle cores):
+    # a guard against the augmentation or the copies growing, looser than the run-to-run spread
+    assert figures["fill_vs_batched_backbone_ratio"] >= 0.7
 
 
 def test_trainer_vs_bare(benchmark, size, peaks):

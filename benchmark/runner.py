@@ -75,7 +75,7 @@ def plan_jobs(suite: Suite, store: str | Path, workdir: str | Path, data_root: s
               device: str | None = None) -> list[Job]:
     """Resolve the suite's scenes (generating synthetic ones) and list its jobs in a stable order."""
     from datasets.loader import load_scene
-    from methods.registry import available_methods
+    from methods.registry import available_methods, create_method
 
     known = available_methods()
     unknown = [m for m in suite.methods if m not in known]
@@ -84,9 +84,11 @@ def plan_jobs(suite: Suite, store: str | Path, workdir: str | Path, data_root: s
                             f"known: {', '.join(known)}")
     overrides = tuple(sorted(suite.profile_overrides.items()))
     try:  # a bad profile fails here, once, not inside every job after the progress bar started
-        _resolve_profile(suite.profile, overrides)
+        profile = _resolve_profile(suite.profile, overrides)
     except ScrbenchError as exc:
         raise ScrbenchError(f"suite {suite.name!r}: {exc}") from None
+    for name in suite.methods:  # likewise a method that cannot be built (egfs-sam's ONNX files)
+        create_method(name, profile=profile, device=device)
     cache = Path(workdir) / "scenes"
     scenes = []
     for spec in suite.scenes:

@@ -175,3 +175,26 @@ def test_expander_options_round_trip():
     assert m.expander().radius == 2
     with pytest.raises(ScrbenchError, match="unknown mask expander"):
         create_egfs(TINY, expander="nope").expander()
+
+
+def test_egfs_sam_maps_with_the_onnx_expander_and_hashes_its_files(tiny_scene, tmp_path, monkeypatch):
+    """``egfs-sam`` runs EGFS's rounds through the sam-onnx expander; other model files, other hash."""
+    from tests.test_expanders import build_efficientvit_decoder, build_encoder
+
+    encoder, decoder = build_encoder(tmp_path / "enc.onnx"), build_efficientvit_decoder(tmp_path / "dec.onnx")
+    monkeypatch.setenv("SCRBENCH_SAM_ENCODER", str(encoder))
+    monkeypatch.setenv("SCRBENCH_SAM_DECODER", str(decoder))
+    torch.set_num_threads(2)
+    method = create_method("egfs-sam", TINY)
+    assert method.config.expander == "sam-onnx" and method.config.expander_fingerprint
+    model = method.map(tiny_scene, tmp_path / "model", progress=False)
+    expander = method.expander()
+    # one mask round (2 rounds of 1 epoch): at most one image embedding per mapping image
+    assert 0 < expander.encoder_runs <= len(tiny_scene.mapping) and expander.decoder_runs > 0
+    mask = model.meta["rounds"][0]["mask"]
+    assert mask["prompts_per_image"] > 0 and 0 < mask["kept_fraction"] < 1
+    assert len(method.localize(model, tiny_scene.queries[:1])) == 1
+    same = create_method("egfs-sam", TINY).config_hash
+    other = build_efficientvit_decoder(tmp_path / "dec2.onnx", side=8)
+    monkeypatch.setenv("SCRBENCH_SAM_DECODER", str(other))
+    assert create_method("egfs-sam", TINY).config_hash != same == method.config_hash

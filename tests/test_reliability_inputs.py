@@ -8,9 +8,9 @@ Every case is generated here and must give: a non-zero exit status, exactly one 
 names the file (or the unknown name) and the problem, no traceback (``--debug`` raises it instead),
 and a results store that is byte-for-byte what it was (and no store created where there was none).
 
-ONNX files with the wrong signature have no command-line path yet (no registered method uses the
-``sam-onnx`` expander); ``tests/test_expanders.py::test_sam_onnx_wrong_files_name_the_expected_inputs``
-and ``test_bad_inputs_are_one_line_errors`` cover them where they are read.
+ONNX files reach the command line through ``egfs-sam`` (SCRBENCH_SAM_ENCODER / _DECODER): a wrong
+signature, a file that is not ONNX, a missing file or unset variables stop ``scrbench run`` while it
+plans, before anything is stored.
 """
 
 from __future__ import annotations
@@ -43,6 +43,16 @@ class Ctx:
     scene: Path
     store: Path
     good: Path  # a sound store holding one run (a copy, for the commands that take two)
+    env: pytest.MonkeyPatch
+
+    def sam(self, encoder: Path | None, decoder: Path | None) -> list[str]:
+        """``scrbench run --methods egfs-sam`` with the SAM variables set (None: unset)."""
+        for name, path in (("SCRBENCH_SAM_ENCODER", encoder), ("SCRBENCH_SAM_DECODER", decoder)):
+            if path is None:
+                self.env.delenv(name, raising=False)
+            else:
+                self.env.setenv(name, str(path))
+        return self.run(self.suite(_good_suite(self, methods='["egfs-sam"]')))
 
     def suite(self, text: str, name: str = "suite.toml") -> Path:
         path = self.tmp / name
@@ -127,6 +137,38 @@ def _poses_case(text: str | bytes, problem: str, line: int | None = None, name: 
 
 
 CSV_HEAD = "frame,qw,qx,qy,qz,tx,ty,tz\n"
+def _onnx_case(problem: str, decoder: Callable[[Path], Path] | None, encoder_missing: bool = False) -> Case:
+    def build(ctx: Ctx) -> tuple[list[str], str, str]:
+        from tests.test_expanders import build_efficientvit_decoder, build_encoder
+
+        encoder = ctx.tmp / "missing-encoder.onnx" if encoder_missing else build_encoder(ctx.tmp / "encoder.onnx")
+        if decoder is None:  # the variables unset
+            return ctx.sam(None, None), "SCRBENCH_SAM_ENCODER", problem
+        dec = decoder(ctx.tmp)
+        if not encoder_missing:
+            build_efficientvit_decoder(ctx.tmp / "good-decoder.onnx")
+        return ctx.sam(encoder, dec), str(encoder if encoder_missing else dec), problem
+
+    return build
+
+
+def _garbage(folder: Path) -> Path:
+    path = folder / "garbage.onnx"
+    path.write_bytes(b"not a model")
+    return path
+
+
+ONNX_CASES: dict[str, Case] = {
+    "ONNX decoder with the wrong input names": _onnx_case(
+        r"expected efficientvit: image_embeddings, point_coords",
+        lambda d: __import__("tests.test_expanders", fromlist=["x"]).build_efficientvit_decoder(
+            d / "wrong.onnx", input_names=("embeddings", "coords", "labels"))),
+    "ONNX decoder not a model": _onnx_case(r"cannot load the SAM decoder as ONNX", _garbage),
+    "ONNX encoder missing": _onnx_case(r"SAM model not found", lambda d: d / "good-decoder.onnx",
+                                       encoder_missing=True),
+    "SAM variables unset": _onnx_case(r"needs the SAM encoder and decoder ONNX files", None),
+}
+
 POSES_CASES: dict[str, Case] = {
     "unknown frame name": _poses_case(GOOD_POSES + "test-007 1 0 0 0 0 0 0\n", r"unknown frame 'test-007'", 3),
     "mapping frame name": _poses_case("train-001 1 0 0 0 0 0 0\n", r"is a mapping frame, not a query", 1),
@@ -213,7 +255,7 @@ def _store_case(kind: str, command: str) -> Case:
 
 STORE_CASES: dict[str, Case] = {f"store {kind} / {cmd}": _store_case(kind, cmd) for kind in STORES
                                 for cmd in STORE_COMMANDS}
-CASES: dict[str, Case] = {**SUITE_CASES, **POSES_CASES, **STORE_CASES}
+CASES: dict[str, Case] = {**SUITE_CASES, **POSES_CASES, **STORE_CASES, **ONNX_CASES}
 
 
 # -- fixtures ------------------------------------------------------------------------------------------
@@ -238,11 +280,11 @@ def good_store(tmp_path_factory, scene) -> Path:
 
 
 @pytest.fixture
-def ctx(tmp_path, scene, good_store) -> Ctx:
+def ctx(tmp_path, scene, good_store, monkeypatch) -> Ctx:
     store, good = tmp_path / "db.sqlite", tmp_path / "good.sqlite"
     store.write_bytes(good_store.read_bytes())
     good.write_bytes(good_store.read_bytes())
-    return Ctx(tmp_path, scene, store, good)
+    return Ctx(tmp_path, scene, store, good, monkeypatch)
 
 
 def _digest(path: Path) -> str | None:
@@ -287,7 +329,7 @@ def test_failed_run_creates_no_store(ctx, capsys):
 
 def test_corpus_size():
     """The issue's note quotes these counts; keep them honest."""
-    assert (len(SUITE_CASES), len(POSES_CASES), len(STORE_CASES)) == (25, 15, 24)
+    assert (len(SUITE_CASES), len(POSES_CASES), len(STORE_CASES), len(ONNX_CASES)) == (25, 15, 24, 4)
 
 
 def test_debug_flag_prints_the_traceback_in_a_real_process(ctx):

@@ -13,14 +13,20 @@ egfs-nomask-noconf     no masks, no confidence: ACE's head and loss for EGFS's e
 egfs-mask-noconf       masks without refinement, ACE's head and loss, no inference filtering
 egfs-nomask-conf       confidence head, loss and inference filtering; whole images every round
 egfs-tau5/15/20        prompt proportion tau = 5 / 15 / 20 %
+egfs-sam               the SAM expander (``sam-onnx``) instead of segments, as in the paper; ONNX
+                       files from SCRBENCH_SAM_ENCODER / SCRBENCH_SAM_DECODER
 =====================  ==========================================================================
 """
 
 from __future__ import annotations
 
 import dataclasses
+import hashlib
+import os
+from pathlib import Path
 from typing import Any
 
+from datasets.errors import DataError, ScrbenchError
 from methods.base import Method
 from methods.common.ensemble import EnsembleMethod
 from methods.egfs.method import EgfsConfig, EgfsMethod, make_config
@@ -62,5 +68,45 @@ def _factory(name: str, fields: dict[str, Any]):
 
 for _name, _fields in VARIANTS.items():
     register_method(_name, _factory(_name, _fields))
+
+#: The ONNX files of ``egfs-sam`` (EfficientViT-SAM or any SAM exported to encoder + decoder).
+SAM_ENV = ("SCRBENCH_SAM_ENCODER", "SCRBENCH_SAM_DECODER")
+
+
+def _fingerprint(paths: list[Path]) -> str:
+    digest = hashlib.sha256()
+    for path in paths:
+        try:
+            with path.open("rb") as fh:
+                for block in iter(lambda fh=fh: fh.read(1 << 22), b""):
+                    digest.update(block)
+        except OSError as exc:
+            raise DataError(path, f"cannot read the SAM model: {exc.strerror or exc}") from None
+    return digest.hexdigest()[:16]
+
+
+def create_egfs_sam(profile: Profile, device: str | None = None) -> Method:
+    """EGFS with the paper's SAM mask expander (``sam-onnx``), model files from ``SAM_ENV``.
+
+    The files' content hash joins the configuration, so another SAM gives other results rather than
+    cached ones, and both sessions are opened here: a missing or wrong ONNX file stops a run while
+    it is planned, with nothing stored, instead of failing every job after its first round.
+    """
+    encoder, decoder = (os.environ.get(name) for name in SAM_ENV)
+    if not encoder or not decoder:
+        raise ScrbenchError(f"method 'egfs-sam' needs the SAM encoder and decoder ONNX files: set "
+                            f"{SAM_ENV[0]} and {SAM_ENV[1]}")
+    files = [Path(encoder).expanduser().resolve(), Path(decoder).expanduser().resolve()]
+    for path in files:
+        if not path.is_file():
+            raise DataError(path, "SAM model not found")
+    method = create_egfs(profile, device, name="egfs-sam", expander="sam-onnx",
+                         expander_options={"encoder": str(files[0]), "decoder": str(files[1])},
+                         expander_fingerprint=_fingerprint(files))
+    method.expander()
+    return method
+
+
+register_method("egfs-sam", create_egfs_sam)
 
 __all__ = ["VARIANTS", "EgfsConfig", "EgfsMethod", "create_egfs", "make_config"]

@@ -83,6 +83,7 @@ class EgfsConfig:
     quantile: float = 0.5                    # q of the quantile baselines
     expander: str = "segments"
     expander_options: tuple[tuple[str, Any], ...] = ()
+    expander_fingerprint: str = ""           # content hash of the expander's model files (egfs-sam)
     prompt_fraction: float | None = None     # tau: share of an image's cells that become prompts
     # confidence
     confidence: bool = True                  # confidence head + EGFS loss + inference filtering

@@ -57,9 +57,10 @@ class Profile:
 
 PROFILES: dict[str, Profile] = {
     "paper": Profile(name="paper"),
-    # Chosen by measurement (ACE issue note): kitti_seq1 (38 frames) maps in a few minutes on 2 cores.
-    # The iteration count is what buys accuracy here (the head underfits below ~2k steps); bf16 autocast
-    # makes a 256-wide step ~2.5x cheaper than fp32 at the same accuracy.
+    # Chosen by measurement: kitti_seq1 (38 mapping frames) maps in 249 s on 2 idle cores. The
+    # iteration count is what buys accuracy here (the head underfits below ~2k steps): 100 epochs
+    # (5800 steps) gave a mean query error of 94 cm against 107 cm at 50 epochs (138 s); bf16
+    # autocast makes a 256-wide step ~2.5x cheaper than fp32 at the same accuracy.
     "cpu": Profile(
         name="cpu",
         image_height=368,                # KITTI's native height; 240 px gave 3.5 m instead of 1.1 m
@@ -68,9 +69,9 @@ PROFILES: dict[str, Profile] = {
         head_width=256,
         head_blocks=1,
         batch_size=5120,
-        epochs=50,
-        egfs_epochs=60,      # the paper's EGFS:ACE epoch ratio (20:16) at ACE's 50
-        egfs_round_epochs=15,
+        epochs=100,
+        egfs_epochs=120,     # about the paper's EGFS:ACE epoch ratio (20:16), in its four rounds
+        egfs_round_epochs=30,
     ),
     # The embedded demo's budget: ~10-15 s of mapping per head on 2 cores for 60 frames of 320x240
     # (one view per frame, ~580 steps of a 128-wide head).

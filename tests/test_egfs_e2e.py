@@ -35,7 +35,7 @@ def test_egfs_masks_exclude_dynamic_pixels_and_localize(tmp_path):
     root = synthetic.generate_scene("indoor", tmp_path / "indoor", seed=0,
                                     config=synthetic.SyntheticConfig(), progress=False)
     scene = load_scene(root)
-    method = create_egfs("cpu", round_epochs=4)   # 10 epochs as rounds of 4, 4, 2: masks after 1 and 2
+    method = create_egfs("cpu", epochs=10, round_epochs=4)  # rounds of 4, 4, 2: masks after 1 and 2
     untrained = save_confidence_head(method.new_head(scene.mapping), tmp_path / "untrained" / "head.pt")
     t0, _ = errors(method.localize(Model([untrained]), scene.queries), scene.queries)
     model = method.map(scene, tmp_path / "egfs", progress=False)

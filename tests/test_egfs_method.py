@@ -84,7 +84,7 @@ def test_every_variant_is_a_registered_configuration():
 def test_rounds_follow_the_profile_and_config():
     paper = create_egfs("paper").config
     assert paper.rounds() == [5, 5, 5, 5] and paper.loss_alpha == 10.0
-    assert create_egfs("cpu").config.rounds() == [15, 15, 15, 15]   # 60 epochs in rounds of 15
+    assert create_egfs("cpu").config.rounds() == [30, 30, 30, 30]   # 120 epochs in rounds of 30
     assert create_egfs("quick").config.rounds() == [5, 5, 5, 5]
     assert create_egfs(TINY, epochs=7, round_epochs=3).config.rounds() == [3, 3, 1]
     with pytest.raises(ScrbenchError, match="mask_source"):

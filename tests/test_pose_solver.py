@@ -68,3 +68,25 @@ def test_threshold_and_options_are_checked():
     with pytest.raises(ScrbenchError, match="unknown option"):
         PoseSolver("opencv", iterations=3)
     assert PoseSolver("pycolmap", threshold_px=4.0).threshold_px == 4.0
+
+
+def _pose_error_cm(est: np.ndarray, gt: np.ndarray) -> float:
+    return float(np.linalg.norm(est[:3, 3] - gt[:3, 3]) * 100)
+
+
+def test_refine_stages_shed_biased_inliers_and_cost_nothing_on_clean_data():
+    """Tighter refinement stages drop a block of consistently shifted correspondences that still lie
+    inside 10 px (as a badly regressed region does); on clean data they change nothing."""
+    one, staged = PoseSolver("opencv", refine_stages=(1.0,)), PoseSolver("opencv", refine_stages=(1.0, 0.5, 0.3))
+    errors = {"one": [], "staged": []}
+    for seed in range(5):
+        px, world, K, T, _ = correspondences(1500, 0.8, seed=seed, noise_px=0.5)
+        biased = px[:, 0] < 200  # the left part of the image: pixels shifted by 6-8 px, one way
+        px = px.copy()
+        px[biased] += np.random.default_rng(seed).uniform(6, 8, (int(biased.sum()), 1)) * np.array([1.0, 0.3])
+        errors["one"].append(_pose_error_cm(one.solve(px, world, K).cam_to_world, T))
+        errors["staged"].append(_pose_error_cm(staged.solve(px, world, K).cam_to_world, T))
+    assert np.mean(errors["staged"]) < 0.5 * np.mean(errors["one"]), errors
+    px, world, K, T, _ = correspondences(1500, 0.6, seed=3, noise_px=0.0)
+    a, b = one.solve(px, world, K), staged.solve(px, world, K)
+    assert np.allclose(a.cam_to_world, b.cam_to_world, atol=1e-9) and a.inliers == b.inliers

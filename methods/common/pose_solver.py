@@ -38,8 +38,11 @@ def _cam_to_world(R: np.ndarray, t: np.ndarray) -> np.ndarray:
 
 #: Options per backend. Tuned on 4800 correspondences at 50 % / 20 % inliers (see the benchmark).
 DEFAULT_OPTIONS: dict[str, dict] = {
-    "opencv": {"max_iterations": 1000, "confidence": 0.999, "refine_rounds": 5, "threads": 2, "usac": True},
-    "pycolmap": {"max_iterations": 1000, "min_iterations": 20, "confidence": 0.999, "threads": 2,
+    "opencv": {"max_iterations": 1000, "confidence": 0.999, "refine_rounds": 5, "threads": 2, "usac": True,
+               "refine_stages": (1.0,)},
+    # pycolmap: one thread, seeded. With two, its RANSAC threads race: the same kitti_seq1 queries
+    # gave poses up to 54 cm apart from one call to the next (identical with one thread).
+    "pycolmap": {"max_iterations": 1000, "min_iterations": 20, "confidence": 0.999, "threads": 1,
                  "refine": True},
 }
 BACKENDS = tuple(DEFAULT_OPTIONS)
@@ -75,12 +78,13 @@ class PoseSolver:
             pose, inliers = None, 0
         return PoseResult(pose, int(inliers) if pose is not None else 0, time.perf_counter() - start)
 
-    def _inliers(self, R: np.ndarray, t: np.ndarray, p2: np.ndarray, p3: np.ndarray, K: np.ndarray) -> np.ndarray:
+    def _inliers(self, R: np.ndarray, t: np.ndarray, p2: np.ndarray, p3: np.ndarray, K: np.ndarray,
+                 threshold: float | None = None) -> np.ndarray:
         cam = p3 @ R.T + t.reshape(1, 3)
         z = cam[:, 2]
         uv = cam[:, :2] / np.maximum(z, 1e-9)[:, None] * (K[0, 0], K[1, 1]) + (K[0, 2], K[1, 2])
         err = np.linalg.norm(uv - p2, axis=1)
-        return (z > 0) & (err < self.threshold_px)
+        return (z > 0) & (err < (self.threshold_px if threshold is None else threshold))
 
     def _solve_opencv(self, p2: np.ndarray, p3: np.ndarray, K: np.ndarray) -> tuple[np.ndarray | None, int]:
         o = self.options
@@ -104,22 +108,40 @@ class PoseSolver:
                 confidence=float(o["confidence"]), flags=cv2.SOLVEPNP_P3P)
         if not ok or idx is None or len(idx) < MIN_CORRESPONDENCES:
             return None, 0
-        # ACE's refinement: optimise on the inliers, recount, repeat while the inlier set grows.
+        # ACE's refinement: optimise on the inliers, recount, repeat until the set is stable; then
+        # optionally again at each tighter ``refine_stages`` threshold (a fraction of threshold_px).
+        # With noisy scene coordinates many poses share the 10 px inlier count and the tighter sets
+        # pull the estimate to the consistent core: on kitti_seq1 (two ACE heads, 26 queries)
+        # stages (1, 0.5, 0.3) gave a median of 45 cm and a mean of 86 cm against 68 / 100 cm for
+        # one stage, but 1.7x the time on the 4800-point benchmark, past the speed target, so one
+        # stage stays the default.
         mask = np.zeros(len(p2), bool)
         mask[np.asarray(idx).ravel()] = True
-        best = (rvec.reshape(3, 1), tvec.reshape(3, 1), int(mask.sum()))
-        for _ in range(int(o["refine_rounds"])):
-            rvec, tvec = cv2.solvePnPRefineLM(p3[mask], p2[mask], K, None, best[0].copy(), best[1].copy())
-            mask = self._inliers(cv2.Rodrigues(rvec)[0], tvec, p2, p3, K)
-            count = int(mask.sum())
-            if count < best[2] or count < MIN_CORRESPONDENCES:
-                break
-            grew = count > best[2]
-            best = (rvec, tvec, count)
-            if not grew:
-                break
-        R = cv2.Rodrigues(best[0])[0]
-        return _cam_to_world(R, best[1]), best[2]
+        rvec, tvec = rvec.reshape(3, 1), tvec.reshape(3, 1)
+        fitted = False  # whether (rvec, tvec) is already LM's optimum on ``mask``
+        for stage in o["refine_stages"]:
+            threshold = self.threshold_px * float(stage)
+            if fitted:
+                stage_mask = self._inliers(cv2.Rodrigues(rvec)[0], tvec, p2, p3, K, threshold)
+                if np.array_equal(stage_mask, mask):
+                    continue  # the same set: LM would return this pose (clean data pays nothing)
+                if int(stage_mask.sum()) < MIN_CORRESPONDENCES:
+                    break
+                mask, fitted = stage_mask, False
+            for _ in range(int(o["refine_rounds"])):
+                r_new, t_new = cv2.solvePnPRefineLM(p3[mask], p2[mask], K, None, rvec.copy(), tvec.copy())
+                new_mask = self._inliers(cv2.Rodrigues(r_new)[0], t_new, p2, p3, K, threshold)
+                if int(new_mask.sum()) < MIN_CORRESPONDENCES:
+                    break
+                rvec, tvec = r_new, t_new
+                if np.array_equal(new_mask, mask):
+                    fitted = True
+                    break
+                mask = new_mask
+        R = cv2.Rodrigues(rvec)[0]
+        # the reported count stays the one at the configured threshold, as the other backend reports it
+        inliers = int(self._inliers(R, tvec, p2, p3, K).sum())
+        return _cam_to_world(R, tvec), inliers
 
     def _solve_pycolmap(self, p2: np.ndarray, p3: np.ndarray, K: np.ndarray) -> tuple[np.ndarray | None, int]:
         import pycolmap
@@ -136,6 +158,8 @@ class PoseSolver:
         est.ransac.min_num_trials = int(o["min_iterations"])
         est.ransac.min_inlier_ratio = 0.01
         est.ransac.num_threads = int(o["threads"])
+        if hasattr(est.ransac, "random_seed"):  # its default (-1) seeds from the clock: runs would differ
+            est.ransac.random_seed = 0
         if o["refine"]:
             result = pycolmap.estimate_and_refine_absolute_pose(p2, p3, camera, est)
         else:

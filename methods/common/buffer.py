@@ -119,7 +119,7 @@ def augment(image: np.ndarray, K: np.ndarray, profile: Profile, rng: np.random.G
     contrast = rng.uniform(1 - profile.aug_contrast, 1 + profile.aug_contrast)
     # clip((b * x - m) * c + m) with x = pixel / 255 and m the mean of b * x over the source,
     # folded into one scale and offset: this runs once per view, next to the backbone's forward
-    mean = brightness * cv2.mean(image, None if mask is None else mask.view(np.uint8))[0] / 255.0
+    mean = brightness * cv2.mean(image, None if mask is None else mask.astype(np.uint8))[0] / 255.0
     img = warped.astype(np.float32)
     img *= brightness * contrast / 255.0
     img += mean * (1.0 - contrast)

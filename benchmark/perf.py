@@ -4,7 +4,8 @@ Each ``bench_*`` function takes a ``BenchSize`` (``smoke`` for tests, ``quick`` 
 demand) and a device, and returns a flat dict of figures named so that ``scrbench compare`` judges
 them: ``*_per_s`` and ``*_ratio`` are higher-is-better, ``*_s`` lower-is-better. Ratios of two loops
 are measured *within one call*, the loops interleaved (A B A B ...) and the best repetition of each
-kept, because the machine is shared and its absolute speed drifts by 2x over seconds.
+kept, because the machine is shared and its absolute speed drifts by 2x over seconds; the trainer's
+ratio to its near-equal bare loop is the median of the per-round ratios instead.
 
 Peaks ("distance to the limit"): the empirical peak is the best FLOP/s of a large square matmul in
 the precision the path uses (fp32, or bf16 where the trainer autocasts to it); the theoretical peak
@@ -91,16 +92,28 @@ def get_size(name: str) -> BenchSize:
 # -- timing helpers ---------------------------------------------------------------------------------
 
 
-def interleaved_best(loops: dict[str, Callable[[], float]], repeats: int) -> dict[str, float]:
-    """Run each loop (returning seconds) once to warm up, then ``repeats`` rounds A B A B ...; the
-    fastest round of each. Interleaving puts both loops under the same background load."""
+def interleaved_rounds(loops: dict[str, Callable[[], float]], repeats: int) -> dict[str, list[float]]:
+    """Run each loop (returning seconds) once to warm up, then ``repeats`` rounds A B A B ...; every
+    round's seconds per loop. Interleaving puts both loops under the same background load."""
     for fn in loops.values():
         fn()
-    best = {k: math.inf for k in loops}
+    rounds: dict[str, list[float]] = {k: [] for k in loops}
     for _ in range(max(1, repeats)):
         for k, fn in loops.items():
-            best[k] = min(best[k], fn())
-    return best
+            rounds[k].append(fn())
+    return rounds
+
+
+def interleaved_best(loops: dict[str, Callable[[], float]], repeats: int) -> dict[str, float]:
+    """The fastest round of each loop (see ``interleaved_rounds``)."""
+    return {k: min(v) for k, v in interleaved_rounds(loops, repeats).items()}
+
+
+def median_speed_ratio(rounds: dict[str, list[float]], fast: str, reference: str) -> float:
+    """Median over rounds of reference seconds / ``fast`` seconds: a ratio of two near-equal loops
+    that one outlier round on either side cannot move (a best-of-N ratio can: one lucky
+    reference round decides it)."""
+    return float(np.median(np.asarray(rounds[reference]) / np.asarray(rounds[fast])))
 
 
 def _timed(fn: Callable[[], object]) -> float:
@@ -426,11 +439,12 @@ def bench_trainer(size: BenchSize, device: torch.device, peaks: dict[str, float]
             raise RuntimeError(f"trainer ran {stats['iterations']} iterations, expected {steps}")
         return stats["seconds"]
 
-    best = interleaved_best({"bare": bare, "trainer": trainer}, size.repeats)
-    trainer_ips, bare_ips = steps / best["trainer"], steps / best["bare"]
+    rounds = interleaved_rounds({"bare": bare, "trainer": trainer}, max(size.repeats, 5))
+    trainer_ips, bare_ips = steps / min(rounds["trainer"]), steps / min(rounds["bare"])
     train_flops_per_it = 3 * 2 * head_macs_per_sample(make()) * batch_size  # forward 2*MACs, training 3x
     out = {"trainer_it_per_s": trainer_ips, "trainer_bare_it_per_s": bare_ips,
-           "trainer_vs_bare_ratio": trainer_ips / bare_ips, "trainer_gflop_per_it": train_flops_per_it / 1e9,
+           "trainer_vs_bare_ratio": median_speed_ratio(rounds, "trainer", "bare"),
+           "trainer_gflop_per_it": train_flops_per_it / 1e9,
            "trainer_flops_per_s": trainer_ips * train_flops_per_it}
     if peaks:
         key = "bf16" if use_bf16 else "fp32"

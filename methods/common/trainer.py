@@ -38,9 +38,12 @@ class Batch:
 
 
 def gather_batch(buffer: TrainingBuffer, index: Tensor) -> Batch:
-    view = buffer.view[index]
-    return Batch(buffer.features[index], buffer.pixels[index], buffer.world_to_cam[view],
-                 buffer.K[view], buffer.K_inv[view], index)
+    """The rows ``index`` of the buffer with their views' geometry (index_select: ~25 % faster
+    than advanced indexing here, and the gather is most of what a step adds to the bare loop)."""
+    view = buffer.view.index_select(0, index)
+    return Batch(buffer.features.index_select(0, index), buffer.pixels.index_select(0, index),
+                 buffer.world_to_cam.index_select(0, view), buffer.K.index_select(0, view),
+                 buffer.K_inv.index_select(0, view), index)
 
 
 LossFn = Callable[[torch.nn.Module, Batch, float, Profile], tuple[Tensor, Tensor]]

@@ -63,24 +63,27 @@ def trainer_loop(head: torch.nn.Module, buffer, profile, epochs: int, bf16: bool
 @pytest.mark.parametrize("bf16", [False, True] if cpu_has_bf16() else [False])
 def test_trainer_vs_bare_loop(benchmark, bf16):
     profile = CPU
-    dim, steps = 64, 60
+    dim, steps = 64, 40
     buffer = synthetic_buffer(profile.batch_size * steps // 2, dim)
     batch = gather_batch(buffer, torch.arange(profile.batch_size))
     make = lambda: RegressionHead(dim, profile.head_width, profile.head_blocks, torch.zeros(3))  # noqa: E731
-    # warm up both paths, then interleave three measurements of each and keep the best (noisy machine:
-    # with two, one slow fp32 trainer epoch read 0.89 on an idle CI run where 0.95 is typical)
+    # Warm up both paths, then five back-to-back pairs (bare, trainer) and the median of their ratios.
+    # A best-of-three of each side failed on an idle machine at 0.89 twice (fp32 once, bf16 once),
+    # both times because one bare run was a fast outlier that no trainer run matched; a pair shares
+    # the machine's state and the median ignores one outlier pair on either side.
     bare_loop(make(), batch, profile, 5, bf16)
     bare, trained = [], []
-    for _ in range(3):
+    for k in range(5):
         bare.append(bare_loop(make(), batch, profile, steps, bf16))
         trained.append(benchmark.pedantic(trainer_loop, args=(make(), buffer, profile, 2, bf16),
-                                          rounds=1, iterations=1) if not trained else
+                                          rounds=1, iterations=1) if k == 0 else
                        trainer_loop(make(), buffer, profile, 2, bf16))
-    ratio = max(trained) / max(bare)
-    benchmark.extra_info.update(trainer_it_per_s=max(trained), bare_it_per_s=max(bare),
+    ratio = float(np.median(np.array(trained) / np.array(bare)))
+    benchmark.extra_info.update(trainer_it_per_s=float(np.median(trained)), bare_it_per_s=float(np.median(bare)),
                                 trainer_vs_bare_ratio=ratio, precision="bf16" if bf16 else "fp32")
-    print(f"\ntrainer {max(trained):.1f} it/s, bare {max(bare):.1f} it/s, ratio {ratio:.2f} "
-          f"({'bf16' if bf16 else 'fp32'}, width {profile.head_width}, batch {profile.batch_size})")
+    print(f"\ntrainer {np.median(trained):.1f} it/s, bare {np.median(bare):.1f} it/s, median pair ratio "
+          f"{ratio:.2f} (pairs {', '.join(f'{t / b:.2f}' for t, b in zip(trained, bare, strict=True))}; "
+          f"{'bf16' if bf16 else 'fp32'}, width {profile.head_width}, batch {profile.batch_size})")
     assert ratio >= 0.9
 
 

@@ -374,7 +374,7 @@ def head_macs_per_sample(head: torch.nn.Module) -> int:
     return sum(m.in_features * m.out_features for m in head.modules() if isinstance(m, torch.nn.Linear))
 
 
-def _synthetic_buffer(n: int, dim: int, device: torch.device, views: int = 50, seed: int = 0):
+def synthetic_buffer(n: int, dim: int, device: torch.device | str = "cpu", views: int = 50, seed: int = 0):
     """Random fp16 features with real geometry: each pixel lies in front of its view's camera."""
     from methods.common.buffer import TrainingBuffer
 
@@ -401,7 +401,7 @@ def bench_trainer(size: BenchSize, device: torch.device, peaks: dict[str, float]
     profile = get_profile("cpu")
     dim, batch_size, steps = 64, size.trainer_batch or profile.batch_size, size.trainer_steps
     profile = profile.replace(batch_size=batch_size)
-    buffer = _synthetic_buffer(batch_size * steps, dim, device)
+    buffer = synthetic_buffer(batch_size * steps, dim, device)
     batch = gather_batch(buffer, torch.arange(batch_size, device=device))
 
     def make() -> torch.nn.Module:
@@ -594,13 +594,11 @@ def _pycolmap_defaults(threads: int) -> Callable[[np.ndarray, np.ndarray, np.nda
 # -- scoring and tables -------------------------------------------------------------------------------
 
 
-def bench_scoring(size: BenchSize) -> dict[str, float]:
-    """pose_errors + summarize (every threshold) of ``score_n`` estimates, 5 % of them failed."""
+def synthetic_estimates(n: int) -> tuple[np.ndarray, np.ndarray]:
+    """(estimated, ground-truth) camera-to-world stacks of ``n`` queries: random poses, estimates
+    ~5 cm / ~1 deg off, every 20th a failure (NaN)."""
     from scipy.spatial.transform import Rotation
 
-    from benchmark.scoring import pose_errors, summarize
-
-    n = size.score_n
     rng = np.random.default_rng(0)
     gt = np.tile(np.eye(4), (n, 1, 1))
     gt[:, :3, :3] = Rotation.random(n, random_state=1).as_matrix()
@@ -609,6 +607,15 @@ def bench_scoring(size: BenchSize) -> dict[str, float]:
     est[:, :3, 3] += rng.normal(scale=0.05, size=(n, 3))
     est[:, :3, :3] = Rotation.from_rotvec(rng.normal(scale=0.01, size=(n, 3))).as_matrix() @ gt[:, :3, :3]
     est[::20] = np.nan
+    return est, gt
+
+
+def bench_scoring(size: BenchSize) -> dict[str, float]:
+    """pose_errors + summarize (every threshold) of ``score_n`` estimates, 5 % of them failed."""
+    from benchmark.scoring import pose_errors, summarize
+
+    n = size.score_n
+    est, gt = synthetic_estimates(n)
     seconds = np.zeros(n)
 
     def score() -> float:

@@ -78,28 +78,6 @@ def planar_scene(tmp: Path, n_mapping: int = 6, n_queries: int = 2, size: tuple[
                  queries=tuple(frames[n_mapping:]), metadata={"metric": True, "gt_source": "synthetic"})
 
 
-def grid_correspondences(rng: np.random.Generator, inlier_frac: float, cols: int = 80, rows: int = 60,
-                         noise_m: float = 0.005) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """One query as ACE sees it: a cell-centre grid (80x60 = 4800 for a 640x480 image), scene points at
-    2-20 m with ``noise_m`` of noise for inliers and metres of error for outliers.
-    Returns pixels (N,2), world points (N,3), K and the true camera-to-world pose."""
-    w, h = 8 * cols, 8 * rows
-    K = np.array([[500.0, 0, w / 2], [0, 500.0, h / 2], [0, 0, 1]])
-    ys, xs = np.meshgrid(np.arange(rows), np.arange(cols), indexing="ij")
-    px = np.stack([8 * xs + 4, 8 * ys + 4], -1).reshape(-1, 2).astype(float)
-    n = len(px)
-    depth = rng.uniform(2, 20, n)
-    cam = np.c_[(px - K[:2, 2]) / 500.0 * depth[:, None], depth]
-    T = np.eye(4)
-    T[:3, :3] = Rotation.random(random_state=int(rng.integers(1 << 30))).as_matrix()
-    T[:3, 3] = rng.normal(size=3) * 5
-    world = cam @ T[:3, :3].T + T[:3, 3]
-    out = rng.random(n) >= inlier_frac
-    world[out] += rng.normal(size=(int(out.sum()), 3)) * 5
-    world[~out] += rng.normal(size=(int((~out).sum()), 3)) * noise_m
-    return px, world, K, T
-
-
 def estimate_errors(estimates, frames) -> tuple[np.ndarray, np.ndarray]:
     """Translation (m) and rotation (deg) errors of method estimates through the harness's one scorer;
     failed estimates are infinite."""

@@ -16,29 +16,15 @@ import numpy as np
 import pytest
 import torch
 
-from methods.common.buffer import TrainingBuffer
+from benchmark.perf import grid_correspondences, synthetic_buffer
 from methods.common.heads import RegressionHead
 from methods.common.losses import ace_loss
 from methods.common.pose_solver import BACKENDS, DEFAULT_BACKEND, PoseSolver
 from methods.common.trainer import HeadTrainer, cpu_has_bf16, gather_batch
 from methods.profiles import get_profile
-from tests.ace_helpers import grid_correspondences
 
 pytestmark = pytest.mark.benchmark
 CPU = get_profile("cpu")
-
-
-def synthetic_buffer(n: int, dim: int, views: int = 50, seed: int = 0) -> TrainingBuffer:
-    """Random features with real geometry: each row's pixel back-projects to 5-30 m in its view."""
-    g = torch.Generator().manual_seed(seed)
-    K = torch.tensor([[400.0, 0, 320], [0, 400.0, 120], [0, 0, 1]]).repeat(views, 1, 1)
-    w2c = torch.eye(4).repeat(views, 1, 1)
-    w2c[:, :3, 3] = torch.randn(views, 3, generator=g)
-    return TrainingBuffer(
-        features=torch.randn(n, dim, generator=g).half(),
-        pixels=torch.rand(n, 2, generator=g) * torch.tensor([640.0, 240.0]),
-        view=torch.randint(0, views, (n,), generator=g),
-        world_to_cam=w2c, K=K, K_inv=torch.linalg.inv(K), source_frame=torch.arange(views))
 
 
 def bare_loop(head: torch.nn.Module, batch, profile, steps: int, bf16: bool) -> float:

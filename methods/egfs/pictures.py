@@ -33,6 +33,15 @@ def _overlay(ax: Any, image: np.ndarray, mask: np.ndarray, title: str) -> None:
     ax.axis("off")
 
 
+
+def _save(fig, path: str | Path) -> Path:
+    fig.tight_layout()
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
 def plot_mask_rounds(record: dict[str, Any], path: str | Path, title: str | None = None) -> Path:
     """``record`` as ``methods.egfs.method.load_round_record`` returns it."""
     rounds = record["rounds"]
@@ -55,12 +64,7 @@ def plot_mask_rounds(record: dict[str, Any], path: str | Path, title: str | None
         _overlay(axes[r, 1], image, step["expanded"], "expanded mask")
         _overlay(axes[r, 2], image, step["refined"], "refined by confidence")
     fig.suptitle(title or f"EGFS masks of mapping frame {record['frame_id']}", fontsize=10)
-    fig.tight_layout()
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return _save(fig, path)
 
 
 def plot_confidence(image: np.ndarray, confidence: np.ndarray, path: str | Path, stride: int = 8,
@@ -75,9 +79,4 @@ def plot_confidence(image: np.ndarray, confidence: np.ndarray, path: str | Path,
     axes[0].axis("off")
     fig.colorbar(im, ax=axes[0], fraction=0.035)
     _overlay(axes[1], image, kept, "cells used for PnP")
-    fig.tight_layout()
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return _save(fig, path)

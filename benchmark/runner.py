@@ -87,8 +87,8 @@ def plan_jobs(suite: Suite, store: str | Path, workdir: str | Path, data_root: s
         profile = _resolve_profile(suite.profile, overrides)
     except ScrbenchError as exc:
         raise ScrbenchError(f"suite {suite.name!r}: {exc}") from None
-    for name in suite.methods:  # likewise a method that cannot be built (egfs-sam's ONNX files)
-        create_method(name, profile=profile, device=device)
+    for name in suite.methods:  # likewise a method whose files are unusable (egfs-sam's ONNX files)
+        create_method(name, profile=profile, device=device).check()
     cache = Path(workdir) / "scenes"
     scenes = []
     for spec in suite.scenes:

@@ -88,6 +88,12 @@ class Method(ABC):
         cfg = dataclasses.asdict(self.config) if dataclasses.is_dataclass(self.config) else dict(self.config)
         return {"name": self.name, "family": self.family, "config": cfg}
 
+    def check(self) -> None:
+        """Open what the configuration names (model files) and raise a one-line ScrbenchError if it is
+        unusable. The runner calls it once per method while planning, so a bad file stops a suite
+        before anything runs or is stored; constructing a method stays cheap (it happens per job)."""
+        return None  # nothing to open by default
+
     @abstractmethod
     def map(self, scene: Scene, workdir: Path) -> Model:
         """Train on ``scene.mapping``; write the model's files under ``workdir``."""

@@ -65,6 +65,9 @@ class EnsembleMethod(Method):
         self.n_heads = int(n_heads)
         self.seed = seed
 
+    def check(self) -> None:
+        self.member_factory().check()
+
     def map(self, scene: Scene, workdir: Path) -> Model:
         workdir = Path(workdir)
         labels = cluster_cameras(scene.mapping_centers(), self.n_heads, self.seed)

@@ -21,6 +21,7 @@ egfs-sam               the SAM expander (``sam-onnx``) instead of segments, as i
 from __future__ import annotations
 
 import dataclasses
+import functools
 import hashlib
 import os
 from pathlib import Path
@@ -73,24 +74,34 @@ for _name, _fields in VARIANTS.items():
 SAM_ENV = ("SCRBENCH_SAM_ENCODER", "SCRBENCH_SAM_DECODER")
 
 
-def _fingerprint(paths: list[Path]) -> str:
+@functools.lru_cache(maxsize=16)
+def _file_digest(path: Path, size: int, mtime_ns: int) -> str:
+    """sha256 of one file; cached per (path, size, mtime): a method is built once per job, and a
+    SAM encoder is over 100 MB."""
     digest = hashlib.sha256()
+    try:
+        with path.open("rb") as fh:
+            for block in iter(lambda: fh.read(1 << 22), b""):
+                digest.update(block)
+    except OSError as exc:
+        raise DataError(path, f"cannot read the SAM model: {exc.strerror or exc}") from None
+    return digest.hexdigest()
+
+
+def _fingerprint(paths: list[Path]) -> str:
+    digests = []
     for path in paths:
-        try:
-            with path.open("rb") as fh:
-                for block in iter(lambda fh=fh: fh.read(1 << 22), b""):
-                    digest.update(block)
-        except OSError as exc:
-            raise DataError(path, f"cannot read the SAM model: {exc.strerror or exc}") from None
-    return digest.hexdigest()[:16]
+        stat = path.stat()
+        digests.append(_file_digest(path, stat.st_size, stat.st_mtime_ns))
+    return hashlib.sha256("".join(digests).encode()).hexdigest()[:16]
 
 
 def create_egfs_sam(profile: Profile, device: str | None = None) -> Method:
     """EGFS with the paper's SAM mask expander (``sam-onnx``), model files from ``SAM_ENV``.
 
     The files' content hash joins the configuration, so another SAM gives other results rather than
-    cached ones, and both sessions are opened here: a missing or wrong ONNX file stops a run while
-    it is planned, with nothing stored, instead of failing every job after its first round.
+    cached ones. The ONNX sessions open on first use, or in ``check()``, which the runner calls while
+    planning: a wrong file stops a run with nothing stored, not every job after its first round.
     """
     encoder, decoder = (os.environ.get(name) for name in SAM_ENV)
     if not encoder or not decoder:
@@ -100,11 +111,9 @@ def create_egfs_sam(profile: Profile, device: str | None = None) -> Method:
     for path in files:
         if not path.is_file():
             raise DataError(path, "SAM model not found")
-    method = create_egfs(profile, device, name="egfs-sam", expander="sam-onnx",
-                         expander_options={"encoder": str(files[0]), "decoder": str(files[1])},
-                         expander_fingerprint=_fingerprint(files))
-    method.expander()
-    return method
+    return create_egfs(profile, device, name="egfs-sam", expander="sam-onnx",
+                       expander_options={"encoder": str(files[0]), "decoder": str(files[1])},
+                       expander_fingerprint=_fingerprint(files))
 
 
 register_method("egfs-sam", create_egfs_sam)

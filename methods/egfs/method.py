@@ -165,6 +165,9 @@ class EgfsMethod(ScrMethod):
             self._expander = create_expander(self.config.expander, **options)
         return self._expander
 
+    def check(self) -> None:
+        self.expander()  # sam-onnx opens and checks both ONNX files here
+
     def new_head(self, frames: Sequence[Frame]) -> torch.nn.Module:
         torch.manual_seed(self.config.seed)
         cls = ConfidenceHead if self.config.confidence else RegressionHead

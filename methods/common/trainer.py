@@ -141,7 +141,6 @@ class HeadTrainer:
         bar = tqdm(total=total, desc="train", unit="it", disable=not progress, leave=False)
         start = time.perf_counter()
         done = 0
-        epoch_loss = torch.zeros((), device=self.device)
         for _ in range(epochs):
             epoch_loss = torch.zeros((), device=self.device)
             perm = torch.randperm(n, generator=self.generator, device=self.device)

@@ -31,7 +31,6 @@ import fnmatch
 import json
 import math
 import re
-import zlib
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
@@ -43,9 +42,10 @@ from scrbench.benchmark.scoring.bootstrap import (
     DEFAULT_RESAMPLES,
     DEFAULT_SEED,
     accuracy_figures,
-    difference_samples,
     is_interval_key,
-    percentile_interval,
+    query_difference,
+    seeds_to_clear,
+    stream_seed,
 )
 from scrbench.errors import ScrbenchError
 from scrbench.registry import Registry, caller_origin
@@ -155,6 +155,11 @@ class Side:
     def groups(self) -> dict[tuple[str, str], pd.DataFrame]:
         return {(str(m), str(s)): g.sort_values("seed") for (m, s), g in self.runs.groupby(["method", "scene"])}
 
+    def errors_of(self, group: pd.DataFrame) -> list[pd.DataFrame] | None:
+        """The per-query tables of a group's runs, in its order; None when any run has none."""
+        runs = [self.errors.get(int(rid)) for rid in group["run_id"]]
+        return None if any(r is None for r in runs) else runs  # type: ignore[return-value]
+
 
 def load_side(store, *, suite: str | None = None, run_id: int | None = None,
               methods: list[str] | None = None) -> Side:
@@ -175,13 +180,19 @@ def load_side(store, *, suite: str | None = None, run_id: int | None = None,
     failed = {(m, s): str(e) for m, s, e in everything.loc[everything["status"] == "failed",
                                                            ["method", "scene", "error"]].itertuples(index=False)
               if (m, s) not in done_keys}
+    return Side(label, done, failed, query_errors(store, done))
+
+
+def query_errors(store, runs: pd.DataFrame) -> dict[int, pd.DataFrame]:
+    """Run id -> its per-query errors (``frame_id``, ``t_err_m``, ``r_err_deg``, sorted by frame, as the
+    paired bootstrap pairs them) for every run of ``runs`` that has queries."""
     errors: dict[int, pd.DataFrame] = {}
-    n_queries = done["n_queries"] if "n_queries" in done.columns else pd.Series(0, index=done.index)
-    for rid, n in zip(done["run_id"], n_queries.fillna(0), strict=True):
+    n_queries = runs["n_queries"] if "n_queries" in runs.columns else pd.Series(0, index=runs.index)
+    for rid, n in zip(runs["run_id"], n_queries.fillna(0), strict=True):
         if n > 0:
             q = store.queries(int(rid))[["frame_id", "t_err_m", "r_err_deg"]]
             errors[int(rid)] = q.sort_values("frame_id", kind="stable").reset_index(drop=True)
-    return Side(label, done, failed, errors)
+    return errors
 
 
 def load_baseline_side(path: Path | str, *, suite: str | None = None, methods: list[str] | None = None) -> Side:
@@ -260,10 +271,7 @@ def seeds_to_settle(base: float, new: float, rule: Rule, ci: tuple[float, float]
         half, room = worse - lo, worse
     else:  # looks fine: the interval must stay inside the tolerance
         half, room = hi - worse, allowed - worse
-    if room <= 0 or half <= 0:
-        return None
-    n = max(int(n_seeds), 1)
-    return max(math.ceil(n * (half / room) ** 2), n + 1)
+    return seeds_to_clear(half, room, n_seeds)
 
 
 # -- the comparison ----------------------------------------------------------------------------------
@@ -367,35 +375,6 @@ def _change(r) -> str:
     return _signed(r.delta)
 
 
-def _key_seed(seed: int, method: str, scene: str) -> list[int]:
-    """One random stream per (method, scene), so a row's interval does not depend on the other rows."""
-    return [int(seed), zlib.crc32(f"{method}\x00{scene}".encode())]
-
-
-def _errors_of(side: Side, group: pd.DataFrame) -> list[pd.DataFrame] | None:
-    runs = [side.errors.get(int(rid)) for rid in group["run_id"]]
-    return None if any(r is None for r in runs) else runs  # type: ignore[return-value]
-
-
-def _bootstrap(base: list[pd.DataFrame], new: list[pd.DataFrame], level: float, n_resamples: int,
-               seed: list[int], same_scene: bool = True) -> tuple[dict[str, tuple[float, float]], str]:
-    """Interval of NEW - BASE per accuracy figure, and the basis sentence for the rows. Paired when
-    every run holds the same frames of the same scene."""
-    frames = {tuple(q["frame_id"]) for q in base + new}
-    paired = same_scene and len(frames) == 1
-    names, samples = difference_samples([(q["t_err_m"].to_numpy(), q["r_err_deg"].to_numpy()) for q in base],
-                                        [(q["t_err_m"].to_numpy(), q["r_err_deg"].to_numpy()) for q in new],
-                                        paired=paired, level=level, n_resamples=n_resamples, seed=seed)
-    low, high = percentile_interval(samples, level)
-    sizes = sorted({len(q) for q in base + new})
-    queries = f"{sizes[0]} queries" if len(sizes) == 1 else f"{sizes[0]}-{sizes[-1]} queries"
-    kind = "paired bootstrap" if paired else "unpaired bootstrap (the runs' queries differ)"
-    basis = f"{kind}, {queries}, {len(base)} vs {len(new)} seeds"
-    if min(len(base), len(new)) == 1:
-        basis += " (one seed: seed-to-seed variance not covered)"
-    return {n: (float(lo), float(hi)) for n, lo, hi in zip(names, low, high, strict=True)}, basis
-
-
 def compare_sides(base: Side, new: Side, rules: list[Rule], *, level: float = DEFAULT_LEVEL,
                   n_resamples: int = DEFAULT_RESAMPLES, seed: int = DEFAULT_SEED,
                   pair: bool = False) -> Comparison:
@@ -428,10 +407,12 @@ def compare_sides(base: Side, new: Side, rules: list[Rule], *, level: float = DE
             rows.append(_row(method, scene, "-", verdict="added", basis="only in NEW"))
             continue
         gb, gn = groups_b[key], groups_n[key]
-        eb, en = _errors_of(base, gb), _errors_of(new, gn)
+        eb, en = base.errors_of(gb), new.errors_of(gn)
         intervals, boot_basis = ({}, "")
         if eb is not None and en is not None:
-            intervals, boot_basis = _bootstrap(eb, en, level, n_resamples, _key_seed(seed, method, scene), same_scene)
+            diff = query_difference(eb, en, level=level, n_resamples=n_resamples,
+                                    seed=stream_seed(seed, method, scene), same_scene=same_scene)
+            intervals, boot_basis = diff.intervals(level), diff.basis
         hosts_b, hosts_n = set(gb["host"]), set(gn["host"])
         same_host = len(hosts_b) == 1 and hosts_b == hosts_n
         for figure in figures:

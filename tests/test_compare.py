@@ -28,7 +28,7 @@ from scrbench.benchmark.compare import (
     rule_for,
     seeds_to_settle,
 )
-from scrbench.benchmark.scoring.bootstrap import accuracy_figures, summarize_with_ci
+from scrbench.benchmark.scoring.bootstrap import accuracy_figures, query_difference, summarize_with_ci
 from scrbench.benchmark.scoring.metrics import summarize
 from scrbench.benchmark.store import ResultStore
 
@@ -105,19 +105,23 @@ def test_same_error_distribution_is_ok_where_the_old_rule_flagged(tmp_path):
     assert main(["compare", "--store", str(path), "before", "after", "--resamples", "1000"]) == 0
 
 
+def _intervals(base, new, stream):
+    """The difference's interval per figure and its basis, as compare computes them (the shared owner)."""
+    diff = query_difference(base, new, level=0.95, n_resamples=1000, seed=stream)
+    return diff.intervals(0.95), diff.basis
+
+
 def test_equal_models_are_rarely_flagged_where_the_old_rule_mostly_was():
     """Over many scenes drawn from the model: pairs of equally good runs get a regression verdict on
     any figure rarely, while the old 0.5 cm rule would call most of them a change of the median.
     (Where not every figure is ok, a recall is inconclusive: 2000 queries do not settle 2 points.)"""
-    from scrbench.benchmark.compare import _bootstrap
-
     rules = default_rules()
     draws, all_ok, flagged, old_rule = 16, 0, 0, 0
     for draw in range(draws):
         difficulty = EQUAL.difficulty(scene_seed=100 + draw)
         rng = np.random.default_rng([draw, 5])
         a, b = EQUAL.run(difficulty, rng), EQUAL.run(difficulty, rng)
-        intervals, _ = _bootstrap([_frame(*a)], [_frame(*b)], 0.95, 1000, [1, draw])
+        intervals, _ = _intervals([_frame(*a)], [_frame(*b)], [1, draw])
         sa, sb = summarize(*a), summarize(*b)
         verdicts = {f: judge(sa[f], sb[f], rule_for(f, rules), intervals[f]) for f in intervals}
         all_ok += set(verdicts.values()) == {"ok"}
@@ -175,8 +179,6 @@ def test_twice_the_error_is_found_with_three_seeds_where_one_seed_is_inconclusiv
 def test_three_seeds_find_a_doubling_far_more_often_than_one():
     """Over many scenes drawn from the model, not one lucky fixture: the rate at which a doubling of
     the errors is called a regression, with 1 and with 3 seeds per side (and never an improvement)."""
-    from scrbench.benchmark.compare import _bootstrap
-
     rule = rule_for("median_t_cm", default_rules())
     found = {1: 0, 3: 0}
     verdicts = []
@@ -186,7 +188,7 @@ def test_three_seeds_find_a_doubling_far_more_often_than_one():
         for n_seeds in (1, 3):
             b, n = base[:n_seeds], new[:n_seeds]
             as_frames = [_frame(t, r) for t, r in b], [_frame(t, r) for t, r in n]
-            intervals, _ = _bootstrap(*as_frames, 0.95, 1000, [0, draw])
+            intervals, _ = _intervals(*as_frames, [0, draw])
             bv = float(np.mean([summarize(*x)["median_t_cm"] for x in b]))
             nv = float(np.mean([summarize(*x)["median_t_cm"] for x in n]))
             verdict = judge(bv, nv, rule, intervals["median_t_cm"])
@@ -201,12 +203,10 @@ def test_three_seeds_find_a_doubling_far_more_often_than_one():
 def test_the_suggested_seed_count_mostly_settles_it():
     """Where one seed per side is inconclusive about a doubling, running the number of seeds the row
     suggests settles it (a regression found, or ruled out) in most scenes."""
-    from scrbench.benchmark.compare import _bootstrap
-
     rule = rule_for("median_t_cm", default_rules())
 
     def verdict(base, new, stream):
-        intervals, _ = _bootstrap([_frame(*x) for x in base], [_frame(*x) for x in new], 0.95, 1000, stream)
+        intervals, _ = _intervals([_frame(*x) for x in base], [_frame(*x) for x in new], stream)
         b = float(np.mean([summarize(*x)["median_t_cm"] for x in base]))
         n = float(np.mean([summarize(*x)["median_t_cm"] for x in new]))
         ci = intervals["median_t_cm"]

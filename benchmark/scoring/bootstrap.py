@@ -10,7 +10,7 @@ the block at once (a block holds about a million entries); there is no Python lo
 Medians partition small integer ranks instead of floats, and the recall flags travel packed into
 bytes: both several times faster than the plain gather.
 
-Three uses:
+Four uses:
 
 - ``summarize_with_ci``: ``summarize`` plus flat interval keys (``median_t_cm_ci_low``,
   ``median_t_cm_ci_high``, ``recall_5cm_5deg_pct_ci_low``, ..., ``ci_level``, ``ci_resamples``), so
@@ -18,12 +18,17 @@ Three uses:
 - ``difference_samples``: the bootstrap distribution of NEW - BASE for every figure, resampling
   queries jointly for both sides when they ran on the same queries (the pairing removes the part of
   the spread that comes from which queries happen to be hard) and seeds on each side;
+- ``query_difference``: that distribution between two sets of stored runs (their per-query tables), paired
+  when every run holds the same frames, with the sentence that says how it was made; the one both
+  ``compare`` (a method across two runs) and ``claims`` (two methods within one suite) decide with, so
+  their intervals mean the same thing. ``seeds_to_clear`` says how many seeds would settle one;
 - ``seed_spread``: mean, standard deviation and per-seed values of each figure over seeds.
 """
 
 from __future__ import annotations
 
 import math
+import zlib
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 
@@ -362,3 +367,82 @@ def seed_spread(runs: pd.DataFrame, figures: Sequence[str] | None = None) -> pd.
             rows.append(row)
     columns = ["method", "scene", "figure", "mean", "std", "n_seeds", "seeds", "values", "ci_low", "ci_high"]
     return pd.DataFrame(rows, columns=columns)
+
+
+# -- differences between stored runs (shared by compare and claims) -------------------------------------
+
+#: The note a difference over one seed on either side carries: its interval covers query noise only.
+ONE_SEED_NOTE = "1 seed: query noise only; seed-to-seed variance not covered"
+
+
+def stream_seed(seed: int, *key: str) -> list[int]:
+    """One random stream per key (a method and scene, or a pair of methods and a scene), so that one
+    row's interval does not depend on which other rows were computed, or in which order."""
+    return [int(seed), zlib.crc32("\x00".join(key).encode())]
+
+
+@dataclass(frozen=True)
+class RunDifference:
+    """The bootstrap distribution of NEW - BASE per accuracy figure (``samples``: ``(resamples,
+    figures)`` in ``names`` order), whether it was paired, and ``basis``, the sentence rows print."""
+
+    names: list[str]
+    samples: np.ndarray
+    paired: bool
+    basis: str
+
+    def interval(self, figure: str, level: float = DEFAULT_LEVEL) -> tuple[float, float]:
+        lo, hi = percentile_interval(self.samples[:, self.names.index(figure)], level)
+        return float(lo), float(hi)
+
+    def intervals(self, level: float = DEFAULT_LEVEL) -> dict[str, tuple[float, float]]:
+        low, high = percentile_interval(self.samples, level)
+        return {n: (float(lo), float(hi)) for n, lo, hi in zip(self.names, low, high, strict=True)}
+
+
+def query_difference(base: Sequence[pd.DataFrame], new: Sequence[pd.DataFrame], *, level: float = DEFAULT_LEVEL,
+                     n_resamples: int = DEFAULT_RESAMPLES, seed: SeedLike = DEFAULT_SEED,
+                     same_scene: bool = True) -> RunDifference:
+    """``difference_samples`` of stored runs, one per-query table (``frame_id``, ``t_err_m``,
+    ``r_err_deg``, sorted by frame) per seed. Paired when every run holds the same frames of the same
+    scene (``same_scene``: False when two runs of different scenes are compared); otherwise each run's
+    queries are resampled on their own and the basis says so."""
+    frames = {tuple(q["frame_id"]) for q in [*base, *new]}
+    paired = same_scene and len(frames) == 1
+    names, samples = difference_samples([(q["t_err_m"].to_numpy(), q["r_err_deg"].to_numpy()) for q in base],
+                                        [(q["t_err_m"].to_numpy(), q["r_err_deg"].to_numpy()) for q in new],
+                                        paired=paired, level=level, n_resamples=n_resamples, seed=seed)
+    sizes = sorted({len(q) for q in [*base, *new]})
+    queries = f"{sizes[0]} queries" if len(sizes) == 1 else f"{sizes[0]}-{sizes[-1]} queries"
+    kind = "paired bootstrap" if paired else "unpaired bootstrap (the runs' queries differ)"
+    basis = f"{kind}, {queries}, {len(base)} vs {len(new)} seeds"
+    if min(len(base), len(new)) == 1:
+        basis += f" ({ONE_SEED_NOTE})"
+    return RunDifference(names, samples, paired, basis)
+
+
+def seed_difference_samples(base: Sequence[float], new: Sequence[float], *, n_resamples: int = DEFAULT_RESAMPLES,
+                            seed: SeedLike = DEFAULT_SEED) -> np.ndarray:
+    """``(resamples,)`` bootstrap of mean(NEW) - mean(BASE) for a figure a run has once, without
+    per-query values (model size, mapping time): each side's seeds resampled on their own. With one
+    seed a side contributes its value alone, so a deterministic figure (a size) gets a zero-width
+    interval, which is what it has."""
+    rng = _rng(seed)
+    sides = []
+    for values in (np.asarray(base, dtype=np.float64), np.asarray(new, dtype=np.float64)):
+        if values.size == 0:
+            raise ScrbenchError("a bootstrap difference needs at least one run on each side")
+        weights = _multiplicities(rng, values.size, int(n_resamples)) / values.size
+        sides.append(weights @ values)
+    return sides[1] - sides[0]
+
+
+def seeds_to_clear(half_width: float, room: float, n_seeds: int) -> int | None:
+    """Seeds per side at which an interval of ``half_width`` around an estimate that lies ``room``
+    inside (or outside) the line it must clear would clear it, if it narrows as 1 / sqrt(seeds)
+    around the same estimate; None where no count would (the estimate sits on the line, or the
+    interval has no width to lose). At least one more than ``n_seeds``: the data at hand did not."""
+    if not (room > 0 and half_width > 0) or not (math.isfinite(room) and math.isfinite(half_width)):
+        return None
+    n = max(int(n_seeds), 1)
+    return max(math.ceil(n * (half_width / room) ** 2), n + 1)

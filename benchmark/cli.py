@@ -31,6 +31,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "score": ("score:score", "Score and store poses estimated elsewhere."),
     "tables": ("tables:tables", "Write the paper's tables (CSV + LaTeX) from the store."),
     "compare": ("compare:compare", "Compare two stores or runs; exit 1 on regressions."),
+    "claims": ("claims:claims", "Judge the paper's findings (or a claims file) on a suite's runs, with CIs."),
     "export": ("export:export", "Export the per-query results of runs (CSV or Parquet)."),
     "history": ("history:history", "A figure over time and commits, with its CIs (table, PNG plot)."),
     "baseline": ("baseline:baseline", "Write or check a suite's committed baseline (the regression gate)."),

@@ -20,6 +20,7 @@ from scrbench.benchmark.tables import (
     TABLE_ROWS,
     TABLES,
     build_table,
+    compute_marks,
     load_reference,
     register_table_row,
     to_wide,
@@ -245,13 +246,39 @@ def test_marks_only_for_values_better_than_another_row(tmp_path):
         assert set(tie.cells[(SYN_PCT, "synthetic_indoor")]) == {"0.0"}
         assert set(tie.marks.to_numpy().ravel()) == {""}  # nobody is best when everybody ties
         _record(store, "egfs", "synthetic_indoor", t_noise=0.01, config_hash="better")
-        _record(store, "ace-quad", "synthetic_indoor", t_noise=0.02, config_hash="better")
+        _record(store, "ace-quad", "synthetic_indoor", t_noise=0.035, config_hash="better")
         wide = to_wide(build_table("indoor6", store, include_reference=False), "indoor6")
     col = (SYN_PCT, "synthetic_indoor")
     cells, marks = wide.cells[col], wide.marks[col]
     assert float(cells[("Measured", "EGFS")]) > float(cells[("Measured", "ACE (quad.)")]) > 0.0
     assert marks[("Measured", "EGFS")] == "best" and marks[("Measured", "ACE (quad.)")] == "second"
     assert marks[("Measured", "ACE")] == marks[("Measured", "EGFS (dual)")] == ""  # the tied worst: no mark
+
+
+def test_bold_only_where_the_interval_separates_the_best_from_the_second(tmp_path):
+    """A measured cell is bold only where the paired bootstrap of best minus second (the claims
+    machinery) clears 0; a better printed number within the noise gets no mark, and nothing below it."""
+    from scrbench.benchmark.claims import Separation
+    from scrbench.benchmark.tables.build import table_runs
+
+    with ResultStore(tmp_path / "s.sqlite") as store:
+        _record(store, "ace", "synthetic_outdoor", t_noise=0.30)
+        _record(store, "egfs", "synthetic_outdoor", t_noise=0.05)
+        _record(store, "ace-quad", "synthetic_outdoor", t_noise=0.056)
+        _record(store, "egfs-dual", "synthetic_outdoor", t_noise=0.31)
+        df = build_table("cambridge", store, include_reference=False)
+        wide = to_wide(df, "cambridge")
+        separated = Separation(store, table_runs(store, None))
+        assert separated("measured", "egfs", "ace", ["synthetic_outdoor"], "median_t_cm")
+        close = separated("measured", "egfs", "ace-quad", ["synthetic_outdoor"], "median_t_cm") or \
+            separated("measured", "ace-quad", "egfs", ["synthetic_outdoor"], "median_t_cm")
+        # the same table ranked by printed numbers alone (the rule before intervals)
+        ranked = compute_marks(df, TABLES["cambridge"])
+    col = (SYN_TR, "synthetic_outdoor")
+    cells, marks = wide.cells[col], wide.marks[col]
+    assert not close and cells[("Measured", "EGFS")] != cells[("Measured", "ACE (quad.)")]
+    assert set(marks) == {""}  # the best two are within the noise of each other: no bold, no underline
+    assert set(ranked[ranked != ""]) == {"best", "second"}
 
 
 def test_two_style_tables_split_synthetic_scenes(tmp_path):

@@ -2,6 +2,6 @@
 and the file exports (``write_suite_report``: tables as CSV + LaTeX and PNG plots; ``write_run_report``)."""
 
 from scrbench.benchmark.report.exports import write_run_report, write_suite_report
-from scrbench.benchmark.report.site import write_compare_html, write_html_report
+from scrbench.benchmark.report.site import write_claims_html, write_compare_html, write_html_report
 
-__all__ = ["write_compare_html", "write_html_report", "write_run_report", "write_suite_report"]
+__all__ = ["write_claims_html", "write_compare_html", "write_html_report", "write_run_report", "write_suite_report"]

@@ -12,6 +12,8 @@ Pages (flat, so every link is a plain file name):
   confidence; a failed run's reason and traceback;
 - ``bench.html``: ``scrbench bench`` figures against their limits;
 - ``history.html``: median translation error of every run over time and commits, per scene, with CIs;
+- ``claims.html``: the paper's claims judged on each suite (``benchmark/claims.py``), linked from the
+  overview; also written alone by ``scrbench claims --html``;
 - ``compare.html``: written by ``scrbench compare --html``.
 
 Nothing loads from the network: CSS and JS are the package's own files (``assets/``), figures are SVG,
@@ -131,7 +133,7 @@ class _Site:
         self.pages: list[Path] = []
         self.assets: list[Path] = []
         self.nav: dict[str, Any] = {"report": data is not None, "tables": [], "scenes": [], "bench": False,
-                                    "history": False, "compare": (out / "compare.html").is_file()}
+                                    "history": False, "compare": (out / "compare.html").is_file(), "claims": False}
 
     def write(self, name: str, template: str, **context: Any) -> Path:
         from scrbench.version import __version__
@@ -170,6 +172,7 @@ def write_html_report(store_path: Path | str, out: Path | str, suites: Sequence[
     with ResultStore(store_path) as store:
         data = load_report_data(store, suites)
         long_tables = {name: build_table(name, store, suites=list(suites) if suites else None) for name in TABLES}
+        claims = _judged_suites(store, suites)
     site = _Site(out, data, title)
     site.nav["tables"] = [(name, table_href(name)) for name in TABLES]
     site.nav["scenes"] = [(scene, scene_href(scene)) for scene in data.scenes]
@@ -189,6 +192,9 @@ def write_html_report(store_path: Path | str, out: Path | str, suites: Sequence[
         site.write(table_href(name), "table.html", title=f"Table: {name}", table=table)
     _bench_page(site)
     _history_page(site, styles)
+    if claims:
+        site.nav["claims"] = True
+        _claims_page(site, claims)
     _index_page(site)
     site.copy_assets()
     site.files.prune(keep=set(site.pages) | set(site.assets))
@@ -472,6 +478,54 @@ def _verdict_column(rows: pd.DataFrame) -> str | None:
         if name in rows.columns:
             return name
     return None
+
+
+def _judged_suites(store, suites: Sequence[str] | None) -> list[tuple[str, Any]]:
+    """(suite, ``ClaimResults``) of the paper's claims on each suite's measured runs, for the suites
+    where at least one claim could be judged."""
+    from scrbench.benchmark.claims import judge_claims, load_claims
+    from scrbench.benchmark.compare import Side, query_errors
+    from scrbench.benchmark.tables.build import IMPORTED_FAMILY
+    from scrbench.benchmark.tables.export import stored_suites
+
+    claims = load_claims()
+    judged = []
+    for suite in stored_suites(store, list(suites) if suites else None):
+        runs = store.latest_runs(scored=True, suite=suite)
+        runs = runs[runs["family"] != IMPORTED_FAMILY].reset_index(drop=True)
+        result = judge_claims(claims, Side(f"suite {suite}", runs, {}, query_errors(store, runs)))
+        if (result.rows["verdict"] != "not run").any():
+            judged.append((suite, result))
+    return judged
+
+
+def _claims_sections(judged: Sequence[tuple[str, Any]]) -> list[dict[str, Any]]:
+    sections = []
+    for title, result in judged:
+        counts = {k: v for k, v in result.summary_counts().items() if v}
+        sections.append({"title": title, "counts": counts, "rows": result.table().to_dict(orient="records")})
+    return sections
+
+
+def _claims_page(site: _Site, judged: Sequence[tuple[str, Any]]) -> Path:
+    level = 100 * judged[0][1].level if judged else 95
+    return site.write("claims.html", "claims.html", title="Claims", sections=_claims_sections(judged),
+                      level=f"{level:g}", files="")
+
+
+def write_claims_html(result, out: Path | str, title: str = "scrbench claims") -> Path:
+    """``out/claims.html`` (and the site's assets) for one ``claims.ClaimResults``; returns its path."""
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    site = _Site(out, None, title)
+    site.nav["claims"] = True
+    site.nav["report"] = (out / "index.html").is_file()
+    files = ", ".join(sorted({c.file for c in result.claims if Path(c.file).name != "claims.toml"}))
+    sections = _claims_sections([(result.source, result)])
+    path = site.write("claims.html", "claims.html", title="Claims", sections=sections, level=f"{100 * result.level:g}",
+                      files=files)
+    site.copy_assets()
+    return path
 
 
 def write_compare_html(comparison, out: Path | str, title: str = "scrbench compare") -> Path:

@@ -32,7 +32,7 @@ Model size is in MiB (bytes / 2**20, printed "MB" as the paper does); mapping ti
 from __future__ import annotations
 
 import math
-from collections.abc import Iterable, Sequence
+from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -276,10 +276,21 @@ def _row_keys(df: pd.DataFrame, spec: TableSpec) -> pd.Series:
     return df["source"] + "\x1f" + df["group"] + "\x1f" + df["method"] + "\x1f" + df["run_method"]
 
 
-def compute_marks(df: pd.DataFrame, spec: TableSpec) -> pd.Series:
-    """best / second per printed number (see the module docstring for the rule)."""
+def _row_scenes(df: pd.DataFrame) -> dict[tuple[str, str, str], list[str]]:
+    """(source, block, row) -> the stored scenes of that row's per-scene cells (what its Average is over)."""
+    per_scene = df[(df["source"] != REPORTED) & (df["scene"] != AVERAGE)]
+    return {key: sorted(set(grp["scenes"])) for key, grp in per_scene.groupby(["source", "block", "_row"])}
+
+
+def compute_marks(df: pd.DataFrame, spec: TableSpec, separated: Callable[..., bool] | None = None) -> pd.Series:
+    """best / second per printed number (see the module docstring for the rule). ``separated(source, a,
+    b, scenes, metric)``: whether method ``a`` beats ``b`` on the stored ``scenes`` by its interval
+    (``claims.Separation``); given, a measured (or imported) row gets a mark only where it is separated
+    so from every row of the next printed value, judged on the cell's first metric (translation for
+    Cambridge-style cells), and ranks below an unseparated one get none."""
     marks = pd.Series("", index=df.index, dtype=object)
     df = df.assign(_row=_row_keys(df, spec))
+    scenes_of = _row_scenes(df) if separated is not None else {}
     ranked = df["source"] != REPORTED
     if spec.ranked_groups is None:
         ranked |= df["source"] == REPORTED
@@ -303,9 +314,32 @@ def compute_marks(df: pd.DataFrame, spec: TableSpec) -> pd.Series:
             if rank >= len(distinct):
                 break
             winners = {row for row, k in keys.items() if k == distinct[rank]}
+            if separated is not None and source != REPORTED:
+                following = sorted(set(keys.values()))[rank + 1]
+                runners = {row for row, k in keys.items() if k == following}
+                if not _all_separated(cell, block, STYLE_METRICS[style][0], winners, runners, scenes_of,
+                                      separated):
+                    break  # within the noise of the next row: no mark, and none below it
             hit = cell.index[cell["_row"].isin(winners)]
             marks.loc[hit] = mark
     return marks
+
+
+def _all_separated(cell: pd.DataFrame, block: str, metric: str, winners: set[str], runners: set[str],
+                   scenes_of: dict, separated: Callable[..., bool]) -> bool:
+    """Every winner beats every runner-up by its interval on this cell's scenes."""
+    method = {row: grp["run_method"].iloc[0] for row, grp in cell.groupby("_row")}
+    source = cell["source"].iloc[0]
+    for win in winners:
+        for run in runners:
+            if cell["scene"].iloc[0] == AVERAGE:
+                scenes = sorted(set(scenes_of.get((source, block, win), []))
+                                & set(scenes_of.get((source, block, run), [])))
+            else:
+                scenes = sorted(set(cell["scenes"]))
+            if not scenes or not separated(source, method[win], method[run], scenes, metric):
+                return False
+    return True
 
 
 # -- the table ---------------------------------------------------------------------------------------
@@ -334,7 +368,12 @@ def build_table(
     if not parts:
         return pd.DataFrame(columns=LONG_COLUMNS)
     df = pd.concat(parts, ignore_index=True) if len(parts) > 1 else parts[0].reset_index(drop=True)
-    df["mark"] = compute_marks(df, spec)
+    separated = None
+    if store is not None and (df["source"] != REPORTED).any():
+        from scrbench.benchmark.claims import Separation
+
+        separated = Separation(store, table_runs(store, suites, imported))
+    df["mark"] = compute_marks(df, spec, separated)
     return df[LONG_COLUMNS]
 
 

@@ -121,5 +121,36 @@ def write_store_tables(
         if not imported:
             runs = store.latest_runs(scored=True, suite=members, family=IMPORTED_FAMILY)
             left_out = len(runs)
+        if tables is None or "claims" in tables:
+            written += write_claims_table(folder, store, members)
         results.append(SuiteTables(key, folder, written, left_out))
     return results
+
+
+#: The file stem of the claims table in a suite's tables folder.
+CLAIMS_TABLE = "claims"
+
+
+def write_claims_table(folder: Path | str, store, suites: Sequence[str]) -> list[Path]:
+    """``claims.csv`` (one line per claim and scope: the claim's words, methods, figure, values, A - B,
+    its interval, the verdict and its basis) and ``claims.tex`` of the paper's claims judged on the
+    measured runs of ``suites`` (docs/claims.md); nothing when no claim could be judged there (every
+    row ``not run``: the suite ran none of the methods the claims name)."""
+    from scrbench.benchmark.claims import judge_claims, load_claims
+    from scrbench.benchmark.compare import Side, query_errors
+    from scrbench.benchmark.tables.latex import claims_to_latex
+
+    runs = store.latest_runs(scored=True, suite=list(suites))
+    runs = runs[runs["family"] != IMPORTED_FAMILY].reset_index(drop=True)
+    if runs.empty:
+        return []
+    side = Side(f"{store.path} suite {', '.join(suites)}", runs, {}, query_errors(store, runs))
+    table = judge_claims(load_claims(), side).table()
+    if (table["verdict"] == "not run").all():
+        return []
+    folder = Path(folder)
+    ensure_folder(folder, "tables folder")
+    csv_path, tex_path = folder / f"{CLAIMS_TABLE}.csv", folder / f"{CLAIMS_TABLE}.tex"
+    atomic_write_text(csv_path, table.to_csv(index=False))
+    atomic_write_text(tex_path, claims_to_latex(table))
+    return [csv_path, tex_path]

@@ -70,7 +70,40 @@ def _caption(wide: WideTable) -> str:
             text += ", ± standard deviation over seeds, [low, high] the 95 % bootstrap interval over " \
                     "queries where one seed ran"
     text += ". Best in bold" + (", second underlined." if "second" in spec.marks else ".")
+    if wide.rows:
+        text += (" A measured number is marked only where the 95 % interval of its difference to the next "
+                 "row's clears 0 (paired bootstrap).")
     return text
+
+
+def claims_to_latex(table: pd.DataFrame, caption: str = "The paper's claims, judged on this suite's runs") -> str:
+    """The claims table (``claims.ClaimResults.table()``): one row per claim and scope, with the values,
+    A - B and its interval, the seeds and the verdict (the basis stays in the CSV: it is a sentence)."""
+    def number(v) -> str:
+        if v is None or pd.isna(v):
+            return "-"
+        v = float(v)
+        return r"$\infty$" if v == float("inf") else (r"$-\infty$" if v == float("-inf") else f"{v:.3g}")
+
+    lines = ["% scrbench claims table; needs \\usepackage{booktabs,graphicx}",
+             "\\begin{table}", "\\centering", f"\\caption{{{escape(caption)}: A - B with its 95 \\% interval "
+             "(paired bootstrap over queries and seeds).}", "\\label{tab:claims}",
+             "\\resizebox{\\textwidth}{!}{%", "\\begin{tabular}{lllrrrrl}", "\\toprule",
+             "Claim & Scope & Verdict & A & B & A - B & 95 \\% interval & Seeds \\\\", "\\midrule"]
+    previous = None
+    for r in table.itertuples(index=False):
+        if previous is not None and r.id != previous:
+            lines.append("\\midrule")
+        verdict = escape(r.verdict)
+        if r.scope == "claim":
+            verdict = f"\\textbf{{{verdict}}}"
+        interval = "-" if pd.isna(r.ci_low) else f"[{number(r.ci_low)}, {number(r.ci_high)}]"
+        lines.append(" & ".join([escape(r.id) if r.id != previous else "", escape(r.scope), verdict,
+                                 number(r.a_value), number(r.b_value), number(r.diff), interval,
+                                 f"{r.n_seeds_a}/{r.n_seeds_b}"]) + " \\\\")
+        previous = r.id
+    lines += ["\\bottomrule", "\\end{tabular}}", "\\end{table}"]
+    return "\n".join(lines) + "\n"
 
 
 def to_latex(wide: WideTable, caption: str | None = None, label: str | None = None,

@@ -1,0 +1,62 @@
+"""``scrbench claims [FILE ...]``: the paper's findings (or yours) judged on a suite's runs, with their spread.
+
+Without FILE it judges ``results/reference/claims.toml``. Every file is validated before the store is
+read: a bad claim is one line naming the file, the claim and the problem (exit status 2). How claims
+are judged, and how to read a verdict: docs/claims.md.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import click
+
+from scrbench import defaults
+from scrbench.benchmark.cli import exit_with
+from scrbench.benchmark.commands.options import existing_store, store_option
+from scrbench.benchmark.scoring.bootstrap import DEFAULT_RESAMPLES, DEFAULT_SEED, MIN_RESAMPLES
+
+
+@click.command()
+@click.argument("files", nargs=-1, type=click.Path(dir_okay=False, path_type=Path))
+@store_option()
+@click.option("--suite", default=None, help="The suite whose runs are judged (default: the store's only suite).")
+@click.option("--confidence", type=click.FloatRange(0.5, 1.0, min_open=False, max_open=True), default=0.95,
+              show_default=True, help="Level of the differences' confidence intervals.")
+@click.option("--resamples", type=click.IntRange(min=MIN_RESAMPLES), default=DEFAULT_RESAMPLES, show_default=True,
+              help="Bootstrap resamples per (pair of methods, scene).")
+@click.option("--bootstrap-seed", type=int, default=DEFAULT_SEED, show_default=True,
+              help="Seed of the bootstrap (the same seed gives the same intervals).")
+@click.option("--strict", is_flag=True, help="Exit 1 when any claim is contradicted.")
+@click.option("--json", "as_json", is_flag=True,
+              help="Print one JSON list of rows {id, scope, verdict, a_value, b_value, diff, ci_low, ci_high, "
+                   "n_seeds_a, n_seeds_b, basis}.")
+@click.option("--html", "html", type=click.Path(file_okay=False, path_type=Path), default=None,
+              help="Also write OUT/claims.html; OUT may be a report folder.")
+def claims(files: tuple[Path, ...], store: Path | None, suite: str | None, confidence: float, resamples: int,
+           bootstrap_seed: int, strict: bool, as_json: bool, html: Path | None) -> None:
+    """Judge the paper's claims (or FILE's) on a suite's runs; --strict exits 1 on a contradiction."""
+    from scrbench.benchmark.claims import judge_store, load_claims
+    from scrbench.benchmark.commands.options import emit_json
+    from scrbench.benchmark.store import ResultStore
+    from scrbench.methods.registry import available_methods
+
+    path = defaults.store_path(store)
+    stored: set[str] = set()
+    if path.is_file():
+        with ResultStore(path, readonly=True) as db:
+            stored = {str(m) for m in db.runs()["method"]}
+    # every claim is checked before anything is judged; it may name any registered method, or one the
+    # store holds (a plugin's, poses imported with `scrbench score`)
+    chosen = load_claims(list(files) or None, methods=set(available_methods()) | stored)
+    path = existing_store(store)
+    result = judge_store(path, chosen, suite, level=confidence, n_resamples=resamples, seed=bootstrap_seed)
+    if html is not None:
+        from scrbench.benchmark.report import write_claims_html
+
+        click.echo(f"wrote {write_claims_html(result, html)}", err=True)
+    if as_json:
+        emit_json(result.to_records())
+    else:
+        click.echo(result.to_markdown().rstrip("\n"))
+    exit_with(1 if strict and result.contradicted else 0)

@@ -1,0 +1,345 @@
+"""Claims as data (``benchmark/claims.py``, ``scrbench claims``): the shipped findings are valid, a bad
+claims file is one line naming the file, the claim and the problem, and the verdicts follow the
+intervals of the bootstrap ``compare`` uses."""
+
+from __future__ import annotations
+
+import json
+import math
+
+import numpy as np
+import pytest
+from helpers.store import make_results, make_run
+
+from scrbench.benchmark.claims import (
+    KINDS,
+    ROW_KEYS,
+    default_claims_path,
+    judge_store,
+    known_figures,
+    load_claims,
+)
+from scrbench.benchmark.cli import main
+from scrbench.benchmark.compare import load_side
+from scrbench.benchmark.scoring.bootstrap import query_difference, stream_seed
+from scrbench.benchmark.scoring.metrics import summarize
+from scrbench.benchmark.store import ResultStore
+from scrbench.errors import DataError
+
+METHODS = {"ace", "egfs", "ace-quad", "egfs-dual", "quantile-q0.5"}
+
+
+def _store(path, runs, suite="claims"):
+    """``runs``: (method, scene, seed, t_noise_m, size_mib) -> a store of those runs, 40 queries each, the
+    queries' errors drawn from the noise (same frame names everywhere, so pairs are paired)."""
+    with ResultStore(path) as store:
+        for method, scene, seed, noise, size in runs:
+            res = make_results(40, seed=seed, t_noise_m=noise, r_noise_deg=noise * 20, n_failed=0)
+            dataset = "synthetic"
+            store.record(make_run(method, scene, seed, suite=suite, dataset=dataset, model_bytes=int(size * 2**20)),
+                         res, summarize(*res.errors(), res.seconds))
+    return path
+
+
+def _claims_file(tmp_path, body: str, name="c.toml"):
+    path = tmp_path / name
+    path.write_text(body)
+    return path
+
+
+BETTER = """
+[[claim]]
+id = "egfs-beats-ace"
+source = "test"
+text = "EGFS beats ACE"
+kind = "better"
+a = "egfs"
+b = "ace"
+figure = "median_t_cm"
+over = "each"
+"""
+
+
+def _rows(result):
+    return {(r["id"], r["scope"]): r for r in result.to_records()}
+
+
+# -- the shipped claims --------------------------------------------------------------------------------
+
+
+def test_the_papers_claims_are_valid_and_cover_every_table():
+    from scrbench.methods.registry import available_methods
+
+    claims = load_claims(methods=available_methods())  # raises on any unknown method, figure or kind
+    assert len(claims) >= 20
+    assert len({c.id for c in claims}) == len(claims)
+    assert all(c.source and c.text for c in claims)
+    sources = " ".join(c.source for c in claims)
+    for table in ("Table 1", "Table 2", "Table 3", "Table 4", "Table 5"):
+        assert table in sources
+    assert {c.kind for c in claims} == set(KINDS)
+    by_id = {c.id: c for c in claims}
+    assert by_id["t1-egfs-beats-ace-t"].pairs() == [("egfs", "ace")]
+    quantiles = by_id["t3-egfs-masks-beat-quantiles-cambridge"].others
+    assert set(quantiles) == {f"quantile-q0.{k}" for k in range(3, 8)}
+    assert len(by_id["t5-tau-insensitive-cambridge-t"].pairs()) == 6
+    assert default_claims_path().name == "claims.toml"
+
+
+# -- bad input ------------------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("change, problem", [
+    (('a = "egfs"', 'a = "egfz"'), "unknown method(s) egfz"),
+    (('figure = "median_t_cm"', 'figure = "median_cm"'), "unknown figure 'median_cm'"),
+    (('kind = "better"', 'kind = "beats"'), "unknown kind 'beats'"),
+    (('over = "each"', 'over = "each"\nmargin = 0.1'), "takes no margin"),
+    (('over = "each"', 'over = "sometimes"'), "over must be each, average or a list"),
+    (('b = "ace"', 'b = "egfs"'), "a method is named twice"),
+    (('b = "ace"', 'others = ["ace"]'), "takes a and b, not others"),
+])
+def test_a_bad_claim_is_one_line_naming_file_claim_and_problem(tmp_path, change, problem):
+    path = _claims_file(tmp_path, BETTER.replace(*change))
+    with pytest.raises(DataError) as err:
+        load_claims([path], methods=METHODS)
+    message = str(err.value)
+    assert "\n" not in message
+    assert str(path) in message and "'egfs-beats-ace'" in message and problem in message
+
+
+def test_duplicate_ids_and_non_toml_files_are_refused(tmp_path):
+    twice = _claims_file(tmp_path, BETTER + BETTER)
+    with pytest.raises(DataError, match=r"c\.toml: claim 'egfs-beats-ace': duplicate id"):
+        load_claims([twice], methods=METHODS)
+    other = _claims_file(tmp_path, BETTER, "d.toml")
+    with pytest.raises(DataError, match=r"d\.toml: claim 'egfs-beats-ace': duplicate id \(already in .*c\.toml\)"):
+        load_claims([_claims_file(tmp_path, BETTER), other], methods=METHODS)
+    broken = _claims_file(tmp_path, "[[claim]\nid = 1", "broken.toml")
+    with pytest.raises(DataError, match=r"broken\.toml: not a TOML claims file"):
+        load_claims([broken], methods=METHODS)
+    empty = _claims_file(tmp_path, "title = 'x'\n", "empty.toml")
+    with pytest.raises(DataError, match="unknown top-level key"):
+        load_claims([empty], methods=METHODS)
+
+
+def test_the_command_refuses_a_bad_file_before_reading_any_store(tmp_path, capsys):
+    bad = _claims_file(tmp_path, BETTER.replace('kind = "better"', 'kind = "beats"'))
+    assert main(["claims", str(bad), "--store", str(tmp_path / "absent.sqlite")]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.count("\n") == 0 and str(bad) in err and "egfs-beats-ace" in err and "unknown kind" in err
+
+
+def test_every_figure_a_claim_may_name_has_a_direction():
+    figures = known_figures()
+    assert {"median_t_cm", "median_r_deg", "recall_5cm_5deg_pct", "size_mib", "mapping_s"} <= set(figures)
+
+
+# -- verdicts ---------------------------------------------------------------------------------------------
+
+
+@pytest.fixture(scope="module")
+def judged_store(tmp_path_factory):
+    """egfs far better than ace outdoors and indoors; ace-quad as good as egfs (same draws); egfs-dual a
+    hair better than ace-quad on few queries; sizes as the paper's."""
+    runs = []
+    for scene in ("synthetic_outdoor", "synthetic_indoor"):
+        for seed in range(3):
+            runs.append(("ace", scene, 10 + seed, 0.5, 4.0))
+            runs.append(("egfs", scene, 20 + seed, 0.05, 4.5))
+            runs.append(("ace-quad", scene, 20 + seed, 0.05, 16.0))
+            runs.append(("egfs-dual", scene, 40 + seed, 0.049, 9.0))
+    return _store(tmp_path_factory.mktemp("claims") / "s.sqlite", runs)
+
+
+def _judge(tmp_path, store, body, **kw):
+    return judge_store(store, load_claims([_claims_file(tmp_path, body)], methods=METHODS), n_resamples=1000, **kw)
+
+
+def test_verdicts_follow_the_interval(tmp_path, judged_store):
+    body = BETTER + BETTER.replace("egfs-beats-ace", "ace-beats-egfs").replace('a = "egfs"', 'a = "X"') \
+        .replace('b = "ace"', 'b = "egfs"').replace('a = "X"', 'a = "ace"') + """
+[[claim]]
+id = "egfs-on-par-quad"
+kind = "on_par"
+a = "egfs"
+b = "ace-quad"
+figure = "median_t_cm"
+over = "average"
+margin = 0.5
+
+[[claim]]
+id = "dual-beats-quad"
+kind = "better"
+a = "egfs-dual"
+b = "ace-quad"
+figure = "median_t_cm"
+over = ["synthetic_outdoor"]
+
+[[claim]]
+id = "ace-smaller"
+kind = "better"
+a = "ace"
+b = "egfs"
+figure = "size_mib"
+"""
+    result = _judge(tmp_path, judged_store, body)
+    rows = _rows(result)
+    assert rows[("egfs-beats-ace", "claim")]["verdict"] == "holds"
+    assert rows[("egfs-beats-ace", "synthetic_outdoor")]["ci_high"] < 0
+    assert rows[("ace-beats-egfs", "claim")]["verdict"] == "contradicted"
+    # the same draws: no difference, and only the seeds' resampling (independent per method) spreads it
+    on_par = rows[("egfs-on-par-quad", "average")]
+    assert on_par["verdict"] == "holds" and on_par["diff"] == 0 and on_par["ci_low"] < 0 < on_par["ci_high"]
+    assert rows[("egfs-on-par-quad", "claim")]["verdict"] == "holds"
+    dual = rows[("dual-beats-quad", "claim")]
+    assert dual["verdict"] == "inconclusive" and dual["ci_low"] < 0 < dual["ci_high"]
+    assert "seeds per method would settle it" in dual["basis"]
+    assert ("dual-beats-quad", "synthetic_indoor") not in rows  # a list of scenes judges those only
+    size = rows[("ace-smaller", "synthetic_outdoor")]
+    assert size["verdict"] == "holds" and size["diff"] == pytest.approx(-0.5) and size["ci_low"] == size["ci_high"]
+    assert set(result.contradicted) == {"ace-beats-egfs"}
+
+
+def test_json_rows_are_exactly_the_issues_and_summaries_follow_each_scene(tmp_path, judged_store, capsys):
+    path = _claims_file(tmp_path, BETTER)
+    assert main(["claims", str(path), "--store", str(judged_store), "--json", "--resamples", "1000"]) == 0
+    rows = json.loads(capsys.readouterr().out)
+    assert all(list(r) == ROW_KEYS for r in rows)
+    assert [r["scope"] for r in rows] == ["synthetic_indoor", "synthetic_outdoor", "claim"]
+    assert all(r["n_seeds_a"] == 3 and r["n_seeds_b"] == 3 for r in rows)
+    # the interval is the bootstrap compare uses: query_difference, paired, its own stream per pair and scene
+    with ResultStore(judged_store, readonly=True) as store:
+        side = load_side(store, suite="claims")
+    g = side.groups()
+    ea, eb = side.errors_of(g[("ace", "synthetic_outdoor")]), side.errors_of(g[("egfs", "synthetic_outdoor")])
+    # one bootstrap per unordered pair (ace - egfs, the names sorted); the claim egfs - ace is its negation
+    diff = query_difference(eb, ea, n_resamples=1000, seed=stream_seed(0, "ace", "egfs", "synthetic_outdoor"))
+    lo, hi = diff.interval("median_t_cm")
+    outdoor = rows[1]
+    assert diff.paired and (outdoor["ci_low"], outdoor["ci_high"]) == pytest.approx((-hi, -lo))
+    assert outdoor["diff"] == pytest.approx(outdoor["a_value"] - outdoor["b_value"])
+
+
+def test_one_contradicted_scene_contradicts_an_each_claim_and_strict_exits_1(tmp_path, capsys):
+    runs = [("ace", "outdoor_a", s, 0.5, 4) for s in range(2)] + [("egfs", "outdoor_a", 9 + s, 0.05, 4) for s in (0, 1)]
+    runs += [("ace", "outdoor_b", s, 0.05, 4) for s in (0, 1)] + [("egfs", "outdoor_b", 9 + s, 0.5, 4) for s in (0, 1)]
+    store = _store(tmp_path / "s.sqlite", runs)
+    path = _claims_file(tmp_path, BETTER)
+    rows = _rows(judge_store(store, load_claims([path], methods=METHODS), n_resamples=1000))
+    assert rows[("egfs-beats-ace", "outdoor_a")]["verdict"] == "holds"
+    assert rows[("egfs-beats-ace", "outdoor_b")]["verdict"] == "contradicted"
+    claim = rows[("egfs-beats-ace", "claim")]
+    assert claim["verdict"] == "contradicted" and "1 holds, 1 contradicted" in claim["basis"]
+    assert main(["claims", str(path), "--store", str(store), "--resamples", "1000"]) == 0
+    assert "contradicted" in capsys.readouterr().out
+    assert main(["claims", str(path), "--store", str(store), "--resamples", "1000", "--strict"]) == 1
+
+
+def test_the_average_is_the_mean_over_scenes_of_each_side(tmp_path, judged_store):
+    result = _judge(tmp_path, judged_store, BETTER.replace('over = "each"', 'over = "average"'))
+    rows = _rows(result)
+    scenes = [rows[("egfs-beats-ace", s)] for s in ("synthetic_indoor", "synthetic_outdoor")]
+    average = rows[("egfs-beats-ace", "average")]
+    assert average["a_value"] == pytest.approx(np.mean([r["a_value"] for r in scenes]))
+    assert average["diff"] == pytest.approx(np.mean([r["diff"] for r in scenes]))
+    # the mean of two independent scenes' samples is narrower than either scene's own interval
+    widths = [r["ci_high"] - r["ci_low"] for r in scenes]
+    assert average["ci_high"] - average["ci_low"] < max(widths)
+    assert rows[("egfs-beats-ace", "claim")]["verdict"] == average["verdict"] == "holds"
+
+
+def test_missing_methods_one_seed_and_ties_say_so(tmp_path):
+    runs = [("ace", "outdoor_x", 0, 5.0, 4), ("egfs", "outdoor_x", 1, 5.0, 4)]  # one seed each, 0 % recall both
+    store = _store(tmp_path / "s.sqlite", runs)
+    body = BETTER + """
+[[claim]]
+id = "quad-beats-ace"
+kind = "better"
+a = "ace-quad"
+b = "ace"
+figure = "median_t_cm"
+
+[[claim]]
+id = "recall-tie"
+kind = "better"
+a = "egfs"
+b = "ace"
+figure = "recall_5cm_5deg_pct"
+"""
+    rows = _rows(_judge(tmp_path, store, body))
+    assert "1 seed: query noise only" in rows[("egfs-beats-ace", "outdoor_x")]["basis"]
+    missing = rows[("quad-beats-ace", "outdoor_x")]
+    assert missing["verdict"] == "not run" and "ace-quad has no done run on outdoor_x" in missing["basis"]
+    assert rows[("quad-beats-ace", "claim")]["verdict"] == "not run"
+    tie = rows[("recall-tie", "outdoor_x")]
+    assert tie["verdict"] == "inconclusive" and "a tie" in tie["basis"] and tie["diff"] == 0
+
+
+def test_best_and_insensitive_are_judged_pair_by_pair(tmp_path, judged_store):
+    body = """
+[[claim]]
+id = "egfs-best"
+kind = "best"
+a = "egfs"
+others = ["ace", "ace-quad"]
+figure = "median_t_cm"
+over = "average"
+
+[[claim]]
+id = "flat"
+kind = "insensitive"
+group = ["egfs", "ace-quad", "ace"]
+figure = "median_t_cm"
+over = "average"
+margin = 0.2
+"""
+    rows = _rows(_judge(tmp_path, judged_store, body))
+    # egfs ties ace-quad (the same draws): it does not beat every other method
+    best = rows[("egfs-best", "average")]
+    assert best["verdict"] == "inconclusive" and best["basis"].startswith("egfs vs ace-quad (2 pairs)")
+    flat = rows[("flat", "average")]
+    assert flat["verdict"] == "contradicted" and "(3 pairs)" in flat["basis"] and "ace" in flat["basis"]
+    assert math.isfinite(flat["ci_low"])
+
+
+def test_several_suites_need_one_named(tmp_path, capsys):
+    store = _store(tmp_path / "s.sqlite", [("ace", "x", 0, 0.1, 4), ("egfs", "x", 0, 0.1, 4)])
+    _store(store, [("ace", "x", 0, 0.1, 4)], suite="other")
+    path = _claims_file(tmp_path, BETTER)
+    assert main(["claims", str(path), "--store", str(store), "--resamples", "1000"]) == 2
+    assert "holds several suites (claims, other); name one with --suite" in capsys.readouterr().err
+    assert main(["claims", str(path), "--store", str(store), "--suite", "claims", "--resamples", "1000"]) == 0
+
+
+def test_each_suites_tables_folder_gets_the_claims_table(tmp_path, judged_store):
+    import pandas as pd
+
+    from scrbench.benchmark.tables.export import write_store_tables
+
+    with ResultStore(judged_store, readonly=True) as store:
+        results = write_store_tables(tmp_path / "tables", store)
+    folder = tmp_path / "tables" / "claims"
+    assert folder / "claims.csv" in results[0].written and folder / "claims.tex" in results[0].written
+    table = pd.read_csv(folder / "claims.csv")
+    assert len(table) > len(load_claims())  # one line per claim and scope
+    first = table[(table["id"] == "t1-egfs-beats-ace-t") & (table["scope"] == "claim")].iloc[0]
+    assert first["verdict"] == "holds" and first["ci_high"] < 0 and first["source"].startswith("Table 1")
+    assert set(table["verdict"]) <= {"holds", "contradicted", "inconclusive", "not run"}
+    tex = (folder / "claims.tex").read_text()
+    assert "\\begin{tabular}" in tex and "t1-egfs-beats-ace-t" in tex and "\\textbf{holds}" in tex
+
+
+def test_the_report_has_a_claims_page_linked_from_the_overview(tmp_path, judged_store, capsys):
+    from scrbench.benchmark.report import write_html_report
+
+    index = write_html_report(judged_store, tmp_path / "site")
+    page = tmp_path / "site" / "claims.html"
+    assert 'href="claims.html"' in index.read_text()
+    html = page.read_text()
+    assert "t1-egfs-beats-ace-t" in html and "verdict-holds" in html and "<h2" in html and ">claims<" in html
+    # scrbench claims --html writes the same page on its own
+    path = _claims_file(tmp_path, BETTER)
+    assert main(["claims", str(path), "--store", str(judged_store), "--html", str(tmp_path / "alone"),
+                 "--resamples", "1000"]) == 0
+    alone = (tmp_path / "alone" / "claims.html").read_text()
+    assert "egfs-beats-ace" in alone and "t1-egfs-beats-ace-t" not in alone and str(path) in alone

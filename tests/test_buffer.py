@@ -1,11 +1,12 @@
 import cv2
 import numpy as np
 import pytest
+import scipy.stats
 import torch
 from helpers.methods import TinyBackbone
 from helpers.profiles import TINY
 
-from scrbench.methods.common.buffer import augment, bytes_per_feature, fill_buffer
+from scrbench.methods.common.buffer import augment, bytes_per_feature, color_jitter, fill_buffer
 from scrbench.methods.common.geometry import reprojection_error
 from scrbench.methods.common.images import load_frame_image
 from scrbench.methods.profiles import get_profile
@@ -104,23 +105,66 @@ def test_bytes_per_feature_and_paper_buffer_fits_a_24gb_gpu():
     assert paper.buffer_size * bytes_per_feature(512) < 24e9 * 0.5  # 8.3 GB: half a 24 GB card
 
 
-def test_photometric_jitter_scales_brightness_and_contrast_about_the_source_mean(scene):
-    """The folded scale/offset must equal clip((b x - m) c + m), m the mean of b x over the source."""
-    image, K = load_frame_image(scene.mapping[0], 64)
-    geometric = PROFILE.replace(aug_brightness=0.0, aug_contrast=0.0)
-    jittered = PROFILE.replace(aug_brightness=0.4, aug_contrast=0.5)
-    # same seed: the same scale and angle are drawn first, so both views share the warp
-    plain = augment(image, K, geometric, np.random.default_rng(5))
-    view = augment(image, K, jittered, np.random.default_rng(5))
-    assert np.array_equal(plain.homography, view.homography)
-    rng = np.random.default_rng(5)
-    rng.uniform(), rng.uniform()  # scale, angle
-    b, c = rng.uniform(0.6, 1.4), rng.uniform(0.5, 1.5)
-    assert abs(c - 1) > 0.2, "pick a seed whose contrast draw is far from 1"
-    m = b * image.mean() / 255.0
-    expected = np.clip((b * plain.image - m) * c + m, 0.0, 1.0)
-    assert not np.allclose(view.image, plain.image, atol=1e-2)
-    assert np.allclose(view.image, expected, atol=1e-5)
+def torchvision_color_jitter(x: np.ndarray, rng: np.random.Generator, brightness: float, contrast: float
+                             ) -> np.ndarray:
+    """The reference: torchvision's documented ColorJitter on a one-channel float image in [0, 1].
+    ``get_params`` draws a random permutation of the four adjustments and a factor uniform in
+    [1 - v, 1 + v] for each one set; ``forward`` applies them in the permuted order;
+    ``adjust_brightness`` blends with black (``clip(f x)``), ``adjust_contrast`` with the mean of the
+    (grayscale) image (``clip(f x + (1 - f) mean)``); saturation and hue are unset."""
+    order = rng.permutation(4)
+    b = rng.uniform(1 - brightness, 1 + brightness)
+    c = rng.uniform(1 - contrast, 1 + contrast)
+    for fn in order:
+        if fn == 0:
+            x = np.clip(b * x, 0.0, 1.0)
+        elif fn == 1:
+            x = np.clip(c * x + (1 - c) * x.mean(), 0.0, 1.0)
+    return x
+
+
+def _saturating_image() -> np.ndarray:
+    """A ramp over the whole grey range with a bright block: brightness > 1 clips part of it, so
+    brightness-then-contrast and contrast-then-brightness differ (without clipping they commute)."""
+    image = np.tile(np.linspace(0, 255, 64), (48, 1))
+    image[:, 40:] = 250
+    return image.astype(np.uint8)
+
+
+def test_color_jitter_matches_torchvisions_statistics_over_many_draws():
+    """Over 3000 views, the statistics of the jittered image follow torchvision's algorithm: the
+    order of the two adjustments is random, and contrast is taken about the whole image's mean even
+    when a mask limits the sampled cells (the old jitter used the mask's mean, in one fixed order)."""
+    image = _saturating_image()
+    K = np.array([[50.0, 0, 32], [0, 50, 24], [0, 0, 1]])
+    identity = PROFILE.replace(aug_scale_min=1.0, aug_scale_max=1.0, aug_rotation_deg=0.0,
+                               aug_brightness=0.3, aug_contrast=0.3)
+    mask = np.zeros(image.shape, bool)
+    mask[:, :20] = True  # the dark end: its mean is far from the image's
+    draws, rng = 3000, np.random.default_rng(0)
+    ours = np.stack([augment(image, K, identity, rng, mask=mask).image for _ in range(draws)])
+    ref_rng = np.random.default_rng(12345)
+    x = image.astype(np.float64) / 255.0
+    theirs = np.stack([torchvision_color_jitter(x, ref_rng, 0.3, 0.3) for _ in range(draws)])
+    for stat in (lambda a: a.mean((1, 2)), lambda a: (a >= 1.0 - 1e-6).mean((1, 2)),
+                 lambda a: a[:, :, :20].mean((1, 2)), lambda a: a.std((1, 2))):
+        a, b = stat(ours), stat(theirs)
+        # means within 4 standard errors of their difference; whole distributions by a KS test
+        assert abs(a.mean() - b.mean()) < 4 * np.sqrt(a.var() / draws + b.var() / draws), (a.mean(), b.mean())
+        assert scipy.stats.ks_2samp(a, b).pvalue > 1e-3
+
+
+def test_color_jitter_applies_the_drawn_order_exactly():
+    x = _saturating_image()
+    xf = x.astype(np.float64) / 255.0
+    b, c = 1.25, 0.8
+    brightness_first = color_jitter(x, b, c, [0, 1, 2, 3])
+    contrast_first = color_jitter(x, b, c, [3, 1, 2, 0])
+    bx = np.clip(b * xf, 0, 1)
+    assert np.allclose(brightness_first, np.clip(c * bx + (1 - c) * bx.mean(), 0, 1), atol=1e-6)
+    assert np.allclose(contrast_first, np.clip(b * np.clip(c * xf + (1 - c) * xf.mean(), 0, 1), 0, 1), atol=1e-6)
+    assert not np.allclose(brightness_first, contrast_first, atol=1e-3)
+    assert brightness_first.dtype == np.float32
 
 
 def test_validity_follows_the_warp_and_the_mask(scene):

@@ -66,8 +66,9 @@ def test_the_image_is_padded_by_reflection_and_validity_comes_from_the_source(sc
     outside = ~view.valid
     assert 0.02 < outside.mean() < 0.5  # the rotation leaves corners outside the source image
     h, w = view.image.shape
-    reflected = cv2.warpPerspective(image, view.homography, (w, h), flags=cv2.INTER_LINEAR,
-                                    borderMode=cv2.BORDER_REFLECT_101).astype(np.float32) / 255
+    # the jitter runs on the source image first, so the warp interpolates its float values
+    reflected = cv2.warpPerspective(image.astype(np.float32) / 255, view.homography, (w, h), flags=cv2.INTER_LINEAR,
+                                    borderMode=cv2.BORDER_REFLECT_101)
     assert np.allclose(view.image, reflected, atol=1e-5)
     # no black corners: the padded pixels look like the image, not like zeros
     assert view.image[outside].mean() > 0.5 * image.mean() / 255

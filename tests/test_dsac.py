@@ -218,3 +218,22 @@ def test_acceptance_agrees_with_opencv_draw_by_draw():
         Rc, tc = poses[theirs[j]]
         assert np.abs(R[ours[j]] - Rc).max() < 1e-6
         assert np.abs(t[ours[j]] - tc).max() < 1e-6 * max(1, np.linalg.norm(tc))
+
+
+def test_a_winner_never_refitted_is_returned_unrefined_with_zero_inliers():
+    """ACE's test script scores DSAC*'s winner even when its refinement never refitted (no more than
+    its own 4 samples within the threshold): the pose is the unrefined hypothesis, the count 0."""
+    q = grid_query(np.random.default_rng(8), 1.0, noise_m=0.0)
+    rng = np.random.default_rng(1)
+    good = rng.choice(len(q.pixels), 4, replace=False)
+    # 4 exact correspondences; every other one paired with a random pixel: no pose has a 5th inlier
+    pixels = rng.uniform([0, 0], [640, 480], size=(40, 2))
+    world = np.concatenate([q.world[good], q.world[rng.choice(len(q.world), 40, replace=False)]])
+    pixels = np.concatenate([q.pixels[good], pixels])
+    params = DsacParams(hypotheses=16)
+    result = dsac_pose(pixels, world, q.K, params, np.random.default_rng(3))
+    assert result is not None and result.inliers == 0
+    estimate = PoseSolver("dsac", hypotheses=16).solve(pixels, world, q.K, seed=3)
+    assert not estimate.failed and estimate.inliers == 0
+    w2c = np.linalg.inv(estimate.cam_to_world)
+    assert np.allclose(w2c[:3, :3], result.R, atol=1e-9) and np.allclose(w2c[:3, 3], result.t, atol=1e-9)

@@ -31,6 +31,30 @@ def test_four_clusters_along_a_line_are_balanced():
         assert idx.max() - idx.min() == len(idx) - 1
 
 
+def test_two_means_is_called_as_ace_calls_it(monkeypatch):
+    """ACE's k-means: 100 iterations or a 0.1 shift, 10 k-means++ attempts; and seeded here, so the
+    same seed gives the same split."""
+    import cv2
+
+    from scrbench.methods.common import ensemble
+
+    calls = []
+    real = cv2.kmeans
+
+    def spy(data, k, best, criteria, attempts, flags):
+        calls.append((data.dtype, k, criteria, attempts, flags))
+        return real(data, k, best, criteria, attempts, flags)
+
+    monkeypatch.setattr(ensemble.cv2, "kmeans", spy)
+    rng = np.random.default_rng(1)
+    centers = rng.normal(size=(40, 3)) * 5
+    first = cluster_cameras(centers, 4, seed=7)
+    assert len(calls) == 3
+    assert all(c == (np.float32, 2, (cv2.TERM_CRITERIA_EPS + cv2.TERM_CRITERIA_MAX_ITER, 100, 0.1), 10,
+                     cv2.KMEANS_PP_CENTERS) for c in calls)
+    assert np.array_equal(first, cluster_cameras(centers, 4, seed=7))
+
+
 def test_cluster_errors():
     with pytest.raises(ScrbenchError, match="cannot split"):
         cluster_cameras(np.zeros((2, 3)), 3)

@@ -1,3 +1,4 @@
+import contextlib
 import dataclasses
 import math
 
@@ -8,6 +9,7 @@ from helpers.profiles import TINY
 
 from scrbench.methods.common.buffer import fill_buffer, gather_batch
 from scrbench.methods.common.heads import RegressionHead
+from scrbench.methods.common.losses import reprojection_tau
 from scrbench.methods.common.trainer import HeadTrainer, cpu_has_bf16, iterations_per_epoch
 
 PROFILE = TINY.replace(image_height=64, buffer_size=3000, samples_per_image=300, head_blocks=1)
@@ -106,3 +108,61 @@ def test_bf16_autocast_trains_too(buffer):
     assert math.isfinite(last["loss"]) and last["loss"] < first["loss"]
     assert HeadTrainer(make_head(scene), PROFILE.replace(cpu_bf16=True), 1, len(buf), "cpu",
                        bf16=False).precision == "fp32"
+
+
+class SkippingScaler:
+    """A grad scaler that skips every second optimiser step, as a real one does after an overflow
+    (it then halves its scale): the CPU build of torch has no fp16 path to produce real overflows."""
+
+    def __init__(self):
+        self.value, self.calls, self.skipped = 1024.0, 0, False
+
+    def get_scale(self):
+        return self.value
+
+    def scale(self, loss):
+        return loss
+
+    def step(self, optimizer):
+        self.calls += 1
+        self.skipped = self.calls % 2 == 0
+        if not self.skipped:
+            optimizer.step()
+
+    def update(self):
+        if self.skipped:
+            self.value /= 2
+
+
+def test_scheduler_steps_only_after_real_optimiser_steps(buffer):
+    scene, buf = buffer
+    trainer = HeadTrainer(make_head(scene), PROFILE, total_epochs=4, buffer_size=len(buf), device="cpu")
+    trainer.scaler = SkippingScaler()
+    trainer._autocast = contextlib.nullcontext  # the scaler alone is under test, not CUDA's autocast
+    lrs = []
+    for b in range(6):
+        trainer.step(gather_batch(buf, torch.arange(b * 500, (b + 1) * 500)))
+        lrs.append(trainer.optimizer.param_groups[0]["lr"])
+    assert trainer.iteration == 6 and trainer.optimizer_steps == 3
+    assert trainer.scheduler.last_epoch == 3  # as ACE: a skipped step leaves the learning rate where it was
+    assert lrs[1] == lrs[0] and lrs[3] == lrs[2] and lrs[2] > lrs[0]
+
+
+def test_clamp_schedule_counts_aces_step_total(buffer):
+    scene, buf = buffer
+    taus = []
+
+    def loss_fn(head, batch, tau, profile):
+        taus.append(tau)
+        out = head(batch.features)
+        return out.square().mean(), torch.ones(len(out), dtype=torch.bool)
+
+    # paper: 16 epochs of 8M features in batches of 5120 are 25,000 iterations by ACE's count
+    # (epochs * buffer // batch), against 16 * 1562 = 24,992 whole batches run
+    paper = HeadTrainer(make_head(scene), PROFILE.replace(batch_size=5120), 16, 8_000_000, "cpu")
+    assert (paper.clamp_iterations, paper.total_iterations) == (25_000, 24_992)
+    # a budget of 3300 in batches of 500: 6 whole batches per epoch, 12 in 2 epochs; ACE counts 13
+    trainer = HeadTrainer(make_head(scene), PROFILE, 2, 3300, "cpu", loss_fn=loss_fn)
+    assert (trainer.clamp_iterations, trainer.total_iterations) == (13, 12)
+    trainer.train_epochs(buf, 2, progress=False)
+    assert taus[-1] == pytest.approx(reprojection_tau(11 / 13, PROFILE))

@@ -3,7 +3,8 @@
 Each augmented *view* of a mapping frame is one warp of the (cached, profile-height) image by
 H = K' Rz K^-1: a scale (focal scaled with it) and an in-plane rotation about the principal point,
 which is exactly a camera rotation about its optical axis, so the view's pose is Rz times the
-frame's world-to-camera. Brightness and contrast are jittered. As in ACE's augmentation, the image
+frame's world-to-camera. Brightness and contrast are jittered as torchvision's ColorJitter does it
+(random order, the whole image's mean), before the warp. As in ACE's augmentation, the image
 is padded by reflection where the rotation leaves its frame (the backbone sees no black corners),
 while validity comes from the source image and the caller's mask (padded with zeros): a cell whose
 centre falls outside either is never sampled. Each view contributes ``samples_per_image`` cells
@@ -118,17 +119,54 @@ class AugmentedView:
         return self.valid_at(np.stack([xs.ravel(), ys.ravel()], 1).astype(np.float64)).reshape(h, w)
 
 
+#: torchvision's ColorJitter draws a random order of its four adjustments (brightness, contrast,
+#: saturation, hue); ACE sets only the first two, so the draw decides which of them goes first.
+JITTER_ADJUSTMENTS = ("brightness", "contrast", "saturation", "hue")
+
+
+def color_jitter(image: np.ndarray, brightness: float, contrast: float, order: Sequence[int]) -> np.ndarray:
+    """ACE's photometric augmentation, torchvision's ``ColorJitter(brightness, contrast)`` on a
+    grayscale image: in the drawn ``order``, brightness ``clip(b x)`` and contrast
+    ``clip(c x + (1 - c) mean(x))``, the mean over the *whole* image as it is at that point (after
+    brightness when that came first). Both clip to [0, 1], which is why the order matters: without
+    clipping the two commute. ``image`` is uint8 (or [0, 255]); the result is float32 in [0, 1].
+
+    Saturation and hue do nothing to a grayscale image (ACE leaves them unset). PIL, which ACE's
+    loader hands ColorJitter, also rounds to uint8 after each step and the mean to an integer; that
+    rounding (at most half a grey level) is not reproduced.
+    """
+    out = np.asarray(image, dtype=np.float32) * np.float32(1.0 / 255.0)
+    for index in order:
+        name = JITTER_ADJUSTMENTS[int(index)]
+        if name == "brightness":
+            out *= np.float32(brightness)
+        elif name == "contrast":
+            mean = float(out.mean(dtype=np.float64))
+            out *= np.float32(contrast)
+            out += np.float32((1.0 - contrast) * mean)
+        else:
+            continue
+        np.clip(out, 0.0, 1.0, out=out)
+    return out
+
+
 def augment(image: np.ndarray, K: np.ndarray, profile: Profile, rng: np.random.Generator,
             mask: np.ndarray | None = None, scale: float | None = None) -> AugmentedView:
     """One random view: scale, in-plane rotation (as a camera roll), brightness/contrast jitter.
 
     ``scale`` fixes the scale instead of drawing it (views that share one stack into a batch).
-    As in ACE, contrast scales about the source image's mean (over ``mask`` when given).
+    The jitter is torchvision's ColorJitter as ACE uses it (:func:`color_jitter`), applied to the
+    whole source image before the warp, as ACE jitters before it rotates; ``mask`` only limits where
+    cells may be sampled (the jitter's mean is the whole image's, never the EGFS mask's).
     """
     h, w = image.shape
     if scale is None:
         scale = rng.uniform(profile.aug_scale_min, profile.aug_scale_max)
     angle = math.radians(rng.uniform(-profile.aug_rotation_deg, profile.aug_rotation_deg))
+    # ColorJitter.get_params' draws, in its order: the permutation, then the brightness and contrast factors
+    order = rng.permutation(len(JITTER_ADJUSTMENTS))
+    brightness = rng.uniform(1 - profile.aug_brightness, 1 + profile.aug_brightness)
+    contrast = rng.uniform(1 - profile.aug_contrast, 1 + profile.aug_contrast)
     out_h, out_w = max(8, round(h * scale)), max(8, round(w * scale))
     K_new = K.copy()
     K_new[0] *= out_w / w
@@ -137,18 +175,11 @@ def augment(image: np.ndarray, K: np.ndarray, profile: Profile, rng: np.random.G
     Rz = _rotation_z(angle)
     H = K_new @ Rz @ np.linalg.inv(K)
     interp = cv2.INTER_AREA if scale < 1 else cv2.INTER_LINEAR
-    # REFLECT_101 (edge pixel not repeated) is the reflection ACE's rotation pads with
-    warped = cv2.warpPerspective(image, H, (out_w, out_h), flags=interp, borderMode=cv2.BORDER_REFLECT_101)
-    brightness = rng.uniform(1 - profile.aug_brightness, 1 + profile.aug_brightness)
-    contrast = rng.uniform(1 - profile.aug_contrast, 1 + profile.aug_contrast)
-    # clip((b * x - m) * c + m) with x = pixel / 255 and m the mean of b * x over the source,
-    # folded into one scale and offset: this runs once per view, next to the backbone's forward
-    mean = brightness * cv2.mean(image, None if mask is None else mask.astype(np.uint8))[0] / 255.0
-    img = warped.astype(np.float32)
-    img *= brightness * contrast / 255.0
-    img += mean * (1.0 - contrast)
-    np.clip(img, 0.0, 1.0, out=img)
-    return AugmentedView(img, K_new, Rz, H, mask, (h, w))
+    jittered = color_jitter(image, brightness, contrast, order)
+    # REFLECT_101 (edge pixel not repeated) is the reflection ACE's rotation pads with; interpolating
+    # values in [0, 1] keeps them there
+    warped = cv2.warpPerspective(jittered, H, (out_w, out_h), flags=interp, borderMode=cv2.BORDER_REFLECT_101)
+    return AugmentedView(warped, K_new, Rz, H, mask, (h, w))
 
 
 def _resize_mask(mask: np.ndarray, shape: tuple[int, int]) -> np.ndarray:

@@ -23,11 +23,19 @@ from scrbench.errors import ScrbenchError
 from scrbench.methods.base import Estimate, Method, Model
 from scrbench.seeds import derive_seed
 
+#: ACE's call (dataset.py, ``_cluster``): at most 100 iterations or a centre shift below 0.1 (m),
+#: the best of 10 k-means++ attempts, on float32 camera centres.
+KMEANS_CRITERIA = (cv2.TERM_CRITERIA_EPS + cv2.TERM_CRITERIA_MAX_ITER, 100, 0.1)
+KMEANS_ATTEMPTS = 10
+
 
 def _two_means(points: np.ndarray, seed: int) -> np.ndarray:
+    """2-means labels of ``points`` as ACE calls OpenCV's k-means. ACE leaves OpenCV's global RNG in its
+    default state (deterministic per process, the same split for every seed); scrbench seeds it from
+    the job's seed instead, so the seeds of a suite also vary the split (docs/methods.md)."""
     cv2.setRNGSeed(int(seed) & 0x7FFFFFFF)  # OpenCV takes a C int
-    criteria = (cv2.TERM_CRITERIA_EPS + cv2.TERM_CRITERIA_MAX_ITER, 100, 1e-6)
-    _, labels, _ = cv2.kmeans(points.astype(np.float32), 2, None, criteria, 10, cv2.KMEANS_PP_CENTERS)
+    _, labels, _ = cv2.kmeans(points.astype(np.float32), 2, None, KMEANS_CRITERIA, KMEANS_ATTEMPTS,
+                              cv2.KMEANS_PP_CENTERS)
     return labels.ravel()
 
 

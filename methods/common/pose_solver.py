@@ -192,9 +192,9 @@ class PoseSolver:
         params = DsacParams(threshold_px=self.threshold_px,
                             **{k: v for k, v in o.items() if k != "threads"})
         result = dsac_pose(p2, p3, K, params, np.random.default_rng(seed))
-        # A winner whose inlier set never outgrew its own 4 samples was never refitted; ACE returns it
-        # unrefined with 0 inliers. It supports nothing beyond its sample: reported as a failure
-        # (a failed query fails every threshold, as such a pose would).
-        if result is None or result.inliers == 0:
+        # A winner whose inlier set never outgrew its own 4 samples was never refitted: DSAC* returns
+        # it unrefined with an empty inlier map and ACE's test script scores that pose like any other,
+        # so it is an estimate with 0 inliers here too, not a failed query (docs/methods.md).
+        if result is None:
             return None, 0
         return _cam_to_world(result.R, result.t), result.inliers

@@ -61,7 +61,13 @@ class HeadTrainer:
         self.batch_size = min(int(profile.batch_size), max(1, int(buffer_size)))
         self.iterations_per_epoch = iterations_per_epoch(buffer_size, self.batch_size)
         self.total_iterations = max(1, int(total_epochs) * self.iterations_per_epoch)
+        #: The reprojection clamp's schedule length, counted as ACE counts it: epochs * buffer // batch
+        #: (25,000 at ``paper``), not the whole batches actually run (24,992: the last partial batch of
+        #: each epoch is dropped), so the clamp ends just short of 1 px exactly as ACE's does.
+        self.clamp_iterations = max(1, int(total_epochs) * max(1, int(buffer_size)) // self.batch_size)
         self.iteration = 0
+        #: Optimiser steps actually taken (a grad scaler skips the steps whose gradients overflowed).
+        self.optimizer_steps = 0
         self.optimizer = torch.optim.AdamW(head.parameters(), lr=profile.lr_start,
                                            weight_decay=profile.weight_decay)
         self.scheduler = torch.optim.lr_scheduler.OneCycleLR(
@@ -88,21 +94,32 @@ class HeadTrainer:
 
     def step(self, batch: Batch) -> tuple[Tensor, Tensor]:
         """One optimisation step; returns the (device) loss and valid mask without syncing."""
-        tau = reprojection_tau(self.iteration / self.total_iterations, self.profile)
+        tau = reprojection_tau(self.iteration / self.clamp_iterations, self.profile)
         with self._autocast():
             loss, valid = self.loss_fn(self.head, batch, tau, self.profile)
-        self.optimizer.zero_grad(set_to_none=True)
-        if self.scaler is not None:
-            self.scaler.scale(loss).backward()
-            self.scaler.step(self.optimizer)
-            self.scaler.update()
-        else:
-            loss.backward()
-            self.optimizer.step()
-        if self.iteration < self.total_iterations - 1:
-            self.scheduler.step()
+        stepped = self._optimise(loss)
+        # As ACE: the learning rate advances only after a real optimiser step, and never past the
+        # schedule's last step (OneCycleLR raises beyond ``total_steps``).
+        if stepped:
+            self.optimizer_steps += 1
+            if self.optimizer_steps < self.scheduler.total_steps:
+                self.scheduler.step()
         self.iteration += 1
         return loss, valid
+
+    def _optimise(self, loss: Tensor) -> bool:
+        """Backward and optimiser step; False when the grad scaler skipped the step (its gradients
+        overflowed: the scaler then lowers its scale, which is how a skip is seen from outside)."""
+        self.optimizer.zero_grad(set_to_none=True)
+        if self.scaler is None:
+            loss.backward()
+            self.optimizer.step()
+            return True
+        scale = self.scaler.get_scale()
+        self.scaler.scale(loss).backward()
+        self.scaler.step(self.optimizer)
+        self.scaler.update()
+        return self.scaler.get_scale() >= scale
 
     def train_epochs(self, buffer: TrainingBuffer, epochs: int, progress: bool = True) -> dict:
         """Train ``epochs`` epochs; returns the mean loss (and the last epoch's), valid fraction,

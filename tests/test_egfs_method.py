@@ -12,7 +12,7 @@ from helpers.profiles import TINY as TINY_PROFILE
 
 from scrbench.errors import ScrbenchError
 from scrbench.methods.common.ensemble import EnsembleMethod
-from scrbench.methods.common.heads import RegressionHead, load_head
+from scrbench.methods.common.heads import RegressionHead
 from scrbench.methods.common.pose_solver import PoseSolver
 from scrbench.methods.egfs import VARIANTS, EgfsMethod, create_egfs
 from scrbench.methods.egfs import method as egfs_method
@@ -50,7 +50,7 @@ def egfs_run(tiny_scene, tmp_path_factory, fill_calls):
 
 def test_every_variant_is_a_registered_configuration():
     names = available_methods()
-    expected = {"egfs", "egfs-dual", "egfs-mask-noconf", "egfs-nomask-conf",
+    expected = {"egfs", "egfs-dual", "egfs-mask-noconf", "egfs-nomask-conf", "egfs-nomask-noconf",
                 "egfs-tau5", "egfs-tau15", "egfs-tau20", *(f"quantile-q0.{i}" for i in range(3, 8)),
                 *(f"quantile-conf-q0.{i}" for i in range(3, 8))}
     assert expected <= set(names) and expected == set(VARIANTS)
@@ -154,7 +154,7 @@ def test_pictures_are_written(egfs_run, tiny_scene, tmp_path):
         assert p.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and p.stat().st_size > 5000
 
 
-def test_quantile_and_ablation_variants_run(tiny_scene, tmp_path, monkeypatch):
+def test_quantile_and_ablation_variants_run(tiny_scene, tmp_path):
     torch.set_num_threads(2)
     for name in ("quantile-q0.3", "quantile-conf-q0.3"):
         q = create_method(name, TINY)
@@ -164,12 +164,8 @@ def test_quantile_and_ablation_variants_run(tiny_scene, tmp_path, monkeypatch):
         assert type(q.load_model_head(model)) is (RegressionHead if name == "quantile-q0.3" else ConfidenceHead)
         # the label statistics hold the refined reading only where a confidence head refines
         assert ("quantile-conf-q0.5" in info.get("label_keep", {"quantile-conf-q0.5": 0})) == (name != "quantile-q0.3")
-    calls = []
-    original = egfs_method.fill_buffer
-    monkeypatch.setattr(egfs_method, "fill_buffer", lambda *a, **k: calls.append(k.get("masks")) or original(*a, **k))
     plain = create_method("egfs-nomask-conf", TINY)
     model = plain.map(tiny_scene, tmp_path / "plain", progress=False)
-    assert calls == [None]                                   # no masks: one fill for all rounds
     assert type(plain.load_model_head(model)) is ConfidenceHead
     assert "mask" not in model.meta["rounds"][0]
     assert len(plain.localize(model, tiny_scene.queries[:1])) == 1
@@ -178,19 +174,37 @@ def test_quantile_and_ablation_variants_run(tiny_scene, tmp_path, monkeypatch):
         masks_only.confidence_map(model, tiny_scene.queries[0])
 
 
-def test_the_ablation_without_masks_and_confidence_is_ace(tiny_scene, tmp_path):
-    """masks=no, confidence=no trains ACE's schedule exactly: its estimates are ACE's for the same seed."""
+ABLATION = {"egfs-nomask-noconf": (False, False), "egfs-mask-noconf": (True, False),
+            "egfs-nomask-conf": (False, True), "egfs": (True, True)}
+
+
+def test_the_four_ablation_rows_refresh_the_buffer_alike(tiny_scene, tmp_path, monkeypatch):
+    """Table 4's rows differ in masks and confidence only: every one trains EGFS's epochs in its
+    rounds and refills the buffer with fresh augmentations before each round (whole images where
+    there are no masks), so the "masks" row no longer also toggles the refresh."""
     torch.set_num_threads(2)
-    ace, ablation = create_method("ace", TINY), create_method("egfs-nomask-noconf", TINY)
-    assert ablation.family == "ace" and ablation.config_hash == ace.config_hash
-    poses = []
-    for method in (ace, ablation):
-        model = method.map(tiny_scene, tmp_path / method.name, seed=3, progress=False)
-        assert type(load_head(model.files[0])) is RegressionHead
-        assert model.meta["train"]["iterations"] == TINY.epochs * (TINY.buffer_size // TINY.batch_size)
-        poses.append([(e.cam_to_world, e.inliers) for e in method.localize(model, tiny_scene.queries)])
-    for (a, ia), (b, ib) in zip(*poses, strict=True):
-        assert ia == ib and ((a is None and b is None) or np.array_equal(a, b))
+    calls = []
+    original = egfs_method.fill_buffer
+
+    def recording(frames, backbone, profile, device, seed, masks=None, **kw):
+        calls[-1].append((seed, masks is not None))
+        return original(frames, backbone, profile, device, seed, masks=masks, **kw)
+
+    monkeypatch.setattr(egfs_method, "fill_buffer", recording)
+    fills = {}
+    for name, (masks, confidence) in ABLATION.items():
+        calls.append([])
+        method = create_method(name, TINY)
+        assert method.family == "egfs" and (method.config.masks, method.config.confidence) == (masks, confidence)
+        model = method.map(tiny_scene, tmp_path / name, seed=3, progress=False)
+        fills[name] = calls[-1]
+        assert len(model.meta["rounds"]) == len(method.config.rounds()) == 2
+        assert type(method.load_model_head(model)) is (ConfidenceHead if confidence else RegressionHead)
+    seeds = {name: [seed for seed, _ in f] for name, f in fills.items()}
+    assert all(s == seeds["egfs"] for s in seeds.values()) and len(set(seeds["egfs"])) == 2
+    # round 1 samples whole images everywhere; round 2 from masks only where there are masks
+    assert {name: [m for _, m in f] for name, f in fills.items()} == {
+        name: [False, masks] for name, (masks, _) in ABLATION.items()}
 
 
 def test_expander_options_round_trip():

@@ -1,6 +1,5 @@
 """EGFS, EGFS dual, quantile-threshold baselines and ablation variants: ``EgfsConfig``s of one
-``EgfsMethod`` class (``egfs-dual`` wraps it in the shared ``EnsembleMethod``), except the ablation
-without masks and confidence, which is ACE itself.
+``EgfsMethod`` class (``egfs-dual`` wraps it in the shared ``EnsembleMethod``).
 
 =======================  ========================================================================
 name                     configuration (everything else as ``egfs``)
@@ -13,9 +12,12 @@ quantile-q0.3 .. 0.7     ACE trained in EGFS's rounds on the mask r < Q_q(R) per
                          expander, no confidence head, refinement or inference filtering
 quantile-conf-q0.3 ..    EGFS with only the mask source replaced by r < Q_q(R): keeps the
                          confidence head and loss, the refinement and the inference filtering
-egfs-nomask-noconf       ACE (same schedule, buffer, head and loss: the row equals ACE's)
+egfs-nomask-noconf       ACE's head and loss in EGFS's rounds, whole images refilled every round
 egfs-mask-noconf         masks without refinement, ACE's head and loss, no inference filtering
 egfs-nomask-conf         confidence head, loss and inference filtering; whole images every round
+
+The four ablation rows share EGFS's epochs, rounds and one buffer refill per round (fresh
+augmentations, masked or not), so each pair of rows differs in masks or confidence only.
 egfs-tau5/15/20          prompt proportion tau = 5 / 15 / 20 %
 =======================  ========================================================================
 
@@ -32,7 +34,6 @@ from typing import Any
 
 from scrbench.defaults import SAM_DECODER_ENV, SAM_ENCODER_ENV
 from scrbench.fingerprints import files_fingerprint
-from scrbench.methods.ace import create_ace
 from scrbench.methods.base import Method
 from scrbench.methods.common.scr_method import build, make_config
 from scrbench.methods.egfs.masks import QUANTILES
@@ -50,10 +51,9 @@ VARIANTS: dict[str, dict[str, Any]] = {
     **{f"quantile-conf-q{q}": {"mask_source": "quantile", "quantile": q} for q in QUANTILES},
     "egfs-mask-noconf": {"masks": True, "confidence": False},
     "egfs-nomask-conf": {"masks": False, "confidence": True},
+    "egfs-nomask-noconf": {"masks": False, "confidence": False},
     **{f"egfs-tau{round(t * 100)}": {"prompt_fraction": t} for t in TAUS},
 }
-#: The ablation without masks and confidence is ACE's schedule exactly (registered as an ACE).
-ACE_ABLATION = "egfs-nomask-noconf"
 
 
 def sam_files_from_env() -> tuple[Path, Path] | None:
@@ -99,14 +99,7 @@ def _factory(name: str, fields: dict[str, Any]):
     return factory
 
 
-def _ace_ablation(profile: Profile, device: str | None = None) -> Method:
-    """masks=no, confidence=no: what remains of EGFS is ACE (its epochs, one buffer fill, its head and
-    loss), so the row equals ACE's, as the paper's does."""
-    return create_ace(profile, device, name=ACE_ABLATION)
-
-
 for _name, _fields in VARIANTS.items():
     register_method(_name, _factory(_name, _fields))
-register_method(ACE_ABLATION, _ace_ablation)
 
-__all__ = ["ACE_ABLATION", "VARIANTS", "EgfsConfig", "EgfsMethod", "create_egfs", "sam_files_from_env"]
+__all__ = ["VARIANTS", "EgfsConfig", "EgfsMethod", "create_egfs", "sam_files_from_env"]

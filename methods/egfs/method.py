@@ -9,7 +9,7 @@ dropped, and the buffer is refilled only from the remaining cells. Inference kee
 confidence is above the query's median, then the pose solver as ACE.
 
 Every registered variant (egfs, quantile baselines, ablations, prompt proportions, dual) is an
-``EgfsConfig``, except masks=no, confidence=no, which is ACE itself; nothing is a copy of this code.
+``EgfsConfig``; nothing is a copy of this code. Every round refills the buffer, masks or not.
 """
 
 from __future__ import annotations
@@ -67,7 +67,7 @@ class EgfsConfig(ScrConfig):
     # rounds and masks
     epochs: int | None = None
     round_epochs: int | None = None          # the mask-refresh schedule: a new mask after every round
-    masks: bool = True                       # False: whole images every round (buffer filled once)
+    masks: bool = True                       # False: whole (freshly augmented) images every round
     mask_source: str = "expander"            # "expander" (error-guided, EGFS) or "quantile" (r < Q_q(R))
     quantile: float = 0.5                    # q of the quantile baselines
     expander: str = "segments"
@@ -220,13 +220,14 @@ class EgfsMethod(ScrMethod):
         record: list[ImageMasks] = []
         rounds_meta: list[dict[str, Any]] = []
         masks: dict[int, np.ndarray] | None = None
-        buffer = None
         plan = cfg.rounds()
         for r, epochs in enumerate(plan):
             t0 = time.perf_counter()
-            if buffer is None or cfg.masks:
-                buffer = fill_buffer(frames, backbone, self.profile, device, derive_seed(seed, "fill", r),
-                                     masks=masks, progress=progress, images=images)
+            # Every round refills the buffer with fresh augmentations, with or without masks, as EGFS's
+            # rounds do: the four ablation rows then differ only in masks and confidence, never in
+            # how often the buffer is refreshed (docs/methods.md).
+            buffer = fill_buffer(frames, backbone, self.profile, device, derive_seed(seed, "fill", r),
+                                 masks=masks, progress=progress, images=images)
             t1 = time.perf_counter()
             cpu0 = time.process_time()
             stats = trainer.train_epochs(buffer, epochs, progress=progress)

@@ -13,6 +13,8 @@ from __future__ import annotations
 from collections.abc import Iterable, Mapping, Sequence
 from typing import Any
 
+from scrbench.methods.profiles import CUSTOM_SUFFIX
+
 #: The fields every measured table row states, in this order.
 PROVENANCE_FIELDS = ("backbone", "expander", "pose_solver", "profile", "device")
 #: How the paper made its numbers (the device is not compared: the paper's GPU is not a setting).
@@ -88,7 +90,19 @@ def run_provenance(run: Mapping[str, Any]) -> dict[str, Any]:
     if isinstance(overridden, dict):
         overridden = [k for k, v in overridden.items() if v]
     out["overridden"] = tuple(str(k) for k in overridden)
+    out["profile"] = custom_profile_text(out["profile"], stored.get("profile_overrides") or ())
     return out
+
+
+def custom_profile_text(profile: str, overrides: Iterable[str]) -> str:
+    """``paper+custom (epochs; fill_batch)``: a profile with fields the user set on top of it names
+    them, so a row made so is never taken for the profile's own and its footnote says what changed
+    (the fields are joined by "; " because a merged row joins its values by ", ")."""
+    fields = sorted({str(f) for f in overrides})
+    if profile == NONE or not fields:
+        return profile
+    base = profile.removesuffix(CUSTOM_SUFFIX)
+    return f"{base}{CUSTOM_SUFFIX} ({'; '.join(fields)})"
 
 
 def merge(provenances: Iterable[Mapping[str, Any]]) -> dict[str, str]:

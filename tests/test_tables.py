@@ -369,6 +369,43 @@ def test_error_mask_table_has_scenes_as_rows(tmp_path):
     assert wide.cells.loc[("Measured: Cambridge Landmarks", "King's College"), ("Masks", "EGFS masks")] != "-"
 
 
+def test_quantile_conf_runs_get_their_own_error_mask_columns_and_no_stray_rows(tmp_path):
+    """The second reading of the quantile baselines (quantile-conf-q*) is read in Table 3's own
+    columns, beside the first reading's, and never appears as a row of Tables 1 or 2."""
+    with ResultStore(tmp_path / "s.sqlite") as store:
+        for method in ("quantile-q0.5", "quantile-conf-q0.5", "quantile-conf-q0.7", "egfs"):
+            _record(store, method, "synthetic_outdoor")
+            _record(store, method, "synthetic_indoor")
+        tables = {t: to_wide(build_table(t, store), t) for t in ("cambridge", "indoor6", "error_mask")}
+    for table in ("cambridge", "indoor6"):
+        measured = [m for g, m in tables[table].cells.index if g == "Measured"]
+        assert measured == ["EGFS"], (table, measured)
+    labels = [c for _, c in tables["error_mask"].cells.columns]
+    assert labels == ["Seeds", "Q0.3", "Q0.4", "Q0.5", "Q0.6", "Q0.7", "EGFS masks", "Q0.5+conf", "Q0.7+conf"]
+    row = ("Measured: synthetic (median cm / deg)", "synthetic_outdoor")
+    assert tables["error_mask"].cells.loc[row, ("Masks", "Q0.5+conf")] != "-"
+    assert tables["error_mask"].cells.loc[row, ("Masks", "Q0.5+conf")] != tables["error_mask"].cells.loc[
+        row, ("Masks", "Q0.5")]
+
+
+def test_paper_custom_rows_carry_a_marker_naming_the_overridden_fields(tmp_path):
+    """A run at ``paper`` with fields set on top (paper+custom) is marked like any other deviation,
+    and its footnote names the fields, even when backbone, expander and solver are the paper's."""
+    paper = {"backbone": "ace", "expander": "sam-onnx", "pose_solver": "dsac", "profile": "paper",
+             "overridden": [], "profile_overrides": []}
+    custom = {**paper, "profile_overrides": ["epochs", "buffer_size"]}
+    with ResultStore(tmp_path / "s.sqlite") as store:
+        _record(store, "egfs", "synthetic_outdoor", config={"provenance": paper}, profile="paper", backbone="ace")
+        _record(store, "egfs-dual", "synthetic_outdoor", config={"provenance": custom}, profile="paper+custom",
+                backbone="ace")
+        long = build_table("cambridge", store, include_reference=False)
+        tex = to_latex(to_wide(long, "cambridge"))
+    profiles = long.drop_duplicates("method").set_index("method")["profile"].to_dict()
+    assert profiles == {"EGFS": "paper", "EGFS (dual)": "paper+custom (buffer_size; epochs)"}
+    assert "EGFS (dual)\\textsuperscript{a}" in tex and "EGFS\\textsuperscript" not in tex
+    assert "profile paper+custom (buffer\\_size; epochs)" in tex
+
+
 CAMBRIDGE_SCENES_PRINTED = ("King's College", "Great Court", "Old Hospital", "Shop Facade", "St Mary's Church")
 
 

@@ -18,7 +18,10 @@ _MAIN = {"ace": "ACE", "ace-quad": "ACE (quad.)", "egfs": "EGFS", "egfs-dual": "
 _BUILTIN_ROWS: dict[str, dict[str, str]] = {
     "cambridge": dict(_MAIN),
     "indoor6": dict(_MAIN),
-    "error_mask": {**{f"quantile-q{q}": f"Q{q}" for q in QUANTILES}, "egfs": "EGFS masks"},
+    # the second reading of the quantile baselines (EGFS with only the mask source replaced) has
+    # columns of its own, shown where it ran; it has no row in the other tables (docs/methods.md)
+    "error_mask": {**{f"quantile-q{q}": f"Q{q}" for q in QUANTILES},
+                   **{f"quantile-conf-q{q}": f"Q{q}+conf" for q in QUANTILES}, "egfs": "EGFS masks"},
     "ablation": {
         "egfs-nomask-noconf": "masks=no,confidence=no",
         "egfs-mask-noconf": "masks=yes,confidence=no",

@@ -298,10 +298,13 @@ def test_tar_member_escaping_is_refused(tmp_path, member):
     assert not any(p.name == "evil.txt" for p in tmp_path.rglob("*"))
 
 
-def test_links_inside_the_folder_are_kept(tmp_path):
+def test_links_inside_the_folder_are_refused_too(tmp_path):
+    """One policy for zip and tar: no release needs a link, so none is unpacked (tests/test_archives.py
+    has every shape)."""
     archive = _tar_with(tmp_path, _symlink("wayspots_bears/link", "readme.txt"))
-    unpack_archive(archive, tmp_path / "out")
-    assert (tmp_path / "out" / "wayspots_bears" / "link").read_text() == "ok"
+    with pytest.raises(DataError, match=r"'wayspots_bears/link' \(symbolic link to 'readme\.txt'; links are never"):
+        unpack_archive(archive, tmp_path / "out")
+    assert not (tmp_path / "out").exists()
 
 
 def test_zip_symlink_chain_cannot_escape(tmp_path):
@@ -316,6 +319,51 @@ def test_zip_symlink_chain_cannot_escape(tmp_path):
     with pytest.raises(DataError, match="unsafe archive member"):
         unpack_archive(path, tmp_path / "out")
     assert not any(p.name == "evil.txt" for p in tmp_path.rglob("*"))
+
+
+def test_zip_bomb_stops_the_download_with_one_line_and_keeps_the_archive(server, cambridge, tmp_path, capsys):
+    """A member inflating 1000-fold is refused by name before anything is unpacked; the download is
+    kept (it is not damaged), so a rerun with a raised --max-ratio unpacks it without refetching."""
+    raw, _ = cambridge
+    path = zip_tree(raw.root, tmp_path / "archives" / "bomb" / "ShopFacade.zip")
+    with zipfile.ZipFile(path, "a", zipfile.ZIP_DEFLATED) as zf:
+        zf.writestr("ShopFacade/padding.bin", bytes(8 << 20))
+    server.files[url_path("cambridge", "ShopFacade")] = path.read_bytes()
+    root = tmp_path / "data"
+    args = ("cambridge", "--scenes", "ShopFacade", "--mirror", server.url, "--height", "108")
+    assert run_download(root, *args) == 2
+    err = _error_lines(capsys.readouterr().err)
+    assert len(err.splitlines()) == 1
+    assert "member 'ShopFacade/padding.bin' inflates more than 100 times" in err and "--max-ratio" in err
+    assert not (root / "cambridge").exists() and not list((root / ".scrbench-work").rglob("*.bin"))
+    assert (root / DOWNLOADS_DIR / "cambridge" / "ShopFacade.zip").is_file()
+    assert run_download(root, *args, "--max-ratio", "5000") == 0
+    assert check_scene(root / "cambridge" / "ShopFacade", progress=False).ok
+    assert len(server.requests) == 1
+
+
+def test_max_unpacked_option_caps_the_total(cambridge, tmp_path, capsys):
+    archive = tmp_path / "archives" / "ShopFacade.zip"
+    root = tmp_path / "data"
+    assert run_download(root, "cambridge", "--archive", str(archive), "--scenes", "ShopFacade",
+                        "--max-unpacked", "10K") == 2
+    err = _error_lines(capsys.readouterr().err)
+    assert len(err.splitlines()) == 1 and "would take the unpacked size past 10 KiB (--max-unpacked" in err
+    assert run_download(root, "cambridge", "--archive", str(archive), "--max-unpacked", "ten") == 2
+    assert "expected a positive size such as 64G" in capsys.readouterr().err
+
+
+def test_7scenes_nested_zip_bomb_is_refused_naming_both_archives(server, tmp_path, capsys):
+    raw = write_7scenes_raw(tmp_path / "src" / "chess", zipped=True)
+    inner = next(raw.root.glob("*.zip"))
+    with zipfile.ZipFile(inner, "a", zipfile.ZIP_DEFLATED) as zf:
+        zf.writestr(f"{inner.stem}/zeros.bin", bytes(4 << 20))
+    server.files[url_path("7scenes", "chess")] = zip_tree(raw.root, tmp_path / "chess.zip").read_bytes()
+    root = tmp_path / "data"
+    assert run_download(root, "7scenes", "--scenes", "chess", "--mirror", server.url, "--height", "48") == 2
+    err = _error_lines(capsys.readouterr().err)
+    assert len(err.splitlines()) == 1 and f"(chess/{inner.name})" in err and "zeros.bin' inflates" in err
+    assert not (root / "7scenes").exists()
 
 
 # --------------------------------------------------------------------------------------------- reruns

@@ -15,6 +15,18 @@ from scrbench.defaults import DATA_ENV, MIRROR_ENV
 from scrbench.defaults import data_root as resolve_data_root
 
 
+def _size(ctx: click.Context, param: click.Parameter, value: str | None) -> int | None:
+    """``--max-unpacked 64G`` -> bytes (units are powers of 1024)."""
+    from scrbench.datasets.download.archives import parse_size
+
+    if value is None:
+        return None
+    try:
+        return parse_size(value)
+    except ValueError as exc:
+        raise click.BadParameter(str(exc), ctx=ctx, param=param) from None
+
+
 @click.command()
 @click.argument("dataset", required=False)
 @multi_option("--scenes", "scenes", metavar="NAMES", help="Scenes to get (default: all; see --list)")
@@ -31,11 +43,15 @@ from scrbench.defaults import data_root as resolve_data_root
               help="Output image height in pixels (focal lengths scale with it).")
 @click.option("--depth", is_flag=True, help="Keep the depth maps (7scenes).")
 @click.option("--keep-raw", is_flag=True, help="Keep the unpacked archives (under <data-root>/.scrbench-work).")
+@click.option("--max-unpacked", callback=_size, metavar="SIZE",
+              help="Most bytes one archive may unpack, e.g. 64G (default: the dataset's, docs/datasets.md).")
+@click.option("--max-ratio", type=click.FloatRange(min=1.0), metavar="N",
+              help="Most times a member may inflate its compressed size (default: 100).")
 @click.option("--list", "list_only", is_flag=True, help="List the datasets, their scenes and sources.")
 @quiet_option()
 def download(dataset: str | None, scenes: tuple[str, ...], data_root: Path | None, mirror: str | None,
              archives: tuple[Path, ...], from_dir: Path | None, force: bool, height: int, depth: bool,
-             keep_raw: bool, list_only: bool) -> None:
+             keep_raw: bool, max_unpacked: int | None, max_ratio: float | None, list_only: bool) -> None:
     """Download DATASET (cambridge, 7scenes, 12scenes, indoor6, wayspots) and prepare its scenes."""
     from scrbench.datasets.download import DATASET_NAMES, DownloadOptions, download_dataset, get_dataset
     from scrbench.datasets.download.catalog import PrepareOptions
@@ -56,6 +72,8 @@ def download(dataset: str | None, scenes: tuple[str, ...], data_root: Path | Non
         from_dir=from_dir,
         force=force,
         keep_raw=keep_raw,
+        max_unpacked=max_unpacked,
+        max_ratio=max_ratio,
         prepare=PrepareOptions(height=height, depth=depth),
     )
     outcomes = download_dataset(dataset, list(scenes) or None, options, echo=lambda m: click.echo(m, err=True))

@@ -1,27 +1,118 @@
-"""Checking and unpacking zip and tar archives without trusting their member names.
+"""Checking and unpacking zip and tar archives that may be hostile: one policy for both formats.
 
-Every member is checked before the first byte is written: absolute paths (``/x``, ``C:\\x``),
-``..`` components, links whose target leaves the folder, and special files (devices, FIFOs) refuse
-the whole archive with one line naming the member. Integrity is checked by reading every member
-(zip: the CRC of each; tar: the whole stream, so a gzip checksum error shows too).
+What an archive may hold: regular files and folders, under relative names without ``..``. Links
+(symbolic or hard) are refused outright, in zips and tars alike: no dataset release this project
+downloads needs one (they are trees of images, poses and text files), and a link is the one member
+that can make a later write, or a later read, land outside the folder. Devices, FIFOs and other
+special files are refused too. Every member is vetted before the first byte is written, so a
+refused archive leaves nothing behind, and the refusal is one line naming the member.
+
+Unpacking then never follows a link, even one that appeared by other means (another process, an
+earlier archive unpacked into the same folder): every member is created component by component,
+each folder opened with ``O_NOFOLLOW | O_DIRECTORY`` relative to its parent's descriptor (``dir_fd``)
+and each file created with ``O_CREAT | O_EXCL | O_NOFOLLOW``, so a link where a folder is expected
+stops the unpack instead of redirecting it, and a member never overwrites anything. When the last
+member is written, the whole tree is walked once more and every entry must be a regular file or a
+folder whose resolved path lies in the destination.
+
+Unpacking is bounded (``UnpackLimits``): the bytes written in total, and each member's ratio of
+written to compressed bytes (once the member is past ``ratio_floor``), are counted as they are
+written, not taken from the headers' claims, and the chunk that would pass a limit is refused
+before it is written, with one line naming the member and the option that raises the limit.
+Integrity is checked by reading every member to its end (zip: each member's CRC; tar: the whole
+stream, so a gzip checksum error shows too), under the same limits, so a bomb is caught before
+anything is unpacked.
 """
 
 from __future__ import annotations
 
+import errno
 import os
-import posixpath
 import re
 import shutil
 import stat
 import tarfile
 import zipfile
 import zlib
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager, suppress
+from dataclasses import dataclass, field
 from pathlib import Path
+from typing import IO
 
 from scrbench.errors import DataError
+from scrbench.files import os_cause
 
 _DRIVE = re.compile(r"^[A-Za-z]:")
-_CORRUPT = (zipfile.BadZipFile, tarfile.TarError, EOFError, zlib.error, OSError, ValueError)
+#: What reading a damaged archive raises (RuntimeError: an encrypted zip member;
+#: NotImplementedError: a compression method zipfile does not know).
+_CORRUPT = (zipfile.BadZipFile, tarfile.TarError, EOFError, zlib.error, OSError, ValueError, RuntimeError,
+            NotImplementedError)
+CHUNK_SIZE = 1 << 20
+MIB = 1 << 20
+GIB = 1 << 30
+_NOFOLLOW = os.O_NOFOLLOW | getattr(os, "O_CLOEXEC", 0)
+
+
+@dataclass(frozen=True)
+class UnpackLimits:
+    """How much one archive (with the archives nested in it) may unpack.
+
+    ``max_bytes``: bytes written in total. ``max_ratio``: a member's written bytes per compressed
+    byte, checked once the member has written ``ratio_floor`` bytes (small text files may compress
+    well; images, which make up the releases, barely compress at all). Each dataset's default is in
+    ``catalog`` (docs/datasets.md gives the numbers behind them); ``--max-unpacked`` and
+    ``--max-ratio`` raise them.
+    """
+
+    max_bytes: int = 32 * GIB
+    max_ratio: float = 100.0
+    ratio_floor: int = MIB
+
+    def __post_init__(self) -> None:
+        if self.max_bytes <= 0 or not self.max_ratio > 0 or self.ratio_floor < 0:
+            raise ValueError(f"unpack limits must be positive, got {self}")
+
+
+@dataclass
+class UnpackBudget:
+    """Bytes written so far under one set of limits, shared by an archive and the archives nested in
+    it (7-Scenes ships a zip per sequence inside each scene's zip)."""
+
+    limits: UnpackLimits = field(default_factory=UnpackLimits)
+    used: int = 0
+
+    def release(self, n_bytes: int) -> None:
+        """Give back the bytes of a file removed again (a nested zip, once unpacked)."""
+        self.used = max(0, self.used - n_bytes)
+
+
+class UnpackLimitError(DataError):
+    """An archive would unpack past a limit: not a damaged file, so a download is kept."""
+
+
+def human_bytes(n: float) -> str:
+    """``34359738368`` -> ``32 GiB``: how limits are shown (and ``parse_size`` reads)."""
+    for unit in ("B", "KiB", "MiB", "GiB"):
+        if abs(n) < 1024 or unit == "GiB":
+            return f"{n:g} {unit}" if unit == "B" else f"{n:.3g} {unit}"
+        n /= 1024
+    raise AssertionError("unreachable")
+
+
+_SIZE = re.compile(r"^\s*(\d+(?:\.\d+)?)\s*([KMGT]?)(?:i?B)?\s*$", re.IGNORECASE)
+
+
+def parse_size(text: str) -> int:
+    """``"64G"``, ``"500M"``, ``"2TiB"``, ``"1000000"`` -> bytes (units are powers of 1024)."""
+    match = _SIZE.match(text)
+    if match is None or float(match.group(1)) <= 0:
+        raise ValueError(f"expected a positive size such as 64G or 500M, got {text!r}")
+    power = " KMGT".index(match.group(2).upper() or " ")
+    return int(float(match.group(1)) * 1024**power)
+
+
+# --------------------------------------------------------------------------------------------- the policy
 
 
 def archive_kind(path: Path) -> str:
@@ -48,139 +139,276 @@ def unsafe_name(name: str) -> str | None:
         return "absolute path"
     if ".." in normal.split("/"):
         return "'..' path component"
+    if not _components(name):
+        return "empty name"
     return None
 
 
-def _link_leaves(member: str, target: str, relative_to_member: bool) -> bool:
-    """Whether a link ``member`` -> ``target`` points outside the folder it is unpacked into."""
-    target = target.replace("\\", "/")
-    if target.startswith("/") or _DRIVE.match(target):
-        return True
-    base = posixpath.dirname(member.replace("\\", "/")) if relative_to_member else ""
-    return posixpath.normpath(posixpath.join(base, target)).split("/")[0] == ".."
+def _components(name: str) -> list[str]:
+    """A vetted member name as path components (``\\`` is a separator too; ``.`` and empty dropped)."""
+    return [part for part in name.replace("\\", "/").split("/") if part not in ("", ".")]
 
 
 def _refuse(archive: Path, member: str, why: str) -> DataError:
     return DataError(archive, f"unsafe archive member {member!r} ({why}); nothing was unpacked")
 
 
-def _zip_link_target(zf: zipfile.ZipFile, info: zipfile.ZipInfo) -> str | None:
-    """A zip member's symlink target (stored as its content, flagged in the Unix mode), or None."""
-    if not stat.S_ISLNK(info.external_attr >> 16):
-        return None
-    return zf.read(info).decode("utf-8", errors="replace")
+@dataclass(frozen=True)
+class _Entry:
+    """One member as the policy sees it, whatever the format."""
+
+    name: str
+    kind: str  # "file", "dir", "symlink", "hardlink" or "special"
+    size: int  # the header's claim (counted again while writing)
+    target: str = ""
 
 
-def check_zip(path: Path, content: bool = True) -> list[zipfile.ZipInfo]:
-    """Check every member's name (and, with ``content``, its CRC)."""
-    path = Path(path)
-    try:
+def _vet(archive: Path, entry: _Entry) -> None:
+    """The one policy (see the module docstring): a DataError naming a member that may not be unpacked."""
+    why = unsafe_name(entry.name)
+    if why:
+        raise _refuse(archive, entry.name, why)
+    if entry.kind in ("symlink", "hardlink"):
+        kind = "symbolic" if entry.kind == "symlink" else "hard"
+        raise _refuse(archive, entry.name, f"{kind} link to {entry.target!r}; links are never unpacked")
+    if entry.kind == "special":
+        raise _refuse(archive, entry.name, "device, FIFO or other special file")
+
+
+def _zip_entry(info: zipfile.ZipInfo) -> _Entry:
+    mode = info.external_attr >> 16
+    if info.is_dir():
+        kind = "dir"
+    elif stat.S_ISLNK(mode):
+        kind = "symlink"
+    elif stat.S_IFMT(mode) in (0, stat.S_IFREG):  # zips written on Windows carry no Unix mode
+        kind = "file"
+    elif stat.S_ISDIR(mode):
+        kind = "dir"
+    else:
+        kind = "special"
+    return _Entry(info.filename, kind, info.file_size, "<stored in the member>" if kind == "symlink" else "")
+
+
+def _tar_entry(member: tarfile.TarInfo) -> _Entry:
+    if member.isfile():
+        kind = "file"
+    elif member.isdir():
+        kind = "dir"
+    elif member.issym():
+        kind = "symlink"
+    elif member.islnk():
+        kind = "hardlink"
+    else:
+        kind = "special"
+    return _Entry(member.name, kind, member.size, member.linkname)
+
+
+# --------------------------------------------------------------------------------------------- the meter
+
+
+class _Meter:
+    """Counts the bytes one pass writes (or reads, when checking) and refuses the chunk that would pass
+    a limit, before it is written. ``commit`` adds the bytes to the shared budget."""
+
+    def __init__(self, archive: Path, budget: UnpackBudget, commit: bool):
+        self.archive, self.budget, self.commit = archive, budget, commit
+        self.total = budget.used
+
+    def stream(self, fh: IO[bytes], name: str, compressed: Callable[[], int],
+               sink: Callable[[bytes], object] | None = None) -> int:
+        """Copy ``fh`` to ``sink`` (or just read it) in chunks, within the limits; the bytes it held."""
+        limits = self.budget.limits
+        done = 0
+        while chunk := fh.read(CHUNK_SIZE):
+            if self.total + len(chunk) > limits.max_bytes:
+                raise UnpackLimitError(self.archive, f"member {name!r} would take the unpacked size past "
+                                       f"{human_bytes(limits.max_bytes)} (--max-unpacked raises it); stopped "
+                                       "before writing past it")
+            allowed = max(limits.ratio_floor, limits.max_ratio * max(compressed(), 1))
+            if done + len(chunk) > allowed:
+                raise UnpackLimitError(self.archive, f"member {name!r} inflates more than {limits.max_ratio:g} "
+                                       f"times its compressed size (--max-ratio raises it); stopped before "
+                                       "writing past it")
+            if sink is not None:
+                sink(chunk)
+            done += len(chunk)
+            self.total += len(chunk)
+            if self.commit:
+                self.budget.used += len(chunk)
+        return done
+
+
+@dataclass
+class _Member:
+    entry: _Entry
+    open: Callable[[], IO[bytes]]
+    compressed: Callable[[], int]
+
+
+@contextmanager
+def _members(path: Path, kind: str) -> Iterator[Iterator[_Member]]:
+    """The members of an archive in order, each with a reader of its bytes and a count of the
+    compressed bytes behind them (zip: the member's compressed size; tar: how far the stream
+    has advanced since the member began)."""
+    if kind == "zip":
         with zipfile.ZipFile(path) as zf:
-            members = zf.infolist()
-            for info in members:
-                why = unsafe_name(info.filename)
-                if why:
-                    raise _refuse(path, info.filename, why)
-                link = _zip_link_target(zf, info)
-                if link is not None and _link_leaves(info.filename, link, relative_to_member=True):
-                    raise _refuse(path, info.filename, f"symlink to {link!r} outside the folder")
-            bad = zf.testzip() if content else None
-    except DataError:
-        raise
-    except _CORRUPT as exc:
-        raise DataError(path, f"corrupt zip archive ({exc})") from None
-    if bad is not None:
-        raise DataError(path, f"corrupt zip archive (CRC mismatch in member {bad!r})")
-    return members
-
-
-def check_tar(path: Path, content: bool = True) -> list[tarfile.TarInfo]:
-    """Check every member's name and type (and, with ``content``, read its data to the end)."""
-    path = Path(path)
-    members = []
-    try:
-        with tarfile.open(path, "r:*") as tf:
+            yield (_Member(_zip_entry(info), lambda info=info: zf.open(info),
+                           lambda info=info: info.compress_size) for info in zf.infolist())
+        return
+    with open(path, "rb") as raw, tarfile.open(fileobj=raw, mode="r:*") as tf:
+        def tar_members() -> Iterator[_Member]:
             for member in tf:
-                why = unsafe_name(member.name)
-                if why:
-                    raise _refuse(path, member.name, why)
-                if member.issym() and _link_leaves(member.name, member.linkname, relative_to_member=True):
-                    raise _refuse(path, member.name, f"symlink to {member.linkname!r} outside the folder")
-                if member.islnk() and (unsafe_name(member.linkname) or
-                                       _link_leaves(member.name, member.linkname, relative_to_member=False)):
-                    raise _refuse(path, member.name, f"hard link to {member.linkname!r} outside the folder")
-                if not (member.isfile() or member.isdir() or member.issym() or member.islnk()):
-                    raise _refuse(path, member.name, "device, FIFO or other special file")
-                if content and member.isfile():
-                    fh = tf.extractfile(member)
-                    assert fh is not None
-                    while fh.read(1 << 20):
-                        pass
-                members.append(member)
+                start = raw.tell()
+                yield _Member(_tar_entry(member), lambda member=member: tf.extractfile(member),
+                              lambda start=start: raw.tell() - start)
+        yield tar_members()
+
+
+def _corrupt(path: Path, kind: str, exc: BaseException) -> DataError:
+    return DataError(path, f"corrupt {kind} archive ({exc.__class__.__name__}: {exc})")
+
+
+def _scan(path: Path, kind: str, content: bool, budget: UnpackBudget) -> list[_Entry]:
+    """Vet every member (and, with ``content``, read each to its end under the limits)."""
+    entries: list[_Entry] = []
+    claimed = budget.used
+    meter = _Meter(path, budget, commit=False)
+    try:
+        with _members(path, kind) as members:
+            for member in members:
+                _vet(path, member.entry)
+                claimed += member.entry.size
+                if claimed > budget.limits.max_bytes:  # a header's claim already passes it: no need to read on
+                    raise UnpackLimitError(path, f"member {member.entry.name!r} would take the unpacked size "
+                                           f"past {human_bytes(budget.limits.max_bytes)} (--max-unpacked "
+                                           "raises it); nothing was unpacked")
+                if content and member.entry.kind == "file":
+                    with member.open() as fh:
+                        meter.stream(fh, member.entry.name, member.compressed)
+                entries.append(member.entry)
     except DataError:
         raise
     except _CORRUPT as exc:
-        raise DataError(path, f"corrupt tar archive ({exc})") from None
-    return members
+        raise _corrupt(path, kind, exc) from None
+    return entries
 
 
-def check_archive(path: Path, content: bool = True) -> str:
-    """Check every member's name and content (see the module docstring); the archive's kind.
+def check_archive(path: Path, content: bool = True, limits: UnpackLimits | None = None) -> str:
+    """Check every member against the policy (and, with ``content``, its integrity, within
+    ``limits``; see the module docstring); the archive's kind.
 
     ``content=False`` checks the names only (for an archive whose content was just checked).
     """
     kind = archive_kind(path)
-    (check_zip if kind == "zip" else check_tar)(path, content)
+    _scan(Path(path), kind, content, UnpackBudget(limits or UnpackLimits()))
     return kind
 
 
-def _inside(path: str, root: str) -> bool:
-    return os.path.commonpath([os.path.realpath(path), root]) == root
+# --------------------------------------------------------------------------------------------- writing
 
 
-def _extract_zip(path: Path, target: Path) -> None:
+def _write_error(archive: Path, name: str, exc: OSError) -> DataError:
+    if exc.errno in (errno.ELOOP, errno.ENOTDIR, errno.EMLINK):
+        return DataError(archive, f"member {name!r} would be written through a link or a file in its path; "
+                                  "unpacking stopped")
+    if exc.errno == errno.EEXIST:
+        return DataError(archive, f"member {name!r} is listed twice (or names an existing file); unpacking stopped")
+    return DataError(archive, f"cannot write member {name!r} ({os_cause(exc)})")
+
+
+def _open_folder(parent_fd: int, parts: list[str]) -> int:
+    """A descriptor of ``parent/parts...``, each folder created if missing and opened without
+    following a link (``ELOOP`` / ``ENOTDIR`` when one is in the way)."""
+    fd = os.dup(parent_fd)
+    try:
+        for part in parts:
+            with suppress(FileExistsError):
+                os.mkdir(part, 0o755, dir_fd=fd)
+            child = os.open(part, os.O_RDONLY | os.O_DIRECTORY | _NOFOLLOW, dir_fd=fd)
+            os.close(fd)
+            fd = child
+    except BaseException:
+        os.close(fd)
+        raise
+    return fd
+
+
+def _write_member(archive: Path, root_fd: int, member: _Member, meter: _Meter) -> None:
+    """Create one member under ``root_fd`` without following a link; an OSError of the writing side
+    (not of reading the archive) becomes one line naming the member."""
+    name = member.entry.name
+    parts = _components(name)
+    try:
+        if member.entry.kind == "dir":
+            os.close(_open_folder(root_fd, parts))
+            return
+        folder = _open_folder(root_fd, parts[:-1])
+        try:
+            fd = os.open(parts[-1], os.O_WRONLY | os.O_CREAT | os.O_EXCL | _NOFOLLOW, 0o644, dir_fd=folder)
+        finally:
+            os.close(folder)
+    except OSError as exc:
+        raise _write_error(archive, name, exc) from None
+    with os.fdopen(fd, "wb") as out, member.open() as fh:
+        def write(chunk: bytes) -> None:
+            try:
+                out.write(chunk)
+            except OSError as exc:
+                raise _write_error(archive, name, exc) from None
+
+        meter.stream(fh, name, member.compressed, write)
+        try:
+            out.flush()
+        except OSError as exc:
+            raise _write_error(archive, name, exc) from None
+
+
+def _verify_tree(archive: Path, target: Path) -> None:
+    """After the last member: every entry under ``target`` is a regular file or a folder whose resolved
+    path lies in it (nothing can have made a link meanwhile; if something did, this says so)."""
     root = os.path.realpath(target)
-    with zipfile.ZipFile(path) as zf:
-        for info in zf.infolist():
-            dest = os.path.join(root, info.filename)
-            # Names were vetted; links created earlier could still redirect a path (a chain of
-            # links that each look harmless), so the real location is checked before each write.
-            if not _inside(os.path.dirname(dest), root):
-                raise _refuse(path, info.filename, "written through a link that leaves the folder")
-            link = _zip_link_target(zf, info)
-            if link is None:
-                zf.extract(info, root)
-                continue
-            os.makedirs(os.path.dirname(dest), exist_ok=True)
-            os.symlink(link, dest)
-            if not _inside(dest, root):
-                os.unlink(dest)
-                raise _refuse(path, info.filename, f"symlink to {link!r} resolves outside the folder")
+    for folder, dirs, files in os.walk(root):
+        for name in dirs + files:
+            path = os.path.join(folder, name)
+            mode = os.lstat(path).st_mode
+            inside = os.path.commonpath([os.path.realpath(path), root]) == root
+            if not (stat.S_ISREG(mode) or stat.S_ISDIR(mode)) or not inside:
+                raise DataError(archive, f"{os.path.relpath(path, root)!r} is a link or special file after "
+                                         "unpacking; refused")
 
 
-def _extract_tar(path: Path, target: Path) -> None:
-    with tarfile.open(path, "r:*") as tf:
-        if hasattr(tarfile, "data_filter"):  # Python >= 3.10.12: the library's own guard as well
-            tf.extractall(target, filter="data")
-        else:  # pragma: no cover - older Pythons; check_tar has vetted every member
-            tf.extractall(target)
-
-
-def unpack_archive(path: Path, target: Path, check_content: bool = True) -> None:
+def unpack_archive(path: Path, target: Path, check_content: bool = True, budget: UnpackBudget | None = None) -> None:
     """Check ``path`` (see ``check_archive``), then unpack it into the folder ``target``.
 
     Member names are always checked first; ``check_content=False`` skips the separate integrity
     pass for an archive ``check_archive`` has just read (unpacking checks each CRC again anyway).
+    ``budget`` carries the limits and the bytes already written (shared with nested archives).
 
     A failure while unpacking removes what this call wrote into ``target`` only when ``target``
     did not exist before; callers unpack into a fresh temporary folder and rename it.
     """
     path, target = Path(path), Path(target)
-    kind = check_archive(path, content=check_content)
+    budget = budget if budget is not None else UnpackBudget()
+    kind = archive_kind(path)
+    _scan(path, kind, check_content, budget)
     existed = target.exists()
     target.mkdir(parents=True, exist_ok=True)
+    meter = _Meter(path, budget, commit=True)
     try:
-        (_extract_zip if kind == "zip" else _extract_tar)(path, target)
+        root_fd = os.open(target, os.O_RDONLY | os.O_DIRECTORY)
+        try:
+            with _members(path, kind) as members:
+                for member in members:
+                    _vet(path, member.entry)  # the same policy again: the file may have changed since
+                    _write_member(path, root_fd, member, meter)
+        finally:
+            os.close(root_fd)
+        _verify_tree(path, target)
+    except DataError:
+        if not existed:
+            shutil.rmtree(target, ignore_errors=True)
+        raise
     except _CORRUPT as exc:
         if not existed:
             shutil.rmtree(target, ignore_errors=True)

@@ -8,12 +8,13 @@ Scene names are the folder names under ``<data-root>/<dataset>/`` that the built
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 from scrbench.datasets import sevenscenes, twelvescenes, wayspots
 from scrbench.datasets.ace_layout import PrepareReport, is_ace_layout
 from scrbench.datasets.cambridge import is_cambridge_raw, prepare_cambridge
+from scrbench.datasets.download.archives import GIB, UnpackLimits
 from scrbench.datasets.indoor6 import is_indoor6_raw, prepare_indoor6
 from scrbench.datasets.sevenscenes import is_7scenes_raw, prepare_7scenes
 from scrbench.datasets.twelvescenes import is_12scenes_raw, prepare_12scenes
@@ -52,6 +53,8 @@ class DatasetSpec:
     #: The release packs each sequence as a zip inside the scene's zip (7-Scenes).
     nested_zips: bool = False
     supports_depth: bool = False
+    #: The most one of its archives may unpack (see ``UNPACK_ESTIMATES``); ``--max-unpacked`` raises it.
+    unpack_limits: UnpackLimits = field(default_factory=UnpackLimits)
 
 
 # --------------------------------------------------------------------------------------------- sources
@@ -65,6 +68,29 @@ TWELVESCENES_URL = "http://graphics.stanford.edu/projects/reloc/data/{building}.
 WAYSPOTS_URL = "https://storage.googleapis.com/niantic-lon-static/research/ace/wayspots.tar.gz"
 INDOOR6_PAGE = "https://github.com/microsoft/SceneLandmarkLocalization"
 INDOOR6_DRIVE = "https://drive.google.com/drive/folders/1nTAiDbQzhT3WI6Cvj0MdRv2MTcB0t3hw"
+
+
+#: Unpacked size of each dataset's largest archive, estimated from its frame counts and file formats
+#: (the releases publish no sizes, and these machines cannot fetch them), and the cap derived from it:
+#: about three times the estimate, so a real archive never meets it and a bomb stops within a few
+#: times the real size. docs/datasets.md lists the same numbers.
+UNPACK_ESTIMATES = {
+    # GreatCourt: 2292 frames as 1920x1080 PNG (~3.5 MB each) with its nvm model.
+    "cambridge": (8.5 * GIB, 32 * GIB),
+    # redkitchen: 12 sequences x 1000 frames, a 640x480 colour PNG (~0.5 MB) and depth PNG (~0.2 MB)
+    # each; the sequence zips inside are removed as they are unpacked.
+    "7scenes": (8.5 * GIB, 32 * GIB),
+    # office1 / apt2: four rooms of 1000-3000 frames, a 1296x968 JPEG and a depth PNG (~0.6 MB) each.
+    "12scenes": (6 * GIB, 24 * GIB),
+    # the largest scene zip: ~6000 1280x720 JPEGs (~0.35 MB) with poses and intrinsics.
+    "indoor6": (2.5 * GIB, 16 * GIB),
+    # every scene in one tarball: 10 scenes of up to ~2000 phone JPEGs with poses and calibrations.
+    "wayspots": (6 * GIB, 24 * GIB),
+}
+
+
+def _limits(dataset: str) -> UnpackLimits:
+    return UnpackLimits(max_bytes=int(UNPACK_ESTIMATES[dataset][1]))
 
 
 def _prepare_cambridge(raw: Path, out: Path, scene: str, opts: PrepareOptions) -> PrepareReport:
@@ -99,6 +125,7 @@ def _datasets() -> dict[str, DatasetSpec]:
             license_url="https://www.repository.cam.ac.uk/handle/1810/251342",
             archive=lambda s: Archive(f"{s}.zip", CAMBRIDGE_URL.format(id=CAMBRIDGE_IDS[s], scene=s)),
             folder_names=lambda s: (s, f"Cambridge_{s}"), is_raw=is_cambridge_raw, prepare=_prepare_cambridge,
+            unpack_limits=_limits("cambridge"),
         ),
         DatasetSpec(
             name="7scenes", title="Microsoft 7-Scenes", scenes=sevenscenes.SCENES,
@@ -106,12 +133,14 @@ def _datasets() -> dict[str, DatasetSpec]:
             archive=lambda s: Archive(f"{s}.zip", SEVENSCENES_URL.format(scene=s)),
             folder_names=lambda s: (s,), is_raw=is_7scenes_raw, prepare=_prepare_7scenes,
             nested_zips=True, supports_depth=True,
+            unpack_limits=_limits("7scenes"),
         ),
         DatasetSpec(
             name="12scenes", title="Stanford 12-Scenes", scenes=twelvescenes.SCENES,
             license_url="http://graphics.stanford.edu/projects/reloc/",
             archive=lambda s: Archive(f"{_building(s)[0]}.zip", TWELVESCENES_URL.format(building=_building(s)[0])),
             folder_names=lambda s: (_building(s)[1], s), is_raw=is_12scenes_raw, prepare=_prepare_12scenes,
+            unpack_limits=_limits("12scenes"),
         ),
         DatasetSpec(
             name="indoor6", title="Indoor6", scenes=("scene1", "scene2a", "scene3", "scene4a", "scene5", "scene6"),
@@ -121,12 +150,14 @@ def _datasets() -> dict[str, DatasetSpec]:
             manual=(f"Indoor6 has no direct download link: get the scene zips (scene1.zip, ...) from the Google "
                     f"Drive folder {INDOOR6_DRIVE} (linked from {INDOOR6_PAGE}), then pass them with "
                     "--from DIR or --archive PATH"),
+            unpack_limits=_limits("indoor6"),
         ),
         DatasetSpec(
             name="wayspots", title="Niantic Wayspots", scenes=wayspots.SCENES,
             license_url="https://nianticlabs.github.io/ace/wayspots.html",
             archive=lambda s: Archive("wayspots.tar.gz", WAYSPOTS_URL),
             folder_names=lambda s: (f"{wayspots.FOLDER_PREFIX}{s}", s), is_raw=is_ace_layout, prepare=_prepare_wayspots,
+            unpack_limits=_limits("wayspots"),
         ),
     ]
     return {spec.name: spec for spec in specs}

@@ -15,6 +15,7 @@ interrupted unpack is never mistaken for a whole one. Scenes are written by
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import os
 import shutil
@@ -24,7 +25,14 @@ from pathlib import Path
 
 from scrbench.datasets.ace_layout import METADATA_FILE, read_scene_metadata, write_scene_metadata
 from scrbench.datasets.check import check_scene
-from scrbench.datasets.download.archives import archive_stem, check_archive, unpack_archive
+from scrbench.datasets.download.archives import (
+    UnpackBudget,
+    UnpackLimitError,
+    UnpackLimits,
+    archive_stem,
+    check_archive,
+    unpack_archive,
+)
 from scrbench.datasets.download.catalog import Archive, DatasetSpec, PrepareOptions, get_dataset, resolve_scenes
 from scrbench.datasets.download.http import download, mirrored
 from scrbench.datasets.download.manifest import Manifest
@@ -50,6 +58,10 @@ class DownloadOptions:
     prepare: PrepareOptions = field(default_factory=PrepareOptions)
     retries: int = 5
     backoff: float = 1.0
+    #: Bytes one archive may unpack, and a member's ratio of unpacked to compressed bytes (None: the
+    #: dataset's default, ``DatasetSpec.unpack_limits``).
+    max_unpacked: int | None = None
+    max_ratio: float | None = None
 
 
 @dataclass
@@ -104,6 +116,12 @@ class Downloader:
         mirror = options.mirror if options.mirror is not None else os.environ.get(MIRROR_ENV)
         self.mirror = mirror or None
         self._local = [Path(p) for p in options.archives]
+        limits = spec.unpack_limits
+        if options.max_unpacked is not None:
+            limits = dataclasses.replace(limits, max_bytes=options.max_unpacked)
+        if options.max_ratio is not None:
+            limits = dataclasses.replace(limits, max_ratio=options.max_ratio)
+        self.limits: UnpackLimits = limits
 
     # ------------------------------------------------------------------ archives
 
@@ -147,10 +165,13 @@ class Downloader:
         return dest, url, True
 
     def verify(self, key: str, path: Path, ours: bool) -> str:
-        """Manifest size + sha256 (when recorded), then every member; a bad download is deleted."""
+        """Manifest size + sha256 (when recorded), then every member; a bad download is deleted (one
+        past an unpack limit is kept: it may be whole, and a rerun with a higher limit uses it)."""
         try:
             digest = self.manifest.verify(key, path, progress=self.opts.prepare.progress)
-            check_archive(path)
+            check_archive(path, limits=self.limits)
+        except UnpackLimitError:
+            raise
         except DataError as exc:
             if ours:
                 path.unlink(missing_ok=True)
@@ -171,24 +192,28 @@ class Downloader:
         tmp = work / f".{final.name}.unpack-{os.getpid()}"
         shutil.rmtree(tmp, ignore_errors=True)
         self.echo(f"{archive.filename}: unpacking")
+        budget = UnpackBudget(self.limits)
         try:
-            unpack_archive(path, tmp, check_content=False)  # verify() read it all
+            unpack_archive(path, tmp, check_content=False, budget=budget)  # verify() read it all
             if self.spec.nested_zips:
-                self._unpack_nested(tmp, path)
+                self._unpack_nested(tmp, path, budget)
             (tmp / UNPACKED_MARKER).write_text(digest + "\n")
             os.replace(tmp, final)
         finally:
             shutil.rmtree(tmp, ignore_errors=True)
         return final
 
-    def _unpack_nested(self, folder: Path, outer: Path) -> None:
-        """Unpack the zips inside an unpacked archive next to themselves, then drop them."""
+    def _unpack_nested(self, folder: Path, outer: Path, budget: UnpackBudget) -> None:
+        """Unpack the zips inside an unpacked archive next to themselves, then drop them (their bytes
+        go back to the budget, which counts what is on disk)."""
         for inner in sorted(folder.rglob("*.zip")):
             try:
-                unpack_archive(inner, inner.parent)
+                unpack_archive(inner, inner.parent, budget=budget)
             except DataError as exc:
-                raise DataError(f"{outer} ({inner.relative_to(folder)})", exc.problem) from None
+                raise type(exc)(f"{outer} ({inner.relative_to(folder)})", exc.problem) from None
+            size = inner.stat().st_size
             inner.unlink()
+            budget.release(size)
 
     def locate(self, unpacked: Path, scene: str, archive: Archive) -> Path:
         """The raw scene folder inside an unpacked archive."""

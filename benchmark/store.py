@@ -15,7 +15,9 @@ Tables (schema version ``SCHEMA_VERSION``, kept in ``meta``):
   index): a cached run belongs to the scene's content, not to its name. The fingerprint is ''
   for runs recorded before fingerprints were (schema version 1) and for runs without a scene.
 - ``queries``: per run and query: frame id, estimated and ground-truth camera-to-world poses
-  (16 float64 little-endian, NULL estimate = failed), translation/rotation error, inliers, seconds.
+  (16 float64 little-endian, NULL estimate = failed), translation/rotation error, inliers, seconds,
+  and the DCRE (mean and max dense correspondence reprojection error in px, ``scoring.dcre``;
+  NULL where it was not computed, +inf for a failed query; added by schema version 3).
 - ``summaries``: per run, ``key -> value`` (``median_t_cm``, ``recall_5cm_5deg_pct``, ...). Key-value,
   not fixed columns, so a suite that registers a threshold, or ``scrbench bench`` storing its timing
   figures, needs no schema change.
@@ -54,7 +56,7 @@ from scrbench.benchmark.faults import fault_point
 from scrbench.benchmark.scoring.records import QueryResults
 from scrbench.errors import ScrbenchError
 
-SCHEMA_VERSION = 2
+SCHEMA_VERSION = 3
 _SQLITE_MAGIC = b"SQLite format 3\x00"
 _BUSY_TIMEOUT_MS = 60_000
 #: Seconds to wait before each new attempt of a write that found the store locked past the busy
@@ -85,6 +87,7 @@ CREATE TABLE queries (
     idx INTEGER NOT NULL, frame_id TEXT NOT NULL,
     est_c2w BLOB, gt_c2w BLOB NOT NULL,
     t_err_m REAL, r_err_deg REAL, inliers INTEGER NOT NULL, seconds REAL NOT NULL,
+    dcre_mean_px REAL, dcre_max_px REAL,
     PRIMARY KEY (run_id, idx)
 );
 CREATE TABLE summaries (
@@ -101,7 +104,12 @@ _MIGRATIONS: dict[int, tuple[str, ...]] = {
         "DROP INDEX runs_done_key",
         "CREATE UNIQUE INDEX runs_done_key ON runs (suite, method, config_hash, scene, scene_fingerprint, seed) "
         "WHERE status = 'done'"),
+    # DCRE per query (NULL: not computed, as for every run stored before)
+    2: ("ALTER TABLE queries ADD COLUMN dcre_mean_px REAL",
+        "ALTER TABLE queries ADD COLUMN dcre_max_px REAL"),
 }
+#: The DCRE columns of ``queries`` (schema version 3; ``QueryResults.dcre_mean_px`` / ``dcre_max_px``).
+_DCRE_COLUMNS = ("dcre_mean_px", "dcre_max_px")
 
 
 class StoreError(ScrbenchError):
@@ -541,12 +549,14 @@ class ResultStore:
             run_id = int(cur.lastrowid)
             if results is not None:
                 t_err, r_err = results.errors()
+                dcre_mean, dcre_max = results.dcre_columns()
                 db.executemany(
                     "INSERT INTO queries (run_id, idx, frame_id, est_c2w, gt_c2w, t_err_m, r_err_deg, inliers, "
-                    "seconds) VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?)",
+                    "seconds, dcre_mean_px, dcre_max_px) VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
                     (
                         (run_id, i, fid, _pose_blob(results.est_c2w[i]), _pose_blob(results.gt_c2w[i]),
-                         float(t_err[i]), float(r_err[i]), int(results.inliers[i]), float(results.seconds[i]))
+                         float(t_err[i]), float(r_err[i]), int(results.inliers[i]), float(results.seconds[i]),
+                         _finite_or_none(dcre_mean[i]), _finite_or_none(dcre_max[i]))
                         for i, fid in enumerate(results.frame_ids)
                     ),
                 )
@@ -624,17 +634,22 @@ class ResultStore:
 
     def queries(self, run_id: int) -> pd.DataFrame:
         """Per-query rows of a run, in the order recorded: frame_id, est_c2w / gt_c2w (4x4 arrays,
-        NaN for a failed estimate), t_err_m, r_err_deg (inf when failed), inliers, seconds."""
+        NaN for a failed estimate), t_err_m, r_err_deg (inf when failed), inliers, seconds,
+        dcre_mean_px / dcre_max_px (NaN where not computed, inf for a failed query)."""
+        columns = ["frame_id", "est_c2w", "gt_c2w", "t_err_m", "r_err_deg", "inliers", "seconds"]
+        # a version-2 store opened read-only (not migrated) has no DCRE columns: they read as NULL
+        dcre = list(_DCRE_COLUMNS) if self._version >= 3 else [f"NULL AS {c}" for c in _DCRE_COLUMNS]
         rows = self._conn.execute(
-            "SELECT frame_id, est_c2w, gt_c2w, t_err_m, r_err_deg, inliers, seconds FROM queries "
-            "WHERE run_id = ? ORDER BY idx",
+            f"SELECT {', '.join(columns + dcre)} FROM queries WHERE run_id = ? ORDER BY idx",
             (int(run_id),),
         ).fetchall()
-        df = pd.DataFrame(rows, columns=["frame_id", "est_c2w", "gt_c2w", "t_err_m", "r_err_deg", "inliers", "seconds"])
+        df = pd.DataFrame(rows, columns=columns + list(_DCRE_COLUMNS))
         df["est_c2w"] = df["est_c2w"].map(_blob_pose)
         df["gt_c2w"] = df["gt_c2w"].map(_blob_pose)
         for col in ("t_err_m", "r_err_deg"):
             df[col] = df[col].astype(float).fillna(np.inf)
+        for col in _DCRE_COLUMNS:
+            df[col] = df[col].astype(float)
         return df
 
     def query_results(self, run_id: int) -> QueryResults:
@@ -642,8 +657,10 @@ class ResultStore:
         q = self.queries(run_id)
         est = np.stack(q["est_c2w"].tolist()) if len(q) else np.zeros((0, 4, 4))
         gt = np.stack(q["gt_c2w"].tolist()) if len(q) else np.zeros((0, 4, 4))
+        computed = bool(len(q)) and bool(q[list(_DCRE_COLUMNS)].notna().to_numpy().any())
+        dcre = {c: q[c].to_numpy(np.float64) for c in _DCRE_COLUMNS} if computed else {}
         return QueryResults(q["frame_id"].tolist(), est, gt, q["inliers"].to_numpy(np.int64),
-                            q["seconds"].to_numpy(np.float64))
+                            q["seconds"].to_numpy(np.float64), **dcre)
 
     def run(self, run_id: int) -> pd.Series:
         hit = self.runs(run_id=int(run_id))

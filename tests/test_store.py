@@ -216,3 +216,113 @@ def test_empty_file_becomes_a_store(tmp_path):
     path.touch()
     with ResultStore(path) as store:
         assert store.runs().empty
+
+
+# -- schema version 3: DCRE per query --------------------------------------------------------------------
+
+_VERSION_2_SCHEMA = """
+CREATE TABLE meta (key TEXT PRIMARY KEY, value TEXT NOT NULL);
+CREATE TABLE runs (
+    id INTEGER PRIMARY KEY AUTOINCREMENT,
+    suite TEXT NOT NULL, method TEXT NOT NULL, family TEXT NOT NULL,
+    config TEXT NOT NULL, config_hash TEXT NOT NULL,
+    scene TEXT NOT NULL, dataset TEXT NOT NULL, seed INTEGER NOT NULL,
+    profile TEXT NOT NULL, code_version TEXT NOT NULL, device TEXT NOT NULL, host TEXT NOT NULL,
+    backbone TEXT, started_at REAL NOT NULL, finished_at REAL NOT NULL,
+    status TEXT NOT NULL CHECK (status IN ('done', 'failed')), error TEXT,
+    mapping_s REAL, model_bytes INTEGER, scene_path TEXT, extra TEXT NOT NULL DEFAULT '{}',
+    scene_fingerprint TEXT NOT NULL DEFAULT ''
+);
+CREATE UNIQUE INDEX runs_done_key ON runs (suite, method, config_hash, scene, scene_fingerprint, seed)
+    WHERE status = 'done';
+CREATE INDEX runs_key ON runs (suite, method, config_hash, scene, seed);
+CREATE TABLE queries (
+    run_id INTEGER NOT NULL REFERENCES runs (id) ON DELETE CASCADE,
+    idx INTEGER NOT NULL, frame_id TEXT NOT NULL,
+    est_c2w BLOB, gt_c2w BLOB NOT NULL,
+    t_err_m REAL, r_err_deg REAL, inliers INTEGER NOT NULL, seconds REAL NOT NULL,
+    PRIMARY KEY (run_id, idx)
+);
+CREATE TABLE summaries (
+    run_id INTEGER NOT NULL REFERENCES runs (id) ON DELETE CASCADE,
+    key TEXT NOT NULL, value REAL,
+    PRIMARY KEY (run_id, key)
+);
+INSERT INTO meta VALUES ('schema_version', '2');
+"""
+
+
+def _version_2_store(path) -> int:
+    """A store exactly as schema version 2 wrote it (no DCRE columns), with one done run of 2 queries."""
+    db = sqlite3.connect(path)
+    db.executescript(_VERSION_2_SCHEMA)
+    eye = np.eye(4).astype("<f8").tobytes()
+    with db:
+        run_id = db.execute(
+            "INSERT INTO runs (suite, method, family, config, config_hash, scene, dataset, seed, profile, "
+            "code_version, device, host, started_at, finished_at, status, scene_fingerprint) VALUES "
+            "('old', 'ace', 'ace', '{}', 'h2', 'chess', '7scenes', 0, 'cpu', '0.1.0', 'cpu', 'h', 1, 2, 'done', "
+            "'f00d')").lastrowid
+        db.execute("INSERT INTO queries VALUES (?, 0, 'seq-03-frame-000000', ?, ?, 0.01, 0.5, 10, 0.1)",
+                   (run_id, eye, eye))
+        db.execute("INSERT INTO queries VALUES (?, 1, 'seq-03-frame-000001', NULL, ?, NULL, NULL, 0, 0.1)",
+                   (run_id, eye))
+        db.execute("INSERT INTO summaries VALUES (?, 'n_queries', 2)", (run_id,))
+    db.execute("PRAGMA journal_mode = DELETE")
+    db.close()
+    return int(run_id)
+
+
+def test_a_copy_of_a_version_2_store_migrates_to_3_and_keeps_everything(tmp_path):
+    import shutil
+
+    original = tmp_path / "v2.sqlite"
+    run_id = _version_2_store(original)
+    copy = tmp_path / "copy.sqlite"
+    shutil.copyfile(original, copy)
+    assert SCHEMA_VERSION == 3
+    with ResultStore(copy) as store:
+        q = store.queries(run_id)
+        assert q["frame_id"].tolist() == ["seq-03-frame-000000", "seq-03-frame-000001"]
+        assert q["t_err_m"].iloc[0] == 0.01 and np.isinf(q["t_err_m"].iloc[1])
+        assert q["dcre_mean_px"].isna().all() and q["dcre_max_px"].isna().all()  # not computed before
+        assert not store.query_results(run_id).has_dcre
+        assert store.has_done("old", "ace", "h2", "chess", 0, "f00d")
+        # a new run stores its DCRE beside the old one
+        base = make_results(n=4, n_failed=1)
+        res = type(base)(base.frame_ids, base.est_c2w, base.gt_c2w, base.inliers, base.seconds,
+                         dcre_mean_px=[np.inf, 1.5, 2.0, np.nan], dcre_max_px=[np.inf, 3.0, 4.0, np.nan])
+        new = store.record(make_run(suite="new"), res, {"n_queries": 4})
+        back = store.query_results(new)
+        np.testing.assert_array_equal(back.dcre_max_px, [np.inf, 3.0, 4.0, np.nan])  # inf = failed, NaN = none
+        np.testing.assert_array_equal(back.dcre_mean_px, [np.inf, 1.5, 2.0, np.nan])
+    raw = sqlite3.connect(copy)
+    try:
+        assert raw.execute("SELECT value FROM meta WHERE key = 'schema_version'").fetchone()[0] == "3"
+        assert {"dcre_mean_px", "dcre_max_px"} <= {r[1] for r in raw.execute("PRAGMA table_info(queries)")}
+        assert raw.execute("PRAGMA integrity_check").fetchone()[0] == "ok"
+    finally:
+        raw.close()
+    # the original version-2 file is untouched (migration happens only on the file opened)
+    raw = sqlite3.connect(original)
+    try:
+        assert raw.execute("SELECT value FROM meta WHERE key = 'schema_version'").fetchone()[0] == "2"
+    finally:
+        raw.close()
+
+
+def test_a_version_2_store_read_only_reads_without_dcre(tmp_path):
+    path = tmp_path / "v2.sqlite"
+    run_id = _version_2_store(path)
+    with ResultStore(path, readonly=True) as store:
+        q = store.queries(run_id)
+        assert len(q) == 2 and q["dcre_max_px"].isna().all()
+
+
+def test_dcre_arrays_come_in_pairs_and_with_the_query_count():
+    res = make_results(n=3)
+    args = (res.frame_ids, res.est_c2w, res.gt_c2w, res.inliers, res.seconds)
+    with pytest.raises(Exception, match="both or neither"):
+        type(res)(*args, dcre_mean_px=np.zeros(3))
+    with pytest.raises(Exception, match="3 frame ids but 2 rows in dcre_max_px"):
+        type(res)(*args, dcre_mean_px=np.zeros(3), dcre_max_px=np.zeros(2))

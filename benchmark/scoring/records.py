@@ -35,7 +35,10 @@ class QueryResults:
     """Per-query estimates of one run, aligned with ``frame_ids``.
 
     ``est_c2w`` rows of NaN are failed queries; ``gt_c2w`` must be finite rotations + translations.
-    ``inliers`` are integer counts, ``seconds`` the localization time per query.
+    ``inliers`` are integer counts, ``seconds`` the localization time per query. ``dcre_mean_px`` and
+    ``dcre_max_px`` (``scoring.dcre``) are the mean and max dense correspondence reprojection error
+    in pixels, None for a run scored without depth (NaN for a query without valid depth, +inf for a
+    failed one): optional, because only scenes with depth maps have them.
     """
 
     frame_ids: list[str]
@@ -43,6 +46,8 @@ class QueryResults:
     gt_c2w: np.ndarray
     inliers: np.ndarray
     seconds: np.ndarray
+    dcre_mean_px: np.ndarray | None = None
+    dcre_max_px: np.ndarray | None = None
     _errors: tuple[np.ndarray, np.ndarray] | None = field(default=None, init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
@@ -61,8 +66,15 @@ class QueryResults:
             raise ScrbenchError(f"QueryResults: inliers must be a 1-D integer array, got {inl.dtype} {inl.shape}")
         self.inliers = inl.astype(np.int64, copy=False)
         self.seconds = _float_array(self.seconds, (), "seconds")
+        if (self.dcre_mean_px is None) != (self.dcre_max_px is None):
+            raise ScrbenchError("QueryResults: dcre_mean_px and dcre_max_px come together (both or neither)")
+        dcre: tuple[tuple[str, np.ndarray], ...] = ()
+        if self.dcre_mean_px is not None and self.dcre_max_px is not None:
+            self.dcre_mean_px = _float_array(self.dcre_mean_px, (), "dcre_mean_px")
+            self.dcre_max_px = _float_array(self.dcre_max_px, (), "dcre_max_px")
+            dcre = (("dcre_mean_px", self.dcre_mean_px), ("dcre_max_px", self.dcre_max_px))
         for what, arr in (("est_c2w", self.est_c2w), ("gt_c2w", self.gt_c2w),
-                          ("inliers", self.inliers), ("seconds", self.seconds)):
+                          ("inliers", self.inliers), ("seconds", self.seconds), *dcre):
             if len(arr) != n:
                 raise ScrbenchError(f"QueryResults: {n} frame ids but {len(arr)} rows in {what}")
         self._check_gt()
@@ -102,6 +114,17 @@ class QueryResults:
         if self._errors is None:
             self._errors = pose_errors(self.est_c2w, self.gt_c2w)
         return self._errors
+
+    @property
+    def has_dcre(self) -> bool:
+        return self.dcre_max_px is not None
+
+    def dcre_columns(self) -> tuple[np.ndarray, np.ndarray]:
+        """(mean, max) DCRE per query in px; all NaN when the run has none (the store's NULL)."""
+        if self.dcre_mean_px is None or self.dcre_max_px is None:
+            nan = np.full(len(self), np.nan)
+            return nan, nan
+        return self.dcre_mean_px, self.dcre_max_px
 
     def summary(self, thresholds: Iterable[Threshold | str] | None = None) -> dict[str, float]:
         t, r = self.errors()

@@ -124,6 +124,15 @@ def test_escaping_names_are_refused(sandbox, fmt, name):
     _unpack_refused(archive, parent, dest)
 
 
+@pytest.mark.parametrize("fmt", FORMATS)
+@pytest.mark.parametrize("name", ["", ".", "./", "a/../"])
+def test_empty_and_dot_names_are_refused(sandbox, fmt, name):
+    """An empty zip member name made ``ZipInfo.is_dir`` raise IndexError: found by the property test."""
+    parent, dest = sandbox
+    archive = write_archive(parent.parent / "archives" / f"evil.{fmt}", [file(name)], fmt)
+    _unpack_refused(archive, parent, dest)
+
+
 def test_special_files_are_refused(sandbox):
     parent, dest = sandbox
     path = parent.parent / "archives" / "fifo.tar"

@@ -177,7 +177,7 @@ def _vet(archive: Path, entry: _Entry) -> None:
 
 def _zip_entry(info: zipfile.ZipInfo) -> _Entry:
     mode = info.external_attr >> 16
-    if info.is_dir():
+    if info.filename.endswith("/"):  # not ZipInfo.is_dir(): it raises IndexError on an empty name
         kind = "dir"
     elif stat.S_ISLNK(mode):
         kind = "symlink"

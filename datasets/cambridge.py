@@ -20,6 +20,7 @@ from scipy.spatial.transform import Rotation
 
 from scrbench.datasets.ace_layout import PlannedFrame, PrepareReport, image_size, prepare_from, read_text_lines
 from scrbench.datasets.images import load_rgb
+from scrbench.datasets.listed import listed_path
 from scrbench.datasets.poses import validate_pose
 from scrbench.errors import DataError
 
@@ -101,6 +102,7 @@ def read_nvm_focals(path: Path) -> dict[str, float]:
             raise DataError(f"{path}:{line_no}", f"non-numeric focal length {fields[1]!r}") from None
         if not np.isfinite(focal) or focal <= 0:
             raise DataError(f"{path}:{line_no}", f"focal length must be positive, got {fields[1]}")
+        listed_path(Path(path).parent, fields[0], f"{path}:{line_no}")
         focals[str(Path(fields[0]).with_suffix("")).replace("\\", "/")] = focal
     return focals
 
@@ -130,7 +132,7 @@ def plan_cambridge(raw_scene: Path) -> tuple[list[PlannedFrame], dict[str, int]]
                 dropped["absent from reconstruction.nvm"] += 1
                 continue
             cam_to_world = validate_pose(cambridge_cam_to_world(entry.center, entry.quaternion_wxyz), entry.source)
-            image = raw_scene / entry.image
+            image = listed_path(raw_scene, entry.image, entry.source)
             width, height = image_size(image)
             focal = focals[key]
             K = np.array([[focal, 0.0, width / 2.0], [0.0, focal, height / 2.0], [0.0, 0.0, 1.0]])

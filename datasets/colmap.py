@@ -20,6 +20,7 @@ import numpy as np
 
 from scrbench.datasets.ace_layout import PlannedFrame, PrepareReport, read_text_lines, write_prepared_scene
 from scrbench.datasets.images import load_rgb
+from scrbench.datasets.listed import listed_path
 from scrbench.datasets.poses import invert_pose, validate_pose
 from scrbench.datasets.scene import Frame, Scene, validate_intrinsics
 from scrbench.errors import DataError, ScrbenchError
@@ -172,7 +173,7 @@ def read_colmap_scene(
                 f"camera {im.camera.camera_id} uses the distorted model {_model_name(im.camera)}; "
                 "undistort it with `scrbench prepare colmap` first",
             )
-        path = images_dir / im.name
+        path = listed_path(images_dir, im.name, f"{model_dir} (images)")
         if not path.is_file():
             raise DataError(path, "file not found")
         K = validate_intrinsics(im.camera.calibration_matrix(), f"{model_dir} (camera {im.camera.camera_id})")
@@ -214,7 +215,7 @@ def plan_colmap(model_dir: Path, images_dir: Path, split: ColmapSplit) -> tuple[
     images, unposed = _posed_images(model_dir, split)
     frames = []
     for im in images:
-        path = images_dir / im.name
+        path = listed_path(images_dir, im.name, f"{model_dir} (images)")
         if not path.is_file():
             raise DataError(path, "file not found")
         camera, undistorted = im.camera, None

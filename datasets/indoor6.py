@@ -26,6 +26,7 @@ from scrbench.datasets.ace_layout import (
     read_text_lines,
 )
 from scrbench.datasets.images import load_rgb
+from scrbench.datasets.listed import listed_path
 from scrbench.datasets.poses import invert_pose, validate_pose
 from scrbench.datasets.scene import validate_intrinsics
 from scrbench.errors import DataError
@@ -68,7 +69,12 @@ def image_name(entry: str) -> str:
 def read_split_list(path: Path) -> list[str]:
     """Colour image names listed in a split file (first field of each non-empty, non-# line)."""
     lines = read_text_lines(path)
-    names = [image_name(line.split()[0]) for line in lines if line.strip() and not line.startswith("#")]
+    names = []
+    for line_no, line in enumerate(lines, start=1):
+        if line.strip() and not line.startswith("#"):
+            names.append(image_name(line.split()[0]))
+            # the list lies in the raw scene, beside images/
+            listed_path(Path(path).parent, f"images/{names[-1]}", f"{path}:{line_no}")
     if not names:
         raise DataError(path, "no images listed")
     return names

@@ -41,6 +41,7 @@ from scrbench.datasets.ace_layout import (
     read_text_lines,
 )
 from scrbench.datasets.images import DEPTH_SCALE, load_depth, load_rgb
+from scrbench.datasets.listed import listed_path
 from scrbench.datasets.poses import invert_pose, validate_pose
 from scrbench.errors import DataError
 
@@ -82,6 +83,7 @@ def read_split_file(path: Path) -> list[str]:
         if match is None:
             raise DataError(f"{path}:{line_no}", f"expected 'sequenceN', got {text!r}")
         sequences.append(f"seq-{int(match.group(1)):02d}")
+        listed_path(Path(path).parent, sequences[-1], f"{path}:{line_no}")  # a link out is refused
     if not sequences:
         raise DataError(path, "no sequences listed")
     return sequences

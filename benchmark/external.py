@@ -36,12 +36,11 @@ wrong file (a video, gigabytes of newlines) is refused with one line instead of 
 from __future__ import annotations
 
 import csv
-import dataclasses
 import math
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass, field
-from pathlib import Path, PurePosixPath
+from pathlib import Path
 
 import numpy as np
 
@@ -49,16 +48,17 @@ from scrbench.benchmark.harness import EXTRA_KEY as HARNESS_KEY
 from scrbench.benchmark.harness import harness_info
 from scrbench.benchmark.scoring.bootstrap import summarize_with_ci
 from scrbench.benchmark.scoring.records import QueryResults
-from scrbench.datasets.poses import invert_pose, pose_from, quaternion_to_matrix
-from scrbench.datasets.scene import Frame, Scene, stack_poses
+from scrbench.datasets.frame_names import FrameIndex
+from scrbench.datasets.poses import quaternions_to_matrices
+from scrbench.datasets.scene import Scene, stack_poses
 from scrbench.errors import DataError
 from scrbench.files import iter_regular_lines
 from scrbench.fingerprints import file_digest
-from scrbench.methods.base import Estimate
 from scrbench.version import __version__
 
 FORMATS = ("auto", "ace", "csv")
 CSV_POSE_COLUMNS = ("frame", "qw", "qx", "qy", "qz", "tx", "ty", "tz")
+POSE_FIELDS = CSV_POSE_COLUMNS[1:]
 QUAT_NORM_TOLERANCE = 0.01
 #: Limits of a poses file: its size, one line's length, lines per query of the scene (+ slack for a
 #: header and comments), and the lines of a file read without a scene.
@@ -71,12 +71,20 @@ MAX_INLIERS = 2**31 - 1
 
 
 @dataclass
-class PoseEntry:
-    """One line of a poses file: where it stands (line number) and what it says, as the one
-    estimate record (``frame_id`` is the name as written until it is matched to a query)."""
+class PoseTable:
+    """The lines of a poses file, column by column: line number, name as written, camera-to-world
+    pose (all NaN for a failed query), inliers, seconds. Columns, not one object per line, because
+    the 42 files of a dataset's published estimates hold 700,000 lines."""
 
-    line: int
-    estimate: Estimate
+    path: Path
+    lines: list[int]
+    names: list[str]
+    c2w: np.ndarray
+    inliers: np.ndarray
+    seconds: np.ndarray
+
+    def __len__(self) -> int:
+        return len(self.lines)
 
 
 @dataclass
@@ -90,17 +98,6 @@ class ImportedPoses:
 
 def _where(path: Path, line: int) -> str:
     return f"{path}:{line}"
-
-
-def _pose_from(q: Sequence[float], t: Sequence[float], path: Path, line: int) -> np.ndarray:
-    q = np.asarray(q, dtype=np.float64)
-    t = np.asarray(t, dtype=np.float64)
-    if not (np.isfinite(q).all() and np.isfinite(t).all()):
-        raise DataError(_where(path, line), "pose has infinite values")
-    norm = float(np.linalg.norm(q))
-    if abs(norm - 1.0) > QUAT_NORM_TOLERANCE:
-        raise DataError(_where(path, line), f"quaternion norm is {norm:.4g}, not 1 (expected qw qx qy qz)")
-    return pose_from(quaternion_to_matrix(q), t)
 
 
 def _inliers(text: str, path: Path, line: int) -> int:
@@ -131,10 +128,68 @@ def _numbers(fields: Sequence[str], path: Path, line: int, what: Sequence[str]) 
     return out
 
 
-def read_ace_poses(path: Path | str, max_lines: int = MAX_LINES) -> list[PoseEntry]:
+@dataclass
+class _Rows:
+    """The lines of a poses file as read, before their poses are converted all at once (one
+    vectorised quaternion conversion per file instead of one per line: the 42 files of a dataset's
+    published estimates hold 700,000 lines)."""
+
+    path: Path
+    lines: list[int] = field(default_factory=list)
+    names: list[str] = field(default_factory=list)
+    values: list[Sequence[str]] = field(default_factory=list)
+    inliers: list[int] = field(default_factory=list)
+    seconds: list[float] = field(default_factory=list)
+
+    def add(self, line: int, name: str, values: Sequence[str], inliers: int = 0, seconds: float = 0.0) -> None:
+        self.lines.append(line)
+        self.names.append(name)
+        self.values.append(values)
+        self.inliers.append(inliers)
+        self.seconds.append(seconds)
+
+    def _array(self) -> np.ndarray:
+        """The 7 pose numbers per line (NaN kept); a non-number is an error naming its line and column."""
+        try:
+            return np.array(self.values, dtype=np.float64).reshape(len(self.values), 7)
+        except ValueError:
+            for line, values in zip(self.lines, self.values, strict=True):
+                _numbers(values, self.path, line, POSE_FIELDS)
+            raise  # pragma: no cover (some line above is the culprit)
+
+    def table(self, world_to_camera: bool, partial_message: str) -> PoseTable:
+        """The lines as a table, poses camera-to-world; all 7 numbers NaN is a failed query."""
+        q_t = self._array()
+        nan = np.isnan(q_t)
+        failed = nan.all(axis=1)
+        for i in np.flatnonzero(nan.any(axis=1) & ~failed)[:1]:
+            raise DataError(_where(self.path, self.lines[i]), partial_message)
+        posed = np.flatnonzero(~failed)
+        q, t = q_t[posed, :4], q_t[posed, 4:]
+        for i in np.flatnonzero(~np.isfinite(q_t[posed]).all(axis=1))[:1]:
+            raise DataError(_where(self.path, self.lines[posed[i]]), "pose has infinite values")
+        norms = np.linalg.norm(q, axis=1)
+        for i in np.flatnonzero(np.abs(norms - 1.0) > QUAT_NORM_TOLERANCE)[:1]:
+            raise DataError(_where(self.path, self.lines[posed[i]]),
+                            f"quaternion norm is {norms[i]:.4g}, not 1 (expected qw qx qy qz)")
+        T = np.tile(np.eye(4), (len(posed), 1, 1))
+        R = quaternions_to_matrices(q)
+        if world_to_camera:  # p_cam = R p_world + t  ->  camera-to-world [R^T | -R^T t]
+            T[:, :3, :3] = R.transpose(0, 2, 1)
+            T[:, :3, 3] = -np.einsum("nji,nj->ni", R, t)
+        else:
+            T[:, :3, :3] = R
+            T[:, :3, 3] = t
+        c2w = np.full((len(self.lines), 4, 4), np.nan)
+        c2w[posed] = T
+        return PoseTable(self.path, self.lines, self.names, c2w, np.array(self.inliers, dtype=np.int64),
+                         np.array(self.seconds, dtype=np.float64))
+
+
+def read_ace_poses(path: Path | str, max_lines: int = MAX_LINES) -> PoseTable:
     """Entries of an ACE poses file, converted to camera-to-world."""
     path = Path(path)
-    entries = []
+    rows = _Rows(path)
     for line_no, raw in enumerate(_read_lines(path, max_lines), start=1):
         text = raw.strip()
         if not text or text.startswith("#"):
@@ -143,38 +198,34 @@ def read_ace_poses(path: Path | str, max_lines: int = MAX_LINES) -> list[PoseEnt
         if len(fields) < 8:
             raise DataError(_where(path, line_no), f"expected 'name qw qx qy qz tx ty tz ...', got {len(fields)} "
                                                    "fields")
-        q_t = _numbers(fields[1:8], path, line_no, ("qw", "qx", "qy", "qz", "tx", "ty", "tz"))
         inliers = 0
         if len(fields) >= 11 and fields[10].lstrip("+-").isdigit():  # an integer there is the inlier count
             inliers = _inliers(fields[10], path, line_no)
-        if all(np.isnan(q_t)):  # a query the method failed on
-            entries.append(PoseEntry(line_no, Estimate(fields[0], None, inliers)))
-            continue
-        if any(np.isnan(q_t)):
-            raise DataError(_where(path, line_no), "pose is partly NaN (all 7 numbers NaN mark a failed query)")
-        c2w = invert_pose(_pose_from(q_t[:4], q_t[4:], path, line_no))
-        entries.append(PoseEntry(line_no, Estimate(fields[0], c2w, inliers)))
-    return entries
+        rows.add(line_no, fields[0], fields[1:8], inliers)
+    return rows.table(world_to_camera=True,
+                        partial_message="pose is partly NaN (all 7 numbers NaN mark a failed query)")
 
 
-def read_csv_poses(path: Path | str, max_lines: int = MAX_LINES) -> list[PoseEntry]:
+def read_csv_poses(path: Path | str, max_lines: int = MAX_LINES) -> PoseTable:
     """Entries of a camera-to-world CSV (see the module docstring)."""
     path = Path(path)
     reader = csv.DictReader(_read_lines(path, max_lines))
     try:
-        return _csv_entries(reader, path)
+        rows = _csv_rows(reader, path)
     except csv.Error as exc:
         raise DataError(_where(path, reader.line_num), f"malformed CSV: {exc}") from None
+    return rows.table(world_to_camera=False, partial_message="pose is partly empty/NaN (leave all 7 fields "
+                                                                "empty for a failed query)")
 
 
-def _csv_entries(reader: csv.DictReader, path: Path) -> list[PoseEntry]:
+def _csv_rows(reader: csv.DictReader, path: Path) -> _Rows:
     header = [h.strip() for h in (reader.fieldnames or [])]
     missing_cols = [c for c in CSV_POSE_COLUMNS if c not in header]
     if missing_cols:
         raise DataError(_where(path, 1), f"CSV header lacks column(s) {', '.join(missing_cols)} "
                                          f"(need {','.join(CSV_POSE_COLUMNS)})")
     reader.fieldnames = header
-    entries = []
+    rows = _Rows(path)
     for row in reader:
         line_no = reader.line_num
         if None in row:
@@ -182,24 +233,14 @@ def _csv_entries(reader: csv.DictReader, path: Path) -> list[PoseEntry]:
         name = (row["frame"] or "").strip()
         if not name:
             raise DataError(_where(path, line_no), "empty frame name")
-        fields = [(row[c] or "").strip() for c in CSV_POSE_COLUMNS[1:]]
-        blank = [f == "" or f.lower() == "nan" for f in fields]
-        failed = all(blank)
-        if any(blank) and not failed:
-            raise DataError(_where(path, line_no), "pose is partly empty/NaN (leave all 7 fields empty for a "
-                                                   "failed query)")
+        fields = [(row[c] or "").strip() or "nan" for c in CSV_POSE_COLUMNS[1:]]
         inliers, seconds = 0, 0.0
         if (row.get("inliers") or "").strip():
             inliers = _inliers(row["inliers"].strip(), path, line_no)
         if (row.get("seconds") or "").strip():
             seconds = _seconds(row["seconds"].strip(), path, line_no)
-        if failed:
-            entries.append(PoseEntry(line_no, Estimate(name, None, inliers, seconds)))
-            continue
-        q_t = _numbers(fields, path, line_no, CSV_POSE_COLUMNS[1:])
-        pose = _pose_from(q_t[:4], q_t[4:], path, line_no)
-        entries.append(PoseEntry(line_no, Estimate(name, pose, inliers, seconds)))
-    return entries
+        rows.add(line_no, name, fields, inliers, seconds)
+    return rows
 
 
 def _read_lines(path: Path, max_lines: int = MAX_LINES):
@@ -221,8 +262,8 @@ def detect_format(path: Path, max_lines: int = MAX_LINES) -> str:
     return "ace"
 
 
-def read_poses(path: Path | str, fmt: str = "auto", max_lines: int = MAX_LINES) -> tuple[list[PoseEntry], str]:
-    """The entries of a poses file and its format (``fmt`` "auto": CSV by suffix or header)."""
+def read_poses(path: Path | str, fmt: str = "auto", max_lines: int = MAX_LINES) -> tuple[PoseTable, str]:
+    """The lines of a poses file and its format (``fmt`` "auto": CSV by suffix or header)."""
     path = Path(path)
     if fmt not in FORMATS:
         raise DataError(path, f"unknown poses format {fmt!r}; use one of {', '.join(FORMATS)}")
@@ -231,58 +272,51 @@ def read_poses(path: Path | str, fmt: str = "auto", max_lines: int = MAX_LINES) 
     return reader(path, max_lines), fmt
 
 
-class _FrameIndex:
-    """Finds a query frame from a name as another tool wrote it (id, path, or stem)."""
-
-    def __init__(self, scene: Scene):
-        self.queries = list(scene.queries)
-        self.by_id = {f.id: f for f in self.queries}
-        self.by_stem: dict[str, list[Frame]] = {}
-        for f in self.queries:
-            for key in {PurePosixPath(f.id).stem, f.image.stem}:
-                self.by_stem.setdefault(key, []).append(f)
-        self.mapping_stems = {PurePosixPath(f.id).stem for f in scene.mapping} | {f.image.stem for f in scene.mapping}
-
-    def find(self, name: str, where: str) -> Frame:
-        if name in self.by_id:
-            return self.by_id[name]
-        posix = PurePosixPath(name.replace("\\", "/"))
-        candidates = self.by_stem.get(posix.stem, [])
-        if len(candidates) > 1:  # same stem in two folders: compare trailing path components
-            tail = posix.with_suffix("").parts
-            candidates = [f for f in candidates if f.image.with_suffix("").parts[-len(tail):] == tail]
-        if len(candidates) == 1:
-            return candidates[0]
-        if len(candidates) > 1:
-            raise DataError(where, f"frame name {name!r} matches {len(candidates)} queries; give its path")
-        if posix.stem in self.mapping_stems:
-            raise DataError(where, f"frame {name!r} is a mapping frame, not a query of this scene")
-        raise DataError(where, f"unknown frame {name!r} (no query of this scene has that name)")
-
-
-def match_entries(scene: Scene, entries: Sequence[PoseEntry], source: Path | str) -> tuple[QueryResults, list[str]]:
-    """Align entries with the scene's queries; returns the record and the ids of the missing queries."""
-    index = _FrameIndex(scene)
-    matched: dict[str, PoseEntry] = {}
-    for e in entries:
-        where = _where(Path(source), e.line)
-        frame = index.find(e.estimate.frame_id, where)
-        if frame.id in matched:
-            raise DataError(where, f"duplicate pose for frame {frame.id!r} (first on line {matched[frame.id].line})")
-        matched[frame.id] = e
-    estimates = [dataclasses.replace(e.estimate, frame_id=fid) for fid, e in matched.items()]
-    results = QueryResults.from_estimates([f.id for f in index.queries], stack_poses(index.queries), estimates)
-    return results, [f.id for f in index.queries if f.id not in matched]
+def match_poses(scene: Scene, table: PoseTable,
+                indexes: tuple[FrameIndex, FrameIndex] | None = None) -> tuple[QueryResults, list[str]]:
+    """Align a file's lines with the scene's queries by the one naming rule (``datasets.frame_names``:
+    prepared id or source name, with or without extension, ``/`` or ``\\``); returns the record and
+    the ids of the missing queries. A name of a mapping frame, of no frame (the error shows the
+    closest names), of two frames, or a second line for one query is a DataError naming the file and
+    line. ``indexes`` (queries, mapping; ``scene_indexes``) are reused across the files of one scene."""
+    queries, mapping = indexes or scene_indexes(scene)
+    position = {f.id: i for i, f in enumerate(scene.queries)}
+    first_line: dict[str, int] = {}
+    rows = np.empty(len(table), dtype=np.int64)
+    for k, (line, name) in enumerate(zip(table.lines, table.names, strict=True)):
+        hit = queries.lookup(name)
+        if len(hit) != 1:
+            where = _where(table.path, line)
+            if not hit and mapping.lookup(name):
+                raise DataError(where, f"frame {name!r} is a mapping frame, not a query of this scene")
+            queries.find(name, where)  # raises: ambiguous, or unknown with the closest names
+        fid = hit[0].id
+        if fid in first_line:
+            raise DataError(_where(table.path, line),
+                            f"duplicate pose for frame {fid!r} (first on line {first_line[fid]})")
+        first_line[fid] = line
+        rows[k] = position[fid]
+    results = QueryResults.from_arrays([f.id for f in scene.queries], stack_poses(scene.queries), rows,
+                                       table.c2w, table.inliers, table.seconds)
+    return results, [f.id for f in scene.queries if f.id not in first_line]
 
 
-def score_poses(scene: Scene, poses: Path | str, fmt: str = "auto", allow_empty: bool = False) -> ImportedPoses:
+def scene_indexes(scene: Scene) -> tuple[FrameIndex, FrameIndex]:
+    """The name indexes (queries, mapping) of a scene, built once for all its poses files."""
+    recorded = any(f.source_name for f in scene.frames)
+    return (FrameIndex(scene.queries, recorded=recorded, where=scene.root),
+            FrameIndex(scene.mapping, recorded=recorded, where=scene.root))
+
+
+def score_poses(scene: Scene, poses: Path | str, fmt: str = "auto", allow_empty: bool = False,
+                indexes: tuple[FrameIndex, FrameIndex] | None = None) -> ImportedPoses:
     """Read a poses file and score it against the scene's query ground truth (no store involved).
     A file without a single pose is refused unless ``allow_empty`` (then every query failed)."""
-    entries, fmt = read_poses(poses, fmt, max_lines=LINES_PER_QUERY * len(scene.queries) + LINE_SLACK)
-    if not entries and not allow_empty:
+    table, fmt = read_poses(poses, fmt, max_lines=LINES_PER_QUERY * len(scene.queries) + LINE_SLACK)
+    if not len(table) and not allow_empty:
         raise DataError(poses, "holds no poses (an empty file?); with --allow-empty it is stored as a run in "
                                "which every query failed")
-    results, missing = match_entries(scene, entries, poses)
+    results, missing = match_poses(scene, table, indexes)
     t, r = results.errors()
     return ImportedPoses(results, summarize_with_ci(t, r, results.seconds), missing, Path(poses), fmt)
 

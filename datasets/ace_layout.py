@@ -32,6 +32,12 @@ import cv2
 import numpy as np
 from PIL import Image, UnidentifiedImageError
 
+from scrbench.datasets.frame_names import (
+    SOURCE_NAMES_FILE,
+    derive_source_name,
+    format_source_names,
+    parse_source_names,
+)
 from scrbench.datasets.images import depth_millimetres
 from scrbench.datasets.poses import validate_pose
 from scrbench.datasets.scene import Frame, Scene, validate_intrinsics
@@ -184,8 +190,23 @@ def _list_files(folder: Path, extensions: Iterable[str] | None, problems: list[D
     return found
 
 
-def _scan_split(split_dir: Path, problems: list[DataError]) -> list[Frame]:
-    """Frames of one split; each bad frame adds a problem and is left out."""
+def _source_names(split_dir: Path, problems: list[DataError]) -> tuple[dict[str, str], bool]:
+    """stem -> source name of a split from its ``source_names.txt`` (True: recorded), else {} and False
+    (``_scan_split`` then derives them where the dataset's naming allows)."""
+    path = split_dir / SOURCE_NAMES_FILE
+    if not path.exists():
+        return {}, False
+    try:
+        # a name line is short; the record of a large split is a few hundred kB
+        return parse_source_names(path, read_regular_text(path, 64 * MAX_TEXT_BYTES).splitlines()), True
+    except DataError as exc:
+        problems.append(exc)
+        return {}, False
+
+
+def _scan_split(split_dir: Path, problems: list[DataError], dataset: str = "ace") -> list[Frame]:
+    """Frames of one split; each bad frame adds a problem and is left out. Their source names come
+    from the split's ``source_names.txt``, or are derived from the stems (``datasets.frame_names``)."""
     folders = {name: split_dir / name for name in ("rgb", "poses", "calibration", "depth", "labels")}
     for name in ("rgb", "poses", "calibration"):
         if not folders[name].is_dir():
@@ -203,6 +224,7 @@ def _scan_split(split_dir: Path, problems: list[DataError]) -> list[Frame]:
     if not images and not poses:
         problems.append(DataError(folders["rgb"], "no images (the split is empty)"))
         return []
+    source_names, recorded = _source_names(split_dir, problems)
 
     # One problem per incomplete frame, naming the first folder that lacks it.
     parts = {"rgb": images, "poses": poses, "calibration": calibrations, **optional}
@@ -229,7 +251,8 @@ def _scan_split(split_dir: Path, problems: list[DataError]) -> list[Frame]:
         if cam_to_world is None:
             continue
         extra = {"depth": optional.get("depth", {}).get(stem), "labels": optional.get("labels", {}).get(stem)}
-        frames.append(Frame(id=stem, image=image, K=K, cam_to_world=cam_to_world, **extra))
+        source = source_names.get(stem) if recorded else derive_source_name(dataset, stem)
+        frames.append(Frame(id=stem, image=image, K=K, cam_to_world=cam_to_world, source_name=source, **extra))
     return frames
 
 
@@ -254,7 +277,7 @@ def scan_ace_scene(root: Path, name: str | None = None) -> tuple[Scene | None, l
             problems.append(DataError(split_dir, "folder not found"))
             splits[split] = []
             continue
-        splits[split] = _scan_split(split_dir, problems)
+        splits[split] = _scan_split(split_dir, problems, meta["dataset"])
     if not splits["train"] or not splits["test"]:
         return None, problems
     metadata = {k: v for k, v in meta.items() if k not in ("name", "dataset")}
@@ -420,7 +443,9 @@ class PlannedFrame:
     ``load`` returns HxWx3 RGB uint8; when ``copy_source`` is set and no resizing is needed, the
     source file is copied as is (no re-encoding). ``load_depth``, when set, returns the frame's
     depth map as HxW metres (0 = none) at ``size``: it is resized with the image (nearest
-    neighbour, so no depth is invented at edges) and stored in ``depth/``.
+    neighbour, so no depth is invented at edges) and stored in ``depth/``. ``source_name`` is the
+    image's path relative to the raw scene folder, as the dataset names it (recorded in
+    ``<split>/source_names.txt``, so pose files made elsewhere match by it: ``datasets.frame_names``).
     """
 
     split: str
@@ -431,6 +456,7 @@ class PlannedFrame:
     load: Callable[[], np.ndarray]
     copy_source: Path | None = None
     load_depth: Callable[[], np.ndarray] | None = None
+    source_name: str | None = None
 
 
 @dataclass
@@ -587,6 +613,12 @@ def write_prepared_scene(
         depth_dir = out / split / "depth"
         if depth_dir.is_dir() and not any(depth_dir.iterdir()):
             depth_dir.rmdir()
+        names = {f.stem: f.source_name for f in frames if f.split == split and f.source_name}
+        names_path = out / split / SOURCE_NAMES_FILE
+        if names:
+            atomic_write_bytes(names_path, format_source_names(names).encode("utf-8"))
+        else:
+            names_path.unlink(missing_ok=True)
     write_scene_metadata(out, meta)
     return report
 

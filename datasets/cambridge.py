@@ -143,6 +143,7 @@ def plan_cambridge(raw_scene: Path) -> tuple[list[PlannedFrame], dict[str, int]]
                     size=(width, height),
                     load=lambda image=image: load_rgb(image),
                     copy_source=image,
+                    source_name=entry.image,
                 )
             )
     counts = Counter(f.stem for f in frames)

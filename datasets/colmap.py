@@ -176,7 +176,7 @@ def read_colmap_scene(
         if not path.is_file():
             raise DataError(path, "file not found")
         K = validate_intrinsics(im.camera.calibration_matrix(), f"{model_dir} (camera {im.camera.camera_id})")
-        frames[im.split].append(Frame(frame_stem(im.name), path, K, im.cam_to_world))
+        frames[im.split].append(Frame(frame_stem(im.name), path, K, im.cam_to_world, source_name=im.name))
     return Scene(
         name=name or default_scene_name(model_dir),
         dataset="colmap",
@@ -235,6 +235,7 @@ def plan_colmap(model_dir: Path, images_dir: Path, split: ColmapSplit) -> tuple[
                 size=(int(target.width), int(target.height)),
                 load=_loader(path, camera, undistorted),
                 copy_source=path if undistorted is None else None,
+                source_name=im.name,
             )
         )
     return frames, unposed

@@ -79,3 +79,12 @@ def quaternion_to_matrix(q_wxyz: np.ndarray) -> np.ndarray:
     """Rotation matrix of a unit quaternion given w first (the datasets' and ACE's order)."""
     w, x, y, z = np.asarray(q_wxyz, dtype=np.float64)
     return Rotation.from_quat([x, y, z, w]).as_matrix()
+
+
+def quaternions_to_matrices(q_wxyz: np.ndarray) -> np.ndarray:
+    """(N, 3, 3) rotation matrices of (N, 4) quaternions given w first, in one call (a pose file of
+    thousands of lines converts in milliseconds instead of seconds)."""
+    q = np.asarray(q_wxyz, dtype=np.float64).reshape(-1, 4)
+    if not len(q):
+        return np.zeros((0, 3, 3))
+    return Rotation.from_quat(q[:, [1, 2, 3, 0]]).as_matrix()

@@ -35,7 +35,9 @@ def validate_intrinsics(K: np.ndarray, source: str | Path | None) -> np.ndarray:
 
 @dataclass(frozen=True, eq=False)
 class Frame:
-    """One posed image. ``id`` is unique within its scene (the file stem in the ACE layout)."""
+    """One posed image. ``id`` is unique within its scene (the file stem in the ACE layout);
+    ``source_name`` is the image's name in the raw dataset (``seq-03/frame-000000.color.png``), what
+    pose files made elsewhere call it (``datasets.frame_names``); None where it is not known."""
 
     id: str
     image: Path
@@ -43,6 +45,7 @@ class Frame:
     cam_to_world: np.ndarray
     depth: Path | None = None
     labels: Path | None = None
+    source_name: str | None = None
 
     @property
     def world_to_cam(self) -> np.ndarray:

@@ -210,6 +210,7 @@ def plan_7scenes(
                     load=lambda image=image: load_rgb(image),
                     copy_source=image,
                     load_depth=(lambda path=depth_path: load_7scenes_depth(path)) if depth else None,
+                    source_name=f"{sequence}/{image.name}",
                 ))
     return frames, dropped
 

@@ -158,6 +158,7 @@ def plan_12scenes(raw_scene: Path) -> tuple[list[PlannedFrame], dict[str, int]]:
             size=size,
             load=lambda image=image: load_rgb(image),
             copy_source=image,
+            source_name=f"{DATA_DIR}/{image.name}",
         ))
     return frames, dropped
 

@@ -94,6 +94,7 @@ def plan_ace_folder(root: Path) -> tuple[list[PlannedFrame], dict[str, str]]:
                 size=image_size(image),
                 load=lambda image=image: load_rgb(image),
                 copy_source=image,
+                source_name=f"{split}/rgb/{image.name}",
             ))
     return frames, pairing
 

@@ -161,7 +161,7 @@ def test_same_stem_in_two_folders_needs_the_path(tmp_path):
     imported = score_poses(scene, path)
     assert imported.summary["median_t_cm"] == pytest.approx(0, abs=1e-6)
     path.write_text(_ace_line("frame00001.png", _gt_pose(1)))
-    with pytest.raises(DataError, match="matches 2 queries; give its path"):
+    with pytest.raises(DataError, match=r"matches 2 frames \(.*\); give more of its path"):
         score_poses(scene, path)
 
 
@@ -171,10 +171,9 @@ def test_world_to_camera_convention(scene, tmp_path):
     x, y, z, w = Rotation.from_matrix(gt[:3, :3]).as_quat()
     path = tmp_path / "p.txt"
     path.write_text(f"seq1_frame00003 {w} {x} {y} {z} {gt[0, 3]} {gt[1, 3]} {gt[2, 3]}\n")
-    entry = read_ace_poses(path)[0]
-    assert not np.allclose(entry.estimate.cam_to_world, gt, atol=1e-3)
+    assert not np.allclose(read_ace_poses(path).c2w[0], gt, atol=1e-3)
     path.write_text(_ace_line("seq1_frame00003", gt, extra=""))
-    np.testing.assert_allclose(read_ace_poses(path)[0].estimate.cam_to_world, gt, atol=1e-9)
+    np.testing.assert_allclose(read_ace_poses(path).c2w[0], gt, atol=1e-9)
 
 
 def test_score_command_json_and_store(scene_dir, tmp_path, capsys):

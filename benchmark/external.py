@@ -37,6 +37,7 @@ from __future__ import annotations
 
 import csv
 import math
+import re
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass, field
@@ -51,7 +52,7 @@ from scrbench.benchmark.scoring.records import QueryResults
 from scrbench.datasets.frame_names import FrameIndex
 from scrbench.datasets.poses import quaternions_to_matrices
 from scrbench.datasets.scene import Scene, stack_poses
-from scrbench.errors import DataError
+from scrbench.errors import DataError, ScrbenchError
 from scrbench.files import iter_regular_lines
 from scrbench.fingerprints import file_digest
 from scrbench.version import __version__
@@ -349,3 +350,50 @@ def _fingerprint(scene: Scene) -> str:
     from scrbench.datasets.fingerprint import scene_fingerprint
 
     return scene_fingerprint(scene.root) if scene.root is not None and is_ace_layout(scene.root) else ""
+
+
+# -- many files at once: the method (and scene) from each file's name -------------------------------------
+
+FIELDS = ("scene", "method")
+
+
+class NamePattern:
+    """A file-name pattern such as ``{scene}_{method}.txt``: ``{method}`` takes the method's name from
+    each file's name, ``{scene}`` says which scene the file belongs to (one of the scenes given: their
+    store name or the dataset's own scene name, ``dataset_scene`` in scene.json, longest first, so
+    ``apt1_kitchen_dsac_rgb.txt`` is scene ``apt1_kitchen`` and method ``dsac_rgb``). Any other text
+    is literal; ``*`` matches anything."""
+
+    def __init__(self, pattern: str):
+        self.pattern = pattern
+        parts = re.split(r"(\{[^{}]*\})", pattern)
+        fields = [p[1:-1] for p in parts if p.startswith("{") and p.endswith("}")]
+        unknown = sorted(set(fields) - set(FIELDS))
+        if unknown:
+            raise ScrbenchError(f"--method-from {pattern!r}: unknown field {{{unknown[0]}}} (use {{scene}} and "
+                                "{method})")
+        if fields.count("method") != 1 or fields.count("scene") > 1:
+            raise ScrbenchError(f"--method-from {pattern!r}: needs {{method}} once (and {{scene}} at most once)")
+        self.has_scene = "scene" in fields
+        self._parts = parts
+
+    def _regex(self, scene: str | None) -> re.Pattern[str]:
+        out = []
+        for part in self._parts:
+            if part == "{method}":
+                out.append(r"(?P<method>.+)")
+            elif part == "{scene}":
+                out.append(re.escape(scene or ""))
+            else:
+                out.append(".*".join(re.escape(p) for p in part.split("*")))
+        return re.compile("".join(out))
+
+    def match(self, file_name: str, scenes: dict[str, str]) -> tuple[str, str] | None:
+        """(scene key, method) for a file name, or None when it does not match. ``scenes`` maps each
+        name ``{scene}`` may take to the scene it stands for."""
+        candidates = sorted(scenes, key=len, reverse=True) if self.has_scene else [None]
+        for alias in candidates:
+            hit = self._regex(alias).fullmatch(file_name)
+            if hit is not None and hit.group("method"):
+                return (scenes[alias] if alias is not None else ""), hit.group("method")
+        return None

@@ -203,6 +203,6 @@ def test_score_command_json_and_store(scene_dir, tmp_path, capsys):
     assert "median_t_cm" in capsys.readouterr().out
     bad = tmp_path / "bad.txt"
     bad.write_text("nope 1 0 0 0 0 0 0\n")
-    assert main(["score", "--scene", str(scene_dir), "--poses", str(bad), "--no-store"]) == 2
+    assert main(["score", "--scene", str(scene_dir), "--poses", str(bad), "--no-store"]) == 1  # 1 file failed
     err = capsys.readouterr().err.strip()
     assert err.count("\n") == 0 and "bad.txt:1: unknown frame 'nope'" in err

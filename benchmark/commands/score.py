@@ -1,16 +1,30 @@
 """``scrbench score``: score poses estimated elsewhere against a scene's ground truth and store them as
 a run of a named external method (formats: ACE poses file, camera-to-world CSV; see
-``benchmark.external``)."""
+``benchmark.external``).
+
+Many files in one call: ``--poses`` repeats and takes folders, ``--method-from '{scene}_{method}.txt'``
+names each file's method (and scene, among the ``--scene`` values) from its file name. Each scene is
+read once for all its files. A file that fails (a bad line, a name of no frame, a pattern it does not
+match) prints one line naming it and stores nothing; the others are still scored and stored, and the
+exit status is the number of files that failed.
+"""
 
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 from pathlib import Path
 
 import click
 
 from scrbench import defaults
-from scrbench.benchmark.commands.options import data_root_option, emit_json, json_option, store_option
+from scrbench.benchmark.commands.options import (
+    data_root_option,
+    emit_json,
+    json_option,
+    multi_option,
+    store_option,
+)
 from scrbench.benchmark.external import FORMATS
 
 #: Printed first, in this order; ``--json`` holds every summary key.
@@ -25,54 +39,162 @@ def _jsonable(value):
     return value
 
 
+@dataclass
+class _Job:
+    """One poses file to score: which scene and method it is for (None: it failed before scoring)."""
+
+    path: Path
+    scene: str | None = None
+    method: str | None = None
+    error: str | None = None
+
+
+def _expand(poses: tuple[Path, ...], pattern, aliases: dict[str, str], method: str | None) -> list[_Job]:
+    """The files to score: each ``--poses`` file, and every file of a ``--poses`` folder that the pattern
+    matches (in name order); each with its scene and method, or the one-line reason it cannot be."""
+    from scrbench.errors import DataError
+
+    jobs: list[_Job] = []
+    for given in poses:
+        if given.is_dir():
+            files = sorted(p for p in given.iterdir() if p.is_file() and not p.name.startswith("."))
+            if pattern is None:
+                raise DataError(given, "a folder of poses files needs --method-from PATTERN (e.g. "
+                                       "'{scene}_{method}.txt') to name each file's method")
+            matched = [p for p in files if pattern.match(p.name, aliases) is not None]
+            if not matched:
+                raise DataError(given, f"no file matches --method-from {pattern.pattern!r} for scene(s) "
+                                       f"{', '.join(sorted(set(aliases.values())))}")
+            files = matched
+        else:
+            files = [given]
+        for path in files:
+            if pattern is None:
+                jobs.append(_Job(path, next(iter(aliases.values())), method))
+                continue
+            hit = pattern.match(path.name, aliases)
+            if hit is None:
+                jobs.append(_Job(path, error=f"{path}: file name does not match --method-from "
+                                             f"{pattern.pattern!r} (for scene(s) "
+                                             f"{', '.join(sorted(set(aliases.values())))})"))
+                continue
+            scene_key, name = hit
+            jobs.append(_Job(path, scene_key or next(iter(aliases.values())), name))
+    return jobs
+
+
 @click.command()
-@click.option("--scene", "scene_spec", required=True, metavar="SCENE",
+@multi_option("--scene", "scene_specs", required=True, metavar="SCENE",
               help="The scene whose query ground truth the poses are scored against: a folder (ACE layout), a "
-                   "name under the data root, or synthetic:KIND[:SEED].")
-@click.option("--poses", "poses_path", required=True, type=click.Path(path_type=Path),
-              help="ACE poses file (name qw qx qy qz tx ty tz ..., world-to-camera) or CSV (camera-to-world).")
+                   "name under the data root, or synthetic:KIND[:SEED]; several for files of several scenes "
+                   "(with {scene} in --method-from)")
+@click.option("--poses", "poses_paths", required=True, multiple=True, type=click.Path(path_type=Path),
+              help="ACE poses file (name qw qx qy qz tx ty tz ..., world-to-camera) or CSV (camera-to-world); "
+                   "repeat it, or give a folder (every file --method-from matches).")
+@click.option("--method-from", "method_from", metavar="PATTERN",
+              help="Take each file's method (and scene) from its name, e.g. '{scene}_{method}.txt'.")
 @click.option("--format", "fmt", type=click.Choice(FORMATS), default="auto", show_default=True)
-@click.option("--method", default="external", show_default=True, help="Method name to store the run under.")
-@click.option("--suite", default="external", show_default=True, help="Suite name to store the run under.")
+@click.option("--method", default=None, help="Method name to store the run under (one file; default external).")
+@click.option("--suite", default="external", show_default=True, help="Suite name to store the runs under.")
 @store_option()
 @data_root_option()
 @click.option("--no-store", is_flag=True, help="Only score and print; store nothing.")
 @click.option("--allow-empty", is_flag=True,
               help="Accept a poses file without a single pose (stored as a run in which every query failed).")
 @json_option()
-def score(scene_spec: str, poses_path: Path, fmt: str, method: str, suite: str, store: Path | None,
-          data_root: Path | None, no_store: bool, allow_empty: bool, as_json: bool) -> None:
-    """Score and store poses estimated elsewhere (stored as an imported run: the tables show it only on
-    request, as a row of its own)."""
-    from scrbench.benchmark.external import score_poses, store_imported
+def score(scene_specs: tuple[str, ...], poses_paths: tuple[Path, ...], method_from: str | None, fmt: str,
+          method: str | None, suite: str, store: Path | None, data_root: Path | None, no_store: bool,
+          allow_empty: bool, as_json: bool) -> None:
+    """Score and store poses estimated elsewhere (stored as imported runs: the tables show them only on
+    request, as rows of their own). Exit status: the number of files that failed."""
+    from scrbench.benchmark.cli import exit_with
+    from scrbench.benchmark.external import NamePattern, scene_indexes, score_poses, store_imported
     from scrbench.benchmark.scenes import locate_scene
     from scrbench.benchmark.store import ResultStore
     from scrbench.datasets.loader import load_scene
+    from scrbench.errors import ScrbenchError, one_line
     from scrbench.names import check_label
 
-    check_label("method", method)
     check_label("suite", suite)
-    scene = load_scene(locate_scene(scene_spec, data_root, defaults.out_dir(None, store) / "scenes"))
-    imported = score_poses(scene, poses_path, fmt, allow_empty=allow_empty)
-    n = len(imported.results)
-    if imported.missing:
-        click.echo(f"warning: {poses_path}: {len(imported.missing)} of {n} queries have no pose "
-                   f"(first: {imported.missing[0]}); counted as failures", err=True)
-    run_id = None
-    if not no_store:
-        with ResultStore(store or defaults.store_path()) as db:
-            run_id = store_imported(db, scene, imported, method=method, suite=suite)
-    summary = imported.summary
+    pattern = NamePattern(method_from) if method_from else None
+    if pattern is not None and method is not None:
+        raise ScrbenchError("give --method (one file) or --method-from (names from the files), not both")
+    if pattern is None and (len(poses_paths) > 1 or any(p.is_dir() for p in poses_paths)):
+        raise ScrbenchError("several poses files need --method-from PATTERN (e.g. '{scene}_{method}.txt') to "
+                            "name each file's method")
+    if pattern is not None and not pattern.has_scene and len(scene_specs) > 1:
+        raise ScrbenchError("several --scene values need {scene} in --method-from to tell the files apart")
+    if pattern is None and len(scene_specs) > 1:
+        raise ScrbenchError("several --scene values need --method-from with {scene}")
+    method = method or "external"
+    check_label("method", method)
+
+    scenes_dir = defaults.out_dir(None, store) / "scenes"
+    scenes = {}
+    aliases: dict[str, str] = {}
+    for spec in scene_specs:  # each scene read once, for all its files
+        scene = load_scene(locate_scene(spec, data_root, scenes_dir))
+        scenes[scene.name] = scene
+        for alias in (scene.name, scene.metadata.get("dataset_scene")):
+            if isinstance(alias, str) and alias:
+                aliases.setdefault(alias, scene.name)
+    jobs = _expand(poses_paths, pattern, aliases, method)
+    indexes = {}
+    results, failures = [], []
+    db = None if no_store else ResultStore(store or defaults.store_path())
+    try:
+        for job in jobs:
+            try:
+                if job.error is not None:
+                    raise ScrbenchError(job.error)
+                assert job.scene is not None and job.method is not None
+                check_label("method", job.method)
+                scene = scenes[job.scene]
+                if scene.name not in indexes:
+                    indexes[scene.name] = scene_indexes(scene)
+                imported = score_poses(scene, job.path, fmt, allow_empty=allow_empty, indexes=indexes[scene.name])
+                run_id = None if db is None else store_imported(db, scene, imported, method=job.method,
+                                                                 suite=suite)
+            except ScrbenchError as exc:  # this file only: nothing of it is stored, the others go on
+                failures.append({"file": str(job.path), "error": one_line(str(exc))})
+                click.echo(f"error: {one_line(str(exc))}", err=True)
+                continue
+            results.append((job, scene, imported, run_id))
+            if imported.missing:
+                click.echo(f"warning: {job.path}: {len(imported.missing)} of {len(imported.results)} queries have "
+                           f"no pose (first: {imported.missing[0]}); counted as failures", err=True)
+    finally:
+        if db is not None:
+            db.close()
+    _show(results, failures, suite, store, as_json, single=pattern is None)
+    if failures:
+        exit_with(len(failures))
+
+
+def _show(results, failures, suite: str, store: Path | None, as_json: bool, single: bool) -> None:
+    """The figures of each scored file: one JSON document (one file: its figures; several: a list and
+    the failures) or a block per file; the stored run ids on stderr."""
+    documents = [{"method": job.method, "scene": scene.name, "suite": suite, "run_id": run_id,
+                  "poses": str(job.path), "n_missing": len(imported.missing), "format": imported.format,
+                  **{k: _jsonable(v) for k, v in imported.summary.items()}}
+                 for job, scene, imported, run_id in results]
     if as_json:
-        emit_json({"method": method, "scene": scene.name, "suite": suite, "run_id": run_id,
-                   "n_missing": len(imported.missing), "format": imported.format,
-                   **{k: _jsonable(v) for k, v in summary.items()}})
+        if single and documents and not failures:
+            documents[0].pop("poses")
+            emit_json(documents[0])
+        else:
+            emit_json({"runs": documents, "failures": failures})
         return
-    click.echo(f"{method} on {scene.name} ({imported.format} poses, {n} queries"
-               + (f", {len(imported.missing)} missing" if imported.missing else "") + ")")
-    for key in [k for k in SHOWN if k in summary] + sorted(set(summary) - set(SHOWN)):
-        value = summary[key]
-        text = str(value) if key == "n_queries" else f"{value:.4g}"
-        click.echo(f"  {key:<22} {text}")
-    if run_id is not None:
-        click.echo(f"stored as run {run_id} (suite {suite}) in {defaults.store_path(store)}", err=True)
+    for job, scene, imported, run_id in results:
+        n = len(imported.results)
+        summary = imported.summary
+        click.echo(f"{job.method} on {scene.name} ({imported.format} poses, {n} queries"
+                   + (f", {len(imported.missing)} missing" if imported.missing else "") + ")")
+        for key in [k for k in SHOWN if k in summary] + sorted(set(summary) - set(SHOWN)):
+            value = summary[key]
+            text = str(value) if key == "n_queries" else f"{value:.4g}"
+            click.echo(f"  {key:<22} {text}")
+        if run_id is not None:
+            click.echo(f"stored as run {run_id} (suite {suite}) in {defaults.store_path(store)}", err=True)
+    if len(results) + len(failures) > 1:
+        click.echo(f"scored {len(results)} file(s), {len(failures)} failed", err=True)

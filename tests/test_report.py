@@ -92,7 +92,7 @@ def test_pages_of_a_demo_sized_store(site):
         latest = db.latest_runs(scored=True)
         failed = db.runs(status="failed")
     assert len(latest) == len(DEMO_METHODS) * len(SCENES) + 2 * len(SCENES)  # two methods ran two seeds
-    expected = {"index.html", "bench.html", "history.html", *(f"table-{t}.html" for t in
+    expected = {"index.html", "bench.html", "history.html", "claims.html", *(f"table-{t}.html" for t in
                                               ("cambridge", "indoor6", "error_mask", "ablation", "prompts")),
                 *(f"scene-{s}.html" for s in SCENES), *(f"run-{i}.html" for i in latest["run_id"]),
                 *(f"run-{i}.html" for i in failed["run_id"])}

@@ -33,7 +33,7 @@ from scrbench.datasets.ace_layout import read_ace_scene
 from scrbench.datasets.check import check_scene
 from scrbench.datasets.download import get_dataset
 from scrbench.datasets.download.archives import check_archive, unpack_archive
-from scrbench.datasets.download.http import download, mirrored
+from scrbench.datasets.download.http import TransferLimits, download, mirrored
 from scrbench.datasets.download.manifest import MANIFEST_NAME
 from scrbench.datasets.download.pipeline import DOWNLOADS_DIR
 from scrbench.datasets.images import load_depth
@@ -604,3 +604,176 @@ def test_interrupted_prepare_resumes_from_the_unpacked_archive(server, cambridge
     assert not unpacked.exists()  # removed once the scene passed
     assert len(server.requests) == 1
     assert_cambridge_scene(root / "cambridge" / "ShopFacade", raw, height=108)
+
+
+# --------------------------------------------------------------------------------------------- hostile servers
+
+#: Small limits so that each hostile server costs the tests a fraction of a second.
+QUICK = TransferLimits(deadline=20.0, min_rate=0.0, rate_window=5.0, timeout=0.3)
+
+
+def _random(n: int, seed: int = 3) -> bytes:
+    return np.random.default_rng(seed).integers(0, 256, n, dtype=np.uint8).tobytes()
+
+
+def test_a_stall_mid_transfer_keeps_the_bytes_received(server, tmp_path):
+    """The server sends 100 kB, then nothing: the bytes are kept and the retry asks for the rest."""
+    data = _random(300_000)
+    server.files["/f.bin"] = data
+    server.stall_after = 100_000
+    fetched = download(server.url + "f.bin", tmp_path / "f.bin", progress=False, backoff=0, limits=QUICK)
+    assert (tmp_path / "f.bin").read_bytes() == data and fetched.attempts == 2
+    assert [r.range for r in server.requests] == [None, "bytes=100000-"]
+
+
+def test_a_stall_without_retries_says_the_byte_reached_and_keeps_it(server, tmp_path):
+    data = _random(300_000)
+    server.files["/f.bin"] = data
+    server.stall_after = 100_000
+    with pytest.raises(DataError, match=r"after 0 retries at byte 100000 of 300000 .*rerun to resume"):
+        download(server.url + "f.bin", tmp_path / "f.bin", progress=False, retries=0, limits=QUICK)
+    assert (tmp_path / "f.bin.part").read_bytes() == data[:100_000]
+    download(server.url + "f.bin", tmp_path / "f.bin", progress=False, limits=QUICK)
+    assert (tmp_path / "f.bin").read_bytes() == data and server.requests[-1].range == "bytes=100000-"
+
+
+def test_a_drip_below_the_minimum_rate_is_dropped_and_resumed(server, tmp_path):
+    data = _random(5000)
+    server.files["/f.bin"] = data
+    server.drip = 0.01  # ~100 bytes/s
+    slow = TransferLimits(deadline=20.0, min_rate=10_000, rate_window=0.2, timeout=1.0)
+    with pytest.raises(DataError, match=r"at byte \d+ of 5000 \(slower than 10000 bytes/s for"):
+        download(server.url + "f.bin", tmp_path / "f.bin", progress=False, retries=0, limits=slow)
+    kept = (tmp_path / "f.bin.part").stat().st_size
+    assert 0 < kept < 5000
+    server.drip = None
+    download(server.url + "f.bin", tmp_path / "f.bin", progress=False, limits=slow)
+    assert (tmp_path / "f.bin").read_bytes() == data and server.requests[-1].range == f"bytes={kept}-"
+
+
+@pytest.mark.parametrize("stall", [False, True])
+def test_the_deadline_bounds_every_transfer_all_retries_included(server, tmp_path, stall):
+    data = _random(5000)
+    server.files["/f.bin"] = data
+    if stall:
+        server.stall_after, server.stalls = 10, 1000
+    else:
+        server.drip = 0.01
+    limits = TransferLimits(deadline=0.4, min_rate=0.0, rate_window=5.0, timeout=0.2)
+    with pytest.raises(DataError, match=r"did not finish within its 0.4 s deadline \(--deadline\), at byte \d+"):
+        download(server.url + "f.bin", tmp_path / "f.bin", progress=False, retries=100, backoff=0, limits=limits)
+    assert (tmp_path / "f.bin.part").stat().st_size > 0
+
+
+def test_deadline_option_on_the_command_line(server, cambridge, tmp_path, capsys):
+    _, data = cambridge
+    server.files[url_path("cambridge", "ShopFacade")] = data
+    server.drip = 0.01
+    root = tmp_path / "data"
+    assert run_download(root, "cambridge", "--scenes", "ShopFacade", "--mirror", server.url, "--deadline", "0.3") == 2
+    err = _error_lines(capsys.readouterr().err)
+    assert len(err.splitlines()) == 1 and "0.3 s deadline (--deadline)" in err
+    assert (root / DOWNLOADS_DIR / "cambridge" / "ShopFacade.zip.part").stat().st_size > 0
+
+
+def test_a_redirect_to_another_host_is_recorded_with_the_scene(server, cambridge, tmp_path, capsys):
+    raw, data = cambridge
+    path = url_path("cambridge", "ShopFacade")
+    with ArchiveServer() as other:
+        other.files["/elsewhere/ShopFacade.zip"] = data
+        server.redirects[path] = other.url + "elsewhere/ShopFacade.zip"
+        root = tmp_path / "data"
+        assert run_download(root, "cambridge", "--scenes", "ShopFacade", "--mirror", server.url,
+                            "--height", "108") == 0
+    final = other.url + "elsewhere/ShopFacade.zip"
+    assert f"redirected to {final}" in capsys.readouterr().err
+    meta = read_ace_scene(root / "cambridge" / "ShopFacade").metadata
+    assert meta["source"] == server.url + path.lstrip("/") and meta["redirected_to"] == final
+    entry = json.loads((root / MANIFEST_NAME).read_text())["archives"]["cambridge/ShopFacade.zip"]
+    assert entry["redirected_to"] == final
+    assert_cambridge_scene(root / "cambridge" / "ShopFacade", raw, height=108)
+
+
+def test_a_redirect_away_from_http_is_refused(server, tmp_path):
+    server.redirects["/f.bin"] = "ftp://127.0.0.1/f.bin"
+    with pytest.raises(DataError, match=r"redirected to 'ftp://127.0.0.1/f.bin', which is not an http\(s\) URL"):
+        download(server.url + "f.bin", tmp_path / "f.bin", progress=False, limits=QUICK)
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_manifest_read_modify_write_keeps_both_checksums(tmp_path):
+    """Two downloads that loaded the manifest before either recorded: both entries survive."""
+    from scrbench.datasets.download.manifest import Manifest
+
+    (tmp_path / "a.zip").write_bytes(b"a")
+    (tmp_path / "b.zip").write_bytes(b"bb")
+    first, second = Manifest.load(tmp_path), Manifest.load(tmp_path)
+    first.record("cambridge/a.zip", tmp_path / "a.zip", "1" * 64, "src-a")
+    second.record("cambridge/b.zip", tmp_path / "b.zip", "2" * 64, "src-b")
+    assert sorted(json.loads((tmp_path / MANIFEST_NAME).read_text())["archives"]) == ["cambridge/a.zip",
+                                                                                       "cambridge/b.zip"]
+    with pytest.raises(DataError, match="by another download meanwhile"):
+        Manifest(tmp_path / MANIFEST_NAME).record("cambridge/a.zip", tmp_path / "a.zip", "3" * 64, "src-c")
+
+
+def _record_many(root: str, prefix: str, n: int) -> None:
+    from scrbench.datasets.download.manifest import Manifest
+
+    for i in range(n):
+        Manifest.load(Path(root)).record(f"{prefix}/{i}.zip", Path(root) / "a.zip", f"{i:064d}", prefix)
+
+
+def test_concurrent_processes_keep_every_checksum(tmp_path):
+    import multiprocessing
+
+    (tmp_path / "a.zip").write_bytes(b"a")
+    ctx = multiprocessing.get_context("fork")
+    procs = [ctx.Process(target=_record_many, args=(str(tmp_path), name, 25)) for name in ("cambridge", "7scenes")]
+    for proc in procs:
+        proc.start()
+    for proc in procs:
+        proc.join(60)
+        assert proc.exitcode == 0
+    archives = json.loads((tmp_path / MANIFEST_NAME).read_text())["archives"]
+    assert len(archives) == 50
+
+
+def test_a_full_disk_names_the_file_and_leaves_no_empty_part(server, tmp_path, monkeypatch):
+    import errno
+
+    import scrbench.datasets.download.http as http
+
+    server.files["/f.bin"] = _random(100_000)
+    real_open = open
+
+    def full_open(path, mode="r", *args, **kwargs):
+        fh = real_open(path, mode, *args, **kwargs)
+        if str(path).endswith(".part") and ("a" in mode or "w" in mode):
+            def write(_data):
+                raise OSError(errno.ENOSPC, "No space left on device")
+            fh.write = write
+        return fh
+
+    monkeypatch.setattr(http, "open", full_open, raising=False)
+    with pytest.raises(DataError, match=r"f\.bin\.part: cannot write the download \(disk full\) at byte 0$"):
+        download(server.url + "f.bin", tmp_path / "f.bin", progress=False, limits=QUICK)
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_a_real_full_disk_leaves_no_empty_part(server, tmp_path):
+    """On a tiny tmpfs, filled first (skipped where mounting is not allowed)."""
+    import subprocess
+
+    from test_reliability_faults import _fill, _tmpfs
+
+    disk = tmp_path / "tiny"
+    if not _tmpfs(disk, "256k"):
+        pytest.skip("cannot mount a small tmpfs here (needs root and mount)")
+    try:
+        server.files["/f.bin"] = _random(100_000)
+        _fill(disk)
+        with pytest.raises(DataError, match=r"f\.bin\.part(\.json)?: cannot write .*\(disk full\)"):
+            download(server.url + "f.bin", disk / "f.bin", progress=False, limits=QUICK)
+        assert sorted(p.name for p in disk.iterdir()) == ["filler"]
+    finally:
+        subprocess.run(["umount", str(disk)], check=True)

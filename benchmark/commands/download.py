@@ -47,14 +47,20 @@ def _size(ctx: click.Context, param: click.Parameter, value: str | None) -> int 
               help="Most bytes one archive may unpack, e.g. 64G (default: the dataset's, docs/datasets.md).")
 @click.option("--max-ratio", type=click.FloatRange(min=1.0), metavar="N",
               help="Most times a member may inflate its compressed size (default: 100).")
+@click.option("--deadline", type=click.FloatRange(min=0, min_open=True), default=24 * 3600.0, show_default=True,
+              metavar="SECONDS", help="Most seconds one archive's download may take, all retries included.")
+@click.option("--min-rate", callback=_size, default="1K", show_default=True, metavar="BYTES",
+              help="Slowest rate kept up, bytes/s over 60 s (e.g. 10K); a slower connection is resumed anew.")
 @click.option("--list", "list_only", is_flag=True, help="List the datasets, their scenes and sources.")
 @quiet_option()
 def download(dataset: str | None, scenes: tuple[str, ...], data_root: Path | None, mirror: str | None,
              archives: tuple[Path, ...], from_dir: Path | None, force: bool, height: int, depth: bool,
-             keep_raw: bool, max_unpacked: int | None, max_ratio: float | None, list_only: bool) -> None:
+             keep_raw: bool, max_unpacked: int | None, max_ratio: float | None, deadline: float, min_rate: int,
+             list_only: bool) -> None:
     """Download DATASET (cambridge, 7scenes, 12scenes, indoor6, wayspots) and prepare its scenes."""
     from scrbench.datasets.download import DATASET_NAMES, DownloadOptions, download_dataset, get_dataset
     from scrbench.datasets.download.catalog import PrepareOptions
+    from scrbench.datasets.download.http import TransferLimits
     from scrbench.errors import ScrbenchError
 
     if list_only:
@@ -74,6 +80,7 @@ def download(dataset: str | None, scenes: tuple[str, ...], data_root: Path | Non
         keep_raw=keep_raw,
         max_unpacked=max_unpacked,
         max_ratio=max_ratio,
+        transfer=TransferLimits(deadline=deadline, min_rate=float(min_rate)),
         prepare=PrepareOptions(height=height, depth=depth),
     )
     outcomes = download_dataset(dataset, list(scenes) or None, options, echo=lambda m: click.echo(m, err=True))

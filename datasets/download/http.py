@@ -6,6 +6,16 @@ Range request, and trusts the answer only when the server replies 206 with a Con
 starts at the byte reached (and, via If-Range, only for the same remote file); any other answer
 restarts the file from zero. The announced size (Content-Length, or Content-Range's total) is
 checked at the end.
+
+What arrived is kept: the body is read with ``read1`` (whatever the socket has, never a fixed-size
+block that a stall would throw away) and flushed to the part file as it comes, so a stalled or
+dropped connection resumes at the last byte received. Every transfer is bounded in time
+(``TransferLimits``): an overall deadline over all its connections, and a minimum rate over a
+sliding window, so a server that drips a byte a second is dropped (and resumed) rather than waited
+for; a stall is caught by the socket timeout, never longer than the window. Redirects are followed
+to http(s) URLs only, and the URL the bytes finally came from is returned, so that a redirect to
+another host is recorded with the scene. A failed write (a full disk) is one line naming the part
+file, and an empty part file is never left behind.
 """
 
 from __future__ import annotations
@@ -23,6 +33,7 @@ from typing import Any
 from urllib.parse import urlsplit, urlunsplit
 
 from scrbench.errors import DataError, ScrbenchError
+from scrbench.files import atomic_write_text, ensure_folder, os_cause
 from scrbench.progress import progress_bar
 from scrbench.version import __version__
 
@@ -50,14 +61,82 @@ def mirrored(url: str, mirror: str | None) -> str:
     return urlunsplit((base.scheme, base.netloc, base.path.rstrip("/") + original.path, original.query, ""))
 
 
+@dataclass(frozen=True)
+class TransferLimits:
+    """How long a download may take. ``deadline``: seconds for the whole download, every connection
+    and wait included (None: none). ``min_rate``: bytes per second, averaged over ``rate_window``
+    seconds of one connection; a slower connection is dropped and resumed (it counts as a retry).
+    ``timeout``: the longest wait for a connection or for the next bytes (capped by the window)."""
+
+    deadline: float | None = 24 * 3600.0
+    min_rate: float = 1024.0
+    rate_window: float = 60.0
+    timeout: float = 60.0
+
+    def __post_init__(self) -> None:
+        if (self.deadline is not None and not self.deadline > 0) or self.min_rate < 0 or not self.rate_window > 0 \
+                or not self.timeout > 0:
+            raise ValueError(f"transfer limits must be positive, got {self}")
+
+
 @dataclass
 class Fetched:
-    """What a download did: bytes taken over from an earlier partial file, and connection attempts."""
+    """What a download did: bytes taken over from an earlier partial file, connection attempts, and
+    the URL the bytes came from (after redirects)."""
 
     path: Path
     size: int
     resumed_from: int
     attempts: int
+    final_url: str = ""
+
+
+class _TooSlow(Exception):
+    """A connection fell below the minimum rate: dropped and resumed like a lost one."""
+
+
+class _Redirects(urllib.request.HTTPRedirectHandler):
+    """Follow redirects to http(s) URLs only (urllib would also follow one to ftp)."""
+
+    def redirect_request(self, req, fp, code, msg, headers, newurl):  # type: ignore[no-untyped-def]
+        if urlsplit(newurl).scheme not in ("http", "https"):
+            raise DataError(req.full_url, f"redirected to {newurl!r}, which is not an http(s) URL; refused")
+        return super().redirect_request(req, fp, code, msg, headers, newurl)
+
+
+_OPENER = urllib.request.build_opener(_Redirects())
+
+
+class _Pace:
+    """The deadline of a whole download and the rate of one connection."""
+
+    def __init__(self, limits: TransferLimits, deadline_at: float | None):
+        self.limits, self.deadline_at = limits, deadline_at
+        self.window_start, self.window_bytes = time.monotonic(), 0
+
+    def remaining(self) -> float | None:
+        return None if self.deadline_at is None else self.deadline_at - time.monotonic()
+
+    def socket_timeout(self) -> float:
+        """The longest a single wait may take: never past the window (a stall is a slow connection)
+        nor past the deadline."""
+        wait = min(self.limits.timeout, self.limits.rate_window)
+        left = self.remaining()
+        return max(0.01, wait if left is None else min(wait, left))
+
+    def expired(self) -> bool:
+        left = self.remaining()
+        return left is not None and left <= 0
+
+    def add(self, n_bytes: int) -> None:
+        """Count bytes received; ``_TooSlow`` when the last full window was below the minimum rate."""
+        self.window_bytes += n_bytes
+        now = time.monotonic()
+        elapsed = now - self.window_start
+        if elapsed >= self.limits.rate_window:
+            if self.window_bytes < self.limits.min_rate * elapsed:
+                raise _TooSlow(f"slower than {self.limits.min_rate:g} bytes/s for {elapsed:.3g} s")
+            self.window_start, self.window_bytes = now, 0
 
 
 def _part_paths(dest: Path) -> tuple[Path, Path]:
@@ -99,23 +178,40 @@ def download(
     progress: bool = True,
     retries: int = 5,
     backoff: float = 1.0,
-    timeout: float = 60.0,
+    limits: TransferLimits | None = None,
 ) -> Fetched:
     """Download ``url`` to ``dest`` (see the module docstring); a DataError naming the URL on failure.
 
-    ``retries`` counts reconnections after a dropped connection or a restart; the n-th waits
-    ``backoff * (n - 1)`` seconds (the first is immediate). An interrupted download keeps its
-    ``.part`` file, so rerunning resumes it.
+    ``retries`` counts reconnections after a dropped, stalled or too slow connection or a restart;
+    the n-th waits ``backoff * (n - 1)`` seconds (the first is immediate). An interrupted download
+    keeps its ``.part`` file (unless empty), so rerunning resumes it.
     """
     dest = Path(dest)
-    dest.parent.mkdir(parents=True, exist_ok=True)
+    limits = limits or TransferLimits()
+    ensure_folder(dest.parent, "download folder")
     part, state_path = _part_paths(dest)
+    started = time.monotonic()
+    deadline_at = None if limits.deadline is None else started + limits.deadline
+    try:
+        return _download(url, dest, part, state_path, progress, retries, backoff, limits, deadline_at)
+    except BaseException:
+        # A partial download is kept for the next run, an empty one is not.
+        if not part.exists() or part.stat().st_size == 0:
+            _discard(part, state_path)
+        raise
+
+
+def _download(url: str, dest: Path, part: Path, state_path: Path, progress: bool, retries: int, backoff: float,
+              limits: TransferLimits, deadline_at: float | None) -> Fetched:
+    """The loop of ``download`` (which cleans up after it)."""
     state = _load_state(state_path, url)
     if not state:
         part.unlink(missing_ok=True)
     resumed_from = part.stat().st_size if part.exists() else 0
     total: int | None = state.get("total")
     attempts = 0
+    final_url = url
+    deadline = _Pace(limits, deadline_at)
     bar = progress_bar(total=total, initial=resumed_from, unit="B", unit_scale=True, unit_divisor=1024,
                        desc=dest.name, disable=not progress, leave=False)
 
@@ -124,11 +220,22 @@ def download(
         if restart:
             part.unlink(missing_ok=True)
             bar.reset(total=total)
+        have = part.stat().st_size if part.exists() else 0
         if attempts > retries:
-            have = part.stat().st_size if part.exists() else 0
             raise DataError(url, f"download failed after {retries} retries at byte {have}"
                                  f"{f' of {total}' if total else ''} ({reason}); rerun to resume")
-        time.sleep(backoff * max(0, attempts - 1))
+        wait = backoff * max(0, attempts - 1)
+        left = deadline.remaining()
+        if left is not None and left <= wait:
+            raise DataError(url, f"download did not finish within its {limits.deadline:g} s deadline "
+                                 f"(--deadline), at byte {have}{f' of {total}' if total else ''} ({reason}); "
+                                 "rerun to resume")
+        time.sleep(wait)
+
+    def write_error(exc: OSError) -> DataError:
+        have = part.stat().st_size if part.exists() else 0
+        return DataError(part, f"cannot write the download ({os_cause(exc)}) at byte {have}"
+                               f"{'; rerun to resume' if have else ''}")
 
     try:
         while True:
@@ -140,8 +247,9 @@ def download(
                 validator = state.get("etag") or state.get("last_modified")
                 if validator:
                     headers["If-Range"] = validator
+            pace = _Pace(limits, deadline_at)
             try:
-                response = urllib.request.urlopen(urllib.request.Request(url, headers=headers), timeout=timeout)
+                response = _OPENER.open(urllib.request.Request(url, headers=headers), timeout=pace.socket_timeout())
             except urllib.error.HTTPError as exc:
                 if exc.code == 416 and have:
                     match = _UNSATISFIED_RANGE.match((exc.headers.get("Content-Range") or "").strip())
@@ -163,6 +271,7 @@ def download(
                 continue
 
             with response:
+                final_url = response.geturl()
                 status = response.status
                 if status == 206:
                     content_range = _content_range(response.headers.get("Content-Range"))
@@ -191,24 +300,45 @@ def download(
                 total = announced if announced is not None else total
                 state = {"url": url, "total": total, "etag": response.headers.get("ETag"),
                          "last_modified": response.headers.get("Last-Modified")}
-                state_path.write_text(json.dumps(state))
+                atomic_write_text(state_path, json.dumps(state))
                 if bar.total != total:
                     bar.total = total
                     bar.refresh()
-                dropped: BaseException | None = None
-                with open(part, mode) as fh:  # a failing write (disk full) is no reason to retry
+                dropped: str | None = None
+                try:
+                    fh = open(part, mode)  # noqa: SIM115 - opened apart, so a failure names the part file
+                except OSError as exc:
+                    raise write_error(exc) from None
+                with fh:  # a failing write (disk full) is no reason to retry
                     while True:
                         try:
-                            chunk = response.read(CHUNK_SIZE)
+                            chunk = response.read1(CHUNK_SIZE)
                         except _TRANSIENT as exc:
-                            dropped = exc
+                            dropped = f"connection dropped: {exc.__class__.__name__}"
                             break
                         if not chunk:
                             break
-                        fh.write(chunk)
+                        try:
+                            fh.write(chunk)
+                            fh.flush()  # what arrived survives a stall, a drop, a kill
+                        except OSError as exc:
+                            raise write_error(exc) from None
                         bar.update(len(chunk))
+                        if deadline.expired():
+                            dropped = "deadline"
+                            break
+                        try:
+                            pace.add(len(chunk))
+                        except _TooSlow as exc:
+                            dropped = str(exc)
+                            break
+                if dropped == "deadline":
+                    have = part.stat().st_size
+                    raise DataError(url, f"download did not finish within its {limits.deadline:g} s deadline "
+                                         f"(--deadline), at byte {have}{f' of {total}' if total else ''}; "
+                                         "rerun to resume")
                 if dropped is not None:
-                    retry(f"connection dropped: {dropped.__class__.__name__}")
+                    retry(dropped)
                     continue
             have = part.stat().st_size if part.exists() else 0
             if total is None or have == total:
@@ -220,6 +350,8 @@ def download(
     finally:
         bar.close()
     size = part.stat().st_size if part.exists() else 0
+    if not part.exists():  # a whole, empty remote file
+        part.touch()
     os.replace(part, dest)
     state_path.unlink(missing_ok=True)
-    return Fetched(path=dest, size=size, resumed_from=resumed_from, attempts=attempts)
+    return Fetched(path=dest, size=size, resumed_from=resumed_from, attempts=attempts, final_url=final_url)

@@ -4,6 +4,10 @@ The datasets publish no checksums, so the first archive that unpacks, prepares a
 ``scrbench check`` is recorded in ``<data-root>/.scrbench-checksums.json``; every later use of an
 archive of that name (a fresh download, a cached one, a local copy) must match it. A mismatch
 means a corrupt or changed file, and is an error rather than a silent re-record.
+
+Several downloads may share one data root at once (two scenes fetched in two shells), so an entry
+is recorded under an exclusive lock (``.scrbench-checksums.json.lock``) by reading the file again,
+adding the entry and replacing the file atomically: each keeps the other's checksums.
 """
 
 from __future__ import annotations
@@ -14,7 +18,7 @@ from pathlib import Path
 from typing import Any
 
 from scrbench.errors import DataError
-from scrbench.files import atomic_write_bytes
+from scrbench.files import atomic_write_bytes, exclusive_lock
 from scrbench.fingerprints import sha256_of
 
 MANIFEST_NAME = ".scrbench-checksums.json"
@@ -60,10 +64,20 @@ class Manifest:
                                   f"recorded for {key} in {self.path}")
         return digest
 
-    def record(self, key: str, file: Path, digest: str, source: str) -> None:
-        """Add an entry (kept as it is when already there) and save the manifest atomically."""
-        if key in self.archives:
-            return
-        self.archives[key] = {"sha256": digest, "size": Path(file).stat().st_size, "source": source}
-        text = json.dumps({"version": _VERSION, "archives": self.archives}, indent=2, sort_keys=True) + "\n"
-        atomic_write_bytes(self.path, text.encode())
+    def record(self, key: str, file: Path, digest: str, source: str, **extra: str) -> None:
+        """Add an entry (``extra``: more facts of its source, e.g. ``redirected_to``) and save the
+        manifest, read again under the lock so that concurrent downloads keep each other's entries.
+        An entry already there is kept; a different checksum for it is an error."""
+        with exclusive_lock(self.path.with_name(self.path.name + ".lock")):
+            current = Manifest.load(self.path.parent)
+            entry = current.archives.get(key)
+            if entry is not None:
+                self.archives = current.archives
+                if entry["sha256"] != digest:
+                    raise DataError(file, f"sha256 {digest[:12]}... differs from the {entry['sha256'][:12]}... "
+                                          f"recorded for {key} in {self.path} (by another download meanwhile)")
+                return
+            current.archives[key] = {"sha256": digest, "size": Path(file).stat().st_size, "source": source, **extra}
+            text = json.dumps({"version": _VERSION, "archives": current.archives}, indent=2, sort_keys=True) + "\n"
+            atomic_write_bytes(self.path, text.encode())
+            self.archives = current.archives

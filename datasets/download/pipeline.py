@@ -34,7 +34,7 @@ from scrbench.datasets.download.archives import (
     unpack_archive,
 )
 from scrbench.datasets.download.catalog import Archive, DatasetSpec, PrepareOptions, get_dataset, resolve_scenes
-from scrbench.datasets.download.http import download, mirrored
+from scrbench.datasets.download.http import TransferLimits, download, mirrored
 from scrbench.datasets.download.manifest import Manifest
 from scrbench.defaults import MIRROR_ENV
 from scrbench.errors import DataError, ScrbenchError
@@ -62,6 +62,9 @@ class DownloadOptions:
     #: dataset's default, ``DatasetSpec.unpack_limits``).
     max_unpacked: int | None = None
     max_ratio: float | None = None
+    #: Seconds one archive's download may take in all, and the slowest rate kept up (bytes/s over
+    #: ``TransferLimits.rate_window``); see ``http.TransferLimits``.
+    transfer: TransferLimits = field(default_factory=TransferLimits)
 
 
 @dataclass
@@ -122,6 +125,8 @@ class Downloader:
         if options.max_ratio is not None:
             limits = dataclasses.replace(limits, max_ratio=options.max_ratio)
         self.limits: UnpackLimits = limits
+        #: Archive file name -> the URL its bytes came from, when a redirect led elsewhere.
+        self.redirected: dict[str, str] = {}
 
     # ------------------------------------------------------------------ archives
 
@@ -157,10 +162,14 @@ class Downloader:
             return dest, url, True
         self.echo(f"{archive.filename}: downloading {url}")
         fetched = download(url, dest, progress=self.opts.prepare.progress, retries=self.opts.retries,
+                           limits=self.opts.transfer,
                            backoff=self.opts.backoff)
         notes = [f"resumed an earlier download at byte {fetched.resumed_from}"] if fetched.resumed_from else []
         if fetched.attempts > 1:
             notes.append(f"{fetched.attempts} connections")
+        if fetched.final_url and fetched.final_url != url:
+            self.redirected[archive.filename] = fetched.final_url
+            notes.append(f"redirected to {fetched.final_url}")
         self.echo(f"{archive.filename}: {fetched.size} bytes" + (f" ({', '.join(notes)})" if notes else ""))
         return dest, url, True
 
@@ -231,6 +240,11 @@ class Downloader:
         raise DataError(self._archive_label(archive), f"no {self.spec.title} scene {scene!r} in the archive "
                                                       f"(looked for a folder named {' or '.join(names)})")
 
+    def _redirect(self, archive: Archive) -> dict[str, str]:
+        """``{"redirected_to": URL}`` when the archive's bytes came from another URL than asked."""
+        final = self.redirected.get(archive.filename)
+        return {"redirected_to": final} if final else {}
+
     def _one_scene(self, archive: Archive) -> bool:
         return sum(self.spec.archive(s).filename == archive.filename for s in self.spec.scenes) == 1
 
@@ -284,10 +298,10 @@ class Downloader:
                                      f"first: {result.problems[0]})")
             # The unpacked folder prepare read from is temporary: name the archive instead.
             meta = json.loads((out / METADATA_FILE).read_text())
-            write_scene_metadata(out, {**meta, "source": source, "archive": key})
+            write_scene_metadata(out, {**meta, "source": source, "archive": key, **self._redirect(archive)})
             self.echo(f"{self.spec.name}/{scene}: prepared and checked ({'; '.join(report.lines())})")
             outcomes.append(SceneOutcome(self.spec.name, scene, out, "prepared", report.lines()))
-        self.manifest.record(key, path, digest, source)
+        self.manifest.record(key, path, digest, source, **self._redirect(archive))
         if not self.opts.keep_raw:
             shutil.rmtree(unpacked, ignore_errors=True)
         return outcomes

@@ -338,7 +338,8 @@ def store_imported(store, scene: Scene, imported: ImportedPoses, method: str = "
         code_version=__version__, device="external", host=this_host(), backbone=None,
         started_at=now, finished_at=now, status="done",
         scene_path=None if scene.root is None else str(scene.root),
-        extra={"n_missing": len(imported.missing), "missing": imported.missing[:100], HARNESS_KEY: harness_info()},
+        extra={"n_missing": len(imported.missing), "missing": imported.missing[:100], HARNESS_KEY: harness_info(),
+               "gt_source": scene.metadata.get("gt_source")},
         scene_fingerprint=_fingerprint(scene),
     )
     return store.record(run, imported.results, imported.summary)

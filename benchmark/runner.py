@@ -268,6 +268,7 @@ def _run_job(job: Job, phase: PhaseCallback | None = None) -> dict[str, Any]:
         results = QueryResults.from_estimates([f.id for f in scene.queries], stack_poses(scene.queries), estimates)
         summary = summarize_with_ci(*results.errors(), query_seconds=results.seconds)
         record.update(status="done", extra={"model_meta": jsonable(model.meta), HARNESS_KEY: harness_info()})
+        record["extra"]["gt_source"] = scene.metadata.get("gt_source")  # the tables' scene headers show it
         if cache is not None:
             record["extra"]["cache"] = cache.summary()
         if degraded is not None:

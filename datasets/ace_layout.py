@@ -19,6 +19,7 @@ raises the first one.
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 import os
@@ -39,7 +40,7 @@ from scrbench.datasets.frame_names import (
     parse_source_names,
 )
 from scrbench.datasets.images import depth_millimetres
-from scrbench.datasets.poses import validate_pose
+from scrbench.datasets.poses import PgtEntry, match_pgt, validate_pose
 from scrbench.datasets.scene import Frame, Scene, validate_intrinsics
 from scrbench.errors import DataError, ScrbenchError
 from scrbench.files import atomic_write_bytes, os_cause, read_regular_text
@@ -457,6 +458,32 @@ class PlannedFrame:
     copy_source: Path | None = None
     load_depth: Callable[[], np.ndarray] | None = None
     source_name: str | None = None
+
+
+#: The reason ``apply_pgt`` gives for the frames it leaves out.
+NO_PGT_POSE = "no pseudo-ground-truth pose"
+
+
+def apply_pgt(frames: list[PlannedFrame], entries: list[PgtEntry]) -> tuple[list[PlannedFrame], dict[str, int]]:
+    """Planned frames with the poses (and focal lengths, when given) of pseudo-ground-truth lines, as
+    7-Scenes and 12-Scenes prepare them from the "Limits of Pseudo Ground Truth" release: each line
+    finds its frame by the one frame-name rule (``datasets.frame_names``); frames no line names are
+    dropped and counted; lines that name no frame of the raw scene are ignored (a release file lists
+    every sequence), unless no line names any, which means the wrong files."""
+    matched, _unknown = match_pgt(frames, entries)
+    if entries and not matched:
+        raise DataError(entries[0].where, f"no line of the pseudo-ground-truth file(s) names a frame of this scene "
+                                          f"(first line: {entries[0].name!r})")
+    out = []
+    for frame in frames:
+        entry = matched.get(frame.stem)
+        if entry is None:
+            continue
+        K = frame.K.copy()
+        if entry.focal is not None:  # the release's focal is for the image as stored (raw resolution)
+            K[0, 0] = K[1, 1] = entry.focal
+        out.append(dataclasses.replace(frame, cam_to_world=entry.cam_to_world, K=K))
+    return out, {NO_PGT_POSE: len(frames) - len(out)}
 
 
 @dataclass

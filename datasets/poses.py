@@ -6,16 +6,22 @@ camera-to-world with OpenCV camera axes (x right, y down, z forward); quaternion
 
 from __future__ import annotations
 
+from collections.abc import Iterable, Sequence
+from dataclasses import dataclass
 from pathlib import Path
+from types import SimpleNamespace
 
 import numpy as np
 from scipy.spatial.transform import Rotation
 
 from scrbench.errors import DataError
+from scrbench.files import read_regular_text
 
 #: Largest allowed |R^T R - I| entry and |det R - 1|. Pose files store 6-9 decimals; 1e-4 accepts
 #: them and rejects matrices that are not rotations (scaled, sheared, reflected).
 ROTATION_TOLERANCE = 1e-4
+#: Largest pseudo-ground-truth file read (``read_pgt_lines``).
+MAX_PGT_BYTES = 64 << 20
 
 
 def validate_rotation(R: np.ndarray, source: str | Path | None) -> None:
@@ -88,3 +94,97 @@ def quaternions_to_matrices(q_wxyz: np.ndarray) -> np.ndarray:
     if not len(q):
         return np.zeros((0, 3, 3))
     return Rotation.from_quat(q[:, [1, 2, 3, 0]]).as_matrix()
+
+
+# -- pseudo ground truth in the format of the "Limits of Pseudo Ground Truth" release --------------------
+
+
+@dataclass(frozen=True)
+class PgtEntry:
+    """One line of a pseudo-ground-truth file: the image's name as written, its camera-to-world
+    pose, the focal length in px it gives (None without one) and where the line stands."""
+
+    name: str
+    cam_to_world: np.ndarray
+    focal: float | None
+    where: str
+
+
+def read_pgt_lines(paths: Iterable[Path]) -> list[PgtEntry]:
+    """The lines of pseudo-ground-truth files (``rgb_file qw qx qy qz tx ty tz [f]``: world-to-camera,
+    ``p_cam = R(q) p_world + t``, quaternion w first, ``f`` the RGB focal length in px), as the
+    release writes them for 7-Scenes and 12-Scenes, train and test files alike. A file without a
+    line, a malformed line or a bad pose is a DataError naming the file and line."""
+    entries: list[PgtEntry] = []
+    for path in paths:
+        count = 0
+        # a release file holds one line per image: 7,000 lines (redkitchen's train) are about 700 kB
+        for line_no, line in enumerate(read_regular_text(Path(path), MAX_PGT_BYTES).splitlines(), start=1):
+            fields = line.split()
+            if not fields or fields[0].startswith("#"):
+                continue
+            where = f"{path}:{line_no}"
+            if len(fields) not in (8, 9):
+                raise DataError(where, f"expected 'IMAGE QW QX QY QZ TX TY TZ [F]' (8 or 9 fields), got {len(fields)}")
+            try:
+                values = np.array([float(v) for v in fields[1:]])
+            except ValueError:
+                raise DataError(where, "non-numeric value in the pose") from None
+            if not np.all(np.isfinite(values)):
+                raise DataError(where, "pose has NaN or infinite values")
+            if np.linalg.norm(values[:4]) < 1e-6:
+                raise DataError(where, "quaternion has zero length")
+            focal = float(values[7]) if len(values) == 8 else None
+            if focal is not None and focal <= 0:
+                raise DataError(where, f"focal length must be positive, got {focal:g}")
+            world_to_cam = pose_from(quaternion_to_matrix(values[:4]), values[4:7])
+            entries.append(PgtEntry(fields[0], validate_pose(invert_pose(world_to_cam), where), focal, where))
+            count += 1
+        if count == 0:
+            raise DataError(path, "no poses listed")
+    return entries
+
+
+def match_pgt(frames: Sequence, entries: Sequence[PgtEntry]) -> tuple[dict[str, PgtEntry], int]:
+    """stem -> its pseudo-ground-truth entry, for planned frames (``ace_layout.PlannedFrame``), by the one
+    frame-name rule (``datasets.frame_names``); and the number of lines that name no frame of the raw
+    scene (a release file lists every sequence; the raw folder may hold fewer). A line naming two
+    frames, or a frame named twice, is a DataError naming the line."""
+    from scrbench.datasets.frame_names import FrameIndex
+
+    named = [SimpleNamespace(id=f.stem, image=Path(f.source_name or f.stem), source_name=f.source_name)
+             for f in frames]
+    index = FrameIndex(named)
+    matched: dict[str, PgtEntry] = {}
+    unknown = 0
+    for entry in entries:
+        hit = index.lookup(entry.name)
+        if not hit:
+            unknown += 1
+            continue
+        stem = index.find(entry.name, entry.where).id  # raises when the name is ambiguous
+        if stem in matched:
+            raise DataError(entry.where, f"frame {entry.name!r} already listed in {matched[stem].where}")
+        matched[stem] = entry
+    return matched, unknown
+
+
+#: The two pseudo ground truths of 7-Scenes and 12-Scenes (``gt_source`` in scene.json): the poses as the
+#: datasets ship them (depth-based SLAM: KinectFusion, BundleFusion) and the release's SfM poses.
+GT_DSLAM = "D-SLAM"
+GT_SFM = "SfM"
+_GT_FOLDERS = {"sfm": GT_SFM, "dslam": GT_DSLAM}
+
+
+def pgt_source(paths: Sequence[Path], given: str | None = None) -> str:
+    """Which pseudo ground truth pose files hold: ``given``, else what their folder says in the
+    release's layout (``pgt/sfm/...`` or ``pgt/dslam/...``), else SfM (what such files usually are)."""
+    if given:
+        return given
+    found = {_GT_FOLDERS[part.lower()] for p in paths for part in Path(p).parts if part.lower() in _GT_FOLDERS}
+    return found.pop() if len(found) == 1 else GT_SFM
+
+
+def gt_slug(gt_source: str) -> str:
+    """``SfM`` -> ``sfm``, ``D-SLAM`` -> ``dslam``: the suffix of a scene's default name under that ground truth."""
+    return "".join(ch for ch in gt_source.lower() if ch.isalnum()) or "gt"

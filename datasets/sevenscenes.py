@@ -13,8 +13,9 @@ Pose variants (``PoseVariant``):
 - ``original``: the poses as shipped (they track the depth sensor);
 - ``calibrated``: registered to the RGB sensor with the published depth-to-RGB extrinsics (the
   variant ACE's setup calls "calibrated");
-- ``pgt``: pseudo ground truth from SfM, read from user-supplied files in the format of the
-  "Limits of Pseudo Ground Truth" release (see ``read_pgt_poses``); frames without a pgt pose are
+- ``pgt``: pseudo ground truth read from files in the format of the "Limits of Pseudo Ground
+  Truth" release (``datasets.poses.read_pgt_lines``; its SfM poses, or its D-SLAM ones in the same
+  format), each line finding its frame by the one frame-name rule; frames without a pose are
   dropped and counted. A focal length given in the file replaces the 525 px default.
 
 Depth maps are kept on request (``depth=True``), converted to the ACE layout's convention (0 = no
@@ -30,18 +31,25 @@ from enum import Enum
 from pathlib import Path
 
 import numpy as np
-from scipy.spatial.transform import Rotation
 
 from scrbench.datasets.ace_layout import (
     PlannedFrame,
     PrepareReport,
+    apply_pgt,
     image_size,
     prepare_from,
     read_pose_file,
     read_text_lines,
 )
 from scrbench.datasets.images import DEPTH_SCALE, load_depth, load_rgb
-from scrbench.datasets.poses import invert_pose, validate_pose
+from scrbench.datasets.poses import (
+    GT_DSLAM,
+    gt_slug,
+    invert_pose,
+    pgt_source,
+    read_pgt_lines,
+    validate_pose,
+)
 from scrbench.errors import DataError
 
 SPLIT_FILES = {"train": "TrainSplit.txt", "test": "TestSplit.txt"}
@@ -87,58 +95,6 @@ def read_split_file(path: Path) -> list[str]:
     return sequences
 
 
-def _base_name(name: str) -> str:
-    """``seq-01/frame-000000.color.png`` -> ``seq-01/frame-000000`` (the pgt files' key)."""
-    name = name.replace("\\", "/")
-    folder, _, file = name.rpartition("/")
-    stem = file.split(".")[0]
-    return f"{folder}/{stem}" if folder else stem
-
-
-def read_pgt_poses(paths: Iterable[Path]) -> dict[str, tuple[np.ndarray, float | None]]:
-    """``seq-NN/frame-NNNNNN`` -> (camera-to-world 4x4, focal or None) from pseudo-ground-truth files.
-
-    Each line: ``IMAGE QW QX QY QZ TX TY TZ [F]``, a world-to-camera rotation quaternion (w first)
-    and translation, and optionally the focal length in pixels. Several files (train and test)
-    merge; a frame listed twice is an error.
-    """
-    poses: dict[str, tuple[np.ndarray, float | None]] = {}
-    origin: dict[str, str] = {}
-    for path in paths:
-        count = 0
-        for line_no, line in enumerate(read_text_lines(path), start=1):
-            fields = line.split()
-            if not fields or fields[0].startswith("#"):
-                continue
-            where = f"{path}:{line_no}"
-            if len(fields) not in (8, 9):
-                raise DataError(where, f"expected 'IMAGE QW QX QY QZ TX TY TZ [F]' (8 or 9 fields), got {len(fields)}")
-            try:
-                values = np.array([float(v) for v in fields[1:]])
-            except ValueError:
-                raise DataError(where, "non-numeric value in the pose") from None
-            if not np.all(np.isfinite(values)):
-                raise DataError(where, "pose has NaN or infinite values")
-            qw, qx, qy, qz = values[:4]
-            if np.linalg.norm(values[:4]) < 1e-6:
-                raise DataError(where, "quaternion has zero length")
-            world_to_cam = np.eye(4)
-            world_to_cam[:3, :3] = Rotation.from_quat([qx, qy, qz, qw]).as_matrix()
-            world_to_cam[:3, 3] = values[4:7]
-            focal = float(values[7]) if len(values) == 8 else None
-            if focal is not None and focal <= 0:
-                raise DataError(where, f"focal length must be positive, got {focal:g}")
-            key = _base_name(fields[0])
-            if key in poses:
-                raise DataError(where, f"frame {key!r} already listed in {origin[key]}")
-            poses[key] = (validate_pose(invert_pose(world_to_cam), where), focal)
-            origin[key] = where
-            count += 1
-        if count == 0:
-            raise DataError(path, "no poses listed")
-    return poses
-
-
 def load_7scenes_depth(path: Path) -> np.ndarray:
     """A 7-Scenes depth PNG as float32 metres with 0 where the sensor had no reading."""
     depth = load_depth(path)
@@ -173,9 +129,8 @@ def plan_7scenes(
     pgt_files = list(pgt_files)
     if variant is PoseVariant.PGT and not pgt_files:
         raise DataError(raw_scene, "the pgt pose variant needs the pseudo-ground-truth pose files")
-    pgt = read_pgt_poses(pgt_files) if variant is PoseVariant.PGT else {}
+    pgt_entries = read_pgt_lines(pgt_files) if variant is PoseVariant.PGT else []
     frames: list[PlannedFrame] = []
-    dropped = {"no pseudo-ground-truth pose": 0}
     seen: dict[str, str] = {}
     for split, filename in SPLIT_FILES.items():
         for sequence in read_split_file(raw_scene / filename):
@@ -184,20 +139,13 @@ def plan_7scenes(
             seen[sequence] = filename
             for image in _sequence_frames(raw_scene, sequence):
                 frame_name = image.name.removesuffix(COLOR_SUFFIX)
-                focal = FOCAL_LENGTH
-                if variant is PoseVariant.PGT:
-                    entry = pgt.get(f"{sequence}/{frame_name}")
-                    if entry is None:
-                        dropped["no pseudo-ground-truth pose"] += 1
-                        continue
-                    cam_to_world, pgt_focal = entry
-                    focal = pgt_focal or FOCAL_LENGTH
-                else:
+                cam_to_world = np.eye(4)
+                if variant is not PoseVariant.PGT:
                     cam_to_world = read_pose_file(image.with_name(f"{frame_name}.pose.txt"))
                     if variant is PoseVariant.CALIBRATED:
                         cam_to_world = validate_pose(cam_to_world @ invert_pose(DEPTH_TO_RGB), image)
                 width, height = image_size(image)
-                K = np.array([[focal, 0.0, width / 2.0], [0.0, focal, height / 2.0], [0.0, 0.0, 1.0]])
+                K = np.array([[FOCAL_LENGTH, 0.0, width / 2.0], [0.0, FOCAL_LENGTH, height / 2.0], [0.0, 0.0, 1.0]])
                 depth_path = image.with_name(f"{frame_name}.depth.png")
                 if depth and not depth_path.is_file():
                     raise DataError(depth_path, "file not found (depth maps were asked for)")
@@ -212,13 +160,15 @@ def plan_7scenes(
                     load_depth=(lambda path=depth_path: load_7scenes_depth(path)) if depth else None,
                     source_name=f"{sequence}/{image.name}",
                 ))
+    dropped: dict[str, int] = {}
+    if variant is PoseVariant.PGT:
+        frames, dropped = apply_pgt(frames, pgt_entries)
     return frames, dropped
 
 
 _GT_SOURCES = {
-    PoseVariant.ORIGINAL: "KinectFusion (7-Scenes poses as shipped, depth sensor)",
-    PoseVariant.CALIBRATED: "KinectFusion (7-Scenes poses registered to the RGB sensor)",
-    PoseVariant.PGT: "SfM pseudo ground truth (user-supplied pose files)",
+    PoseVariant.ORIGINAL: GT_DSLAM,  # KinectFusion, tracking the depth sensor
+    PoseVariant.CALIBRATED: f"{GT_DSLAM}, RGB-registered",
 }
 
 
@@ -230,11 +180,22 @@ def prepare_7scenes(
     pgt_files: Iterable[Path] = (),
     depth: bool = False,
     progress: bool = True,
+    name: str | None = None,
+    gt_source: str | None = None,
 ) -> PrepareReport:
-    """Convert a raw 7-Scenes scene to the ACE layout (see the module docstring for the variants)."""
+    """Convert a raw 7-Scenes scene to the ACE layout (see the module docstring for the variants).
+
+    ``gt_source`` (scene.json) says which ground truth the poses are: D-SLAM for the shipped poses,
+    and for pose files ``gt_source`` or what their release folder says (``pgt_source``).
+    Under pose files the scene is named ``<scene>-<gt>`` (``chess-sfm``) unless ``name`` is given, so
+    that one suite holds the scene under both ground truths; ``dataset_scene`` keeps ``chess``."""
     variant = PoseVariant(variant)
     pgt_files = [Path(p) for p in pgt_files]
     extra = {"pose_files": [str(p.resolve()) for p in pgt_files]} if pgt_files else {}
-    return prepare_from(raw_scene, out, dataset="7scenes", gt_source=_GT_SOURCES[variant],
+    source = pgt_source(pgt_files, gt_source) if variant is PoseVariant.PGT else gt_source or _GT_SOURCES[variant]
+    base = Path(raw_scene).resolve().name
+    if name is None and variant is PoseVariant.PGT:
+        name = f"{base}-{gt_slug(source)}"
+    return prepare_from(raw_scene, out, dataset="7scenes", gt_source=source, name=name,
                         plan=lambda raw: plan_7scenes(raw, variant, pgt_files, depth), height=height,
-                        progress=progress, pose_variant=variant.value, **extra)
+                        progress=progress, pose_variant=variant.value, dataset_scene=base, **extra)

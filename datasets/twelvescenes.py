@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import math
 import re
+from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
@@ -25,12 +26,13 @@ import numpy as np
 from scrbench.datasets.ace_layout import (
     PlannedFrame,
     PrepareReport,
+    apply_pgt,
     image_size,
     prepare_from,
     read_text_lines,
 )
 from scrbench.datasets.images import load_rgb
-from scrbench.datasets.poses import validate_pose
+from scrbench.datasets.poses import GT_DSLAM, gt_slug, pgt_source, read_pgt_lines, validate_pose
 from scrbench.errors import DataError
 
 INFO_FILE = "info.txt"
@@ -122,8 +124,10 @@ def scene_name(raw_scene: Path) -> str:
     return raw_scene.name
 
 
-def plan_12scenes(raw_scene: Path) -> tuple[list[PlannedFrame], dict[str, int]]:
-    """The frames to write (at the raw images' resolution) and the counts of dropped frames."""
+def plan_12scenes(raw_scene: Path, pgt_files: Sequence[Path] = ()) -> tuple[list[PlannedFrame], dict[str, int]]:
+    """The frames to write (at the raw images' resolution) and the counts of dropped frames. With
+    ``pgt_files`` (the release's format, e.g. ``pgt/sfm/12scenes/apt1_kitchen_{train,test}.txt``) their
+    poses and focal lengths replace the shipped ones (``ace_layout.apply_pgt``); the split stays."""
     raw_scene = Path(raw_scene)
     size, focal = read_info(raw_scene / INFO_FILE)
     n_test = read_test_count(raw_scene / SPLIT_FILE)
@@ -160,13 +164,24 @@ def plan_12scenes(raw_scene: Path) -> tuple[list[PlannedFrame], dict[str, int]]:
             copy_source=image,
             source_name=f"{DATA_DIR}/{image.name}",
         ))
+    if pgt_files:
+        frames, no_pgt = apply_pgt(frames, read_pgt_lines(pgt_files))
+        dropped.update(no_pgt)
     return frames, dropped
 
 
 def prepare_12scenes(
-    raw_scene: Path, out: Path, height: int = 480, name: str | None = None, progress: bool = True
+    raw_scene: Path, out: Path, height: int = 480, name: str | None = None, progress: bool = True,
+    pgt_files: Sequence[Path] = (), gt_source: str | None = None,
 ) -> PrepareReport:
-    """Convert a raw 12-Scenes room folder to the ACE layout at ``height`` px."""
-    return prepare_from(raw_scene, out, dataset="12scenes", plan=plan_12scenes, height=height, progress=progress,
-                        name=name or scene_name(Path(raw_scene)),
-                        gt_source="RGB-D reconstruction (12-Scenes poses as shipped)")
+    """Convert a raw 12-Scenes room folder to the ACE layout at ``height`` px: with the poses as shipped
+    (``gt_source`` D-SLAM, BundleFusion's), or with pseudo-ground-truth files (``pgt_files``; the scene
+    named ``<building>_<room>-<gt>``, e.g. ``apt1_kitchen-sfm``, unless ``name`` is given)."""
+    pgt_files = [Path(p) for p in pgt_files]
+    base = scene_name(Path(raw_scene))
+    source = pgt_source(pgt_files, gt_source) if pgt_files else gt_source or GT_DSLAM
+    extra = {"pose_files": [str(p.resolve()) for p in pgt_files]} if pgt_files else {}
+    return prepare_from(raw_scene, out, dataset="12scenes", plan=lambda raw: plan_12scenes(raw, pgt_files),
+                        height=height, progress=progress,
+                        name=name or (f"{base}-{gt_slug(source)}" if pgt_files else base),
+                        gt_source=source, dataset_scene=base, **extra)

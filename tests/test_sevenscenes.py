@@ -11,7 +11,8 @@ from scrbench.benchmark.cli import main
 from scrbench.datasets.ace_layout import read_ace_scene
 from scrbench.datasets.check import check_scene
 from scrbench.datasets.loader import load_scene
-from scrbench.datasets.sevenscenes import DEPTH_TO_RGB, prepare_7scenes, read_pgt_poses, read_split_file
+from scrbench.datasets.poses import read_pgt_lines
+from scrbench.datasets.sevenscenes import DEPTH_TO_RGB, prepare_7scenes, read_split_file
 from scrbench.errors import DataError
 
 
@@ -81,10 +82,10 @@ def test_pgt_file_errors(raw, tmp_path):
     bad = tmp_path / "bad.txt"
     bad.write_text("seq-01/frame-000000.color.png 1 0 0 0 0 0\n")
     with pytest.raises(DataError, match=r"bad.txt:1: expected 'IMAGE QW QX QY QZ TX TY TZ \[F\]'"):
-        read_pgt_poses([bad])
-    bad.write_text("seq-01/frame-000000.color.png 1 0 0 0 0 0 0\nseq-01/frame-000000.color.png 1 0 0 0 0 0 1\n")
-    with pytest.raises(DataError, match=r"bad\.txt:2: frame 'seq-01/frame-000000' already listed"):
-        read_pgt_poses([bad])
+        read_pgt_lines([bad])
+    bad.write_text("seq-01/frame-000000.color.png 1 0 0 0 0 0 0\nseq-01/frame-000000 1 0 0 0 0 0 1\n")
+    with pytest.raises(DataError, match=r"bad\.txt:2: frame 'seq-01/frame-000000' already listed in .*bad\.txt:1"):
+        prepare_7scenes(raw.root, tmp_path / "out", variant="pgt", pgt_files=[bad], progress=False)
     with pytest.raises(DataError, match="needs the pseudo-ground-truth pose files"):
         prepare_7scenes(raw.root, tmp_path / "out", variant="pgt", progress=False)
 

@@ -18,6 +18,15 @@ _existing_dir = click.Path(exists=True, file_okay=False, path_type=Path)
 _height = click.option("--height", type=click.IntRange(min=8), default=480, show_default=True,
                        help="Output image height in pixels (focal lengths scale with it).")
 _quiet = quiet_option()
+_pgt_poses = click.option(
+    "--poses", "pose_files", multiple=True, type=click.Path(exists=True, dir_okay=False, path_type=Path),
+    help="Pseudo-ground-truth pose file(s) in the format of the 'Limits of Pseudo Ground Truth' release "
+         "(rgb_file qw qx qy qz tx ty tz [f] per line, world-to-camera); repeat for train and test. Frames they "
+         "leave out are dropped.")
+_gt_source = click.option(
+    "--gt-source", help="Which ground truth the poses are, recorded in scene.json and shown in the tables' scene "
+                        "headers (default: D-SLAM for the shipped poses; for --poses files what their release "
+                        "folder says, pgt/sfm or pgt/dslam, else SfM).")
 _json = json_option()
 
 
@@ -68,37 +77,42 @@ def indoor6(raw_scene: Path, out: Path, height: int, include_val: bool, as_json:
 @click.argument("out", type=click.Path(path_type=Path))
 @_height
 @click.option("--depth", is_flag=True, help="Keep the depth maps (converted to 0 = no depth).")
-@click.option("--poses", "pose_files", multiple=True, type=click.Path(exists=True, dir_okay=False, path_type=Path),
-              help="Pseudo-ground-truth pose file(s) (IMAGE QW QX QY QZ TX TY TZ [F] per line, world-to-camera); "
-                   "repeat for train and test. Frames they leave out are dropped.")
+@_pgt_poses
 @click.option("--calibrated-poses", is_flag=True,
               help="Register the shipped poses (depth sensor) to the RGB sensor, as ACE's default setup does.")
+@_gt_source
+@click.option("--name", help="Scene name (default: the raw folder's name; with --poses, <name>-<gt>, e.g. chess-sfm).")
 @_quiet
 @_json
 def sevenscenes(raw_scene: Path, out: Path, height: int, depth: bool, pose_files: tuple[Path, ...],
-                calibrated_poses: bool, as_json: bool) -> None:
+                calibrated_poses: bool, gt_source: str | None, name: str | None, as_json: bool) -> None:
     """7-Scenes scene RAW_SCENE (TrainSplit.txt, TestSplit.txt, seq-NN/) -> OUT."""
     from scrbench.datasets.sevenscenes import PoseVariant, prepare_7scenes
 
     if pose_files and calibrated_poses:
         raise ScrbenchError("choose one pose variant: --poses FILE (pseudo ground truth) or --calibrated-poses")
     variant = PoseVariant.PGT if pose_files else PoseVariant.CALIBRATED if calibrated_poses else PoseVariant.ORIGINAL
-    _report(prepare_7scenes(raw_scene, out, height=height, variant=variant, pgt_files=pose_files, depth=depth),
-            as_json)
+    _report(prepare_7scenes(raw_scene, out, height=height, variant=variant, pgt_files=pose_files, depth=depth,
+                            name=name, gt_source=gt_source), as_json)
 
 
 @prepare.command("12scenes")
 @click.argument("raw_scene", type=_existing_dir)
 @click.argument("out", type=click.Path(path_type=Path))
 @_height
-@click.option("--name", help="Scene name (default: <building>_<room>, e.g. apt1_kitchen).")
+@click.option("--name", help="Scene name (default: <building>_<room>, e.g. apt1_kitchen; with --poses "
+                             "<building>_<room>-<gt>, e.g. apt1_kitchen-sfm).")
+@_pgt_poses
+@_gt_source
 @_quiet
 @_json
-def twelvescenes(raw_scene: Path, out: Path, height: int, name: str | None, as_json: bool) -> None:
+def twelvescenes(raw_scene: Path, out: Path, height: int, name: str | None, pose_files: tuple[Path, ...],
+                 gt_source: str | None, as_json: bool) -> None:
     """12-Scenes room RAW_SCENE (info.txt, split.txt, data/), e.g. apt1/kitchen -> OUT."""
     from scrbench.datasets.twelvescenes import prepare_12scenes
 
-    _report(prepare_12scenes(raw_scene, out, height=height, name=name), as_json)
+    _report(prepare_12scenes(raw_scene, out, height=height, name=name, pgt_files=pose_files, gt_source=gt_source),
+            as_json)
 
 
 @prepare.command()

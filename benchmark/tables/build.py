@@ -192,7 +192,7 @@ def _measured_long(store, spec: TableSpec, suites: Sequence[str] | None, importe
         # block key -> column label -> (stored scene, run indices)
         cells: dict[str, dict[str, tuple[str, list[int]]]] = {}
         for (scene, dataset), sg in grp.groupby(["scene", "dataset"], sort=True):
-            for p in place(scene, dataset, spec.blocks):
+            for p in place(scene, dataset, spec.blocks, gt_source=_gt_source(sg)):
                 cells.setdefault(p.block, {})[p.column] = (scene, list(sg.index))
         common = dict(spec=spec, label=label, method=method, source=source, size_mib=size_mib,
                       mapping_min=mapping_min)
@@ -219,6 +219,12 @@ def _measured_long(store, spec: TableSpec, suites: Sequence[str] | None, importe
                     rows.append(_long_row(**common, block=block_key, column=AVERAGE, metric=metric, spread=avg,
                                           scene="", runs=grp.loc[idx], provenance=[provenance[i] for i in idx]))
     return pd.DataFrame(rows, columns=LONG_COLUMNS)
+
+
+def _gt_source(runs: pd.DataFrame) -> str | None:
+    """The ground truth a scene's runs recorded (``extra["gt_source"]``), when they agree on one."""
+    found = {e.get("gt_source") for e in runs["extra"] if isinstance(e, dict)} - {None}
+    return found.pop() if len(found) == 1 else None
 
 
 def _long_row(*, spec: TableSpec, label: str, method: str, source: str, block: str, column: str, metric: str,

@@ -9,6 +9,9 @@
 - Every table applies the rule the same way: a table shows the scenes standing in for the datasets
   it has (Table 1 the outdoor ones, Table 2 the indoor ones, Tables 3-5 each in its dataset's
   block), in a block of their own per dataset beside the paper's columns, never mixed into them.
+- A scene of a dataset published with two pseudo ground truths (7-Scenes, 12-Scenes) is headed by
+  its name and the ground truth its runs recorded (``chess (D-SLAM)``, ``chess-sfm (SfM)``), so a
+  suite holding the scene under both shows the same estimates once per ground truth.
 - An Average is taken only over scenes of one dataset: over the paper's scenes of a paper block
   (and only for a row that has all of them), or over the scenes of one measured dataset block that
   holds two or more.
@@ -23,6 +26,9 @@ from scrbench.benchmark.tables.reference import PAPER_SCENES, STYLE_UNITS, Block
 #: Datasets standing in for Cambridge Landmarks (outdoor) and for Indoor6 (indoor).
 OUTDOOR_DATASETS = frozenset({"cambridge", "kitti", "wayspots"})
 INDOOR_DATASETS = frozenset({"indoor6", "7scenes", "12scenes"})
+#: Datasets published with two pseudo ground truths (D-SLAM and SfM, "On the Limits of Pseudo Ground
+#: Truth"): a scene's column header says which one its runs were scored against.
+TWO_GROUND_TRUTHS = frozenset({"7scenes", "12scenes"})
 #: The paper dataset (block key) -> the cell style of its tables.
 STAND_IN_STYLE = {"cambridge": "tr", "indoor6": "pct"}
 MEASURED_PREFIX = "measured-"
@@ -82,11 +88,20 @@ def block_title(key: str, blocks: tuple[Block, ...] = ()) -> str:
     return measured_block(key).title
 
 
-def place(scene: str, dataset: str, blocks: tuple[Block, ...]) -> list[Placement]:
+def column_label(scene: str, dataset: str, gt_source: str | None = None) -> str:
+    """A measured scene's column header: its name, and for a dataset with two ground truths the one
+    its runs were scored against (when they recorded it)."""
+    if str(dataset).lower() in TWO_GROUND_TRUTHS and gt_source and gt_source != "unknown":
+        return f"{scene} ({gt_source})"
+    return scene
+
+
+def place(scene: str, dataset: str, blocks: tuple[Block, ...], gt_source: str | None = None) -> list[Placement]:
     """Every place the rule gives a scene in a table with these paper ``blocks``."""
     by_key = {b.key: b for b in blocks}
     if scene in PAPER_SCENES:
         key, column = PAPER_SCENES[scene]
         return [Placement(key, column, by_key[key].style)] if key in by_key else []
-    return [Placement(measured_block_key(d, str(dataset) or "other"), scene, STAND_IN_STYLE[d])
+    label = column_label(scene, dataset, gt_source)
+    return [Placement(measured_block_key(d, str(dataset) or "other"), label, STAND_IN_STYLE[d])
             for d in stand_in(scene, dataset) if d in by_key]

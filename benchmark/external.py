@@ -36,6 +36,8 @@ wrong file (a video, gigabytes of newlines) is refused with one line instead of 
 from __future__ import annotations
 
 import csv
+import dataclasses
+import hashlib
 import math
 import re
 import time
@@ -48,6 +50,7 @@ import numpy as np
 from scrbench.benchmark.harness import EXTRA_KEY as HARNESS_KEY
 from scrbench.benchmark.harness import harness_info
 from scrbench.benchmark.scoring.bootstrap import summarize_with_ci
+from scrbench.benchmark.scoring.dcre import DEFAULT_THRESHOLD_PX, dcre_summary, scene_dcre
 from scrbench.benchmark.scoring.records import QueryResults
 from scrbench.datasets.frame_names import FrameIndex
 from scrbench.datasets.poses import quaternions_to_matrices
@@ -88,6 +91,14 @@ class PoseTable:
         return len(self.lines)
 
 
+@dataclass(frozen=True)
+class DcreOptions:
+    """DCRE with a score: the recall threshold in px at 640 px width and the pixel stride."""
+
+    threshold_px: float = DEFAULT_THRESHOLD_PX
+    stride: int = 1
+
+
 @dataclass
 class ImportedPoses:
     results: QueryResults
@@ -95,6 +106,7 @@ class ImportedPoses:
     missing: list[str] = field(default_factory=list)
     source: Path | None = None
     format: str = "ace"
+    dcre: DcreOptions | None = None
 
 
 def _where(path: Path, line: int) -> str:
@@ -310,16 +322,25 @@ def scene_indexes(scene: Scene) -> tuple[FrameIndex, FrameIndex]:
 
 
 def score_poses(scene: Scene, poses: Path | str, fmt: str = "auto", allow_empty: bool = False,
-                indexes: tuple[FrameIndex, FrameIndex] | None = None) -> ImportedPoses:
+                indexes: tuple[FrameIndex, FrameIndex] | None = None, dcre: DcreOptions | None = None,
+                ) -> ImportedPoses:
     """Read a poses file and score it against the scene's query ground truth (no store involved).
-    A file without a single pose is refused unless ``allow_empty`` (then every query failed)."""
+    A file without a single pose is refused unless ``allow_empty`` (then every query failed).
+    ``dcre`` adds the DCRE per query and its figures (``scoring.dcre``; the scene needs depth maps)."""
     table, fmt = read_poses(poses, fmt, max_lines=LINES_PER_QUERY * len(scene.queries) + LINE_SLACK)
     if not len(table) and not allow_empty:
         raise DataError(poses, "holds no poses (an empty file?); with --allow-empty it is stored as a run in "
                                "which every query failed")
     results, missing = match_poses(scene, table, indexes)
     t, r = results.errors()
-    return ImportedPoses(results, summarize_with_ci(t, r, results.seconds), missing, Path(poses), fmt)
+    summary = summarize_with_ci(t, r, results.seconds)
+    if dcre is not None:
+        mean, top, widths = scene_dcre(scene, results, dcre.stride, where=poses)
+        results = dataclasses.replace(results, dcre_mean_px=mean, dcre_max_px=top)
+        summary.update(dcre_summary(mean, top, widths, dcre.threshold_px))
+    return ImportedPoses(results, summary, missing, Path(poses), fmt, dcre)
+
+
 
 
 def store_imported(store, scene: Scene, imported: ImportedPoses, method: str = "external",
@@ -333,8 +354,12 @@ def store_imported(store, scene: Scene, imported: ImportedPoses, method: str = "
     now = time.time()
     run = RunRecord(
         suite=suite, method=method, family="external",
-        config={"poses_file": str(imported.source.resolve()), "sha256": digest, "format": imported.format},
-        config_hash=digest[:16], scene=scene.name, dataset=scene.dataset, seed=0, profile="external",
+        config={"poses_file": str(imported.source.resolve()), "sha256": digest, "format": imported.format,
+                **({"dcre": dataclasses.asdict(imported.dcre)} if imported.dcre else {})},
+        # the same file scored with DCRE is another configuration (it holds more per query)
+        config_hash=digest[:16] if imported.dcre is None else
+        hashlib.sha256(f"{digest} {imported.dcre}".encode()).hexdigest()[:16],
+        scene=scene.name, dataset=scene.dataset, seed=0, profile="external",
         code_version=__version__, device="external", host=this_host(), backbone=None,
         started_at=now, finished_at=now, status="done",
         scene_path=None if scene.root is None else str(scene.root),

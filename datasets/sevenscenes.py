@@ -19,8 +19,10 @@ Pose variants (``PoseVariant``):
   dropped and counted. A focal length given in the file replaces the 525 px default.
 
 Depth maps are kept on request (``depth=True``), converted to the ACE layout's convention (0 = no
-depth). They stay in the depth sensor's view as 7-Scenes ships them (not re-projected into the RGB
-camera).
+depth). With the shipped poses (which track the depth sensor) they stay in the depth sensor's view
+as 7-Scenes ships them; with RGB-camera poses (``calibrated``, ``pgt``) they are registered to the
+RGB camera with the published calibration (``register_depth_to_rgb``), as DCRE needs them
+(``depth_registered`` in scene.json).
 """
 
 from __future__ import annotations
@@ -65,6 +67,9 @@ DEPTH_TO_RGB = np.array([
     [7.8819942130445332e-03, 8.1718328771890631e-03, 9.9993554558014031e-01, 2.0318321729487039e-03],
     [0.0, 0.0, 0.0, 1.0],
 ])
+#: Focal length of the Kinect's depth sensor (principal point at the depth map's centre), as the
+#: "Limits of Pseudo Ground Truth" release registers 7-Scenes' depth to the RGB camera with it.
+DEPTH_FOCAL_LENGTH = 585.0
 COLOR_SUFFIX = ".color.png"
 _SEQUENCE = re.compile(r"^sequence(\d+)$", re.IGNORECASE)
 
@@ -104,6 +109,34 @@ def load_7scenes_depth(path: Path) -> np.ndarray:
     return depth
 
 
+def register_depth_to_rgb(depth_m: np.ndarray, rgb_size: tuple[int, int]) -> np.ndarray:
+    """A depth map of the depth sensor re-rendered in the RGB camera, as DCRE needs it: every valid
+    depth pixel is back-projected with the depth sensor's intrinsics (``DEPTH_FOCAL_LENGTH``, centred),
+    moved into the RGB camera by the published ``DEPTH_TO_RGB`` and projected with ACE's RGB
+    intrinsics (``FOCAL_LENGTH``, centred); where several points land in one pixel the nearest wins,
+    pixels no point reaches have no depth (0). Returns HxW metres at ``rgb_size`` (width, height)."""
+    depth = np.asarray(depth_m, dtype=np.float64)
+    h, w = depth.shape
+    width, height = rgb_size
+    rows, cols = np.nonzero(depth > 0)
+    z = depth[rows, cols]
+    # back-project at pixel centres with the depth sensor's intrinsics
+    points = np.stack([(cols + 0.5 - w / 2.0) / DEPTH_FOCAL_LENGTH * z,
+                       (rows + 0.5 - h / 2.0) / DEPTH_FOCAL_LENGTH * z, z])
+    # depth sensor -> RGB camera coordinates
+    rgb = DEPTH_TO_RGB[:3, :3] @ points + DEPTH_TO_RGB[:3, 3:4]
+    front = rgb[2] > 1e-6
+    rgb = rgb[:, front]
+    # project into the RGB image; the pixel a point falls in
+    u = np.floor(FOCAL_LENGTH * rgb[0] / rgb[2] + width / 2.0).astype(np.int64)
+    v = np.floor(FOCAL_LENGTH * rgb[1] / rgb[2] + height / 2.0).astype(np.int64)
+    inside = (u >= 0) & (u < width) & (v >= 0) & (v < height)
+    out = np.full(height * width, np.inf)
+    np.minimum.at(out, v[inside] * width + u[inside], rgb[2, inside])  # z-buffer: the nearest point
+    out[~np.isfinite(out)] = 0.0
+    return out.reshape(height, width).astype(np.float32)
+
+
 def _sequence_frames(raw_scene: Path, sequence: str) -> list[Path]:
     folder = raw_scene / sequence
     if not folder.is_dir():
@@ -115,6 +148,13 @@ def _sequence_frames(raw_scene: Path, sequence: str) -> list[Path]:
     if not images:
         raise DataError(folder, f"no frame-*{COLOR_SUFFIX} images")
     return images
+
+
+def _depth_loader(path: Path, rgb_size: tuple[int, int], registered: bool):
+    """What ``PlannedFrame.load_depth`` calls: the depth map as shipped, or registered to the RGB camera."""
+    if registered:
+        return lambda: register_depth_to_rgb(load_7scenes_depth(path), rgb_size)
+    return lambda: load_7scenes_depth(path)
 
 
 def plan_7scenes(
@@ -130,6 +170,7 @@ def plan_7scenes(
     if variant is PoseVariant.PGT and not pgt_files:
         raise DataError(raw_scene, "the pgt pose variant needs the pseudo-ground-truth pose files")
     pgt_entries = read_pgt_lines(pgt_files) if variant is PoseVariant.PGT else []
+    registered = variant is not PoseVariant.ORIGINAL  # RGB-camera poses: depth goes into the RGB camera too
     frames: list[PlannedFrame] = []
     seen: dict[str, str] = {}
     for split, filename in SPLIT_FILES.items():
@@ -157,7 +198,7 @@ def plan_7scenes(
                     size=(width, height),
                     load=lambda image=image: load_rgb(image),
                     copy_source=image,
-                    load_depth=(lambda path=depth_path: load_7scenes_depth(path)) if depth else None,
+                    load_depth=_depth_loader(depth_path, (width, height), registered) if depth else None,
                     source_name=f"{sequence}/{image.name}",
                 ))
     dropped: dict[str, int] = {}
@@ -198,4 +239,5 @@ def prepare_7scenes(
         name = f"{base}-{gt_slug(source)}"
     return prepare_from(raw_scene, out, dataset="7scenes", gt_source=source, name=name,
                         plan=lambda raw: plan_7scenes(raw, variant, pgt_files, depth), height=height,
-                        progress=progress, pose_variant=variant.value, dataset_scene=base, **extra)
+                        progress=progress, pose_variant=variant.value, dataset_scene=base,
+                        depth_registered=bool(depth and variant is not PoseVariant.ORIGINAL), **extra)

@@ -101,14 +101,21 @@ def _expand(poses: tuple[Path, ...], pattern, aliases: dict[str, str], method: s
 @click.option("--no-store", is_flag=True, help="Only score and print; store nothing.")
 @click.option("--allow-empty", is_flag=True,
               help="Accept a poses file without a single pose (stored as a run in which every query failed).")
+@click.option("--dcre", "with_dcre", is_flag=True,
+              help="Also the dense correspondence reprojection error per query (needs the scene's depth maps) and "
+                   "its recall and medians.")
+@click.option("--dcre-threshold", type=click.FloatRange(min=0, min_open=True), default=10.0, show_default=True,
+              metavar="PX", help="DCRE recall threshold in px of a 640 px wide image (scaled with the width).")
+@click.option("--dcre-stride", type=click.IntRange(min=1), default=1, show_default=True,
+              help="DCRE from every N-th depth pixel in each direction (faster; the max can only be lower).")
 @json_option()
 def score(scene_specs: tuple[str, ...], poses_paths: tuple[Path, ...], method_from: str | None, fmt: str,
           method: str | None, suite: str, store: Path | None, data_root: Path | None, no_store: bool,
-          allow_empty: bool, as_json: bool) -> None:
+          allow_empty: bool, with_dcre: bool, dcre_threshold: float, dcre_stride: int, as_json: bool) -> None:
     """Score and store poses estimated elsewhere (stored as imported runs: the tables show them only on
     request, as rows of their own). Exit status: the number of files that failed."""
     from scrbench.benchmark.cli import exit_with
-    from scrbench.benchmark.external import NamePattern, scene_indexes, score_poses, store_imported
+    from scrbench.benchmark.external import DcreOptions, NamePattern, scene_indexes, score_poses, store_imported
     from scrbench.benchmark.scenes import locate_scene
     from scrbench.benchmark.store import ResultStore
     from scrbench.datasets.loader import load_scene
@@ -139,6 +146,7 @@ def score(scene_specs: tuple[str, ...], poses_paths: tuple[Path, ...], method_fr
             if isinstance(alias, str) and alias:
                 aliases.setdefault(alias, scene.name)
     jobs = _expand(poses_paths, pattern, aliases, method)
+    dcre = DcreOptions(dcre_threshold, dcre_stride) if with_dcre else None
     indexes = {}
     results, failures = [], []
     db = None if no_store else ResultStore(store or defaults.store_path())
@@ -152,7 +160,8 @@ def score(scene_specs: tuple[str, ...], poses_paths: tuple[Path, ...], method_fr
                 scene = scenes[job.scene]
                 if scene.name not in indexes:
                     indexes[scene.name] = scene_indexes(scene)
-                imported = score_poses(scene, job.path, fmt, allow_empty=allow_empty, indexes=indexes[scene.name])
+                imported = score_poses(scene, job.path, fmt, allow_empty=allow_empty, indexes=indexes[scene.name],
+                                       dcre=dcre)
                 run_id = None if db is None else store_imported(db, scene, imported, method=job.method,
                                                                  suite=suite)
             except ScrbenchError as exc:  # this file only: nothing of it is stored, the others go on

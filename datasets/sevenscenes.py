@@ -44,6 +44,7 @@ from scrbench.datasets.ace_layout import (
     read_text_lines,
 )
 from scrbench.datasets.images import DEPTH_SCALE, load_depth, load_rgb
+from scrbench.datasets.listed import listed_path
 from scrbench.datasets.poses import (
     GT_DSLAM,
     gt_slug,
@@ -95,6 +96,7 @@ def read_split_file(path: Path) -> list[str]:
         if match is None:
             raise DataError(f"{path}:{line_no}", f"expected 'sequenceN', got {text!r}")
         sequences.append(f"seq-{int(match.group(1)):02d}")
+        listed_path(Path(path).parent, sequences[-1], f"{path}:{line_no}")  # a link out is refused
     if not sequences:
         raise DataError(path, "no sequences listed")
     return sequences

@@ -184,27 +184,13 @@ def run_job(job: Job, phase: PhaseCallback | None = None) -> dict[str, Any]:
 
 @contextmanager
 def _job_lock(job: Job) -> Iterator[None]:
-    """An exclusive ``flock`` on the job's lock file; the kernel drops it when the holder dies (SIGKILL
-    included), so an interrupted runner never leaves a stale lock."""
-    try:
-        import fcntl
-    except ImportError:  # pragma: no cover (not POSIX: no lock, runners must not share an output folder)
-        yield
-        return
-    from scrbench.files import ensure_folder
+    """An exclusive lock on the job's lock file (``scrbench.files.exclusive_lock``: the kernel drops it
+    when the holder dies, SIGKILL included, so an interrupted runner never leaves a stale lock)."""
+    from scrbench.files import exclusive_lock
 
-    path = path_under(models_root(job), job.suite, job.method, job.scene_name, f"seed{int(job.seed)}.lock")
-    ensure_folder(path.parent)
-    with open(path, "a") as fh:
-        try:
-            fcntl.flock(fh, fcntl.LOCK_EX)
-        except OSError:  # a file system without locks (some NFS mounts): run unlocked, as before
-            yield
-            return
-        try:
-            yield
-        finally:
-            fcntl.flock(fh, fcntl.LOCK_UN)
+    lock = path_under(models_root(job), job.suite, job.method, job.scene_name, f"seed{int(job.seed)}.lock")
+    with exclusive_lock(lock):
+        yield
 
 
 def _run_job(job: Job, phase: PhaseCallback | None = None) -> dict[str, Any]:

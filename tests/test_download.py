@@ -694,6 +694,26 @@ def test_a_redirect_to_another_host_is_recorded_with_the_scene(server, cambridge
     assert_cambridge_scene(root / "cambridge" / "ShopFacade", raw, height=108)
 
 
+def test_a_redirect_is_still_recorded_when_a_later_run_uses_the_download(server, cambridge, tmp_path, monkeypatch):
+    """The first run stops after downloading; the rerun takes the kept archive and still records where
+    its bytes came from."""
+    import scrbench.datasets.download.pipeline as pipeline
+
+    _, data = cambridge
+    path = url_path("cambridge", "ShopFacade")
+    root = tmp_path / "data"
+    args = ("cambridge", "--scenes", "ShopFacade", "--mirror", server.url, "--height", "108")
+    with ArchiveServer() as other:
+        other.files["/x/ShopFacade.zip"] = data
+        server.redirects[path] = other.url + "x/ShopFacade.zip"
+        monkeypatch.setattr(pipeline.Downloader, "unpack", lambda *a, **k: (_ for _ in ()).throw(KeyboardInterrupt()))
+        assert run_download(root, *args) == 130
+    monkeypatch.undo()
+    assert run_download(root, *args) == 0  # the other server is gone: the download is reused
+    meta = read_ace_scene(root / "cambridge" / "ShopFacade").metadata
+    assert meta["redirected_to"] == other.url + "x/ShopFacade.zip"
+
+
 def test_a_redirect_away_from_http_is_refused(server, tmp_path):
     server.redirects["/f.bin"] = "ftp://127.0.0.1/f.bin"
     with pytest.raises(DataError, match=r"redirected to 'ftp://127.0.0.1/f.bin', which is not an http\(s\) URL"):

@@ -5,6 +5,7 @@ Layout under the data root::
     <data-root>/<dataset>/<Scene>/                    prepared scenes (what suites name)
     <data-root>/.scrbench-checksums.json              the checksum manifest (see ``manifest``)
     <data-root>/.scrbench-downloads/<dataset>/<file>  downloaded archives (``.part`` while incomplete)
+    <data-root>/.scrbench-downloads/<dataset>/<file>.redirected   the URL a redirect led to, if any
     <data-root>/.scrbench-work/<dataset>/<stem>/      unpacked archives, removed once their scenes pass
 
 An archive is unpacked into a hidden temporary folder that is renamed when complete, so an
@@ -38,6 +39,7 @@ from scrbench.datasets.download.http import TransferLimits, download, mirrored
 from scrbench.datasets.download.manifest import Manifest
 from scrbench.defaults import MIRROR_ENV
 from scrbench.errors import DataError, ScrbenchError
+from scrbench.files import atomic_write_text, read_regular_text
 
 DOWNLOADS_DIR = ".scrbench-downloads"
 WORK_DIR = ".scrbench-work"
@@ -74,6 +76,10 @@ class SceneOutcome:
     path: Path
     status: str  # "skipped" (already prepared and checked) or "prepared"
     report_lines: list[str] = field(default_factory=list)
+
+
+def _redirect_note(download: Path) -> Path:
+    return download.with_name(download.name + ".redirected")
 
 
 def scene_dir(data_root: Path, spec: DatasetSpec, scene: str) -> Path:
@@ -157,18 +163,23 @@ class Downloader:
             raise ScrbenchError(self.spec.manual or f"{self.spec.title} has no download link; use --from DIR")
         url = mirrored(archive.url, self.mirror)
         dest = self.root / DOWNLOADS_DIR / self.spec.name / archive.filename
+        # Where a redirect led, kept beside the download so that a later run still records it.
+        note = _redirect_note(dest)
         if dest.is_file():
             self.echo(f"{archive.filename}: using the download in {dest.parent}")
+            if note.is_file():
+                self.redirected[archive.filename] = read_regular_text(note, 64 << 10).strip()
             return dest, url, True
         self.echo(f"{archive.filename}: downloading {url}")
+        note.unlink(missing_ok=True)
         fetched = download(url, dest, progress=self.opts.prepare.progress, retries=self.opts.retries,
-                           limits=self.opts.transfer,
-                           backoff=self.opts.backoff)
+                           backoff=self.opts.backoff, limits=self.opts.transfer)
         notes = [f"resumed an earlier download at byte {fetched.resumed_from}"] if fetched.resumed_from else []
         if fetched.attempts > 1:
             notes.append(f"{fetched.attempts} connections")
         if fetched.final_url and fetched.final_url != url:
             self.redirected[archive.filename] = fetched.final_url
+            atomic_write_text(note, fetched.final_url + "\n")
             notes.append(f"redirected to {fetched.final_url}")
         self.echo(f"{archive.filename}: {fetched.size} bytes" + (f" ({', '.join(notes)})" if notes else ""))
         return dest, url, True
@@ -184,6 +195,7 @@ class Downloader:
         except DataError as exc:
             if ours:
                 path.unlink(missing_ok=True)
+                _redirect_note(path).unlink(missing_ok=True)
                 raise DataError(exc.source, f"{exc.problem}; the download was deleted, rerun to fetch it again") \
                     from None
             raise

@@ -16,14 +16,17 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 import pandas as pd
-from matplotlib.figure import Figure
 
 from scrbench.benchmark.harness import run_harness, short_commit
 from scrbench.benchmark.scoring.bootstrap import ci_keys
 from scrbench.errors import ScrbenchError
+
+if TYPE_CHECKING:
+    from matplotlib.figure import Figure  # imported where a figure is drawn: the table needs none
 
 DEFAULT_FIGURE = "median_t_cm"
 #: Columns of ``history_table``.
@@ -115,6 +118,8 @@ def history_figure(table: pd.DataFrame, figure: str) -> Figure:
     """Per (method, scene): every run as a marker with its bootstrap CI as error bar, and a line through
     the mean of each code's runs (``history_points``); x is when they finished (UTC), the x tick labels
     name the code (commit, or version) of each point. A log y axis when values span more than 20x."""
+    from matplotlib.figure import Figure
+
     from scrbench.benchmark import plots
 
     fig = Figure(figsize=(8.0, 4.2), layout="constrained")

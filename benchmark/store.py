@@ -35,6 +35,7 @@ still held after the busy timeout is retried a few times with backoff before it 
 from __future__ import annotations
 
 import errno
+import itertools
 import json
 import math
 import os
@@ -185,10 +186,12 @@ def this_host() -> str:
     return socket.gethostname()
 
 
-def _pose_blob(T: np.ndarray) -> bytes | None:
-    if not np.isfinite(T).all():
-        return None
-    return np.ascontiguousarray(T, dtype="<f8").tobytes()
+def _pose_blobs(T: np.ndarray) -> list[bytes | None]:
+    """Each pose of an (N, 4, 4) stack as 16 little-endian float64 (None for a failed, non-finite one);
+    the finiteness test and the byte order done once for the stack, not per row."""
+    stack = np.ascontiguousarray(T, dtype="<f8")
+    finite = np.isfinite(stack).all(axis=(1, 2)).tolist()
+    return [pose.tobytes() if ok else None for pose, ok in zip(stack, finite, strict=True)]
 
 
 def _blob_pose(b: bytes | None) -> np.ndarray:
@@ -544,11 +547,9 @@ class ResultStore:
                 db.executemany(
                     "INSERT INTO queries (run_id, idx, frame_id, est_c2w, gt_c2w, t_err_m, r_err_deg, inliers, "
                     "seconds) VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?)",
-                    (
-                        (run_id, i, fid, _pose_blob(results.est_c2w[i]), _pose_blob(results.gt_c2w[i]),
-                         float(t_err[i]), float(r_err[i]), int(results.inliers[i]), float(results.seconds[i]))
-                        for i, fid in enumerate(results.frame_ids)
-                    ),
+                    zip(itertools.repeat(run_id), itertools.count(), results.frame_ids, _pose_blobs(results.est_c2w),
+                        _pose_blobs(results.gt_c2w), t_err.tolist(), r_err.tolist(), results.inliers.tolist(),
+                        results.seconds.tolist()),
                 )
             if summary:
                 db.executemany(

@@ -28,7 +28,6 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-import cv2
 import numpy as np
 from PIL import Image, UnidentifiedImageError
 
@@ -301,6 +300,8 @@ def format_matrix(M: np.ndarray) -> str:
 
 
 def _encode(image: np.ndarray, ext: str, source: Path) -> bytes:
+    import cv2  # here, where images are written: reading a scene's text files (`scrbench score`) needs none
+
     params = [cv2.IMWRITE_JPEG_QUALITY, 95] if ext in (".jpg", ".jpeg") else []
     ok, buf = cv2.imencode(ext, image, params)
     if not ok:
@@ -343,7 +344,7 @@ def write_ace_frame(
     if isinstance(image, Path):
         atomic_write_bytes(image_path, image.read_bytes())
     else:
-        array = image if image.ndim == 2 else cv2.cvtColor(image, cv2.COLOR_RGB2BGR)
+        array = image if image.ndim == 2 else np.ascontiguousarray(image[..., ::-1])  # RGB -> BGR, as OpenCV encodes
         atomic_write_bytes(image_path, _encode(array, image_ext, image_path))
     if depth is not None:
         depth_path = root / "depth" / f"{stem}.png"
@@ -508,6 +509,8 @@ def _planned_depth(frame: PlannedFrame, new_size: tuple[int, int]) -> np.ndarray
         raise DataError(frame.copy_source or frame.stem,
                         f"depth is {depth.shape[1]}x{depth.shape[0]}, image is {frame.size[0]}x{frame.size[1]}")
     if new_size != tuple(frame.size):
+        import cv2
+
         depth = cv2.resize(depth, new_size, interpolation=cv2.INTER_NEAREST)
     return depth
 
@@ -535,6 +538,8 @@ def _prepare_frame(out: Path, frame: PlannedFrame, height: int | None) -> bool:
                 f"image is {image.shape[1]}x{image.shape[0]}, expected {frame.size[0]}x{frame.size[1]}",
             )
         if new_size != tuple(frame.size):
+            import cv2
+
             image = cv2.resize(image, new_size, interpolation=cv2.INTER_AREA)
     depth = _planned_depth(frame, new_size)
     write_ace_frame(out, frame.split, frame.stem, image, K, frame.cam_to_world, depth=depth, image_ext=ext)

@@ -16,11 +16,10 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-from scipy.spatial.transform import Rotation
 
 from scrbench.datasets.ace_layout import PlannedFrame, PrepareReport, image_size, prepare_from, read_text_lines
 from scrbench.datasets.images import load_rgb
-from scrbench.datasets.poses import validate_pose
+from scrbench.datasets.poses import quaternion_to_matrix, validate_pose
 from scrbench.errors import DataError
 
 SPLIT_FILES = {"train": "dataset_train.txt", "test": "dataset_test.txt"}
@@ -109,7 +108,7 @@ def cambridge_cam_to_world(center: np.ndarray, quaternion_wxyz: np.ndarray) -> n
     """Camera-to-world 4x4 from a camera centre and a world-to-camera quaternion (w first)."""
     w, x, y, z = quaternion_wxyz
     T = np.eye(4)
-    T[:3, :3] = Rotation.from_quat([x, y, z, w]).as_matrix().T
+    T[:3, :3] = quaternion_to_matrix(np.array([w, x, y, z])).T
     T[:3, 3] = center
     return T
 

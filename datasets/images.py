@@ -20,7 +20,6 @@ import struct
 import zlib
 from pathlib import Path
 
-import cv2
 import numpy as np
 
 from scrbench.errors import DataError
@@ -98,7 +97,14 @@ def checked_png(data: bytes, path: str | Path, inflate: bool = True) -> bytes:
     return b"".join(kept)
 
 
+#: OpenCV's imdecode flags (``cv2.IMREAD_*``, stable values), so that importing this module (every
+#: scene reader does) does not load OpenCV: only decoding an image does.
+IMREAD_UNCHANGED, IMREAD_GRAYSCALE, IMREAD_COLOR = -1, 0, 1
+
+
 def _read(path: Path, flags: int, verify: bool = False) -> np.ndarray:
+    import cv2
+
     path = Path(path)
     data = read_regular_bytes(path)
     if not data:
@@ -114,18 +120,17 @@ def _read(path: Path, flags: int, verify: bool = False) -> np.ndarray:
 def load_gray(path: str | Path, verify: bool = False) -> np.ndarray:
     """Decode an image as single-channel uint8 (SCR backbones take grayscale); ``verify``: check a
     PNG's image data in full first (see the module docstring)."""
-    return _read(Path(path), cv2.IMREAD_GRAYSCALE, verify)
+    return _read(Path(path), IMREAD_GRAYSCALE, verify)
 
 
 def load_rgb(path: str | Path) -> np.ndarray:
     """Decode an image as HxWx3 uint8 RGB (what SAM-style mask expanders take)."""
-    image = _read(Path(path), cv2.IMREAD_COLOR)
-    return cv2.cvtColor(image, cv2.COLOR_BGR2RGB)
+    return np.ascontiguousarray(_read(Path(path), IMREAD_COLOR)[..., ::-1])  # OpenCV decodes BGR
 
 
 def load_depth(path: str | Path, verify: bool = False) -> np.ndarray:
     """Decode a 16-bit millimetre depth PNG to float32 metres (0 = invalid)."""
-    raw = _read(Path(path), cv2.IMREAD_UNCHANGED, verify)
+    raw = _read(Path(path), IMREAD_UNCHANGED, verify)
     if raw.dtype != np.uint16 or raw.ndim != 2:
         raise DataError(path, f"depth must be a single-channel 16-bit PNG, got {raw.dtype} {raw.shape}")
     return raw.astype(np.float32) / DEPTH_SCALE
@@ -138,7 +143,7 @@ def depth_millimetres(depth_m: np.ndarray) -> np.ndarray:
 
 def load_labels(path: str | Path, verify: bool = False) -> np.ndarray:
     """Decode a uint8 label PNG (values of ``datasets.labels.Label``)."""
-    raw = _read(Path(path), cv2.IMREAD_UNCHANGED, verify)
+    raw = _read(Path(path), IMREAD_UNCHANGED, verify)
     if raw.ndim != 2:
         raise DataError(path, f"labels must be a single-channel image, got shape {raw.shape}")
     return raw.astype(np.uint8)

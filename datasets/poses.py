@@ -9,7 +9,6 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
-from scipy.spatial.transform import Rotation
 
 from scrbench.errors import DataError
 
@@ -77,5 +76,7 @@ def pose_from(R: np.ndarray, t: np.ndarray) -> np.ndarray:
 
 def quaternion_to_matrix(q_wxyz: np.ndarray) -> np.ndarray:
     """Rotation matrix of a unit quaternion given w first (the datasets' and ACE's order)."""
+    from scipy.spatial.transform import Rotation  # here, not at import: the store's readers load this module
+
     w, x, y, z = np.asarray(q_wxyz, dtype=np.float64)
     return Rotation.from_quat([x, y, z, w]).as_matrix()

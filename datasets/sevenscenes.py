@@ -30,7 +30,6 @@ from enum import Enum
 from pathlib import Path
 
 import numpy as np
-from scipy.spatial.transform import Rotation
 
 from scrbench.datasets.ace_layout import (
     PlannedFrame,
@@ -41,7 +40,7 @@ from scrbench.datasets.ace_layout import (
     read_text_lines,
 )
 from scrbench.datasets.images import DEPTH_SCALE, load_depth, load_rgb
-from scrbench.datasets.poses import invert_pose, validate_pose
+from scrbench.datasets.poses import invert_pose, quaternion_to_matrix, validate_pose
 from scrbench.errors import DataError
 
 SPLIT_FILES = {"train": "TrainSplit.txt", "test": "TestSplit.txt"}
@@ -123,7 +122,7 @@ def read_pgt_poses(paths: Iterable[Path]) -> dict[str, tuple[np.ndarray, float |
             if np.linalg.norm(values[:4]) < 1e-6:
                 raise DataError(where, "quaternion has zero length")
             world_to_cam = np.eye(4)
-            world_to_cam[:3, :3] = Rotation.from_quat([qx, qy, qz, qw]).as_matrix()
+            world_to_cam[:3, :3] = quaternion_to_matrix(np.array([qw, qx, qy, qz]))
             world_to_cam[:3, 3] = values[4:7]
             focal = float(values[7]) if len(values) == 8 else None
             if focal is not None and focal <= 0:

@@ -14,13 +14,14 @@ from collections.abc import Callable
 
 from scrbench.errors import ScrbenchError
 from scrbench.methods.base import Method
+from scrbench.methods.catalog import BUILTIN_METHODS, builtin_modules
 from scrbench.methods.profiles import Profile, get_profile
 from scrbench.registry import BUILTIN, Registry, caller_origin
 
 MethodFactory = Callable[..., Method]
 
-METHODS: Registry[MethodFactory] = Registry(
-    "method", builtins=("scrbench.methods.ace", "scrbench.methods.egfs"), entry_points="scrbench.methods")
+#: Built-in names come from the catalog (no import); ``get`` imports the one family module it needs.
+METHODS: Registry[MethodFactory] = Registry("method", lazy=builtin_modules(), entry_points="scrbench.methods")
 
 
 def register_method(name: str, factory: MethodFactory, *, origin: str | None = None) -> MethodFactory:
@@ -31,6 +32,20 @@ def register_method(name: str, factory: MethodFactory, *, origin: str | None = N
 def available_methods() -> dict[str, str]:
     """Method name -> origin ("builtin", "runtime" or "plugin:module:attr")."""
     return METHODS.origins()
+
+
+def declared_methods() -> dict[str, str]:
+    """Method name -> origin, without importing any method's code: the catalog's built-ins, methods
+    registered at run time and the entry-point plugins by their metadata (``available_methods``
+    loads them, and leaves out a plugin that fails to load)."""
+    return METHODS.declared()
+
+
+def method_family(name: str) -> str | None:
+    """The family of a built-in method (from the catalog, no import); None for a plugin or runtime
+    method, whose family its code says (``create_method(name).family``)."""
+    entry = BUILTIN_METHODS.get(name)
+    return None if entry is None else entry.family
 
 
 def _plugin_call(name: str, what: str, call: Callable[[], object]) -> object:

@@ -10,6 +10,7 @@ the tests build on them (``tests/helpers`` re-exports ``planar_scene``), so one 
 
 from __future__ import annotations
 
+import hashlib
 from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -156,3 +157,133 @@ def grid_correspondences(rng: np.random.Generator, inlier_frac: float, cols: int
     """``grid_query`` as the pose-solver benchmark takes it: (pixels, world, K, c2w)."""
     q = grid_query(rng, inlier_frac, cols, rows, noise_m)
     return q.pixels, q.world, q.K, q.cam_to_world
+
+
+#: Methods of a synthetic store: the rows of the paper's two main tables, so ``tables`` fills them.
+STORE_METHODS = ("ace", "ace-quad", "egfs", "egfs-dual")
+#: Scenes of a synthetic store: (dataset, scene) as the paper's readers name them.
+STORE_SCENES = (("cambridge", "King's College"), ("cambridge", "Great Court"), ("cambridge", "Old Hospital"),
+                ("cambridge", "Shop Facade"), ("cambridge", "St Mary's Church"), ("indoor6", "scene1"),
+                ("indoor6", "scene2a"), ("indoor6", "scene3"), ("indoor6", "scene4a"), ("indoor6", "scene5"))
+
+
+@dataclass(frozen=True)
+class SyntheticStore:
+    """What ``synthetic_store`` wrote: the store, the scene folders (with query images, when asked)
+    and the shape of its contents."""
+
+    path: Path
+    scene_root: Path | None
+    n_runs: int
+    n_queries: int
+    scenes: tuple[str, ...]
+    methods: tuple[str, ...]
+    seeds: int
+
+
+def _scene_poses(rng: np.random.Generator, n: int) -> np.ndarray:
+    """Ground-truth camera-to-world poses along a smooth walk (what a query sequence looks like)."""
+    from scipy.spatial.transform import Rotation
+
+    gt = np.tile(np.eye(4), (n, 1, 1))
+    gt[:, :3, :3] = (Rotation.from_rotvec(np.cumsum(rng.normal(scale=0.02, size=(n, 3)), axis=0))).as_matrix()
+    gt[:, :3, 3] = np.cumsum(rng.normal(scale=0.1, size=(n, 3)), axis=0)
+    return gt
+
+
+def _write_query_images(folder: Path, frame_ids: list[str], rng: np.random.Generator,
+                        size: tuple[int, int] = (48, 64)) -> None:
+    """Tiny PNGs under ``<scene>/test/rgb/`` (where the report looks for a query's picture)."""
+    import cv2
+
+    from scrbench.files import atomic_write_bytes
+
+    base = rng.integers(0, 255, (*size, 3), dtype=np.uint8)
+    for i, frame in enumerate(frame_ids):
+        ok, buf = cv2.imencode(".png", np.roll(base, i, axis=1))
+        if not ok:  # pragma: no cover - a 48x64 uint8 array always encodes
+            raise ValueError(f"{folder}: cannot encode a PNG")
+        atomic_write_bytes(folder / "test" / "rgb" / f"{frame}.png", buf.tobytes())
+
+
+def synthetic_store(path: Path, n_runs: int, n_queries: int, *, scene_root: Path | None = None,
+                    n_scenes: int | None = None, seed: int = 0, n_resamples: int = 1000,
+                    code_versions: int = 5) -> SyntheticStore:
+    """A results store of ``n_runs`` done runs of ``n_queries`` queries each, written through
+    ``ResultStore.record`` exactly as the runner writes (per-query poses, errors, summaries with
+    bootstrap intervals), for measuring the store-reading commands and the report at scale.
+
+    Runs are spread over the paper's main methods, ``n_scenes`` scenes (default: up to 10, about 25
+    runs per scene) and as many seeds as that takes; each scene's queries share their ground truth,
+    each run has its own errors (a per-method accuracy, lognormal spread, 2 % failures) and exact
+    summary figures; the bootstrap intervals (the slow part: 0.3 s a run) are computed for the first
+    seed of each (method, scene) and stored with every seed of it (no command recomputes them). Finish
+    times grow with the run id and the runs span ``code_versions`` commits, so history has a
+    timeline. ``scene_root``: also write each scene's query images (48x64 PNG) under
+    ``scene_root/<scene>/test/rgb``, and record that folder as the run's scene path (the report's
+    thumbnails read them). ``n_resamples`` of the bootstrap: 1000, the scorer's minimum, keeps a
+    1,000-run store to about a minute on one core."""
+    from scipy.spatial.transform import Rotation
+
+    from scrbench.benchmark.scoring.bootstrap import summary_intervals
+    from scrbench.benchmark.scoring.metrics import summarize
+    from scrbench.benchmark.scoring.records import QueryResults
+    from scrbench.benchmark.store import ResultStore, RunRecord
+    from scrbench.methods.registry import method_family
+
+    if n_runs < 1 or n_queries < 1:
+        raise ValueError(f"a synthetic store needs runs and queries, got {n_runs} x {n_queries}")
+    n_scenes = n_scenes or max(1, min(len(STORE_SCENES), round(n_runs / 25)))
+    scenes = STORE_SCENES[:n_scenes]
+    methods = STORE_METHODS
+    per_seed = len(scenes) * len(methods)
+    seeds = -(-n_runs // per_seed)
+    rng = np.random.default_rng(seed)
+    frame_ids = [f"frame-{i:05d}" for i in range(n_queries)]
+    ground_truth = {scene: _scene_poses(rng, n_queries) for _, scene in scenes}
+    folders: dict[str, Path | None] = {}
+    for _, scene in scenes:
+        folders[scene] = None
+        if scene_root is not None:
+            folders[scene] = scene_root / "".join(c if c.isalnum() or c in "-_" else "_" for c in scene)
+            _write_query_images(folders[scene], frame_ids, rng)
+    intervals: dict[tuple[str, str], dict[str, float]] = {}
+    accuracy_m = {m: 0.04 * (1 + i) / 2 for i, m in enumerate(methods)}
+    start = 1.7e9
+    path = Path(path)
+    with ResultStore(path) as store:
+        run = 0
+        for s in range(seeds):
+            for dataset, scene in scenes:
+                for method in methods:
+                    if run == n_runs:
+                        break
+                    gt = ground_truth[scene]
+                    t_err = rng.lognormal(np.log(accuracy_m[method]), 0.8, n_queries)
+                    direction = rng.normal(size=(n_queries, 3))
+                    direction /= np.linalg.norm(direction, axis=1, keepdims=True)
+                    est = gt.copy()
+                    est[:, :3, 3] += direction * t_err[:, None]
+                    rot = Rotation.from_rotvec(np.radians(rng.lognormal(0.0, 0.8, (n_queries, 1))) * direction)
+                    est[:, :3, :3] = rot.as_matrix() @ gt[:, :3, :3]
+                    est[rng.random(n_queries) < 0.02] = np.nan
+                    results = QueryResults(frame_ids, est, gt, rng.integers(0, 2000, n_queries),
+                                           rng.uniform(0.02, 0.2, n_queries))
+                    t_m, r_deg = results.errors()
+                    summary = summarize(t_m, r_deg, results.seconds)
+                    if (method, scene) not in intervals:
+                        intervals[method, scene] = summary_intervals(t_m, r_deg, n_resamples=n_resamples)
+                    summary.update(intervals[method, scene])
+                    code = f"0.1.{run * code_versions // n_runs}"
+                    folder = folders[scene]
+                    record = RunRecord(
+                        suite=f"paper-{dataset}", method=method, family=method_family(method) or "generic",
+                        config={"name": method, "profile": "cpu", "pose_solver": "opencv"},
+                        config_hash=hashlib.sha256(f"{method}@{code}".encode()).hexdigest()[:12], scene=scene,
+                        dataset=dataset, seed=s, profile="cpu", code_version=code, device="cpu", host="synthetic",
+                        backbone="xfeat", started_at=start + 60 * run, finished_at=start + 60 * run + 50,
+                        status="done", mapping_s=float(rng.uniform(100, 600)), model_bytes=4 * 2**20,
+                        scene_path=None if folder is None else str(folder), scene_fingerprint=f"fp-{scene}")
+                    store.record(record, results, summary)
+                    run += 1
+    return SyntheticStore(path, scene_root, n_runs, n_queries, tuple(s for _, s in scenes), methods, seeds)

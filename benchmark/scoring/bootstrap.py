@@ -26,6 +26,7 @@ from __future__ import annotations
 import math
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
+from statistics import NormalDist
 
 import numpy as np
 import pandas as pd
@@ -236,6 +237,41 @@ def summarize_with_ci(t_err_m: np.ndarray, r_err_deg: np.ndarray, query_seconds:
 # -- differences between two sets of runs --------------------------------------------------------------
 
 
+def _t_cdf(t: float, df: int) -> float:
+    """P(T <= t) of Student's t with an integer ``df`` >= 1, in closed form (Abramowitz & Stegun
+    26.7.3-4: a finite series in cos(theta), theta = atan(t / sqrt(df)))."""
+    theta = math.atan(abs(t) / math.sqrt(df))
+    c2, term, series = math.cos(theta) ** 2, 1.0, 1.0
+    if df % 2:  # odd: A = 2/pi (theta + sin cos (1 + 2/3 cos^2 + 2*4/(3*5) cos^4 + ...))
+        for k in range(1, (df - 1) // 2):
+            term *= c2 * (2 * k) / (2 * k + 1)
+            series += term
+        inside = 2 / math.pi * (theta + (math.sin(theta) * math.cos(theta) * series if df > 1 else 0.0))
+    else:  # even: A = sin (1 + 1/2 cos^2 + 1*3/(2*4) cos^4 + ...)
+        for k in range(1, df // 2):
+            term *= c2 * (2 * k - 1) / (2 * k)
+            series += term
+        inside = math.sin(theta) * series
+    return 0.5 + math.copysign(inside / 2, t)
+
+
+def t_quantile(q: float, df: int) -> float:
+    """The ``q`` quantile (0.5 <= q < 1) of Student's t with an integer ``df`` >= 1, by bisection of
+    ``_t_cdf`` to double precision. Here rather than scipy.stats, whose import (seconds) would be most
+    of ``scrbench compare``'s time on a small store."""
+    if not 0.5 <= q < 1 or int(df) != df or df < 1:
+        raise ValueError(f"t quantile needs 0.5 <= q < 1 and an integer df >= 1, got q={q}, df={df}")
+    low, high = 0.0, 1.0
+    while _t_cdf(high, int(df)) < q:
+        low, high = high, 2 * high
+    for _ in range(200):
+        mid = (low + high) / 2
+        if mid in (low, high):
+            break
+        low, high = (mid, high) if _t_cdf(mid, int(df)) < q else (low, mid)
+    return high
+
+
 def _side_samples(runs: Sequence[RunErrors], query_samples: np.ndarray, rng: np.random.Generator,
                   level: float) -> np.ndarray:
     """``(resamples, figures)`` of a side's mean over seeds, from each seed's figures under the query
@@ -264,10 +300,8 @@ def _side_samples(runs: Sequence[RunErrors], query_samples: np.ndarray, rng: np.
     seed_var = np.maximum(spread - noise, 0.0)
     shrink = np.sqrt(np.divide(n_seeds / (n_seeds - 1) * seed_var, spread, out=np.zeros_like(spread),
                                where=spread > 0))
-    from scipy import stats  # here: scipy.stats takes a while to import, and only several seeds need it
-
     q = 1.0 - (1.0 - level) / 2.0
-    shrink *= stats.t.ppf(q, n_seeds - 1) / stats.norm.ppf(q)
+    shrink *= t_quantile(q, n_seeds - 1) / NormalDist().inv_cdf(q)
     weights = _multiplicities(rng, n_seeds, b) / n_seeds  # (resamples, seeds)
     return query_part + (weights @ dev) * shrink
 

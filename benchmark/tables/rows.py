@@ -10,7 +10,7 @@ label or a place in another table.
 from __future__ import annotations
 
 from scrbench.errors import ScrbenchError
-from scrbench.methods.egfs.masks import QUANTILES
+from scrbench.methods.catalog import QUANTILES
 from scrbench.registry import Registry, caller_origin
 
 _MAIN = {"ace": "ACE", "ace-quad": "ACE (quad.)", "egfs": "EGFS", "egfs-dual": "EGFS (dual)"}

@@ -15,8 +15,8 @@ import numpy as np
 
 from scrbench.datasets.labels import LABEL_NAMES
 
-#: q of the quantile-threshold baselines (mask r < Q_q(R)), the error-mask table's columns.
-QUANTILES = (0.3, 0.4, 0.5, 0.6, 0.7)
+# q of the quantile-threshold baselines: named in the catalog, which the tables read without this module
+from scrbench.methods.catalog import QUANTILES as QUANTILES
 
 
 def select_prompts(errors: np.ndarray, pixels: np.ndarray, fraction: float,

@@ -24,7 +24,7 @@ import importlib
 import logging
 import re
 import sys
-from collections.abc import Callable, Iterator, Sequence
+from collections.abc import Callable, Iterator, Mapping, Sequence
 from importlib.metadata import entry_points
 from typing import Generic, TypeVar, overload
 
@@ -58,6 +58,9 @@ class Registry(Generic[T]):
     ``plugin:<module>:<attr>``).
 
     ``builtins`` are modules imported on first use, whose import registers the built-in entries;
+    ``lazy`` names built-in entries without importing anything (name -> the module that registers
+    it): ``declared`` answers from it and the entry points' metadata, and ``get`` of such a name
+    imports that one module only (store-reading commands ask for names; method code loads PyTorch);
     ``entry_points`` is the group whose entries (loaded after the built-ins) are plugins.
     ``validate(name, item)`` may raise ScrbenchError to refuse an entry (a plugin that fails it is
     skipped with a warning). ``names`` is the pattern names must match (by default: a safe path
@@ -66,9 +69,11 @@ class Registry(Generic[T]):
     """
 
     def __init__(self, kind: str, *, builtins: Sequence[str] = (), entry_points: str | None = None,
-                 validate: Callable[[str, T], None] | None = None, names: re.Pattern[str] = SAFE_NAME):
+                 validate: Callable[[str, T], None] | None = None, names: re.Pattern[str] = SAFE_NAME,
+                 lazy: Mapping[str, str] | None = None):
         self.kind = kind
-        self.builtins = tuple(builtins)
+        self.lazy = dict(lazy or {})
+        self.builtins = tuple(dict.fromkeys((*builtins, *self.lazy.values())))
         self.group = entry_points
         self.validate = validate
         self.names_pattern = names
@@ -155,15 +160,39 @@ class Registry(Generic[T]):
             self._origin.pop(name)
         self._loaded = False
 
+    def _load_lazy(self, name: str) -> None:
+        """Import the module that ``lazy`` says registers ``name``; it must register it."""
+        if name in self._items or name not in self.lazy:
+            return
+        importlib.import_module(self.lazy[name])
+        if name not in self._items:
+            raise ScrbenchError(f"{self.kind} {name!r}: its module {self.lazy[name]} did not register it")
+
     # -- reading -----------------------------------------------------------------------------------
+    def declared(self) -> dict[str, str]:
+        """name -> origin of every entry known without importing code: the ``lazy`` built-ins, what is
+        registered already and the entry-point plugins by their metadata (``plugin:<module>:<attr>``;
+        a plugin that fails to load still appears here: ``names`` loads and checks them)."""
+        out = {name: BUILTIN for name in self.lazy}
+        out.update(self._origin)
+        if self.group:
+            for ep in entry_points(group=self.group):
+                out.setdefault(ep.name, f"plugin:{ep.value}")
+        return out
+
     def get(self, name: str) -> T:
-        self.load()
+        if isinstance(name, str) and name in self.lazy:
+            self._load_lazy(name)  # that module only: building `ace` never imports EGFS's code
+        else:
+            self.load()
         try:
             return self._items[name]
         except (KeyError, TypeError):
             raise ScrbenchError(f"unknown {self.kind} {name!r}; known: {', '.join(self._items)}") from None
 
     def origin(self, name: str) -> str:
+        if isinstance(name, str) and name in self.lazy:
+            return BUILTIN  # declared built in: no import needed to say so
         self.get(name)
         return self._origin[name]
 

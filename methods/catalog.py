@@ -39,9 +39,8 @@ BUILTIN_METHODS: dict[str, BuiltinMethod] = {
     **{f"quantile-conf-q{q}": BuiltinMethod("egfs", EGFS_MODULE) for q in QUANTILES},
     "egfs-mask-noconf": BuiltinMethod("egfs", EGFS_MODULE),
     "egfs-nomask-conf": BuiltinMethod("egfs", EGFS_MODULE),
+    "egfs-nomask-noconf": BuiltinMethod("egfs", EGFS_MODULE),
     **{f"egfs-tau{t}": BuiltinMethod("egfs", EGFS_MODULE) for t in TAU_PERCENTS},
-    # the ablation without masks and confidence is ACE's schedule exactly (an AceMethod)
-    "egfs-nomask-noconf": BuiltinMethod("ace", EGFS_MODULE),
 }
 
 

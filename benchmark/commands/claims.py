@@ -39,7 +39,7 @@ def claims(files: tuple[Path, ...], store: Path | None, suite: str | None, confi
     from scrbench.benchmark.claims import judge_store, load_claims
     from scrbench.benchmark.commands.options import emit_json
     from scrbench.benchmark.store import ResultStore
-    from scrbench.methods.registry import available_methods
+    from scrbench.methods.registry import declared_methods
 
     path = defaults.store_path(store)
     stored: set[str] = set()
@@ -48,7 +48,7 @@ def claims(files: tuple[Path, ...], store: Path | None, suite: str | None, confi
             stored = {str(m) for m in db.runs()["method"]}
     # every claim is checked before anything is judged; it may name any registered method, or one the
     # store holds (a plugin's, poses imported with `scrbench score`)
-    chosen = load_claims(list(files) or None, methods=set(available_methods()) | stored)
+    chosen = load_claims(list(files) or None, methods=set(declared_methods()) | stored)
     path = existing_store(store)
     result = judge_store(path, chosen, suite, level=confidence, n_resamples=resamples, seed=bootstrap_seed)
     if html is not None:

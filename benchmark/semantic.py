@@ -8,7 +8,6 @@ should stand out with high errors and low inlier ratios.
 
 from __future__ import annotations
 
-import dataclasses
 from collections.abc import Sequence
 from pathlib import Path
 
@@ -127,7 +126,7 @@ def _stored_profile(run: pd.Series):
     """The profile a run was made with: its profile by name, with the field values its recorded
     configuration holds (so runs of a suite's ``[profile_overrides]`` come back as they ran)."""
     from scrbench.benchmark.provenance import find_in_config
-    from scrbench.methods.profiles import get_profile
+    from scrbench.methods.profiles import field_keys, get_profile
 
     name = str(run["profile"])
     profile = get_profile(name.removesuffix("+custom"))
@@ -137,8 +136,8 @@ def _stored_profile(run: pd.Series):
     backbone = find_in_config(config, ("backbone",))
     if isinstance(backbone, str):
         changes.setdefault("backbone", backbone)
-    known = {f.name for f in dataclasses.fields(profile)}
-    changes = {k: v for k, v in changes.items() if k in known and k != "name"}
+    known = set(field_keys())  # the common fields and every method family's, by the keys they are stored under
+    changes = {k: v for k, v in changes.items() if k in known}
     return profile.replace(name=name, **changes) if changes else profile
 
 

@@ -10,7 +10,7 @@ from pathlib import Path
 import pytest
 
 from scrbench.benchmark.scoring.thresholds import THRESHOLDS
-from scrbench.methods.profiles import PROFILES
+from scrbench.methods.profiles import COMMON_FIELDS, PROFILE_NAMES, PROFILES, family_fields
 
 ROOT = Path(__file__).resolve().parents[1]
 DOCS = ROOT / "docs"
@@ -45,18 +45,33 @@ def _value(cell: str):
         return cell
 
 
-def test_profile_table_has_every_field_with_its_values():
+def _same(documented, actual, where) -> None:
+    if isinstance(actual, (bool, str)):
+        assert documented == actual, where
+    else:
+        assert math.isclose(documented, actual, rel_tol=1e-12), (*where, documented, actual)
+
+
+def test_profile_table_has_every_common_field_with_its_values():
     rows = {row[0]: row for row in _table("profiles.md", "## Fields")}
-    names = ("paper", "cpu", "quick")
     fields = [f.name for f in dataclasses.fields(PROFILES["paper"]) if f.metadata["scope"] != "name"]
-    assert sorted(rows) == sorted(fields), "docs/profiles.md needs one row per Profile field"
+    assert sorted(rows) == sorted(fields) == sorted(COMMON_FIELDS), "docs/profiles.md: one row per common field"
     for field in fields:
-        for column, profile in enumerate(names, start=1):
-            documented, actual = _value(rows[field][column]), getattr(PROFILES[profile], field)
-            if isinstance(actual, (bool, str)):
-                assert documented == actual, (field, profile)
-            else:
-                assert math.isclose(documented, actual, rel_tol=1e-12), (field, profile, documented, actual)
+        for column, profile in enumerate(PROFILE_NAMES, start=1):
+            _same(_value(rows[field][column]), getattr(PROFILES[profile], field), (field, profile))
+
+
+@pytest.mark.parametrize(("family", "heading"), [("ace", "## ACE's fields (`methods/ace/config.py`)"),
+                                                 ("egfs", "## EGFS's fields (`methods/egfs/config.py`)")])
+def test_each_family_table_has_its_declared_fields_with_their_values(family, heading):
+    rows = {row[0]: row for row in _table("profiles.md", heading)}
+    declared = family_fields(family)
+    assert sorted(rows) == sorted(f.dotted for f in declared), f"docs/profiles.md: one row per {family} field"
+    for f in declared:
+        assert rows[f.dotted][1] == f.key, f.dotted
+        for column, profile in enumerate(PROFILE_NAMES, start=2):
+            _same(_value(rows[f.dotted][column]), PROFILES[profile].value(f), (f.dotted, profile))
+            assert PROFILES[profile].value(f) == PROFILES[profile].of(family).as_dict()[f.name]
 
 
 def _length_m(cell: str) -> float:

@@ -64,8 +64,8 @@ def test_an_override_is_remembered_and_a_replace_is_not():
     assert custom.override(mask_expander="segments").name == "paper+custom"
     assert get_profile("paper").replace(backbone="xfeat").overrides == ()
     # the record of overrides is not a hyperparameter: two profiles with equal values hash alike
-    assert custom.identity(("scr", "egfs", "config")) == get_profile("paper").replace(
-        backbone="xfeat", epochs=3).identity(("scr", "egfs", "config"))
+    plain = get_profile("paper").replace(backbone="xfeat", epochs=3)
+    assert custom.identity(("ace", "egfs")) == plain.identity(("ace", "egfs")) and custom.backbone == plain.backbone
 
 
 def test_the_profile_names_the_solver_and_its_parameters():

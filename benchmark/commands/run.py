@@ -28,6 +28,10 @@ def _options(f):
         click.option("--expander", default=None,
                      help="Override the profile's EGFS mask expander (sam-onnx, segments, points, a plugin's); "
                           "recorded with each run."),
+        click.option("--set", "settings", multiple=True, metavar="FIELD=VALUE",
+                     help="Override one profile field, common or a method family's (epochs=5, egfs.tau=0.2, "
+                          "a plugin's <method>.<field>=...); repeatable; a TOML value, else text; recorded "
+                          "with each run like the suite's [profile_overrides]."),
         click.option("--name", "suite_rename", default=None,
                      help="Suite name to store the runs under (default: the suite's, or <suite>+custom-<hash> when "
                           "--scenes, --methods or --profile change it)."),
@@ -59,7 +63,7 @@ def _options(f):
 
 
 def run_suite(suite_name: str | Path, scenes=(), methods=(), profile=None, seeds=None,
-              backbone: str | None = None, expander: str | None = None,
+              backbone: str | None = None, expander: str | None = None, settings: tuple[str, ...] = (),
               store: Path | None = None, out: Path | None = None, data_root=None, device=None,
               executor: str = "auto", workers: int | None = None, slurm_partition=None, slurm_gpus=None,
               slurm_time=None, as_json: bool = False, no_report: bool = False, no_cache: bool = False,
@@ -67,12 +71,13 @@ def run_suite(suite_name: str | Path, scenes=(), methods=(), profile=None, seeds
     from scrbench.benchmark.executors import execute
     from scrbench.benchmark.runner import plan_jobs, stops_suite
     from scrbench.benchmark.store import open_for_writing
-    from scrbench.benchmark.suites import load_suite, parse_seeds, with_overrides
+    from scrbench.benchmark.suites import load_suite, parse_seeds, parse_settings, with_overrides
     from scrbench.files import ensure_folder
 
     started = time.perf_counter()
     base = load_suite(suite_name)
-    chosen = {k: v for k, v in (("backbone", backbone), ("mask_expander", expander)) if v}
+    chosen = {**parse_settings(settings, "--set"),
+              **{k: v for k, v in (("backbone", backbone), ("mask_expander", expander)) if v}}
     # explicit choices of the user, like the suite's own [profile_overrides]
     suite = with_overrides(base, scenes=tuple(scenes), methods=tuple(methods), profile=profile,
                            seeds=None if seeds is None else parse_seeds(seeds, "--seeds"),

@@ -10,6 +10,7 @@ characters; ``profile_overrides``: the profile's own field types and ranges).
 from __future__ import annotations
 
 import sys
+from collections.abc import Sequence
 from dataclasses import dataclass, field, replace
 from importlib import resources
 from pathlib import Path
@@ -157,11 +158,22 @@ def _slurm(value: object, path: Path) -> dict[str, Any]:
 
 
 def _overrides(value: object, profile: str, path: Path) -> dict[str, Any]:
-    """The profile overrides, checked against the suite's profile (types, ranges, unknown fields)."""
+    """The profile overrides, checked against the suite's profile (types, ranges, unknown fields). A
+    method family's fields may sit in a sub-table (``[profile_overrides.egfs]`` with ``tau = 0.2``),
+    which is the dotted name ``egfs.tau``."""
     from scrbench.methods.profiles import get_profile
 
     if not isinstance(value, dict) or not all(isinstance(k, str) for k in value):
         raise DataError(path, "'profile_overrides' must be a table of profile fields")
+    flat: dict[str, Any] = {}
+    for key, item in value.items():
+        if isinstance(item, dict):
+            if not all(isinstance(k, str) for k in item):
+                raise DataError(path, f"'profile_overrides.{key}' must be a table of the family's fields")
+            flat.update({f"{key}.{k}": v for k, v in item.items()})
+        else:
+            flat[key] = item
+    value = flat
     if "name" in value:
         raise DataError(path, "'profile_overrides' cannot set 'name' (the suite's 'profile' names the profile)")
     try:
@@ -169,6 +181,23 @@ def _overrides(value: object, profile: str, path: Path) -> dict[str, Any]:
     except ScrbenchError as exc:
         raise DataError(path, str(exc)) from None
     return dict(value)
+
+
+def parse_settings(items: Sequence[str], option: str) -> dict[str, Any]:
+    """``FIELD=VALUE`` items of the command line as profile overrides: the value read as a TOML value
+    (``5``, ``0.2``, ``true``, ``"text"``), else kept as text (``segments``). The fields themselves
+    are checked where the suite's overrides are (``with_overrides``, then the profile)."""
+    out: dict[str, Any] = {}
+    for item in items:
+        name, sep, text = str(item).partition("=")
+        if not sep or not name.strip():
+            raise ScrbenchError(f"{option} {item!r}: expected FIELD=VALUE (for example egfs.tau=0.2)")
+        try:
+            value = tomllib.loads(f"v = {text.strip()}")["v"]
+        except tomllib.TOMLDecodeError:
+            value = text.strip()
+        out[name.strip()] = value
+    return out
 
 
 def parse_suite(data: dict[str, Any], path: Path) -> Suite:

@@ -9,6 +9,7 @@ from pathlib import Path
 from typing import ClassVar
 
 from scrbench.datasets.scene import Scene
+from scrbench.methods.ace.config import FAMILY
 from scrbench.methods.base import Model
 from scrbench.methods.common.buffer import fill_buffer
 from scrbench.methods.common.scr_method import ScrConfig, ScrMethod
@@ -19,12 +20,18 @@ from scrbench.seeds import derive_seed
 
 @dataclass(frozen=True)
 class AceConfig(ScrConfig):
-    """ACE reads the profile's shared fields only (the ``scr`` scope) and adds nothing of its own."""
+    """ACE reads the common profile and its own fields (``ace.epochs``, methods/ace/config.py)."""
+
+    PROFILE_FAMILIES: ClassVar[tuple[str, ...]] = (FAMILY,)
 
 
 class AceMethod(ScrMethod):
-    family: ClassVar[str] = "ace"
+    """One buffer fill, one training run of ``trainer_class`` (a subclass may train differently: the
+    README's plugin weights the buffer's rows by their reprojection error)."""
+
+    family: ClassVar[str] = FAMILY
     config: AceConfig
+    trainer_class: ClassVar[type[HeadTrainer]] = HeadTrainer
 
     def map(self, scene: Scene, workdir: Path, seed: int = 0, progress: bool = True) -> Model:
         workdir = Path(workdir)
@@ -36,9 +43,9 @@ class AceMethod(ScrMethod):
                              progress=progress)
         t1 = time.perf_counter()
         head = self.new_head(scene.mapping, seed)
-        trainer = HeadTrainer(head, self.profile, self.profile.epochs, len(buffer), device,
-                              derive_seed(seed, "train"))
-        stats = trainer.train_epochs(buffer, self.profile.epochs, progress=progress)
+        epochs = self.profile.of(FAMILY).epochs
+        trainer = self.trainer_class(head, self.profile, epochs, len(buffer), device, derive_seed(seed, "train"))
+        stats = trainer.train_epochs(buffer, epochs, progress=progress)
         path = self.save_head(head, workdir)
         meta = {
             "backbone": backbone.name,

@@ -44,9 +44,9 @@ HEAD_FILE = "head.pt"
 class ScrConfig:
     """Everything that changes an SCR model or its estimates, shared by every family.
 
-    ``identity()`` is what the configuration hash covers: the profile's fields of the scopes the
-    family reads (``PROFILE_SCOPES``) and the fields here, less ``UNHASHED`` ones (a weights file's
-    path: its content fingerprint is hashed instead).
+    ``identity()`` is what the configuration hash covers: the common profile's hashed fields, those
+    of the method families the configuration reads (``PROFILE_FAMILIES``, by key) and the fields
+    here, less ``UNHASHED`` ones (a weights file's path: its content fingerprint is hashed instead).
     """
 
     profile: Profile
@@ -55,7 +55,7 @@ class ScrConfig:
     encoder_fingerprint: str = ""            # content hash of those weights
     pose_backend: str = DEFAULT_BACKEND      # resolved from the profile's ``pose_solver``
 
-    PROFILE_SCOPES: ClassVar[tuple[str, ...]] = ("scr",)
+    PROFILE_FAMILIES: ClassVar[tuple[str, ...]] = ()
     UNHASHED: ClassVar[tuple[str, ...]] = ("encoder_weights",)
 
     def identity(self) -> dict[str, Any]:
@@ -64,7 +64,7 @@ class ScrConfig:
             if f.name in self.UNHASHED:
                 continue
             value = getattr(self, f.name)
-            out[f.name] = value.identity(self.PROFILE_SCOPES) if f.name == "profile" else jsonable(value)
+            out[f.name] = value.identity(self.PROFILE_FAMILIES) if f.name == "profile" else jsonable(value)
         return out
 
 
@@ -228,3 +228,10 @@ def build(method_cls: Callable[..., M], name: str, config: ScrConfig, device: st
     if n_heads == 1:
         return method_cls(name, config, device)
     return EnsembleMethod(name, method_cls(f"{name}/member", config, device), n_heads)
+
+
+def create_scr_method(method_cls: Callable[..., M], config_cls: type[C], name: str, profile: str | Profile = "cpu",
+                      device: str | None = None, n_heads: int = 1, **fields: Any) -> Method:
+    """A method of the shared SCR core: ``config_cls`` made from ``profile`` (``make_config``), then one
+    ``method_cls`` head or an ensemble of ``n_heads`` (``build``). What a plugin's factory calls."""
+    return build(method_cls, name, make_config(config_cls, profile, **fields), device, n_heads)

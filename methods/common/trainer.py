@@ -18,7 +18,7 @@ from torch import Tensor
 
 from scrbench.errors import ScrbenchError
 from scrbench.methods.common.buffer import Batch, TrainingBuffer, gather_batch
-from scrbench.methods.common.losses import ace_loss, reprojection_tau
+from scrbench.methods.common.losses import ace_loss, ace_terms, reprojection_tau
 from scrbench.methods.profiles import Profile
 from scrbench.progress import progress_bar
 
@@ -104,6 +104,27 @@ class HeadTrainer:
         self.iteration += 1
         return loss, valid
 
+    def epoch_order(self, buffer: TrainingBuffer) -> Tensor:
+        """The buffer rows of one epoch, in the order they are trained on: a fresh random permutation
+        (ACE). A subclass may draw them otherwise (the README's plugin draws rows by their
+        reprojection error); drawing from ``self.generator`` keeps one seed one model."""
+        return torch.randperm(len(buffer), generator=self.generator, device=self.device)
+
+    @torch.no_grad()
+    def row_errors(self, buffer: TrainingBuffer, chunk: int = 65_536) -> Tensor:
+        """Every buffer row's reprojection error (px, L1) under the head as it is now, through the
+        loss's current tanh clamp (so it lies in [0, tau]); rows whose prediction is invalid (behind
+        the camera, too far) count as the clamp itself, the hardest."""
+        tau = reprojection_tau(self.iteration / self.total_iterations, self.profile)
+        errors = []
+        for start in range(0, len(buffer), chunk):
+            batch = gather_batch(buffer, torch.arange(start, min(len(buffer), start + chunk), device=self.device))
+            with self._autocast():
+                coords = self.head(batch.features)
+            clamped, _, valid = ace_terms(coords, batch, tau, self.profile)
+            errors.append(torch.where(valid, clamped, torch.full_like(clamped, tau)))
+        return torch.cat(errors) if errors else torch.zeros(0, device=self.device)
+
     def train_epochs(self, buffer: TrainingBuffer, epochs: int, progress: bool = True) -> dict:
         """Train ``epochs`` epochs; returns the mean loss (and the last epoch's), valid fraction,
         iterations, seconds, it_per_s and the precision used."""
@@ -123,7 +144,7 @@ class HeadTrainer:
         done = 0
         for _ in range(epochs):
             epoch_loss = torch.zeros((), device=self.device)
-            perm = torch.randperm(n, generator=self.generator, device=self.device)
+            perm = self.epoch_order(buffer)
             for b in range(iters):
                 batch = gather_batch(buffer, perm[b * self.batch_size:(b + 1) * self.batch_size])
                 loss, valid = self.step(batch)

@@ -35,6 +35,7 @@ from scrbench.fingerprints import files_fingerprint
 from scrbench.methods.ace import create_ace
 from scrbench.methods.base import Method
 from scrbench.methods.common.scr_method import build, make_config
+from scrbench.methods.egfs.config import FAMILY
 from scrbench.methods.egfs.masks import QUANTILES
 from scrbench.methods.egfs.method import EgfsConfig, EgfsMethod
 from scrbench.methods.profiles import Profile, get_profile
@@ -68,7 +69,7 @@ def _resolve_expander(profile: Profile, fields: dict[str, Any]) -> dict[str, Any
     """The expander fields of an EGFS configuration: the profile's ``mask_expander`` unless the caller
     names one; for ``sam-onnx`` the model files (options, else the environment) and their content
     fingerprint. Missing files are not an error here but in ``EgfsMethod.check`` (while planning)."""
-    fields.setdefault("expander", profile.mask_expander)
+    fields.setdefault("expander", profile.of(FAMILY).expander)
     options = dict(fields.get("expander_options") or ())
     if fields["expander"] == "sam-onnx" and not fields.get("expander_fingerprint"):
         if "encoder" not in options or "decoder" not in options:

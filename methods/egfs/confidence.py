@@ -16,6 +16,7 @@ from torch import Tensor, nn
 
 from scrbench.methods.common.heads import RegressionHead, load_head_file, save_head
 from scrbench.methods.common.losses import ace_terms
+from scrbench.methods.egfs.config import FAMILY
 
 if TYPE_CHECKING:
     from scrbench.methods.common.buffer import Batch
@@ -90,7 +91,7 @@ def egfs_terms(coords: Tensor, logits: Tensor, batch: Batch, tau: float, profile
 def egfs_loss(head: ConfidenceHead, batch: Batch, tau: float, profile: Profile,
               alpha: float | None = None) -> tuple[Tensor, Tensor]:
     """HeadTrainer loss: (sum of per-row terms) / batch size, as ACE normalises its loss."""
-    alpha = profile.egfs_alpha if alpha is None else float(alpha)
+    alpha = profile.of(FAMILY).alpha if alpha is None else float(alpha)
     trunk = head.trunk(batch.features)
     per_row, valid = egfs_terms(head.coordinates(trunk), head.confidence_logits(trunk), batch, tau,
                                 profile, alpha)

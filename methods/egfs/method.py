@@ -29,6 +29,7 @@ from scrbench.datasets.images import load_labels, load_rgb
 from scrbench.datasets.scene import Frame, Scene
 from scrbench.defaults import SAM_DECODER_ENV, SAM_ENCODER_ENV
 from scrbench.errors import ScrbenchError
+from scrbench.methods.ace.config import FAMILY as ACE_FAMILY
 from scrbench.methods.base import Model
 from scrbench.methods.common.buffer import fill_buffer
 from scrbench.methods.common.heads import ACE_HEAD_FORMAT, RegressionHead
@@ -38,6 +39,7 @@ from scrbench.methods.common.scr_method import ScrConfig, ScrMethod
 from scrbench.methods.common.trainer import HeadTrainer, head_ace_loss
 from scrbench.methods.device import describe_device
 from scrbench.methods.egfs.confidence import HEAD_FORMAT, ConfidenceHead, egfs_loss
+from scrbench.methods.egfs.config import FAMILY
 from scrbench.methods.egfs.error_maps import error_map
 from scrbench.methods.egfs.expanders import MaskExpander, create_expander
 from scrbench.methods.egfs.masks import (
@@ -62,7 +64,8 @@ PATH_OPTIONS = ("encoder", "decoder", "device")
 @dataclass(frozen=True)
 class EgfsConfig(ScrConfig):
     """Everything that changes an EGFS model or its estimates. ``None`` fields take the profile's value
-    (``egfs_epochs``, ``egfs_round_epochs``, ``egfs_prompt_fraction``, ``egfs_alpha``) when resolved."""
+    of EGFS's own fields (``egfs.epochs``, ``egfs.round_epochs``, ``egfs.tau``, ``egfs.alpha``,
+    methods/egfs/config.py) when resolved."""
 
     # rounds and masks
     epochs: int | None = None
@@ -82,7 +85,9 @@ class EgfsConfig(ScrConfig):
     alpha: float | None = None
     picture_frame: int | None = None         # mapping frame recorded for the mask picture (None: middle)
 
-    PROFILE_SCOPES: ClassVar[tuple[str, ...]] = ("scr", "egfs")
+    #: EGFS is ACE trained in rounds: its hash covers ACE's fields too (as it did when they were one
+    #: flat profile, so cached EGFS runs stay valid), though it trains for its own ``egfs.epochs``.
+    PROFILE_FAMILIES: ClassVar[tuple[str, ...]] = (ACE_FAMILY, FAMILY)
     UNHASHED: ClassVar[tuple[str, ...]] = ("encoder_weights", "picture_frame")
 
     def identity(self) -> dict[str, Any]:
@@ -111,19 +116,19 @@ class EgfsConfig(ScrConfig):
     # Resolved values -------------------------------------------------------------------------------
     @property
     def total_epochs(self) -> int:
-        return int(self.epochs if self.epochs is not None else self.profile.egfs_epochs)
+        return int(self.epochs if self.epochs is not None else self.profile.of(FAMILY).epochs)
 
     @property
     def epochs_per_round(self) -> int:
-        return max(1, int(self.round_epochs if self.round_epochs is not None else self.profile.egfs_round_epochs))
+        return max(1, int(self.round_epochs if self.round_epochs is not None else self.profile.of(FAMILY).round_epochs))
 
     @property
     def tau(self) -> float:
-        return float(self.prompt_fraction if self.prompt_fraction is not None else self.profile.egfs_prompt_fraction)
+        return float(self.prompt_fraction if self.prompt_fraction is not None else self.profile.of(FAMILY).tau)
 
     @property
     def loss_alpha(self) -> float:
-        return float(self.alpha if self.alpha is not None else self.profile.egfs_alpha)
+        return float(self.alpha if self.alpha is not None else self.profile.of(FAMILY).alpha)
 
     def rounds(self) -> list[int]:
         """Epochs of each round (the last may be shorter)."""
@@ -196,7 +201,7 @@ class EgfsMethod(ScrMethod):
         out = super().provenance()
         cfg = self.config
         out["expander"] = cfg.expander if cfg.uses_expander else None
-        chosen = self.profile.overridden("mask_expander") or cfg.expander != self.profile.mask_expander
+        chosen = self.profile.overridden("mask_expander") or cfg.expander != self.profile.of(FAMILY).expander
         if cfg.uses_expander and chosen:
             out["overridden"] = [*out["overridden"], "expander"]
         return out

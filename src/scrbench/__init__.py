@@ -6,6 +6,10 @@ one interface) and ``scrbench.benchmark`` (runner, scoring, store, tables, comma
 
     from scrbench import Estimate, Method, Model, create_method, register_method
 
+A new SCR method reuses the shared core (``AceMethod``, ``AceConfig``, ``HeadTrainer``,
+``create_scr_method``) and declares its own profile fields (``ProfileField``, ``declare_fields``):
+the README's plugin example does both.
+
 Names are imported on first use, so ``import scrbench.datasets`` does not load the methods (nor
 torch) and the layers can import the foundations of this package (errors, registry, defaults)
 without an import cycle.
@@ -20,10 +24,22 @@ from scrbench.errors import DataError, ScrbenchError
 from scrbench.version import __version__
 
 if TYPE_CHECKING:
+    from scrbench.methods.ace import AceConfig, AceMethod
     from scrbench.methods.base import Estimate, Method, Model
+    from scrbench.methods.common.scr_method import create_scr_method
+    from scrbench.methods.common.trainer import HeadTrainer
+    from scrbench.methods.profiles import Profile, ProfileField, declare_fields, get_profile
     from scrbench.methods.registry import available_methods, create_method, register_method
 
 _LAZY = {
+    "AceConfig": "scrbench.methods.ace",
+    "AceMethod": "scrbench.methods.ace",
+    "HeadTrainer": "scrbench.methods.common.trainer",
+    "Profile": "scrbench.methods.profiles",
+    "ProfileField": "scrbench.methods.profiles",
+    "create_scr_method": "scrbench.methods.common.scr_method",
+    "declare_fields": "scrbench.methods.profiles",
+    "get_profile": "scrbench.methods.profiles",
     "Estimate": "scrbench.methods.base",
     "Method": "scrbench.methods.base",
     "Model": "scrbench.methods.base",
@@ -32,8 +48,9 @@ _LAZY = {
     "register_method": "scrbench.methods.registry",
 }
 
-__all__ = ["DataError", "Estimate", "Method", "Model", "ScrbenchError", "__version__", "available_methods",
-           "create_method", "register_method"]
+__all__ = ["AceConfig", "AceMethod", "DataError", "Estimate", "HeadTrainer", "Method", "Model", "Profile",
+           "ProfileField", "ScrbenchError", "__version__", "available_methods", "create_method", "create_scr_method",
+           "declare_fields", "get_profile", "register_method"]
 
 
 def __getattr__(name: str) -> Any:

@@ -45,8 +45,6 @@ from pathlib import Path, PurePosixPath
 
 import numpy as np
 
-from scrbench.benchmark.harness import EXTRA_KEY as HARNESS_KEY
-from scrbench.benchmark.harness import harness_info
 from scrbench.benchmark.scoring.bootstrap import summarize_with_ci
 from scrbench.benchmark.scoring.records import QueryResults
 from scrbench.datasets.poses import invert_pose, pose_from, quaternion_to_matrix
@@ -55,7 +53,6 @@ from scrbench.errors import DataError
 from scrbench.files import iter_regular_lines
 from scrbench.fingerprints import file_digest
 from scrbench.methods.base import Estimate
-from scrbench.version import __version__
 
 FORMATS = ("auto", "ace", "csv")
 CSV_POSE_COLUMNS = ("frame", "qw", "qx", "qy", "qz", "tx", "ty", "tz")
@@ -291,19 +288,18 @@ def store_imported(store, scene: Scene, imported: ImportedPoses, method: str = "
                    suite: str = "external") -> int:
     """Record imported poses as a done run of ``method``. The configuration is the file's content hash,
     so importing the same file again is recognised (the existing run's id is returned)."""
-    from scrbench.benchmark.store import RunRecord, this_host
+    from scrbench.benchmark.store import new_run_record
 
     assert imported.source is not None
     digest = file_digest(imported.source)  # streamed: the file may be tens of megabytes
     now = time.time()
-    run = RunRecord(
+    run = new_run_record(
         suite=suite, method=method, family="external",
         config={"poses_file": str(imported.source.resolve()), "sha256": digest, "format": imported.format},
         config_hash=digest[:16], scene=scene.name, dataset=scene.dataset, seed=0, profile="external",
-        code_version=__version__, device="external", host=this_host(), backbone=None,
-        started_at=now, finished_at=now, status="done",
+        device="external", backbone=None, started_at=now, finished_at=now, status="done",
         scene_path=None if scene.root is None else str(scene.root),
-        extra={"n_missing": len(imported.missing), "missing": imported.missing[:100], HARNESS_KEY: harness_info()},
+        extra={"n_missing": len(imported.missing), "missing": imported.missing[:100]},
         scene_fingerprint=_fingerprint(scene),
     )
     return store.record(run, imported.results, imported.summary)

@@ -182,7 +182,19 @@ class RunRecord:
 
 
 def this_host() -> str:
+    """The one name of this machine every record carries (the runner, imports and ``bench`` alike)."""
     return socket.gethostname()
+
+
+def new_run_record(*, extra: dict | None = None, **fields: Any) -> RunRecord:
+    """A ``RunRecord`` made here: this harness's version, this host, and the harness's facts (its
+    code's commit, ``harness.EXTRA_KEY`` in ``extra``) filled in, so that every writer of runs (the
+    runner, ``import``, ``bench``) records them alike; ``fields`` are the record's other fields."""
+    from scrbench.benchmark.harness import EXTRA_KEY, harness_info
+    from scrbench.version import __version__
+
+    return RunRecord(code_version=__version__, host=this_host(), extra={**(extra or {}), EXTRA_KEY: harness_info()},
+                     **fields)
 
 
 def _pose_blob(T: np.ndarray) -> bytes | None:

@@ -132,7 +132,7 @@ def declare_fields(family: str, *fields: ProfileField) -> tuple[ProfileField, ..
 
 def _families() -> list[FieldFamily]:
     """Every declared family, after the method registry imported the built-in families and plugins."""
-    from scrbench.methods.registry import METHODS
+    from scrbench.methods.catalog import METHODS
 
     METHODS.load()
     return [family for _, family in FAMILIES.items()]

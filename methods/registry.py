@@ -14,13 +14,12 @@ from collections.abc import Callable
 
 from scrbench.errors import ScrbenchError
 from scrbench.methods.base import Method
+from scrbench.methods.catalog import METHODS, MethodFactory
 from scrbench.methods.profiles import Profile, get_profile
-from scrbench.registry import BUILTIN, Registry, caller_origin
+from scrbench.registry import BUILTIN, caller_origin
 
-MethodFactory = Callable[..., Method]
-
-METHODS: Registry[MethodFactory] = Registry(
-    "method", builtins=("scrbench.methods.ace", "scrbench.methods.egfs"), entry_points="scrbench.methods")
+__all__ = ["METHODS", "MethodFactory", "available_methods", "check_method", "create_method", "register_method",
+           "reset_for_tests"]
 
 
 def register_method(name: str, factory: MethodFactory, *, origin: str | None = None) -> MethodFactory:

@@ -32,20 +32,15 @@ def _format(value: float) -> str:
 
 
 def _record(store_path: Path, result, started: float, finished: float) -> int:
-    from scrbench.benchmark.harness import EXTRA_KEY as HARNESS_KEY
-    from scrbench.benchmark.harness import harness_info
-    from scrbench.benchmark.store import ResultStore, RunRecord, this_host
+    from scrbench.benchmark.store import ResultStore, new_run_record
     from scrbench.methods.base import config_hash
-    from scrbench.version import __version__
 
     config = {"bench_size": result.size, "threads": result.info["threads"]}
-    run = RunRecord(
+    run = new_run_record(
         suite="bench", method="bench", family="bench", config=config,
         config_hash=config_hash(config), scene=str(result.info.get("host") or "machine"),
-        dataset="machine", seed=0, profile=result.size, code_version=__version__,
-        device=str(result.info["device"]), host=this_host(), backbone="xfeat", started_at=started,
-        finished_at=finished, status="done",
-        extra={"info": result.info, "notes": result.notes, HARNESS_KEY: harness_info()})
+        dataset="machine", seed=0, profile=result.size, device=str(result.info["device"]), backbone="xfeat",
+        started_at=started, finished_at=finished, status="done", extra={"info": result.info, "notes": result.notes})
     with ResultStore(store_path) as store:
         # the latest measurement of this mode replaces the previous one: compare two stores to track it
         return store.record(run, None, result.figures, replace=True)

@@ -13,13 +13,16 @@ Pose variants (``PoseVariant``):
 - ``original``: the poses as shipped (they track the depth sensor);
 - ``calibrated``: registered to the RGB sensor with the published depth-to-RGB extrinsics (the
   variant ACE's setup calls "calibrated");
-- ``pgt``: pseudo ground truth from SfM, read from user-supplied files in the format of the
-  "Limits of Pseudo Ground Truth" release (see ``read_pgt_poses``); frames without a pgt pose are
+- ``pgt``: pseudo ground truth read from files in the format of the "Limits of Pseudo Ground
+  Truth" release (``datasets.poses.read_pgt_lines``; its SfM poses, or its D-SLAM ones in the same
+  format), each line finding its frame by the one frame-name rule; frames without a pose are
   dropped and counted. A focal length given in the file replaces the 525 px default.
 
 Depth maps are kept on request (``depth=True``), converted to the ACE layout's convention (0 = no
-depth). They stay in the depth sensor's view as 7-Scenes ships them (not re-projected into the RGB
-camera).
+depth). With the shipped poses (which track the depth sensor) they stay in the depth sensor's view
+as 7-Scenes ships them; with RGB-camera poses (``calibrated``, ``pgt``) they are registered to the
+RGB camera with the published calibration (``register_depth_to_rgb``), as DCRE needs them
+(``depth_registered`` in scene.json).
 """
 
 from __future__ import annotations
@@ -30,18 +33,26 @@ from enum import Enum
 from pathlib import Path
 
 import numpy as np
-from scipy.spatial.transform import Rotation
 
 from scrbench.datasets.ace_layout import (
     PlannedFrame,
     PrepareReport,
+    apply_pgt,
     image_size,
     prepare_from,
     read_pose_file,
     read_text_lines,
 )
 from scrbench.datasets.images import DEPTH_SCALE, load_depth, load_rgb
-from scrbench.datasets.poses import invert_pose, validate_pose
+from scrbench.datasets.listed import listed_path
+from scrbench.datasets.poses import (
+    GT_DSLAM,
+    gt_slug,
+    invert_pose,
+    pgt_source,
+    read_pgt_lines,
+    validate_pose,
+)
 from scrbench.errors import DataError
 
 SPLIT_FILES = {"train": "TrainSplit.txt", "test": "TestSplit.txt"}
@@ -57,6 +68,9 @@ DEPTH_TO_RGB = np.array([
     [7.8819942130445332e-03, 8.1718328771890631e-03, 9.9993554558014031e-01, 2.0318321729487039e-03],
     [0.0, 0.0, 0.0, 1.0],
 ])
+#: Focal length of the Kinect's depth sensor (principal point at the depth map's centre), as the
+#: "Limits of Pseudo Ground Truth" release registers 7-Scenes' depth to the RGB camera with it.
+DEPTH_FOCAL_LENGTH = 585.0
 COLOR_SUFFIX = ".color.png"
 _SEQUENCE = re.compile(r"^sequence(\d+)$", re.IGNORECASE)
 
@@ -82,61 +96,10 @@ def read_split_file(path: Path) -> list[str]:
         if match is None:
             raise DataError(f"{path}:{line_no}", f"expected 'sequenceN', got {text!r}")
         sequences.append(f"seq-{int(match.group(1)):02d}")
+        listed_path(Path(path).parent, sequences[-1], f"{path}:{line_no}")  # a link out is refused
     if not sequences:
         raise DataError(path, "no sequences listed")
     return sequences
-
-
-def _base_name(name: str) -> str:
-    """``seq-01/frame-000000.color.png`` -> ``seq-01/frame-000000`` (the pgt files' key)."""
-    name = name.replace("\\", "/")
-    folder, _, file = name.rpartition("/")
-    stem = file.split(".")[0]
-    return f"{folder}/{stem}" if folder else stem
-
-
-def read_pgt_poses(paths: Iterable[Path]) -> dict[str, tuple[np.ndarray, float | None]]:
-    """``seq-NN/frame-NNNNNN`` -> (camera-to-world 4x4, focal or None) from pseudo-ground-truth files.
-
-    Each line: ``IMAGE QW QX QY QZ TX TY TZ [F]``, a world-to-camera rotation quaternion (w first)
-    and translation, and optionally the focal length in pixels. Several files (train and test)
-    merge; a frame listed twice is an error.
-    """
-    poses: dict[str, tuple[np.ndarray, float | None]] = {}
-    origin: dict[str, str] = {}
-    for path in paths:
-        count = 0
-        for line_no, line in enumerate(read_text_lines(path), start=1):
-            fields = line.split()
-            if not fields or fields[0].startswith("#"):
-                continue
-            where = f"{path}:{line_no}"
-            if len(fields) not in (8, 9):
-                raise DataError(where, f"expected 'IMAGE QW QX QY QZ TX TY TZ [F]' (8 or 9 fields), got {len(fields)}")
-            try:
-                values = np.array([float(v) for v in fields[1:]])
-            except ValueError:
-                raise DataError(where, "non-numeric value in the pose") from None
-            if not np.all(np.isfinite(values)):
-                raise DataError(where, "pose has NaN or infinite values")
-            qw, qx, qy, qz = values[:4]
-            if np.linalg.norm(values[:4]) < 1e-6:
-                raise DataError(where, "quaternion has zero length")
-            world_to_cam = np.eye(4)
-            world_to_cam[:3, :3] = Rotation.from_quat([qx, qy, qz, qw]).as_matrix()
-            world_to_cam[:3, 3] = values[4:7]
-            focal = float(values[7]) if len(values) == 8 else None
-            if focal is not None and focal <= 0:
-                raise DataError(where, f"focal length must be positive, got {focal:g}")
-            key = _base_name(fields[0])
-            if key in poses:
-                raise DataError(where, f"frame {key!r} already listed in {origin[key]}")
-            poses[key] = (validate_pose(invert_pose(world_to_cam), where), focal)
-            origin[key] = where
-            count += 1
-        if count == 0:
-            raise DataError(path, "no poses listed")
-    return poses
 
 
 def load_7scenes_depth(path: Path) -> np.ndarray:
@@ -146,6 +109,34 @@ def load_7scenes_depth(path: Path) -> np.ndarray:
     invalid = np.array([INVALID_DEPTH], dtype=np.uint16).astype(np.float32) / DEPTH_SCALE
     depth[depth == invalid[0]] = 0.0
     return depth
+
+
+def register_depth_to_rgb(depth_m: np.ndarray, rgb_size: tuple[int, int]) -> np.ndarray:
+    """A depth map of the depth sensor re-rendered in the RGB camera, as DCRE needs it: every valid
+    depth pixel is back-projected with the depth sensor's intrinsics (``DEPTH_FOCAL_LENGTH``, centred),
+    moved into the RGB camera by the published ``DEPTH_TO_RGB`` and projected with ACE's RGB
+    intrinsics (``FOCAL_LENGTH``, centred); where several points land in one pixel the nearest wins,
+    pixels no point reaches have no depth (0). Returns HxW metres at ``rgb_size`` (width, height)."""
+    depth = np.asarray(depth_m, dtype=np.float64)
+    h, w = depth.shape
+    width, height = rgb_size
+    rows, cols = np.nonzero(depth > 0)
+    z = depth[rows, cols]
+    # back-project at pixel centres with the depth sensor's intrinsics
+    points = np.stack([(cols + 0.5 - w / 2.0) / DEPTH_FOCAL_LENGTH * z,
+                       (rows + 0.5 - h / 2.0) / DEPTH_FOCAL_LENGTH * z, z])
+    # depth sensor -> RGB camera coordinates
+    rgb = DEPTH_TO_RGB[:3, :3] @ points + DEPTH_TO_RGB[:3, 3:4]
+    front = rgb[2] > 1e-6
+    rgb = rgb[:, front]
+    # project into the RGB image; the pixel a point falls in
+    u = np.floor(FOCAL_LENGTH * rgb[0] / rgb[2] + width / 2.0).astype(np.int64)
+    v = np.floor(FOCAL_LENGTH * rgb[1] / rgb[2] + height / 2.0).astype(np.int64)
+    inside = (u >= 0) & (u < width) & (v >= 0) & (v < height)
+    out = np.full(height * width, np.inf)
+    np.minimum.at(out, v[inside] * width + u[inside], rgb[2, inside])  # z-buffer: the nearest point
+    out[~np.isfinite(out)] = 0.0
+    return out.reshape(height, width).astype(np.float32)
 
 
 def _sequence_frames(raw_scene: Path, sequence: str) -> list[Path]:
@@ -161,6 +152,13 @@ def _sequence_frames(raw_scene: Path, sequence: str) -> list[Path]:
     return images
 
 
+def _depth_loader(path: Path, rgb_size: tuple[int, int], registered: bool):
+    """What ``PlannedFrame.load_depth`` calls: the depth map as shipped, or registered to the RGB camera."""
+    if registered:
+        return lambda: register_depth_to_rgb(load_7scenes_depth(path), rgb_size)
+    return lambda: load_7scenes_depth(path)
+
+
 def plan_7scenes(
     raw_scene: Path,
     variant: PoseVariant = PoseVariant.ORIGINAL,
@@ -173,9 +171,9 @@ def plan_7scenes(
     pgt_files = list(pgt_files)
     if variant is PoseVariant.PGT and not pgt_files:
         raise DataError(raw_scene, "the pgt pose variant needs the pseudo-ground-truth pose files")
-    pgt = read_pgt_poses(pgt_files) if variant is PoseVariant.PGT else {}
+    pgt_entries = read_pgt_lines(pgt_files) if variant is PoseVariant.PGT else []
+    registered = variant is not PoseVariant.ORIGINAL  # RGB-camera poses: depth goes into the RGB camera too
     frames: list[PlannedFrame] = []
-    dropped = {"no pseudo-ground-truth pose": 0}
     seen: dict[str, str] = {}
     for split, filename in SPLIT_FILES.items():
         for sequence in read_split_file(raw_scene / filename):
@@ -184,20 +182,13 @@ def plan_7scenes(
             seen[sequence] = filename
             for image in _sequence_frames(raw_scene, sequence):
                 frame_name = image.name.removesuffix(COLOR_SUFFIX)
-                focal = FOCAL_LENGTH
-                if variant is PoseVariant.PGT:
-                    entry = pgt.get(f"{sequence}/{frame_name}")
-                    if entry is None:
-                        dropped["no pseudo-ground-truth pose"] += 1
-                        continue
-                    cam_to_world, pgt_focal = entry
-                    focal = pgt_focal or FOCAL_LENGTH
-                else:
+                cam_to_world = np.eye(4)
+                if variant is not PoseVariant.PGT:
                     cam_to_world = read_pose_file(image.with_name(f"{frame_name}.pose.txt"))
                     if variant is PoseVariant.CALIBRATED:
                         cam_to_world = validate_pose(cam_to_world @ invert_pose(DEPTH_TO_RGB), image)
                 width, height = image_size(image)
-                K = np.array([[focal, 0.0, width / 2.0], [0.0, focal, height / 2.0], [0.0, 0.0, 1.0]])
+                K = np.array([[FOCAL_LENGTH, 0.0, width / 2.0], [0.0, FOCAL_LENGTH, height / 2.0], [0.0, 0.0, 1.0]])
                 depth_path = image.with_name(f"{frame_name}.depth.png")
                 if depth and not depth_path.is_file():
                     raise DataError(depth_path, "file not found (depth maps were asked for)")
@@ -209,15 +200,18 @@ def plan_7scenes(
                     size=(width, height),
                     load=lambda image=image: load_rgb(image),
                     copy_source=image,
-                    load_depth=(lambda path=depth_path: load_7scenes_depth(path)) if depth else None,
+                    load_depth=_depth_loader(depth_path, (width, height), registered) if depth else None,
+                    source_name=f"{sequence}/{image.name}",
                 ))
+    dropped: dict[str, int] = {}
+    if variant is PoseVariant.PGT:
+        frames, dropped = apply_pgt(frames, pgt_entries)
     return frames, dropped
 
 
 _GT_SOURCES = {
-    PoseVariant.ORIGINAL: "KinectFusion (7-Scenes poses as shipped, depth sensor)",
-    PoseVariant.CALIBRATED: "KinectFusion (7-Scenes poses registered to the RGB sensor)",
-    PoseVariant.PGT: "SfM pseudo ground truth (user-supplied pose files)",
+    PoseVariant.ORIGINAL: GT_DSLAM,  # KinectFusion, tracking the depth sensor
+    PoseVariant.CALIBRATED: f"{GT_DSLAM}, RGB-registered",
 }
 
 
@@ -229,11 +223,23 @@ def prepare_7scenes(
     pgt_files: Iterable[Path] = (),
     depth: bool = False,
     progress: bool = True,
+    name: str | None = None,
+    gt_source: str | None = None,
 ) -> PrepareReport:
-    """Convert a raw 7-Scenes scene to the ACE layout (see the module docstring for the variants)."""
+    """Convert a raw 7-Scenes scene to the ACE layout (see the module docstring for the variants).
+
+    ``gt_source`` (scene.json) says which ground truth the poses are: D-SLAM for the shipped poses,
+    and for pose files ``gt_source`` or what their release folder says (``pgt_source``).
+    Under pose files the scene is named ``<scene>-<gt>`` (``chess-sfm``) unless ``name`` is given, so
+    that one suite holds the scene under both ground truths; ``dataset_scene`` keeps ``chess``."""
     variant = PoseVariant(variant)
     pgt_files = [Path(p) for p in pgt_files]
     extra = {"pose_files": [str(p.resolve()) for p in pgt_files]} if pgt_files else {}
-    return prepare_from(raw_scene, out, dataset="7scenes", gt_source=_GT_SOURCES[variant],
+    source = pgt_source(pgt_files, gt_source) if variant is PoseVariant.PGT else gt_source or _GT_SOURCES[variant]
+    base = Path(raw_scene).resolve().name
+    if name is None and variant is PoseVariant.PGT:
+        name = f"{base}-{gt_slug(source)}"
+    return prepare_from(raw_scene, out, dataset="7scenes", gt_source=source, name=name,
                         plan=lambda raw: plan_7scenes(raw, variant, pgt_files, depth), height=height,
-                        progress=progress, pose_variant=variant.value, **extra)
+                        progress=progress, pose_variant=variant.value, dataset_scene=base,
+                        depth_registered=bool(depth and variant is not PoseVariant.ORIGINAL), **extra)

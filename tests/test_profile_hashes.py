@@ -6,6 +6,10 @@ single one: these values were computed on the code before method-owned configura
 harness version is fixed here (the real hash also covers ``__version__``, which changes on purpose
 with a release); what is pinned is the identity a method hashes. Also pinned: overrides by their
 flat names (a suite's ``[profile_overrides]``) and the provenance they record.
+
+A deliberate change of a method's configuration updates its pins in the same commit, saying why:
+``egfs-nomask-noconf`` became EGFS's schedule without masks and confidence (commit 9e34880, no
+longer ACE itself), so its three pins are those of that change.
 """
 
 from __future__ import annotations
@@ -37,9 +41,9 @@ PINNED = {
     'egfs-nomask-conf/paper': '05f69404b109563d',
     'egfs-nomask-conf/cpu': '2d3343127bde33e1',
     'egfs-nomask-conf/quick': '455a7fc2f0e81dd8',
-    'egfs-nomask-noconf/paper': '72a03a28c432806d',
-    'egfs-nomask-noconf/cpu': '032c64669cb7b7ce',
-    'egfs-nomask-noconf/quick': 'ae09a10f91ee5cce',
+    'egfs-nomask-noconf/paper': '3a92205895fd5e58',
+    'egfs-nomask-noconf/cpu': 'da2b2a5ca17a3ecc',
+    'egfs-nomask-noconf/quick': '6867a0ce156a2769',
     'egfs-tau15/paper': '17dcc966407fdaf2',
     'egfs-tau15/cpu': 'f3070c629d74bf3f',
     'egfs-tau15/quick': '3a4b8951b6d6d69f',

@@ -12,7 +12,6 @@ from pathlib import Path
 from types import SimpleNamespace
 
 import numpy as np
-from scipy.spatial.transform import Rotation
 
 from scrbench.errors import DataError
 from scrbench.files import read_regular_text
@@ -83,6 +82,8 @@ def pose_from(R: np.ndarray, t: np.ndarray) -> np.ndarray:
 
 def quaternion_to_matrix(q_wxyz: np.ndarray) -> np.ndarray:
     """Rotation matrix of a unit quaternion given w first (the datasets' and ACE's order)."""
+    from scipy.spatial.transform import Rotation  # here, not at import: the store's readers load this module
+
     w, x, y, z = np.asarray(q_wxyz, dtype=np.float64)
     return Rotation.from_quat([x, y, z, w]).as_matrix()
 
@@ -93,6 +94,8 @@ def quaternions_to_matrices(q_wxyz: np.ndarray) -> np.ndarray:
     q = np.asarray(q_wxyz, dtype=np.float64).reshape(-1, 4)
     if not len(q):
         return np.zeros((0, 3, 3))
+    from scipy.spatial.transform import Rotation
+
     return Rotation.from_quat(q[:, [1, 2, 3, 0]]).as_matrix()
 
 

@@ -1,15 +1,51 @@
-"""The one registry of method factories (``METHODS``), apart from the functions that use it
-(``methods.registry``) so that the profiles can load it without an import cycle: loading it
-imports the built-in families and the plugins, whose modules declare their profile fields
-(``methods.profiles.declare_fields``)."""
+"""The built-in methods by name, without their code: which family each belongs to and which module
+registers it.
+
+Why a catalog: the commands that only read the results store (``tables``, ``report``, ``runs``, ...)
+need method *names* (a table's rows, the error-mask table's quantiles) and families, and importing
+a method's module loads PyTorch (seconds). The registry (``methods.registry.METHODS``) reads this
+catalog to answer names and import only the module of the method it is asked to build; a test
+checks that importing the modules registers exactly these names. Plugins are named by their
+entry-point metadata, which needs no import either. Standard library only: keep it so.
+"""
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from typing import NamedTuple
 
-from scrbench.registry import Registry
+#: q of the quantile-threshold baselines (mask r < Q_q(R)), the error-mask table's columns.
+QUANTILES = (0.3, 0.4, 0.5, 0.6, 0.7)
+#: Prompt proportions tau of the prompt-proportion table besides EGFS's default 10 % (in percent).
+TAU_PERCENTS = (5, 15, 20)
 
-MethodFactory = Callable[..., object]
+ACE_MODULE = "scrbench.methods.ace"
+EGFS_MODULE = "scrbench.methods.egfs"
+#: The entry-point group of method plugins (a plugin's module may declare profile fields too).
+ENTRY_POINT_GROUP = "scrbench.methods"
 
-METHODS: Registry[MethodFactory] = Registry(
-    "method", builtins=("scrbench.methods.ace", "scrbench.methods.egfs"), entry_points="scrbench.methods")
+
+class BuiltinMethod(NamedTuple):
+    """A built-in method's family (``Method.family`` of what its factory builds) and its module."""
+
+    family: str
+    module: str
+
+
+#: name -> family and registering module, in the registry's order.
+BUILTIN_METHODS: dict[str, BuiltinMethod] = {
+    "ace": BuiltinMethod("ace", ACE_MODULE),
+    "ace-quad": BuiltinMethod("ensemble", ACE_MODULE),
+    "egfs": BuiltinMethod("egfs", EGFS_MODULE),
+    "egfs-dual": BuiltinMethod("ensemble", EGFS_MODULE),
+    **{f"quantile-q{q}": BuiltinMethod("egfs", EGFS_MODULE) for q in QUANTILES},
+    **{f"quantile-conf-q{q}": BuiltinMethod("egfs", EGFS_MODULE) for q in QUANTILES},
+    "egfs-mask-noconf": BuiltinMethod("egfs", EGFS_MODULE),
+    "egfs-nomask-conf": BuiltinMethod("egfs", EGFS_MODULE),
+    "egfs-nomask-noconf": BuiltinMethod("egfs", EGFS_MODULE),
+    **{f"egfs-tau{t}": BuiltinMethod("egfs", EGFS_MODULE) for t in TAU_PERCENTS},
+}
+
+
+def builtin_modules() -> dict[str, str]:
+    """name -> the module whose import registers it (what ``Registry(lazy=...)`` takes)."""
+    return {name: entry.module for name, entry in BUILTIN_METHODS.items()}

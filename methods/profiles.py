@@ -25,6 +25,7 @@ one line naming the field before any job starts.
 from __future__ import annotations
 
 import dataclasses
+import importlib
 import math
 import re
 from dataclasses import dataclass, field
@@ -131,11 +132,29 @@ def declare_fields(family: str, *fields: ProfileField) -> tuple[ProfileField, ..
 
 
 def _families() -> list[FieldFamily]:
-    """Every declared family, after the method registry imported the built-in families and plugins."""
-    from scrbench.methods.catalog import METHODS
+    """Every declared family, after importing the modules that declare them: the built-in families'
+    and the method plugins' (by their entry points' module names, as the method registry imports
+    them; a plugin whose import fails declares nothing here, and the registry reports it when used)."""
+    from importlib.metadata import entry_points
 
-    METHODS.load()
+    from scrbench.methods.catalog import ACE_MODULE, EGFS_MODULE, ENTRY_POINT_GROUP
+
+    global _imported
+    if not _imported:
+        _imported = True  # first: a family module that reads profiles while importing must not recurse
+        for module in (ACE_MODULE, EGFS_MODULE):
+            importlib.import_module(module)
+        for ep in entry_points(group=ENTRY_POINT_GROUP):
+            try:
+                importlib.import_module(ep.module)
+            except KeyboardInterrupt:
+                raise
+            except BaseException:  # a plugin's sys.exit() too: the method registry reports it when used
+                continue
     return [family for _, family in FAMILIES.items()]
+
+
+_imported = False
 
 
 def family_fields(family: str) -> tuple[ProfileField, ...]:

@@ -344,9 +344,11 @@ def score_poses(scene: Scene, poses: Path | str, fmt: str = "auto", allow_empty:
 
 
 def store_imported(store, scene: Scene, imported: ImportedPoses, method: str = "external",
-                   suite: str = "external") -> int:
+                   suite: str = "external", fingerprint: str | None = None) -> int:
     """Record imported poses as a done run of ``method``. The configuration is the file's content hash,
-    so importing the same file again is recognised (the existing run's id is returned)."""
+    so importing the same file again is recognised (the existing run's id is returned). ``fingerprint``:
+    the scene's (``scene_fingerprint``), when the caller stores many files of one scene (listing a
+    scene of thousands of frames per file would cost more than scoring the file)."""
     from scrbench.benchmark.store import RunRecord, this_host
 
     assert imported.source is not None
@@ -365,12 +367,12 @@ def store_imported(store, scene: Scene, imported: ImportedPoses, method: str = "
         scene_path=None if scene.root is None else str(scene.root),
         extra={"n_missing": len(imported.missing), "missing": imported.missing[:100], HARNESS_KEY: harness_info(),
                "gt_source": scene.metadata.get("gt_source")},
-        scene_fingerprint=_fingerprint(scene),
+        scene_fingerprint=scene_fingerprint_of(scene) if fingerprint is None else fingerprint,
     )
     return store.record(run, imported.results, imported.summary)
 
 
-def _fingerprint(scene: Scene) -> str:
+def scene_fingerprint_of(scene: Scene) -> str:
     """The scene's content fingerprint when it is a folder in the ACE layout ("" otherwise)."""
     from scrbench.datasets.ace_layout import is_ace_layout
     from scrbench.datasets.fingerprint import scene_fingerprint

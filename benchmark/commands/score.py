@@ -115,7 +115,14 @@ def score(scene_specs: tuple[str, ...], poses_paths: tuple[Path, ...], method_fr
     """Score and store poses estimated elsewhere (stored as imported runs: the tables show them only on
     request, as rows of their own). Exit status: the number of files that failed."""
     from scrbench.benchmark.cli import exit_with
-    from scrbench.benchmark.external import DcreOptions, NamePattern, scene_indexes, score_poses, store_imported
+    from scrbench.benchmark.external import (
+        DcreOptions,
+        NamePattern,
+        scene_fingerprint_of,
+        scene_indexes,
+        score_poses,
+        store_imported,
+    )
     from scrbench.benchmark.scenes import locate_scene
     from scrbench.benchmark.store import ResultStore
     from scrbench.datasets.loader import load_scene
@@ -147,7 +154,7 @@ def score(scene_specs: tuple[str, ...], poses_paths: tuple[Path, ...], method_fr
                 aliases.setdefault(alias, scene.name)
     jobs = _expand(poses_paths, pattern, aliases, method)
     dcre = DcreOptions(dcre_threshold, dcre_stride) if with_dcre else None
-    indexes = {}
+    indexes, fingerprints = {}, {}
     results, failures = [], []
     db = None if no_store else ResultStore(store or defaults.store_path())
     try:
@@ -162,8 +169,10 @@ def score(scene_specs: tuple[str, ...], poses_paths: tuple[Path, ...], method_fr
                     indexes[scene.name] = scene_indexes(scene)
                 imported = score_poses(scene, job.path, fmt, allow_empty=allow_empty, indexes=indexes[scene.name],
                                        dcre=dcre)
+                if db is not None and scene.name not in fingerprints:  # once per scene, not per file
+                    fingerprints[scene.name] = scene_fingerprint_of(scene)
                 run_id = None if db is None else store_imported(db, scene, imported, method=job.method,
-                                                                 suite=suite)
+                                                                 suite=suite, fingerprint=fingerprints.get(scene.name))
             except ScrbenchError as exc:  # this file only: nothing of it is stored, the others go on
                 failures.append({"file": str(job.path), "error": one_line(str(exc))})
                 click.echo(f"error: {one_line(str(exc))}", err=True)

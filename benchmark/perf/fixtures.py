@@ -156,3 +156,62 @@ def grid_correspondences(rng: np.random.Generator, inlier_frac: float, cols: int
     """``grid_query`` as the pose-solver benchmark takes it: (pixels, world, K, c2w)."""
     q = grid_query(rng, inlier_frac, cols, rows, noise_m)
     return q.pixels, q.world, q.K, q.cam_to_world
+
+
+#: Query counts of 7-Scenes' scenes (17,000 in all), the shape of the release's published estimates.
+SEVEN_SCENES_QUERIES = {"chess": 2000, "fire": 2000, "heads": 1000, "office": 4000, "pumpkin": 2000,
+                        "redkitchen": 5000, "stairs": 1000}
+#: The methods of the release's estimates files.
+PUBLISHED_METHODS = ("as", "hloc", "r2d2_rgb", "r2d2_rgbd", "dsac_rgb", "dsac_rgbd")
+
+
+def published_estimates(root: Path, queries: dict[str, int] | None = None,
+                        methods: tuple[str, ...] = PUBLISHED_METHODS, seed: int = 0) -> tuple[list[Path], Path]:
+    """7-Scenes-shaped scenes in the ACE layout (``queries``: scene -> query count; 2 mapping frames each,
+    8x8 images, source names ``seq-NN/frame-NNNNNN.color.png`` recorded) and one estimates file per scene
+    and method, in the release's format and names (``<scene>_<method>.txt``, world-to-camera lines with
+    two extra columns, every tenth query a centimetre or more off). Written directly (one shared PNG,
+    text files), so 17,000 queries take seconds. Returns the scene folders and the estimates folder."""
+    import cv2
+    from scipy.spatial.transform import Rotation
+
+    from scrbench.datasets.ace_layout import format_matrix, write_scene_metadata
+    from scrbench.datasets.frame_names import SOURCE_NAMES_FILE, format_source_names
+
+    rng = np.random.default_rng(seed)
+    png = cv2.imencode(".png", np.full((8, 8, 3), 128, np.uint8))[1].tobytes()
+    K = format_matrix(np.array([[525.0, 0.0, 4.0], [0.0, 525.0, 4.0], [0.0, 0.0, 1.0]]))
+    estimates = root / "estimates"
+    estimates.mkdir(parents=True, exist_ok=True)
+    scenes = []
+    for scene, n in (queries or SEVEN_SCENES_QUERIES).items():
+        folder = root / scene
+        c2w = np.tile(np.eye(4), (n + 2, 1, 1))
+        c2w[:, :3, :3] = Rotation.random(n + 2, random_state=rng).as_matrix()
+        c2w[:, :3, 3] = rng.normal(size=(n + 2, 3))
+        for split, rows in (("train", range(2)), ("test", range(2, n + 2))):
+            names = {}
+            for folder_name in ("rgb", "poses", "calibration"):
+                (folder / split / folder_name).mkdir(parents=True, exist_ok=True)
+            for i in rows:
+                seq, frame = (1, i) if split == "train" else (2 + (i - 2) // 1000, (i - 2) % 1000)
+                stem = f"seq-{seq:02d}-frame-{frame:06d}"
+                names[stem] = f"seq-{seq:02d}/frame-{frame:06d}.color.png"
+                (folder / split / "rgb" / f"{stem}.png").write_bytes(png)
+                (folder / split / "calibration" / f"{stem}.txt").write_text(K)
+                (folder / split / "poses" / f"{stem}.txt").write_text(format_matrix(c2w[i]))
+            (folder / split / SOURCE_NAMES_FILE).write_text(format_source_names(names))
+            if split == "test":
+                query_names = list(names.values())
+        write_scene_metadata(folder, {"name": scene, "dataset": "7scenes", "metric": True, "gt_source": "D-SLAM",
+                                      "prepared_by": "benchmark.perf.fixtures.published_estimates"})
+        scenes.append(folder)
+        w2c = np.linalg.inv(c2w[2:])
+        for method in methods:
+            noise = np.where(rng.random(n) < 0.1, 0.05, 0.005)[:, None] * rng.normal(size=(n, 3))
+            t = w2c[:, :3, 3] + noise
+            x, y, z, w = Rotation.from_matrix(w2c[:, :3, :3]).as_quat().T
+            lines = [f"{name} {a:.6f} {b:.6f} {c:.6f} {d:.6f} {e:.6f} {f:.6f} {g:.6f} 0.5 0.02\n"
+                     for name, a, b, c, d, e, f, g in zip(query_names, w, x, y, z, *t.T, strict=True)]
+            (estimates / f"{scene}_{method}.txt").write_text("".join(lines))
+    return scenes, estimates

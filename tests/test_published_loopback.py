@@ -128,3 +128,16 @@ def test_release_formats_prepared_and_scored_end_to_end(release, tmp_path, capsy
                 assert q.loc[frame.id, "dcre_mean_px"] == pytest.approx(err.mean(), rel=1e-4)
                 recalled.append(err.max() < 10.0 * 64 / 640)
             assert run["recall_dcre_10px_pct"] == pytest.approx(100.0 * np.mean(recalled))
+
+    # the tables: the scene headed by its ground truth, the DCRE recall after the pose recall on request
+    from scrbench.benchmark.tables.build import build_table, to_wide
+
+    with ResultStore(store) as db:
+        plain = to_wide(build_table("indoor6", db, include_reference=False, imported=True), "indoor6")
+        both = to_wide(build_table("indoor6", db, include_reference=False, imported=True, figures=("dcre",)),
+                       "indoor6")
+    column = next(c for c in both.cells.columns if c[1] == "chess-sfm (SfM)")
+    row = next(r for r in both.cells.index if "hloc" in r[1])
+    hloc = runs["hloc"]
+    assert plain.cells.loc[row, column] == f"{hloc['recall_5cm_5deg_pct']:.1f}"
+    assert both.cells.loc[row, column] == f"{hloc['recall_5cm_5deg_pct']:.1f}/{hloc['recall_dcre_10px_pct']:.1f}"

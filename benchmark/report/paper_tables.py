@@ -105,7 +105,7 @@ def html_table(df: pd.DataFrame, spec: TableSpec, data: ReportData, run_href) ->
 def _measured_cell(cell: Cell, hit: tuple[str, str, str], block_scenes: dict, spec: TableSpec, data: ReportData,
                    run_href) -> None:
     run_method, block, stored_scene = hit
-    metrics = STYLE_METRICS[block_style(block, spec.blocks)]
+    metrics = STYLE_METRICS[block_style(block, spec.blocks)]  # the figures the cell's intervals are about
     cell.measured = True
     if stored_scene:  # one scene's cell: its runs, one per seed
         runs = data.seed_runs(run_method, stored_scene)

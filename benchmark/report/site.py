@@ -169,7 +169,9 @@ def write_html_report(store_path: Path | str, out: Path | str, suites: Sequence[
     out.mkdir(parents=True, exist_ok=True)
     with ResultStore(store_path) as store:
         data = load_report_data(store, suites)
-        long_tables = {name: build_table(name, store, suites=list(suites) if suites else None) for name in TABLES}
+        # the optional figures too: a run scored with DCRE shows it beside its recall
+        long_tables = {name: build_table(name, store, suites=list(suites) if suites else None, figures=("dcre",))
+                       for name in TABLES}
     site = _Site(out, data, title)
     site.nav["tables"] = [(name, table_href(name)) for name in TABLES]
     site.nav["scenes"] = [(scene, scene_href(scene)) for scene in data.scenes]

@@ -41,6 +41,7 @@ import pandas as pd
 
 from scrbench.benchmark.provenance import NONE, PROVENANCE_FIELDS, describe, merge, paper_differences, run_provenance
 from scrbench.benchmark.scoring.bootstrap import seed_spread
+from scrbench.benchmark.scoring.dcre import recall_key
 from scrbench.benchmark.tables.placement import block_style, block_title, is_measured_block, measured_block, place
 from scrbench.benchmark.tables.reference import (
     AVERAGE,
@@ -57,6 +58,7 @@ from scrbench.benchmark.tables.reference import (
     round_printed,
 )
 from scrbench.benchmark.tables.rows import row_label, table_methods
+from scrbench.errors import ScrbenchError
 
 SPREAD_COLUMNS = ["n_seeds", "mean", "std", "ci_low", "ci_high"]
 EXTRA_COLUMNS = ["source", "block", "run_method", "scenes", "suite", *SPREAD_COLUMNS, "size_mib", "mapping_min",
@@ -170,7 +172,21 @@ def _average_spread(rows: list[dict]) -> dict:
             "ci_high": math.nan}
 
 
-def _measured_long(store, spec: TableSpec, suites: Sequence[str] | None, imported: bool) -> pd.DataFrame:
+#: Optional figures a table can add to its recall cells (``build_table(figures=...)``, ``scrbench tables
+#: --figure``): name -> the summary figure, printed after the pose recall where a run has it.
+OPTIONAL_FIGURES = {"dcre": recall_key()}
+
+
+def cell_metrics(style: str, present: Iterable[str] = ()) -> tuple[str, ...]:
+    """The metrics a cell of ``style`` prints: the style's own, then each optional figure ``present``
+    in its rows (a recall cell of a run scored with DCRE reads "pose recall/DCRE recall")."""
+    present = set(present)
+    extra = tuple(m for m in OPTIONAL_FIGURES.values() if m in present) if style == "pct" else ()
+    return STYLE_METRICS[style] + extra
+
+
+def _measured_long(store, spec: TableSpec, suites: Sequence[str] | None, imported: bool,
+                   figures: Sequence[str] = ()) -> pd.DataFrame:
     runs = table_runs(store, suites, imported)
     if runs.empty:
         return pd.DataFrame(columns=LONG_COLUMNS)
@@ -178,7 +194,8 @@ def _measured_long(store, spec: TableSpec, suites: Sequence[str] | None, importe
     runs = runs[runs["label"].notna()]
     if runs.empty:
         return pd.DataFrame(columns=LONG_COLUMNS)
-    metrics = sorted({m for b in spec.blocks for m in STYLE_METRICS[b.style]})
+    optional = [OPTIONAL_FIGURES[f] for f in figures]
+    metrics = sorted({m for b in spec.blocks for m in STYLE_METRICS[b.style]} | set(optional))
     for m in metrics:
         if m not in runs.columns:
             runs[m] = np.nan
@@ -206,16 +223,21 @@ def _measured_long(store, spec: TableSpec, suites: Sequence[str] | None, importe
                 wanted = tuple(sorted(columns))
                 shown = list(wanted)
                 has_average = len(wanted) > 1  # one dataset's scenes: measured blocks are per dataset
+            cell_figures = STYLE_METRICS[style] + (tuple(optional) if style == "pct" else ())
             for column in shown:
                 scene, idx = columns[column]
-                for metric in STYLE_METRICS[style]:
+                for metric in cell_figures:
+                    if metric not in STYLE_METRICS[style] and pd.isna(spread[(scene, metric)]["mean"]):
+                        continue  # an optional figure the runs lack (scored without DCRE): not printed
                     rows.append(_long_row(**common, block=block_key, column=column, metric=metric,
                                           spread=spread[(scene, metric)], scene=scene, runs=grp.loc[idx],
                                           provenance=[provenance[i] for i in idx]))
             if has_average and all(c in columns for c in wanted):
                 idx = [i for c in wanted for i in columns[c][1]]
-                for metric in STYLE_METRICS[style]:
+                for metric in cell_figures:
                     avg = _average_spread([spread[(columns[c][0], metric)] for c in wanted])
+                    if metric not in STYLE_METRICS[style] and pd.isna(avg["mean"]):
+                        continue
                     rows.append(_long_row(**common, block=block_key, column=AVERAGE, metric=metric, spread=avg,
                                           scene="", runs=grp.loc[idx], provenance=[provenance[i] for i in idx]))
     return pd.DataFrame(rows, columns=LONG_COLUMNS)
@@ -325,17 +347,22 @@ def build_table(
     include_reference: bool = True,
     reference_dir: Path | str | None = None,
     imported: bool = False,
+    figures: Sequence[str] = (),
 ) -> pd.DataFrame:
     """The long table (see the module docstring): reported rows from results/reference (unless
     ``include_reference`` is False), then measured rows from ``store`` (a ``ResultStore``; None for
     none), optionally only the runs of ``suites`` (stored suite names); ``imported`` adds the runs of
-    poses imported with ``scrbench score`` as rows of their own."""
+    poses imported with ``scrbench score`` as rows of their own. ``figures`` (``OPTIONAL_FIGURES``:
+    ``dcre``) adds those figures to the recall cells of the runs that have them."""
+    unknown = sorted(set(figures) - set(OPTIONAL_FIGURES))
+    if unknown:
+        raise ScrbenchError(f"unknown table figure(s) {', '.join(unknown)}; known: {', '.join(OPTIONAL_FIGURES)}")
     spec = get_spec(table)
     parts = []
     if include_reference:
         parts.append(_reported_long(spec, reference_dir))
     if store is not None:
-        parts.append(_measured_long(store, spec, suites, imported))
+        parts.append(_measured_long(store, spec, suites, imported, figures))
     parts = [p for p in parts if not p.empty]
     if not parts:
         return pd.DataFrame(columns=LONG_COLUMNS)
@@ -485,7 +512,7 @@ def to_wide(df: pd.DataFrame, table: str, spread: bool = False) -> WideTable:
         col = col_of.get((block, scene))
         if row is None or col is None:
             continue
-        text = cell_text(grp, STYLE_METRICS[styles[block]], spread)
+        text = cell_text(grp, cell_metrics(styles[block], grp["metric"]), spread)
         if text is not None:
             cells.loc[row, col] = text
             marks.loc[row, col] = grp["mark"].iloc[0]
@@ -554,7 +581,7 @@ def _to_wide_by_scene(df: pd.DataFrame, spec: TableSpec, spread: bool) -> WideTa
         row, col = row_of.get((source, block, scene)), col_of.get((source, method, rm))
         if row is None or col is None:
             continue
-        text = cell_text(grp, STYLE_METRICS[block_style(block, spec.blocks)], spread)
+        text = cell_text(grp, cell_metrics(block_style(block, spec.blocks), grp["metric"]), spread)
         if text is not None:
             cells.loc[row, col] = text
             marks.loc[row, col] = grp["mark"].iloc[0]

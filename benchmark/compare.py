@@ -119,6 +119,7 @@ def default_rules(tol_median: float = 0.10, tol_t_cm: float = 0.1, tol_r_deg: fl
         Rule("median_t_cm", "lower", "rel", tol_median, floor=tol_t_cm),
         Rule("median_r_deg", "lower", "rel", tol_median, floor=tol_r_deg),
         Rule("recall_*_pct", "higher", "abs", tol_recall_pct),
+        Rule("median_dcre_*_px", "lower", "rel", tol_median, floor=0.5),  # DCRE (px): relative, as the medians
         Rule("localized_pct", "higher", "abs", tol_recall_pct),
         Rule("size_mib", "lower", "ratio", tol_size_ratio),
     ]

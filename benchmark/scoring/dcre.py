@@ -7,12 +7,13 @@ reduced to their mean and their max, in pixels of the RGB image. Recall is the s
 whose max DCRE is under a pixel threshold: 10 px for a 640 px wide image by default, scaled with the
 image width (the same tolerance, as a fraction of the image, at any resolution).
 
-Conventions (FACTS.md): depth in metres, valid in [0.3 m, 10 m]; the depth map is aligned with the RGB
-image (the ACE layout stores it at the RGB image's size; 7-Scenes' own depth is registered to the RGB
-camera by ``scrbench prepare 7scenes --depth --calibrated-poses`` or with ``--poses``), so its pixels
-use the frame's K, principal point included (the release assumes the image centre, which is what
-7-Scenes' and 12-Scenes' K hold). A failed query has an infinite DCRE (it fails every threshold); a
-query whose depth map holds no valid pixel has none (NaN) and counts as not recalled.
+Conventions (the release's, docs/scoring.md): depth in metres, valid in [0.3 m, 10 m]; the depth
+map is aligned with the RGB image (the ACE layout stores it at the RGB image's size; 7-Scenes' own
+depth is registered to the RGB camera by ``scrbench prepare 7scenes --depth --calibrated-poses`` or
+with ``--poses``), so its pixels use the frame's K, principal point included (the release assumes
+the image centre, which is what 7-Scenes' and 12-Scenes' K hold). A failed query has an infinite
+DCRE (it fails every threshold); a query whose depth map holds no valid pixel has none (NaN) and
+counts as not recalled.
 
 Numerics: per query, the rigid transform ``T = est_c2w^-1 @ gt_c2w`` maps ground-truth camera
 coordinates to estimated camera coordinates, so the reprojection is one 3x3 multiply-add per point.

@@ -14,7 +14,7 @@ from pathlib import Path
 
 import pytest
 from helpers.archives import Entry, file, link, snapshot, write_archive
-from hypothesis import HealthCheck, given, settings
+from hypothesis import HealthCheck, example, given, settings
 from hypothesis import strategies as st
 
 from scrbench.datasets.download.archives import (
@@ -187,8 +187,14 @@ def hostile_trees(draw) -> tuple[str, list[tuple[str, str, str, bytes]]]:
     return fmt, entries
 
 
+_ISSUE_21 = [("symlink", "a/l1", "d/x", b""), ("symlink", "a/d", "l3/../..", b""), ("symlink", "a/l3", ".", b""),
+             ("file", "a/l1", "", b"gotcha")]
+
+
 @settings(max_examples=120, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(tree=hostile_trees())
+@example(tree=("zip", _ISSUE_21))  # the report's archive, which the old code unpacked outside
+@example(tree=("tar", _ISSUE_21))
 def test_random_hostile_trees_change_nothing_outside(tree):
     fmt, raw = tree
     with tempfile.TemporaryDirectory() as tmp:

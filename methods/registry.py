@@ -14,14 +14,14 @@ from collections.abc import Callable
 
 from scrbench.errors import ScrbenchError
 from scrbench.methods.base import Method
-from scrbench.methods.catalog import BUILTIN_METHODS, builtin_modules
+from scrbench.methods.catalog import BUILTIN_METHODS, ENTRY_POINT_GROUP, builtin_modules
 from scrbench.methods.profiles import Profile, get_profile
 from scrbench.registry import BUILTIN, Registry, caller_origin
 
 MethodFactory = Callable[..., Method]
 
 #: Built-in names come from the catalog (no import); ``get`` imports the one family module it needs.
-METHODS: Registry[MethodFactory] = Registry("method", lazy=builtin_modules(), entry_points="scrbench.methods")
+METHODS: Registry[MethodFactory] = Registry("method", lazy=builtin_modules(), entry_points=ENTRY_POINT_GROUP)
 
 
 def register_method(name: str, factory: MethodFactory, *, origin: str | None = None) -> MethodFactory:

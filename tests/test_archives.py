@@ -233,13 +233,25 @@ def test_member_that_inflates_too_much_is_refused_by_name(tmp_path, fmt):
     limits = UnpackLimits(max_ratio=100, ratio_floor=1 << 20)
     for call in (lambda: check_archive(archive, limits=limits),
                  lambda: unpack_archive(archive, tmp_path / "out", budget=UnpackBudget(limits))):
-        with pytest.raises(UnpackLimitError, match=r"member 'scene/zeros.bin' inflates more than 100 times.*"
-                                                   r"--max-ratio") as info:
+        with pytest.raises(UnpackLimitError, match=r"member 'scene/zeros\.bin' (inflates more than|would take the "
+                                                   r"archive past) 100 times.*--max-ratio") as info:
             call()
         assert "\n" not in str(info.value)
     assert not (tmp_path / "out").exists()
     unpack_archive(archive, tmp_path / "raised", budget=UnpackBudget(UnpackLimits(max_ratio=1e6)))
     assert (tmp_path / "raised" / "scene" / "zeros.bin").stat().st_size == 8 << 20
+
+
+@pytest.mark.parametrize("fmt", FORMATS)
+def test_many_small_members_cannot_add_up_to_a_bomb(tmp_path, fmt):
+    """Each member stays under the ratio floor; together they inflate 1000-fold: the archive's own
+    ratio stops them."""
+    entries = [file(f"scene/{i}.bin", bytes(200_000)) for i in range(40)]
+    archive = write_archive(tmp_path / f"many.{fmt}", entries, fmt)
+    limits = UnpackLimits(max_ratio=50, ratio_floor=1 << 20)
+    with pytest.raises(UnpackLimitError, match=r"member 'scene/\d+\.bin' would take the archive past 50 times"):
+        unpack_archive(archive, tmp_path / "out", budget=UnpackBudget(limits))
+    assert not (tmp_path / "out").exists()
 
 
 @pytest.mark.parametrize("fmt", FORMATS)

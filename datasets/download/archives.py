@@ -209,11 +209,18 @@ def _tar_entry(member: tarfile.TarInfo) -> _Entry:
 
 class _Meter:
     """Counts the bytes one pass writes (or reads, when checking) and refuses the chunk that would pass
-    a limit, before it is written. ``commit`` adds the bytes to the shared budget."""
+    a limit, before it is written: the total (with what the budget already holds), the member's ratio,
+    and the whole archive's ratio (so that many small members, each under the ratio floor, cannot add
+    up to a bomb). ``commit`` adds the bytes to the shared budget."""
 
     def __init__(self, archive: Path, budget: UnpackBudget, commit: bool):
         self.archive, self.budget, self.commit = archive, budget, commit
         self.total = budget.used
+        self.local = 0  # bytes of this archive alone
+        try:
+            self.archive_bytes: int | None = Path(archive).stat().st_size
+        except OSError:
+            self.archive_bytes = None
 
     def stream(self, fh: IO[bytes], name: str, compressed: Callable[[], int],
                sink: Callable[[bytes], object] | None = None) -> int:
@@ -230,9 +237,15 @@ class _Meter:
                 raise UnpackLimitError(self.archive, f"member {name!r} inflates more than {limits.max_ratio:g} "
                                        f"times its compressed size (--max-ratio raises it); stopped before "
                                        "writing past it")
+            if self.archive_bytes is not None and self.local + len(chunk) > max(
+                    limits.ratio_floor, limits.max_ratio * self.archive_bytes):
+                raise UnpackLimitError(self.archive, f"member {name!r} would take the archive past "
+                                       f"{limits.max_ratio:g} times its size (--max-ratio raises it); "
+                                       "stopped before writing past it")
             if sink is not None:
                 sink(chunk)
             done += len(chunk)
+            self.local += len(chunk)
             self.total += len(chunk)
             if self.commit:
                 self.budget.used += len(chunk)

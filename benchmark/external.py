@@ -47,8 +47,6 @@ from pathlib import Path
 
 import numpy as np
 
-from scrbench.benchmark.harness import EXTRA_KEY as HARNESS_KEY
-from scrbench.benchmark.harness import harness_info
 from scrbench.benchmark.scoring.bootstrap import summarize_with_ci
 from scrbench.benchmark.scoring.dcre import DEFAULT_THRESHOLD_PX, dcre_summary, scene_dcre
 from scrbench.benchmark.scoring.records import QueryResults
@@ -58,7 +56,6 @@ from scrbench.datasets.scene import Scene, stack_poses
 from scrbench.errors import DataError, ScrbenchError
 from scrbench.files import iter_regular_lines
 from scrbench.fingerprints import file_digest
-from scrbench.version import __version__
 
 FORMATS = ("auto", "ace", "csv")
 CSV_POSE_COLUMNS = ("frame", "qw", "qx", "qy", "qz", "tx", "ty", "tz")
@@ -344,15 +341,17 @@ def score_poses(scene: Scene, poses: Path | str, fmt: str = "auto", allow_empty:
 
 
 def store_imported(store, scene: Scene, imported: ImportedPoses, method: str = "external",
-                   suite: str = "external") -> int:
+                   suite: str = "external", fingerprint: str | None = None) -> int:
     """Record imported poses as a done run of ``method``. The configuration is the file's content hash,
-    so importing the same file again is recognised (the existing run's id is returned)."""
-    from scrbench.benchmark.store import RunRecord, this_host
+    so importing the same file again is recognised (the existing run's id is returned). ``fingerprint``:
+    the scene's (``scene_fingerprint``), when the caller stores many files of one scene (listing a
+    scene of thousands of frames per file would cost more than scoring the file)."""
+    from scrbench.benchmark.store import new_run_record
 
     assert imported.source is not None
     digest = file_digest(imported.source)  # streamed: the file may be tens of megabytes
     now = time.time()
-    run = RunRecord(
+    run = new_run_record(
         suite=suite, method=method, family="external",
         config={"poses_file": str(imported.source.resolve()), "sha256": digest, "format": imported.format,
                 **({"dcre": dataclasses.asdict(imported.dcre)} if imported.dcre else {})},
@@ -360,17 +359,17 @@ def store_imported(store, scene: Scene, imported: ImportedPoses, method: str = "
         config_hash=digest[:16] if imported.dcre is None else
         hashlib.sha256(f"{digest} {imported.dcre}".encode()).hexdigest()[:16],
         scene=scene.name, dataset=scene.dataset, seed=0, profile="external",
-        code_version=__version__, device="external", host=this_host(), backbone=None,
+        device="external", backbone=None,
         started_at=now, finished_at=now, status="done",
         scene_path=None if scene.root is None else str(scene.root),
-        extra={"n_missing": len(imported.missing), "missing": imported.missing[:100], HARNESS_KEY: harness_info(),
+        extra={"n_missing": len(imported.missing), "missing": imported.missing[:100],
                "gt_source": scene.metadata.get("gt_source")},
-        scene_fingerprint=_fingerprint(scene),
+        scene_fingerprint=scene_fingerprint_of(scene) if fingerprint is None else fingerprint,
     )
     return store.record(run, imported.results, imported.summary)
 
 
-def _fingerprint(scene: Scene) -> str:
+def scene_fingerprint_of(scene: Scene) -> str:
     """The scene's content fingerprint when it is a folder in the ACE layout ("" otherwise)."""
     from scrbench.datasets.ace_layout import is_ace_layout
     from scrbench.datasets.fingerprint import scene_fingerprint

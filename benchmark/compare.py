@@ -191,7 +191,7 @@ def query_errors(store, runs: pd.DataFrame) -> dict[int, pd.DataFrame]:
     n_queries = runs["n_queries"] if "n_queries" in runs.columns else pd.Series(0, index=runs.index)
     for rid, n in zip(runs["run_id"], n_queries.fillna(0), strict=True):
         if n > 0:
-            q = store.queries(int(rid))[["frame_id", "t_err_m", "r_err_deg"]]
+            q = store.query_errors(int(rid))
             errors[int(rid)] = q.sort_values("frame_id", kind="stable").reset_index(drop=True)
     return errors
 

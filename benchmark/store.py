@@ -665,6 +665,16 @@ class ResultStore:
             df[col] = df[col].astype(float)
         return df
 
+    def query_errors(self, run_id: int) -> pd.DataFrame:
+        """frame_id, t_err_m, r_err_deg (inf when failed) of a run's queries in the order recorded: what
+        the bootstrap reads, without decoding the poses (most of ``queries``' time)."""
+        rows = self._conn.execute("SELECT frame_id, t_err_m, r_err_deg FROM queries WHERE run_id = ? ORDER BY idx",
+                                  (int(run_id),)).fetchall()
+        df = pd.DataFrame(rows, columns=["frame_id", "t_err_m", "r_err_deg"])
+        for col in ("t_err_m", "r_err_deg"):
+            df[col] = df[col].astype(float).fillna(np.inf)
+        return df
+
     def query_results(self, run_id: int) -> QueryResults:
         """A run's per-query rows as the typed record the scorer takes (for re-scoring and plots)."""
         q = self.queries(run_id)

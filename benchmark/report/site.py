@@ -162,7 +162,7 @@ def write_html_report(store_path: Path | str, out: Path | str, suites: Sequence[
     """Render the report of everything the store holds (or only ``suites``' runs) into ``out``;
     returns the path of ``index.html``."""
     from scrbench.benchmark.store import ResultStore
-    from scrbench.benchmark.tables.build import build_table
+    from scrbench.benchmark.tables.build import build_table, table_separation
 
     store_path = Path(store_path)
     if not store_path.is_file():
@@ -172,7 +172,9 @@ def write_html_report(store_path: Path | str, out: Path | str, suites: Sequence[
     with ResultStore(store_path) as store:
         data = load_report_data(store, suites)
         # the optional figures too: a run scored with DCRE shows it beside its recall
-        long_tables = {name: build_table(name, store, suites=list(suites) if suites else None, figures=("dcre",))
+        chosen = list(suites) if suites else None
+        separation = table_separation(store, chosen)  # one bootstrap per pair of rows, shared by the tables
+        long_tables = {name: build_table(name, store, suites=chosen, figures=("dcre",), separation=separation)
                        for name in TABLES}
         claims = _judged_suites(store, suites)
     site = _Site(out, data, title)

@@ -373,6 +373,13 @@ def _all_separated(cell: pd.DataFrame, block: str, metric: str, winners: set[str
 # -- the table ---------------------------------------------------------------------------------------
 
 
+def table_separation(store, suites: Sequence[str] | None = None, imported: bool = False):
+    """The ``claims.Separation`` of the runs the tables of ``suites`` read (it reads them on first use)."""
+    from scrbench.benchmark.claims import Separation
+
+    return Separation(store, table_runs(store, suites, imported))
+
+
 def build_table(
     table: str,
     store=None,
@@ -382,12 +389,15 @@ def build_table(
     reference_dir: Path | str | None = None,
     imported: bool = False,
     figures: Sequence[str] = (),
+    separation=None,
 ) -> pd.DataFrame:
     """The long table (see the module docstring): reported rows from results/reference (unless
     ``include_reference`` is False), then measured rows from ``store`` (a ``ResultStore``; None for
     none), optionally only the runs of ``suites`` (stored suite names); ``imported`` adds the runs of
     poses imported with ``scrbench score`` as rows of their own. ``figures`` (``OPTIONAL_FIGURES``:
-    ``dcre``) adds those figures to the recall cells of the runs that have them."""
+    ``dcre``) adds those figures to the recall cells of the runs that have them. ``separation``: the
+    ``claims.Separation`` deciding measured marks, shared by the tables of one call (each table makes
+    its own otherwise), so a pair's bootstrap is drawn once."""
     unknown = sorted(set(figures) - set(OPTIONAL_FIGURES))
     if unknown:
         raise ScrbenchError(f"unknown table figure(s) {', '.join(unknown)}; known: {', '.join(OPTIONAL_FIGURES)}")
@@ -403,9 +413,7 @@ def build_table(
     df = pd.concat(parts, ignore_index=True) if len(parts) > 1 else parts[0].reset_index(drop=True)
     separated = None
     if store is not None and (df["source"] != REPORTED).any():
-        from scrbench.benchmark.claims import Separation
-
-        separated = Separation(store, table_runs(store, suites, imported))
+        separated = separation or table_separation(store, suites, imported)
     df["mark"] = compute_marks(df, spec, separated)
     return df[LONG_COLUMNS]
 

@@ -13,7 +13,14 @@ from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from scrbench.benchmark.tables.build import IMPORTED_FAMILY, build_table, long_to_csv_frame, measured_rows, to_wide
+from scrbench.benchmark.tables.build import (
+    IMPORTED_FAMILY,
+    build_table,
+    long_to_csv_frame,
+    measured_rows,
+    table_separation,
+    to_wide,
+)
 from scrbench.benchmark.tables.latex import to_latex
 from scrbench.benchmark.tables.reference import TABLES, table_name
 from scrbench.errors import ScrbenchError
@@ -43,9 +50,10 @@ def write_tables(
     leaves the previous file (or none), never an empty or truncated table."""
     out = Path(out_dir)
     written: list[Path] = []
+    separation = table_separation(store, suites, imported) if store is not None else None  # shared bootstraps
     for name in [table_name(t) for t in (tables or list(TABLES))]:
         df = build_table(name, store, suites=suites, include_reference=include_reference,
-                         reference_dir=reference_dir, imported=imported, figures=figures)
+                         reference_dir=reference_dir, imported=imported, figures=figures, separation=separation)
         if df.empty or (measured_only_tables and measured_rows(df).empty):
             continue
         ensure_folder(out, "tables folder")

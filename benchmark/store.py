@@ -653,6 +653,29 @@ class ResultStore:
             df[col] = df[col].astype(float)
         return df
 
+    def query_errors(self, run_id: int) -> pd.DataFrame:
+        """A run's per-query rows without the poses (frame_id, t_err_m, r_err_deg with inf when
+        failed, inliers, seconds), in the order recorded: what the report ranks queries by, read
+        without decoding two 4x4 matrices per query."""
+        columns = ["frame_id", "t_err_m", "r_err_deg", "inliers", "seconds"]
+        rows = self._conn.execute(f"SELECT {', '.join(columns)} FROM queries WHERE run_id = ? ORDER BY idx",
+                                  (int(run_id),)).fetchall()
+        df = pd.DataFrame(rows, columns=columns)
+        for col in ("t_err_m", "r_err_deg"):
+            df[col] = df[col].astype(float).fillna(np.inf)
+        return df
+
+    def error_range(self, run_ids: list[int]) -> tuple[float, float] | None:
+        """(smallest, largest) finite translation error in metres over the queries of ``run_ids``
+        (None when none is finite): a scene's colour scale, computed by SQLite, not in Python."""
+        ids = [int(r) for r in run_ids]
+        if not ids:
+            return None
+        row = self._conn.execute(
+            f"SELECT MIN(t_err_m), MAX(t_err_m) FROM queries WHERE run_id IN ({', '.join('?' * len(ids))}) "
+            "AND t_err_m IS NOT NULL AND t_err_m < 1e308", ids).fetchone()
+        return None if row is None or row[0] is None else (float(row[0]), float(row[1]))
+
     def query_results(self, run_id: int) -> QueryResults:
         """A run's per-query rows as the typed record the scorer takes (for re-scoring and plots)."""
         q = self.queries(run_id)

@@ -69,14 +69,21 @@ class SiteFiles:
     def __init__(self, root: Path):
         self.root = Path(root)
         self.used: set[Path] = set()
+        self.claimed: list[str] = []  # in claim order: a page's files are those claimed while it renders
         self.drawn = 0
         self.reused = 0
+        #: page name -> {"key": what it showed, "assets": the files it points at}, of this render
+        self.pages: dict[str, dict[str, Any]] = {}
         try:
-            listed = json.loads((self.root / MANIFEST).read_text())["generated"]
-            self.previous = {self.root / rel for rel in listed
-                             if isinstance(rel, str) and ".." not in rel and not Path(rel).is_absolute()}
-        except (OSError, ValueError, KeyError, TypeError):
+            manifest = json.loads((self.root / MANIFEST).read_text())
+            listed = manifest["generated"]
+            self.previous = {self.root / rel for rel in listed if _inside(rel)}
+            pages = manifest.get("pages", {})
+            self.previous_pages = {name: entry for name, entry in pages.items() if _inside(name)
+                                   and isinstance(entry, dict) and all(_inside(a) for a in entry.get("assets", []))}
+        except (OSError, ValueError, KeyError, TypeError, AttributeError):
             self.previous = set()
+            self.previous_pages = {}
 
     def _claim(self, rel: str, make: Callable[[Path], object]) -> str:
         path = self.root / rel
@@ -93,6 +100,7 @@ class SiteFiles:
                     tmp.unlink(missing_ok=True)
                 self.drawn += 1
             self.used.add(path)
+        self.claimed.append(rel)
         return rel
 
     def figure(self, name: str, key: str, draw: Callable[[], Any]) -> str:
@@ -103,15 +111,16 @@ class SiteFiles:
         return self._claim(f"{folder}/{safe_filename(name)}-{key}.jpg", lambda p: encode_jpeg(rgb(), p))
 
     def thumbnail(self, scene_path: str | None, frame_id: str) -> str | None:
-        """A small JPEG of a query image (``<scene>/test/rgb/<frame>.*``), or None when it is not there."""
+        """A small JPEG of a query image (``<scene>/test/rgb/<frame>.*``), or None when it is not there.
+        Named by a hash of the image's bytes (and the thumbnail's size), so every run of a scene, and
+        a copy of the scene elsewhere, shares one file, made once."""
         source = query_image(scene_path, frame_id)
         if source is None:
             return None
-        stat = source.stat()
-        key = content_key("thumb", str(source), stat.st_size, stat.st_mtime_ns, THUMB_WIDTH)
         try:
-            return self.jpeg("thumbs", f"{Path(scene_path or '').name}-{frame_id}", key, lambda: _thumb(source))
-        except ValueError:  # an undecodable image: the page shows none, the report still renders
+            digest = hashlib.sha256(source.read_bytes()).hexdigest()[:20]
+            return self._claim(f"thumbs/{digest}-w{THUMB_WIDTH}.jpg", lambda p: encode_jpeg(_thumb(source), p))
+        except (OSError, ValueError):  # unreadable or undecodable: the page shows none, the report still renders
             return None
 
     def prune(self, keep: set[Path] | None = None) -> int:
@@ -124,11 +133,16 @@ class SiteFiles:
                 path.unlink()
                 removed += 1
         listed = sorted(str(p.relative_to(self.root)) for p in keep if p.is_relative_to(self.root))
-        atomic_write_text(self.root / MANIFEST, json.dumps({"generated": listed}, indent=0))
+        atomic_write_text(self.root / MANIFEST, json.dumps({"generated": listed, "pages": self.pages}, indent=0))
         return removed
 
 
 _IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg")
+
+
+def _inside(rel: object) -> bool:
+    """Whether a path the manifest lists stays inside the site (a hostile manifest names no others)."""
+    return isinstance(rel, str) and ".." not in Path(rel).parts and not Path(rel).is_absolute()
 
 
 def query_image(scene_path: str | None, frame_id: str) -> Path | None:

@@ -1,9 +1,11 @@
-"""What the HTML report shows, read from the store once: every run, the latest done run per (method,
+"""What the HTML report shows, read from the store: every run, the latest done run per (method,
 scene, seed) (``ResultStore.latest_runs``, the one definition of "current" that the tables use too),
-failed jobs, ``scrbench bench`` figures, and the per-query rows of the runs that get a page.
+failed jobs and ``scrbench bench`` figures up front; per-query rows only when a page or a figure
+that is not already drawn needs them (``queries``, ``query_errors``), one run at a time.
 
-Reading everything up front keeps the store open for one short read and lets every page and figure
-reuse the same rows (a run's queries feed its page, its trajectory and its scene's curves).
+Why on demand: a store of 1,000 runs x 2,000 queries holds two million rows, and a report of an
+unchanged store draws nothing new (its figures and pages are keyed by the runs they show), so it
+need not read them at all; a changed run reads its own rows once.
 """
 
 from __future__ import annotations
@@ -62,6 +64,7 @@ class ReportData:
     latest: pd.DataFrame        # latest done scored run per (method, scene, seed)
     bench: pd.DataFrame         # latest stored `scrbench bench` figures per host
     suites: list[str] | None
+    store: Any = None           # the open ResultStore the rows are read from (None: no per-query rows)
     _queries: dict[int, pd.DataFrame] = field(default_factory=dict)
     _by_key: dict[tuple[str, str], pd.DataFrame] | None = None
     _by_id: dict[int, pd.Series] | None = None
@@ -84,7 +87,22 @@ class ReportData:
         return [m for m in known if m in names] + sorted(names - set(known))
 
     def queries(self, run_id: int) -> pd.DataFrame:
-        return self._queries.get(int(run_id), _EMPTY_QUERIES)
+        """A run's per-query rows with poses (``ResultStore.queries``); the last few are kept, since a
+        scene's figure and its runs' pages ask for the same runs one after another."""
+        run_id = int(run_id)
+        if run_id not in self._queries:
+            if self.store is None:
+                return _EMPTY_QUERIES
+            if len(self._queries) >= _KEPT_RUNS:
+                self._queries.pop(next(iter(self._queries)))
+            self._queries[run_id] = self.store.queries(run_id)
+        return self._queries[run_id]
+
+    def query_errors(self, run_id: int) -> pd.DataFrame:
+        """A run's per-query errors without poses (what a run page ranks its queries by)."""
+        if int(run_id) in self._queries:
+            return self._queries[int(run_id)]
+        return self.store.query_errors(int(run_id)) if self.store is not None else _EMPTY_QUERIES
 
     def run(self, run_id: int) -> pd.Series:
         if self._by_id is None:
@@ -101,19 +119,19 @@ class ReportData:
         return self._by_key.get((method, scene), self.latest.iloc[0:0])
 
 
+#: Runs whose per-query rows ``ReportData`` keeps at once (a scene's seeds of one method, roughly).
+_KEPT_RUNS = 8
 _EMPTY_QUERIES = pd.DataFrame(columns=["frame_id", "est_c2w", "gt_c2w", "t_err_m", "r_err_deg", "inliers", "seconds"])
 
 
 def load_report_data(store, suites: Sequence[str] | None = None) -> ReportData:
-    """Everything the report shows from an open ``ResultStore`` (optionally only some suites' runs;
-    the ``bench`` suite's figures are always included)."""
+    """The runs the report shows from an open ``ResultStore`` (optionally only some suites' runs;
+    the ``bench`` suite's figures are always included); per-query rows are read from ``store`` on
+    demand, so it must stay open while the report renders."""
     wanted = list(suites) if suites else None
     runs = store.runs(suite=wanted)
     latest = store.latest_runs(scored=True, suite=wanted)
     bench = store.latest_runs(suite="bench", method="bench")
     if wanted and "bench" not in wanted:
         runs = pd.concat([runs, store.runs(suite="bench")], ignore_index=True)
-    data = ReportData(Path(store.path), runs, latest, bench, wanted)
-    for run_id in latest["run_id"]:
-        data._queries[int(run_id)] = store.queries(int(run_id))
-    return data
+    return ReportData(Path(store.path), runs, latest, bench, wanted, store=store)

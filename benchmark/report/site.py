@@ -53,6 +53,11 @@ from scrbench.files import atomic_write_bytes, atomic_write_text
 
 HERE = Path(__file__).resolve().parent
 ASSETS = ("report.css", "report.js")
+#: Queries a run page shows per group (worst, around the median, best), each with its thumbnail: the
+#: page is bounded by what a person looks at, not by the run's size (all rows: ``scrbench export``).
+SHOWN_PER_GROUP = 4
+#: Run pages a report renders at most (the most recent runs); the index says how many were left out.
+MAX_RUN_PAGES = 5000
 #: Verdicts of ``scrbench compare`` and how the compare page styles them.
 BAD_VERDICTS = ("regressed", "missing", "failed")
 
@@ -132,8 +137,36 @@ class _Site:
         self.assets: list[Path] = []
         self.nav: dict[str, Any] = {"report": data is not None, "tables": [], "scenes": [], "bench": False,
                                     "history": False, "compare": (out / "compare.html").is_file()}
+        self.left_out = 0              # runs without a page (beyond MAX_RUN_PAGES)
+        self.paged_runs: set[int] = set()
+        self.reused_pages = 0
+        self._mark = 0
 
-    def write(self, name: str, template: str, **context: Any) -> Path:
+    def nav_signature(self) -> str:
+        """What every page's navigation shows: a page made under another one is stale."""
+        return content_key(self.nav, self.title, str(self.data.store_path) if self.data else "")
+
+    def reuse(self, name: str, key: str) -> bool:
+        """Keep the previous render's page ``name`` when it was made from ``key`` and every file it
+        points at is still there; those files then count as used (not pruned)."""
+        prev = self.files.previous_pages.get(name)
+        path = self.out / name
+        if not prev or prev.get("key") != key or not path.is_file():
+            return False
+        assets = [self.out / rel for rel in prev.get("assets", [])]
+        if not all(a.is_file() for a in assets):
+            return False
+        self.files.used.update(assets)
+        self.files.pages[name] = prev
+        self.pages.append(path)
+        self.reused_pages += 1
+        return True
+
+    def begin_page(self) -> None:
+        """Files claimed from here until ``write(..., key=...)`` belong to that page."""
+        self._mark = len(self.files.claimed)
+
+    def write(self, name: str, template: str, key: str | None = None, **context: Any) -> Path:
         from scrbench.version import __version__
 
         html = self.env.get_template(template).render(
@@ -143,6 +176,8 @@ class _Site:
         path = self.out / name
         atomic_write_text(path, html)
         self.pages.append(path)
+        if key is not None:
+            self.files.pages[name] = {"key": key, "assets": sorted(set(self.files.claimed[self._mark:]))}
         return path
 
     def copy_assets(self) -> None:
@@ -150,6 +185,34 @@ class _Site:
         for name in ASSETS:
             atomic_write_bytes(folder / name, (HERE / "assets" / name).read_bytes())
             self.assets.append(folder / name)
+
+
+@functools.cache
+def _template_fingerprint() -> str:
+    """A hash of the templates: a changed template re-renders the pages kept from a previous render."""
+    import hashlib
+
+    h = hashlib.sha256()
+    for path in sorted((HERE / "templates").glob("*.html")):
+        h.update(path.read_bytes())
+    h.update(Path(__file__).read_bytes())
+    return h.hexdigest()[:12]
+
+
+@functools.cache
+def _tables_fingerprint() -> str:
+    """A hash of what a paper table page is made from besides the runs: the published numbers and the
+    code that builds and prints the tables."""
+    import hashlib
+    from importlib import resources
+
+    h = hashlib.sha256()
+    reference = Path(str(resources.files("scrbench.reference")))
+    tables = HERE.parent / "tables"
+    for path in [*sorted(reference.glob("*")), *sorted(tables.glob("*.py")), HERE / "paper_tables.py"]:
+        if path.is_file():
+            h.update(path.name.encode() + b"\0" + path.read_bytes())
+    return h.hexdigest()[:12]
 
 
 # -- the store's report ----------------------------------------------------------------------------------------
@@ -160,7 +223,6 @@ def write_html_report(store_path: Path | str, out: Path | str, suites: Sequence[
     """Render the report of everything the store holds (or only ``suites``' runs) into ``out``;
     returns the path of ``index.html``."""
     from scrbench.benchmark.store import ResultStore
-    from scrbench.benchmark.tables.build import build_table
 
     store_path = Path(store_path)
     if not store_path.is_file():
@@ -168,25 +230,40 @@ def write_html_report(store_path: Path | str, out: Path | str, suites: Sequence[
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     with ResultStore(store_path) as store:
-        data = load_report_data(store, suites)
-        long_tables = {name: build_table(name, store, suites=list(suites) if suites else None) for name in TABLES}
+        return _render_store(out, load_report_data(store, suites), title)
+
+
+def _render_store(out: Path, data: ReportData, title: str) -> Path:
+    """Every page of the store's report (``data.store`` open: per-query rows are read on demand)."""
+    from scrbench.benchmark.tables.build import build_table
+
     site = _Site(out, data, title)
     site.nav["tables"] = [(name, table_href(name)) for name in TABLES]
     site.nav["scenes"] = [(scene, scene_href(scene)) for scene in data.scenes]
     site.nav["bench"] = True
     site.nav["history"] = True
     styles = plots.method_styles(data.methods)
-    painters = _Painters(_scene_norms(data))
+    painters = _Painters(data)
 
     for scene in data.scenes:
         _scene_page(site, scene, styles)
-    for run_id in data.latest["run_id"]:
+    shown = data.latest.sort_values(["finished_at", "run_id"]).tail(MAX_RUN_PAGES)
+    site.left_out = len(data.latest) - len(shown)
+    site.paged_runs = {int(r) for r in shown["run_id"]}
+    for run_id in shown["run_id"]:
         _run_page(site, int(run_id), painters)
     for run_id in data.failed["run_id"]:
         _failed_page(site, int(run_id))
-    for name, df in long_tables.items():
-        table = html_table(df, TABLES[name], data, run_href)
-        site.write(table_href(name), "table.html", title=f"Table: {name}", table=table)
+    listing = data.runs[["run_id", "finished_at", "status"]].to_numpy().tolist()
+    for name in TABLES:
+        key = content_key("table-page", name, _template_fingerprint(), _tables_fingerprint(), site.nav_signature(),
+                          data.suites, listing)
+        if site.reuse(table_href(name), key):
+            continue  # no run changed: the table built from them is the same
+        site.begin_page()
+        df = build_table(name, data.store, suites=list(data.suites) if data.suites else None)
+        site.write(table_href(name), "table.html", key=key, title=f"Table: {name}",
+                   table=html_table(df, TABLES[name], data, run_href))
     _bench_page(site)
     _history_page(site, styles)
     _index_page(site)
@@ -196,38 +273,55 @@ def write_html_report(store_path: Path | str, out: Path | str, suites: Sequence[
 
 
 class _Painters:
-    """One trajectory painter per scene (its colour scale), made when a figure needs drawing."""
+    """One trajectory painter per scene (its colour scale), made when a figure needs drawing: the
+    scale spans the finite errors of the scene's runs, which SQLite finds (``error_range``) only
+    then, so an unchanged report reads no per-query rows for it."""
 
-    def __init__(self, norms: dict):
-        self.norms = norms
+    def __init__(self, data: ReportData):
+        self.data = data
         self._painters: dict[str, plots.TrajectoryPainter] = {}
 
     def __getitem__(self, scene: str) -> plots.TrajectoryPainter:
         if scene not in self._painters:
-            self._painters[scene] = plots.TrajectoryPainter(self.norms.get(scene))
+            ids = self.data.scene_runs(scene)["run_id"].astype(int).tolist()
+            span = self.data.store.error_range(ids) if self.data.store is not None else None
+            norm = None if span is None else plots.error_norm(100.0 * np.array(span))
+            self._painters[scene] = plots.TrajectoryPainter(norm)
         return self._painters[scene]
 
 
-def _scene_norms(data: ReportData):
-    norms = {}
-    for scene in data.scenes:
-        ids = data.scene_runs(scene)["run_id"]
-        t = [data.queries(int(i))["t_err_m"].to_numpy(float) * 100.0 for i in ids]
-        norms[scene] = plots.error_norm(np.concatenate(t) if t else np.zeros(0))
-    return norms
+def _scene_signature(data: ReportData, scene: str) -> list:
+    """What a scene's shared pictures depend on: its runs and when each finished."""
+    runs = data.scene_runs(scene)
+    return sorted(zip(runs["run_id"].astype(int).tolist(), runs["finished_at"].tolist(), strict=True))
+
+
+def _summary_errors(runs: pd.DataFrame, order: list[str]) -> list[plots.MethodErrors]:
+    """Per method, the stored per-seed summaries without the per-query arrays: what a scene's
+    legend and caption print, known without reading a query."""
+    out = []
+    for method in order:
+        errs = plots.MethodErrors(method)
+        for row in runs[runs["method"] == method].sort_values("seed").itertuples(index=False):
+            errs.seeds.append(int(row.seed))
+            for attr in ("median_t_cm", "median_r_deg", "localized_pct"):
+                getattr(errs, attr).append(float(getattr(row, attr, float("nan"))))
+        if errs.seeds:
+            out.append(errs)
+    return out
 
 
 def _scene_page(site: _Site, scene: str, styles: dict[str, plots.Style]) -> None:
     data = site.data
     runs = data.scene_runs(scene)
     order = [m for m in data.methods if m in set(runs["method"])]
-    errors = plots.scene_errors(runs, data.queries, order)
+    errors = _summary_errors(runs, order)
     figure = None
     if errors:
-        key = content_key("cumulative", scene, sorted(zip(runs["run_id"].tolist(), runs["finished_at"].tolist(),
-                                                          strict=True)),
+        key = content_key("cumulative", scene, _scene_signature(data, scene),
                           [(m, dataclasses.astuple(styles[m])) for m in order])
-        figure = site.files.figure(f"cumulative-{scene}", key, lambda: plots.cumulative_figure(scene, errors, styles))
+        figure = site.files.figure(f"cumulative-{scene}", key, lambda: plots.cumulative_figure(
+            scene, plots.scene_errors(runs, data.queries, order), styles))
     recalls, rows = scene_rows(data, scene, run_href)
     legend = [{"method": e.method, "label": e.label(), "style": styles[e.method]} for e in errors]
     site.write(scene_href(scene), "scene.html", title=f"Scene {scene}", scene=scene, figure=figure,
@@ -253,34 +347,76 @@ def _run_common(run: pd.Series) -> dict[str, Any]:
     }
 
 
+def shown_queries(t_err_m: np.ndarray, per_group: int = SHOWN_PER_GROUP) -> dict[str, np.ndarray]:
+    """Indices of the queries a run page shows: the ``per_group`` worst (failures first), those
+    around the median and the best, by translation error; each query once (a short run shows all)."""
+    order = np.argsort(np.where(np.isnan(t_err_m), np.inf, t_err_m), kind="stable")
+    n = len(order)
+    if n <= 3 * per_group:
+        return {"all": order}
+    mid = n // 2 - per_group // 2
+    return {"worst": order[::-1][:per_group], "median": order[mid:mid + per_group], "best": order[:per_group]}
+
+
+def _file_states(run: pd.Series, store_path: Path) -> list:
+    """What a run page shows from files outside the store: its EGFS mask record and its scene's
+    query images folder (size and modification time, or None when absent), so a changed, added or
+    removed file makes the page render again."""
+    paths = [_picture_record_path(run, store_path)]
+    if isinstance(run["scene_path"], str) and run["scene_path"]:
+        paths.append(_stored_path(run["scene_path"], store_path) / "test" / "rgb")
+    states = []
+    for path in paths:
+        try:
+            stat = path.stat() if path is not None else None
+        except OSError:
+            stat = None
+        states.append(None if stat is None else (str(path), stat.st_size, stat.st_mtime_ns))
+    return states
+
+
 def _run_page(site: _Site, run_id: int, painters: _Painters) -> None:
+    """A run's page: summary, trajectory and a fixed number of its queries (worst, median, best) with
+    thumbnails. Skipped (the previous render's page kept) when nothing it shows changed."""
     data = site.data
     run = data.run(run_id)
-    q = data.queries(run_id)
-    t_cm = q["t_err_m"].to_numpy(float) * 100.0
-    trajectory = None
-    if len(q):
-        norm = painters.norms.get(run["scene"])
-        key = content_key("trajectory", run_id, run["finished_at"], None if norm is None else (norm.vmin, norm.vmax))
-        gt = np.stack([T[:3, 3] for T in q["gt_c2w"]])
-        name = f"trajectory-{run['method']}-{run['scene']}-seed{int(run['seed'])}-run{run_id}"
-        trajectory = site.files.figure(
-            name, key, lambda: painters[run["scene"]].figure(gt, t_cm, plots.run_title(run, t_cm)))
-    rows = []
-    missing_images = 0
-    scene_path = str(_stored_path(run["scene_path"], data.store_path)) if run["scene_path"] else None
-    for rec in q.itertuples(index=False):
-        thumb = site.files.thumbnail(scene_path, rec.frame_id)
-        missing_images += thumb is None
-        rows.append({"frame": rec.frame_id, "thumb": thumb, "t_cm": rec.t_err_m * 100.0, "r_deg": rec.r_err_deg,
-                     "inliers": rec.inliers, "seconds": rec.seconds, "failed": not np.isfinite(rec.t_err_m)})
     siblings = [{"seed": int(s), "href": run_href(int(r)), "current": int(r) == run_id}
                 for s, r in zip(*(data.seed_runs(run["method"], run["scene"])[c] for c in ("seed", "run_id")),
                                 strict=True)]
+    page_key = content_key("run-page", _template_fingerprint(), run_id, run["finished_at"], run["scene_path"],
+                           siblings, site.nav_signature(), _file_states(run, data.store_path))
+    if site.reuse(run_href(run_id), page_key):
+        return
+    site.begin_page()
+    q = data.query_errors(run_id)
+    t_cm = q["t_err_m"].to_numpy(float) * 100.0
+    trajectory = None
+    if len(q):
+        key = content_key("trajectory", run_id, run["finished_at"], _scene_signature(data, run["scene"]))
+        name = f"trajectory-{run['method']}-{run['scene']}-seed{int(run['seed'])}-run{run_id}"
+
+        def draw() -> Any:
+            gt = np.stack([T[:3, 3] for T in data.queries(run_id)["gt_c2w"]])
+            return painters[run["scene"]].figure(gt, t_cm, plots.run_title(run, t_cm))
+
+        trajectory = site.files.figure(name, key, draw)
+    groups = []
+    missing_images = 0
+    scene_path = str(_stored_path(run["scene_path"], data.store_path)) if run["scene_path"] else None
+    for group, idx in shown_queries(q["t_err_m"].to_numpy(float)).items():
+        rows = []
+        for rec in q.iloc[idx].itertuples(index=False):
+            thumb = site.files.thumbnail(scene_path, rec.frame_id)
+            missing_images += thumb is None
+            rows.append({"frame": rec.frame_id, "thumb": thumb, "t_cm": rec.t_err_m * 100.0, "r_deg": rec.r_err_deg,
+                         "inliers": rec.inliers, "seconds": rec.seconds, "failed": not np.isfinite(rec.t_err_m),
+                         "group": group})
+        groups.extend(rows)
     summary, ci_label = _summary_rows(summary_figures(run))
     ok = np.isfinite(t_cm)
     site.write(run_href(run_id), "run.html", title=f"Run {run_id}: {run['method']} on {run['scene']}",
-               **_run_common(run), summary=summary, ci_label=ci_label, queries=rows, trajectory=trajectory,
+               key=page_key, **_run_common(run), summary=summary, ci_label=ci_label, queries=groups,
+               n_queries=len(q), trajectory=trajectory,
                trajectory_alt=(f"Top view of the {len(q)} query positions of run {run_id}, coloured by translation "
                                f"error; {int((~ok).sum())} failed queries marked with crosses."),
                missing_images=missing_images, siblings=siblings, scene_href=scene_href(run["scene"]),
@@ -443,7 +579,7 @@ def _index_page(site: _Site) -> None:
     rows = []
     for r in runs.sort_values(["suite", "scene", "method", "seed", "run_id"]).itertuples(index=False):
         run_id = int(r.run_id)
-        if r.status == "failed" or run_id in set(data.latest["run_id"]):
+        if r.status == "failed" or run_id in site.paged_runs:
             href = run_href(run_id)
         elif r.suite == "bench":
             href = f"bench.html#run-{run_id}"
@@ -461,6 +597,7 @@ def _index_page(site: _Site) -> None:
               for r in data.failed.itertuples(index=False)]
     site.write("index.html", "index.html", title="Overview", suites=suites, rows=rows, failed=failed,
                n_runs=len(runs), n_done=int((runs["status"] == "done").sum()), n_failed=len(failed),
+               left_out=site.left_out, max_run_pages=MAX_RUN_PAGES,
                suite_filter=", ".join(data.suites) if data.suites else "")
 
 

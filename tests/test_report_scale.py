@@ -1,0 +1,91 @@
+"""The report is bounded by what a person looks at and incremental on an unchanged store: a fixed
+number of queries (and thumbnails) per run, thumbnails shared by every run of a scene, pages and
+figures kept when nothing they show changed, and a line saying which runs got no page."""
+
+from __future__ import annotations
+
+import re
+
+import pytest
+
+from scrbench.benchmark.perf.fixtures import synthetic_store
+from scrbench.benchmark.report import site
+from scrbench.benchmark.report.site import SHOWN_PER_GROUP, shown_queries, write_html_report
+from scrbench.benchmark.store import ResultStore
+
+
+@pytest.fixture()
+def store(tmp_path):
+    # 8 runs of 4 methods on one scene (2 seeds), 40 queries each, with query images
+    return synthetic_store(tmp_path / "s.sqlite", 8, 40, n_scenes=1, scene_root=tmp_path / "scenes")
+
+
+def _mtimes(folder):
+    return {p.relative_to(folder).as_posix(): p.stat().st_mtime_ns for p in folder.rglob("*") if p.is_file()
+            and not p.name.startswith(".")}
+
+
+def test_run_page_shows_worst_median_best_with_thumbnails_shared(store, tmp_path):
+    out = write_html_report(store.path, tmp_path / "site").parent
+    page = (out / "run-1.html").read_text()
+    shown = 3 * SHOWN_PER_GROUP
+    assert f"{shown} of 40 queries shown" in page
+    assert page.count('class="thumb"') == shown
+    for group in ("worst", "median", "best"):
+        assert page.count(f"<td>{group}</td>") == SHOWN_PER_GROUP
+    with ResultStore(store.path) as db:
+        t = db.query_errors(1)["t_err_m"].to_numpy()
+        frames = db.query_errors(1)["frame_id"].to_numpy()
+    worst = frames[t.argmax()] if (t < float("inf")).all() else frames[t == float("inf")][0]
+    assert f'<th scope="row">{worst}</th>' in page
+    # one thumbnail per shown image, shared by the runs that show it (the same scene's files)
+    thumbs = set(re.findall(r'src="(thumbs/[^"]+)"', "".join(p.read_text() for p in out.glob("run-*.html"))))
+    assert {p.relative_to(out).as_posix() for p in (out / "thumbs").iterdir()} == thumbs
+    assert len(thumbs) < 8 * shown  # the runs share images of their scene's frames
+
+
+def test_shown_queries_short_run_shows_all_once():
+    import numpy as np
+
+    assert sorted(shown_queries(np.array([3.0, 1.0, 2.0]))["all"]) == [0, 1, 2]
+    groups = shown_queries(np.r_[np.arange(30.0), np.inf])
+    assert groups["worst"][0] == 30 and groups["best"][0] == 0
+    assert len({int(i) for g in groups.values() for i in g}) == 3 * SHOWN_PER_GROUP
+
+
+def test_unchanged_store_rewrites_nothing_and_a_new_run_only_what_it_changes(store, tmp_path):
+    out = write_html_report(store.path, tmp_path / "site").parent
+    before = _mtimes(out)
+    write_html_report(store.path, out)
+    after = _mtimes(out)
+    kept = [name for name in before if name.startswith(("run-", "figures/", "thumbs/", "table-"))]
+    assert kept and all(after[name] == before[name] for name in kept), [n for n in kept if after[n] != before[n]]
+    # a third seed of ace: its siblings' pages and the scene's curves change, egfs's pages do not
+    extra = synthetic_store(tmp_path / "more.sqlite", 1, 40, n_scenes=1, seed=5)
+    with ResultStore(extra.path) as src, ResultStore(store.path) as dst:
+        run = src.run(1)
+        from scrbench.benchmark.store import RunRecord
+
+        record = RunRecord(**{k: run[k] for k in RunRecord.__dataclass_fields__})
+        record.seed = 7
+        record.scene_path = dst.run(1)["scene_path"]
+        record.finished_at += 10**6
+        dst.record(record, src.query_results(1), {"n_queries": 40, "median_t_cm": 1.0})
+    write_html_report(store.path, out)
+    third = _mtimes(out)
+    with ResultStore(store.path) as db:
+        runs = db.runs()
+    ace = runs[runs["method"] == "ace"]["run_id"].astype(int).tolist()
+    egfs = runs[runs["method"] == "egfs"]["run_id"].astype(int).tolist()
+    assert all(third[f"run-{r}.html"] != after.get(f"run-{r}.html") for r in ace)
+    assert all(third[f"run-{r}.html"] == after[f"run-{r}.html"] for r in egfs)
+
+
+def test_store_beyond_the_page_bound_renders_with_a_line(store, tmp_path, monkeypatch):
+    monkeypatch.setattr(site, "MAX_RUN_PAGES", 3)
+    out = write_html_report(store.path, tmp_path / "site").parent
+    assert len(list(out.glob("run-*.html"))) == 3
+    index = (out / "index.html").read_text()
+    assert "5 older current runs have no page of their own" in index
+    # the most recent runs got the pages
+    assert {p.name for p in out.glob("run-*.html")} == {"run-6.html", "run-7.html", "run-8.html"}

@@ -261,7 +261,8 @@ def _render_store(out: Path, data: ReportData, title: str) -> Path:
         if site.reuse(table_href(name), key):
             continue  # no run changed: the table built from them is the same
         site.begin_page()
-        df = build_table(name, data.store, suites=list(data.suites) if data.suites else None)
+        # the optional figures too: a run scored with DCRE shows it beside its recall
+        df = build_table(name, data.store, suites=list(data.suites) if data.suites else None, figures=("dcre",))
         site.write(table_href(name), "table.html", key=key, title=f"Table: {name}",
                    table=html_table(df, TABLES[name], data, run_href))
     _bench_page(site)

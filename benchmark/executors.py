@@ -18,7 +18,7 @@ from typing import Any
 from scrbench import defaults
 from scrbench.benchmark.cpus import usable_cpus
 from scrbench.benchmark.pool import LocalPool, lost_row
-from scrbench.benchmark.runner import Job, not_run_row, run_job, stops_suite
+from scrbench.benchmark.runner import Job, JobResult, not_run_row, run_job, stops_suite
 from scrbench.benchmark.signals import sigterm_raises
 from scrbench.errors import ScrbenchError
 from scrbench.progress import progress_bar
@@ -35,8 +35,8 @@ def _bar(total: int, desc: str):
     return progress_bar(total=total, desc=desc, unit="job", leave=True)
 
 
-def run_inprocess(jobs: Sequence[Job], desc: str = "suite") -> list[dict[str, Any]]:
-    rows = []
+def run_inprocess(jobs: Sequence[Job], desc: str = "suite") -> list[JobResult]:
+    rows: list[JobResult] = []
     with _bar(len(jobs), desc) as bar:
         for i, job in enumerate(jobs):
             def phase(name: str, job: Job = job) -> None:
@@ -51,7 +51,7 @@ def run_inprocess(jobs: Sequence[Job], desc: str = "suite") -> list[dict[str, An
 
 
 def run_pool(jobs: Sequence[Job], workers: int, desc: str = "suite", threads: int = POOL_THREADS,
-             ) -> list[dict[str, Any]]:
+             ) -> list[JobResult]:
     """``workers`` worker processes of ``threads`` threads each (``benchmark/pool.py``); one bar for
     the suite, its postfix the job and phase of every worker. Rows come back in the jobs' order."""
     with _bar(len(jobs), desc) as bar:
@@ -116,7 +116,7 @@ def resolve_executor(jobs: Sequence[Job], executor: str | None = "auto", workers
 
 
 def run_submitit(jobs: Sequence[Job], folder: Path, cluster: str, slurm: dict[str, Any],
-                 desc: str = "suite") -> list[dict[str, Any]]:
+                 desc: str = "suite") -> list[JobResult]:
     """SLURM via submitit (``cluster="slurm"``), or submitit's local executor (real subprocesses, the same
     code path) with ``cluster="local"``, which is how the SLURM path is tested without a cluster."""
     import submitit
@@ -131,7 +131,7 @@ def run_submitit(jobs: Sequence[Job], folder: Path, cluster: str, slurm: dict[st
             params["slurm_additional_parameters"] = extra
     executor.update_parameters(**{k: v for k, v in params.items() if v is not None})
     submitted = executor.map_array(run_job, list(jobs))
-    rows = []
+    rows: list[JobResult] = []
     try:
         with _bar(len(jobs), desc) as bar:
             for job, handle in zip(jobs, submitted, strict=True):
@@ -153,14 +153,15 @@ def execute(jobs: Sequence[Job], executor: str | None = "auto", workers: int | N
             threads: int = POOL_THREADS,
             ) -> list[dict[str, Any]]:
     """Run ``jobs`` (see ``resolve_executor``); SIGTERM raises ``Terminated`` meanwhile, so an
-    interrupted pool stops its workers before the runner exits."""
+    interrupted pool stops its workers before the runner exits. Returns the jobs' rows
+    (``JobResult.to_row``), in the jobs' order."""
     executor, workers = resolve_executor(jobs, executor, workers)
     folder = folder or defaults.out_dir() / "slurm"
-    runners: dict[str, Callable[[], list[dict[str, Any]]]] = {
+    runners: dict[str, Callable[[], list[JobResult]]] = {
         "inprocess": lambda: run_inprocess(jobs, desc),
         "pool": lambda: run_pool(jobs, workers, desc, threads),
         "slurm": lambda: run_submitit(jobs, folder, "slurm", slurm or {}, desc),
         "submitit-local": lambda: run_submitit(jobs, folder, "local", slurm or {}, desc),
     }
     with sigterm_raises():
-        return runners[executor]()
+        return [result.to_row() for result in runners[executor]()]

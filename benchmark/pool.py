@@ -33,7 +33,10 @@ from collections.abc import Callable, Iterator, Sequence
 from contextlib import contextmanager, suppress
 from dataclasses import dataclass
 from multiprocessing.connection import Connection, wait
-from typing import Any
+from typing import TYPE_CHECKING, Any
+
+if TYPE_CHECKING:
+    from scrbench.benchmark.runner import JobResult
 
 #: Environment variables that fix the thread pools of OpenMP and the BLAS libraries at their start.
 THREAD_ENV = ("OMP_NUM_THREADS", "MKL_NUM_THREADS", "OPENBLAS_NUM_THREADS", "NUMEXPR_NUM_THREADS")
@@ -110,16 +113,17 @@ def worker_main(conn: Connection, threads: int, parent: int) -> None:
             os._exit(1)
 
 
-def lost_row(job: Any, exc: BaseException | str) -> dict[str, Any]:
-    """The row of a job that ended outside run_job's own error handling (nothing was recorded for
-    it; a rerun runs it again)."""
+def lost_row(job: Any, exc: BaseException | str) -> JobResult:
+    """The result (``runner.JobResult``) of a job that ended outside run_job's own error handling
+    (nothing was recorded for it; a rerun runs it again)."""
+    from scrbench.benchmark.runner import JobResult
+
     if isinstance(exc, BaseException):
         text = str(exc).strip().splitlines()
         detail = text[-1] if text else type(exc).__name__
     else:
         detail = exc
-    return {"suite": job.suite, "method": job.method, "scene": job.scene_name, "seed": job.seed,
-            "status": "failed", "error": f"executor: {detail}"}
+    return JobResult.of(job, "failed", error=f"executor: {detail}")
 
 
 def _death(exitcode: int | None) -> str:
@@ -165,8 +169,8 @@ class LocalPool:
     ``jobs``; ``report(worker, job_label or None, phase)`` is told what each worker is doing."""
 
     def __init__(self, jobs: Sequence[Any], workers: int, threads: int = 1,
-                 report: PhaseReport | None = None, done: Callable[[int, dict[str, Any]], None] | None = None,
-                 stop_if: Callable[[dict[str, Any]], str | None] | None = None):
+                 report: PhaseReport | None = None, done: Callable[[int, JobResult], None] | None = None,
+                 stop_if: Callable[[JobResult], str | None] | None = None):
         """``stop_if(row)``, when it returns a reason, stops the suite after that row: no queued job
         starts, each gets the runner's ``not_run_row(job, reason)`` (jobs running elsewhere finish
         and record)."""
@@ -177,7 +181,7 @@ class LocalPool:
         self.done = done or (lambda _i, _row: None)
         self.stop_if = stop_if
         self.ctx = multiprocessing.get_context("spawn")
-        self.rows: list[dict[str, Any] | None] = [None] * len(self.jobs)
+        self.rows: list[JobResult | None] = [None] * len(self.jobs)
         self.pending: deque[int] = deque(range(len(self.jobs)))
         self.workers: list[_Worker | None] = []
 
@@ -206,7 +210,7 @@ class LocalPool:
         with suppress(OSError):  # died before it could take the job: handled when its sentinel fires
             worker.conn.send((index, self.jobs[index]))
 
-    def _finish(self, index: int, row: dict[str, Any]) -> None:
+    def _finish(self, index: int, row: JobResult) -> None:
         self.rows[index] = row
         self.done(index, row)
         reason = self.stop_if(row) if self.stop_if is not None and self.pending else None
@@ -258,7 +262,7 @@ class LocalPool:
         else:
             self.report(slot, None, "idle")
 
-    def run(self) -> list[dict[str, Any]]:
+    def run(self) -> list[JobResult]:
         if not self.jobs:
             return []
         try:

@@ -16,8 +16,8 @@ the suite (``stops_suite``): every further job would train for nothing.
 
 from __future__ import annotations
 
+import dataclasses
 import math
-import platform
 import shutil
 import time
 import traceback
@@ -28,15 +28,12 @@ from pathlib import Path
 from typing import Any
 
 from scrbench.benchmark.faults import degradation, fault_point
-from scrbench.benchmark.harness import EXTRA_KEY as HARNESS_KEY
-from scrbench.benchmark.harness import harness_info
 from scrbench.benchmark.scenes import resolve_scene
 from scrbench.benchmark.suites import Suite
 from scrbench.datasets.scene import stack_poses
 from scrbench.errors import ScrbenchError
 from scrbench.names import check_label, inside, path_under
 from scrbench.seeds import seed_everything
-from scrbench.version import __version__
 
 PhaseCallback = Callable[[str], None]
 
@@ -159,20 +156,60 @@ def _clear_attempt(folder: Path, root: Path) -> None:
     shutil.rmtree(folder)
 
 
-def _summary_row(job: Job, status: str, summary: dict | None = None, **extra: Any) -> dict[str, Any]:
-    summary = summary or {}
-    row = {"suite": job.suite, "method": job.method, "scene": job.scene_name, "seed": job.seed,
-           "status": status,
-           "median_t_cm": summary.get("median_t_cm"), "median_r_deg": summary.get("median_r_deg"),
-           "recall_5cm_5deg_pct": summary.get("recall_5cm_5deg_pct"),
-           "localized_pct": summary.get("localized_pct")}
-    row.update(extra)
-    # JSON has no infinity: a median over mostly-failed queries is reported as null.
-    return {k: (None if isinstance(v, float) and not math.isfinite(v) else v) for k, v in row.items()}
+#: The summary's figures a job's result carries (``summarize_with_ci`` keys).
+SUMMARY_KEYS = ("median_t_cm", "median_r_deg", "recall_5cm_5deg_pct", "localized_pct")
 
 
-def run_job(job: Job, phase: PhaseCallback | None = None) -> dict[str, Any]:
-    """Run one job and record it; returns the job's summary row. Never raises for a failing method:
+@dataclass(frozen=True)
+class JobResult:
+    """What a job sends back to its executor (through a pool worker's pipe too): which job, how it
+    ended (``done``, ``cached``, ``failed``, ``skipped``), its headline figures, where it is stored
+    and why it failed. ``to_row`` is the row ``scrbench run --json`` prints."""
+
+    suite: str
+    method: str
+    scene: str
+    seed: int
+    status: str
+    median_t_cm: float | None = None
+    median_r_deg: float | None = None
+    recall_5cm_5deg_pct: float | None = None
+    localized_pct: float | None = None
+    run_id: int | None = None
+    mapping_s: float | None = None
+    size_mib: float | None = None
+    error: str | None = None
+    scene_fingerprint: str | None = None
+    cache_hits: int | None = None
+    cache_misses: int | None = None
+    #: Why a job ran again although a run of it is stored (its scene's content changed).
+    note: str | None = None
+    #: The store refused the write: the suite stops (``stops_suite``); ``store_cause`` says why.
+    store_failed: bool = False
+    store_cause: str | None = None
+
+    @classmethod
+    def of(cls, job: Job, status: str, summary: dict | None = None, **fields: Any) -> JobResult:
+        """The result of ``job`` with ``summary``'s figures (a stored run's row, or a fresh summary)."""
+        summary = summary or {}
+        return cls(job.suite, job.method, job.scene_name, job.seed, status,
+                   **{key: summary.get(key) for key in SUMMARY_KEYS}, **fields)
+
+    def to_row(self) -> dict[str, Any]:
+        """The result as one JSON row: the situational keys (``note``, ``store_failed``,
+        ``store_cause``) only when they say something, and no infinity (a median over mostly-failed
+        queries is null)."""
+        row = dataclasses.asdict(self)
+        for key in ("note", "store_cause"):
+            if row[key] is None:
+                del row[key]
+        if not self.store_failed:
+            del row["store_failed"]
+        return {k: (None if isinstance(v, float) and not math.isfinite(v) else v) for k, v in row.items()}
+
+
+def run_job(job: Job, phase: PhaseCallback | None = None) -> JobResult:
+    """Run one job and record it; returns the job's result. Never raises for a failing method:
     the failure is recorded (with its reason) and reported in the row.
 
     Two runners given the same job (two ``scrbench run`` of one suite and output folder) take turns:
@@ -193,91 +230,188 @@ def _job_lock(job: Job) -> Iterator[None]:
         yield
 
 
-def _run_job(job: Job, phase: PhaseCallback | None = None) -> dict[str, Any]:
-    from scrbench.benchmark.scoring.bootstrap import summarize_with_ci
-    from scrbench.benchmark.scoring.records import QueryResults
-    from scrbench.benchmark.store import ResultStore, RunRecord, StoreError
+def _run_job(job: Job, phase: PhaseCallback | None = None) -> JobResult:
+    """The job's steps: find its cached run, else load, map, localize and score (``_attempt``), then
+    record what happened, a failure with its reason included."""
+    from scrbench.benchmark.store import StoreError
     from scrbench.datasets.fingerprint import scene_fingerprint
-    from scrbench.datasets.loader import load_scene
-    from scrbench.methods.base import jsonable
-    from scrbench.methods.device import describe_device, resolve_device
 
     phase = phase or (lambda _name: None)
     fingerprint = job.scene_fingerprint or scene_fingerprint(job.scene_path)
     try:
-        with ResultStore(job.store) as store:
-            method = create_job_method(job)
-            degraded = degradation()
-            # a degraded run never counts as (nor is cached as) the real one of its configuration
-            config_hash = method.config_hash if degraded is None else f"{method.config_hash}+degraded"
-            cached_id, note = _cache_lookup(store, job, config_hash, fingerprint)
-            if cached_id is not None:
-                return _cached_row(store, job, cached_id)
+        planned = _plan_attempt(job, fingerprint)
     except StoreError as exc:
-        return _store_failure_row(job, exc, None)
-    cache = job_cache(job)
-    method.use_cache(cache)
-    provenance = {"profile": _profile(job).base_name, **method.provenance()}
-    record = dict(suite=job.suite, method=job.method, family=method.family,
-                  config={**method.describe(), "provenance": jsonable(provenance)},
-                  config_hash=config_hash, scene=job.scene_name, dataset="", seed=job.seed,
-                  profile=_profile(job).name, code_version=__version__, device="", host=platform.node(),
-                  backbone=None, started_at=time.time(), finished_at=0.0, status="failed",
-                  scene_path=job.scene_path, scene_fingerprint=fingerprint)
-    workdir = model_dir(job, config_hash, fingerprint)
-    results = summary = None
-    mapping_s = model_bytes = None
+        return _store_failure(job, exc, None)
+    if isinstance(planned, JobResult):  # cached
+        return planned
+    started = time.time()
+    planned.method.use_cache(planned.cache)
+    outcome = _attempt(job, planned, phase)
+    phase("record")
+    return _record(job, planned, outcome, started)
+
+
+@dataclass(frozen=True)
+class _Planned:
+    """A job about to run: its method, under which configuration hash, into which folder."""
+
+    method: Any                 # scrbench.methods.base.Method
+    config_hash: str
+    fingerprint: str
+    degraded: Any               # faults.Degradation or None
+    cache: Any                  # methods.common.cache.ResultCache or None
+    note: str | None            # why it runs although a run of it is stored
+    workdir: Path
+
+
+def _plan_attempt(job: Job, fingerprint: str) -> _Planned | JobResult:
+    """The job's method and configuration hash; its stored run's result when one answers it."""
+    from scrbench.benchmark.store import ResultStore
+
+    with ResultStore(job.store) as store:
+        method = create_job_method(job)
+        degraded = degradation()
+        # a degraded run never counts as (nor is cached as) the real one of its configuration
+        config_hash = method.config_hash if degraded is None else f"{method.config_hash}+degraded"
+        cached_id, note = _cache_lookup(store, job, config_hash, fingerprint)
+        if cached_id is not None:
+            return _cached_result(store, job, cached_id)
+    return _Planned(method, config_hash, fingerprint, degraded, job_cache(job), note,
+                    model_dir(job, config_hash, fingerprint))
+
+
+@dataclass(frozen=True)
+class _Outcome:
+    """What the steps produced before they ended (all of them for a done run)."""
+
+    scene: Any = None           # datasets.scene.Scene, once loaded
+    device: str = ""
+    model: Any = None           # methods.base.Model, once mapped
+    mapping_s: float | None = None
+    model_bytes: int | None = None
+    results: Any = None         # scoring.records.QueryResults, once scored
+    summary: dict | None = None
+    error: str | None = None
+    traceback: str = ""
+
+    @property
+    def status(self) -> str:
+        return "failed" if self.error is not None or self.results is None else "done"
+
+
+def _attempt(job: Job, planned: _Planned, phase: PhaseCallback) -> _Outcome:
+    """Load, map, localize, score; a method's failure (anything but an interrupt) ends the steps
+    with its one-line reason, keeping what the finished steps produced for the record."""
+    scene = model = mapping_s = model_bytes = None
+    device = ""
     try:
         phase("load")
-        scene = load_scene(job.scene_path)
-        record["dataset"] = scene.dataset
-        record["device"] = describe_device(resolve_device(job.device))
-        if workdir.exists() or workdir.is_symlink():  # a previous attempt was interrupted: start clean
-            _clear_attempt(workdir, models_root(job))
-        workdir.mkdir(parents=True)
-        seed_everything(job.seed)
+        scene, device = _load(job, planned.workdir)
         phase("map")
-        t0 = time.perf_counter()
-        model = method.map(scene, workdir, seed=job.seed)
-        mapping_s = time.perf_counter() - t0
-        model_bytes = model.size_bytes()
-        record["backbone"] = model.meta.get("backbone")
-        record["device"] = model.meta.get("device", record["device"])
+        model, mapping_s, model_bytes = _map(job, planned.method, scene, planned.workdir)
+        device = model.meta.get("device", device)
         phase("localize")
-        fault_point("runner:localize")
-        estimates = method.localize(model, scene.queries)
-        if [e.frame_id for e in estimates] != [f.id for f in scene.queries]:
-            raise ScrbenchError(f"method {job.method!r} returned estimates that do not match the queries")
-        if degraded is not None:
-            estimates = degraded.estimates(estimates, stack_poses(scene.queries))
+        estimates = _localize(job, planned, model, scene)
         phase("score")
-        results = QueryResults.from_estimates([f.id for f in scene.queries], stack_poses(scene.queries), estimates)
-        summary = summarize_with_ci(*results.errors(), query_seconds=results.seconds)
-        record.update(status="done", extra={"model_meta": jsonable(model.meta), HARNESS_KEY: harness_info()})
-        record["extra"]["gt_source"] = scene.metadata.get("gt_source")  # the tables' scene headers show it
-        if cache is not None:
-            record["extra"]["cache"] = cache.summary()
-        if degraded is not None:
-            record["extra"]["fault"] = degraded.spec
+        results, summary = _score(scene, estimates)
     except (KeyboardInterrupt, SystemExit):
         raise
     except BaseException as exc:
-        record["error"] = _describe_failure(exc)
-        record["extra"] = {"traceback": traceback.format_exc(limit=20), HARNESS_KEY: harness_info()}
-        results = summary = None
-    record.update(finished_at=time.time(), mapping_s=mapping_s, model_bytes=model_bytes)
-    phase("record")
+        return _Outcome(scene, device, model, mapping_s, model_bytes, error=_describe_failure(exc),
+                        traceback=traceback.format_exc(limit=20))
+    return _Outcome(scene, device, model, mapping_s, model_bytes, results, summary)
+
+
+def _load(job: Job, workdir: Path):
+    """The job's scene and the device it runs on, and a clean model folder (a previous attempt that
+    was interrupted left its files: removed first)."""
+    from scrbench.datasets.loader import load_scene
+    from scrbench.methods.device import describe_device, resolve_device
+
+    scene = load_scene(job.scene_path)
+    device = describe_device(resolve_device(job.device))
+    if workdir.exists() or workdir.is_symlink():
+        _clear_attempt(workdir, models_root(job))
+    workdir.mkdir(parents=True)
+    return scene, device
+
+
+def _map(job: Job, method, scene, workdir: Path):
+    """(model, mapping seconds, model bytes): the method maps the scene from the job's seed."""
+    seed_everything(job.seed)
+    t0 = time.perf_counter()
+    model = method.map(scene, workdir, seed=job.seed)
+    mapping_s = time.perf_counter() - t0
+    return model, mapping_s, model.size_bytes()
+
+
+def _localize(job: Job, planned: _Planned, model, scene) -> list:
+    """The estimates of the scene's queries, one per query in their order (a deliberate
+    degradation, ``faults``, applied)."""
+    fault_point("runner:localize")
+    estimates = planned.method.localize(model, scene.queries)
+    if [e.frame_id for e in estimates] != [f.id for f in scene.queries]:
+        raise ScrbenchError(f"method {job.method!r} returned estimates that do not match the queries")
+    if planned.degraded is not None:
+        estimates = planned.degraded.estimates(estimates, stack_poses(scene.queries))
+    return estimates
+
+
+def _score(scene, estimates: list):
+    """Per-query results and their summary (medians, recalls, bootstrap intervals)."""
+    from scrbench.benchmark.scoring.bootstrap import summarize_with_ci
+    from scrbench.benchmark.scoring.records import QueryResults
+
+    results = QueryResults.from_estimates([f.id for f in scene.queries], stack_poses(scene.queries), estimates)
+    return results, summarize_with_ci(*results.errors(), query_seconds=results.seconds)
+
+
+def _run_record(job: Job, planned: _Planned, outcome: _Outcome, started: float):
+    """The store's record of the attempt, done or failed (``store.new_run_record``: host, version and
+    harness facts filled in alike for every writer)."""
+    from scrbench.benchmark.store import new_run_record
+    from scrbench.methods.base import jsonable
+
+    method, model = planned.method, outcome.model
+    provenance = {"profile": _profile(job).base_name, **method.provenance()}
+    if outcome.status == "done":
+        extra: dict[str, Any] = {"model_meta": jsonable(model.meta),
+                                 "gt_source": outcome.scene.metadata.get("gt_source")}  # the tables' scene headers
+        if planned.cache is not None:
+            extra["cache"] = planned.cache.summary()
+        if planned.degraded is not None:
+            extra["fault"] = planned.degraded.spec
+    else:
+        extra = {"traceback": outcome.traceback}
+    return new_run_record(
+        suite=job.suite, method=job.method, family=method.family,
+        config={**method.describe(), "provenance": jsonable(provenance)}, config_hash=planned.config_hash,
+        scene=job.scene_name, dataset=outcome.scene.dataset if outcome.scene is not None else "", seed=job.seed,
+        profile=_profile(job).name, device=outcome.device,
+        backbone=model.meta.get("backbone") if model is not None else None, started_at=started,
+        finished_at=time.time(), status=outcome.status, error=outcome.error, mapping_s=outcome.mapping_s,
+        model_bytes=outcome.model_bytes, scene_path=job.scene_path, extra=extra,
+        scene_fingerprint=planned.fingerprint)
+
+
+def _record(job: Job, planned: _Planned, outcome: _Outcome, started: float) -> JobResult:
+    """Record the attempt in one store transaction; the job's result (a store that refuses it: the
+    failure, with the model's files kept)."""
+    from scrbench.benchmark.store import ResultStore, StoreError
+
+    record = _run_record(job, planned, outcome, started)
+    done = outcome.status == "done"
     try:
         with ResultStore(job.store) as store:
-            run_id = store.record(RunRecord(**record), results, summary)
+            run_id = store.record(record, outcome.results if done else None, outcome.summary if done else None)
     except StoreError as exc:
-        return _store_failure_row(job, exc, workdir if workdir.is_dir() else None)
-    extra = {"note": note} if note else {}
-    counts = cache.summary() if cache is not None else {}
-    return _summary_row(job, record["status"], summary, run_id=run_id, mapping_s=mapping_s,
-                        size_mib=None if model_bytes is None else model_bytes / 2**20, error=record.get("error"),
-                        scene_fingerprint=fingerprint, cache_hits=counts.get("hits"),
-                        cache_misses=counts.get("misses"), **extra)
+        return _store_failure(job, exc, planned.workdir if planned.workdir.is_dir() else None)
+    counts = planned.cache.summary() if planned.cache is not None else {}
+    return JobResult.of(job, record.status, outcome.summary if done else None, run_id=run_id,
+                        mapping_s=outcome.mapping_s,
+                        size_mib=None if outcome.model_bytes is None else outcome.model_bytes / 2**20,
+                        error=record.error, scene_fingerprint=planned.fingerprint, cache_hits=counts.get("hits"),
+                        cache_misses=counts.get("misses"), note=planned.note)
 
 
 def job_cache(job: Job):
@@ -303,22 +437,22 @@ def _cache_lookup(store, job: Job, config_hash: str, fingerprint: str) -> tuple[
     return None, f"scene changed since its cached run {latest['run_id']}{where}; ran again"
 
 
-def stops_suite(row: dict[str, Any]) -> bool:
-    """Whether a job's row says the store refused it: the executors then start no further job."""
-    return bool(row.get("store_failed"))
+def stops_suite(result: JobResult | dict[str, Any]) -> bool:
+    """Whether a job's result (or its row) says the store refused it: the executors then start no
+    further job."""
+    return bool(result.store_failed if isinstance(result, JobResult) else result.get("store_failed"))
 
 
-def not_run_row(job: Job, reason: str) -> dict[str, Any]:
-    """The row of a job the suite did not start (it stopped before; a rerun runs it)."""
-    return _summary_row(job, "skipped", None, run_id=None, mapping_s=None, size_mib=None, error=reason)
+def not_run_row(job: Job, reason: str) -> JobResult:
+    """The result of a job the suite did not start (it stopped before; a rerun runs it)."""
+    return JobResult.of(job, "skipped", error=reason)
 
 
-def _store_failure_row(job: Job, exc: BaseException, kept: Path | None) -> dict[str, Any]:
+def _store_failure(job: Job, exc: BaseException, kept: Path | None) -> JobResult:
     """A job the store refused: failed, with the one line naming the store and the cause, and where
     the trained model's files are kept (nothing of it was deleted)."""
     where = f"; its model is kept in {kept}" if kept is not None else ""
-    return _summary_row(job, "failed", None, run_id=None, mapping_s=None, size_mib=None,
-                        error=f"store: {exc}{where}", store_failed=True,
+    return JobResult.of(job, "failed", error=f"store: {exc}{where}", store_failed=True,
                         store_cause=getattr(exc, "cause", None))
 
 
@@ -333,8 +467,8 @@ def _describe_failure(exc: BaseException) -> str:
     return f"{name}: {text[0]}" if text else name
 
 
-def _cached_row(store, job: Job, run_id: int) -> dict[str, Any]:
+def _cached_result(store, job: Job, run_id: int) -> JobResult:
     row = store.run(run_id).to_dict()
-    return _summary_row(job, "cached", row, run_id=int(row["run_id"]), mapping_s=row.get("mapping_s"),
+    return JobResult.of(job, "cached", row, run_id=int(row["run_id"]), mapping_s=row.get("mapping_s"),
                         size_mib=None if row.get("model_bytes") is None else row["model_bytes"] / 2**20,
-                        error=None, scene_fingerprint=row.get("scene_fingerprint") or "")
+                        scene_fingerprint=row.get("scene_fingerprint") or "")

@@ -260,8 +260,8 @@ def test_a_pool_starts_no_job_after_the_store_refused_one(sleeper, scenes, tmp_p
         return "stopped: the store refused a write" if len(seen) == 1 else None
 
     rows = LocalPool(jobs, 1, 1, stop_if=stop_after_first).run()
-    assert [r["status"] for r in rows] == ["done"] + ["skipped"] * (len(jobs) - 1)
-    assert all(r["error"] == "stopped: the store refused a write" for r in rows[1:])
+    assert [r.status for r in rows] == ["done"] + ["skipped"] * (len(jobs) - 1)
+    assert all(r.error == "stopped: the store refused a write" for r in rows[1:])
     _, metas = _stored(tmp_path / "db.sqlite")
     assert len(metas) == 1  # the one job that ran; none after it
 

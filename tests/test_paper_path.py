@@ -144,7 +144,7 @@ def test_every_run_stores_what_ran(scene_dir, tmp_path):
                    buffer_size=400, batch_size=200)
     jobs = plan_jobs(suite, tmp_path / "db.sqlite", tmp_path / "out", device="cpu")
     rows = [run_job(job) for job in jobs]
-    assert all(r["status"] == "done" for r in rows), [r.get("error") for r in rows]
+    assert all(r.status == "done" for r in rows), [r.error for r in rows]
     stored = _stored_provenance(tmp_path / "db.sqlite")
     for method in ("ace", "egfs", "quantile-q0.5"):
         p = stored[method]

@@ -35,8 +35,8 @@ def _map(method: str, seed: int, scene: Path, root: Path) -> tuple[list[dict[str
     job = Job(suite="seeds", method=method, scene_spec=str(scene), scene_path=str(scene), scene_name="ring",
               seed=seed, profile="cpu", store=str(root / "db.sqlite"), workdir=str(root), device="cpu",
               profile_overrides=tuple(sorted({**TINY_FIELDS, "buffer_size": 600, "batch_size": 300}.items())))
-    row = run_job(job)
-    assert row["status"] == "done", row.get("error")
+    result = run_job(job)
+    assert result.status == "done", result.error
     (folder,) = (root / "models" / "seeds" / method / "ring").glob(f"seed{seed}-*")
     heads = [torch.load(p, weights_only=True)["state_dict"] for p in sorted(folder.rglob("head.pt"))]
     ensemble = folder / "ensemble.json"

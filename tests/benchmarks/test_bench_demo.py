@@ -162,8 +162,8 @@ def test_threads_per_worker(benchmark, outdoor, tmp_path):
                 start = time.perf_counter()
                 rows = LocalPool(jobs, workers, threads).run()
                 walls[name].append(time.perf_counter() - start)
-                assert [row["status"] for row in rows] == ["done"] * len(jobs)
-                per_job[name].extend(row["mapping_s"] for row in rows)
+                assert [row.status for row in rows] == ["done"] * len(jobs)
+                per_job[name].extend(row.mapping_s for row in rows)
 
     benchmark.pedantic(batches, rounds=1, iterations=1)
     ratio = float(np.median(np.array(walls["1 worker x 2 threads"]) / np.array(walls["2 workers x 1 thread"])))
@@ -193,7 +193,7 @@ def test_cache_saving_on_mask_making(benchmark, outdoor, tmp_path):
     result: dict = {}
     benchmark.pedantic(lambda: result.update(rows=LocalPool(jobs, 1, 1).run()), rounds=1, iterations=1)
     rows = result["rows"]
-    assert [r["status"] for r in rows] == ["done"] * len(jobs)
+    assert [r.status for r in rows] == ["done"] * len(jobs)
     with ResultStore(tmp_path / "db.sqlite") as db:
         runs = db.runs(status="done")
     mask_s = {(r["suite"], int(r["seed"])): r["extra"]["model_meta"]["mask_seconds"] for _, r in runs.iterrows()}

@@ -42,6 +42,8 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "runs": ("listing:runs", "List the runs held in the store."),
     "report": ("report:report", "Tables and plots for a stored run or suite."),
     "bench": ("bench:bench", "Benchmark the hot paths and store the figures."),
+    "gpu-check": ("gpu_check:gpu_check", "The paper profile on one card: map and localize with ace and egfs, what it "
+                                         "cost."),
     "semantic": ("semantic:semantic", "Reprojection error and inlier ratio per semantic label."),
 }
 

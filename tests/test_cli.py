@@ -239,7 +239,7 @@ def _commands():
 #: Commands that print results; each has --json (the others only act: download, demo's run is run).
 RESULT_COMMANDS = {"bench", "check", "compare", "export", "methods", "prepare cambridge", "prepare indoor6",
                    "prepare 7scenes", "prepare 12scenes", "prepare colmap", "report", "run", "demo", "runs",
-                   "score", "semantic", "suites", "synth", "tables"}
+                   "score", "semantic", "suites", "synth", "tables", "gpu-check"}
 
 
 def test_every_command_that_prints_results_has_json():

@@ -28,10 +28,10 @@ def _options(f):
         click.option("--expander", default=None,
                      help="Override the profile's EGFS mask expander (sam-onnx, segments, points, a plugin's); "
                           "recorded with each run."),
-        click.option("--set", "settings", multiple=True, metavar="FIELD=VALUE",
-                     help="Override one profile field, common or a method family's (epochs=5, egfs.tau=0.2, "
-                          "a plugin's <method>.<field>=...); repeatable; a TOML value, else text; recorded "
-                          "with each run like the suite's [profile_overrides]."),
+        multi_option("--set", "settings", metavar="FIELD=VALUE",
+                     help="Override profile fields, common or a method family's (epochs=5, egfs.tau=0.2, a "
+                          "plugin's <method>.<field>=...), each value a TOML value, else text; recorded with each "
+                          "run like the suite's [profile_overrides]"),
         click.option("--name", "suite_rename", default=None,
                      help="Suite name to store the runs under (default: the suite's, or <suite>+custom-<hash> when "
                           "--scenes, --methods or --profile change it)."),

@@ -1,16 +1,17 @@
 """The ``paper`` profile on one card: map a generated scene with ``ace`` and ``egfs`` and say what it cost.
 
-    python -m scrbench.benchmark.perf.gpu_check [--device cuda] [--scene synthetic:outdoor] [--json OUT]
+    scrbench gpu-check [--device cuda] [--scene synthetic:outdoor] [--record OUT] [--json] [--set FIELD=VALUE ...]
 
 Prints, per method: mapping seconds, peak GPU memory (the 8M-feature buffer included), training
 iterations per second, the precision the trainer used, localization milliseconds per query and the
-median errors; and the card it ran on. The backbone is ``xfeat`` unless ``--backbone`` says otherwise
-(the ACE encoder's weights are rarely at hand), the expander ``sam-onnx`` when SCRBENCH_SAM_ENCODER /
-SCRBENCH_SAM_DECODER are set and ``segments`` otherwise; both are explicit overrides of the profile,
-recorded in the printed provenance. Every other field is ``paper``'s unless ``--set FIELD=VALUE``
-changes it (the CPU smoke test runs it at toy sizes that way).
+median errors (scored by ``benchmark.scoring``, as every run is); and the card it ran on. The device
+is CUDA when present (``--device`` chooses another). The backbone is ``xfeat`` unless ``--backbone``
+says otherwise (the ACE encoder's weights are rarely at hand), the expander ``sam-onnx`` when
+SCRBENCH_SAM_ENCODER / SCRBENCH_SAM_DECODER are set and ``segments`` otherwise; both are explicit
+overrides of the profile, recorded in the printed provenance. Every other field is ``paper``'s unless
+``--set FIELD=VALUE`` changes it (the CPU smoke test runs it at toy sizes that way).
 
-*Why a script and not a benchmark step:* it needs a GPU and minutes, and it reports a handful of
+*Why a command and not a benchmark step:* it needs a GPU and minutes, and it reports a handful of
 figures a person reads once per card; each method's line is printed (and the JSON written) as soon
 as that method is done, so a run stopped by a time limit still reports the methods that finished, and
 a method predicted (from ACE's figures) to end past ``--budget-s`` is skipped with a line saying so.
@@ -18,44 +19,17 @@ a method predicted (from ACE's figures) to end past ``--budget-s`` is skipped wi
 
 from __future__ import annotations
 
-import argparse
 import inspect
 import json
-import sys
 import tempfile
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from scrbench.errors import ScrbenchError
-
 METHODS = ("ace", "egfs")
-
-
-def _parse_value(text: str) -> Any:
-    """A ``--set`` value: int, float, true/false, or the text."""
-    lowered = text.lower()
-    if lowered in ("true", "false"):
-        return lowered == "true"
-    for kind in (int, float):
-        try:
-            return kind(text)
-        except ValueError:
-            pass
-    return text
-
-
-def parse_settings(items: Sequence[str]) -> dict[str, Any]:
-    out: dict[str, Any] = {}
-    for item in items:
-        key, sep, value = item.partition("=")
-        if not sep or not key:
-            raise ScrbenchError(f"--set takes FIELD=VALUE, got {item!r}")
-        out[key.strip()] = _parse_value(value.strip())
-    return out
 
 
 def card_description(device) -> dict[str, Any]:
@@ -85,18 +59,13 @@ def _train_figures(meta: dict[str, Any]) -> dict[str, Any]:
             "precision": ",".join(sorted({str(r.get("precision")) for r in runs})) or "-"}
 
 
-def _median_errors(scene, estimates) -> tuple[float, float]:
-    """Upper-median translation (cm) and rotation (deg) error; a failed query counts as infinite."""
-    t, r = [], []
-    for frame, est in zip(scene.queries, estimates, strict=True):
-        if est.cam_to_world is None:
-            t.append(np.inf)
-            r.append(np.inf)
-            continue
-        t.append(100.0 * float(np.linalg.norm(est.cam_to_world[:3, 3] - frame.cam_to_world[:3, 3])))
-        rel = est.cam_to_world[:3, :3] @ frame.cam_to_world[:3, :3].T
-        r.append(float(np.degrees(np.arccos(np.clip((np.trace(rel) - 1) / 2, -1.0, 1.0)))))
-    return float(np.sort(t)[len(t) // 2]), float(np.sort(r)[len(r) // 2])
+def score(scene, estimates) -> dict[str, float]:
+    """The run's summary as the runner scores it (``scoring``: one conversion of the estimates, one
+    error formula, upper medians; a failed query counts as infinitely wrong)."""
+    from scrbench.benchmark.scoring.records import QueryResults
+    from scrbench.datasets.scene import stack_poses
+
+    return QueryResults.from_estimates([f.id for f in scene.queries], stack_poses(scene.queries), estimates).summary()
 
 
 def check_method(name: str, profile, scene, workdir: Path, device) -> dict[str, Any]:
@@ -124,7 +93,7 @@ def check_method(name: str, profile, scene, workdir: Path, device) -> dict[str, 
     start = time.perf_counter()
     estimates = method.localize(model, scene.queries)
     localize_s = time.perf_counter() - start
-    t_cm, r_deg = _median_errors(scene, estimates)
+    summary = score(scene, estimates)
     buffer = model.meta.get("buffer", {})
     return {
         "method": name, "mapping_s": mapping_s, "peak_gpu_gib": peak, "reserved_gpu_gib": reserved,
@@ -132,7 +101,7 @@ def check_method(name: str, profile, scene, workdir: Path, device) -> dict[str, 
         "buffer_features": buffer.get("features", profile.buffer_size),
         "localize_ms_per_query": 1000.0 * localize_s / max(1, len(estimates)),
         "solver_ms_per_query": 1000.0 * float(np.mean([e.seconds for e in estimates])) if estimates else float("nan"),
-        "median_t_cm": t_cm, "median_r_deg": r_deg, "queries": len(estimates),
+        "median_t_cm": summary["median_t_cm"], "median_r_deg": summary["median_r_deg"], "queries": len(estimates),
         "provenance": method.provenance(),
     }
 
@@ -144,8 +113,9 @@ def predicted_seconds(name: str, done: Sequence[dict[str, Any]], profile) -> flo
     if ace is None or name != "egfs":
         return 0.0
     fill_s = max(0.0, ace["mapping_s"] - ace["train_s"])
-    rounds = -(-profile.egfs_epochs // profile.egfs_round_epochs)
-    return ace["train_s"] * profile.egfs_epochs / profile.epochs + fill_s * rounds
+    egfs = profile.of("egfs")
+    rounds = -(-egfs.epochs // egfs.round_epochs)
+    return ace["train_s"] * egfs.epochs / profile.of("ace").epochs + fill_s * rounds
 
 
 def format_row(row: dict[str, Any]) -> str:
@@ -155,69 +125,50 @@ def format_row(row: dict[str, Any]) -> str:
             f"{row['precision']} | localize {row['localize_ms_per_query']:7.1f} ms/query "
             f"(solver+network {row['solver_ms_per_query']:.1f}) | median {row['median_t_cm']:.1f} cm / "
             f"{row['median_r_deg']:.2f} deg | backbone {prov.get('backbone')}, expander "
-            f"{prov.get('mask_expander') or '-'}, solver {prov.get('pose_solver')}")
+            f"{prov.get('expander') or '-'}, solver {prov.get('pose_solver')}")
 
 
-def main(argv: Sequence[str] | None = None) -> list[dict[str, Any]]:
-    parser = argparse.ArgumentParser(prog="python -m scrbench.benchmark.perf.gpu_check", description=__doc__,
-                                     formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--device", default="cuda", help="cuda (default), cuda:N or cpu")
-    parser.add_argument("--scene", default="synthetic:outdoor",
-                        help="a scene folder or synthetic:KIND[:SEED] (generated under --work)")
-    parser.add_argument("--methods", default=",".join(METHODS), help="comma-separated (default: ace,egfs)")
-    parser.add_argument("--backbone", default="xfeat", help="backbone override (default: xfeat)")
-    parser.add_argument("--expander", default=None,
-                        help="expander override (default: sam-onnx when the SAM files are set, else segments)")
-    parser.add_argument("--set", dest="settings", action="append", default=[], metavar="FIELD=VALUE",
-                        help="override a profile field (repeatable)")
-    parser.add_argument("--work", type=Path, default=None, help="folder for the scene and models (default: a temp)")
-    parser.add_argument("--json", dest="json_out", type=Path, default=None, help="write the figures here")
-    parser.add_argument("--budget-s", type=float, default=540.0,
-                        help="skip a method predicted to end past this many seconds (default: 540)")
-    args = parser.parse_args(argv)
-
+def gpu_check(device: str | None = None, scene: str = "synthetic:outdoor", methods: Sequence[str] = METHODS,
+              backbone: str = "xfeat", expander: str | None = None, settings: dict[str, Any] | None = None,
+              work: Path | None = None, json_out: Path | None = None, budget_s: float = 540.0,
+              echo: Callable[[str], None] = print) -> dict[str, Any]:
+    """Run the check (``device`` None: CUDA when present): each method's line through ``echo`` as it
+    finishes (and ``json_out`` rewritten); returns the figures (card, profile, rows)."""
     from scrbench.benchmark.scenes import resolve_scene
     from scrbench.datasets.loader import load_scene
+    from scrbench.files import atomic_write_text, ensure_folder
     from scrbench.methods.device import resolve_device
     from scrbench.methods.egfs import sam_files_from_env
     from scrbench.methods.profiles import get_profile
 
-    device = resolve_device(args.device)
-    expander = args.expander or ("sam-onnx" if sam_files_from_env() else "segments")
-    profile = get_profile("paper").override(backbone=args.backbone, mask_expander=expander,
-                                            **parse_settings(args.settings))
-    card = card_description(device)
-    print(f"card: {card['card']} ({', '.join(f'{k} {v}' for k, v in card.items() if k != 'card')})", flush=True)
-    print(f"profile {profile.name}: buffer {profile.buffer_size:,} features, batch {profile.batch_size}, "
-          f"ACE {profile.epochs} epochs, EGFS {profile.egfs_epochs} in rounds of {profile.egfs_round_epochs}, "
-          f"{profile.image_height} px, overrides: {', '.join(profile.overrides)}", flush=True)
+    resolved = resolve_device(device)
+    expander = expander or ("sam-onnx" if sam_files_from_env() else "segments")
+    profile = get_profile("paper").override(backbone=backbone, mask_expander=expander, **(settings or {}))
+    card = card_description(resolved)
+    echo(f"card: {card['card']} ({', '.join(f'{k} {v}' for k, v in card.items() if k != 'card')})")
+    egfs = profile.of("egfs")
+    echo(f"profile {profile.name}: buffer {profile.buffer_size:,} features, batch {profile.batch_size}, "
+         f"ACE {profile.of('ace').epochs} epochs, EGFS {egfs.epochs} in rounds of {egfs.round_epochs}, "
+         f"{profile.image_height} px, overrides: {', '.join(profile.overrides)}")
     with tempfile.TemporaryDirectory(prefix="scrbench-gpu-check-") as tmp:
-        work = args.work or Path(tmp)
+        folder = work or Path(tmp)
         start = time.perf_counter()
-        scene = load_scene(resolve_scene(args.scene, None, work / "scenes"))
-        print(f"scene {scene.name}: {len(scene.mapping)} mapping, {len(scene.queries)} query frames "
-              f"({time.perf_counter() - start:.1f} s to load or generate)", flush=True)
+        loaded = load_scene(resolve_scene(scene, None, folder / "scenes"))
+        echo(f"scene {loaded.name}: {len(loaded.mapping)} mapping, {len(loaded.queries)} query frames "
+             f"({time.perf_counter() - start:.1f} s to load or generate)")
         rows: list[dict[str, Any]] = []
-        for name in [m.strip() for m in args.methods.split(",") if m.strip()]:
+        figures = {"card": card, "profile": profile.name, "rows": rows}
+        for name in methods:
             elapsed = time.perf_counter() - start
             need = predicted_seconds(name, rows, profile)
-            if elapsed + need > args.budget_s:
-                print(f"{name:<6} skipped: {elapsed:.0f} s spent, about {need:.0f} s more needed "
-                      f"(budget {args.budget_s:.0f} s, --budget-s)", flush=True)
+            if elapsed + need > budget_s:
+                echo(f"{name:<6} skipped: {elapsed:.0f} s spent, about {need:.0f} s more needed "
+                     f"(budget {budget_s:.0f} s, --budget-s)")
                 continue
-            rows.append(check_method(name, profile, scene, work / "models", device))
-            print(format_row(rows[-1]), flush=True)
-            if args.json_out:
-                args.json_out.parent.mkdir(parents=True, exist_ok=True)
-                args.json_out.write_text(json.dumps({"card": card, "profile": profile.name, "rows": rows},
-                                                    indent=1, default=str))
-        print(f"done in {time.perf_counter() - start:.1f} s", flush=True)
-    return rows
-
-
-if __name__ == "__main__":
-    try:
-        main()
-    except ScrbenchError as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        sys.exit(2)
+            rows.append(check_method(name, profile, loaded, folder / "models", resolved))
+            echo(format_row(rows[-1]))
+            if json_out is not None:
+                ensure_folder(json_out.parent)
+                atomic_write_text(json_out, json.dumps(figures, indent=1, default=str))
+        echo(f"done in {time.perf_counter() - start:.1f} s")
+    return figures

@@ -114,6 +114,13 @@ def test_score_with_dcre_stores_it_per_query(tmp_path, capsys):
         assert row.dcre_max_px == pytest.approx(ref_max, rel=1e-6)
         expected.append(ref_max < 10.0 * 64 / 640)
     assert summary["recall_dcre_10px_pct"] == pytest.approx(100.0 * np.mean(expected))
+    # and `scrbench export` carries it per query
+    table = tmp_path / "queries.csv"
+    assert main(["export", str(table), "--store", str(store)]) == 0
+    import pandas as pd
+
+    exported = pd.read_csv(table)
+    np.testing.assert_allclose(exported["dcre_max_px"].to_numpy(), q["dcre_max_px"].to_numpy(), rtol=1e-9)
 
 
 def test_dcre_on_a_scene_without_depth_is_one_line_and_stores_nothing(tmp_path, capsys):

@@ -20,8 +20,9 @@ from scrbench.errors import ScrbenchError
 from scrbench.files import atomic_write_bytes
 
 FORMATS = ("csv", "parquet")
+#: ``dcre_mean_px`` / ``dcre_max_px``: the DCRE of runs scored with ``scrbench score --dcre`` (empty elsewhere).
 COLUMNS = ["suite", "method", "scene", "seed", "run_id", "frame", "t_err_m", "r_err_deg", "inliers", "seconds",
-           "localized"]
+           "localized", "dcre_mean_px", "dcre_max_px"]
 
 
 def query_table(store, *, suite: str | None = None, run_id: int | None = None,
@@ -55,6 +56,7 @@ def query_table(store, *, suite: str | None = None, run_id: int | None = None,
             "r_err_deg": q["r_err_deg"].astype(float), "inliers": q["inliers"].astype(np.int64),
             "seconds": q["seconds"].astype(float),
             "localized": np.isfinite(q["t_err_m"].to_numpy(float)) & np.isfinite(q["r_err_deg"].to_numpy(float)),
+            "dcre_mean_px": q["dcre_mean_px"].astype(float), "dcre_max_px": q["dcre_max_px"].astype(float),
         }))
     if not parts:
         where = f"run {run_id}" if run_id is not None else (f"suite {suite!r}" if suite else "the store")

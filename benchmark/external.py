@@ -316,7 +316,8 @@ def match_poses(scene: Scene, table: PoseTable,
 
 def scene_indexes(scene: Scene) -> tuple[FrameIndex, FrameIndex]:
     """The name indexes (queries, mapping) of a scene, built once for all its poses files."""
-    recorded = any(f.source_name for f in scene.frames)
+    # a scene `scrbench prepare` wrote before source names were recorded: its errors say to prepare again
+    recorded = any(f.source_name for f in scene.frames) or not scene.metadata.get("prepared_by")
     return (FrameIndex(scene.queries, recorded=recorded, where=scene.root),
             FrameIndex(scene.mapping, recorded=recorded, where=scene.root))
 

@@ -305,8 +305,9 @@ POSES_CASES: dict[str, Case] = {
     "file past the size cap (sparse)": lambda c: (c.score(_sparse(c.tmp / "big.txt", 100 << 20)),
                                                   str(c.tmp / "big.txt"),
                                                   r"file is too large \(104857600 bytes; at most 67108864\)"),
+    # a folder is a set of poses files (scrbench score --poses DIR): without --method-from it cannot be named
     "poses file is a folder": lambda c: (c.score(_folder(c.tmp / "poses-dir")), str(c.tmp / "poses-dir"),
-                                         r"is a folder, not a file"),
+                                         r"a folder of poses files needs --method-from PATTERN"),
     "--method with a newline": lambda c: (c.score(c.poses(GOOD_POSES), "--method", "a\nb"), "'a\\nb'",
                                           r"method name .* holds control characters"),
     "--suite of 300 characters": lambda c: (c.score(c.poses(GOOD_POSES), "--suite", "s" * 300), "ssss",

@@ -124,16 +124,20 @@ def score(scene_specs: tuple[str, ...], poses_paths: tuple[Path, ...], method_fr
         store_imported,
     )
     from scrbench.benchmark.scenes import locate_scene
-    from scrbench.benchmark.store import ResultStore
+    from scrbench.benchmark.store import ResultStore, StoreError, open_for_writing
     from scrbench.datasets.loader import load_scene
-    from scrbench.errors import ScrbenchError, one_line
+    from scrbench.errors import DataError, ScrbenchError, one_line
     from scrbench.names import check_label
 
     check_label("suite", suite)
     pattern = NamePattern(method_from) if method_from else None
     if pattern is not None and method is not None:
         raise ScrbenchError("give --method (one file) or --method-from (names from the files), not both")
-    if pattern is None and (len(poses_paths) > 1 or any(p.is_dir() for p in poses_paths)):
+    folders = [p for p in poses_paths if p.is_dir()]
+    if pattern is None and folders:
+        raise DataError(folders[0], "a folder of poses files needs --method-from PATTERN (e.g. "
+                                    "'{scene}_{method}.txt') to name each file's method")
+    if pattern is None and len(poses_paths) > 1:
         raise ScrbenchError("several poses files need --method-from PATTERN (e.g. '{scene}_{method}.txt') to "
                             "name each file's method")
     if pattern is not None and not pattern.has_scene and len(scene_specs) > 1:
@@ -156,6 +160,8 @@ def score(scene_specs: tuple[str, ...], poses_paths: tuple[Path, ...], method_fr
     dcre = DcreOptions(dcre_threshold, dcre_stride) if with_dcre else None
     indexes, fingerprints = {}, {}
     results, failures = [], []
+    if not no_store:  # a store that cannot take runs is one line before any file is read
+        open_for_writing(store or defaults.store_path())
     db = None if no_store else ResultStore(store or defaults.store_path())
     try:
         for job in jobs:
@@ -173,7 +179,11 @@ def score(scene_specs: tuple[str, ...], poses_paths: tuple[Path, ...], method_fr
                     fingerprints[scene.name] = scene_fingerprint_of(scene)
                 run_id = None if db is None else store_imported(db, scene, imported, method=job.method,
                                                                  suite=suite, fingerprint=fingerprints.get(scene.name))
+            except StoreError:
+                raise  # the store, not this file, is the problem: every other file would fail the same way
             except ScrbenchError as exc:  # this file only: nothing of it is stored, the others go on
+                if click.get_current_context().find_root().obj.get("debug"):
+                    raise
                 failures.append({"file": str(job.path), "error": one_line(str(exc))})
                 click.echo(f"error: {one_line(str(exc))}", err=True)
                 continue

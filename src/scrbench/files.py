@@ -62,18 +62,33 @@ def _open_regular(path: Path) -> int:
 
 
 def read_regular_bytes(path: str | Path, max_bytes: int | None = None) -> bytes:
-    """The bytes of a regular file; ``max_bytes`` refuses a larger one before reading it."""
+    """The bytes of a regular file; ``max_bytes`` refuses a larger one before reading it.
+
+    Read with ``os.read`` on the descriptor, asking for the size the file has (+1, to see it grow), not
+    for ``max_bytes``: a scene reads tens of thousands of 200-byte pose files under a 1 MiB limit, and a
+    buffered read of the limit allocates it each time (3x slower per file)."""
     path = Path(path)
     fd = _open_regular(path)
-    with os.fdopen(fd, "rb") as fh:
-        if max_bytes is not None:
-            size = os.fstat(fh.fileno()).st_size
-            if size > max_bytes:
-                raise DataError(path, f"file is too large ({size} bytes; at most {max_bytes})")
-        try:
-            data = fh.read() if max_bytes is None else fh.read(max_bytes + 1)
-        except OSError as exc:
-            raise DataError(path, f"cannot read file ({os_cause(exc)})") from None
+    chunks: list[bytes] = []
+    try:
+        size = os.fstat(fd).st_size
+        if max_bytes is not None and size > max_bytes:
+            raise DataError(path, f"file is too large ({size} bytes; at most {max_bytes})")
+        total = 0
+        while True:
+            want = size + 1 - total if total <= size else 1 << 16  # past the stat'ed size: it grew
+            if max_bytes is not None:
+                want = min(want, max_bytes + 1 - total)
+            chunk = os.read(fd, want) if want > 0 else b""
+            if not chunk:
+                break
+            chunks.append(chunk)
+            total += len(chunk)
+    except OSError as exc:
+        raise DataError(path, f"cannot read file ({os_cause(exc)})") from None
+    finally:
+        os.close(fd)
+    data = b"".join(chunks)
     if max_bytes is not None and len(data) > max_bytes:  # it grew while we read it
         raise DataError(path, f"file is too large (more than {max_bytes} bytes)")
     return data

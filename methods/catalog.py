@@ -20,6 +20,8 @@ TAU_PERCENTS = (5, 15, 20)
 
 ACE_MODULE = "scrbench.methods.ace"
 EGFS_MODULE = "scrbench.methods.egfs"
+#: The entry-point group of method plugins (a plugin's module may declare profile fields too).
+ENTRY_POINT_GROUP = "scrbench.methods"
 
 
 class BuiltinMethod(NamedTuple):

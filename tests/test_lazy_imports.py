@@ -43,6 +43,7 @@ def _check(args, cwd, allowed=frozenset()):
     ["runs"],
     ["runs", "--json", "--method", "ace"],
     ["tables"],
+    ["claims"],
     ["history", "--method", "ace"],
     ["export", "out.csv"],
     ["export", "out.parquet", "--method", "egfs"],

@@ -1,5 +1,6 @@
-"""Exports of the results store: the static HTML report (``write_html_report``, ``write_compare_html``)
-and the file exports (``write_suite_report``: tables as CSV + LaTeX and PNG plots; ``write_run_report``).
+"""Exports of the results store: the static HTML report (``write_html_report``, ``write_compare_html``,
+``write_claims_html``) and the file exports (``write_suite_report``: tables as CSV + LaTeX and PNG plots;
+``write_run_report``).
 
 The names are resolved on first use (PEP 562): importing ``report.model`` (dates, figures of a run,
 what ``history`` and ``runs`` print) must not load the plotting code, and with it matplotlib."""
@@ -10,7 +11,7 @@ import importlib
 from typing import Any
 
 _WHERE = {"write_run_report": "exports", "write_suite_report": "exports", "write_compare_html": "site",
-          "write_html_report": "site"}
+          "write_html_report": "site", "write_claims_html": "site"}
 
 __all__ = sorted(_WHERE)
 

@@ -12,6 +12,7 @@ from __future__ import annotations
 import dataclasses
 import hashlib
 import json
+import math
 from abc import ABC, abstractmethod
 from collections.abc import Sequence
 from dataclasses import dataclass, field
@@ -20,7 +21,10 @@ from typing import Any, ClassVar
 
 import numpy as np
 
+from scrbench.datasets.poses import rigid_mask
 from scrbench.datasets.scene import Frame, Scene
+from scrbench.errors import ScrbenchError
+from scrbench.names import shown
 from scrbench.version import __version__
 
 
@@ -53,6 +57,62 @@ class Estimate:
     @property
     def failed(self) -> bool:
         return self.cam_to_world is None
+
+
+def check_estimates(method: str, estimates: Any, frame_ids: Sequence[str]) -> list[Estimate]:
+    """``estimates`` as a list, after checking what ``localize`` of ``method`` returned against the
+    queries' ``frame_ids``: one ``Estimate`` per query, in order (known ids, each once), a pose that is
+    None (not localized) or a finite 4x4 rigid transform, a whole non-negative inlier count and finite,
+    non-negative seconds.
+
+    Why at this boundary: a method's bad output is the method's failure. Unchecked, a negative
+    ``seconds`` surfaced later as "the results store refused a write" (and stopped the suite), and a
+    matrix that is no pose was quietly scored as a failed query. Here the job fails with one line
+    naming the method, the frame and the field, and the runner goes on with the other jobs. A method
+    that could not localize a query says so with ``cam_to_world=None``."""
+    where = f"method {method!r}"
+    try:
+        items = list(estimates)
+    except TypeError:
+        raise ScrbenchError(f"{where}: localize returned {type(estimates).__name__}, not a list of estimates") from None
+    expected = [str(f) for f in frame_ids]
+    seen: set[str] = set()
+    known = set(expected)
+    for i, e in enumerate(items):
+        if not isinstance(e, Estimate):
+            raise ScrbenchError(f"{where}: estimate {i} is a {type(e).__name__}, not an Estimate")
+        fid = e.frame_id
+        if not isinstance(fid, str) or fid not in known:
+            raise ScrbenchError(f"{where}: estimate {i} has frame_id {shown(fid)}, which is no query of the scene")
+        if fid in seen:
+            raise ScrbenchError(f"{where}: two estimates for frame_id {shown(fid)}")
+        seen.add(fid)
+        at = f"{where}: estimate for frame {shown(fid)}:"
+        seconds = e.seconds
+        if isinstance(seconds, bool) or not isinstance(seconds, (int, float, np.integer, np.floating)) \
+                or not math.isfinite(seconds) or seconds < 0:
+            raise ScrbenchError(f"{at} seconds is {shown(seconds)}; it must be a finite number >= 0")
+        inliers = e.inliers
+        if isinstance(inliers, bool) or not isinstance(inliers, (int, np.integer)) or not 0 <= inliers < 2**31:
+            raise ScrbenchError(f"{at} inliers is {shown(inliers)}; it must be a whole number in 0..2^31-1")
+        if e.cam_to_world is not None:
+            try:
+                pose = np.asarray(e.cam_to_world, dtype=np.float64)
+            except (TypeError, ValueError):
+                raise ScrbenchError(f"{at} cam_to_world is not a numeric 4x4 matrix") from None
+            if pose.shape != (4, 4):
+                raise ScrbenchError(f"{at} cam_to_world has shape {pose.shape}, not (4, 4)")
+            if not np.isfinite(pose).all():
+                raise ScrbenchError(f"{at} cam_to_world holds NaN or infinite values "
+                                    "(a query that was not localized is cam_to_world=None)")
+            if not rigid_mask(pose[None])[0]:
+                raise ScrbenchError(f"{at} cam_to_world is not a rigid transform (rotation not orthonormal with "
+                                    "determinant +1, or last row not 0 0 0 1)")
+    if len(items) != len(expected) or [e.frame_id for e in items] != expected:
+        missing = [f for f in expected if f not in seen]
+        what = f"no estimate for frame {shown(missing[0])}" if missing else "estimates not in the order of the queries"
+        raise ScrbenchError(f"{where}: {len(items)} estimates for {len(expected)} queries ({what})")
+    return items
 
 
 def jsonable(value: Any) -> Any:

@@ -157,6 +157,16 @@ class Baseline:
     def updates(self) -> list[dict[str, Any]]:
         return list(self.document.get("updates", []))
 
+    @property
+    def versions(self) -> list[str]:
+        """The scrbench versions that computed the baseline's runs (from each run's harness record,
+        else the last update's): the gate says so when it is not this scrbench's."""
+        found = {str((run.get("harness") or {}).get("version") or "") for run in self.document["runs"]}
+        found.discard("")
+        if not found and self.updates:
+            found = {str(self.updates[-1].get("version", ""))} - {""}
+        return sorted(found)
+
 
 def is_baseline_file(path: Path | str) -> bool:
     """True for a file that starts like a baseline (JSON), as opposed to a store (SQLite)."""
@@ -185,12 +195,21 @@ def read_baseline(path: Path | str) -> Baseline:
     rows, errors = [], {}
     try:
         suite = str(document["suite"]["name"])
+        if not isinstance(document["runs"], list):
+            raise ValueError(f"\"runs\" is a {type(document['runs']).__name__}, not a list")
+        if not document["runs"]:  # a gate against it would compare nothing, and pass
+            raise ValueError("it holds no runs (refresh it with `scrbench baseline update --reason ...`)")
         for run_id, run in enumerate(document["runs"], start=1):
             q = run["queries"]
             frames, t, r = q["frame_id"], q["t_err_m"], q["r_err_deg"]
+            what = f"run {run_id} ({run['method']} @ {run['scene']}, seed {run['seed']})"
             if not (len(frames) == len(t) == len(r)):
-                raise ValueError(f"run {run_id} ({run['method']} @ {run['scene']}, seed {run['seed']}) has "
+                raise ValueError(f"{what} has "
                                  f"{len(frames)} frame ids, {len(t)} translation and {len(r)} rotation errors")
+            for name, values in (("t_err_m", t), ("r_err_deg", r)):
+                bad = next((v for v in values if v is not None and not float(v) >= 0), None)
+                if bad is not None:  # an error is a distance or an angle: >= 0, or null for a failed query
+                    raise ValueError(f"{what} has {name} {bad!r}; errors are >= 0 (null for a failed query)")
             errors[run_id] = pd.DataFrame({
                 "frame_id": [str(f) for f in frames],
                 "t_err_m": [math.inf if v is None else float(v) for v in t],

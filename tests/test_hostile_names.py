@@ -4,6 +4,8 @@ a report that tells nothing it need not, and one-line messages that point the ri
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 
@@ -54,3 +56,87 @@ def test_missing_reordered_and_foreign_estimates_are_refused():
         check_estimates("m", None, IDS)
     with pytest.raises(ScrbenchError, match=r"^method 'm': 0 estimates for 1 queries"):
         check_estimates("m", [], ["q0"])
+
+
+# -- item 6: the regression gate cannot pass by comparing nothing -------------------------------------------
+
+
+def _gate_files(tmp_path):
+    """A baseline of suite ``gt`` (ace, egfs on room and street) written from a stored error set, its store,
+    and the suite file; the same store checked against it passes."""
+    import json
+
+    from test_baseline import SUITE, _fill
+
+    from scrbench.benchmark.baseline import baseline_document, write_baseline
+    from scrbench.benchmark.store import ResultStore
+
+    store = _fill(tmp_path / "base.sqlite", seeds=(0, 1))
+    suite = tmp_path / "gt.toml"
+    suite.write_text('name = "gt"\nmethods = ["ace", "egfs"]\nscenes = ["room", "street"]\nseeds = 2\n')
+    with ResultStore(store) as db:
+        doc = baseline_document(db, dataclasses.replace(SUITE, seeds=(0, 1)), reason="first")
+    path = write_baseline(doc, tmp_path / "gt.json")
+    return store, suite, path, json.loads(path.read_text())
+
+
+def _check(store, suite, path, capsys) -> tuple[int, str]:
+    from scrbench.benchmark.cli import main
+
+    code = main(["baseline", "check", "--store", str(store), "--suite", str(suite), "--file", str(path)])
+    return code, capsys.readouterr().err
+
+
+def _rewrite(path, doc, **change):
+    from scrbench.benchmark.baseline import write_baseline
+
+    write_baseline({**doc, **change}, path)
+
+
+def test_the_gate_passes_its_own_store(tmp_path, capsys):
+    store, suite, path, _ = _gate_files(tmp_path)
+    code, err = _check(store, suite, path, capsys)
+    assert code == 0 and "gate passed" in err and "note: the baseline was computed" not in err, err
+
+
+def test_a_baseline_of_other_methods_or_with_no_runs_is_refused(tmp_path, capsys):
+    store, suite, path, doc = _gate_files(tmp_path)
+    for run in doc["runs"]:
+        run["method"] = "other"
+    _rewrite(path, doc)
+    code, err = _check(store, suite, path, capsys)
+    assert code == 2 and "holds no runs of method(s) ace, egfs of suite 'gt' (only of other)" in err, err
+    assert len(err.strip().splitlines()) == 1
+    _rewrite(path, doc, runs=[])
+    code, err = _check(store, suite, path, capsys)  # a traceback before
+    assert code == 2 and err.startswith("error: ") and "it holds no runs" in err and "Traceback" not in err, err
+
+
+def test_a_baseline_missing_a_scene_fails_the_gate(tmp_path, capsys):
+    """The new side's runs of a scene the baseline lacks were 'added' rows: nothing failed, the gate passed."""
+    store, suite, path, doc = _gate_files(tmp_path)
+    _rewrite(path, doc, runs=[r for r in doc["runs"] if r["scene"] == "room"])
+    code, err = _check(store, suite, path, capsys)
+    assert code == 1 and "gate FAILED: compared 2 of the suite's 4 (method, scene) pairs" in err, err
+
+
+def test_negative_errors_in_a_baseline_are_refused(tmp_path, capsys):
+    from scrbench.benchmark.baseline import read_baseline
+    from scrbench.errors import DataError
+
+    store, suite, path, doc = _gate_files(tmp_path)
+    doc["runs"][1]["queries"]["t_err_m"][3] = -0.5
+    _rewrite(path, doc)
+    with pytest.raises(DataError, match=r"run 2 \(ace @ room, seed 1\) has t_err_m -0.5; errors are >= 0"):
+        read_baseline(path)
+    code, err = _check(store, suite, path, capsys)
+    assert code == 2 and "t_err_m -0.5" in err
+
+
+def test_a_baseline_of_another_version_is_compared_and_said_so(tmp_path, capsys):
+    store, suite, path, doc = _gate_files(tmp_path)
+    for run in doc["runs"]:
+        run["harness"]["version"] = "0.0.1"
+    _rewrite(path, doc)
+    code, err = _check(store, suite, path, capsys)
+    assert code == 0 and "note: the baseline was computed by scrbench 0.0.1, this is " in err, err

@@ -183,6 +183,7 @@ def check(seed_offset: int, methods: tuple[str, ...], confidence: float, as_json
     suite = dataclasses.replace(suite, seeds=tuple(s + seed_offset for s in suite.seeds),
                                 methods=tuple(m for m in suite.methods if not methods or m in methods))
     base = load_baseline_side(path, suite=suite.name, methods=list(suite.methods))
+    _check_baseline_covers(path, base, suite)
     with tempfile.TemporaryDirectory(prefix="scrbench-gate-") as tmp:
         store, absent = _suite_store(suite, store, keep or Path(tmp), data_root, workers)
         with ResultStore(store) as db:
@@ -201,6 +202,40 @@ def check(seed_offset: int, methods: tuple[str, ...], confidence: float, as_json
         click.echo(f"compare: {write_compare_html(result, html)}", err=True)
     click.echo(result.to_json() if as_json else result.to_markdown().rstrip("\n"))
     n_bad, n_unsure = len(result.regressions), len(result.inconclusive)
-    verdict = f"FAILED: {n_bad} regression(s)" if result.regressed else "passed"
+    expected = len(suite.methods) * (len(suite.scenes) - len(absent))
+    compared = _compared_pairs(result)
+    short = len(compared) < expected  # a gate that compared less than its suite passes nothing
+    if short:
+        verdict = f"FAILED: compared {len(compared)} of the suite's {expected} (method, scene) pairs"
+    else:
+        verdict = f"FAILED: {n_bad} regression(s)" if result.regressed else "passed"
     click.echo(f"gate {verdict} against {path} ({len(result.rows)} comparisons, {n_unsure} inconclusive)", err=True)
-    exit_with(1 if result.regressed else 0)
+    exit_with(1 if result.regressed or short else 0)
+
+
+def _compared_pairs(result) -> set[tuple[str, str]]:
+    """The (method, scene) pairs with a done run on both sides (a figure row, not ``missing`` / ``added``)."""
+    rows = result.rows[result.rows["figure"] != "-"]
+    return set(zip(rows["method"], rows["scene"], strict=True))
+
+
+def _check_baseline_covers(path: Path, base, suite) -> None:
+    """Refuse a baseline that holds no run of one of the gated methods (the gate would compare nothing for
+    it), and say so when another scrbench version computed it (compared anyway: that is what a
+    refresh after an upgrade needs to see)."""
+    from scrbench.benchmark.baseline import read_baseline
+    from scrbench.errors import ScrbenchError
+    from scrbench.version import __version__
+
+    whole = read_baseline(path)
+    held = set(base.runs["method"]) if "method" in base.runs.columns else set()
+    lacking = [m for m in suite.methods if m not in held]
+    if lacking:
+        others = sorted(set(whole.runs["method"]) - held)
+        raise ScrbenchError(f"{path}: the baseline holds no runs of method(s) {', '.join(lacking)} of suite "
+                            f"{suite.name!r}" + (f" (only of {', '.join(others)})" if others else "")
+                            + "; write one with `scrbench baseline update --reason ...`")
+    versions = whole.versions
+    if versions and versions != [__version__]:
+        click.echo(f"note: the baseline was computed by scrbench {', '.join(versions)}, this is {__version__}: "
+                   "compared anyway (a change of numbers may be the version's; refresh it on purpose)", err=True)

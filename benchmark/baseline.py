@@ -32,6 +32,7 @@ import pandas as pd
 from scrbench.benchmark.harness import harness_info, run_harness
 from scrbench.errors import DataError, ScrbenchError
 from scrbench.files import atomic_write_text
+from scrbench.names import file_name
 
 FORMAT = "scrbench-baseline"
 FORMAT_VERSION = 1
@@ -43,7 +44,7 @@ RUN_FIELDS = ("method", "scene", "seed", "suite", "dataset", "config_hash", "pro
 
 
 def baseline_path(suite: str) -> Path:
-    return BASELINE_DIR / f"{suite}.json"
+    return BASELINE_DIR / file_name(suite, suffix=".json")
 
 
 def _number(value: Any) -> Any:

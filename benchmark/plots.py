@@ -37,6 +37,7 @@ from matplotlib.ticker import FuncFormatter, LogLocator, NullFormatter
 
 from scrbench.benchmark.tables.reference import format_value
 from scrbench.errors import ScrbenchError
+from scrbench.names import file_name
 
 #: Colour-blind-safe ten-colour cycle (matplotlib's "tab10" reordered so neighbours differ most).
 PALETTE = ("#1f77b4", "#d62728", "#2ca02c", "#ff7f0e", "#9467bd", "#8c564b", "#17becf", "#e377c2",
@@ -101,11 +102,6 @@ def save_figure(fig: Figure, out: Path | str, dpi: int = 110) -> Path:
         raise ScrbenchError(f"{out}: figures are written as .svg or .png")
     atomic_write_bytes(out, buffer.getvalue())
     return out
-
-
-def safe_filename(name: str) -> str:
-    """A method or scene name as a file-name part (letters, digits, - _ . kept; others become _)."""
-    return "".join(ch if ch.isalnum() or ch in "-_." else "_" for ch in str(name))
 
 
 # -- numbers the tables print --------------------------------------------------------------------------
@@ -404,8 +400,14 @@ def plot_trajectory(store, run_id: int, out: Path | str, norm: LogNorm | None = 
 
 
 def trajectory_filename(method: str, scene: str, seed: int, suffix: str = ".png") -> str:
-    """One file per (method, scene, seed): the latest run of each, so seeds never overwrite each other."""
-    return f"trajectory_{safe_filename(method)}_{safe_filename(scene)}_seed{int(seed)}{suffix}"
+    """One file per (method, scene, seed): the latest run of each, so seeds never overwrite each other
+    (``trajectory_<method>@<scene>_seed<N>.png``: ``scrbench.names.file_name``, so no two collide)."""
+    return file_name(method, scene, prefix="trajectory_", suffix=f"_seed{int(seed)}{suffix}")
+
+
+def cumulative_filename(scene: str, suffix: str = ".png") -> str:
+    """``cumulative_<scene>.png``, one per scene (``scrbench.names.file_name``)."""
+    return file_name(scene, prefix="cumulative_", suffix=suffix)
 
 
 def write_scene_plots(store, out_dir: Path | str, suites: Sequence[str] | None = None,
@@ -422,7 +424,7 @@ def write_scene_plots(store, out_dir: Path | str, suites: Sequence[str] | None =
         latest = runs[runs["scene"] == scene]
         errors = scene_errors(latest, store.queries)
         cumulative = cumulative_figure(scene, errors, styles)
-        written.append(save_figure(cumulative, out / f"cumulative_{safe_filename(scene)}.png"))
+        written.append(save_figure(cumulative, out / cumulative_filename(scene)))
         painter = TrajectoryPainter(error_norm(np.concatenate([np.concatenate(e.t_cm) for e in errors])))
         for row in latest.sort_values(["method", "seed"]).itertuples(index=False):
             path = out / trajectory_filename(row.method, scene, row.seed)

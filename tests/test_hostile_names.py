@@ -5,6 +5,7 @@ a report that tells nothing it need not, and one-line messages that point the ri
 from __future__ import annotations
 
 import dataclasses
+import re
 
 import numpy as np
 import pytest
@@ -140,3 +141,96 @@ def test_a_baseline_of_another_version_is_compared_and_said_so(tmp_path, capsys)
     _rewrite(path, doc)
     code, err = _check(store, suite, path, capsys)
     assert code == 0 and "note: the baseline was computed by scrbench 0.0.1, this is " in err, err
+
+
+# -- item 5: names never collide ------------------------------------------------------------------------------
+
+
+def test_derived_names_never_collide():
+    from scrbench.names import file_name, path_component
+
+    names = ["Kings College", "Kings_College", "kings_college", "Chess", "chess", "CHESS", "x", "x-0b1c2d3e",
+             path_component("Kings College"), "../x", "/x", "a" * 100, "a" * 99 + "b", "é", "e\u0301"]
+    components = [path_component(n) for n in names]
+    assert len({c.casefold() for c in components}) == len(names), components  # a case-insensitive disk too
+    assert path_component("synthetic_indoor") == "synthetic_indoor" and path_component("ci") == "ci"
+    assert re.fullmatch(r"Kings_College-[0-9a-f]{8}", path_component("Kings College"))
+    assert path_component("x-0b1c2d3e") != "x-0b1c2d3e"  # looks hashed: hashed itself
+    # several names: a separator no component holds, so (a-b, c) and (a, b-c) stay apart
+    assert file_name("a-b", "c") != file_name("a", "b-c") and file_name("a_b", "c") != file_name("a", "b_c")
+    long = [file_name("m" * 100, s, prefix="trajectory_", suffix="_seed2147483647.png") for s in ("s" * 100, "t" * 100)]
+    assert len(set(long)) == 2 and all(len(n.encode()) + len(".tmp4194304.") <= 255 for n in long), long
+
+
+def _named_scene(root, folder: str, name: str):
+    from scrbench.datasets.ace_layout import read_scene_metadata, write_scene_metadata
+    from scrbench.datasets.synthetic import SyntheticConfig, generate_scene
+
+    path = root / folder
+    generate_scene("indoor", path, seed=len(folder), config=SyntheticConfig(width=64, height=48, n_mapping=8,
+                                                                              n_query=4), progress=False)
+    write_scene_metadata(path, {**read_scene_metadata(path), "name": name})
+    return path
+
+
+def _run_and_report(tmp_path, scenes, methods, capsys):
+    import json
+
+    from helpers.toy import registered_toys
+
+    from scrbench.benchmark.cli import main
+
+    suite = tmp_path / "names.toml"
+    suite.write_text(f'name = "names"\nmethods = {json.dumps(list(methods))}\n'
+                     f'scenes = {json.dumps([str(s) for s in scenes])}\nprofile = "cpu"\n')
+    store = tmp_path / "s.sqlite"
+    with registered_toys(*methods):
+        code = main(["run", "--suite", str(suite), "--store", str(store), "--json"])
+        err = capsys.readouterr().err
+        assert code == 0, err
+        assert main(["report", "--store", str(store), "--html", str(tmp_path / "site")]) == 0, capsys.readouterr()
+        capsys.readouterr()
+        assert main(["run", "--suite", str(suite), "--store", str(store)]) == 0  # the store stays usable
+    capsys.readouterr()
+    return tmp_path / "site"
+
+
+def _links(page):
+    from html.parser import HTMLParser
+
+    found = []
+
+    class Links(HTMLParser):
+        def handle_starttag(self, tag, attrs):
+            found.extend(v for k, v in attrs if k in ("href", "src") and v and not re.match(r"^[a-z]+:", v))
+
+    Links().feed(page.read_text())
+    return [link.split("#")[0] for link in found if link.split("#")[0]]
+
+
+def test_scenes_named_alike_get_a_page_and_a_plot_each(tmp_path, capsys):
+    """``Kings College`` and ``Kings_College`` shared one page (the later overwrote the earlier)."""
+    scenes = [_named_scene(tmp_path / "data", "a", "Kings College"), _named_scene(tmp_path / "data", "b",
+                                                                                   "Kings_College")]
+    site = _run_and_report(tmp_path, scenes, ["nearest-names"], capsys)
+    pages = sorted(p.name for p in site.glob("scene-*.html"))
+    assert len(pages) == 2, pages
+    assert {"Kings College", "Kings_College"} == {
+        next(s for s in ("Kings College", "Kings_College") if f"Scene {s}<" in (site / p).read_text()) for p in pages}
+    index = site / "index.html"
+    assert {link for link in _links(index) if link.startswith("scene-")} == set(pages)
+    figures = {src for p in pages for src in _links(site / p) if src.startswith("figures/cumulative")}
+    assert len(figures) == 2 and all((site / f).is_file() for f in figures)
+
+
+def test_names_at_the_length_limit_run_and_report(tmp_path, capsys):
+    """A 100-character scene and method name made the report fail with "file name too long", and every
+    later `run` on that store exit 2."""
+    scene = _named_scene(tmp_path / "data", "long", "Scene " + "s" * 94)
+    site = _run_and_report(tmp_path, [scene], ["m" * 100], capsys)
+    files = [p for p in site.rglob("*") if p.is_file()]
+    assert all(len(p.name.encode()) <= 255 for p in files)
+    for page in site.glob("*.html"):
+        for link in _links(page):
+            assert (site / link).is_file(), (page.name, link)
+    assert len(list(site.glob("scene-*.html"))) == 1 and list(site.glob("run-*.html"))

@@ -163,11 +163,11 @@ def test_write_scene_plots_one_trajectory_per_seed(store, tmp_path):
     names = sorted(p.name for p in written)
     assert names == [
         "cumulative_synthetic_outdoor.png",
-        "trajectory_ace_synthetic_outdoor_seed0.png", "trajectory_ace_synthetic_outdoor_seed1.png",
-        "trajectory_egfs_synthetic_outdoor_seed0.png", "trajectory_egfs_synthetic_outdoor_seed1.png"]
+        "trajectory_ace@synthetic_outdoor_seed0.png", "trajectory_ace@synthetic_outdoor_seed1.png",
+        "trajectory_egfs@synthetic_outdoor_seed0.png", "trajectory_egfs@synthetic_outdoor_seed1.png"]
     for p in written:
         assert p.is_file() and np.asarray(imread(p)).size > 0
-    seed0, seed1 = (tmp_path / "plots" / f"trajectory_ace_synthetic_outdoor_seed{s}.png" for s in (0, 1))
+    seed0, seed1 = (tmp_path / "plots" / f"trajectory_ace@synthetic_outdoor_seed{s}.png" for s in (0, 1))
     assert seed0.read_bytes() != seed1.read_bytes()
 
 

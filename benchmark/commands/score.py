@@ -48,10 +48,11 @@ def score(scene_spec: str, poses_path: Path, fmt: str, method: str, suite: str, 
     from scrbench.benchmark.scenes import locate_scene
     from scrbench.benchmark.store import ResultStore
     from scrbench.datasets.loader import load_scene
-    from scrbench.names import check_label
+    from scrbench.names import check_name
 
-    check_label("method", method)
-    check_label("suite", suite)
+    # names typed here follow the one rule of `run --name` and of plugins' method names
+    check_name("method", method)
+    check_name("suite", suite)
     scene = load_scene(locate_scene(scene_spec, data_root, defaults.out_dir(None, store) / "scenes"))
     imported = score_poses(scene, poses_path, fmt, allow_empty=allow_empty)
     n = len(imported.results)

@@ -17,8 +17,9 @@ from typing import Any
 
 import numpy as np
 
-from scrbench.benchmark.plots import safe_filename, save_figure
+from scrbench.benchmark.plots import save_figure
 from scrbench.files import atomic_write_text
+from scrbench.names import file_name
 
 THUMB_WIDTH = 160
 JPEG_QUALITY = 82
@@ -97,10 +98,10 @@ class SiteFiles:
 
     def figure(self, name: str, key: str, draw: Callable[[], Any]) -> str:
         """An SVG of the matplotlib ``Figure`` that ``draw`` returns, drawn only if not on disk."""
-        return self._claim(f"figures/{safe_filename(name)}-{key}.svg", lambda p: save_figure(draw(), p))
+        return self._claim(f"figures/{file_name(name, suffix=f'-{key}.svg')}", lambda p: save_figure(draw(), p))
 
     def jpeg(self, folder: str, name: str, key: str, rgb: Callable[[], np.ndarray]) -> str:
-        return self._claim(f"{folder}/{safe_filename(name)}-{key}.jpg", lambda p: encode_jpeg(rgb(), p))
+        return self._claim(f"{folder}/{file_name(name, suffix=f'-{key}.jpg')}", lambda p: encode_jpeg(rgb(), p))
 
     def thumbnail(self, scene_path: str | None, frame_id: str) -> str | None:
         """A small JPEG of a query image (``<scene>/test/rgb/<frame>.*``), or None when it is not there."""

@@ -25,7 +25,7 @@ def write_suite_report(store_path: Path, suite: Suite | str, out: Path, tables: 
     name = suite.name if isinstance(suite, Suite) else suite
     wanted = list(tables or (suite.tables if isinstance(suite, Suite) and suite.tables else KNOWN_TABLES))
     with ResultStore(store_path) as store:
-        written = write_tables(out / "tables" / shown_suite_name(name), store, tables=wanted, suites=[name],
+        written = write_tables(path_under(out / "tables", shown_suite_name(name)), store, tables=wanted, suites=[name],
                                measured_only_tables=True)
         if plots:
             written += write_scene_plots(store, path_under(out / "plots", name), suites=[name])
@@ -34,12 +34,17 @@ def write_suite_report(store_path: Path, suite: Suite | str, out: Path, tables: 
 
 def write_run_report(store_path: Path, run_id: int, out: Path) -> list[Path]:
     """The trajectory of one run and the cumulative error curves of its scene (PNG)."""
-    from scrbench.benchmark.plots import plot_cumulative_errors, plot_trajectory, safe_filename, trajectory_filename
+    from scrbench.benchmark.plots import (
+        cumulative_filename,
+        plot_cumulative_errors,
+        plot_trajectory,
+        trajectory_filename,
+    )
     from scrbench.benchmark.store import ResultStore
 
     with ResultStore(store_path) as store:
         run = store.run(run_id)
         folder = out / "plots" / f"run{run_id}"
         return [plot_trajectory(store, run_id, folder / trajectory_filename(run["method"], run["scene"], run["seed"])),
-                plot_cumulative_errors(store, run["scene"], folder / f"cumulative_{safe_filename(run['scene'])}.png",
+                plot_cumulative_errors(store, run["scene"], folder / cumulative_filename(run["scene"]),
                                        suites=[run["suite"]])]

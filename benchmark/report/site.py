@@ -50,6 +50,7 @@ from scrbench.benchmark.report.paper_tables import html_table, recall_title, sce
 from scrbench.benchmark.tables.reference import TABLES, format_value
 from scrbench.errors import ScrbenchError
 from scrbench.files import atomic_write_bytes, atomic_write_text
+from scrbench.names import file_name, path_component
 
 HERE = Path(__file__).resolve().parent
 ASSETS = ("report.css", "report.js")
@@ -65,7 +66,7 @@ def run_href(run_id: int) -> str:
 
 
 def scene_href(scene: str) -> str:
-    return f"scene-{plots.safe_filename(scene)}.html"
+    return file_name(scene, prefix="scene-", suffix=".html")
 
 
 def table_href(name: str) -> str:
@@ -73,7 +74,7 @@ def table_href(name: str) -> str:
 
 
 def method_anchor(method: str) -> str:
-    return "m-" + plots.safe_filename(method)
+    return "m-" + path_component(method)
 
 
 # -- rendering --------------------------------------------------------------------------------------------

@@ -19,8 +19,7 @@ import yaml
 
 from scrbench.errors import DataError, ScrbenchError
 from scrbench.files import read_regular_text
-from scrbench.names import MAX_NAME, check_label, has_control, shown
-from scrbench.registry import check_name
+from scrbench.names import MAX_NAME, check_label, check_name, has_control, shown
 
 if sys.version_info >= (3, 11):
     import tomllib
@@ -246,9 +245,7 @@ def with_overrides(suite: Suite, *, scenes: tuple[str, ...] = (), methods: tuple
     if seeds is not None:
         changes["seeds"] = tuple(seeds)
     if name:
-        from scrbench.registry import check_name
-
-        check_name("suite", name)
+        check_name("suite", name)  # a name typed on the command line: the rule plugins and `score` follow
         changes["name"] = name
     elif renamed:
         text = json.dumps({k: sorted(v) if isinstance(v, tuple) else v for k, v in sorted(renamed.items())},

@@ -18,6 +18,7 @@ from scrbench.benchmark.tables.latex import to_latex
 from scrbench.benchmark.tables.reference import TABLES, table_name
 from scrbench.errors import ScrbenchError
 from scrbench.files import atomic_write_text, ensure_folder
+from scrbench.names import path_under
 
 #: The folder of the reported-only tables (no store, or nothing measured).
 REPORTED_FOLDER = "reported"
@@ -113,7 +114,7 @@ def write_store_tables(
         by_name.setdefault(shown_suite_name(name), []).append(name)
     results = []
     for key, members in by_name.items():
-        folder = out / key
+        folder = path_under(out, key)  # a suite named ../x or /tmp/x gets a folder of its own, inside
         written = write_tables(folder, store, tables=tables, suites=members, include_reference=include_reference,
                                reference_dir=reference_dir, imported=imported, spread=spread,
                                measured_only_tables=True)

@@ -29,7 +29,7 @@ from importlib.metadata import entry_points
 from typing import Generic, TypeVar, overload
 
 from scrbench.errors import ScrbenchError
-from scrbench.names import MAX_NAME, SAFE_NAME, shown
+from scrbench.names import SAFE_NAME, check_name
 
 T = TypeVar("T")
 BUILTIN = "builtin"
@@ -43,14 +43,6 @@ def caller_origin(depth: int = 1) -> str:
     else ``runtime``: how a registration tells built-in entries from a user's."""
     module = sys._getframe(depth + 1).f_globals.get("__name__", "")
     return BUILTIN if module == "scrbench" or module.startswith("scrbench.") else RUNTIME
-
-
-def check_name(kind: str, name: object, pattern: re.Pattern[str] = SAFE_NAME) -> str:
-    """``name`` if it is a valid registry name, else a one-line ScrbenchError naming the rule."""
-    if not isinstance(name, str) or not pattern.match(name) or len(name) > MAX_NAME:
-        raise ScrbenchError(f"invalid {kind} name {shown(name)}: use letters, digits and . _ + - (not starting "
-                            f"with a dot), at most {MAX_NAME} characters")
-    return name
 
 
 class Registry(Generic[T]):

@@ -28,6 +28,7 @@ The first matching rule wins; ``register_rule`` puts a rule in front (``COMPARE_
 from __future__ import annotations
 
 import fnmatch
+import html
 import json
 import math
 import re
@@ -319,7 +320,7 @@ class Comparison:
         verdict = (f"**{len(self.regressions)} regression(s)**" if self.regressed else "no regressions")
         extra = "".join(f", {counts[v]} {v}" for v in ("inconclusive", "improved") if counts.get(v, 0))
         level = f"{100 * self.level:g}%"
-        lines = ["# scrbench compare", "", f"- base: `{self.base}`", f"- new: `{self.new}`",
+        lines = ["# scrbench compare", "", f"- base: {_md(self.base)}", f"- new: {_md(self.new)}",
                  f"- {verdict}{extra} in {len(self.rows)} comparisons ({level} intervals, "
                  f"{self.n_resamples} bootstrap resamples; how to read it: docs/compare.md)", ""]
         if rows.empty:
@@ -333,12 +334,19 @@ class Comparison:
             if r.verdict == "inconclusive" and r.seeds_needed is not None and not pd.isna(r.seeds_needed):
                 text += f" (~{int(r.seeds_needed)} seeds/side would settle it)"
             if r.note:
-                text += f" ({r.note})"
+                text += f" ({_md(r.note)})"
             lines.append("| " + " | ".join([
-                str(r.method), str(r.scene), str(r.figure), _num(r.base), _num(r.new), _change(r),
-                _interval(r.ci_low, r.ci_high), str(r.tolerance), text, str(r.basis),
+                _md(r.method), _md(r.scene), _md(r.figure), _num(r.base), _num(r.new), _change(r),
+                _interval(r.ci_low, r.ci_high), _md(r.tolerance), text, _md(r.basis),
             ]) + " |")
         return "\n".join(lines) + "\n"
+
+
+def _md(value: object) -> str:
+    """A name or text as one Markdown table cell: ``|`` would end the cell, and HTML in a name (``<img>``)
+    would render where the Markdown is shown; both are escaped, and a newline becomes a space."""
+    text = " ".join(str(value).splitlines())
+    return html.escape(text, quote=False).replace("|", "\\|").replace("`", "\\`")
 
 
 def _num(v) -> str:

@@ -17,6 +17,7 @@ from scrbench.datasets.scene import Scene
 from scrbench.datasets.sevenscenes import is_7scenes_raw
 from scrbench.datasets.twelvescenes import is_12scenes_raw
 from scrbench.errors import DataError
+from scrbench.files import missing_reason
 
 
 def detect_format(path: Path) -> str:
@@ -24,7 +25,7 @@ def detect_format(path: Path) -> str:
     for anything else."""
     path = Path(path)
     if not path.exists():
-        raise DataError(path, "not found")
+        raise DataError(path, missing_reason(path))
     if not path.is_dir():
         raise DataError(path, "not a folder (a scene is a folder)")
     if is_ace_layout(path):

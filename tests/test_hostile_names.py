@@ -234,3 +234,73 @@ def test_names_at_the_length_limit_run_and_report(tmp_path, capsys):
         for link in _links(page):
             assert (site / link).is_file(), (page.name, link)
     assert len(list(site.glob("scene-*.html"))) == 1 and list(site.glob("run-*.html"))
+
+
+# -- item 8: the report says nothing it need not -------------------------------------------------------------
+
+
+def test_hide_paths_keeps_urls_relative_links_and_words():
+    from scrbench.benchmark.report.privacy import hide_paths
+
+    assert hide_paths("from <code>/home/ann/runs/store.sqlite</code>") == "from <code>…/store.sqlite</code>"
+    assert hide_paths('File "/usr/lib/python3/site.py", line 3') == 'File "…/site.py", line 3'
+    assert hide_paths("under /data/scenes/chess/test/rgb.") == "under …/rgb."
+    kept = ('<a href="figures/a/b.svg">', "https://example.org/a/b", "12 km/h", "</td></tr>", "1/2/3", "/x",
+            'xmlns="http://www.w3.org/2000/svg"')
+    assert [hide_paths(k) for k in kept] == list(kept)
+
+
+def _report_pages(site) -> str:
+    return "\n".join(p.read_text() for p in sorted(site.rglob("*.html")))
+
+
+def test_the_report_shows_no_absolute_path_or_host_unless_asked(tmp_path, capsys):
+    import platform
+
+    from scrbench.benchmark.cli import main
+    from scrbench.benchmark.store import ResultStore
+
+    scene = _named_scene(tmp_path / "data", "a", "room")
+    site = _run_and_report(tmp_path, [scene], ["nearest-private"], capsys)
+    store = tmp_path / "s.sqlite"
+    poses = tmp_path / "private" / "poses.txt"  # an imported run records the poses file it was scored from
+    poses.parent.mkdir()
+    with ResultStore(store) as db:
+        run = db.runs().iloc[0]
+        host = str(run["host"])
+        queries = db.queries(int(run["run_id"]))
+    lines = []
+    for fid, T in zip(queries["frame_id"], queries["gt_c2w"], strict=True):
+        from scipy.spatial.transform import Rotation
+
+        q = Rotation.from_matrix(np.linalg.inv(T)[:3, :3]).as_quat()  # world-to-camera, x y z w
+        t = np.linalg.inv(T)[:3, 3]
+        lines.append(f"{fid} {q[3]} {q[0]} {q[1]} {q[2]} {t[0]} {t[1]} {t[2]}")
+    poses.write_text("\n".join(lines) + "\n")
+    assert main(["score", "--scene", str(scene), "--poses", str(poses), "--store", str(store), "--method",
+                 "elsewhere"]) == 0, capsys.readouterr().err
+    assert main(["report", "--store", str(store), "--html", str(site)]) == 0
+    capsys.readouterr()
+    text = _report_pages(site)
+    assert host == platform.node() and f">{host}<" not in text and "host-1" in text
+    for private in (str(tmp_path), str(tmp_path.resolve()), str(poses), str(scene)):
+        assert private not in text
+    assert main(["report", "--store", str(store), "--html", str(site), "--show-paths"]) == 0
+    capsys.readouterr()
+    shown = _report_pages(site)
+    assert str(store) in shown and f">{host}<" in shown
+
+
+def test_compare_markdown_escapes_bars_and_html_in_names():
+    import pandas as pd
+
+    from scrbench.benchmark.compare import COLUMNS, Comparison
+
+    row = dict.fromkeys(COLUMNS, None)
+    row.update(method="a|b", scene="<img src=x onerror=alert(1)>", figure="median_t_cm", base=1.0, new=1.0,
+               verdict="ok", note="", basis="x | y", tolerance="10 %")
+    text = Comparison("base|<b>", "new", pd.DataFrame([row], columns=COLUMNS)).to_markdown()
+    table_row = next(line for line in text.splitlines() if "median_t_cm" in line)
+    assert "<img" not in text and "&lt;img src=x onerror=alert(1)&gt;" in table_row
+    assert table_row.count(" | ") == 9 and "a\\|b" in table_row and "x \\| y" in table_row, table_row
+    assert "- base: base\\|&lt;b&gt;" in text

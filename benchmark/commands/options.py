@@ -37,7 +37,11 @@ def existing_store(store: Path | None) -> Path:
 
     path = defaults.store_path(store)
     if not path.is_file():
-        raise DataError(path, "results database not found")
+        from scrbench.files import missing_reason
+
+        raise DataError(path, missing_reason(path, "results database not found"))
+    if path.stat().st_size == 0:  # opening it would write a schema into a file that is no store
+        raise DataError(path, "empty file, not a results database (`scrbench run --store FILE` makes one)")
     return path
 
 

@@ -18,8 +18,12 @@ from scrbench.benchmark.suites import suite_key
 @out_option()
 @click.option("--html", "html", metavar="FOLDER", is_flag=False, flag_value="", default=None,
               help="Write the HTML report into FOLDER (a bare --html: OUT/report).")
+@click.option("--show-paths", is_flag=True,
+              help="Show absolute paths (store, scenes, poses files) and host names in the HTML (hidden by default: "
+                   "a report is made to be shared).")
 @json_option()
-def report(target: str | None, store: Path | None, out: Path | None, html: str | None, as_json: bool) -> None:
+def report(target: str | None, store: Path | None, out: Path | None, html: str | None, as_json: bool,
+           show_paths: bool) -> None:
     """With --html: a static site of the store (only suite TARGET's runs, if given; a run id TARGET
     prints its page). Without: TARGET is a run id (plots of that run) or a suite name (its tables and
     plots), as CSV, LaTeX and PNG files under --out."""
@@ -41,7 +45,7 @@ def report(target: str | None, store: Path | None, out: Path | None, html: str |
     if html is not None:
         folder = Path(html) if html else out / "report"
         suites = [target] if target is not None and not target.isdigit() else None
-        index = write_html_report(store, folder, suites=suites)
+        index = write_html_report(store, folder, suites=suites, show_paths=show_paths)
         page = folder / f"run-{int(target)}.html" if target is not None and target.isdigit() else index
         if not page.is_file():
             raise ScrbenchError(f"run {target} has no page in the report (only latest and failed runs get one); "

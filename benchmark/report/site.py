@@ -47,6 +47,7 @@ from scrbench.benchmark.report.model import (
     when,
 )
 from scrbench.benchmark.report.paper_tables import html_table, recall_title, scene_rows
+from scrbench.benchmark.report.privacy import alias_hosts, hide_paths, host_aliases
 from scrbench.benchmark.tables.reference import TABLES, format_value
 from scrbench.errors import ScrbenchError
 from scrbench.files import atomic_write_bytes, atomic_write_text
@@ -123,8 +124,9 @@ def _environment() -> jinja2.Environment:
 class _Site:
     """One render: the pages written, and what every page's navigation lists."""
 
-    def __init__(self, out: Path, data: ReportData | None, title: str):
+    def __init__(self, out: Path, data: ReportData | None, title: str, show_paths: bool = False):
         self.out = out
+        self.show_paths = show_paths
         self.env = _environment()
         self.files = SiteFiles(out)
         self.data = data
@@ -141,6 +143,8 @@ class _Site:
             nav=self.nav, site_title=self.title, page=name, version=__version__,
             generated=time.strftime("%Y-%m-%d %H:%M"), store=str(self.data.store_path) if self.data else "",
             **context)
+        if not self.show_paths:  # a shared report names no folder of the machine (report/privacy.py)
+            html = hide_paths(html)
         path = self.out / name
         atomic_write_text(path, html)
         self.pages.append(path)
@@ -157,9 +161,10 @@ class _Site:
 
 
 def write_html_report(store_path: Path | str, out: Path | str, suites: Sequence[str] | None = None,
-                      title: str = "scrbench report") -> Path:
+                      title: str = "scrbench report", show_paths: bool = False) -> Path:
     """Render the report of everything the store holds (or only ``suites``' runs) into ``out``;
-    returns the path of ``index.html``."""
+    returns the path of ``index.html``. Without ``show_paths`` no page shows an absolute path or a
+    host name (``report/privacy.py``)."""
     from scrbench.benchmark.store import ResultStore
     from scrbench.benchmark.tables.build import build_table
 
@@ -171,7 +176,9 @@ def write_html_report(store_path: Path | str, out: Path | str, suites: Sequence[
     with ResultStore(store_path) as store:
         data = load_report_data(store, suites)
         long_tables = {name: build_table(name, store, suites=list(suites) if suites else None) for name in TABLES}
-    site = _Site(out, data, title)
+    if not show_paths:
+        alias_hosts(host_aliases(data.runs, data.latest, data.bench), data.runs, data.latest, data.bench)
+    site = _Site(out, data, title, show_paths)
     site.nav["tables"] = [(name, table_href(name)) for name in TABLES]
     site.nav["scenes"] = [(scene, scene_href(scene)) for scene in data.scenes]
     site.nav["bench"] = True

@@ -208,10 +208,12 @@ def load_suite(name_or_path: str | Path) -> Suite:
         path = builtin[suite_key(str(name_or_path))]
     else:
         path = Path(name_or_path)
-        if not path.suffix:
+        if not path.suffix and not path.is_symlink():
             raise DataError(None, f"unknown suite {str(name_or_path)!r}; built-in: {', '.join(sorted(builtin))}")
         if not path.exists():
-            raise DataError(path, "suite file not found")
+            from scrbench.files import missing_reason
+
+            raise DataError(path, missing_reason(path, "suite file not found"))
     return parse_suite(_read(path), path)
 
 

@@ -29,12 +29,30 @@ _CAUSES = {
     errno.ENOTDIR: "a parent is not a folder",
     errno.EISDIR: "is a folder",
     errno.ENAMETOOLONG: "file name too long",
+    errno.ELOOP: "a symbolic link loop",
 }
 
 
 def os_cause(exc: OSError) -> str:
     """A short cause of an ``OSError`` (``disk full``, ``read-only file system``, ...)."""
     return _CAUSES.get(exc.errno or 0) or (exc.strerror or type(exc).__name__).lower()
+
+
+def missing_reason(path: str | Path, what: str = "not found") -> str:
+    """Why ``path``, which does not exist as far as ``Path.exists`` says, is not there: ``what`` when
+    nothing is, else the symbolic link that is (a loop, or a link to a missing target), so the message
+    points at the link instead of at a file the user can see listed."""
+    path = Path(path)
+    if not path.is_symlink():
+        return what
+    try:
+        path.resolve(strict=True)
+    except RuntimeError:  # Python < 3.13 reports a loop so
+        return "is a symbolic link loop"
+    except OSError as exc:
+        if exc.errno == errno.ELOOP:
+            return "is a symbolic link loop"
+    return f"is a symbolic link to {os.readlink(path)}, which does not exist"
 
 
 # --------------------------------------------------------------------------------------------- reading
@@ -45,8 +63,10 @@ def _open_regular(path: Path) -> int:
     try:
         fd = os.open(path, os.O_RDONLY | os.O_NONBLOCK | getattr(os, "O_CLOEXEC", 0))
     except FileNotFoundError:
-        raise DataError(path, "file not found") from None
+        raise DataError(path, missing_reason(path, "file not found")) from None
     except OSError as exc:
+        if exc.errno == errno.ELOOP:
+            raise DataError(path, missing_reason(path, "is a symbolic link loop")) from None
         raise DataError(path, f"cannot read file ({os_cause(exc)})") from None
     try:
         mode = os.fstat(fd).st_mode

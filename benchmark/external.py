@@ -119,6 +119,26 @@ def _seconds(text: str, path: Path, line: int) -> float:
     return value
 
 
+def _is_number(text: str) -> bool:
+    try:
+        float(text)
+    except ValueError:
+        return False
+    return True
+
+
+def _refuse_spaced_name(fields: Sequence[str], path: Path, line: int) -> None:
+    """A line whose second field is no number but whose seven numbers come after a few more words: a
+    frame name with a space, which the ACE format (fields split on blanks) cannot hold. Said as such,
+    instead of "qw is not a number"."""
+    for k in range(2, len(fields) - 6):
+        if all(_is_number(f) for f in fields[k:k + 7]):
+            name = " ".join(fields[:k])
+            raise DataError(_where(path, line), f"frame name {name!r} holds a space, and an ACE poses file splits "
+                                                "fields on blanks; write the poses as CSV (frame,qw,qx,qy,qz,tx,"
+                                                "ty,tz) instead")
+
+
 def _numbers(fields: Sequence[str], path: Path, line: int, what: Sequence[str]) -> list[float]:
     out = []
     for name, text in zip(what, fields, strict=True):
@@ -196,6 +216,8 @@ def read_ace_poses(path: Path | str, max_lines: int = MAX_LINES) -> PoseTable:
         if not text or text.startswith("#"):
             continue
         fields = text.split()
+        if len(fields) >= 9 and not _is_number(fields[1]):
+            _refuse_spaced_name(fields, path, line_no)
         if len(fields) < 8:
             raise DataError(_where(path, line_no), f"expected 'name qw qx qy qz tx ty tz ...', got {len(fields)} "
                                                    "fields")

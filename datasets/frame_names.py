@@ -6,7 +6,8 @@ and the papers that evaluate on it name it (``seq-03/frame-000000.color.png`` fo
 ``data/frame-000000.color.jpg`` for 12-Scenes, ``seq1/frame00001.png`` for Cambridge). Pose files
 made elsewhere use either, so every poses reader matches a line's name through ``FrameIndex``:
 
-1. the name is normalised: ``\\`` becomes ``/``, surrounding blanks and a leading ``./`` go;
+1. the name is normalised: ``\\`` becomes ``/``, surrounding blanks and a leading ``./`` go, and
+   names compare in Unicode NFC (a decomposed ``é`` finds a composed one);
 2. it matches a frame whose id, source name, or source name without its extension is that name,
    with or without the name's own extension (the extension is everything from the first dot of the
    file name, so ``frame-000000.color.png`` and ``frame-000000`` are one name);
@@ -29,6 +30,7 @@ from __future__ import annotations
 
 import difflib
 import re
+import unicodedata
 from collections.abc import Callable, Iterable, Mapping, Sequence
 from pathlib import Path
 
@@ -57,6 +59,9 @@ def without_extension(name: str) -> str:
 
 
 def _variants(name: str) -> tuple[str, ...]:
+    # compared in Unicode NFC: macOS writes file names decomposed (e + U+0301 for é), most tools composed,
+    # and the two look identical in an error message that says the frame is unknown
+    name = unicodedata.normalize("NFC", name)
     bare = without_extension(name)
     return (name,) if bare == name else (name, bare)
 
@@ -131,7 +136,7 @@ class FrameIndex:
         self._full: dict[str, list] = {}
         self._bare: dict[str, list] = {}
         for f in self.frames:
-            keys = {f.id, *_variants(f.image.name)}
+            keys = {unicodedata.normalize("NFC", f.id), *_variants(f.image.name)}
             if f.source_name:
                 keys |= set(_variants(f.source_name))
                 bare_keys = set(_variants(f.source_name.rpartition("/")[2]))

@@ -304,3 +304,165 @@ def test_compare_markdown_escapes_bars_and_html_in_names():
     assert "<img" not in text and "&lt;img src=x onerror=alert(1)&gt;" in table_row
     assert table_row.count(" | ") == 9 and "a\\|b" in table_row and "x \\| y" in table_row, table_row
     assert "- base: base\\|&lt;b&gt;" in text
+
+
+# -- item 9: messages that point the right way ---------------------------------------------------------------
+
+POSE = "1 0 0 0 0.5 0.25 2"
+
+
+def test_a_csv_with_a_utf8_byte_order_mark_reads_like_one_without(tmp_path):
+    """Spreadsheet programs start a UTF-8 CSV with a BOM: its header lacked the column "frame" before."""
+    from scrbench.benchmark.external import read_poses
+
+    path = tmp_path / "poses.csv"
+    path.write_bytes(b"\xef\xbb\xbf" + b"frame,qw,qx,qy,qz,tx,ty,tz\nq0,1,0,0,0,0.5,0.25,2\n")
+    table, fmt = read_poses(path)
+    assert fmt == "csv" and table.names == ["q0"]
+
+
+def test_a_scene_json_with_a_byte_order_mark_is_read(tmp_path):
+    from scrbench.files import read_regular_text
+
+    path = tmp_path / "scene.json"
+    path.write_bytes(b'\xef\xbb\xbf{"name": "x"}')
+    assert read_regular_text(path) == '{"name": "x"}'
+
+
+def test_a_space_inside_an_ace_frame_name_is_named(tmp_path):
+    from scrbench.benchmark.external import read_ace_poses
+    from scrbench.errors import DataError
+
+    path = tmp_path / "poses.txt"
+    path.write_text(f"q0 {POSE}\nframe 001.png {POSE} 0.1 0.2 300\n")
+    with pytest.raises(DataError, match=r"poses.txt:2: frame name 'frame 001.png' holds a space, .* write the poses "
+                                        r"as CSV"):
+        read_ace_poses(path)
+
+
+def test_frame_names_in_another_unicode_normalisation_match():
+    import unicodedata
+    from pathlib import Path
+    from types import SimpleNamespace
+
+    from scrbench.datasets.frame_names import FrameIndex
+
+    composed = unicodedata.normalize("NFC", "café_01")
+    frames = [SimpleNamespace(id=composed, image=Path(f"rgb/{composed}.png"), source_name=f"seq/{composed}.png")]
+    index = FrameIndex(frames)
+    decomposed = unicodedata.normalize("NFD", composed)
+    assert decomposed != composed
+    for name in (decomposed, f"{decomposed}.png", f"seq/{decomposed}.png", composed):
+        assert index.lookup(name) == frames, name
+    nfd_frames = [SimpleNamespace(id=decomposed, image=Path(f"rgb/{decomposed}.png"), source_name=None)]
+    assert FrameIndex(nfd_frames).lookup(composed) == nfd_frames
+
+
+@pytest.fixture
+def loop(tmp_path):
+    (tmp_path / "a").symlink_to(tmp_path / "b")
+    (tmp_path / "b").symlink_to(tmp_path / "a")
+    return tmp_path / "a"
+
+
+@pytest.mark.parametrize("command", [["check", "{loop}"], ["runs", "--store", "{loop}"],
+                                     ["history", "--store", "{loop}"], ["run", "--suite", "{loop}"]])
+def test_a_symbolic_link_loop_is_named_as_such(command, loop, capsys):
+    """It was "not found" (or "unknown suite") before, though the name is right there in the folder."""
+    from scrbench.benchmark.cli import main
+
+    assert main([part.format(loop=loop) for part in command]) == 2
+    err = capsys.readouterr().err
+    assert err == f"error: {loop}: is a symbolic link loop\n", err
+
+
+def test_a_poses_file_that_is_a_link_loop_is_named_as_such(loop):
+    from scrbench.benchmark.external import read_ace_poses
+    from scrbench.errors import DataError
+
+    with pytest.raises(DataError, match="is a symbolic link loop"):
+        read_ace_poses(loop)
+
+
+def test_history_on_an_empty_file_writes_nothing_into_it(tmp_path, capsys):
+    from scrbench.benchmark.cli import main
+
+    empty = tmp_path / "notes.sqlite"
+    empty.touch()
+    for command in (["history"], ["runs"], ["report", "--html", str(tmp_path / "site")]):
+        assert main([*command, "--store", str(empty)]) == 2
+        assert "empty file, not a results database" in capsys.readouterr().err
+        assert empty.stat().st_size == 0 and not list(tmp_path.glob("notes.sqlite-*"))
+
+
+def test_an_export_into_a_read_only_folder_names_the_target(tmp_path, monkeypatch, capsys):
+    """Root ignores chmod, so the refusal is simulated where the file is opened (as EROFS would come)."""
+    import builtins
+    import errno
+
+    from helpers.store import make_results, make_run
+
+    import scrbench.files
+    from scrbench.benchmark.cli import main
+    from scrbench.benchmark.store import ResultStore
+
+    store = tmp_path / "s.sqlite"
+    with ResultStore(store) as db:
+        results = make_results()
+        db.record(make_run(), results, results.summary())
+
+    def read_only(path, *args, **kwargs):
+        if "w" in (args[0] if args else kwargs.get("mode", "r")):
+            raise OSError(errno.EROFS, "Read-only file system", str(path))
+        return builtins.open(path, *args, **kwargs)
+
+    monkeypatch.setattr(scrbench.files, "open", read_only, raising=False)
+    target = tmp_path / "ro" / "queries.csv"
+    assert main(["export", str(target), "--store", str(store)]) == 2
+    err = capsys.readouterr().err
+    assert err == f"error: {target}: cannot write file (read-only file system)\n", err
+    assert not list((tmp_path / "ro").iterdir())
+
+
+class _NegativeSeconds:
+    """A plugin whose localize reports -1 s for its second query."""
+
+    @staticmethod
+    def create(profile, device=None):
+        from helpers.toy import NearestConfig, NearestPose
+
+        class Bad(NearestPose):
+            def localize(self, model, frames):
+                out = super().localize(model, frames)
+                out[1].seconds = -1.0
+                return out
+
+        return Bad("bad-seconds", NearestConfig())
+
+
+def test_a_bad_estimate_fails_its_own_job_and_the_suite_goes_on(tmp_path, capsys):
+    """Negative seconds were reported as "the results store refused a write", stored nothing and skipped
+    the other jobs."""
+    import json
+
+    from helpers.toy import registered_toys
+
+    from scrbench.benchmark.cli import main
+    from scrbench.benchmark.store import ResultStore
+    from scrbench.methods import registry
+
+    scene = _named_scene(tmp_path / "data", "a", "room")
+    suite = tmp_path / "bad.toml"
+    suite.write_text(f'name = "bad"\nmethods = ["bad-seconds", "nearest-good"]\nscenes = ["{scene}"]\n'
+                     'profile = "cpu"\n')
+    with registered_toys("nearest-good"):
+        registry.register_method("bad-seconds", _NegativeSeconds.create, origin="test:bad")
+        code = main(["run", "--suite", str(suite), "--store", str(tmp_path / "s.sqlite"), "--no-report", "--json",
+                     "--executor", "inprocess"])
+    rows = {r["method"]: r for r in json.loads(capsys.readouterr().out)}
+    assert code == 1 and rows["nearest-good"]["status"] == "done", rows
+    assert rows["bad-seconds"]["status"] == "failed"
+    assert "method 'bad-seconds': estimate for frame " in rows["bad-seconds"]["error"]
+    assert "seconds is -1.0; it must be a finite number >= 0" in rows["bad-seconds"]["error"]
+    with ResultStore(tmp_path / "s.sqlite") as db:
+        assert sorted(db.runs()["status"]) == ["done", "failed"]

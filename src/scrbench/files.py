@@ -38,6 +38,10 @@ def os_cause(exc: OSError) -> str:
     return _CAUSES.get(exc.errno or 0) or (exc.strerror or type(exc).__name__).lower()
 
 
+#: The UTF-8 byte-order mark some editors and spreadsheet programs write first: not part of the text.
+_BOM = b"\xef\xbb\xbf"
+
+
 def missing_reason(path: str | Path, what: str = "not found") -> str:
     """Why ``path``, which does not exist as far as ``Path.exists`` says, is not there: ``what`` when
     nothing is, else the symbolic link that is (a loop, or a link to a missing target), so the message
@@ -102,7 +106,7 @@ def read_regular_text(path: str | Path, max_bytes: int | None = None) -> str:
     """The UTF-8 text of a regular file (a DataError for a binary one)."""
     data = read_regular_bytes(path, max_bytes)
     try:
-        return data.decode("utf-8")
+        return data.decode("utf-8-sig")  # a UTF-8 byte-order mark is no part of the text
     except UnicodeDecodeError:
         raise DataError(path, "not a text file (not UTF-8)") from None
 
@@ -128,6 +132,8 @@ def iter_regular_lines(path: str | Path, *, max_bytes: int, max_line: int, max_l
                 raise DataError(path, f"more than {max_lines} lines; is this the right file?")
             if len(raw) > max_line and not raw.endswith(b"\n"):
                 raise DataError(f"{path}:{number}", f"line is longer than {max_line} bytes")
+            if number == 1:
+                raw = raw.removeprefix(_BOM)  # spreadsheet programs start UTF-8 CSVs with one
             try:
                 yield raw.decode("utf-8").rstrip("\r\n")
             except UnicodeDecodeError:

@@ -72,8 +72,10 @@ def check_label(kind: str, name: object) -> str:
 
 def check_name(kind: str, name: object, pattern: re.Pattern[str] = SAFE_NAME) -> str:
     """``name`` if it is a valid name of a ``kind`` looked up by name (a method, a plugin, a backbone),
-    else a one-line ScrbenchError naming the rule."""
-    if not isinstance(name, str) or not pattern.match(name) or len(name) > MAX_NAME:
+    else a one-line ScrbenchError naming the rule: ``check_label``'s (type, length, control characters),
+    then the letters allowed."""
+    check_label(kind, name)
+    if not pattern.match(name):
         raise ScrbenchError(f"invalid {kind} name {shown(name)}: use letters, digits and . _ + - (not starting "
                             f"with a dot), at most {MAX_NAME} characters")
     return name

@@ -127,9 +127,10 @@ def score(scene_specs: tuple[str, ...], poses_paths: tuple[Path, ...], method_fr
     from scrbench.benchmark.store import ResultStore, StoreError, open_for_writing
     from scrbench.datasets.loader import load_scene
     from scrbench.errors import DataError, ScrbenchError, one_line
-    from scrbench.names import check_label
+    from scrbench.names import check_name
 
-    check_label("suite", suite)
+    # names typed here (or read off file names) follow the one rule of `run --name` and of plugins
+    check_name("suite", suite)
     pattern = NamePattern(method_from) if method_from else None
     if pattern is not None and method is not None:
         raise ScrbenchError("give --method (one file) or --method-from (names from the files), not both")
@@ -145,7 +146,7 @@ def score(scene_specs: tuple[str, ...], poses_paths: tuple[Path, ...], method_fr
     if pattern is None and len(scene_specs) > 1:
         raise ScrbenchError("several --scene values need --method-from with {scene}")
     method = method or "external"
-    check_label("method", method)
+    check_name("method", method)
 
     scenes_dir = defaults.out_dir(None, store) / "scenes"
     scenes = {}
@@ -169,7 +170,7 @@ def score(scene_specs: tuple[str, ...], poses_paths: tuple[Path, ...], method_fr
                 if job.error is not None:
                     raise ScrbenchError(job.error)
                 assert job.scene is not None and job.method is not None
-                check_label("method", job.method)
+                check_name("method", job.method)
                 scene = scenes[job.scene]
                 if scene.name not in indexes:
                     indexes[scene.name] = scene_indexes(scene)

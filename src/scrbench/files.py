@@ -30,12 +30,34 @@ _CAUSES = {
     errno.ENOTDIR: "a parent is not a folder",
     errno.EISDIR: "is a folder",
     errno.ENAMETOOLONG: "file name too long",
+    errno.ELOOP: "a symbolic link loop",
 }
 
 
 def os_cause(exc: OSError) -> str:
     """A short cause of an ``OSError`` (``disk full``, ``read-only file system``, ...)."""
     return _CAUSES.get(exc.errno or 0) or (exc.strerror or type(exc).__name__).lower()
+
+
+#: The UTF-8 byte-order mark some editors and spreadsheet programs write first: not part of the text.
+_BOM = b"\xef\xbb\xbf"
+
+
+def missing_reason(path: str | Path, what: str = "not found") -> str:
+    """Why ``path``, which does not exist as far as ``Path.exists`` says, is not there: ``what`` when
+    nothing is, else the symbolic link that is (a loop, or a link to a missing target), so the message
+    points at the link instead of at a file the user can see listed."""
+    path = Path(path)
+    if not path.is_symlink():
+        return what
+    try:
+        path.resolve(strict=True)
+    except RuntimeError:  # Python < 3.13 reports a loop so
+        return "is a symbolic link loop"
+    except OSError as exc:
+        if exc.errno == errno.ELOOP:
+            return "is a symbolic link loop"
+    return f"is a symbolic link to {os.readlink(path)}, which does not exist"
 
 
 # --------------------------------------------------------------------------------------------- reading
@@ -46,8 +68,10 @@ def _open_regular(path: Path) -> int:
     try:
         fd = os.open(path, os.O_RDONLY | os.O_NONBLOCK | getattr(os, "O_CLOEXEC", 0))
     except FileNotFoundError:
-        raise DataError(path, "file not found") from None
+        raise DataError(path, missing_reason(path, "file not found")) from None
     except OSError as exc:
+        if exc.errno == errno.ELOOP:
+            raise DataError(path, missing_reason(path, "is a symbolic link loop")) from None
         raise DataError(path, f"cannot read file ({os_cause(exc)})") from None
     try:
         mode = os.fstat(fd).st_mode
@@ -62,18 +86,33 @@ def _open_regular(path: Path) -> int:
 
 
 def read_regular_bytes(path: str | Path, max_bytes: int | None = None) -> bytes:
-    """The bytes of a regular file; ``max_bytes`` refuses a larger one before reading it."""
+    """The bytes of a regular file; ``max_bytes`` refuses a larger one before reading it.
+
+    Read with ``os.read`` on the descriptor, asking for the size the file has (+1, to see it grow), not
+    for ``max_bytes``: a scene reads tens of thousands of 200-byte pose files under a 1 MiB limit, and a
+    buffered read of the limit allocates it each time (3x slower per file)."""
     path = Path(path)
     fd = _open_regular(path)
-    with os.fdopen(fd, "rb") as fh:
-        if max_bytes is not None:
-            size = os.fstat(fh.fileno()).st_size
-            if size > max_bytes:
-                raise DataError(path, f"file is too large ({size} bytes; at most {max_bytes})")
-        try:
-            data = fh.read() if max_bytes is None else fh.read(max_bytes + 1)
-        except OSError as exc:
-            raise DataError(path, f"cannot read file ({os_cause(exc)})") from None
+    chunks: list[bytes] = []
+    try:
+        size = os.fstat(fd).st_size
+        if max_bytes is not None and size > max_bytes:
+            raise DataError(path, f"file is too large ({size} bytes; at most {max_bytes})")
+        total = 0
+        while True:
+            want = size + 1 - total if total <= size else 1 << 16  # past the stat'ed size: it grew
+            if max_bytes is not None:
+                want = min(want, max_bytes + 1 - total)
+            chunk = os.read(fd, want) if want > 0 else b""
+            if not chunk:
+                break
+            chunks.append(chunk)
+            total += len(chunk)
+    except OSError as exc:
+        raise DataError(path, f"cannot read file ({os_cause(exc)})") from None
+    finally:
+        os.close(fd)
+    data = b"".join(chunks)
     if max_bytes is not None and len(data) > max_bytes:  # it grew while we read it
         raise DataError(path, f"file is too large (more than {max_bytes} bytes)")
     return data
@@ -83,7 +122,7 @@ def read_regular_text(path: str | Path, max_bytes: int | None = None) -> str:
     """The UTF-8 text of a regular file (a DataError for a binary one)."""
     data = read_regular_bytes(path, max_bytes)
     try:
-        return data.decode("utf-8")
+        return data.decode("utf-8-sig")  # a UTF-8 byte-order mark is no part of the text
     except UnicodeDecodeError:
         raise DataError(path, "not a text file (not UTF-8)") from None
 
@@ -109,6 +148,8 @@ def iter_regular_lines(path: str | Path, *, max_bytes: int, max_line: int, max_l
                 raise DataError(path, f"more than {max_lines} lines; is this the right file?")
             if len(raw) > max_line and not raw.endswith(b"\n"):
                 raise DataError(f"{path}:{number}", f"line is longer than {max_line} bytes")
+            if number == 1:
+                raw = raw.removeprefix(_BOM)  # spreadsheet programs start UTF-8 CSVs with one
             try:
                 yield raw.decode("utf-8").rstrip("\r\n")
             except UnicodeDecodeError:

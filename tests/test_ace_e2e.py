@@ -6,6 +6,7 @@ from __future__ import annotations
 import pytest
 from helpers.methods import map_and_compare
 
+from scrbench.datasets import synthetic
 from scrbench.datasets.ace_layout import read_ace_scene
 
 pytestmark = pytest.mark.slow
@@ -22,7 +23,6 @@ def test_ace_cpu_maps_kitti(kitti_path, tmp_path):
 
 
 def test_ace_cpu_maps_a_synthetic_scene(tmp_path):
-    synthetic = pytest.importorskip("scrbench.datasets.synthetic", reason="synthetic scene generator not available")
     root = synthetic.generate_scene("outdoor", tmp_path / "outdoor", seed=0, progress=False)
     result = map_and_compare(read_ace_scene(root), tmp_path)
     print(result)

@@ -22,21 +22,15 @@ from helpers.profiles import TINY as TINY_PROFILE
 from helpers.profiles import tiny_overrides_toml
 
 from scrbench.benchmark.cli import main
+from scrbench.datasets import synthetic
 
 REPO = Path(__file__).resolve().parents[1]
 TINY = tiny_overrides_toml(buffer_size=4000, samples_per_image=400, batch_size=1000)
 
 
-def _need_ace() -> None:
-    from scrbench.methods.registry import available_methods
-
-    if "ace" not in available_methods():
-        pytest.skip("method 'ace' is not registered yet")
-
 
 @pytest.fixture(scope="module")
 def scene(tmp_path_factory) -> Path:
-    synthetic = pytest.importorskip("scrbench.datasets.synthetic", reason="synthetic scene generator not available")
     cfg = synthetic.SyntheticConfig(width=64, height=48, n_mapping=12, n_query=4)
     return Path(synthetic.generate_scene("outdoor", tmp_path_factory.mktemp("scene") / "outdoor", seed=1,
                                          config=cfg, progress=False))
@@ -109,7 +103,6 @@ def test_ace_parts_same_seed_same_estimates(tmp_path):
 
 @pytest.mark.slow
 def test_same_seed_same_estimates_on_cpu(scene, tmp_path, capsys):
-    _need_ace()
     suite = _suite(tmp_path, scene, "[0]")
     for name in ("a", "b"):
         assert main(_args(suite, tmp_path / name)) == 0
@@ -129,7 +122,6 @@ def test_same_seed_same_estimates_on_cpu(scene, tmp_path, capsys):
 
 @pytest.mark.slow
 def test_same_seed_same_estimates_across_processes(scene, tmp_path):
-    _need_ace()
     suite = _suite(tmp_path, scene, "[0, 1]")
     env = dict(os.environ, OMP_NUM_THREADS="2")
     for name in ("a", "b"):

@@ -18,6 +18,7 @@ import torch
 from helpers.methods import estimate_errors as errors
 
 from scrbench.benchmark.scoring.metrics import upper_median
+from scrbench.datasets import synthetic
 from scrbench.methods.base import Model
 from scrbench.methods.egfs import create_egfs
 from scrbench.methods.egfs.confidence import save_confidence_head
@@ -28,7 +29,6 @@ pytestmark = pytest.mark.slow
 
 
 def test_egfs_masks_exclude_dynamic_pixels_and_localize(tmp_path):
-    synthetic = pytest.importorskip("scrbench.datasets.synthetic", reason="datasets.synthetic not importable")
     from scrbench.datasets.loader import load_scene
 
     torch.set_num_threads(2)

@@ -33,6 +33,7 @@ from helpers.profiles import tiny_overrides_toml
 from scrbench.benchmark import executors
 from scrbench.benchmark.cpus import cgroup_cpu_limit, usable_cpus
 from scrbench.benchmark.signals import SIGINT_STATUS, SIGTERM_STATUS, Terminated, interrupted_status
+from scrbench.datasets import synthetic
 from scrbench.defaults import FAULT_ENV, FAULT_ONCE_ENV
 from scrbench.errors import ScrbenchError
 
@@ -142,7 +143,6 @@ def test_exit_status_of_an_interrupt():
 # -- a real pool -----------------------------------------------------------------------------------------
 
 def _scene(root: Path, kind: str, seed: int) -> Path:
-    synthetic = pytest.importorskip("scrbench.datasets.synthetic", reason="synthetic scene generator not available")
     cfg = synthetic.SyntheticConfig(width=64, height=48, n_mapping=12, n_query=4)
     return Path(synthetic.generate_scene(kind, root / kind, seed=seed, config=cfg, progress=False))
 
@@ -399,10 +399,6 @@ def _estimates(store: Path) -> dict:
 
 @pytest.mark.slow
 def test_pool_runs_are_bit_identical_and_the_cache_changes_no_estimate(tmp_path):
-    from scrbench.methods.registry import available_methods
-
-    if not {"ace", "egfs"} <= set(available_methods()):
-        pytest.skip("methods 'ace' and 'egfs' are not registered")
     scene = _scene(tmp_path / "scene", "outdoor", 1)
     tiny = tiny_overrides_toml(buffer_size=4000, samples_per_image=400, batch_size=1000)
     suite = _suite_file(tmp_path, [scene], methods=("egfs", "ace"), seeds=2, extra=tiny)

@@ -7,18 +7,16 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-
-from scrbench.errors import DataError, ScrbenchError
-from scrbench.methods.egfs.expanders import available_expanders, create_expander
-from scrbench.methods.egfs.expanders.segments import merge_regions, slic_lab
-
-pytest.importorskip("onnx")
 from helpers.onnx_models import (
     build_efficientvit_decoder,
     build_encoder,
     build_sam_decoder,
     disc_expected,
 )
+
+from scrbench.errors import DataError, ScrbenchError
+from scrbench.methods.egfs.expanders import available_expanders, create_expander
+from scrbench.methods.egfs.expanders.segments import merge_regions, slic_lab
 
 
 def two_region_image(h: int = 96, w: int = 128, seed: int = 0) -> np.ndarray:

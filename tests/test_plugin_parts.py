@@ -14,6 +14,8 @@ from helpers.cli import run_cli
 from helpers.plugins import build_wheel, install
 from helpers.profiles import tiny_overrides_toml
 
+from scrbench.datasets import synthetic
+
 PLUGIN = '''
 """A stride-8 average-pooling backbone and a whole-image expander, as a third party would write them."""
 import numpy as np
@@ -82,7 +84,6 @@ def test_installed_backbone_and_expander_are_registered(plugin_env, tmp_path):
 
 
 def test_a_suite_maps_with_a_plugin_backbone(plugin_env, tmp_path):
-    synthetic = pytest.importorskip("scrbench.datasets.synthetic")
     scene = synthetic.generate_scene("indoor", tmp_path / "scene", seed=2, progress=False,
                                      config=synthetic.SyntheticConfig(width=64, height=48, n_mapping=6, n_query=2))
     suite = tmp_path / "suite.toml"

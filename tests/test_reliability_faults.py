@@ -37,6 +37,7 @@ from helpers.profiles import TINY as TINY_PROFILE
 from helpers.profiles import tiny_overrides_toml
 
 from scrbench.benchmark.faults import FAULT_ENV, FAULT_ONCE_ENV
+from scrbench.datasets import synthetic
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -161,7 +162,6 @@ def toy_registered(plugin_site):
 
 
 def _synthetic(root: Path, kind: str, seed: int) -> Path:
-    synthetic = pytest.importorskip("scrbench.datasets.synthetic", reason="synthetic scene generator not available")
     cfg = synthetic.SyntheticConfig(width=64, height=48, n_mapping=N_MAPPING, n_query=N_QUERY)
     return Path(synthetic.generate_scene(kind, root / kind, seed=seed, config=cfg, progress=False))
 
@@ -262,10 +262,6 @@ def test_ace_out_of_memory_is_a_failed_job(toy_registered, scene, tmp_path):
     from scrbench.benchmark.executors import execute
     from scrbench.benchmark.runner import plan_jobs
     from scrbench.benchmark.suites import Suite
-    from scrbench.methods.registry import available_methods
-
-    if "ace" not in available_methods():
-        pytest.skip("method 'ace' is not registered yet")
     suite = Suite(name="oom", methods=("ace", "toy"), scenes=(str(scene),),
                   profile_overrides={"buffer_size": 10**11, "image_height": 48})
     rows = execute(plan_jobs(suite, tmp_path / "db.sqlite", tmp_path / "out", device="cpu"))
@@ -516,17 +512,10 @@ ACE_TINY = tiny_overrides_toml(buffer_size=4000, samples_per_image=400, batch_si
 ACE_TINY_LONG = tiny_overrides_toml(buffer_size=4000, samples_per_image=400, batch_size=1000, epochs=200)
 
 
-def _need_ace() -> None:
-    from scrbench.methods.registry import available_methods
-
-    if "ace" not in available_methods():
-        pytest.skip("method 'ace' is not registered yet")
-
 
 @pytest.mark.slow
 @pytest.mark.parametrize("where", ["training (timed kill)", "localization", "store write"])
 def test_ace_run_killed_and_resumed(where, plugin_site, scenes, tmp_path):
-    _need_ace()
     timed = where == "training (timed kill)"
     suite = _suite(tmp_path, scenes[:1], methods=("ace",), seeds=2, extra=ACE_TINY_LONG if timed else ACE_TINY)
     store = tmp_path / "db.sqlite"

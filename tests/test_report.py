@@ -20,6 +20,7 @@ from scrbench.benchmark.compare import compare_stores
 from scrbench.benchmark.report import write_compare_html, write_html_report
 from scrbench.benchmark.scoring.metrics import summarize
 from scrbench.benchmark.store import ResultStore
+from scrbench.datasets import synthetic
 from scrbench.errors import ScrbenchError
 
 MAX_SITE_BYTES = 20 * 2**20
@@ -295,7 +296,6 @@ def nearest_pose():
 
 
 def test_run_writes_the_html_report_at_the_end(nearest_pose, tmp_path, capsys):
-    synthetic = pytest.importorskip("scrbench.datasets.synthetic", reason="synthetic scene generator not available")
     scene = synthetic.generate_scene("outdoor", tmp_path / "scene", seed=1, progress=False,
                                      config=synthetic.SyntheticConfig(width=64, height=48, n_mapping=8, n_query=4))
     suite = tmp_path / "suite.toml"

@@ -37,7 +37,7 @@ WIDTH, HEIGHT = 1366, 900
 def driver(tmp_path_factory):
     if not (CHROMIUM.is_file() and CHROMEDRIVER.is_file()):
         pytest.skip(SKIP_REASON)
-    webdriver = pytest.importorskip("selenium.webdriver", reason="selenium is not installed (pip install selenium)")
+    from selenium import webdriver  # a test dependency (pyproject's [test] extra): only Chromium is optional
     from selenium.webdriver.chrome.service import Service
 
     with pytest.MonkeyPatch.context() as mp:

@@ -13,6 +13,7 @@ import numpy as np
 import pytest
 
 from scrbench.benchmark.cli import main
+from scrbench.datasets import ace_layout
 from scrbench.datasets.images import load_depth, load_labels, load_rgb
 from scrbench.datasets.labels import Label
 from scrbench.datasets.poses import validate_pose
@@ -428,7 +429,6 @@ def test_scrbench_synth_writes_a_scene_the_ace_reader_reads(tmp_path, capsys):
     assert "reused" in capsys.readouterr().err
     assert main(["synth", "outdoor", str(tmp_path / "x"), "--width", "8"]) == 2
     assert capsys.readouterr().err.strip().count("\n") == 0  # one line
-    ace_layout = pytest.importorskip("scrbench.datasets.ace_layout", reason="ACE-layout reader not available yet")
     scene = ace_layout.read_ace_scene(out)
     assert len(scene.mapping) == 4 and len(scene.queries) == 2
     assert scene.name == "synthetic_outdoor_seed3" and scene.dataset == "synthetic"  # seed 0: synthetic_outdoor

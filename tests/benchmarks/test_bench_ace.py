@@ -15,6 +15,7 @@ import pytest
 
 from scrbench.benchmark.perf.fixtures import grid_correspondences
 from scrbench.benchmark.perf.steps.pose import pose_solver
+from scrbench.datasets import synthetic
 from scrbench.methods.common.pose_solver import BACKENDS, DEFAULT_BACKEND
 
 pytestmark = pytest.mark.benchmark
@@ -57,7 +58,6 @@ def test_cpu_profile_accuracy_and_mapping_time(benchmark, which, request, tmp_pa
     if which == "kitti":
         root = request.getfixturevalue("kitti_path")
     else:
-        synthetic = pytest.importorskip("scrbench.datasets.synthetic", reason="synthetic scene generator not available")
         root = synthetic.generate_scene("outdoor", tmp_path / "outdoor", seed=0, progress=False)
     scene = read_ace_scene(root)
     cpu0 = time.process_time()

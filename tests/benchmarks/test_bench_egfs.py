@@ -19,6 +19,7 @@ import numpy as np
 import pytest
 import torch
 
+from scrbench.datasets import synthetic
 from scrbench.datasets.images import load_rgb
 from scrbench.methods.common.buffer import fill_buffer
 from scrbench.methods.common.images import load_frame_image
@@ -35,7 +36,6 @@ CPU = get_profile("cpu")
 
 @pytest.fixture(scope="module")
 def outdoor(tmp_path_factory):
-    synthetic = pytest.importorskip("scrbench.datasets.synthetic", reason="datasets.synthetic not importable")
     from scrbench.datasets.loader import load_scene
 
     root = tmp_path_factory.mktemp("bench") / "outdoor"

@@ -347,11 +347,13 @@ def _map(job: Job, method, scene, workdir: Path):
 
 def _localize(job: Job, planned: _Planned, model, scene) -> list:
     """The estimates of the scene's queries, one per query in their order (a deliberate
-    degradation, ``faults``, applied)."""
+    degradation, ``faults``, applied). Checked where they leave the method (``check_estimates``): a
+    bad field fails this job, naming the method and the field, before it can fail the store's write."""
+    from scrbench.methods.base import check_estimates
+
     fault_point("runner:localize")
-    estimates = planned.method.localize(model, scene.queries)
-    if [e.frame_id for e in estimates] != [f.id for f in scene.queries]:
-        raise ScrbenchError(f"method {job.method!r} returned estimates that do not match the queries")
+    estimates = check_estimates(job.method, planned.method.localize(model, scene.queries),
+                                [f.id for f in scene.queries])
     if planned.degraded is not None:
         estimates = planned.degraded.estimates(estimates, stack_poses(scene.queries))
     return estimates

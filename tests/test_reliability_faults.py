@@ -236,7 +236,7 @@ def _jobs(tmp_path: Path, methods: tuple[str, ...], scenes: list[Path], seeds=(0
     ("toy-torch-alloc", r"out of memory: .*can't allocate memory: you tried to allocate 1280000000000000 bytes.*"),
     ("toy-memory", r"out of memory: cannot allocate 8 GiB for the training buffer"),
     ("toy-diverge", r"FloatingPointError: training loss is NaN at iteration 3"),
-    ("toy-short", r"ScrbenchError: method 'toy-short' returned estimates that do not match the queries"),
+    ("toy-short", r"ScrbenchError: method 'toy-short': 3 estimates for 4 queries \(no estimate for frame '.+'\)"),
 ])
 def test_failing_job_is_recorded_with_its_reason_and_the_suite_goes_on(method, reason, toy_registered, scene,
                                                                         tmp_path):
@@ -274,20 +274,19 @@ def test_ace_out_of_memory_is_a_failed_job(toy_registered, scene, tmp_path):
     assert_store_sound(tmp_path / "db.sqlite")
 
 
-def test_garbage_poses_are_failures_in_the_scores(toy_registered, scene, tmp_path):
-    """None, NaN, zero, infinite and non-rotation matrices: the run is done, the queries are scored, every
-    estimate that is not a rigid transform counts as not localized, and nothing crashes."""
+def test_garbage_poses_fail_the_job_naming_the_field(toy_registered, scene, tmp_path):
+    """None (not localized) is a pose a method may return; NaN, zero, infinite and non-rotation matrices
+    are not: the job fails with one line naming the method, the frame and the field, nothing crashes,
+    and the store stays sound (``methods.base.check_estimates``)."""
     from scrbench.benchmark.executors import execute
     from scrbench.benchmark.store import ResultStore
 
     (row,) = execute(_jobs(tmp_path, ("toy-garbage",), [scene]))
-    assert row["status"] == "done", row
-    # None, NaN, inf and the zero matrix (query 2: finite, not a rotation) are all failed queries
-    assert row["localized_pct"] == 0.0
+    assert row["status"] == "failed", row
+    assert re.fullmatch(r"ScrbenchError: method 'toy-garbage': estimate for frame '.+': cam_to_world holds NaN or "
+                        r"infinite values \(a query that was not localized is cam_to_world=None\)", row["error"])
     with ResultStore(tmp_path / "db.sqlite") as db:
-        q = db.queries(row["run_id"])
-    assert len(q) == N_QUERY
-    assert np.isinf(q["t_err_m"].to_numpy()[:4]).all() and np.isinf(q["r_err_deg"].to_numpy()[:4]).all()
+        assert list(db.runs()["status"]) == ["failed"]
     assert_store_sound(tmp_path / "db.sqlite")
 
 

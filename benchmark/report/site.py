@@ -8,13 +8,17 @@ Pages (flat, so every link is a plain file name):
 - ``table-<name>.html``: each paper table as printed, measured rows beside the reported ones, every
   measured cell linked to its run page, ``± std`` over seeds;
 - ``scene-<scene>.html``: cumulative error curves of every method and a sortable table of them;
-- ``run-<id>.html``: a run's trajectory, per-query table with thumbnails, EGFS mask rounds and
-  confidence; a failed run's reason and traceback;
+- ``run-<id>.html``: a run's trajectory, its worst / median / best queries with thumbnails (a fixed
+  number: the page is bounded by what a person looks at, ``SHOWN_PER_GROUP``), EGFS mask rounds
+  and confidence; a failed run's reason and traceback; at most ``MAX_RUN_PAGES`` run pages;
 - ``bench.html``: ``scrbench bench`` figures against their limits;
 - ``history.html``: median translation error of every run over time and commits, per scene, with CIs;
 - ``claims.html``: the paper's claims judged on each suite (``benchmark/claims.py``), linked from the
   overview; also written alone by ``scrbench claims --html``;
 - ``compare.html``: written by ``scrbench compare --html``.
+
+A render into the folder of a previous one is incremental: figures are named by what they show,
+and run and table pages whose inputs did not change are kept with their files (``_Site.reuse``).
 
 Nothing loads from the network: CSS and JS are the package's own files (``assets/``), figures are SVG,
 pictures JPEG, all under the site's folder. Templates: ``templates/`` (Jinja2, autoescaped).

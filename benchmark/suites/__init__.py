@@ -20,8 +20,7 @@ import yaml
 
 from scrbench.errors import DataError, ScrbenchError
 from scrbench.files import read_regular_text
-from scrbench.names import MAX_NAME, check_label, has_control, shown
-from scrbench.registry import check_name
+from scrbench.names import MAX_NAME, check_label, check_name, has_control, shown
 
 if sys.version_info >= (3, 11):
     import tomllib
@@ -238,10 +237,12 @@ def load_suite(name_or_path: str | Path) -> Suite:
         path = builtin[suite_key(str(name_or_path))]
     else:
         path = Path(name_or_path)
-        if not path.suffix:
+        if not path.suffix and not path.is_symlink():
             raise DataError(None, f"unknown suite {str(name_or_path)!r}; built-in: {', '.join(sorted(builtin))}")
         if not path.exists():
-            raise DataError(path, "suite file not found")
+            from scrbench.files import missing_reason
+
+            raise DataError(path, missing_reason(path, "suite file not found"))
     return parse_suite(_read(path), path)
 
 
@@ -275,9 +276,7 @@ def with_overrides(suite: Suite, *, scenes: tuple[str, ...] = (), methods: tuple
     if seeds is not None:
         changes["seeds"] = tuple(seeds)
     if name:
-        from scrbench.registry import check_name
-
-        check_name("suite", name)
+        check_name("suite", name)  # a name typed on the command line: the rule plugins and `score` follow
         changes["name"] = name
     elif renamed:
         text = json.dumps({k: sorted(v) if isinstance(v, tuple) else v for k, v in sorted(renamed.items())},

@@ -342,4 +342,4 @@ def test_the_report_has_a_claims_page_linked_from_the_overview(tmp_path, judged_
     assert main(["claims", str(path), "--store", str(judged_store), "--html", str(tmp_path / "alone"),
                  "--resamples", "1000"]) == 0
     alone = (tmp_path / "alone" / "claims.html").read_text()
-    assert "egfs-beats-ace" in alone and "t1-egfs-beats-ace-t" not in alone and str(path) in alone
+    assert "egfs-beats-ace" in alone and "t1-egfs-beats-ace-t" not in alone and path.name in alone

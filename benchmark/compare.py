@@ -54,6 +54,8 @@ from scrbench.registry import Registry, caller_origin
 NOT_FIGURES = {"run_id", "seed", "started_at", "finished_at", "model_bytes", "mapping_min", "n_seeds"}
 #: Verdicts that make ``scrbench compare`` exit 1.
 FAILING = ("regressed", "missing", "failed")
+#: The order the headline counts verdicts in: what fails first, then what needs a look, then the rest.
+VERDICT_ORDER = ("regressed", "missing", "failed", "inconclusive", "improved", "added", "ok", "info")
 #: Columns of ``Comparison.rows``.
 COLUMNS = ["method", "scene", "figure", "base", "new", "delta", "ratio", "ci_low", "ci_high", "kind", "tolerance",
            "allowed", "verdict", "basis", "seeds_needed", "n_seeds_base", "n_seeds_new", "note"]
@@ -292,6 +294,19 @@ class Comparison:
     def inconclusive(self) -> pd.DataFrame:
         return self.rows[self.rows["verdict"] == "inconclusive"]
 
+    def counts(self) -> dict[str, int]:
+        """Rows per verdict, in ``VERDICT_ORDER`` (verdicts with no row left out)."""
+        counts = self.rows["verdict"].value_counts()
+        known = [v for v in VERDICT_ORDER if counts.get(v, 0)]
+        return {v: int(counts[v]) for v in known + sorted(set(counts.index) - set(known))}
+
+    def headline(self) -> str:
+        """What happened, counted by verdict (``3 regressed, 27 missing, 40 ok in 70 comparisons``): a
+        BASE method not run in NEW is ``missing``, not counted as a regression of what did run."""
+        counts = self.counts()
+        parts = ", ".join(f"{n} {v}" for v, n in counts.items()) or "nothing compared"
+        return f"{parts} in {len(self.rows)} comparisons"
+
     def to_dict(self) -> dict:
         def clean(v):
             if isinstance(v, (float, np.floating)):
@@ -303,7 +318,7 @@ class Comparison:
         return {
             "base": self.base, "new": self.new, "confidence": self.level, "resamples": self.n_resamples,
             "regressed": self.regressed, "n_regressions": len(self.regressions),
-            "n_inconclusive": len(self.inconclusive), "n_compared": len(self.rows),
+            "n_inconclusive": len(self.inconclusive), "n_compared": len(self.rows), "counts": self.counts(),
             "rows": [{k: clean(v) for k, v in row.items()} for row in self.rows.to_dict(orient="records")],
             "rules": [asdict(r) for r in self.rules],
         }
@@ -315,12 +330,10 @@ class Comparison:
         rows = self.rows
         if only_changes:
             rows = rows[~rows["verdict"].isin(["ok", "info"])]
-        counts = self.rows["verdict"].value_counts()
-        verdict = (f"**{len(self.regressions)} regression(s)**" if self.regressed else "no regressions")
-        extra = "".join(f", {counts[v]} {v}" for v in ("inconclusive", "improved") if counts.get(v, 0))
         level = f"{100 * self.level:g}%"
+        failing = "FAIL" if self.regressed else "pass"
         lines = ["# scrbench compare", "", f"- base: `{self.base}`", f"- new: `{self.new}`",
-                 f"- {verdict}{extra} in {len(self.rows)} comparisons ({level} intervals, "
+                 f"- **{failing}**: {self.headline()} ({level} intervals, "
                  f"{self.n_resamples} bootstrap resamples; how to read it: docs/compare.md)", ""]
         if rows.empty:
             return "\n".join(lines) + "\n"

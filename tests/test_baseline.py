@@ -160,7 +160,7 @@ def test_baseline_commands(base_store, tmp_path, capsys):
     assert is_baseline_file(out) and not is_baseline_file(base_store)
     assert main(["baseline", "check", "--store", str(base_store), *args]) == 0
     captured = capsys.readouterr()
-    assert "no regressions" in captured.out and "gate passed" in captured.err
+    assert "**pass**" in captured.out and "gate passed" in captured.err
     worse = _fill(tmp_path / "worse.sqlite", factor=3.0)
     assert main(["baseline", "check", "--store", str(worse), *args]) == 1
     assert "gate FAILED" in capsys.readouterr().err

@@ -11,6 +11,7 @@ import math
 import shutil
 
 import numpy as np
+import pandas as pd
 import pytest
 from helpers.errors import ErrorModel, results_with_errors
 from helpers.store import make_results, make_run
@@ -234,7 +235,7 @@ def test_identical_rerun_passes(base, tmp_path, capsys):
     _fill(new)
     assert main(["compare", str(base), str(new)]) == 0
     out = capsys.readouterr().out
-    assert "no regressions" in out and "| ace | synthetic-indoor | median_t_cm |" in out
+    assert "**pass**" in out and "| ace | synthetic-indoor | median_t_cm |" in out
     assert "[+0, +0]" in out  # identical per-query errors: the difference's interval is a point
     shutil.copy(base, tmp_path / "copy.sqlite")
     assert main(["compare", str(base), str(tmp_path / "copy.sqlite"), "--json"]) == 0
@@ -337,6 +338,24 @@ def test_missing_and_failed_in_new_are_regressions(base, tmp_path, capsys):
                       ("egfs-dual", "synthetic-indoor"): "added", ("egfs-dual", "synthetic-outdoor"): "added"}
     assert result.regressed
     assert "RuntimeError: boom" in result.to_markdown()
+    # the headline counts by verdict: what did not run is "missing", not a regression of what ran
+    counts = result.counts()
+    assert counts["missing"] == 1 and counts["failed"] == 1 and counts["added"] == 2 and "regressed" not in counts
+    headline = result.headline()
+    assert headline.startswith("1 missing, 1 failed") and "regress" not in headline
+    assert headline.endswith(f"in {len(result.rows)} comparisons") and f"- **FAIL**: {headline}" in result.to_markdown()
+    assert json.loads(result.to_json())["counts"] == counts
+
+
+def test_headline_counts_every_verdict_in_order():
+    from scrbench.benchmark.compare import Comparison
+
+    verdicts = ["ok", "info", "regressed", "missing", "missing", "improved", "regressed", "ok", "ok"]
+    rows = pd.DataFrame({"verdict": verdicts})
+    result = Comparison("a", "b", rows, [], 0.95, 10)
+    assert result.headline() == "2 regressed, 2 missing, 1 improved, 3 ok, 1 info in 9 comparisons"
+    assert result.regressed  # today's exit rule: a regressed, missing or failed row fails
+    assert Comparison("a", "b", rows[rows["verdict"].isin(["ok", "improved"])], [], 0.95, 10).regressed is False
 
 
 def test_suites_and_run_ids_in_one_store(tmp_path, capsys):

@@ -200,7 +200,5 @@ def check(seed_offset: int, methods: tuple[str, ...], confidence: float, as_json
 
         click.echo(f"compare: {write_compare_html(result, html)}", err=True)
     click.echo(result.to_json() if as_json else result.to_markdown().rstrip("\n"))
-    n_bad, n_unsure = len(result.regressions), len(result.inconclusive)
-    verdict = f"FAILED: {n_bad} regression(s)" if result.regressed else "passed"
-    click.echo(f"gate {verdict} against {path} ({len(result.rows)} comparisons, {n_unsure} inconclusive)", err=True)
+    click.echo(f"gate {'FAILED' if result.regressed else 'passed'} against {path}: {result.headline()}", err=True)
     exit_with(1 if result.regressed else 0)

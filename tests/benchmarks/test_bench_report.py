@@ -1,22 +1,30 @@
 """Speed of the HTML report: a demo-sized store (2 scenes x 15 methods, 20 queries each, two methods
-with two seeds, EGFS mask records, a failed job, bench figures) renders from scratch in under 5 s;
-a second render into the same folder reuses every figure and takes a fraction of that.
+with two seeds, EGFS mask records, a failed job, bench figures) renders from scratch at no more than
+``FRESH_VS_REFERENCE`` times the calibration matmul (``perf.calibration.reference_loop``: idle, a render
+of about 3 s CPU), and a second render into the same folder reuses every figure and takes at most half
+the time of a fresh one.
 
-pytest-benchmark reports wall time; the targets are asserted on the render's CPU time, which is the
-work it does whatever else runs on the (shared, 2-core) machine.
+No seconds are asserted (CI runs on a busy machine): both targets are ratios of loops measured in this
+process, interleaved (``perf.timing.interleaved_rounds``), so both sides meet the same load. The bands
+are in docs/performance.md (measured idle and beside two CPU-bound processes).
 """
 
 from __future__ import annotations
 
+import itertools
 import shutil
-import time
 
 import pytest
 from helpers.report import build_report_store
 
+from scrbench.benchmark.perf.calibration import reference_loop
+from scrbench.benchmark.perf.timing import interleaved_rounds, median_speed_ratio, timed
 from scrbench.benchmark.report import write_html_report
 
-TARGET_S = 5.0
+#: A fresh render at most this many calibration-matmul loops (measured 20-40 idle and loaded: the band).
+FRESH_VS_REFERENCE = 80.0
+#: A re-render at most this fraction of a fresh render's time.
+RERENDER_FRACTION = 0.5
 
 
 @pytest.fixture(scope="module")
@@ -24,42 +32,29 @@ def store(tmp_path_factory):
     return build_report_store(tmp_path_factory.mktemp("bench-report"))
 
 
-def _timed(cpu: list[float]):
-    def render(store, out):
-        start = time.process_time()
-        index = write_html_report(store, out)
-        cpu.append(time.process_time() - start)
-        return index
-    return render
-
-
 @pytest.mark.benchmark(group="report")
-def test_render_demo_sized_report(benchmark, store, tmp_path):
-    out = tmp_path / "site"
-    write_html_report(store, tmp_path / "warm-up")  # imports and font caches are not the report's cost
-    cpu: list[float] = []
+def test_fresh_render_and_rerender(benchmark, store, tmp_path):
+    reused = tmp_path / "reused"
+    write_html_report(store, reused)
+    drawn = {p: p.stat().st_mtime_ns for p in (reused / "figures").iterdir()}
+    fresh_dirs = (tmp_path / f"fresh{i}" for i in itertools.count())
 
-    def fresh():
-        shutil.rmtree(out, ignore_errors=True)
-        return (store, out), {}
+    def fresh() -> float:
+        out = next(fresh_dirs)
+        seconds = timed(lambda: write_html_report(store, out))
+        shutil.rmtree(out)
+        return seconds
 
-    index = benchmark.pedantic(_timed(cpu), setup=fresh, rounds=3, iterations=1)
-    assert index.is_file()
-    benchmark.extra_info["cpu_s"] = min(cpu)
-    print(f"\nreport of a demo-sized store from scratch: CPU {min(cpu):.2f} s (best of {len(cpu)}), "
-          f"target < {TARGET_S} s")
-    assert min(cpu) < TARGET_S
-
-
-@pytest.mark.benchmark(group="report")
-def test_rerender_reuses_figures(benchmark, store, tmp_path):
-    out = tmp_path / "site"
-    write_html_report(store, out)
-    drawn = {p: p.stat().st_mtime_ns for p in (out / "figures").iterdir()}
-    cpu: list[float] = []
-    index = benchmark.pedantic(_timed(cpu), args=(store, out), rounds=3, iterations=1)
-    assert index.is_file()
-    assert {p: p.stat().st_mtime_ns for p in (out / "figures").iterdir()} == drawn  # nothing redrawn
-    benchmark.extra_info["cpu_s"] = min(cpu)
-    print(f"\nre-render into the same folder: CPU {min(cpu):.2f} s (best of {len(cpu)})")
-    assert min(cpu) < TARGET_S / 2
+    loops = {"fresh": fresh, "rerender": lambda: timed(lambda: write_html_report(store, reused)),
+             "reference": reference_loop()}
+    rounds = benchmark.pedantic(interleaved_rounds, args=(loops, 3), rounds=1, iterations=1)
+    assert {p: p.stat().st_mtime_ns for p in (reused / "figures").iterdir()} == drawn  # nothing redrawn
+    fresh_units = 1 / median_speed_ratio(rounds, "fresh", "reference")
+    rerender_fraction = 1 / median_speed_ratio(rounds, "rerender", "fresh")
+    benchmark.extra_info.update(fresh_vs_reference=fresh_units, rerender_fraction=rerender_fraction,
+                                fresh_s=min(rounds["fresh"]), rerender_s=min(rounds["rerender"]))
+    print(f"\nreport of a demo-sized store: fresh {min(rounds['fresh']):.2f} s = {fresh_units:.1f} x the "
+          f"calibration loop (target <= {FRESH_VS_REFERENCE:g}); re-render {rerender_fraction:.2f} of a fresh "
+          f"one (target <= {RERENDER_FRACTION})")
+    assert fresh_units <= FRESH_VS_REFERENCE
+    assert rerender_fraction <= RERENDER_FRACTION

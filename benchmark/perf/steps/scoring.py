@@ -6,15 +6,17 @@ import time
 
 import numpy as np
 
+from scrbench.benchmark.perf.calibration import reference_loop
 from scrbench.benchmark.perf.fixtures import synthetic_estimates
 from scrbench.benchmark.perf.sizes import BenchSize
 from scrbench.benchmark.perf.steps.base import BenchStep
-from scrbench.benchmark.perf.timing import interleaved_best
+from scrbench.benchmark.perf.timing import interleaved_rounds, median_speed_ratio
 
 
 def bench_scoring(size: BenchSize) -> dict[str, float]:
     """pose_errors + summarize (every threshold) of ``score_n`` estimates, 5 % of them failed;
-    ``score_1m_s`` only when that is a million (the figure the target reads)."""
+    ``score_1m_s`` only when that is a million (the figure the target reads); the speed against the
+    calibration matmul (``calibration.reference_loop``), interleaved, is what the CI benchmark checks."""
     from scrbench.benchmark.scoring import pose_errors, summarize
 
     n = size.score_n
@@ -30,8 +32,11 @@ def bench_scoring(size: BenchSize) -> dict[str, float]:
             raise RuntimeError("scoring lost estimates")
         return elapsed
 
-    best = interleaved_best({"score": score}, size.repeats)["score"]
-    out = {"score_s": best, "score_estimates_per_s": n / best}
+    rounds = interleaved_rounds({"score": score, "reference": reference_loop()}, size.repeats)
+    best = min(rounds["score"])
+    # the CI benchmark's measure: speed against the calibration matmul in the same rounds, not seconds
+    out = {"score_s": best, "score_estimates_per_s": n / best,
+           "score_vs_reference_ratio": median_speed_ratio(rounds, "score", "reference")}
     if n == 1_000_000:
         out["score_1m_s"] = best
     return out

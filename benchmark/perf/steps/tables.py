@@ -5,14 +5,16 @@ from __future__ import annotations
 import itertools
 from pathlib import Path
 
+from scrbench.benchmark.perf.calibration import reference_loop
 from scrbench.benchmark.perf.sizes import BenchSize
 from scrbench.benchmark.perf.steps.base import BenchStep
-from scrbench.benchmark.perf.timing import interleaved_best, timed
+from scrbench.benchmark.perf.timing import interleaved_rounds, median_speed_ratio, timed
 
 
 def bench_tables(size: BenchSize, workdir: Path) -> dict[str, float]:
     """write_tables of every paper table (CSV + wide CSV + LaTeX) from the reference numbers, each
-    repetition into a fresh folder (no file is overwritten in place)."""
+    repetition into a fresh folder (no file is overwritten in place); with its speed against the
+    calibration matmul in the same rounds (what the CI benchmark checks)."""
     from scrbench.benchmark.tables import write_tables
 
     counter = itertools.count()
@@ -20,7 +22,9 @@ def bench_tables(size: BenchSize, workdir: Path) -> dict[str, float]:
     def export() -> float:
         return timed(lambda: write_tables(workdir / f"tables{next(counter)}", None))
 
-    return {"tables_export_s": interleaved_best({"tables": export}, size.repeats)["tables"]}
+    rounds = interleaved_rounds({"tables": export, "reference": reference_loop()}, size.repeats)
+    return {"tables_export_s": min(rounds["tables"]),
+            "tables_vs_reference_ratio": median_speed_ratio(rounds, "tables", "reference")}
 
 
 STEP = BenchStep("tables", bench_tables, "seconds to write every paper table (CSV and LaTeX)", uses_device=False,

@@ -52,8 +52,10 @@ class LazyGroup(click.Group):
     def get_command(self, ctx: click.Context, name: str) -> click.Command | None:
         if name not in COMMANDS:
             return None
+        from scrbench.benchmark.commands.options import with_quiet
+
         module, attr = COMMANDS[name][0].split(":")
-        return getattr(importlib.import_module(f"scrbench.benchmark.commands.{module}"), attr)
+        return with_quiet(getattr(importlib.import_module(f"scrbench.benchmark.commands.{module}"), attr))
 
     def format_commands(self, ctx: click.Context, formatter: click.HelpFormatter) -> None:
         rows = [(name, help_text) for name, (_, help_text) in sorted(COMMANDS.items())]

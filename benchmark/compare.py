@@ -17,7 +17,11 @@ How a figure is judged (``Rule``: a column pattern, which direction is better, a
   would settle it); ``ok`` otherwise;
 - without per-query errors on both sides, the tolerance alone decides (the row says so);
 - times and throughputs (``mapping_s``, ``*_s``, ``*_per_s``): ratio tolerances, judged only where
-  both sides ran on one and the same host (``info``, "not judged: different hosts", otherwise);
+  both sides ran on one and the same host (``info``, "not judged: different hosts", otherwise) *and*
+  the machine ran at the same speed: each run records a calibration at its start (single-thread
+  matmul GFLOP/s, ``perf.calibration``, in ``extra["machine"]``); where both sides have one and they
+  differ by more than ``CALIBRATION_BAND``, the row is ``info``, "not judged: machine state differed
+  (x vs y)" (a run on a loaded machine is not a slower method); the basis says which held;
   within-run ratios (``*_ratio`` of ``scrbench bench``) are judged wherever they ran;
 - a (method, scene) of BASE missing or failed in NEW is a regression (``missing`` / ``failed``), one
   only in NEW is ``added``. Columns without a rule are shown (``info``), not judged.
@@ -38,6 +42,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from scrbench.benchmark.perf.calibration import calibrations_agree
 from scrbench.benchmark.scoring.bootstrap import (
     DEFAULT_LEVEL,
     DEFAULT_RESAMPLES,
@@ -447,6 +452,7 @@ def compare_sides(base: Side, new: Side, rules: list[Rule], *, level: float = DE
             intervals, boot_basis = _bootstrap(eb, en, level, n_resamples, _key_seed(seed, method, scene), same_scene)
         hosts_b, hosts_n = set(gb["host"]), set(gn["host"])
         same_host = len(hosts_b) == 1 and hosts_b == hosts_n
+        calibration = (run_calibration(gb), run_calibration(gn))
         for figure in figures:
             bv, nv = gb[figure].dropna(), gn[figure].dropna()
             if bv.empty or nv.empty:
@@ -459,9 +465,12 @@ def compare_sides(base: Side, new: Side, rules: list[Rule], *, level: float = DE
             elif rule.per_host and not same_host:
                 verdict = "info"
                 basis = f"not judged: different hosts ({', '.join(sorted(hosts_b))} vs {', '.join(sorted(hosts_n))})"
+            elif rule.per_host and calibrations_agree(*calibration) is False:
+                verdict = "info"
+                basis = f"not judged: machine state differed ({_gflops(calibration[0])} vs {_gflops(calibration[1])})"
             else:
                 verdict = judge(b, n, rule, ci if rule.kind != "ratio" else None)
-                basis = _basis(figure, rule, ci, boot_basis, accuracy, hosts_b)
+                basis = _basis(figure, rule, ci, boot_basis, accuracy, hosts_b, calibration)
             seeds = None
             if verdict == "inconclusive" and ci is not None and rule is not None:
                 seeds = seeds_to_settle(b, n, rule, ci, min(len(bv), len(nv)))
@@ -471,10 +480,28 @@ def compare_sides(base: Side, new: Side, rules: list[Rule], *, level: float = DE
     return Comparison(base.label, new.label, df, rules, level, int(n_resamples))
 
 
-def _basis(figure: str, rule: Rule, ci, boot_basis: str, accuracy: set[str], hosts: set[str]) -> str:
+def run_calibration(group: pd.DataFrame) -> float | None:
+    """The median calibration (single-thread matmul GFLOP/s, ``perf.calibration``) the runs of a group
+    recorded at their start in ``extra["machine"]``; None where none did (older runs, baselines)."""
+    if "extra" not in group:
+        return None
+    found = [e.get("machine", {}).get("calibration_gflops") for e in group["extra"] if isinstance(e, dict)]
+    found = [float(v) for v in found if v]
+    return float(np.median(found)) if found else None
+
+
+def _gflops(value: float | None) -> str:
+    return "no calibration" if value is None else f"{value:.0f} GFLOP/s"
+
+
+def _basis(figure: str, rule: Rule, ci, boot_basis: str, accuracy: set[str], hosts: set[str],
+           calibration: tuple[float | None, float | None] = (None, None)) -> str:
     if rule.kind == "ratio":
         if rule.per_host:
-            return f"same host ({next(iter(hosts))})"
+            host = f"same host ({next(iter(hosts))})"
+            if calibrations_agree(*calibration):
+                return f"{host}, calibrations agreed ({_gflops(calibration[0])} vs {_gflops(calibration[1])})"
+            return f"{host}, machine state unknown (no calibration recorded)"
         return "within-run ratio" if figure.endswith("_ratio") else "tolerance"
     if rule.better == "equal":
         return "exact"

@@ -53,10 +53,12 @@ def _peak_rss_mib() -> float | None:
     return max(own, children) * scale
 
 
-def collect(rows: Sequence[dict], suite, wall_s: float, argv: Sequence[str] | None = None) -> dict[str, Any]:
-    """The figures of one ``scrbench run``: what ran (command, suite, profile, seeds, machine), how long
-    the whole command took, its peak memory, and per method and scene the mean over seeds of the
-    medians and the 5cm/5deg recall (with the seed count)."""
+def collect(rows: Sequence[dict], suite, wall_s: float, argv: Sequence[str] | None = None,
+            machine: dict | None = None) -> dict[str, Any]:
+    """The figures of one ``scrbench run``: what ran (command, suite, profile, seeds, machine, and the
+    machine's calibration and load at the start, ``perf.calibration.calibrate``), how long the whole
+    command took, its peak memory, and per method and scene the mean over seeds of the medians and
+    the 5cm/5deg recall (with the seed count)."""
     from scrbench.benchmark.perf.machine import cpu_model
 
     medians: dict[str, dict[str, dict[str, Any]]] = {}
@@ -79,6 +81,8 @@ def collect(rows: Sequence[dict], suite, wall_s: float, argv: Sequence[str] | No
         "recorded_at": time.strftime("%Y-%m-%d %H:%M:%S %z"),
         "host": platform.node(), "cpu": cpu_model(), "cores": affinity_cpus(),
         "load_avg_1min_at_end": load,
+        **({"calibration_gflops": machine.get("calibration_gflops"),
+            "load_avg_1min_at_start": machine.get("load_average")} if machine else {}),
         "jobs": len(rows), "jobs_cached": sum(r.get("status") == "cached" for r in rows),
         "jobs_failed": sum(r.get("status") == "failed" for r in rows),
         "wall_s": float(wall_s), "peak_rss_mib": _peak_rss_mib(),
@@ -121,6 +125,16 @@ def _scene_order(scenes: set[str]) -> list[str]:
     return sorted(scenes, key=lambda s: (0 if "outdoor" in s else 1 if "indoor" in s else 2, s))
 
 
+def _machine_state(figures: dict[str, Any]) -> str:
+    """How fast the machine ran during the recorded run: its calibration (single-thread fp32 matmul
+    GFLOP/s, which ``scrbench run`` prints at its end too, so a slower run can be read against it)
+    and the load; older files have no calibration, and say so."""
+    gflops = figures.get("calibration_gflops")
+    calibration = (f"calibration {gflops:.0f} GFLOP/s single-thread fp32 matmul" if gflops
+                   else "no calibration recorded with this run")
+    return f"{calibration}, load {figures['load_avg_1min_at_end']:.1f} at the end"
+
+
 def render(figures: dict[str, Any]) -> str:
     """The README's block (between ``BLOCK_START`` and ``BLOCK_END``) for ``figures``."""
     medians = figures["medians"]
@@ -132,7 +146,7 @@ def render(figures: dict[str, Any]) -> str:
         f"{len(figures['seeds'])} seed{'s' if len(figures['seeds']) != 1 else ''}) took "
         f"**{_minutes(figures['wall_s'])}** for {fresh} job{'s' if fresh != 1 else ''}"
         + (f" ({figures['jobs_cached']} more cached)" if figures["jobs_cached"] else "")
-        + f" on {figures['cores']} cores ({figures['cpu']}, load {figures['load_avg_1min_at_end']:.1f} at the end)"
+        + f" on {figures['cores']} cores ({figures['cpu']}, {_machine_state(figures)})"
         + (f", peak RSS {figures['peak_rss_mib']:.0f} MiB" if figures.get("peak_rss_mib") else "")
         + f"; scrbench {figures['scrbench_version']}, {figures['recorded_at'][:10]}.",
         "",

@@ -8,6 +8,7 @@ from __future__ import annotations
 import hashlib
 import json
 import os
+import re
 from pathlib import Path
 
 import click
@@ -410,3 +411,59 @@ def test_help_states_the_real_defaults():
     for name, text in stores:
         if "default" in text:
             assert defaults.store_help() in text and ".db" not in text, name
+
+
+# -- the small things a new user met (issue 26, item 8) ---------------------------------------------------------
+
+
+def test_a_synthetic_scenes_options_are_not_split_at_their_commas():
+    spec = "synthetic:outdoor:0:n_mapping=24,n_query=12"
+    assert split_values((spec,)) == (spec,)
+    assert split_values((f"{spec},synthetic:indoor", "ace")) == (spec, "synthetic:indoor", "ace")
+    assert split_values(("synthetic:indoor:1:n_query=8,n_mapping=16,width=64",)) == (
+        "synthetic:indoor:1:n_query=8,n_mapping=16,width=64",)
+    assert split_values(("a,n_query=1",)) == ("a", "n_query=1")  # no options before it: a value of its own
+
+
+def test_run_accepts_a_synthetic_scene_with_two_options(toys, tmp_path, capsys):
+    assert main(["run", "--methods", "nearest-cli", "--scenes",
+                 "synthetic:outdoor:0:n_mapping=4,n_query=2,width=64,height=48", "--store",
+                 str(tmp_path / "s.sqlite"), "--out", str(tmp_path / "o"), "--no-report", "--json", "-q"]) == 0
+    captured = capsys.readouterr()
+    assert [r["status"] for r in json.loads(captured.out)] == ["done"]
+    # the run ends with its wall time, the load it met and the machine's calibration
+    last = captured.err.strip().splitlines()[-1]
+    assert re.fullmatch(r"run: \d+ s; load average [\d.]+ at the start, [\d.]+ at the end; "
+                        r"calibration \d+ GFLOP/s \(single-thread fp32 matmul\)", last), last
+
+
+def test_every_command_takes_quiet_after_its_name(tmp_path, capsys):
+    for name in COMMANDS:
+        command = LazyGroup.get_command(cli, click.Context(cli), name)
+        assert any(p.name == "quiet" and "-q" in p.opts for p in command.params), name
+    assert main(["score", "-q", "--help"]) == 0 and "--quiet" in capsys.readouterr().out
+
+
+def test_runs_shows_a_blank_error_for_a_done_run(tmp_path, capsys):
+    store = tmp_path / "s.sqlite"
+    res = make_results()
+    with ResultStore(store) as db:
+        db.record(make_run(), res, summarize(*res.errors(), res.seconds))
+        db.record(make_run(method="egfs", status="failed", error="RuntimeError: boom"), None, None)
+    assert main(["runs", "--store", str(store)]) == 0
+    out = capsys.readouterr().out
+    assert "RuntimeError: boom" in out and "None" not in out
+
+
+def test_the_public_api_is_listed_by_dir():
+    import scrbench
+
+    listed = dir(scrbench)
+    assert {"Method", "create_method", "register_method", "Estimate", "Model", "available_methods"} <= set(listed)
+
+
+def test_pytest_prints_skip_reasons():
+    import tomllib
+
+    config = tomllib.loads((Path(__file__).resolve().parents[1] / "pyproject.toml").read_text())
+    assert "-rs" in config["tool"]["pytest"]["ini_options"]["addopts"].split()

@@ -39,7 +39,8 @@ FAST = dict(n_resamples=1000)
 
 
 def _fill(path, t_noise=0.05, mapping_s=100.0, model_bytes=4 * 2**20, methods=("ace", "egfs"), suite="demo",
-          failed=(), host="testhost"):
+          failed=(), host="testhost", calibration=None):
+    extra = {} if calibration is None else {"machine": {"calibration_gflops": calibration, "load_average": 1.0}}
     with ResultStore(path) as store:
         for m in methods:
             for i, scene in enumerate(SCENES):
@@ -49,7 +50,7 @@ def _fill(path, t_noise=0.05, mapping_s=100.0, model_bytes=4 * 2**20, methods=("
                 noise = t_noise(m, scene) if callable(t_noise) else t_noise
                 res = make_results(n=60, seed=i, t_noise_m=noise, n_failed=3)
                 store.record(make_run(method=m, scene=scene, suite=suite, mapping_s=mapping_s, host=host,
-                                      model_bytes=model_bytes), res, summarize(*res.errors(), res.seconds))
+                                      model_bytes=model_bytes, extra=extra), res, summarize(*res.errors(), res.seconds))
 
 
 def _record_errors(store, runs, *, method="ace", scene="kitti", suite="demo", host="testhost", first_seed=0):
@@ -292,13 +293,34 @@ def test_time_and_size_are_ratios_on_the_same_host(base, tmp_path, capsys):
     assert main(["compare", str(base), str(slower), "--json"]) == 1
     rows = json.loads(capsys.readouterr().out)["rows"]
     assert {r["figure"] for r in rows if r["verdict"] == "regressed"} == {"mapping_s", "size_mib"}
-    assert {r["basis"] for r in rows if r["figure"] == "mapping_s"} == {"same host (testhost)"}
+    assert {r["basis"] for r in rows if r["figure"] == "mapping_s"} == {
+        "same host (testhost), machine state unknown (no calibration recorded)"}
     assert main(["compare", str(base), str(slower), "--no-timing", "--tol-size-ratio", "1.3"]) == 0
     faster = tmp_path / "faster.sqlite"
     _fill(faster, mapping_s=50.0)
     result = compare_stores(base, faster)
     assert not result.regressed
     assert set(result.rows.loc[result.rows["figure"] == "mapping_s", "verdict"]) == {"improved"}
+
+
+def test_times_are_judged_only_where_the_machine_ran_at_the_same_speed(tmp_path):
+    """The issue's case: two runs on one host meeting different loads. A time is judged only where both
+    sides' calibrations agree within the band; otherwise the row says the machine state differed."""
+    from scrbench.benchmark.perf.calibration import CALIBRATION_BAND
+
+    idle, busy, alike = tmp_path / "idle.sqlite", tmp_path / "busy.sqlite", tmp_path / "alike.sqlite"
+    _fill(idle, mapping_s=100.0, calibration=60.0)
+    _fill(busy, mapping_s=45.0, calibration=60.0 / (CALIBRATION_BAND * 1.5))  # "x0.45 improved" under load
+    _fill(alike, mapping_s=250.0, calibration=60.0 / (CALIBRATION_BAND * 0.9))
+    rows = compare_stores(idle, busy).rows
+    timed = rows[rows["figure"] == "mapping_s"]
+    assert set(timed["verdict"]) == {"info"}
+    assert set(timed["basis"]) == {"not judged: machine state differed (60 GFLOP/s vs 27 GFLOP/s)"}
+    assert set(rows.loc[rows["figure"] == "median_t_cm", "verdict"]) == {"ok"}  # accuracy still judged
+    result = compare_stores(idle, alike)
+    timed = result.rows[result.rows["figure"] == "mapping_s"]
+    assert set(timed["verdict"]) == {"regressed"} and result.regressed
+    assert set(timed["basis"]) == {"same host (testhost), calibrations agreed (60 GFLOP/s vs 44 GFLOP/s)"}
 
 
 def test_times_from_another_host_are_not_judged(base, tmp_path):

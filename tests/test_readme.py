@@ -30,6 +30,13 @@ def test_readme_figures_are_the_recorded_ones():
             assert entry["n_seeds"] >= 1 and entry["median_t_cm"] is not None
 
 
+def test_the_figure_names_the_machines_calibration():
+    figures = load_figures(FIGURES)
+    with_calibration = {**figures, "calibration_gflops": 61.4, "load_avg_1min_at_start": 0.5}
+    assert "calibration 61 GFLOP/s single-thread fp32 matmul, load" in render(with_calibration)
+    assert "no calibration recorded" in render({k: v for k, v in figures.items() if k != "calibration_gflops"})
+
+
 def test_update_rewrites_only_the_block(tmp_path):
     figures = load_figures(FIGURES)
     readme = tmp_path / "README.md"

@@ -25,7 +25,7 @@ from scrbench.benchmark.tables import (
     to_wide,
     write_tables,
 )
-from scrbench.benchmark.tables.latex import PREAMBLE, to_latex
+from scrbench.benchmark.tables.latex import PACKAGES, PREAMBLE, to_latex
 from scrbench.benchmark.tables.reference import REFERENCE_COLUMNS, format_value, round_printed
 
 
@@ -115,7 +115,9 @@ def test_reference_size_and_time_columns(reference_out):
     assert row[("Unnamed: 2_level_0", "Size")] == "9MB"
     assert row[("Unnamed: 3_level_0", "Mapping Time")] == "21 min"
     tex = (reference_out / "cambridge.tex").read_text()
-    assert "$\\sim$800MB" in tex and "\\resizebox{\\textwidth}" in tex and "\\toprule" in tex and "\\bottomrule" in tex
+    assert "$\\sim$800MB" in tex and "\\toprule" in tex and "\\bottomrule" in tex
+    # shrunk only where wider than the text (adjustbox max width), never scaled to it
+    assert "\\begin{adjustbox}{max width=\\textwidth}" in tex and "\\resizebox" not in tex
     assert "\\cline" not in tex and tex.count("\\midrule") == 3  # header rule + 2 between 3 groups
 
 
@@ -411,7 +413,9 @@ def test_tables_command_writes_one_folder_per_suite(tmp_path, capsys):
     out = tmp_path / "out"
     assert main(["tables", "--store", str(db), "--out", str(out), "--table", "prompts,cambridge"]) == 0
     captured = capsys.readouterr()
-    assert captured.out == ""  # written files are messages
+    # the tables themselves on stdout (`scrbench tables > log`); the files written are messages on stderr
+    assert "== demo / cambridge ==" in captured.out and "== demo / prompts ==" in captured.out
+    assert "tau=10" in captured.out and "wrote " not in captured.out
     assert "wrote " in captured.err and "suite external: 1 imported run(s) left out" in captured.err
     assert "suite error_mask: no measured row in prompts, cambridge" in captured.err
     assert sorted(p.name for p in (out / "tables").iterdir()) == ["demo"]
@@ -432,34 +436,65 @@ def test_tables_command_writes_one_folder_per_suite(tmp_path, capsys):
     assert main(["tables", "--store", str(db), "--table", "nosuch"]) == 2
 
 
-def _compile(tex_body: str, workdir) -> subprocess.CompletedProcess:
-    doc = workdir / "doc.tex"
-    doc.write_text("\\documentclass{article}\n" + PREAMBLE + "\\usepackage[margin=1cm,landscape]{geometry}\n"
-                   "\\begin{document}\n" + tex_body + "\n\\end{document}\n")
-    return subprocess.run(["pdflatex", "-interaction=nonstopmode", "-halt-on-error", doc.name], cwd=workdir,
-                          capture_output=True, text=True, timeout=120)
-
-
-@pytest.mark.slow
-@pytest.mark.skipif(shutil.which("pdflatex") is None,
-                    reason="pdflatex not installed (apt-get install texlive-latex-extra)")
-def test_latex_compiles(tmp_path):
-    with ResultStore(tmp_path / "s.sqlite") as store:
+def _paper_store(path):
+    """A store of two suites with every kind of row the tables typeset (markers, imported, spread)."""
+    store = ResultStore(path)
+    for suite in ("demo", "plugin-run"):
         for method in ("ace", "egfs", "quantile-q0.3", "egfs-mask-noconf", "egfs-tau20", "my_plugin&co"):
-            _record(store, method, "synthetic-outdoor")
-            _record(store, method, "synthetic-indoor")
-        _record(store, "ace", "KingsCollege", dataset="cambridge", n_failed=30)
-        _record(store, "ace", "synthetic-indoor", seed=1)
-        _record(store, "egfs", "synthetic-outdoor", family="external", config_hash="imported")
-        written = write_tables(tmp_path / "out", store)
-        # the spread (± and intervals), row markers with their footnote and imported rows typeset too
-        written += write_tables(tmp_path / "spread", store, spread=True, imported=True)
-    assert any("\\pm" in p.read_text() for p in written if p.suffix == ".tex")
-    assert any("\\textsuperscript" in p.read_text() for p in written if p.suffix == ".tex")
-    for tex in [p for p in written if p.suffix == ".tex"]:
-        result = _compile(tex.read_text(), tmp_path)
-        assert result.returncode == 0, f"{tex.name}:\n{result.stdout[-2000:]}"
-        assert (tmp_path / "doc.pdf").stat().st_size > 1000
+            _record(store, method, "synthetic-outdoor", suite=suite)
+            _record(store, method, "synthetic-indoor", suite=suite)
+        _record(store, "ace", "KingsCollege", dataset="cambridge", n_failed=30, suite=suite)
+        _record(store, "ace", "synthetic-indoor", seed=1, suite=suite)
+        _record(store, "egfs", "synthetic-outdoor", family="external", config_hash="imported", suite=suite)
+    return store
+
+
+def _generated_tables(tmp_path) -> list[Path]:
+    """Every .tex the command writes for two suites, plain and with --spread, and the reported-only ones."""
+    from scrbench.benchmark.tables.export import write_store_tables
+
+    out = tmp_path / "tables"
+    with _paper_store(tmp_path / "s.sqlite") as store:
+        written = [p for r in write_store_tables(out, store) for p in r.written]
+        written += [p for r in write_store_tables(out, store, spread=True, imported=True) for p in r.written]
+    written += write_tables(out / "reported", None)
+    return [p for p in written if p.suffix == ".tex"]
+
+
+def test_latex_labels_are_unique_per_suite_and_spread_has_its_own_files(tmp_path):
+    texs = _generated_tables(tmp_path)
+    assert len(texs) == len(set(texs))  # --spread wrote files of its own, nothing was overwritten
+    names = {p.relative_to(tmp_path / "tables").as_posix() for p in texs}
+    assert {"demo/cambridge.tex", "demo/cambridge_spread.tex", "plugin-run/cambridge.tex",
+            "reported/cambridge.tex"} <= names
+    labels = [re.search(r"\\label\{([^}]*)\}", p.read_text()).group(1) for p in texs]
+    assert len(labels) == len(set(labels)), labels
+    assert {"tab:demo-cambridge", "tab:demo-cambridge-spread", "tab:plugin-run-cambridge",
+            "tab:reported-cambridge"} <= set(labels)
+    for tex in texs:  # each file says what it needs, on its first line
+        first = tex.read_text().splitlines()[0]
+        assert first.startswith("%") and f"\\usepackage{{{','.join(PACKAGES)}}}" in first, tex
+    assert "\\pm" in (tmp_path / "tables" / "demo" / "cambridge_spread.tex").read_text()
+    assert "\\pm" not in (tmp_path / "tables" / "demo" / "cambridge.tex").read_text()
+
+
+@pytest.mark.skipif(shutil.which("pdflatex") is None,
+                    reason="pdflatex not installed (Debian: apt-get install texlive-latex-base "
+                           "texlive-latex-recommended texlive-latex-extra)")
+def test_every_generated_table_compiles_in_one_document(tmp_path):
+    """Every table, of two suites, plain and spread, \\input into one article as docs/tables.md says:
+    it compiles, and no label is defined twice."""
+    texs = _generated_tables(tmp_path)
+    assert any("\\textsuperscript" in p.read_text() for p in texs)
+    doc = tmp_path / "doc.tex"
+    body = "\n\\clearpage\n".join(f"\\input{{{p.relative_to(tmp_path).as_posix()}}}" for p in texs)
+    doc.write_text("\\documentclass{article}\n" + PREAMBLE + "\\begin{document}\n" + body + "\n\\end{document}\n")
+    result = subprocess.run(["pdflatex", "-interaction=nonstopmode", "-halt-on-error", doc.name], cwd=tmp_path,
+                            capture_output=True, text=True, timeout=300)
+    assert result.returncode == 0, result.stdout[-3000:]
+    log = (tmp_path / "doc.log").read_text(errors="replace")
+    assert "multiply defined" not in log and "Undefined control sequence" not in log
+    assert (tmp_path / "doc.pdf").stat().st_size > 1000
 
 
 def _doc_table(heading_text: str) -> list[list[str]]:

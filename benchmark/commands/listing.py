@@ -82,6 +82,8 @@ def runs(store: Path, suites: tuple[str, ...], methods: tuple[str, ...], scenes:
                         "recall_5cm_5deg_pct", "mapping_s", "model_bytes", "profile", "backbone", "device",
                         "code_version", "error") if c in table]
     table = table[cols]
+    if "error" in table:  # a done run has no error: a blank cell, not "None"
+        table = table.assign(error=table["error"].fillna("").astype(str))
     if as_json:
         emit_json(json.loads(table.to_json(orient="records")))
     elif table.empty:

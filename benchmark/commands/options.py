@@ -4,6 +4,7 @@ are read when the command runs, not when the module is imported)."""
 
 from __future__ import annotations
 
+import re
 from pathlib import Path
 
 import click
@@ -44,19 +45,29 @@ def existing_store(store: Path | None) -> Path:
 # -- vocabulary shared by every command ---------------------------------------------------------------
 
 
+#: A comma-list part that is one more ``FIELD=VALUE`` of the value before it (a synthetic scene's
+#: options, ``synthetic:outdoor:0:n_mapping=24,n_query=12``), not a value of its own.
+_OPTION_PART = re.compile(r"[A-Za-z_]\w*=[^:/\\]*")
+
+
 def split_values(values: tuple[str, ...] | list[str] | str | None) -> tuple[str, ...]:
     """Repeated flags and comma lists alike: ``("egfs,egfs-dual", "ace")`` -> ``("egfs", "egfs-dual", "ace")``
-    (order kept, duplicates dropped, blanks ignored)."""
+    (order kept, duplicates dropped, blanks ignored). A ``FIELD=VALUE`` part after a value that has
+    options stays with it: ``synthetic:outdoor:0:n_mapping=24,n_query=12,synthetic:indoor`` is two scenes."""
     if values is None:
         return ()
     if isinstance(values, str):
         values = (values,)
     out: list[str] = []
     for value in values:
+        parts: list[str] = []
         for part in str(value).split(","):
             part = part.strip()
-            if part and part not in out:
-                out.append(part)
+            if parts and _OPTION_PART.fullmatch(part) and "=" in parts[-1]:
+                parts[-1] = f"{parts[-1]},{part}"
+            elif part:
+                parts.append(part)
+        out.extend(p for p in parts if p not in out)
     return tuple(out)
 
 
@@ -87,6 +98,14 @@ def _set_quiet(ctx: click.Context, param: click.Parameter, value: bool) -> bool:
 
         set_quiet(True)
     return value
+
+
+def with_quiet(command: click.Command) -> click.Command:
+    """``command`` with ``--quiet/-q`` among its options (added once, where it has none): every
+    command takes it after its name as well as before (``scrbench score -q``, ``scrbench -q score``)."""
+    if not any(p.name == "quiet" for p in command.params):
+        quiet_option()(command)
+    return command
 
 
 def quiet_option() -> click.Option:

@@ -65,12 +65,14 @@ def run_suite(suite_name: str | Path, scenes=(), methods=(), profile=None, seeds
               slurm_time=None, as_json: bool = False, no_report: bool = False, no_cache: bool = False,
               suite_rename: str | None = None, record_figures: Path | None = None) -> list[dict]:
     from scrbench.benchmark.executors import execute
+    from scrbench.benchmark.perf.calibration import calibrate
     from scrbench.benchmark.runner import plan_jobs, stops_suite
     from scrbench.benchmark.store import open_for_writing
     from scrbench.benchmark.suites import load_suite, parse_seeds, with_overrides
     from scrbench.files import ensure_folder
 
     started = time.perf_counter()
+    machine = calibrate()  # the machine's speed and load as the run starts: what its times are read against
     base = load_suite(suite_name)
     chosen = {k: v for k, v in (("backbone", backbone), ("mask_expander", expander)) if v}
     # explicit choices of the user, like the suite's own [profile_overrides]
@@ -111,12 +113,29 @@ def run_suite(suite_name: str | Path, scenes=(), methods=(), profile=None, seeds
         click.echo(json.dumps(rows, indent=None, default=str))
     else:
         _print_rows(rows)
+    wall_s = time.perf_counter() - started
     if record_figures is not None:
         from scrbench.benchmark.figures import collect, write_figures
 
-        path = write_figures(record_figures, collect(rows, suite, time.perf_counter() - started))
+        path = write_figures(record_figures, collect(rows, suite, wall_s, machine=machine))
         click.echo(f"wrote {path}", err=True)
+    click.echo(machine_line(wall_s, machine), err=True)
     return rows
+
+
+def machine_line(wall_s: float, machine: dict) -> str:
+    """The closing line of a run: its wall time, the load it met and the machine's calibration, so a
+    slower run than the README's says why (``run: 412 s; load average 6.1 at the start, 7.9 at the
+    end; calibration 31 GFLOP/s (single-thread fp32 matmul)``)."""
+    from scrbench.benchmark.perf.calibration import load_average
+
+    def load(value: float | None) -> str:
+        return "unknown" if value is None else f"{value:.1f}"
+
+    gflops = machine.get("calibration_gflops")
+    return (f"run: {wall_s:.0f} s; load average {load(machine.get('load_average'))} at the start, "
+            f"{load(load_average())} at the end; calibration "
+            + ("not measured" if gflops is None else f"{gflops:.0f} GFLOP/s (single-thread fp32 matmul)"))
 
 
 def _echo_cache(rows: list[dict], folder: Path) -> None:

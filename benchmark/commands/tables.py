@@ -76,3 +76,20 @@ def tables(store: Path | None, out: Path | None, tables: tuple[str, ...], suites
         emit_json(payload)
     else:
         wrote([p for s in payload["suites"] for p in s["written"]])
+        _print_tables(payload["suites"])
+
+
+def _print_tables(suites: list[dict]) -> None:
+    """The tables themselves on stdout (the command's result; the files written went to stderr): each
+    wide CSV as printed text, under a ``== suite / table ==`` line."""
+    import pandas as pd
+
+    blocks = []
+    for entry in suites:
+        for path in map(Path, entry["written"]):
+            if path.name.endswith("_wide.csv"):
+                table = pd.read_csv(path, keep_default_na=False, dtype=str)
+                title = f"== {entry['suite'] or 'reported'} / {path.name.removesuffix('_wide.csv')} =="
+                blocks.append(f"{title}\n{table.to_string(index=False)}")
+    if blocks:
+        click.echo("\n\n".join(blocks))

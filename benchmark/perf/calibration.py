@@ -6,8 +6,11 @@ Two uses share it, so that both read the same measure:
   judges a time only where both sides' calibrations agree within ``CALIBRATION_BAND``: a time
   measured on a machine running at half speed is not a regression of the method;
 - the benchmarks of ``tests/benchmarks`` express their speed targets as a ratio to
-  ``reference_loop`` run interleaved with the work (``timing.interleaved_rounds``), never as seconds:
-  both loops then meet the same background load.
+  ``reference_loop`` run interleaved with the work (``speed_vs_reference``), never as seconds: both
+  loops then meet the same background load. The ratio is of CPU seconds: at load 15 on 2 cores a
+  50 s render met a 3x slower reference loop but a 16x slower wall clock (a long loop averages the
+  scheduler's share, a short one can fall in a quiet moment); CPU time leaves the share out and keeps
+  what both loops suffer alike (shared caches, a sibling hyperthread).
 
 One thread, because the load of other processes hurts a multi-threaded matmul far more than the
 single-threaded Python work most steps do (every parallel op waits for its slowest thread), and a
@@ -86,6 +89,41 @@ def reference_loop(matmuls: int = 64) -> Callable[[], float]:
             return run()
 
     return timed
+
+
+def cpu_rounds(loops: dict[str, Callable[[], float]], repeats: int,
+               min_seconds: float = 0.0) -> tuple[dict[str, list[float]], dict[str, list[float]]]:
+    """``interleaved_rounds`` of ``loops`` and ``reference_loop`` (as ``"reference"``): (wall seconds,
+    CPU seconds) per loop and round, the warm-up calls left out of the CPU seconds."""
+    cpu: dict[str, list[float]] = {name: [] for name in [*loops, "reference"]}
+
+    def clocked(name: str, fn: Callable[[], float]) -> Callable[[], float]:
+        def run() -> float:
+            start = time.process_time()
+            wall = fn()
+            cpu[name].append(time.process_time() - start)
+            return wall
+        return run
+
+    clocks = {name: clocked(name, fn) for name, fn in {**loops, "reference": reference_loop()}.items()}
+    rounds = interleaved_rounds(clocks, repeats, min_seconds)
+    return rounds, {name: seconds[1:] for name, seconds in cpu.items()}  # the first call warmed up
+
+
+def cpu_speed_ratio(cpu: dict[str, list[float]], fast: str, slow: str = "reference") -> float:
+    """Median over rounds of ``slow`` CPU seconds / ``fast`` CPU seconds (higher: ``fast`` is faster)."""
+    import numpy as np
+
+    return float(np.median(np.asarray(cpu[slow]) / np.maximum(np.asarray(cpu[fast]), 1e-9)))
+
+
+def speed_vs_reference(work: Callable[[], float], repeats: int,
+                       min_seconds: float = 0.0) -> tuple[dict[str, list[float]], float]:
+    """``work`` (a loop returning its wall seconds) interleaved with ``reference_loop``: (the rounds'
+    wall seconds per loop, the median over rounds of reference CPU seconds / work CPU seconds).
+    Higher is faster: "the work runs as fast as this many reference loops"."""
+    rounds, cpu = cpu_rounds({"work": work}, repeats, min_seconds)
+    return rounds, cpu_speed_ratio(cpu, "work")
 
 
 def load_average() -> float | None:

@@ -1,7 +1,8 @@
 """Writing the tables: per table ``<table>.csv`` (long, numbers as printed, with the spread and the
 provenance of every measured number), ``<table>_wide.csv`` (as printed) and ``<table>.tex``
-(booktabs LaTeX). Its own module so that building (``build``) and typesetting (``latex``) never
-import each other.
+(booktabs LaTeX, label ``tab:<suite>-<table>``); with the spread printed, ``<table>_spread_wide.csv``
+and ``<table>_spread.tex`` instead (label ``...-spread``), so the two forms never replace each
+other. Its own module so that building (``build``) and typesetting (``latex``) never import each other.
 
 ``write_store_tables`` writes one folder per suite (``<out>/<suite>/``): a table mixes no suites, so
 no suite's profile, seeds or scenes leak into another's numbers.
@@ -14,7 +15,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from scrbench.benchmark.tables.build import IMPORTED_FAMILY, build_table, long_to_csv_frame, measured_rows, to_wide
-from scrbench.benchmark.tables.latex import to_latex
+from scrbench.benchmark.tables.latex import table_label, to_latex
 from scrbench.benchmark.tables.reference import TABLES, table_name
 from scrbench.errors import ScrbenchError
 from scrbench.files import atomic_write_text, ensure_folder
@@ -38,10 +39,18 @@ def write_tables(
     """Write ``<table>.csv`` (long, numbers as printed), ``<table>_wide.csv`` (as printed) and
     ``<table>.tex`` for each table; returns the paths written. ``measured_only_tables`` skips the
     tables without a measured row; ``spread`` prints ``± std`` (or the interval) in the wide and LaTeX
-    forms (the long CSV always has the spread columns). Each file is written atomically: a full disk
-    leaves the previous file (or none), never an empty or truncated table."""
+    forms (the long CSV always has the spread columns), into files of their own (``<table>_spread*``).
+    Each file is written atomically: a full disk leaves the previous file (or none), never an empty or
+    truncated table. LaTeX labels name the suite (``tab:<suite>-<table>``): the one shown name of
+    ``suites``, ``reported`` without a store."""
+    from scrbench.benchmark.suites import shown_suite_name
+
     out = Path(out_dir)
     written: list[Path] = []
+    shown = {shown_suite_name(s) for s in suites or ()}
+    suite = REPORTED_FOLDER if store is None else (next(iter(shown)) if len(shown) == 1 else None)
+    variant = "spread" if spread else ""
+    stem = "_spread" if spread else ""
     for name in [table_name(t) for t in (tables or list(TABLES))]:
         df = build_table(name, store, suites=suites, include_reference=include_reference,
                          reference_dir=reference_dir, imported=imported)
@@ -51,10 +60,10 @@ def write_tables(
         long_path = out / f"{name}.csv"
         atomic_write_text(long_path, long_to_csv_frame(df).to_csv(index=False))
         wide = to_wide(df, name, spread=spread)
-        wide_path = out / f"{name}_wide.csv"
+        wide_path = out / f"{name}{stem}_wide.csv"
         atomic_write_text(wide_path, wide.cells.to_csv())
-        tex_path = out / f"{name}.tex"
-        atomic_write_text(tex_path, to_latex(wide))
+        tex_path = out / f"{name}{stem}.tex"
+        atomic_write_text(tex_path, to_latex(wide, label=table_label(name, suite, variant)))
         written += [long_path, wide_path, tex_path]
     return written
 

@@ -5,7 +5,10 @@ per dataset block (``\\multicolumn``) over its scenes, Size and Mapping Time col
 has them, best numbers in bold and second best underlined, missing cells as ``-``. Measured rows add
 a Seeds column, and a marker (a superscript letter) on every row made otherwise than the paper's
 rows (backbone, expander, pose solver, profile), explained in a footnote under the table.
-Needs ``\\usepackage{booktabs,multirow,graphicx}`` in the document (``PREAMBLE``).
+Needs ``\\usepackage{booktabs,multirow,adjustbox}`` in the document (``PREAMBLE``; each file's first
+line says so). A table wider than the text is scaled down to the text width by ``adjustbox``'s
+``max width`` (never a small table up, unlike ``\\resizebox{\\textwidth}``, nor below its need);
+labels are ``tab:<suite>-<table>``, so the tables of two suites can sit in one document.
 """
 
 from __future__ import annotations
@@ -19,7 +22,9 @@ import pandas as pd
 from scrbench.benchmark.provenance import PAPER_PROVENANCE, describe
 from scrbench.benchmark.tables.build import IMPORTED, WideTable
 
-PREAMBLE = "\\usepackage{booktabs}\n\\usepackage{multirow}\n\\usepackage{graphicx}\n"
+#: The LaTeX packages every generated table needs (the first line of each .tex names them too).
+PACKAGES = ("booktabs", "multirow", "adjustbox")
+PREAMBLE = "".join(f"\\usepackage{{{p}}}\n" for p in PACKAGES)
 _LATEX_SPECIAL = {
     "\\": r"\textbackslash{}", "&": r"\&", "%": r"\%", "$": r"\$", "#": r"\#", "_": r"\_",
     "{": r"\{", "}": r"\}", "~": r"$\sim$", "^": r"\textasciicircum{}", "±": r"$\pm$",
@@ -73,10 +78,21 @@ def _caption(wide: WideTable) -> str:
     return text
 
 
+def table_label(table: str, suite: str | None = None, variant: str = "") -> str:
+    """``tab:<suite>-<table>[-<variant>]`` (``tab:<table>`` without a suite): unique per suite and
+    per variant (``spread``), so two suites' tables can be included in one document."""
+    from scrbench.names import path_component
+
+    parts = [path_component(suite)] if suite else []
+    parts += [table.replace("_", "-")] + ([variant] if variant else [])
+    return "tab:" + "-".join(parts)
+
+
 def to_latex(wide: WideTable, caption: str | None = None, label: str | None = None,
              fit_width: bool = True) -> str:
-    """The table environment; ``fit_width`` scales the tabular to the text width (``\\resizebox``,
-    package graphicx), as wide tables with measured scenes need."""
+    """The table environment; ``fit_width`` lets a tabular wider than the text shrink to the text width
+    (``adjustbox``'s ``max width``: a table that fits keeps its size, as wide tables with measured
+    scenes need)."""
     spec = wide.spec
     cells = wide.cells.copy()
     markers, notes = row_notes(wide)
@@ -97,17 +113,17 @@ def to_latex(wide: WideTable, caption: str | None = None, label: str | None = No
         multicol_align="c",
         clines="skip-last;data",
         caption=caption_text,
-        label=label or f"tab:{spec.name.replace('_', '-')}",
+        label=label or table_label(spec.name),
         position_float="centering",
         environment="table",
     )
     # booktabs has its own rule between groups; no rule right above the bottom one
     text = re.sub(r"\\cline\{[0-9-]+\}\n\\bottomrule", r"\\bottomrule", text)
     text = re.sub(r"\\cline\{[0-9-]+\}", r"\\midrule", text)
-    text = f"% scrbench table {spec.name}; needs \\usepackage{{booktabs,multirow,graphicx}}\n" + text
+    text = f"% scrbench table {spec.name}; needs \\usepackage{{{','.join(PACKAGES)}}}\n" + text
     if fit_width:
-        text = text.replace("\\begin{tabular}", "\\resizebox{\\textwidth}{!}{%\n\\begin{tabular}", 1)
-        text = text.replace("\\end{tabular}", "\\end{tabular}}", 1)
+        text = text.replace("\\begin{tabular}", "\\begin{adjustbox}{max width=\\textwidth}\n\\begin{tabular}", 1)
+        text = text.replace("\\end{tabular}", "\\end{tabular}\n\\end{adjustbox}", 1)
     if notes:
         paper = describe(PAPER_PROVENANCE, tuple(PAPER_PROVENANCE))
         lines = [f"\\textsuperscript{{{letter}}} {escape(note)}" for letter, note in notes.items()]

@@ -36,6 +36,11 @@ __all__ = ["DataError", "Estimate", "Method", "Model", "ScrbenchError", "__versi
            "create_method", "register_method"]
 
 
+def __dir__() -> list[str]:
+    """The public API is listed before it is imported (``dir(scrbench)`` shows ``Method``)."""
+    return sorted(set(globals()) | set(__all__))
+
+
 def __getattr__(name: str) -> Any:
     if name in _LAZY:
         value = getattr(import_module(_LAZY[name]), name)

@@ -1,6 +1,8 @@
 """Cost of EGFS's mask step, against the training it interleaves with (``cpu`` profile).
 
-- segments expansion of one 320 x 240 synthetic image, segmentation not cached: target well under 1 s.
+- segments expansion of one 320 x 240 synthetic image, segmentation not cached: target well under 1 s,
+  checked as a speed floor against the calibration matmul (``SEGMENTS_FLOOR``: CPU seconds, interleaved;
+  no seconds are asserted, CI runs on a busy machine).
 - mask generation for every mapping image of the synthetic outdoor scene (error maps under the GT
   pose, segments expansion, confidence refinement) vs one round (``egfs_round_epochs`` epochs) of
   training on the full buffer: target <= 25 %. Both are measured in the same run, on the same
@@ -19,6 +21,8 @@ import numpy as np
 import pytest
 import torch
 
+from scrbench.benchmark.perf.calibration import speed_vs_reference
+from scrbench.benchmark.perf.timing import timed
 from scrbench.datasets.images import load_rgb
 from scrbench.methods.common.buffer import fill_buffer
 from scrbench.methods.common.images import load_frame_image
@@ -31,6 +35,9 @@ from scrbench.methods.profiles import get_profile
 
 pytestmark = pytest.mark.benchmark
 CPU = get_profile("cpu")
+#: Segments expansion at least this fast against the calibration matmul (reference CPU s / expansion CPU s):
+#: about half the lowest ratio measured idle and beside two CPU-bound processes (docs/performance.md).
+SEGMENTS_FLOOR = 0.5
 
 
 @pytest.fixture(scope="module")
@@ -57,8 +64,11 @@ def test_segments_expansion_per_image(benchmark, outdoor):
 
     mask = benchmark.pedantic(expand, rounds=5, iterations=1, warmup_rounds=1)
     assert mask.shape == image.shape[:2] and mask.any()
-    print(f"\nsegments expansion at {image.shape[1]}x{image.shape[0]}: mean {benchmark.stats['mean'] * 1e3:.0f} ms")
-    assert benchmark.stats["mean"] < 1.0
+    _, vs_reference = speed_vs_reference(lambda: timed(expand), 5)
+    benchmark.extra_info["segments_vs_reference_ratio"] = vs_reference
+    print(f"\nsegments expansion at {image.shape[1]}x{image.shape[0]}: mean {benchmark.stats['mean'] * 1e3:.0f} ms, "
+          f"{vs_reference:.2f} x the calibration loop's speed (floor {SEGMENTS_FLOOR})")
+    assert vs_reference >= SEGMENTS_FLOOR
 
 
 @pytest.mark.slow  # a full cpu-profile round of training: minutes; `tox -e bench-full` runs it

@@ -1,5 +1,6 @@
 """The hot paths of ``scrbench.benchmark.perf`` (what ``scrbench bench`` prints), as pytest-benchmark
-tests with the performance targets asserted on within-run ratios. Each test runs one registered
+tests with the performance targets asserted on within-run ratios (no seconds: a seconds target is
+checked through the step's ratio to the calibration matmul, ``REFERENCE_FLOORS``). Each test runs one registered
 step the way ``run_all`` runs it. Quick size by default, ``--bench-full`` for the full one. Run:
 ``pytest -m benchmark --benchmark-enable tests/benchmarks/test_bench_perf.py -s``
 (``SCRBENCH_BENCH_THREADS=1`` for one torch thread: much faster on a machine loaded by others).
@@ -43,10 +44,21 @@ def _measure(benchmark, step: str, size: BenchSize, workdir=None, figures=None) 
     return figures
 
 
+#: Speed floors against the calibration matmul (``perf.calibration.speed_vs_reference``: reference CPU
+#: seconds / the step's CPU seconds, interleaved), standing in for the seconds targets, which CI does not
+#: assert (a busy machine fails them). Each is about half the lowest ratio measured idle and beside two
+#: CPU-bound processes (docs/performance.md), so only a real slowdown of the code trips it.
+REFERENCE_FLOORS = {"score_vs_reference_ratio": 0.1, "tables_vs_reference_ratio": 0.05,
+                    "mask_vs_reference_ratio": 0.05}
+
+
 def _targets_met(figures: dict[str, float]) -> None:
-    """Every target whose figure this step measured is met."""
+    """Every target whose figure this step measured is met; a seconds target (``*_s``) is printed by
+    ``scrbench bench`` but not asserted here: its reference ratio is (``REFERENCE_FLOORS``)."""
     missed = [(t.figure, figures[t.figure], t.op, t.value) for t in active_targets()
-              if t.figure in figures and not t.met(figures)]
+              if t.figure in figures and not t.figure.endswith("_s") and not t.met(figures)]
+    missed += [(k, figures[k], ">=", floor) for k, floor in REFERENCE_FLOORS.items()
+               if k in figures and figures[k] < floor]
     assert not missed, missed
 
 
@@ -81,7 +93,8 @@ def test_trainer_vs_bare(benchmark, size, peaks):
 
 def test_mask_generation(benchmark, size, tmp_path):
     figures = _measure(benchmark, "masks", size, tmp_path)
-    assert figures["mask_image_s"] < 2.0
+    assert "mask_vs_reference_ratio" in figures and figures["mask_image_s"] > 0
+    _targets_met(figures)
 
 
 def test_pose_solver(benchmark, size):
@@ -101,13 +114,14 @@ def test_pose_solver(benchmark, size):
 
 def test_scoring_1m(benchmark, size):
     figures = _measure(benchmark, "scoring", size)
-    assert "score_1m_s" in figures
+    assert "score_1m_s" in figures and "score_vs_reference_ratio" in figures
     _targets_met(figures)
 
 
 def test_table_export(benchmark, size, tmp_path):
     figures = _measure(benchmark, "tables", size, tmp_path)
-    assert figures["tables_export_s"] < 10
+    assert "tables_vs_reference_ratio" in figures
+    _targets_met(figures)
 
 
 def test_memory(benchmark, size, tmp_path):

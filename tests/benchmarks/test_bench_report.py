@@ -4,8 +4,8 @@ with two seeds, EGFS mask records, a failed job, bench figures) renders from scr
 of about 3 s CPU), and a second render into the same folder reuses every figure and takes at most half
 the time of a fresh one.
 
-No seconds are asserted (CI runs on a busy machine): both targets are ratios of loops measured in this
-process, interleaved (``perf.timing.interleaved_rounds``), so both sides meet the same load. The bands
+No seconds are asserted (CI runs on a busy machine): both targets are ratios of the CPU seconds of loops
+measured in this process, interleaved (``perf.calibration.cpu_rounds``), so both sides meet the same load. The bands
 are in docs/performance.md (measured idle and beside two CPU-bound processes).
 """
 
@@ -17,8 +17,8 @@ import shutil
 import pytest
 from helpers.report import build_report_store
 
-from scrbench.benchmark.perf.calibration import reference_loop
-from scrbench.benchmark.perf.timing import interleaved_rounds, median_speed_ratio, timed
+from scrbench.benchmark.perf.calibration import cpu_rounds, cpu_speed_ratio
+from scrbench.benchmark.perf.timing import timed
 from scrbench.benchmark.report import write_html_report
 
 #: A fresh render at most this many calibration-matmul loops (measured 20-40 idle and loaded: the band).
@@ -45,12 +45,11 @@ def test_fresh_render_and_rerender(benchmark, store, tmp_path):
         shutil.rmtree(out)
         return seconds
 
-    loops = {"fresh": fresh, "rerender": lambda: timed(lambda: write_html_report(store, reused)),
-             "reference": reference_loop()}
-    rounds = benchmark.pedantic(interleaved_rounds, args=(loops, 3), rounds=1, iterations=1)
+    loops = {"fresh": fresh, "rerender": lambda: timed(lambda: write_html_report(store, reused))}
+    rounds, cpu = benchmark.pedantic(cpu_rounds, args=(loops, 3), rounds=1, iterations=1)
     assert {p: p.stat().st_mtime_ns for p in (reused / "figures").iterdir()} == drawn  # nothing redrawn
-    fresh_units = 1 / median_speed_ratio(rounds, "fresh", "reference")
-    rerender_fraction = 1 / median_speed_ratio(rounds, "rerender", "fresh")
+    fresh_units = 1 / cpu_speed_ratio(cpu, "fresh")
+    rerender_fraction = 1 / cpu_speed_ratio(cpu, "rerender", "fresh")
     benchmark.extra_info.update(fresh_vs_reference=fresh_units, rerender_fraction=rerender_fraction,
                                 fresh_s=min(rounds["fresh"]), rerender_s=min(rounds["rerender"]))
     print(f"\nreport of a demo-sized store: fresh {min(rounds['fresh']):.2f} s = {fresh_units:.1f} x the "

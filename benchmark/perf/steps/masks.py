@@ -7,10 +7,9 @@ import time
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from scrbench.benchmark.perf.calibration import reference_loop
+from scrbench.benchmark.perf.calibration import speed_vs_reference
 from scrbench.benchmark.perf.fixtures import planar_scene
 from scrbench.benchmark.perf.steps.base import BenchStep
-from scrbench.benchmark.perf.timing import interleaved_rounds, median_speed_ratio
 
 if TYPE_CHECKING:
     import torch
@@ -23,7 +22,7 @@ def bench_masks(size: BenchSize, device: torch.device, workdir: Path) -> dict[st
     lowest-error cells, confidence refinement), the segmentation cache cleared before each image
     (a first sight, the cost of round 1). Untrained head: the cost does not depend on its weights.
     ``mask_vs_reference_ratio``: the calibration matmul's seconds per image's mask step, both in the
-    same interleaved rounds (what the CI benchmark checks instead of seconds)."""
+    same interleaved rounds, in CPU seconds (what the CI benchmark checks instead of seconds)."""
     from scrbench.methods.common.images import load_frame_image
     from scrbench.methods.egfs import create_egfs
     from scrbench.methods.profiles import get_profile
@@ -55,10 +54,10 @@ def bench_masks(size: BenchSize, device: torch.device, workdir: Path) -> dict[st
             best_total, best_parts = total, dict(timings)
         return total
 
-    rounds = interleaved_rounds({"masks": keep_best, "reference": reference_loop()}, size.repeats)
+    _, vs_reference = speed_vs_reference(keep_best, size.repeats)
     n = len(frames)
     return {"mask_image_s": best_total / n, "mask_images_per_s": n / best_total,
-            "mask_vs_reference_ratio": median_speed_ratio(rounds, "masks", "reference") * n,
+            "mask_vs_reference_ratio": vs_reference * n,
             **{f"mask_{k}_s": v / n for k, v in best_parts.items()}}
 
 

@@ -6,11 +6,10 @@ import time
 
 import numpy as np
 
-from scrbench.benchmark.perf.calibration import reference_loop
+from scrbench.benchmark.perf.calibration import speed_vs_reference
 from scrbench.benchmark.perf.fixtures import synthetic_estimates
 from scrbench.benchmark.perf.sizes import BenchSize
 from scrbench.benchmark.perf.steps.base import BenchStep
-from scrbench.benchmark.perf.timing import interleaved_rounds, median_speed_ratio
 
 
 def bench_scoring(size: BenchSize) -> dict[str, float]:
@@ -32,11 +31,10 @@ def bench_scoring(size: BenchSize) -> dict[str, float]:
             raise RuntimeError("scoring lost estimates")
         return elapsed
 
-    rounds = interleaved_rounds({"score": score, "reference": reference_loop()}, size.repeats)
-    best = min(rounds["score"])
+    rounds, vs_reference = speed_vs_reference(score, size.repeats)
+    best = min(rounds["work"])
     # the CI benchmark's measure: speed against the calibration matmul in the same rounds, not seconds
-    out = {"score_s": best, "score_estimates_per_s": n / best,
-           "score_vs_reference_ratio": median_speed_ratio(rounds, "score", "reference")}
+    out = {"score_s": best, "score_estimates_per_s": n / best, "score_vs_reference_ratio": vs_reference}
     if n == 1_000_000:
         out["score_1m_s"] = best
     return out

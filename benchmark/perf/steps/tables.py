@@ -5,10 +5,10 @@ from __future__ import annotations
 import itertools
 from pathlib import Path
 
-from scrbench.benchmark.perf.calibration import reference_loop
+from scrbench.benchmark.perf.calibration import speed_vs_reference
 from scrbench.benchmark.perf.sizes import BenchSize
 from scrbench.benchmark.perf.steps.base import BenchStep
-from scrbench.benchmark.perf.timing import interleaved_rounds, median_speed_ratio, timed
+from scrbench.benchmark.perf.timing import timed
 
 
 def bench_tables(size: BenchSize, workdir: Path) -> dict[str, float]:
@@ -22,9 +22,8 @@ def bench_tables(size: BenchSize, workdir: Path) -> dict[str, float]:
     def export() -> float:
         return timed(lambda: write_tables(workdir / f"tables{next(counter)}", None))
 
-    rounds = interleaved_rounds({"tables": export, "reference": reference_loop()}, size.repeats)
-    return {"tables_export_s": min(rounds["tables"]),
-            "tables_vs_reference_ratio": median_speed_ratio(rounds, "tables", "reference")}
+    rounds, vs_reference = speed_vs_reference(export, size.repeats)
+    return {"tables_export_s": min(rounds["work"]), "tables_vs_reference_ratio": vs_reference}
 
 
 STEP = BenchStep("tables", bench_tables, "seconds to write every paper table (CSV and LaTeX)", uses_device=False,

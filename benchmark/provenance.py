@@ -113,3 +113,42 @@ def describe(provenance: Mapping[str, Any], fields: Sequence[str] = PROVENANCE_F
     """``backbone xfeat, expander segments, pose solver opencv, profile quick, device cpu``."""
     return ", ".join(f"{field.replace('_', ' ')} {provenance[field]}" for field in fields
                      if str(provenance.get(field, NONE)) != NONE)
+
+
+def _recorded_profile(config: Any) -> dict[str, Any] | None:
+    """The profile values a run recorded (the first dict under a ``profile`` key, outermost first)."""
+    frontier = [config] if isinstance(config, dict) else []
+    while frontier:
+        for d in frontier:
+            if isinstance(d.get("profile"), dict):
+                return d["profile"]
+        frontier = [v for d in frontier for v in d.values() if isinstance(v, dict)]
+    return None
+
+
+def profile_changes(run: Mapping[str, Any]) -> dict[str, Any]:
+    """The fields whose recorded value differs from the run's named profile (``epochs``: 40 where
+    ``quick`` has 20), for a suite's ``[profile_overrides]``, a command-line choice or a plugin's own
+    setting alike; empty where nothing differs or the run recorded no profile values. The report
+    states them on every row, so two rows under one profile name never pass for one setting."""
+    from scrbench.errors import ScrbenchError
+    from scrbench.methods.profiles import CUSTOM_SUFFIX, get_profile
+
+    recorded = _recorded_profile(run.get("config"))
+    name = str(run.get("profile") or "").removesuffix(CUSTOM_SUFFIX)
+    if recorded is None or not name:
+        return {}
+    try:
+        base = get_profile(name)
+    except ScrbenchError:  # a profile this installation does not know: nothing to compare with
+        return {}
+
+    def same(a: Any, b: Any) -> bool:
+        return list(a) == list(b) if isinstance(a, (list, tuple)) and isinstance(b, (list, tuple)) else a == b
+
+    return {k: v for k, v in recorded.items() if hasattr(base, k) and not same(getattr(base, k), v)}
+
+
+def describe_changes(changes: Mapping[str, Any]) -> str:
+    """``epochs 40, head_width 256`` (empty when nothing differs)."""
+    return ", ".join(f"{k} {v}" for k, v in sorted(changes.items()))

@@ -30,6 +30,7 @@ from typing import Any
 from scrbench.benchmark.faults import degradation, fault_point
 from scrbench.benchmark.harness import EXTRA_KEY as HARNESS_KEY
 from scrbench.benchmark.harness import harness_info
+from scrbench.benchmark.perf.calibration import calibrate, load_average
 from scrbench.benchmark.scenes import resolve_scene
 from scrbench.benchmark.suites import Suite
 from scrbench.datasets.scene import stack_poses
@@ -241,6 +242,9 @@ def _run_job(job: Job, phase: PhaseCallback | None = None) -> dict[str, Any]:
     workdir = model_dir(job, config_hash, fingerprint)
     results = summary = None
     mapping_s = model_bytes = None
+    # the machine's speed and load as the job starts (before seeding: its matmul draws random numbers),
+    # what compare reads its times against (benchmark/perf/calibration.py)
+    machine = calibrate()
     try:
         phase("load")
         scene = load_scene(job.scene_path)
@@ -279,6 +283,7 @@ def _run_job(job: Job, phase: PhaseCallback | None = None) -> dict[str, Any]:
         record["extra"] = {"traceback": traceback.format_exc(limit=20), HARNESS_KEY: harness_info()}
         results = summary = None
     record.update(finished_at=time.time(), mapping_s=mapping_s, model_bytes=model_bytes)
+    record["extra"]["machine"] = {**machine, "load_average_end": load_average()}
     phase("record")
     try:
         with ResultStore(job.store) as store:

@@ -435,6 +435,9 @@ def test_run_accepts_a_synthetic_scene_with_two_options(toys, tmp_path, capsys):
     last = captured.err.strip().splitlines()[-1]
     assert re.fullmatch(r"run: \d+ s; load average [\d.]+ at the start, [\d.]+ at the end; "
                         r"calibration \d+ GFLOP/s \(single-thread fp32 matmul\)", last), last
+    with ResultStore(tmp_path / "s.sqlite") as db:  # and every run records the machine's state in its extra
+        machine = db.runs().iloc[0]["extra"]["machine"]
+    assert machine["calibration_gflops"] > 0 and {"load_average", "load_average_end"} <= set(machine)
 
 
 def test_every_command_takes_quiet_after_its_name(tmp_path, capsys):

@@ -312,3 +312,78 @@ def test_run_writes_the_html_report_at_the_end(nearest_pose, tmp_path, capsys):
     page = Page(runs[0])
     thumbs = [i for i in page.images if i["src"].startswith("thumbs/")]
     assert len(thumbs) == 4 and all((out / "report" / i["src"]).is_file() for i in thumbs)  # the real query images
+
+
+# -- one suite per section, what differs from the profile, consistent decimals (issue 26, items 4-5) ----------
+
+
+def _two_suite_store(root: Path) -> Path:
+    """The demo's ace and egfs on two scenes, and a plugin-style suite whose ace ran 40 epochs (the quick
+    profile has 20): the case where the report used to show both suites' rows side by side."""
+    from scrbench.methods.profiles import get_profile
+
+    quick = get_profile("quick")
+    store_path = root / "s.sqlite"
+    with ResultStore(store_path) as store:
+        for suite, profile, epochs in (("demo", "quick", quick.epochs), ("mine", "quick+custom", 40)):
+            for method in ("ace", "egfs"):
+                for scene in ("synthetic-outdoor", "synthetic-indoor"):
+                    res = make_results(n=20, seed=len(suite + method + scene))
+                    values = {"epochs": epochs, "head_width": quick.head_width}
+                    config = {"name": method, "family": method, "config": {"profile": values}}
+                    store.record(make_run(method=method, scene=scene, suite=suite, profile=profile, config=config),
+                                 res, summarize(*res.errors(), res.seconds))
+    return store_path
+
+
+def test_table_and_scene_pages_have_one_section_per_suite_and_say_what_differs(tmp_path):
+    site = write_html_report(_two_suite_store(tmp_path), tmp_path / "site").parent
+    table = (site / "table-cambridge.html").read_text()
+    assert "<h2>Suite demo</h2>" in table and "<h2>Suite mine</h2>" in table
+    demo_part, mine_part = table.split("<h2>Suite mine</h2>")
+    assert "epochs 40" in mine_part and "epochs" not in demo_part.split("<h2>Suite demo</h2>")[1]
+    scene = (site / "scene-synthetic-indoor.html").read_text()
+    sections = re.findall(r'<section class="suite" id="(suite-[^"]+)"', scene)
+    assert sections == ["suite-demo", "suite-mine"]
+    mine = scene[scene.index('id="suite-mine"'):]
+    assert "not the profile&#39;s: epochs 40" in mine and "profile quick+custom" in mine
+    # each section's table holds its own suite's runs: two methods each, not four
+    assert scene.count('<th scope="row">') >= 4 and mine.count("seed 0</a>") == 2
+    # key figures first: the medians and the 5cm/5deg recall before seeds, size and times
+    header = re.search(r"<thead><tr>(.*?)</tr></thead>", scene, re.S).group(1)
+    columns = re.findall(r'<th scope="col">([^<]*)</th>', header)
+    assert columns[:4] == ["method", "median t (cm)", "median r (°)", "5cm/5deg (%)"], columns
+    index = (site / "index.html").read_text()
+    runs_header = index[index.index('id="runs"'):]
+    columns = re.findall(r'<th scope="col">([^<]*)</th>', runs_header[:runs_header.index("</thead>")])
+    assert columns.index("median t (cm)") < columns.index("status") and columns.index("5cm/5° (%)") == 7
+
+
+def test_profile_changes_are_read_from_a_real_methods_record():
+    """The recorded configuration of a method made with an overridden profile names what changed."""
+    from scrbench.benchmark.provenance import profile_changes
+    from scrbench.methods.profiles import get_profile
+    from scrbench.methods.registry import create_method
+
+    profile = get_profile("quick").override(epochs=40)
+    config = create_method("ace", profile=profile).describe()
+    assert profile_changes({"config": config, "profile": profile.name}) == {"epochs": 40}
+    plain = create_method("ace", profile=get_profile("quick")).describe()
+    assert profile_changes({"config": plain, "profile": "quick"}) == {}
+
+
+def test_numbers_keep_their_decimals(tmp_path):
+    """A recall of 15.0 reads 15.0 on a run page, as in the tables, not 15."""
+    from scrbench.benchmark.report.site import _figure
+
+    assert _figure(15.0, "recall_5cm_5deg_pct") == "15.0" and _figure(15.0, "localized_pct") == "15.0"
+    assert _figure(12.345, "median_t_cm") == "12" and _figure(0.25, "median_r_deg") == "0.3"
+    assert _figure(2.0, "mapping_s") == "2"
+    store = build_report_store(tmp_path, methods=("ace",), scenes=("synthetic-outdoor",), n_queries=20,
+                               two_seeds=(), failed=False, bench=False)
+    site = write_html_report(store, tmp_path / "site").parent
+    with ResultStore(store) as db:
+        run = db.latest_runs(scored=True).iloc[0]
+    page = (site / f"run-{int(run['run_id'])}.html").read_text()
+    recall = re.search(r'<th scope="row">recall_5cm_5deg_pct</th><td class="num">([^<]+)</td>', page).group(1)
+    assert recall == f"{run['recall_5cm_5deg_pct']:.1f}"

@@ -178,7 +178,7 @@ def test_measured_rows_only_toggle(driver, site):
     _open(driver, site / "table-cambridge.html")
     reported = "return Array.from(document.querySelectorAll('tbody.reported tr')).filter(r => r.offsetParent).length;"
     assert driver.execute_script(reported) > 10
-    driver.find_element("css selector", "input[data-toggle='paper-cambridge']").click()
+    driver.find_element("css selector", "input[data-toggle='paper-cambridge-1']").click()
     assert driver.execute_script(reported) == 0
     assert driver.execute_script("return document.querySelectorAll('tbody.measured tr').length;") > 4
 
@@ -234,3 +234,48 @@ def test_screenshots_of_the_main_pages(driver, site, tmp_path_factory):
         Path(keep).mkdir(parents=True, exist_ok=True)
         for png in written:
             shutil.copyfile(png, Path(keep) / png.name)
+
+
+#: Headers that hold a page's key figures: a median and the 5cm/5deg recall of every method table.
+KEY_HEADERS = ("median t (cm)", "median r (°)", "5cm/5deg (%)", "5cm/5° (%)")
+
+
+def test_key_columns_are_visible_at_1280x800_without_scrolling_the_page(driver, site):
+    """At 1280 x 800 no page scrolls sideways (a wide table scrolls inside its box, its row names
+    sticky), and on the overview and every scene page the median and 5cm/5deg columns of each method
+    table lie inside the window as the page opens; paper tables fit or scroll within their box."""
+    driver.set_window_size(1280, 800)
+    try:
+        width = driver.execute_script("return window.innerWidth;")
+        pages = ["index.html", *sorted(p.name for p in site.glob("scene-*.html")),
+                 *sorted(p.name for p in site.glob("table-*.html"))]
+        for name in pages:
+            _open(driver, site / name)
+            page_width = driver.execute_script("return document.documentElement.scrollWidth;")
+            assert page_width <= width, f"{name}: the page is {page_width} px wide at a {width} px window"
+            boxes = driver.execute_script(
+                "return Array.from(document.querySelectorAll('table')).map(t => [t.id, "
+                "t.parentElement.classList.contains('scroll')]);")
+            assert all(in_box for _, in_box in boxes), f"{name}: a table outside a scrolling box: {boxes}"
+            if not name.startswith(("index", "scene-")):
+                continue
+            cells = driver.execute_script(
+                "const keys = arguments[0];"
+                "return Array.from(document.querySelectorAll('table.sticky-names thead th'))"
+                ".filter(th => keys.includes(th.textContent.trim()))"
+                ".map(th => { const r = th.getBoundingClientRect();"
+                " return [th.textContent.trim(), r.left, r.right]; });",
+                list(KEY_HEADERS))
+            assert {c[0] for c in cells} >= {"median t (cm)", "median r (°)"}, f"{name}: {cells}"
+            assert any(c[0].startswith("5cm/5") for c in cells), f"{name}: no 5cm/5deg column: {cells}"
+            for header, left, right in cells:
+                assert left >= 0 and right <= width, f"{name}: column {header!r} at {left:.0f}-{right:.0f} px"
+        # a wide table scrolled inside its box keeps its names in view
+        _open(driver, site / "index.html")
+        left = driver.execute_script(
+            "const box = document.querySelector('#runs').parentElement; box.scrollLeft = 400;"
+            "return document.querySelector('#runs tbody th[scope=row]').getBoundingClientRect().left"
+            " - box.getBoundingClientRect().left;")
+        assert abs(left) < 2, f"the run column scrolled away ({left:.0f} px)"
+    finally:
+        driver.set_window_size(WIDTH, HEIGHT)

@@ -8,6 +8,7 @@ reuse the same rows (a run's queries feed its page, its trajectory and its scene
 
 from __future__ import annotations
 
+import dataclasses
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass, field
@@ -59,7 +60,7 @@ class ReportData:
 
     store_path: Path
     runs: pd.DataFrame          # every run (done and failed), with summary columns
-    latest: pd.DataFrame        # latest done scored run per (method, scene, seed)
+    latest: pd.DataFrame        # latest done scored run per (suite, method, scene, seed)
     bench: pd.DataFrame         # latest stored `scrbench bench` figures per host
     suites: list[str] | None
     _queries: dict[int, pd.DataFrame] = field(default_factory=dict)
@@ -82,6 +83,17 @@ class ReportData:
         known = list(dict.fromkeys(m for rows in TABLE_ROWS.values() for m in rows))
         names = set(self.latest["method"])
         return [m for m in known if m in names] + sorted(names - set(known))
+
+    @property
+    def suite_names(self) -> list[str]:
+        """The suites with scored runs: a table or scene page shows one section per suite, never one
+        suite's rows beside another's (another suite is another experiment: profile, epochs, seeds)."""
+        return sorted(self.latest["suite"].unique())
+
+    def for_suite(self, suite: str) -> ReportData:
+        """This data narrowed to one suite's latest runs (per-query rows shared, not read again)."""
+        return dataclasses.replace(self, latest=self.latest[self.latest["suite"] == suite].reset_index(drop=True),
+                                   suites=[suite], _by_key=None, _by_id=None)
 
     def queries(self, run_id: int) -> pd.DataFrame:
         return self._queries.get(int(run_id), _EMPTY_QUERIES)
@@ -109,7 +121,10 @@ def load_report_data(store, suites: Sequence[str] | None = None) -> ReportData:
     the ``bench`` suite's figures are always included)."""
     wanted = list(suites) if suites else None
     runs = store.runs(suite=wanted)
-    latest = store.latest_runs(scored=True, suite=wanted)
+    # the latest run per key *within each suite*: a suite's run is not superseded by another suite's
+    done_suites = sorted(set(runs.loc[runs["status"] == "done", "suite"]) - {"bench"})
+    latest = pd.concat([store.latest_runs(scored=True, suite=[s]) for s in done_suites] or [store.latest_runs(
+        scored=True, suite=wanted)], ignore_index=True)
     bench = store.latest_runs(suite="bench", method="bench")
     if wanted and "bench" not in wanted:
         runs = pd.concat([runs, store.runs(suite="bench")], ignore_index=True)

@@ -11,6 +11,7 @@ import numpy as np
 import pandas as pd
 
 from scrbench.benchmark.plots import format_mean_std, mean_std
+from scrbench.benchmark.provenance import describe_changes, profile_changes
 from scrbench.benchmark.report.model import ReportData
 from scrbench.benchmark.tables.build import REPORTED, WideTable, to_wide
 from scrbench.benchmark.tables.placement import block_style
@@ -96,7 +97,9 @@ def html_table(df: pd.DataFrame, spec: TableSpec, data: ReportData, run_href) ->
             row_cells.append(cell)
         ran_with = ""
         if info is not None:
-            ran_with = " · ".join(p for p in (f"{info.seeds} seed(s)" if info.seeds else "", info.note()) if p)
+            changes = runs_changes(data.latest[data.latest["method"].isin(info.run_methods)])
+            ran_with = " · ".join(p for p in (f"{info.seeds} seed(s)" if info.seeds else "", info.note(), changes)
+                                  if p)
         groups[-1].rows.append(Row(method, row_cells, ran_with))
     return HtmlTable(spec.name, spec.caption, header_blocks, [c[1] for c in cells.columns], groups, len(wide.rows),
                      spec.marks, "Scene" if spec.scenes_as_rows else "Method")
@@ -130,6 +133,20 @@ def _measured_cell(cell: Cell, hit: tuple[str, str, str], block_scenes: dict, sp
         cell.spread = _spread(per_metric, metrics)
 
 
+def runs_changes(runs: pd.DataFrame) -> str:
+    """What the runs behind a row set otherwise than their profile (``benchmark.provenance.profile_changes``):
+    ``not the profile's: epochs 40``; the distinct values joined where seeds or scenes differ."""
+    merged: dict[str, list[str]] = {}
+    for _, run in runs.iterrows():
+        for key, value in profile_changes(run).items():
+            merged.setdefault(key, [])
+            if str(value) not in merged[key]:
+                merged[key].append(str(value))
+    if not merged:
+        return ""
+    return "not the profile's: " + describe_changes({k: "/".join(v) for k, v in merged.items()})
+
+
 def scene_rows(data: ReportData, scene: str, run_href) -> tuple[list[str], list[dict]]:
     """The per-scene method table: (recall columns present, one dict per method)."""
     runs = data.scene_runs(scene)
@@ -148,8 +165,10 @@ def scene_rows(data: ReportData, scene: str, run_href) -> tuple[list[str], list[
             return {"text": format_mean_std(values, metric) if values else "-",
                     "sort": _sort_key(mean)}
 
+        profiles = ", ".join(sorted(set(map(str, grp["profile"])))) if "profile" in grp else ""
         rows.append({
             "method": method,
+            "ran_with": " · ".join(p for p in (f"profile {profiles}" if profiles else "", runs_changes(grp)) if p),
             "seeds": [{"seed": int(s), "href": run_href(int(r))} for s, r in zip(grp["seed"], grp["run_id"],
                                                                                  strict=True)],
             "median_t_cm": stat("median_t_cm", "median_t_cm"),

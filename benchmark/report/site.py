@@ -35,6 +35,7 @@ import numpy as np
 import pandas as pd
 
 from scrbench.benchmark import plots
+from scrbench.benchmark.provenance import describe_changes, profile_changes
 from scrbench.benchmark.report.assets_out import SiteFiles, content_key
 from scrbench.benchmark.report.model import (
     EXPANDER_KEYS,
@@ -47,6 +48,7 @@ from scrbench.benchmark.report.model import (
     when,
 )
 from scrbench.benchmark.report.paper_tables import html_table, recall_title, scene_rows
+from scrbench.benchmark.tables.build import REPORTED
 from scrbench.benchmark.tables.reference import TABLES, format_value
 from scrbench.errors import ScrbenchError
 from scrbench.files import atomic_write_bytes, atomic_write_text
@@ -96,6 +98,18 @@ def _number(value: Any, digits: int = 3) -> str:
     return f"{v:.{digits + 1}g}"
 
 
+#: Summary figures printed with the tables' decimals (``format_value``): a recall of 15.0 reads "15.0" on
+#: every page, never "15" on one and "15.0" on another.
+_ACCURACY_PREFIXES = ("median_t_cm", "median_r_deg", "recall_", "localized_pct")
+
+
+def _figure(value: Any, key: str) -> str:
+    """A named summary figure: the tables' decimals for accuracy figures, ``_number`` for the rest."""
+    if isinstance(value, (int, float)) and not isinstance(value, bool) and str(key).startswith(_ACCURACY_PREFIXES):
+        return format_value(float(value), str(key)) or "-"
+    return _number(value)
+
+
 def _sort_value(value: Any) -> str:
     try:
         v = float(value)
@@ -116,6 +130,7 @@ def _environment() -> jinja2.Environment:
     env.filters["sortval"] = _sort_value
     env.filters["when"] = when
     env.filters["metric"] = lambda v, m: format_value(v, m) or "-"
+    env.filters["figure"] = _figure
     return env
 
 
@@ -169,7 +184,12 @@ def write_html_report(store_path: Path | str, out: Path | str, suites: Sequence[
     out.mkdir(parents=True, exist_ok=True)
     with ResultStore(store_path) as store:
         data = load_report_data(store, suites)
-        long_tables = {name: build_table(name, store, suites=list(suites) if suites else None) for name in TABLES}
+        # one table per suite (and the reported rows alone where no suite has a row): suites never mix
+        long_tables = {name: [(suite, build_table(name, store, suites=[suite])) for suite in data.suite_names]
+                       for name in TABLES}
+        for name in TABLES:
+            long_tables[name] = [(s, df) for s, df in long_tables[name] if (df["source"] != REPORTED).any()] or [
+                (None, build_table(name, store, suites=list(suites) if suites else None))]
     site = _Site(out, data, title)
     site.nav["tables"] = [(name, table_href(name)) for name in TABLES]
     site.nav["scenes"] = [(scene, scene_href(scene)) for scene in data.scenes]
@@ -184,9 +204,11 @@ def write_html_report(store_path: Path | str, out: Path | str, suites: Sequence[
         _run_page(site, int(run_id), painters)
     for run_id in data.failed["run_id"]:
         _failed_page(site, int(run_id))
-    for name, df in long_tables.items():
-        table = html_table(df, TABLES[name], data, run_href)
-        site.write(table_href(name), "table.html", title=f"Table: {name}", table=table)
+    for name, per_suite in long_tables.items():
+        sections = [{"suite": suite, "table": html_table(df, TABLES[name], data.for_suite(suite) if suite else data,
+                                                         run_href)} for suite, df in per_suite]
+        site.write(table_href(name), "table.html", title=f"Table: {name}", table=sections[0]["table"],
+                   sections=sections)
     _bench_page(site)
     _history_page(site, styles)
     _index_page(site)
@@ -218,21 +240,32 @@ def _scene_norms(data: ReportData):
 
 
 def _scene_page(site: _Site, scene: str, styles: dict[str, plots.Style]) -> None:
-    data = site.data
-    runs = data.scene_runs(scene)
-    order = [m for m in data.methods if m in set(runs["method"])]
-    errors = plots.scene_errors(runs, data.queries, order)
-    figure = None
-    if errors:
-        key = content_key("cumulative", scene, sorted(zip(runs["run_id"].tolist(), runs["finished_at"].tolist(),
-                                                          strict=True)),
-                          [(m, dataclasses.astuple(styles[m])) for m in order])
-        figure = site.files.figure(f"cumulative-{scene}", key, lambda: plots.cumulative_figure(scene, errors, styles))
-    recalls, rows = scene_rows(data, scene, run_href)
-    legend = [{"method": e.method, "label": e.label(), "style": styles[e.method]} for e in errors]
-    site.write(scene_href(scene), "scene.html", title=f"Scene {scene}", scene=scene, figure=figure,
-               figure_alt=_cumulative_alt(scene, errors), rows=rows, recalls=[(c, recall_title(c)) for c in recalls],
-               legend=legend, method_anchor=method_anchor, dataset=", ".join(sorted(set(runs["dataset"]))))
+    """One section per suite that ran on the scene (its curves and its method table): a suite's rows
+    never stand beside another's as if one experiment."""
+    sections = []
+    for suite in site.data.suite_names:
+        data = site.data.for_suite(suite)
+        runs = data.scene_runs(scene)
+        if runs.empty:
+            continue
+        order = [m for m in data.methods if m in set(runs["method"])]
+        errors = plots.scene_errors(runs, data.queries, order)
+        figure = None
+        if errors:
+            key = content_key("cumulative", suite, scene,
+                              sorted(zip(runs["run_id"].tolist(), runs["finished_at"].tolist(), strict=True)),
+                              [(m, dataclasses.astuple(styles[m])) for m in order])
+            figure = site.files.figure(f"cumulative-{suite}-{scene}", key,
+                                       lambda errors=errors: plots.cumulative_figure(scene, errors, styles))
+        recalls, rows = scene_rows(data, scene, run_href)
+        sections.append({
+            "suite": suite, "anchor": "suite-" + plots.safe_filename(suite), "figure": figure,
+            "figure_alt": _cumulative_alt(scene, errors), "rows": rows,
+            "recalls": [(c, recall_title(c)) for c in recalls],
+            "legend": [{"method": e.method, "label": e.label(), "style": styles[e.method]} for e in errors]})
+    runs = site.data.scene_runs(scene)
+    site.write(scene_href(scene), "scene.html", title=f"Scene {scene}", scene=scene, sections=sections,
+               method_anchor=method_anchor, dataset=", ".join(sorted(set(runs["dataset"]))))
 
 
 def _cumulative_alt(scene: str, errors: list[plots.MethodErrors]) -> str:
@@ -275,7 +308,8 @@ def _run_page(site: _Site, run_id: int, painters: _Painters) -> None:
         rows.append({"frame": rec.frame_id, "thumb": thumb, "t_cm": rec.t_err_m * 100.0, "r_deg": rec.r_err_deg,
                      "inliers": rec.inliers, "seconds": rec.seconds, "failed": not np.isfinite(rec.t_err_m)})
     siblings = [{"seed": int(s), "href": run_href(int(r)), "current": int(r) == run_id}
-                for s, r in zip(*(data.seed_runs(run["method"], run["scene"])[c] for c in ("seed", "run_id")),
+                for s, r in zip(*(data.for_suite(run["suite"]).seed_runs(run["method"], run["scene"])[c]
+                                  for c in ("seed", "run_id")),
                                 strict=True)]
     summary, ci_label = _summary_rows(summary_figures(run))
     ok = np.isfinite(t_cm)
@@ -453,6 +487,7 @@ def _index_page(site: _Site) -> None:
         rows.append({"run": r, "href": href, "current": run_id in latest_ids or r.status == "failed",
                      "expander": config_value(config, EXPANDER_KEYS),
                      "pose_solver": config_value(config, POSE_SOLVER_KEYS),
+                     "changes": describe_changes(profile_changes({"config": config, "profile": r.profile})),
                      "median_t_cm": getattr(r, "median_t_cm", float("nan")),
                      "median_r_deg": getattr(r, "median_r_deg", float("nan")),
                      "recall": getattr(r, "recall_5cm_5deg_pct", float("nan")),

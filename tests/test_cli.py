@@ -138,6 +138,7 @@ def test_comma_lists_reach_the_commands(toys, data_root, tmp_path, capsys):
     out = tmp_path / "t"
     assert main(["tables", "--store", str(tmp_path / "s.sqlite"), "--out", str(out),
                  "--table", "cambridge,indoor6", "--table", "prompts"]) == 0
+    capsys.readouterr()
     assert sorted(p.name for p in (out / "tables" / "cli-check").glob("*.csv")) == [
         "cambridge.csv", "cambridge_wide.csv", "indoor6.csv", "indoor6_wide.csv"]  # prompts: no row of theirs
     assert main(["runs", "--store", str(tmp_path / "s.sqlite"), "--method", "nearest-cli,nearest-cli-b",
@@ -273,10 +274,12 @@ def test_json_documents_and_message_streams(toys, data_root, tmp_path, capsys):
         captured = capsys.readouterr()
         json.loads(captured.out)  # exactly one JSON document on stdout
         assert "wrote " not in captured.out, name
-    for name, argv in (("tables", cases["tables"][:-1]), ("synth", [*cases["synth"][:-1]]),
-                       ("export", cases["export"][:-1])):
+    for name, argv in (("synth", [*cases["synth"][:-1]]), ("export", cases["export"][:-1])):
         assert main(argv) == 0, name
         assert capsys.readouterr().out == "", f"{name} printed messages on stdout"
+    assert main(cases["tables"][:-1]) == 0  # the tables are its result: on stdout, the files written on stderr
+    captured = capsys.readouterr()
+    assert captured.out.startswith("== ") and "wrote " not in captured.out and "wrote " in captured.err
 
 
 def test_progress_is_plain_lines_off_a_terminal_and_quiet_silences_it(tmp_path, monkeypatch):

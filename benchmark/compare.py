@@ -32,10 +32,10 @@ The first matching rule wins; ``register_rule`` puts a rule in front (``COMPARE_
 from __future__ import annotations
 
 import fnmatch
+import html
 import json
 import math
 import re
-import zlib
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
@@ -48,9 +48,10 @@ from scrbench.benchmark.scoring.bootstrap import (
     DEFAULT_RESAMPLES,
     DEFAULT_SEED,
     accuracy_figures,
-    difference_samples,
     is_interval_key,
-    percentile_interval,
+    query_difference,
+    seeds_to_clear,
+    stream_seed,
 )
 from scrbench.errors import ScrbenchError
 from scrbench.registry import Registry, caller_origin
@@ -126,6 +127,7 @@ def default_rules(tol_median: float = 0.10, tol_t_cm: float = 0.1, tol_r_deg: fl
         Rule("median_t_cm", "lower", "rel", tol_median, floor=tol_t_cm),
         Rule("median_r_deg", "lower", "rel", tol_median, floor=tol_r_deg),
         Rule("recall_*_pct", "higher", "abs", tol_recall_pct),
+        Rule("median_dcre_*_px", "lower", "rel", tol_median, floor=0.5),  # DCRE (px): relative, as the medians
         Rule("localized_pct", "higher", "abs", tol_recall_pct),
         Rule("size_mib", "lower", "ratio", tol_size_ratio),
     ]
@@ -162,6 +164,11 @@ class Side:
     def groups(self) -> dict[tuple[str, str], pd.DataFrame]:
         return {(str(m), str(s)): g.sort_values("seed") for (m, s), g in self.runs.groupby(["method", "scene"])}
 
+    def errors_of(self, group: pd.DataFrame) -> list[pd.DataFrame] | None:
+        """The per-query tables of a group's runs, in its order; None when any run has none."""
+        runs = [self.errors.get(int(rid)) for rid in group["run_id"]]
+        return None if any(r is None for r in runs) else runs  # type: ignore[return-value]
+
 
 def load_side(store, *, suite: str | None = None, run_id: int | None = None,
               methods: list[str] | None = None) -> Side:
@@ -182,13 +189,19 @@ def load_side(store, *, suite: str | None = None, run_id: int | None = None,
     failed = {(m, s): str(e) for m, s, e in everything.loc[everything["status"] == "failed",
                                                            ["method", "scene", "error"]].itertuples(index=False)
               if (m, s) not in done_keys}
+    return Side(label, done, failed, query_errors(store, done))
+
+
+def query_errors(store, runs: pd.DataFrame) -> dict[int, pd.DataFrame]:
+    """Run id -> its per-query errors (``frame_id``, ``t_err_m``, ``r_err_deg``, sorted by frame, as the
+    paired bootstrap pairs them) for every run of ``runs`` that has queries."""
     errors: dict[int, pd.DataFrame] = {}
-    n_queries = done["n_queries"] if "n_queries" in done.columns else pd.Series(0, index=done.index)
-    for rid, n in zip(done["run_id"], n_queries.fillna(0), strict=True):
+    n_queries = runs["n_queries"] if "n_queries" in runs.columns else pd.Series(0, index=runs.index)
+    for rid, n in zip(runs["run_id"], n_queries.fillna(0), strict=True):
         if n > 0:
             q = store.queries(int(rid))[["frame_id", "t_err_m", "r_err_deg"]]
             errors[int(rid)] = q.sort_values("frame_id", kind="stable").reset_index(drop=True)
-    return Side(label, done, failed, errors)
+    return errors
 
 
 def load_baseline_side(path: Path | str, *, suite: str | None = None, methods: list[str] | None = None) -> Side:
@@ -267,10 +280,7 @@ def seeds_to_settle(base: float, new: float, rule: Rule, ci: tuple[float, float]
         half, room = worse - lo, worse
     else:  # looks fine: the interval must stay inside the tolerance
         half, room = hi - worse, allowed - worse
-    if room <= 0 or half <= 0:
-        return None
-    n = max(int(n_seeds), 1)
-    return max(math.ceil(n * (half / room) ** 2), n + 1)
+    return seeds_to_clear(half, room, n_seeds)
 
 
 # -- the comparison ----------------------------------------------------------------------------------
@@ -337,7 +347,7 @@ class Comparison:
             rows = rows[~rows["verdict"].isin(["ok", "info"])]
         level = f"{100 * self.level:g}%"
         failing = "FAIL" if self.regressed else "pass"
-        lines = ["# scrbench compare", "", f"- base: `{self.base}`", f"- new: `{self.new}`",
+        lines = ["# scrbench compare", "", f"- base: {_md(self.base)}", f"- new: {_md(self.new)}",
                  f"- **{failing}**: {self.headline()} ({level} intervals, "
                  f"{self.n_resamples} bootstrap resamples; how to read it: docs/compare.md)", ""]
         if rows.empty:
@@ -351,12 +361,19 @@ class Comparison:
             if r.verdict == "inconclusive" and r.seeds_needed is not None and not pd.isna(r.seeds_needed):
                 text += f" (~{int(r.seeds_needed)} seeds/side would settle it)"
             if r.note:
-                text += f" ({r.note})"
+                text += f" ({_md(r.note)})"
             lines.append("| " + " | ".join([
-                str(r.method), str(r.scene), str(r.figure), _num(r.base), _num(r.new), _change(r),
-                _interval(r.ci_low, r.ci_high), str(r.tolerance), text, str(r.basis),
+                _md(r.method), _md(r.scene), _md(r.figure), _num(r.base), _num(r.new), _change(r),
+                _interval(r.ci_low, r.ci_high), _md(r.tolerance), text, _md(r.basis),
             ]) + " |")
         return "\n".join(lines) + "\n"
+
+
+def _md(value: object) -> str:
+    """A name or text as one Markdown table cell: ``|`` would end the cell, and HTML in a name (``<img>``)
+    would render where the Markdown is shown; both are escaped, and a newline becomes a space."""
+    text = " ".join(str(value).splitlines())
+    return html.escape(text, quote=False).replace("|", "\\|").replace("`", "\\`")
 
 
 def _num(v) -> str:
@@ -383,35 +400,6 @@ def _change(r) -> str:
     if pd.isna(r.delta):
         return "-"
     return _signed(r.delta)
-
-
-def _key_seed(seed: int, method: str, scene: str) -> list[int]:
-    """One random stream per (method, scene), so a row's interval does not depend on the other rows."""
-    return [int(seed), zlib.crc32(f"{method}\x00{scene}".encode())]
-
-
-def _errors_of(side: Side, group: pd.DataFrame) -> list[pd.DataFrame] | None:
-    runs = [side.errors.get(int(rid)) for rid in group["run_id"]]
-    return None if any(r is None for r in runs) else runs  # type: ignore[return-value]
-
-
-def _bootstrap(base: list[pd.DataFrame], new: list[pd.DataFrame], level: float, n_resamples: int,
-               seed: list[int], same_scene: bool = True) -> tuple[dict[str, tuple[float, float]], str]:
-    """Interval of NEW - BASE per accuracy figure, and the basis sentence for the rows. Paired when
-    every run holds the same frames of the same scene."""
-    frames = {tuple(q["frame_id"]) for q in base + new}
-    paired = same_scene and len(frames) == 1
-    names, samples = difference_samples([(q["t_err_m"].to_numpy(), q["r_err_deg"].to_numpy()) for q in base],
-                                        [(q["t_err_m"].to_numpy(), q["r_err_deg"].to_numpy()) for q in new],
-                                        paired=paired, level=level, n_resamples=n_resamples, seed=seed)
-    low, high = percentile_interval(samples, level)
-    sizes = sorted({len(q) for q in base + new})
-    queries = f"{sizes[0]} queries" if len(sizes) == 1 else f"{sizes[0]}-{sizes[-1]} queries"
-    kind = "paired bootstrap" if paired else "unpaired bootstrap (the runs' queries differ)"
-    basis = f"{kind}, {queries}, {len(base)} vs {len(new)} seeds"
-    if min(len(base), len(new)) == 1:
-        basis += " (one seed: seed-to-seed variance not covered)"
-    return {n: (float(lo), float(hi)) for n, lo, hi in zip(names, low, high, strict=True)}, basis
 
 
 def compare_sides(base: Side, new: Side, rules: list[Rule], *, level: float = DEFAULT_LEVEL,
@@ -446,10 +434,12 @@ def compare_sides(base: Side, new: Side, rules: list[Rule], *, level: float = DE
             rows.append(_row(method, scene, "-", verdict="added", basis="only in NEW"))
             continue
         gb, gn = groups_b[key], groups_n[key]
-        eb, en = _errors_of(base, gb), _errors_of(new, gn)
+        eb, en = base.errors_of(gb), new.errors_of(gn)
         intervals, boot_basis = ({}, "")
         if eb is not None and en is not None:
-            intervals, boot_basis = _bootstrap(eb, en, level, n_resamples, _key_seed(seed, method, scene), same_scene)
+            diff = query_difference(eb, en, level=level, n_resamples=n_resamples,
+                                    seed=stream_seed(seed, method, scene), same_scene=same_scene)
+            intervals, boot_basis = diff.intervals(level), diff.basis
         hosts_b, hosts_n = set(gb["host"]), set(gn["host"])
         same_host = len(hosts_b) == 1 and hosts_b == hosts_n
         calibration = (run_calibration(gb), run_calibration(gn))

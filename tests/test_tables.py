@@ -20,6 +20,7 @@ from scrbench.benchmark.tables import (
     TABLE_ROWS,
     TABLES,
     build_table,
+    compute_marks,
     load_reference,
     register_table_row,
     to_wide,
@@ -247,13 +248,39 @@ def test_marks_only_for_values_better_than_another_row(tmp_path):
         assert set(tie.cells[(SYN_PCT, "synthetic_indoor")]) == {"0.0"}
         assert set(tie.marks.to_numpy().ravel()) == {""}  # nobody is best when everybody ties
         _record(store, "egfs", "synthetic_indoor", t_noise=0.01, config_hash="better")
-        _record(store, "ace-quad", "synthetic_indoor", t_noise=0.02, config_hash="better")
+        _record(store, "ace-quad", "synthetic_indoor", t_noise=0.035, config_hash="better")
         wide = to_wide(build_table("indoor6", store, include_reference=False), "indoor6")
     col = (SYN_PCT, "synthetic_indoor")
     cells, marks = wide.cells[col], wide.marks[col]
     assert float(cells[("Measured", "EGFS")]) > float(cells[("Measured", "ACE (quad.)")]) > 0.0
     assert marks[("Measured", "EGFS")] == "best" and marks[("Measured", "ACE (quad.)")] == "second"
     assert marks[("Measured", "ACE")] == marks[("Measured", "EGFS (dual)")] == ""  # the tied worst: no mark
+
+
+def test_bold_only_where_the_interval_separates_the_best_from_the_second(tmp_path):
+    """A measured cell is bold only where the paired bootstrap of best minus second (the claims
+    machinery) clears 0; a better printed number within the noise gets no mark, and nothing below it."""
+    from scrbench.benchmark.claims import Separation
+    from scrbench.benchmark.tables.build import table_runs
+
+    with ResultStore(tmp_path / "s.sqlite") as store:
+        _record(store, "ace", "synthetic_outdoor", t_noise=0.30)
+        _record(store, "egfs", "synthetic_outdoor", t_noise=0.05)
+        _record(store, "ace-quad", "synthetic_outdoor", t_noise=0.056)
+        _record(store, "egfs-dual", "synthetic_outdoor", t_noise=0.31)
+        df = build_table("cambridge", store, include_reference=False)
+        wide = to_wide(df, "cambridge")
+        separated = Separation(store, table_runs(store, None))
+        assert separated("measured", "egfs", "ace", ["synthetic_outdoor"], "median_t_cm")
+        close = separated("measured", "egfs", "ace-quad", ["synthetic_outdoor"], "median_t_cm") or \
+            separated("measured", "ace-quad", "egfs", ["synthetic_outdoor"], "median_t_cm")
+        # the same table ranked by printed numbers alone (the rule before intervals)
+        ranked = compute_marks(df, TABLES["cambridge"])
+    col = (SYN_TR, "synthetic_outdoor")
+    cells, marks = wide.cells[col], wide.marks[col]
+    assert not close and cells[("Measured", "EGFS")] != cells[("Measured", "ACE (quad.)")]
+    assert set(marks) == {""}  # the best two are within the noise of each other: no bold, no underline
+    assert set(ranked[ranked != ""]) == {"best", "second"}
 
 
 def test_two_style_tables_split_synthetic_scenes(tmp_path):
@@ -369,6 +396,43 @@ def test_error_mask_table_has_scenes_as_rows(tmp_path):
                           ("Measured: synthetic (median cm / deg)", "synthetic_outdoor")]
     assert wide.cells.loc[("Measured: Cambridge Landmarks", "King's College"), ("Masks", "Q0.4")] == "-"
     assert wide.cells.loc[("Measured: Cambridge Landmarks", "King's College"), ("Masks", "EGFS masks")] != "-"
+
+
+def test_quantile_conf_runs_get_their_own_error_mask_columns_and_no_stray_rows(tmp_path):
+    """The second reading of the quantile baselines (quantile-conf-q*) is read in Table 3's own
+    columns, beside the first reading's, and never appears as a row of Tables 1 or 2."""
+    with ResultStore(tmp_path / "s.sqlite") as store:
+        for method in ("quantile-q0.5", "quantile-conf-q0.5", "quantile-conf-q0.7", "egfs"):
+            _record(store, method, "synthetic_outdoor")
+            _record(store, method, "synthetic_indoor")
+        tables = {t: to_wide(build_table(t, store), t) for t in ("cambridge", "indoor6", "error_mask")}
+    for table in ("cambridge", "indoor6"):
+        measured = [m for g, m in tables[table].cells.index if g == "Measured"]
+        assert measured == ["EGFS"], (table, measured)
+    labels = [c for _, c in tables["error_mask"].cells.columns]
+    assert labels == ["Seeds", "Q0.3", "Q0.4", "Q0.5", "Q0.6", "Q0.7", "EGFS masks", "Q0.5+conf", "Q0.7+conf"]
+    row = ("Measured: synthetic (median cm / deg)", "synthetic_outdoor")
+    assert tables["error_mask"].cells.loc[row, ("Masks", "Q0.5+conf")] != "-"
+    assert tables["error_mask"].cells.loc[row, ("Masks", "Q0.5+conf")] != tables["error_mask"].cells.loc[
+        row, ("Masks", "Q0.5")]
+
+
+def test_paper_custom_rows_carry_a_marker_naming_the_overridden_fields(tmp_path):
+    """A run at ``paper`` with fields set on top (paper+custom) is marked like any other deviation,
+    and its footnote names the fields, even when backbone, expander and solver are the paper's."""
+    paper = {"backbone": "ace", "expander": "sam-onnx", "pose_solver": "dsac", "profile": "paper",
+             "overridden": [], "profile_overrides": []}
+    custom = {**paper, "profile_overrides": ["epochs", "buffer_size"]}
+    with ResultStore(tmp_path / "s.sqlite") as store:
+        _record(store, "egfs", "synthetic_outdoor", config={"provenance": paper}, profile="paper", backbone="ace")
+        _record(store, "egfs-dual", "synthetic_outdoor", config={"provenance": custom}, profile="paper+custom",
+                backbone="ace")
+        long = build_table("cambridge", store, include_reference=False)
+        tex = to_latex(to_wide(long, "cambridge"))
+    profiles = long.drop_duplicates("method").set_index("method")["profile"].to_dict()
+    assert profiles == {"EGFS": "paper", "EGFS (dual)": "paper+custom (buffer_size; epochs)"}
+    assert "EGFS (dual)\\textsuperscript{a}" in tex and "EGFS\\textsuperscript" not in tex
+    assert "profile paper+custom (buffer\\_size; epochs)" in tex
 
 
 CAMBRIDGE_SCENES_PRINTED = ("King's College", "Great Court", "Old Hospital", "Shop Facade", "St Mary's Church")

@@ -12,6 +12,8 @@ Pages (flat, so every link is a plain file name):
   confidence; a failed run's reason and traceback;
 - ``bench.html``: ``scrbench bench`` figures against their limits;
 - ``history.html``: median translation error of every run over time and commits, per scene, with CIs;
+- ``claims.html``: the paper's claims judged on each suite (``benchmark/claims.py``), linked from the
+  overview; also written alone by ``scrbench claims --html``;
 - ``compare.html``: written by ``scrbench compare --html``.
 
 Nothing loads from the network: CSS and JS are the package's own files (``assets/``), figures are SVG,
@@ -48,10 +50,12 @@ from scrbench.benchmark.report.model import (
     when,
 )
 from scrbench.benchmark.report.paper_tables import html_table, recall_title, scene_rows
+from scrbench.benchmark.report.privacy import alias_hosts, hide_paths, host_aliases
 from scrbench.benchmark.tables.build import REPORTED
 from scrbench.benchmark.tables.reference import TABLES, format_value
 from scrbench.errors import ScrbenchError
 from scrbench.files import atomic_write_bytes, atomic_write_text
+from scrbench.names import file_name, path_component
 
 HERE = Path(__file__).resolve().parent
 ASSETS = ("report.css", "report.js")
@@ -67,7 +71,7 @@ def run_href(run_id: int) -> str:
 
 
 def scene_href(scene: str) -> str:
-    return f"scene-{plots.safe_filename(scene)}.html"
+    return file_name(scene, prefix="scene-", suffix=".html")
 
 
 def table_href(name: str) -> str:
@@ -75,7 +79,7 @@ def table_href(name: str) -> str:
 
 
 def method_anchor(method: str) -> str:
-    return "m-" + plots.safe_filename(method)
+    return "m-" + path_component(method)
 
 
 # -- rendering --------------------------------------------------------------------------------------------
@@ -137,8 +141,9 @@ def _environment() -> jinja2.Environment:
 class _Site:
     """One render: the pages written, and what every page's navigation lists."""
 
-    def __init__(self, out: Path, data: ReportData | None, title: str):
+    def __init__(self, out: Path, data: ReportData | None, title: str, show_paths: bool = False):
         self.out = out
+        self.show_paths = show_paths
         self.env = _environment()
         self.files = SiteFiles(out)
         self.data = data
@@ -146,7 +151,7 @@ class _Site:
         self.pages: list[Path] = []
         self.assets: list[Path] = []
         self.nav: dict[str, Any] = {"report": data is not None, "tables": [], "scenes": [], "bench": False,
-                                    "history": False, "compare": (out / "compare.html").is_file()}
+                                    "history": False, "compare": (out / "compare.html").is_file(), "claims": False}
 
     def write(self, name: str, template: str, **context: Any) -> Path:
         from scrbench.version import __version__
@@ -155,6 +160,8 @@ class _Site:
             nav=self.nav, site_title=self.title, page=name, version=__version__,
             generated=time.strftime("%Y-%m-%d %H:%M"), store=str(self.data.store_path) if self.data else "",
             **context)
+        if not self.show_paths:  # a shared report names no folder of the machine (report/privacy.py)
+            html = hide_paths(html)
         path = self.out / name
         atomic_write_text(path, html)
         self.pages.append(path)
@@ -171,9 +178,10 @@ class _Site:
 
 
 def write_html_report(store_path: Path | str, out: Path | str, suites: Sequence[str] | None = None,
-                      title: str = "scrbench report") -> Path:
+                      title: str = "scrbench report", show_paths: bool = False) -> Path:
     """Render the report of everything the store holds (or only ``suites``' runs) into ``out``;
-    returns the path of ``index.html``."""
+    returns the path of ``index.html``. Without ``show_paths`` no page shows an absolute path or a
+    host name (``report/privacy.py``)."""
     from scrbench.benchmark.store import ResultStore
     from scrbench.benchmark.tables.build import build_table
 
@@ -184,13 +192,17 @@ def write_html_report(store_path: Path | str, out: Path | str, suites: Sequence[
     out.mkdir(parents=True, exist_ok=True)
     with ResultStore(store_path) as store:
         data = load_report_data(store, suites)
-        # one table per suite (and the reported rows alone where no suite has a row): suites never mix
-        long_tables = {name: [(suite, build_table(name, store, suites=[suite])) for suite in data.suite_names]
-                       for name in TABLES}
+        # one table per suite (and the reported rows alone where no suite has a row): suites never mix;
+        # the optional figures too: a run scored with DCRE shows it beside its recall
+        long_tables = {name: [(suite, build_table(name, store, suites=[suite], figures=("dcre",)))
+                              for suite in data.suite_names] for name in TABLES}
         for name in TABLES:
             long_tables[name] = [(s, df) for s, df in long_tables[name] if (df["source"] != REPORTED).any()] or [
-                (None, build_table(name, store, suites=list(suites) if suites else None))]
-    site = _Site(out, data, title)
+                (None, build_table(name, store, suites=list(suites) if suites else None, figures=("dcre",)))]
+        claims = _judged_suites(store, suites)
+    if not show_paths:
+        alias_hosts(host_aliases(data.runs, data.latest, data.bench), data.runs, data.latest, data.bench)
+    site = _Site(out, data, title, show_paths)
     site.nav["tables"] = [(name, table_href(name)) for name in TABLES]
     site.nav["scenes"] = [(scene, scene_href(scene)) for scene in data.scenes]
     site.nav["bench"] = True
@@ -211,6 +223,9 @@ def write_html_report(store_path: Path | str, out: Path | str, suites: Sequence[
                    sections=sections)
     _bench_page(site)
     _history_page(site, styles)
+    if claims:
+        site.nav["claims"] = True
+        _claims_page(site, claims)
     _index_page(site)
     site.copy_assets()
     site.files.prune(keep=set(site.pages) | set(site.assets))
@@ -507,6 +522,54 @@ def _verdict_column(rows: pd.DataFrame) -> str | None:
         if name in rows.columns:
             return name
     return None
+
+
+def _judged_suites(store, suites: Sequence[str] | None) -> list[tuple[str, Any]]:
+    """(suite, ``ClaimResults``) of the paper's claims on each suite's measured runs, for the suites
+    where at least one claim could be judged."""
+    from scrbench.benchmark.claims import judge_claims, load_claims
+    from scrbench.benchmark.compare import Side, query_errors
+    from scrbench.benchmark.tables.build import IMPORTED_FAMILY
+    from scrbench.benchmark.tables.export import stored_suites
+
+    claims = load_claims()
+    judged = []
+    for suite in stored_suites(store, list(suites) if suites else None):
+        runs = store.latest_runs(scored=True, suite=suite)
+        runs = runs[runs["family"] != IMPORTED_FAMILY].reset_index(drop=True)
+        result = judge_claims(claims, Side(f"suite {suite}", runs, {}, query_errors(store, runs)))
+        if (result.rows["verdict"] != "not run").any():
+            judged.append((suite, result))
+    return judged
+
+
+def _claims_sections(judged: Sequence[tuple[str, Any]]) -> list[dict[str, Any]]:
+    sections = []
+    for title, result in judged:
+        counts = {k: v for k, v in result.summary_counts().items() if v}
+        sections.append({"title": title, "counts": counts, "rows": result.table().to_dict(orient="records")})
+    return sections
+
+
+def _claims_page(site: _Site, judged: Sequence[tuple[str, Any]]) -> Path:
+    level = 100 * judged[0][1].level if judged else 95
+    return site.write("claims.html", "claims.html", title="Claims", sections=_claims_sections(judged),
+                      level=f"{level:g}", files="")
+
+
+def write_claims_html(result, out: Path | str, title: str = "scrbench claims") -> Path:
+    """``out/claims.html`` (and the site's assets) for one ``claims.ClaimResults``; returns its path."""
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    site = _Site(out, None, title)
+    site.nav["claims"] = True
+    site.nav["report"] = (out / "index.html").is_file()
+    files = ", ".join(sorted({c.file for c in result.claims if Path(c.file).name != "claims.toml"}))
+    sections = _claims_sections([(result.source, result)])
+    path = site.write("claims.html", "claims.html", title="Claims", sections=sections, level=f"{100 * result.level:g}",
+                      files=files)
+    site.copy_assets()
+    return path
 
 
 def write_compare_html(comparison, out: Path | str, title: str = "scrbench compare") -> Path:

@@ -10,6 +10,7 @@ characters; ``profile_overrides``: the profile's own field types and ranges).
 from __future__ import annotations
 
 import sys
+from collections.abc import Sequence
 from dataclasses import dataclass, field, replace
 from importlib import resources
 from pathlib import Path
@@ -19,8 +20,7 @@ import yaml
 
 from scrbench.errors import DataError, ScrbenchError
 from scrbench.files import read_regular_text
-from scrbench.names import MAX_NAME, check_label, has_control, shown
-from scrbench.registry import check_name
+from scrbench.names import MAX_NAME, check_label, check_name, has_control, shown
 
 if sys.version_info >= (3, 11):
     import tomllib
@@ -157,11 +157,22 @@ def _slurm(value: object, path: Path) -> dict[str, Any]:
 
 
 def _overrides(value: object, profile: str, path: Path) -> dict[str, Any]:
-    """The profile overrides, checked against the suite's profile (types, ranges, unknown fields)."""
+    """The profile overrides, checked against the suite's profile (types, ranges, unknown fields). A
+    method family's fields may sit in a sub-table (``[profile_overrides.egfs]`` with ``tau = 0.2``),
+    which is the dotted name ``egfs.tau``."""
     from scrbench.methods.profiles import get_profile
 
     if not isinstance(value, dict) or not all(isinstance(k, str) for k in value):
         raise DataError(path, "'profile_overrides' must be a table of profile fields")
+    flat: dict[str, Any] = {}
+    for key, item in value.items():
+        if isinstance(item, dict):
+            if not all(isinstance(k, str) for k in item):
+                raise DataError(path, f"'profile_overrides.{key}' must be a table of the family's fields")
+            flat.update({f"{key}.{k}": v for k, v in item.items()})
+        else:
+            flat[key] = item
+    value = flat
     if "name" in value:
         raise DataError(path, "'profile_overrides' cannot set 'name' (the suite's 'profile' names the profile)")
     try:
@@ -169,6 +180,23 @@ def _overrides(value: object, profile: str, path: Path) -> dict[str, Any]:
     except ScrbenchError as exc:
         raise DataError(path, str(exc)) from None
     return dict(value)
+
+
+def parse_settings(items: Sequence[str], option: str) -> dict[str, Any]:
+    """``FIELD=VALUE`` items of the command line as profile overrides: the value read as a TOML value
+    (``5``, ``0.2``, ``true``, ``"text"``), else kept as text (``segments``). The fields themselves
+    are checked where the suite's overrides are (``with_overrides``, then the profile)."""
+    out: dict[str, Any] = {}
+    for item in items:
+        name, sep, text = str(item).partition("=")
+        if not sep or not name.strip():
+            raise ScrbenchError(f"{option} {item!r}: expected FIELD=VALUE (for example egfs.tau=0.2)")
+        try:
+            value = tomllib.loads(f"v = {text.strip()}")["v"]
+        except tomllib.TOMLDecodeError:
+            value = text.strip()
+        out[name.strip()] = value
+    return out
 
 
 def parse_suite(data: dict[str, Any], path: Path) -> Suite:
@@ -209,10 +237,12 @@ def load_suite(name_or_path: str | Path) -> Suite:
         path = builtin[suite_key(str(name_or_path))]
     else:
         path = Path(name_or_path)
-        if not path.suffix:
+        if not path.suffix and not path.is_symlink():
             raise DataError(None, f"unknown suite {str(name_or_path)!r}; built-in: {', '.join(sorted(builtin))}")
         if not path.exists():
-            raise DataError(path, "suite file not found")
+            from scrbench.files import missing_reason
+
+            raise DataError(path, missing_reason(path, "suite file not found"))
     return parse_suite(_read(path), path)
 
 
@@ -246,9 +276,7 @@ def with_overrides(suite: Suite, *, scenes: tuple[str, ...] = (), methods: tuple
     if seeds is not None:
         changes["seeds"] = tuple(seeds)
     if name:
-        from scrbench.registry import check_name
-
-        check_name("suite", name)
+        check_name("suite", name)  # a name typed on the command line: the rule plugins and `score` follow
         changes["name"] = name
     elif renamed:
         text = json.dumps({k: sorted(v) if isinstance(v, tuple) else v for k, v in sorted(renamed.items())},

@@ -18,7 +18,7 @@ from torch import Tensor
 
 from scrbench.errors import ScrbenchError
 from scrbench.methods.common.buffer import Batch, TrainingBuffer, gather_batch
-from scrbench.methods.common.losses import ace_loss, reprojection_tau
+from scrbench.methods.common.losses import ace_loss, ace_terms, reprojection_tau
 from scrbench.methods.profiles import Profile
 from scrbench.progress import progress_bar
 
@@ -61,7 +61,13 @@ class HeadTrainer:
         self.batch_size = min(int(profile.batch_size), max(1, int(buffer_size)))
         self.iterations_per_epoch = iterations_per_epoch(buffer_size, self.batch_size)
         self.total_iterations = max(1, int(total_epochs) * self.iterations_per_epoch)
+        #: The reprojection clamp's schedule length, counted as ACE counts it: epochs * buffer // batch
+        #: (25,000 at ``paper``), not the whole batches actually run (24,992: the last partial batch of
+        #: each epoch is dropped), so the clamp ends just short of 1 px exactly as ACE's does.
+        self.clamp_iterations = max(1, int(total_epochs) * max(1, int(buffer_size)) // self.batch_size)
         self.iteration = 0
+        #: Optimiser steps actually taken (a grad scaler skips the steps whose gradients overflowed).
+        self.optimizer_steps = 0
         self.optimizer = torch.optim.AdamW(head.parameters(), lr=profile.lr_start,
                                            weight_decay=profile.weight_decay)
         self.scheduler = torch.optim.lr_scheduler.OneCycleLR(
@@ -88,21 +94,53 @@ class HeadTrainer:
 
     def step(self, batch: Batch) -> tuple[Tensor, Tensor]:
         """One optimisation step; returns the (device) loss and valid mask without syncing."""
-        tau = reprojection_tau(self.iteration / self.total_iterations, self.profile)
+        tau = reprojection_tau(self.iteration / self.clamp_iterations, self.profile)
         with self._autocast():
             loss, valid = self.loss_fn(self.head, batch, tau, self.profile)
-        self.optimizer.zero_grad(set_to_none=True)
-        if self.scaler is not None:
-            self.scaler.scale(loss).backward()
-            self.scaler.step(self.optimizer)
-            self.scaler.update()
-        else:
-            loss.backward()
-            self.optimizer.step()
-        if self.iteration < self.total_iterations - 1:
-            self.scheduler.step()
+        stepped = self._optimise(loss)
+        # As ACE: the learning rate advances only after a real optimiser step, and never past the
+        # schedule's last step (OneCycleLR raises beyond ``total_steps``).
+        if stepped:
+            self.optimizer_steps += 1
+            if self.optimizer_steps < self.scheduler.total_steps:
+                self.scheduler.step()
         self.iteration += 1
         return loss, valid
+
+    def epoch_order(self, buffer: TrainingBuffer) -> Tensor:
+        """The buffer rows of one epoch, in the order they are trained on: a fresh random permutation
+        (ACE). A subclass may draw them otherwise (the README's plugin draws rows by their
+        reprojection error); drawing from ``self.generator`` keeps one seed one model."""
+        return torch.randperm(len(buffer), generator=self.generator, device=self.device)
+
+    @torch.no_grad()
+    def row_errors(self, buffer: TrainingBuffer, chunk: int = 65_536) -> Tensor:
+        """Every buffer row's reprojection error (px, L1) under the head as it is now, through the
+        loss's current tanh clamp (so it lies in [0, tau]); rows whose prediction is invalid (behind
+        the camera, too far) count as the clamp itself, the hardest."""
+        tau = reprojection_tau(self.iteration / self.total_iterations, self.profile)
+        errors = []
+        for start in range(0, len(buffer), chunk):
+            batch = gather_batch(buffer, torch.arange(start, min(len(buffer), start + chunk), device=self.device))
+            with self._autocast():
+                coords = self.head(batch.features)
+            clamped, _, valid = ace_terms(coords, batch, tau, self.profile)
+            errors.append(torch.where(valid, clamped, torch.full_like(clamped, tau)))
+        return torch.cat(errors) if errors else torch.zeros(0, device=self.device)
+
+    def _optimise(self, loss: Tensor) -> bool:
+        """Backward and optimiser step; False when the grad scaler skipped the step (its gradients
+        overflowed: the scaler then lowers its scale, which is how a skip is seen from outside)."""
+        self.optimizer.zero_grad(set_to_none=True)
+        if self.scaler is None:
+            loss.backward()
+            self.optimizer.step()
+            return True
+        scale = self.scaler.get_scale()
+        self.scaler.scale(loss).backward()
+        self.scaler.step(self.optimizer)
+        self.scaler.update()
+        return self.scaler.get_scale() >= scale
 
     def train_epochs(self, buffer: TrainingBuffer, epochs: int, progress: bool = True) -> dict:
         """Train ``epochs`` epochs; returns the mean loss (and the last epoch's), valid fraction,
@@ -123,7 +161,7 @@ class HeadTrainer:
         done = 0
         for _ in range(epochs):
             epoch_loss = torch.zeros((), device=self.device)
-            perm = torch.randperm(n, generator=self.generator, device=self.device)
+            perm = self.epoch_order(buffer)
             for b in range(iters):
                 batch = gather_batch(buffer, perm[b * self.batch_size:(b + 1) * self.batch_size])
                 loss, valid = self.step(batch)

@@ -15,6 +15,7 @@ import errno
 import os
 import stat
 from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
 
 from scrbench.errors import DataError
@@ -29,12 +30,34 @@ _CAUSES = {
     errno.ENOTDIR: "a parent is not a folder",
     errno.EISDIR: "is a folder",
     errno.ENAMETOOLONG: "file name too long",
+    errno.ELOOP: "a symbolic link loop",
 }
 
 
 def os_cause(exc: OSError) -> str:
     """A short cause of an ``OSError`` (``disk full``, ``read-only file system``, ...)."""
     return _CAUSES.get(exc.errno or 0) or (exc.strerror or type(exc).__name__).lower()
+
+
+#: The UTF-8 byte-order mark some editors and spreadsheet programs write first: not part of the text.
+_BOM = b"\xef\xbb\xbf"
+
+
+def missing_reason(path: str | Path, what: str = "not found") -> str:
+    """Why ``path``, which does not exist as far as ``Path.exists`` says, is not there: ``what`` when
+    nothing is, else the symbolic link that is (a loop, or a link to a missing target), so the message
+    points at the link instead of at a file the user can see listed."""
+    path = Path(path)
+    if not path.is_symlink():
+        return what
+    try:
+        path.resolve(strict=True)
+    except RuntimeError:  # Python < 3.13 reports a loop so
+        return "is a symbolic link loop"
+    except OSError as exc:
+        if exc.errno == errno.ELOOP:
+            return "is a symbolic link loop"
+    return f"is a symbolic link to {os.readlink(path)}, which does not exist"
 
 
 # --------------------------------------------------------------------------------------------- reading
@@ -45,8 +68,10 @@ def _open_regular(path: Path) -> int:
     try:
         fd = os.open(path, os.O_RDONLY | os.O_NONBLOCK | getattr(os, "O_CLOEXEC", 0))
     except FileNotFoundError:
-        raise DataError(path, "file not found") from None
+        raise DataError(path, missing_reason(path, "file not found")) from None
     except OSError as exc:
+        if exc.errno == errno.ELOOP:
+            raise DataError(path, missing_reason(path, "is a symbolic link loop")) from None
         raise DataError(path, f"cannot read file ({os_cause(exc)})") from None
     try:
         mode = os.fstat(fd).st_mode
@@ -82,7 +107,7 @@ def read_regular_text(path: str | Path, max_bytes: int | None = None) -> str:
     """The UTF-8 text of a regular file (a DataError for a binary one)."""
     data = read_regular_bytes(path, max_bytes)
     try:
-        return data.decode("utf-8")
+        return data.decode("utf-8-sig")  # a UTF-8 byte-order mark is no part of the text
     except UnicodeDecodeError:
         raise DataError(path, "not a text file (not UTF-8)") from None
 
@@ -108,6 +133,8 @@ def iter_regular_lines(path: str | Path, *, max_bytes: int, max_line: int, max_l
                 raise DataError(path, f"more than {max_lines} lines; is this the right file?")
             if len(raw) > max_line and not raw.endswith(b"\n"):
                 raise DataError(f"{path}:{number}", f"line is longer than {max_line} bytes")
+            if number == 1:
+                raw = raw.removeprefix(_BOM)  # spreadsheet programs start UTF-8 CSVs with one
             try:
                 yield raw.decode("utf-8").rstrip("\r\n")
             except UnicodeDecodeError:
@@ -153,3 +180,39 @@ def atomic_write_bytes(path: str | Path, data: bytes) -> None:
 def atomic_write_text(path: str | Path, text: str) -> None:
     """``atomic_write_bytes`` of UTF-8 text."""
     atomic_write_bytes(path, text.encode("utf-8"))
+
+
+# --------------------------------------------------------------------------------------------- locking
+
+
+@contextmanager
+def exclusive_lock(path: str | Path) -> Iterator[None]:
+    """Hold an exclusive ``flock`` on ``path`` (created if missing) for the ``with`` block.
+
+    For read-modify-write of a file several processes share (the download manifest): the kernel
+    drops the lock when its holder dies, SIGKILL included, so a killed process never leaves a stale
+    lock. Where locks are unavailable (not POSIX, some NFS mounts) the block runs unlocked.
+    """
+    try:
+        import fcntl
+    except ImportError:  # pragma: no cover - not POSIX
+        yield
+        return
+    path = Path(path)
+    ensure_folder(path.parent, "folder")
+    try:
+        fd = os.open(path, os.O_RDWR | os.O_CREAT | getattr(os, "O_CLOEXEC", 0), 0o644)
+    except OSError as exc:
+        raise DataError(path, f"cannot create the lock file ({os_cause(exc)})") from None
+    try:
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX)
+        except OSError:
+            yield
+            return
+        try:
+            yield
+        finally:
+            fcntl.flock(fd, fcntl.LOCK_UN)
+    finally:
+        os.close(fd)

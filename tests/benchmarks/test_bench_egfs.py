@@ -36,8 +36,8 @@ from scrbench.methods.profiles import get_profile
 pytestmark = pytest.mark.benchmark
 CPU = get_profile("cpu")
 #: Segments expansion at least this fast against the calibration matmul (reference CPU s / expansion CPU s):
-#: about half the lowest ratio measured idle and beside two CPU-bound processes (docs/performance.md).
-SEGMENTS_FLOOR = 0.5
+#: about half the lowest ratio measured at load 16 and at load 30 (0.48-0.53, docs/performance.md).
+SEGMENTS_FLOOR = 0.24
 
 
 @pytest.fixture(scope="module")

@@ -46,10 +46,11 @@ def _measure(benchmark, step: str, size: BenchSize, workdir=None, figures=None) 
 
 #: Speed floors against the calibration matmul (``perf.calibration.speed_vs_reference``: reference CPU
 #: seconds / the step's CPU seconds, interleaved), standing in for the seconds targets, which CI does not
-#: assert (a busy machine fails them). Each is about half the lowest ratio measured idle and beside two
-#: CPU-bound processes (docs/performance.md), so only a real slowdown of the code trips it.
-REFERENCE_FLOORS = {"score_vs_reference_ratio": 0.1, "tables_vs_reference_ratio": 0.05,
-                    "mask_vs_reference_ratio": 0.05}
+#: assert (a busy machine fails them). Each is about half the lowest ratio measured at load 16 and at load
+#: 30 (two more CPU-bound processes): 0.18-0.21, 0.021-0.022, 0.031-0.036 (docs/performance.md), so
+#: only a real slowdown of the code trips it.
+REFERENCE_FLOORS = {"score_vs_reference_ratio": 0.09, "tables_vs_reference_ratio": 0.01,
+                    "mask_vs_reference_ratio": 0.015}
 
 
 def _targets_met(figures: dict[str, float]) -> None:

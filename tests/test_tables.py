@@ -519,10 +519,14 @@ def _generated_tables(tmp_path) -> list[Path]:
 
     out = tmp_path / "tables"
     with _paper_store(tmp_path / "s.sqlite") as store:
-        written = [p for r in write_store_tables(out, store) for p in r.written]
-        written += [p for r in write_store_tables(out, store, spread=True, imported=True) for p in r.written]
-    written += write_tables(out / "reported", None)
-    return [p for p in written if p.suffix == ".tex"]
+        plain = [p for r in write_store_tables(out, store) for p in r.written]
+        spread = [p for r in write_store_tables(out, store, spread=True, imported=True) for p in r.written]
+    # --spread writes files of its own (the claims table has no spread form: the same file again)
+    assert all(p.stem.endswith("_spread") for p in spread if p.suffix == ".tex" and p.stem != "claims")
+    printed = {p for p in plain if p.stem != "claims" and (p.suffix == ".tex" or p.name.endswith("_wide.csv"))}
+    assert printed and not printed & set(spread)  # (the long CSV is the same either way: written again)
+    written = plain + spread + write_tables(out / "reported", None)
+    return sorted({p for p in written if p.suffix == ".tex"})
 
 
 def test_latex_labels_are_unique_per_suite_and_spread_has_its_own_files(tmp_path):
@@ -537,7 +541,8 @@ def test_latex_labels_are_unique_per_suite_and_spread_has_its_own_files(tmp_path
             "tab:reported-cambridge"} <= set(labels)
     for tex in texs:  # each file says what it needs, on its first line
         first = tex.read_text().splitlines()[0]
-        assert first.startswith("%") and f"\\usepackage{{{','.join(PACKAGES)}}}" in first, tex
+        named = re.search(r"needs \\usepackage\{([^}]*)\}", first)
+        assert first.startswith("%") and named and set(named.group(1).split(",")) <= set(PACKAGES), tex
     assert "\\pm" in (tmp_path / "tables" / "demo" / "cambridge_spread.tex").read_text()
     assert "\\pm" not in (tmp_path / "tables" / "demo" / "cambridge.tex").read_text()
 

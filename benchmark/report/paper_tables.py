@@ -17,6 +17,9 @@ from scrbench.benchmark.tables.build import REPORTED, WideTable, to_wide
 from scrbench.benchmark.tables.placement import block_style
 from scrbench.benchmark.tables.reference import AVERAGE, STYLE_METRICS, TableSpec, format_value
 
+#: The recall every table prints: shown first among a scene table's recalls.
+KEY_RECALL = "recall_5cm_5deg_pct"
+
 
 @dataclass
 class Cell:
@@ -155,6 +158,8 @@ def scene_rows(data: ReportData, scene: str, run_href) -> tuple[list[str], list[
     known = [th.column for th in sorted(get_thresholds(), key=lambda th: (th.t_m, th.r_deg))]  # strictest first
     present = [c for c in runs.columns if c.startswith("recall_") and c.endswith("_pct") and runs[c].notna().any()]
     recalls = [c for c in known if c in present] + sorted(set(present) - set(known))
+    # the key figure first (the tables' recall), then the others strictest first
+    recalls = sorted(recalls, key=lambda c: c != KEY_RECALL)
     rows = []
     for method in [m for m in data.methods if m in set(runs["method"])]:
         grp = data.seed_runs(method, scene)

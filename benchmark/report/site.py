@@ -274,7 +274,7 @@ def _scene_page(site: _Site, scene: str, styles: dict[str, plots.Style]) -> None
                                        lambda errors=errors: plots.cumulative_figure(scene, errors, styles))
         recalls, rows = scene_rows(data, scene, run_href)
         sections.append({
-            "suite": suite, "anchor": "suite-" + plots.safe_filename(suite), "figure": figure,
+            "suite": suite, "anchor": "suite-" + path_component(suite), "figure": figure,
             "figure_alt": _cumulative_alt(scene, errors), "rows": rows,
             "recalls": [(c, recall_title(c)) for c in recalls],
             "legend": [{"method": e.method, "label": e.label(), "style": styles[e.method]} for e in errors]})

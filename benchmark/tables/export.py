@@ -134,7 +134,7 @@ def write_store_tables(
             runs = store.latest_runs(scored=True, suite=members, family=IMPORTED_FAMILY)
             left_out = len(runs)
         if tables is None or "claims" in tables:
-            written += write_claims_table(folder, store, members)
+            written += write_claims_table(folder, store, members, label=table_label(CLAIMS_TABLE, key))
         results.append(SuiteTables(key, folder, written, left_out))
     return results
 
@@ -143,7 +143,7 @@ def write_store_tables(
 CLAIMS_TABLE = "claims"
 
 
-def write_claims_table(folder: Path | str, store, suites: Sequence[str]) -> list[Path]:
+def write_claims_table(folder: Path | str, store, suites: Sequence[str], label: str = "tab:claims") -> list[Path]:
     """``claims.csv`` (one line per claim and scope: the claim's words, methods, figure, values, A - B,
     its interval, the verdict and its basis) and ``claims.tex`` of the paper's claims judged on the
     measured runs of ``suites`` (docs/claims.md); nothing when no claim could be judged there (every
@@ -164,5 +164,5 @@ def write_claims_table(folder: Path | str, store, suites: Sequence[str]) -> list
     ensure_folder(folder, "tables folder")
     csv_path, tex_path = folder / f"{CLAIMS_TABLE}.csv", folder / f"{CLAIMS_TABLE}.tex"
     atomic_write_text(csv_path, table.to_csv(index=False))
-    atomic_write_text(tex_path, claims_to_latex(table))
+    atomic_write_text(tex_path, claims_to_latex(table, label=label))
     return [csv_path, tex_path]

@@ -91,7 +91,8 @@ def table_label(table: str, suite: str | None = None, variant: str = "") -> str:
     return "tab:" + "-".join(parts)
 
 
-def claims_to_latex(table: pd.DataFrame, caption: str = "The paper's claims, judged on this suite's runs") -> str:
+def claims_to_latex(table: pd.DataFrame, caption: str = "The paper's claims, judged on this suite's runs",
+                    label: str = "tab:claims") -> str:
     """The claims table (``claims.ClaimResults.table()``): one row per claim and scope, with the values,
     A - B and its interval, the seeds and the verdict (the basis stays in the CSV: it is a sentence)."""
     def number(v) -> str:
@@ -102,7 +103,7 @@ def claims_to_latex(table: pd.DataFrame, caption: str = "The paper's claims, jud
 
     lines = ["% scrbench claims table; needs \\usepackage{booktabs,adjustbox}",
              "\\begin{table}", "\\centering", f"\\caption{{{escape(caption)}: A - B with its 95 \\% interval "
-             "(paired bootstrap over queries and seeds).}", "\\label{tab:claims}",
+             "(paired bootstrap over queries and seeds).}", f"\\label{{{label}}}",
              "\\begin{adjustbox}{max width=\\textwidth}", "\\begin{tabular}{lllrrrrl}", "\\toprule",
              "Claim & Scope & Verdict & A & B & A - B & 95 \\% interval & Seeds \\\\", "\\midrule"]
     previous = None

@@ -23,6 +23,7 @@ import torch
 
 from scrbench.benchmark.perf.calibration import speed_vs_reference
 from scrbench.benchmark.perf.timing import timed
+from scrbench.datasets import synthetic
 from scrbench.datasets.images import load_rgb
 from scrbench.methods.common.buffer import fill_buffer
 from scrbench.methods.common.images import load_frame_image
@@ -42,7 +43,6 @@ SEGMENTS_FLOOR = 0.24
 
 @pytest.fixture(scope="module")
 def outdoor(tmp_path_factory):
-    synthetic = pytest.importorskip("scrbench.datasets.synthetic", reason="datasets.synthetic not importable")
     from scrbench.datasets.loader import load_scene
 
     root = tmp_path_factory.mktemp("bench") / "outdoor"

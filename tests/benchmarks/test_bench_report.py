@@ -21,8 +21,10 @@ from scrbench.benchmark.perf.calibration import cpu_rounds, cpu_speed_ratio
 from scrbench.benchmark.perf.timing import timed
 from scrbench.benchmark.report import write_html_report
 
-#: A fresh render at most this many calibration-matmul loops (measured 20-40 idle and loaded: the band).
-FRESH_VS_REFERENCE = 80.0
+#: A fresh render at most this many calibration-matmul loops, in CPU seconds. Not yet measured as a band (the
+#: measurement did not finish at load 30 on 2 cores): an estimate from the render's former CPU figure (about
+#: 3.5-5 s) over the loop's (about 0.035-0.05 s), with 2x room; docs/performance.md says so.
+FRESH_VS_REFERENCE = 250.0
 #: A re-render at most this fraction of a fresh render's time.
 RERENDER_FRACTION = 0.5
 

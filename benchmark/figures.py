@@ -87,9 +87,11 @@ def collect(rows: Sequence[dict], suite, wall_s: float, argv: Sequence[str] | No
 
 
 def write_figures(path: Path | str, figures: dict[str, Any]) -> Path:
+    from scrbench.files import atomic_write_text, ensure_folder
+
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(json.dumps(figures, indent=1, sort_keys=True) + "\n")
+    ensure_folder(path.parent)
+    atomic_write_text(path, json.dumps(figures, indent=1, sort_keys=True) + "\n")
     return path
 
 
@@ -161,7 +163,9 @@ def update_readme(readme: Path | str, figures: dict[str, Any]) -> bool:
     new = render(figures)
     if old == new:
         return False
-    readme.write_text(text.replace(f"{BLOCK_START}\n{old}\n{BLOCK_END}", f"{BLOCK_START}\n{new}\n{BLOCK_END}"))
+    from scrbench.files import atomic_write_text
+
+    atomic_write_text(readme, text.replace(f"{BLOCK_START}\n{old}\n{BLOCK_END}", f"{BLOCK_START}\n{new}\n{BLOCK_END}"))
     return True
 
 

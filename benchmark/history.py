@@ -161,6 +161,6 @@ def history_figure(table: pd.DataFrame, figure: str) -> Figure:
 
 def write_history_plot(store, out: Path | str, figure: str = DEFAULT_FIGURE, **filters) -> Path:
     """``history_figure`` of a store's runs written to ``out`` (.png or .svg)."""
-    from scrbench.benchmark.plots import save_figure
+    from scrbench.files import save_figure
 
     return save_figure(history_figure(history_table(store, figure, **filters), figure), out)

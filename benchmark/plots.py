@@ -21,7 +21,6 @@ file's suffix; SVG keeps its text as text (small files, selectable labels).
 
 from __future__ import annotations
 
-import io
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -29,7 +28,6 @@ from pathlib import Path
 import matplotlib as mpl
 import numpy as np
 import pandas as pd
-from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.colors import LogNorm
 from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
@@ -37,6 +35,7 @@ from matplotlib.ticker import FuncFormatter, LogLocator, NullFormatter
 
 from scrbench.benchmark.tables.reference import format_value
 from scrbench.errors import ScrbenchError
+from scrbench.files import save_figure
 from scrbench.names import file_name
 
 #: Colour-blind-safe ten-colour cycle (matplotlib's "tab10" reordered so neighbours differ most).
@@ -50,7 +49,6 @@ MAX_LEVELS = 400
 TRAJECTORY_CMAP = "RdYlBu_r"
 #: Colours of the trajectory's error scale: few enough that the colour bar stays vector in SVG.
 TRAJECTORY_LEVELS = 40
-_SVG_RC = {"svg.fonttype": "none", "svg.hashsalt": "scrbench", "path.simplify": True}
 #: Plain tick labels on log axes ("0.1", "10", not mathtext powers): readable, and far cheaper to lay out.
 _PLAIN = FuncFormatter(lambda v, _pos: f"{v:g}")
 
@@ -82,26 +80,6 @@ def method_styles(methods: Sequence[str]) -> dict[str, Style]:
         name, dashes = LINESTYLES[(i // len(PALETTE)) % len(LINESTYLES)]
         styles[method] = Style(PALETTE[i % len(PALETTE)], name, dashes, MARKERS[i % len(MARKERS)])
     return styles
-
-
-def save_figure(fig: Figure, out: Path | str, dpi: int = 110) -> Path:
-    """Write ``fig`` as PNG or SVG (by the suffix of ``out``), atomically (a full disk leaves no
-    truncated figure)."""
-    from scrbench.files import atomic_write_bytes
-
-    out = Path(out)
-    FigureCanvasAgg(fig)
-    suffix = out.suffix.lower()
-    buffer = io.BytesIO()
-    if suffix == ".svg":
-        with mpl.rc_context(_SVG_RC):
-            fig.savefig(buffer, format="svg", metadata={"Date": None})
-    elif suffix == ".png":
-        fig.savefig(buffer, format="png", dpi=dpi)
-    else:
-        raise ScrbenchError(f"{out}: figures are written as .svg or .png")
-    atomic_write_bytes(out, buffer.getvalue())
-    return out
 
 
 # -- numbers the tables print --------------------------------------------------------------------------

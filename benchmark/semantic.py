@@ -18,6 +18,7 @@ from scrbench.datasets.images import load_labels
 from scrbench.datasets.labels import LABEL_NAMES
 from scrbench.datasets.scene import Frame
 from scrbench.errors import DataError
+from scrbench.files import atomic_write_text
 
 
 def reprojection_errors_px(coords: np.ndarray, pixels: np.ndarray, frame: Frame) -> np.ndarray:
@@ -71,12 +72,12 @@ def analyse(method, model, frames: Sequence[Frame], threshold_px: float = 10.0) 
 def breakdown_figure(table: pd.DataFrame, title: str):
     """The breakdown as two bar charts (median reprojection error, inlier share) on linear axes that
     start at zero: the bars compare magnitudes, which a log axis or a cut axis would misstate."""
-    import matplotlib
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    fig, axes = plt.subplots(1, 2, figsize=(9, 3.4))
+    fig = Figure(figsize=(9, 3.4))  # no pyplot: no global figure state, nothing to close
+    FigureCanvasAgg(fig)
+    axes = fig.subplots(1, 2)
     colors = {"textured": "#4c72b0", "texture-less": "#dd8452", "dynamic": "#c44e52", "sky": "#8fb5d9"}
     c = [colors.get(label, "#777777") for label in table["label"]]
     finite = table["median_reprojection_px"].replace(np.inf, np.nan)
@@ -98,13 +99,10 @@ def breakdown_figure(table: pd.DataFrame, title: str):
 
 
 def plot_breakdown(table: pd.DataFrame, out_png: Path, title: str) -> Path:
-    import matplotlib.pyplot as plt
+    from scrbench.files import ensure_folder, save_figure
 
-    fig = breakdown_figure(table, title)
-    out_png.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(out_png, dpi=120)
-    plt.close(fig)
-    return out_png
+    ensure_folder(out_png.parent)
+    return save_figure(breakdown_figure(table, title), out_png, dpi=120)
 
 
 # -- the model of a stored run ------------------------------------------------------------------------
@@ -188,7 +186,7 @@ def analyse_run(run: pd.Series, out: Path, threshold_px: float = 10.0, device: s
     except NotImplementedError as exc:
         raise DataError(None, str(exc)) from None
     table.insert(0, "threshold_px", float(threshold_px))
-    table.to_csv(folder / BREAKDOWN_CSV, index=False)
+    atomic_write_text(folder / BREAKDOWN_CSV, table.to_csv(index=False))
     plot_breakdown(table, folder / BREAKDOWN_PNG, f"{run['method']} on {run['scene']} (seed {int(run['seed'])}, "
                                                   f"run {int(run['run_id'])}): errors by label")
     return table, folder

@@ -51,6 +51,10 @@ MAX_TEXT_BYTES = 1 << 20
 
 IMAGE_EXTENSIONS = (".png", ".jpg", ".jpeg")
 SPLITS = {"train": "mapping", "test": "query"}
+#: The split folders by role (``SPLITS`` read the other way).
+MAPPING_SPLIT, QUERY_SPLIT = "train", "test"
+#: Each split's folder of images.
+IMAGE_FOLDER = "rgb"
 METADATA_FILE = "scene.json"
 #: Defaults for a scene without ``scene.json`` (or keys it leaves out).
 DEFAULT_METADATA: dict[str, Any] = {"dataset": "ace", "metric": True, "gt_source": "unknown"}
@@ -410,8 +414,7 @@ def frame_is_current(
     """
     root = Path(root) / split
     pose_path, calib_path = root / "poses" / f"{stem}.txt", root / "calibration" / f"{stem}.txt"
-    images = [root / "rgb" / f"{stem}{ext}" for ext in IMAGE_EXTENSIONS]
-    images = [p for p in images if p.is_file()]
+    images = frame_images(root.parent, split, stem)
     if len(images) != 1 or not pose_path.is_file() or not calib_path.is_file():
         return False
     try:
@@ -422,6 +425,14 @@ def frame_is_current(
     except DataError:
         return False
     return bool(np.allclose(pose, cam_to_world, rtol=0, atol=1e-9) and np.allclose(calib, K, rtol=1e-12))
+
+
+def frame_images(root: str | Path, split: str, stem: str) -> list[Path]:
+    """The image files of frame ``stem`` in ``split`` of an ACE-layout folder (one for a sound scene),
+    in ``IMAGE_EXTENSIONS`` order: the one place outside the reader that knows where a frame's image is
+    (the report's thumbnails use it)."""
+    folder = Path(root) / split / IMAGE_FOLDER
+    return [p for p in (folder / f"{stem}{ext}" for ext in IMAGE_EXTENSIONS) if p.is_file()]
 
 
 def existing_stems(root: Path, split: str) -> set[str]:

@@ -34,7 +34,7 @@ def history(methods: tuple[str, ...], scenes: tuple[str, ...], figure: str, suit
             scenes = tuple(stored_scene_names(scenes, known=set(db.runs()["scene"])))
         table = history_table(db, figure, methods=list(methods) or None, scenes=list(scenes) or None, suite=suite)
     if out is not None:
-        from scrbench.benchmark.plots import save_figure
+        from scrbench.files import save_figure
 
         click.echo(f"history: {save_figure(history_figure(table, figure), out)}", err=True)
     if as_json:

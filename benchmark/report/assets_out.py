@@ -17,8 +17,7 @@ from typing import Any
 
 import numpy as np
 
-from scrbench.benchmark.plots import save_figure
-from scrbench.files import atomic_write_text
+from scrbench.files import atomic_write_bytes, atomic_write_text, ensure_folder, save_figure
 from scrbench.names import file_name
 
 THUMB_WIDTH = 160
@@ -54,8 +53,8 @@ def encode_jpeg(rgb: np.ndarray, path: Path, quality: int = JPEG_QUALITY) -> Pat
                            [cv2.IMWRITE_JPEG_QUALITY, quality])
     if not ok:
         raise ValueError(f"{path}: cannot encode JPEG")
-    path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_bytes(buf.tobytes())
+    ensure_folder(path.parent)
+    atomic_write_bytes(path, buf.tobytes())
     return path
 
 
@@ -85,13 +84,8 @@ class SiteFiles:
             if path.is_file() and path.stat().st_size > 0:
                 self.reused += 1
             else:
-                path.parent.mkdir(parents=True, exist_ok=True)
-                tmp = path.with_name(f".{path.name}.tmp{path.suffix}")
-                try:
-                    make(tmp)
-                    tmp.replace(path)
-                finally:
-                    tmp.unlink(missing_ok=True)
+                ensure_folder(path.parent)
+                make(path)  # every maker writes through scrbench.files (atomic: never a half-written file)
                 self.drawn += 1
             self.used.add(path)
         return rel
@@ -129,18 +123,15 @@ class SiteFiles:
         return removed
 
 
-_IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg")
-
-
 def query_image(scene_path: str | None, frame_id: str) -> Path | None:
+    """The image of query ``frame_id`` of the scene at ``scene_path`` (the ACE layout's one reader
+    of its folder names, ``datasets.ace_layout.frame_images``), or None."""
+    from scrbench.datasets.ace_layout import QUERY_SPLIT, frame_images
+
     if not scene_path:
         return None
-    folder = Path(scene_path) / "test" / "rgb"
-    for suffix in _IMAGE_SUFFIXES:
-        path = folder / f"{frame_id}{suffix}"
-        if path.is_file():
-            return path
-    return None
+    images = frame_images(scene_path, QUERY_SPLIT, frame_id)
+    return images[0] if images else None
 
 
 def _thumb(source: Path) -> np.ndarray:

@@ -20,6 +20,7 @@ import numpy as np
 
 from scrbench.datasets.scene import Frame, Scene
 from scrbench.errors import ScrbenchError
+from scrbench.files import atomic_write_text
 from scrbench.methods.base import Estimate, Method, Model
 from scrbench.seeds import derive_seed
 
@@ -108,7 +109,7 @@ class EnsembleMethod(Method):
         for key in ("backbone", "device"):
             if members and key in members[0]["meta"]:
                 meta[key] = members[0]["meta"][key]
-        (workdir / "ensemble.json").write_text(json.dumps(meta, indent=1, default=str))
+        atomic_write_text(workdir / "ensemble.json", json.dumps(meta, indent=1, default=str))
         return Model(files=files, meta=meta, seed=seed)
 
     def localize(self, model: Model, frames: Sequence[Frame]) -> list[Estimate]:

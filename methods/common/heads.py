@@ -16,6 +16,7 @@ import torch.nn.functional as F
 from torch import Tensor, nn
 
 from scrbench.errors import DataError
+from scrbench.files import atomic_output, ensure_folder
 
 #: Homogeneous coordinate h = softplus(raw, beta) + H_MIN, clamped at H_MAX (ACE's choice).
 H_MIN = 0.25
@@ -110,11 +111,12 @@ def save_head(head: nn.Module, path: str | Path, fmt: str = ACE_HEAD_FORMAT) -> 
     """fp16 weights (fp32 scene mean) plus the constructor arguments; heads that extend ACE's (EGFS's
     confidence head) are stored the same way under their own ``fmt``."""
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
+    ensure_folder(path.parent)
     state = {k: (v.detach().half() if not k.endswith("scene_mean") else v.detach().float()).cpu()
              for k, v in head.state_dict().items()}
-    torch.save({"format": fmt, "in_dim": head.in_dim, "width": head.width,
-                "blocks": head.blocks, "state_dict": state}, path)
+    with atomic_output(path) as tmp:  # the same file name: torch.save's bytes depend on it
+        torch.save({"format": fmt, "in_dim": head.in_dim, "width": head.width,
+                    "blocks": head.blocks, "state_dict": state}, tmp)
     return path
 
 

@@ -14,6 +14,7 @@ Every registered variant (egfs, quantile baselines, ablations, prompt proportion
 
 from __future__ import annotations
 
+import io
 import json
 import time
 from collections.abc import Sequence
@@ -29,6 +30,7 @@ from scrbench.datasets.images import load_labels, load_rgb
 from scrbench.datasets.scene import Frame, Scene
 from scrbench.defaults import SAM_DECODER_ENV, SAM_ENCODER_ENV
 from scrbench.errors import ScrbenchError
+from scrbench.files import atomic_write_bytes, atomic_write_text
 from scrbench.methods.ace.config import FAMILY as ACE_FAMILY
 from scrbench.methods.base import Model
 from scrbench.methods.common.buffer import fill_buffer
@@ -260,7 +262,7 @@ class EgfsMethod(ScrMethod):
             meta["picture_record"] = str(save_round_record(workdir / PICTURE_FILE, frames[picture].id,
                                                            _rgb_at(frames[picture], images[picture]),
                                                            backbone.stride, record))
-        (workdir / "egfs.json").write_text(json.dumps(meta, indent=1, default=str))
+        atomic_write_text(workdir / "egfs.json", json.dumps(meta, indent=1, default=str))
         return Model(files=[path], meta=meta, seed=seed)
 
     def image_masks(self, frame: Frame, image: np.ndarray, K: np.ndarray, head: torch.nn.Module,
@@ -400,7 +402,9 @@ def save_round_record(path: Path, frame_id: str, image: np.ndarray, stride: int,
             value = getattr(step, key)
             if value is not None:
                 arrays[f"r{r}_{key}"] = value
-    np.savez_compressed(path, **arrays)
+    buffer = io.BytesIO()
+    np.savez_compressed(buffer, **arrays)
+    atomic_write_bytes(path, buffer.getvalue())
     return path
 
 

@@ -15,12 +15,12 @@ from pathlib import Path
 from typing import Any
 
 import matplotlib
-
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt
 import numpy as np
+from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.colors import LogNorm
+from matplotlib.figure import Figure
 
+from scrbench.files import ensure_folder, save_figure
 from scrbench.methods.egfs.masks import cells_to_pixels, confidence_threshold
 
 #: Error colour scale (px, logarithmic): from 1 px to ACE's 1000 px validity limit; the inlier
@@ -40,13 +40,18 @@ def _overlay(ax: Any, image: np.ndarray, mask: np.ndarray, title: str) -> None:
 
 
 
-def _save(fig, path: str | Path) -> Path:
+def _figure(figsize: tuple[float, float]) -> Figure:
+    """A figure on the Agg canvas (no pyplot: no global figure state, nothing to close)."""
+    fig = Figure(figsize=figsize)
+    FigureCanvasAgg(fig)
+    return fig
+
+
+def _save(fig: Figure, path: str | Path) -> Path:
     fig.tight_layout()
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    ensure_folder(path.parent)
+    return save_figure(fig, path, dpi=110)
 
 
 def _blend(image: np.ndarray, rgba: np.ndarray, alpha: float) -> np.ndarray:
@@ -103,7 +108,8 @@ def plot_mask_rounds(record: dict[str, Any], path: str | Path, title: str | None
     image = record["image"]
     stride = record["stride"]
     n = max(1, len(rounds))
-    fig, axes = plt.subplots(n, 3, figsize=(11, 2.9 * n), squeeze=False)
+    fig = _figure((11, 2.9 * n))
+    axes = fig.subplots(n, 3, squeeze=False)
     for r, step in enumerate(rounds):
         lo, hi = ERROR_RANGE
         errors = np.clip(np.where(np.isfinite(step["errors"]), step["errors"], hi), lo, hi)
@@ -127,7 +133,8 @@ def plot_confidence(image: np.ndarray, confidence: np.ndarray, path: str | Path,
     """The confidence map over the image, and the cells kept at inference (above the quantile)."""
     conf_px = cells_to_pixels(confidence, image.shape[:2], stride)
     kept = cells_to_pixels(confidence > confidence_threshold(confidence, quantile), image.shape[:2], stride)
-    fig, axes = plt.subplots(1, 2, figsize=(9, 3.2))
+    fig = _figure((9, 3.2))
+    axes = fig.subplots(1, 2)
     axes[0].imshow(image)
     im = axes[0].imshow(conf_px, cmap="viridis", vmin=0, vmax=1, alpha=0.75)
     axes[0].set_title(title, fontsize=9)

@@ -15,10 +15,11 @@ import errno
 import os
 import stat
 from collections.abc import Iterator
-from contextlib import contextmanager
+from contextlib import contextmanager, suppress
 from pathlib import Path
+from typing import Any
 
-from scrbench.errors import DataError
+from scrbench.errors import DataError, ScrbenchError
 
 #: What an ``OSError``'s errno says to a user, where its own text is vague or long.
 _CAUSES = {
@@ -190,6 +191,55 @@ def atomic_write_bytes(path: str | Path, data: bytes) -> None:
         raise DataError(path, f"cannot write file ({os_cause(exc)})") from None
     finally:
         tmp.unlink(missing_ok=True)
+
+
+@contextmanager
+def atomic_output(path: str | Path) -> Iterator[Path]:
+    """For a library that writes a file itself (``torch.save``): yields a path *of the same name*
+    in a hidden temporary folder beside ``path``, and renames the file into place when the block
+    ends without an error (the folder is removed either way). The same name matters: ``torch.save``
+    names its archive's records after the file, so the bytes are those of a save to ``path``."""
+    path = Path(path)
+    ensure_folder(path.parent, "folder")
+    folder = path.with_name(f".{path.name}.tmp{os.getpid()}.d")
+    try:
+        folder.mkdir()
+        yield folder / path.name
+        os.replace(folder / path.name, path)
+    except OSError as exc:
+        raise DataError(path, f"cannot write file ({os_cause(exc)})") from None
+    finally:
+        (folder / path.name).unlink(missing_ok=True)
+        with suppress(OSError):
+            folder.rmdir()
+
+
+#: SVGs keep their text as text and no random ids or dates, so a figure drawn twice is byte-identical.
+SVG_RC = {"svg.fonttype": "none", "svg.hashsalt": "scrbench", "path.simplify": True}
+
+
+def save_figure(fig: Any, out: str | Path, dpi: int = 110) -> Path:
+    """Write a matplotlib ``fig`` as PNG or SVG (by the suffix of ``out``), atomically (a full disk
+    leaves no truncated figure), through the Agg canvas (no pyplot state). The one figure saver of
+    the project: plots, the report, the semantic breakdown and EGFS's mask pictures use it."""
+    import io
+
+    import matplotlib as mpl
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+
+    out = Path(out)
+    FigureCanvasAgg(fig)
+    suffix = out.suffix.lower()
+    buffer = io.BytesIO()
+    if suffix == ".svg":
+        with mpl.rc_context(SVG_RC):
+            fig.savefig(buffer, format="svg", metadata={"Date": None})
+    elif suffix == ".png":
+        fig.savefig(buffer, format="png", dpi=dpi)
+    else:
+        raise ScrbenchError(f"{out}: figures are written as .svg or .png")
+    atomic_write_bytes(out, buffer.getvalue())
+    return out
 
 
 def atomic_write_text(path: str | Path, text: str) -> None:

@@ -127,3 +127,11 @@ def describe(provenance: Mapping[str, Any], fields: Sequence[str] = PROVENANCE_F
     """``backbone xfeat, expander segments, pose solver opencv, profile quick, device cpu``."""
     return ", ".join(f"{field.replace('_', ' ')} {provenance[field]}" for field in fields
                      if str(provenance.get(field, NONE)) != NONE)
+
+
+def cache_hits(extra: Any) -> int:
+    """How many per-image results the suite's cache served a run (``extra["cache"]["hits"]``, what
+    the runner records): a run served any has a mapping time the cache shortened (docs/performance.md)."""
+    cache = extra.get("cache") if isinstance(extra, dict) else None
+    hits = cache.get("hits") if isinstance(cache, dict) else None
+    return int(hits) if isinstance(hits, (int, float)) and hits == hits else 0

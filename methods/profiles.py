@@ -166,7 +166,7 @@ def field_docs() -> list[tuple[str, str, str]]:
 #: weights file when none is given, the weight-free expander (SAM's weights are not downloadable at
 #: run time, and a CPU mask step must stay well under a second per image), four views per backbone
 #: forward (sharing one scale: 1.6x faster per image on 2 cores), and the more accurate pose solver
-#: on kitti_seq1 (MEASURED below).
+#: on kitti_seq1 (docs/measurements.md gives each measurement with its command).
 _CPU_CHOICES: dict[str, object] = {"backbone": "auto", "mask_expander": "segments", "fill_batch": 4,
                                    "pose_solver": "opencv"}
 

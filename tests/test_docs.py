@@ -100,3 +100,28 @@ def test_index_lists_every_page():
     index = (DOCS / "README.md").read_text()
     pages = sorted(p.name for p in DOCS.glob("*.md") if p.name != "README.md")
     assert pages and all(f"]({name})" in index for name in pages)
+
+
+def _repository_text() -> str:
+    parts = [p.read_text(errors="replace") for p in _code_files()]
+    parts += [p.read_text() for p in (ROOT / "benchmark" / "suites").glob("*.toml")]
+    return "\n".join(parts)
+
+
+@pytest.mark.parametrize("page", sorted(p.name for p in DOCS.glob("*.md")))
+def test_pages_cite_files_tests_and_names_that_exist(page):
+    """A page that cites a measurement cites something that exists: every repository path in
+    backticks (``tests/x.py::test_y`` with its test), and every constant-style NAME it mentions
+    (a placeholder such as a never-committed ``SOME_MEASUREMENT`` fails here)."""
+    text = (DOCS / page).read_text()
+    for ref in re.findall(r"`((?:benchmark|methods|datasets|tests|src|results/reference|results/baselines|docs)/[^`\s]+?)`", text):
+        path, _, test = ref.partition("::")
+        target = ROOT / path.rstrip("/")
+        assert target.exists() or "<" in path or "*" in path, (page, ref)
+        if test:
+            assert re.search(rf"^def {re.escape(test)}\(", target.read_text(), re.M), (page, ref)
+    known = _repository_text()
+    # capitals in a command line are its metavariables (`scrbench download indoor6 --from THAT_FOLDER`)
+    prose = re.sub(r"`(?:scrbench|python|tox|pip) [^`]*`", "", text)
+    for name in set(re.findall(r"\b[A-Z][A-Z0-9]*(?:_[A-Z0-9]+)+\b", prose)):
+        assert name in known, (page, name)

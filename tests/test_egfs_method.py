@@ -116,6 +116,13 @@ def test_rounds_refill_the_buffer_from_the_refined_masks(egfs_run, fill_calls, t
         assert info[key] >= 0
     # ceil(10 % of 8 x 6 cells) = 5 prompts, fewer where predictions are invalid
     assert 1 <= info["prompts_per_image"] <= 5
+    # the masks' coverage, per image: the kept share of cells, before and after confidence refinement
+    coverage = model.meta["mask_coverage"]
+    assert [c["round"] for c in coverage] == [1] and coverage[0]["refined"]["images"] == len(tiny_scene.mapping)
+    shares = [m[4::8, 4::8].mean() for m in masks.values()]
+    assert coverage[0]["refined"]["mean"] == pytest.approx(np.mean(shares))
+    assert coverage[0]["refined"]["std"] == pytest.approx(np.std(shares))
+    assert 0 < coverage[0]["refined"]["mean"] <= coverage[0]["expanded"]["mean"] <= 1
 
 
 def test_model_file_is_the_confidence_head(egfs_run):
@@ -230,6 +237,9 @@ def test_sam_from_the_profile_maps_through_the_onnx_expander_and_hashes_its_file
     method.check()
     assert method.config.expander == "sam-onnx" and method.config.expander_fingerprint
     assert method.provenance()["expander"] == "sam-onnx" and "expander" in method.provenance()["overridden"]
+    # how SAM combines the prompts is in the configuration (and its hash) and in the provenance
+    assert dict(method.config.expander_options)["prompts"] == method.provenance()["expander_prompts"] == "joint"
+    assert create_egfs(sam, expander_options={"prompts": "union"}).config_hash != method.config_hash
     model = method.map(tiny_scene, tmp_path / "model", progress=False)
     expander = method.expander()
     # one mask round (2 rounds of 1 epoch): at most one image embedding per mapping image

@@ -123,7 +123,7 @@ def efficientvit(tmp_path: Path) -> tuple[Path, Path]:
 
 def test_sam_onnx_efficientvit_union_of_prompt_discs(efficientvit):
     enc, dec = efficientvit
-    exp = create_expander("sam-onnx", encoder=enc, decoder=dec, batch_size=2)
+    exp = create_expander("sam-onnx", encoder=enc, decoder=dec, batch_size=2, prompts="union")
     assert exp.variant == "efficientvit" and exp.encoder_size == 64
     img = two_region_image(96, 128)
     pts = np.array([[20.0, 30.0], [100.0, 70.0], [64.0, 10.0]])
@@ -140,7 +140,7 @@ def test_sam_onnx_efficientvit_union_of_prompt_discs(efficientvit):
 
 def test_sam_onnx_max_prompts_and_new_image(efficientvit):
     enc, dec = efficientvit
-    exp = create_expander("sam-onnx", encoder=enc, decoder=dec, max_prompts=1)
+    exp = create_expander("sam-onnx", encoder=enc, decoder=dec, max_prompts=1, prompts="union")
     img = two_region_image(96, 128)
     mask = exp.expand(img, np.array([[20.0, 30.0], [100.0, 70.0]]))
     assert mask[30, 20] and not mask[70, 100]
@@ -151,13 +151,50 @@ def test_sam_onnx_max_prompts_and_new_image(efficientvit):
 def test_sam_onnx_original_export(tmp_path: Path):
     enc = build_encoder(tmp_path / "enc.onnx")
     dec = build_sam_decoder(tmp_path / "sam_dec.onnx")
-    exp = create_expander("sam-onnx", encoder=enc, decoder=dec)
+    exp = create_expander("sam-onnx", encoder=enc, decoder=dec, prompts="union")
     assert exp.variant == "sam"
     img = two_region_image(90, 120)
     pts = np.array([[30.0, 40.0], [90.0, 20.0]])
     mask = exp.expand(img, pts)
     assert (mask == disc_expected(img.shape[:2], pts)).mean() > 0.99
     assert exp.decoder_runs == 2  # batch axis fixed at 1: one run per prompt
+
+
+@pytest.mark.parametrize("decoder", ["efficientvit", "sam"])
+def test_sam_onnx_prompt_modes_give_different_coverage(tmp_path: Path, decoder):
+    """The tiny decoders draw a disc around a query's first point, so the modes are told apart by
+    their coverage: joint (one query, one disc), clusters (one disc per group), union (one per prompt)."""
+    enc = build_encoder(tmp_path / "enc.onnx")
+    dec = (build_efficientvit_decoder if decoder == "efficientvit" else build_sam_decoder)(tmp_path / "dec.onnx")
+    img = two_region_image(96, 128)
+    # three tight groups of prompts, best first inside each: (20, 30), (100, 70), (64, 10)
+    pts = np.array([[20.0, 30.0], [100.0, 70.0], [64.0, 10.0], [22.0, 31.0], [101.0, 72.0], [62.0, 12.0]])
+    coverage, runs = {}, {}
+    for mode in ("joint", "clusters", "union"):
+        exp = create_expander("sam-onnx", encoder=enc, decoder=dec, prompts=mode, clusters=3)
+        mask = exp.expand(img, pts)
+        coverage[mode], runs[mode] = mask.mean(), exp.decoder_runs
+        if mode == "joint":
+            assert (mask == disc_expected(img.shape[:2], pts[:1])).mean() > 0.93
+        else:  # a disc around each group's best prompt, or each prompt: the same three places here
+            assert (mask == disc_expected(img.shape[:2], pts)).mean() > 0.93
+    assert coverage["joint"] < 0.5 * coverage["clusters"]
+    assert coverage["clusters"] == pytest.approx(coverage["union"], abs=0.02)
+    assert runs["joint"] == 1 and runs["clusters"] == (1 if decoder == "efficientvit" else 3)
+    assert create_expander("sam-onnx", encoder=enc, decoder=dec).prompts == "joint"  # the default
+    with pytest.raises(ScrbenchError, match="unknown prompts mode 'all'"):
+        create_expander("sam-onnx", encoder=enc, decoder=dec, prompts="all")
+
+
+def test_sam_onnx_clusters_pad_short_groups_and_are_seeded(tmp_path: Path, efficientvit):
+    enc, dec = efficientvit
+    exp = create_expander("sam-onnx", encoder=enc, decoder=dec, prompts="clusters", clusters=2)
+    coords = np.array([[10.0, 10.0], [500.0, 500.0], [12.0, 11.0], [11.0, 14.0]], np.float32)
+    queries, labels = exp._queries(coords)
+    assert queries.shape == (2, 3, 2) and sorted((labels == 1).sum(1).tolist()) == [1, 3]
+    assert set(np.unique(labels)) == {-1.0, 1.0}
+    again = exp._queries(coords)
+    assert np.array_equal(again[0], queries) and np.array_equal(again[1], labels)
 
 
 def test_sam_onnx_wrong_files_name_the_expected_inputs(tmp_path: Path, efficientvit):

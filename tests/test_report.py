@@ -10,6 +10,7 @@ from html.parser import HTMLParser
 from pathlib import Path
 from urllib.parse import unquote, urlsplit
 
+import pandas as pd
 import pytest
 from helpers.report import DEMO_METHODS, SCENES, build_report_store, compare_stores_with_a_regression
 from helpers.store import make_results, make_run
@@ -18,6 +19,7 @@ from helpers.toy import registered_toys
 from scrbench.benchmark.cli import main
 from scrbench.benchmark.compare import compare_stores
 from scrbench.benchmark.report import write_compare_html, write_html_report
+from scrbench.benchmark.report.site import mask_coverage_rows
 from scrbench.benchmark.scoring.metrics import summarize
 from scrbench.benchmark.store import ResultStore
 from scrbench.errors import ScrbenchError
@@ -191,6 +193,18 @@ def test_egfs_pages_show_mask_rounds_and_confidence(site):
     assert len(pictures) == 2 * 3 + 2 * 2  # 2 rounds x (error map, expanded, refined) + confidence per round
     assert all(i["src"].endswith(".jpg") for i in pictures)
     assert any("reprojection error, 5 prompts" in i["alt"] for i in pictures)
+    # the masks' coverage the run recorded: kept share of cells, mean ± spread, grown and refined
+    text = page.path.read_text(encoding="utf-8")
+    assert "Mask coverage" in text and "41.2 ± 5.0 % (30-50 %)" in text and "20.6 ± 3.0 % (10-30 %)" in text
+
+
+def test_mask_coverage_rows_read_single_heads_and_ensembles():
+    cov = [{"round": 1, "expanded": {"mean": 0.5}, "refined": {"mean": 0.25}}]
+    single = pd.Series({"extra": {"model_meta": {"mask_coverage": cov}}})
+    dual = pd.Series({"extra": {"model_meta": {"heads": [{"meta": {"mask_coverage": cov}}, {"meta": {}}]}}})
+    assert mask_coverage_rows(single) == [{"head": "", **cov[0]}]
+    assert mask_coverage_rows(dual) == [{"head": "head 1", **cov[0]}]
+    assert mask_coverage_rows(pd.Series({"extra": None})) == []
 
 
 def test_second_render_reuses_figures_and_prunes_only_its_own_stale_files(tmp_path):

@@ -406,6 +406,24 @@ def test_paper_custom_rows_carry_a_marker_naming_the_overridden_fields(tmp_path)
     assert "profile paper+custom (buffer\\_size; epochs)" in tex
 
 
+def test_mapping_times_a_cache_shortened_are_marked_or_left_out(tmp_path):
+    """A run served cached per-image results (extra.cache.hits) has a mapping time that depends on
+    what ran before it: its cell is marked and footnoted, and ``cached_times=False`` leaves it out."""
+    with ResultStore(tmp_path / "s.sqlite") as store:
+        _record(store, "ace", "synthetic_outdoor", extra={"cache": {"hits": 0, "misses": 40}}, mapping_s=90.0)
+        _record(store, "egfs", "synthetic_outdoor", extra={"cache": {"hits": 120, "misses": 0}}, mapping_s=300.0)
+        long = build_table("cambridge", store, include_reference=False)
+        cold = build_table("cambridge", store, include_reference=False, cached_times=False)
+    times = long.drop_duplicates("method").set_index("method")["mapping_time"].to_dict()
+    assert times == {"ACE": "1.5 min", "EGFS": "5.0 min*"}
+    assert long.drop_duplicates("method").set_index("method")["cache_hits"].to_dict() == {"ACE": 0, "EGFS": 120}
+    assert cold.drop_duplicates("method").set_index("method")["mapping_time"].to_dict() == {"ACE": "1.5 min",
+                                                                                           "EGFS": "-"}
+    tex = to_latex(to_wide(long, "cambridge"))
+    assert "5.0 min*" in tex and "shortened by the suite's cache" in tex
+    assert "shortened by the suite's cache" not in to_latex(to_wide(cold, "cambridge"))
+
+
 CAMBRIDGE_SCENES_PRINTED = ("King's College", "Great Court", "Old Hospital", "Shop Facade", "St Mary's Church")
 
 

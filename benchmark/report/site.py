@@ -284,7 +284,18 @@ def _run_page(site: _Site, run_id: int, painters: _Painters) -> None:
                trajectory_alt=(f"Top view of the {len(q)} query positions of run {run_id}, coloured by translation "
                                f"error; {int((~ok).sum())} failed queries marked with crosses."),
                missing_images=missing_images, siblings=siblings, scene_href=scene_href(run["scene"]),
-               egfs=_egfs_pictures(site, run))
+               egfs=_egfs_pictures(site, run), coverage=mask_coverage_rows(run))
+
+
+def mask_coverage_rows(run: pd.Series) -> list[dict[str, Any]]:
+    """The EGFS mask coverage a run recorded (``model_meta.mask_coverage``; per head for an ensemble):
+    one row per head and mask round, the kept share of cells per mapping image as mean and spread."""
+    extra = run["extra"] if isinstance(run["extra"], dict) else {}
+    meta = extra.get("model_meta") if isinstance(extra.get("model_meta"), dict) else {}
+    heads = [("", meta)] + [(f"head {k + 1}", h.get("meta") or {}) for k, h in enumerate(meta.get("heads") or [])
+                            if isinstance(h, dict)]
+    return [{"head": head, **entry} for head, m in heads if isinstance(m, dict)
+            for entry in m.get("mask_coverage") or [] if isinstance(entry, dict)]
 
 
 def _summary_rows(figures: dict[str, float]) -> tuple[list[dict[str, Any]], str]:

@@ -39,7 +39,15 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from scrbench.benchmark.provenance import NONE, PROVENANCE_FIELDS, describe, merge, paper_differences, run_provenance
+from scrbench.benchmark.provenance import (
+    NONE,
+    PROVENANCE_FIELDS,
+    cache_hits,
+    describe,
+    merge,
+    paper_differences,
+    run_provenance,
+)
 from scrbench.benchmark.scoring.bootstrap import seed_spread
 from scrbench.benchmark.tables.placement import block_style, block_title, is_measured_block, measured_block, place
 from scrbench.benchmark.tables.reference import (
@@ -60,7 +68,12 @@ from scrbench.benchmark.tables.rows import row_label, table_methods
 
 SPREAD_COLUMNS = ["n_seeds", "mean", "std", "ci_low", "ci_high"]
 EXTRA_COLUMNS = ["source", "block", "run_method", "scenes", "suite", *SPREAD_COLUMNS, "size_mib", "mapping_min",
-                 *PROVENANCE_FIELDS]
+                 "cache_hits", *PROVENANCE_FIELDS]
+#: Appended to a mapping time that the suite's cache of per-image results shortened (a run of the row
+#: was served cached backbone features or segmentations): not comparable with a cold one.
+CACHED_TIME_MARK = "*"
+CACHED_TIME_NOTE = ("mapping time shortened by the suite's cache of per-image results (backbone features, "
+                    "segmentations), not comparable with a cold one; `scrbench run --cold-times` measures it cold")
 LONG_COLUMNS = REFERENCE_COLUMNS + EXTRA_COLUMNS
 MEASURED = "measured"
 REPORTED = "reported"
@@ -170,7 +183,8 @@ def _average_spread(rows: list[dict]) -> dict:
             "ci_high": math.nan}
 
 
-def _measured_long(store, spec: TableSpec, suites: Sequence[str] | None, imported: bool) -> pd.DataFrame:
+def _measured_long(store, spec: TableSpec, suites: Sequence[str] | None, imported: bool,
+                   cached_times: bool = True) -> pd.DataFrame:
     runs = table_runs(store, suites, imported)
     if runs.empty:
         return pd.DataFrame(columns=LONG_COLUMNS)
@@ -188,6 +202,9 @@ def _measured_long(store, spec: TableSpec, suites: Sequence[str] | None, importe
     rows: list[dict] = []
     for (source, label, method), grp in runs.groupby(["source", "label", "method"], sort=False):
         size_mib, mapping_min = grp["size_mib"].mean(), grp["mapping_min"].mean()
+        hits = sum(cache_hits(e) for e in grp["extra"]) if "extra" in grp else 0
+        if hits and not cached_times:
+            mapping_min = math.nan  # shortened by the cache: printed "-" (rerun cold: docs/tables.md)
         spread = _spread_of(grp, metrics)
         # block key -> column label -> (stored scene, run indices)
         cells: dict[str, dict[str, tuple[str, list[int]]]] = {}
@@ -195,7 +212,7 @@ def _measured_long(store, spec: TableSpec, suites: Sequence[str] | None, importe
             for p in place(scene, dataset, spec.blocks):
                 cells.setdefault(p.block, {})[p.column] = (scene, list(sg.index))
         common = dict(spec=spec, label=label, method=method, source=source, size_mib=size_mib,
-                      mapping_min=mapping_min)
+                      mapping_min=mapping_min, cache_hits=hits)
         for block_key, columns in cells.items():
             style = block_style(block_key, spec.blocks)
             if block_key in paper_blocks:
@@ -223,18 +240,19 @@ def _measured_long(store, spec: TableSpec, suites: Sequence[str] | None, importe
 
 def _long_row(*, spec: TableSpec, label: str, method: str, source: str, block: str, column: str, metric: str,
               spread: dict, scene: str, runs: pd.DataFrame, provenance: list[dict], size_mib: float,
-              mapping_min: float) -> dict:
+              mapping_min: float, cache_hits: int = 0) -> dict:
     # the CSV's group column: the dataset block where the paper's table uses it so, else the source
     group = block if spec.group_is_block and not is_measured_block(block) else source
     return {
         "table": spec.name, "group": group, "method": label,
         "size": _format_size(size_mib) if spec.show_size_time else "",
-        "mapping_time": _format_minutes(mapping_min) if spec.show_size_time else "",
+        "mapping_time": (_format_minutes(mapping_min) + (CACHED_TIME_MARK if cache_hits and np.isfinite(mapping_min)
+                                                           else "")) if spec.show_size_time else "",
         "scene": column, "metric": metric, "value": spread["mean"], "mark": "", "source": source, "block": block,
         "run_method": method, "scenes": scene, "suite": ", ".join(sorted(set(runs["suite"]))),
         "n_seeds": int(spread["n_seeds"]), "mean": spread["mean"], "std": spread["std"],
         "ci_low": spread["ci_low"], "ci_high": spread["ci_high"], "size_mib": size_mib,
-        "mapping_min": mapping_min, **merge(provenance),
+        "mapping_min": mapping_min, "cache_hits": cache_hits, **merge(provenance),
     }
 
 
@@ -261,7 +279,7 @@ def _reported_long(spec: TableSpec, reference_dir: Path | str | None) -> pd.Data
     out["block"] = out["group"] if spec.group_is_block else spec.blocks[0].key
     for col in ("run_method", "scenes", "suite", *PROVENANCE_FIELDS):
         out[col] = ""
-    for col in ("n_seeds", "mean", "std", "ci_low", "ci_high", "size_mib", "mapping_min"):
+    for col in ("n_seeds", "mean", "std", "ci_low", "ci_high", "size_mib", "mapping_min", "cache_hits"):
         out[col] = np.nan
     out["mark"] = ""  # recomputed below from the numbers; the CSV's marks are what the tests check it against
     return out[LONG_COLUMNS]
@@ -319,17 +337,19 @@ def build_table(
     include_reference: bool = True,
     reference_dir: Path | str | None = None,
     imported: bool = False,
+    cached_times: bool = True,
 ) -> pd.DataFrame:
     """The long table (see the module docstring): reported rows from results/reference (unless
     ``include_reference`` is False), then measured rows from ``store`` (a ``ResultStore``; None for
     none), optionally only the runs of ``suites`` (stored suite names); ``imported`` adds the runs of
-    poses imported with ``scrbench score`` as rows of their own."""
+    poses imported with ``scrbench score`` as rows of their own. A mapping time the suite's cache
+    shortened is marked ``CACHED_TIME_MARK``; with ``cached_times`` False it is left out ("-")."""
     spec = get_spec(table)
     parts = []
     if include_reference:
         parts.append(_reported_long(spec, reference_dir))
     if store is not None:
-        parts.append(_measured_long(store, spec, suites, imported))
+        parts.append(_measured_long(store, spec, suites, imported, cached_times))
     parts = [p for p in parts if not p.empty]
     if not parts:
         return pd.DataFrame(columns=LONG_COLUMNS)
@@ -352,6 +372,7 @@ def long_to_csv_frame(df: pd.DataFrame) -> pd.DataFrame:
     for col in ("size_mib", "mapping_min"):
         out[col] = [_number(v) for v in out[col]]
     out["n_seeds"] = [("" if pd.isna(v) else str(int(v))) for v in out["n_seeds"]]
+    out["cache_hits"] = [("" if pd.isna(v) else str(int(v))) for v in out["cache_hits"]]
     return out
 
 

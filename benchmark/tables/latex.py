@@ -17,7 +17,7 @@ import string
 import pandas as pd
 
 from scrbench.benchmark.provenance import PAPER_PROVENANCE, describe
-from scrbench.benchmark.tables.build import IMPORTED, WideTable
+from scrbench.benchmark.tables.build import CACHED_TIME_MARK, CACHED_TIME_NOTE, IMPORTED, WideTable
 
 PREAMBLE = "\\usepackage{booktabs}\n\\usepackage{multirow}\n\\usepackage{graphicx}\n"
 _LATEX_SPECIAL = {
@@ -108,6 +108,9 @@ def to_latex(wide: WideTable, caption: str | None = None, label: str | None = No
     if fit_width:
         text = text.replace("\\begin{tabular}", "\\resizebox{\\textwidth}{!}{%\n\\begin{tabular}", 1)
         text = text.replace("\\end{tabular}", "\\end{tabular}}", 1)
+    if spec.show_size_time and any(str(v).endswith(CACHED_TIME_MARK) for v in wide.cells[("", "Mapping Time")]):
+        text = text.replace("\\end{table}", "\\par\\smallskip{\\footnotesize " + CACHED_TIME_MARK + " "
+                            + escape(CACHED_TIME_NOTE) + "}\n\\end{table}", 1)
     if notes:
         paper = describe(PAPER_PROVENANCE, tuple(PAPER_PROVENANCE))
         lines = [f"\\textsuperscript{{{letter}}} {escape(note)}" for letter, note in notes.items()]

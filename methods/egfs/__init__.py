@@ -36,6 +36,7 @@ from scrbench.defaults import SAM_DECODER_ENV, SAM_ENCODER_ENV
 from scrbench.fingerprints import files_fingerprint
 from scrbench.methods.base import Method
 from scrbench.methods.common.scr_method import build, make_config
+from scrbench.methods.egfs.expanders.sam_onnx import PROMPT_MODES as SAM_PROMPT_MODES
 from scrbench.methods.egfs.masks import QUANTILES
 from scrbench.methods.egfs.method import EgfsConfig, EgfsMethod
 from scrbench.methods.profiles import Profile, get_profile
@@ -70,6 +71,10 @@ def _resolve_expander(profile: Profile, fields: dict[str, Any]) -> dict[str, Any
     fingerprint. Missing files are not an error here but in ``EgfsMethod.check`` (while planning)."""
     fields.setdefault("expander", profile.mask_expander)
     options = dict(fields.get("expander_options") or ())
+    if fields["expander"] == "sam-onnx":
+        # how the prompts become one mask is named in the configuration (so in its hash) even when
+        # it is the default: a default that changes must not pass for an earlier run's choice
+        options.setdefault("prompts", SAM_PROMPT_MODES[0])
     if fields["expander"] == "sam-onnx" and not fields.get("expander_fingerprint"):
         if "encoder" not in options or "decoder" not in options:
             env = sam_files_from_env()

@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import json
 import time
-from collections.abc import Sequence
+from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 from functools import partial
 from pathlib import Path
@@ -199,6 +199,9 @@ class EgfsMethod(ScrMethod):
         chosen = self.profile.overridden("mask_expander") or cfg.expander != self.profile.mask_expander
         if cfg.uses_expander and chosen:
             out["overridden"] = [*out["overridden"], "expander"]
+        prompts = dict(cfg.expander_options).get("prompts")
+        if cfg.uses_expander and prompts is not None:
+            out["expander_prompts"] = prompts  # how SAM combines the prompts (docs/methods.md)
         return out
 
     # -- mapping -----------------------------------------------------------------------------------
@@ -251,6 +254,9 @@ class EgfsMethod(ScrMethod):
             "mask_seconds": sum(r.get("mask", {}).get("seconds", 0.0) for r in rounds_meta),
             "buffer_seconds": sum(r["buffer_seconds"] for r in rounds_meta),
         }
+        coverage = mask_coverage(rounds_meta)
+        if coverage:
+            meta["mask_coverage"] = coverage
         if record:
             meta["picture_record"] = str(save_round_record(workdir / PICTURE_FILE, frames[picture].id,
                                                            _rgb_at(frames[picture], images[picture]),
@@ -297,6 +303,7 @@ class EgfsMethod(ScrMethod):
         cpu_start = time.process_time()
         timings: dict[str, float] = {}
         masks: dict[int, np.ndarray] = {}
+        expanded_masks: list[np.ndarray] = []
         counts: dict[str, dict[str, list[int]]] = {}
         prompts = 0
         diagnostics = diagnostics_cpu = 0.0
@@ -306,6 +313,7 @@ class EgfsMethod(ScrMethod):
             image, K = images[i]
             step = self.image_masks(frame, image, K, head, timings)
             masks[i] = step.refined
+            expanded_masks.append(step.expanded)
             prompts += len(step.prompts)
             if frame.labels is not None:
                 t0, c0 = time.perf_counter(), time.process_time()
@@ -329,12 +337,13 @@ class EgfsMethod(ScrMethod):
             if i == picture and record is not None:
                 record.append(step)
         kept = float(np.mean([m.mean() for m in masks.values()]))
+        coverage = {"expanded": cell_coverage(expanded_masks, stride), "refined": cell_coverage(masks.values(), stride)}
         info: dict[str, Any] = {
             "seconds": time.perf_counter() - start - diagnostics,
             "cpu_seconds": time.process_time() - cpu_start - diagnostics_cpu,
             **{f"{k}_seconds": v for k, v in timings.items()},
             "diagnostics_seconds": diagnostics,
-            "kept_fraction": kept, "prompts_per_image": prompts / max(1, len(frames)),
+            "kept_fraction": kept, "coverage": coverage, "prompts_per_image": prompts / max(1, len(frames)),
             "empty_masks": sum(1 for m in masks.values() if not m.any()),
         }
         if counts:
@@ -372,6 +381,22 @@ class EgfsMethod(ScrMethod):
         with torch.no_grad():
             conf = head.confidence(trunk).cpu().numpy()
         return _rgb_at(frame, (image, K)), conf
+
+
+def cell_coverage(masks: Iterable[np.ndarray], stride: int) -> dict[str, float]:
+    """The kept share of cells per image (a cell is kept when the mask holds its centre pixel,
+    ``stride * (cell + 0.5)``), as mean, standard deviation, min and max over the images."""
+    shares = np.array([m[stride // 2::stride, stride // 2::stride].mean() for m in masks], dtype=np.float64)
+    if shares.size == 0:
+        return {"mean": float("nan"), "std": float("nan"), "min": float("nan"), "max": float("nan"), "images": 0}
+    return {"mean": float(shares.mean()), "std": float(shares.std()), "min": float(shares.min()),
+            "max": float(shares.max()), "images": int(shares.size)}
+
+
+def mask_coverage(rounds: Sequence[dict[str, Any]]) -> list[dict[str, Any]]:
+    """Per mask round: its coverage (the expander's mask, and after confidence refinement); what the
+    report shows and docs/methods.md measures against tau."""
+    return [{"round": r["round"], **r["mask"]["coverage"]} for r in rounds if "coverage" in r.get("mask", {})]
 
 
 def _rgb_at(frame: Frame, gray_and_K: tuple[np.ndarray, np.ndarray]) -> np.ndarray:

@@ -85,7 +85,9 @@ def build_report_store(root: Path, methods=DEMO_METHODS, scenes=SCENES, n_querie
                         if records < egfs_records and method == "egfs":
                             rec = write_round_record(root / "models" / "demo" / method / scene / f"seed{seed}-h"
                                                      / "egfs_rounds.npz", seed=records)
-                            extra = {"model_meta": {"picture_record": str(rec)}}
+                            coverage = [{"round": 1, "expanded": {"mean": 0.412, "std": 0.05, "min": 0.3, "max": 0.5},
+                                         "refined": {"mean": 0.206, "std": 0.03, "min": 0.1, "max": 0.3}}]
+                            extra = {"model_meta": {"picture_record": str(rec), "mask_coverage": coverage}}
                             records += 1
                     run = make_run(method=method, scene=scene, seed=seed, scene_path=str(scene_dir), config=config,
                                    extra=extra, mapping_s=60.0 + 10 * len(method), model_bytes=(4 + seed) * 2**20)

@@ -15,9 +15,20 @@ Two export layouts are supported (``variant``; "auto" tells them apart by the de
 Both take prompts in the frame of the image resized so that its long side is 1024 (``prompt_size``),
 label 1 = foreground (-1 = padding point, which the original SAM export wants after point prompts).
 The encoder input is the image resized to long side S, normalised with the ImageNet mean/std (0-255
-scale) and zero-padded at the bottom/right. Every prompt is its own query (B queries of one point,
-run in batches of ``batch_size`` where the decoder's batch axis is dynamic); the best-IoU mask of each
-query is kept and the masks are united. The image embedding is computed once per image and cached.
+scale) and zero-padded at the bottom/right. The image embedding is computed once per image and cached.
+
+How the prompts become one mask (``prompts``; the paper does not say, docs/methods.md):
+
+``joint`` (the default)
+    one query holding every prompt as a foreground point; its best-IoU mask is the mask.
+``union``
+    every prompt its own single-point query (run in batches of ``batch_size`` where the decoder's
+    batch axis is dynamic); the best-IoU mask of each is kept and all are united. With tau = 10 %
+    of ~4800 cells that is ~480 masks whose union can cover most of the image.
+``clusters``
+    the prompts split into ``clusters`` groups by k-means on their pixel positions (seeded: the same
+    prompts give the same groups), one query per group (shorter groups padded with label -1 points,
+    which SAM's prompt encoder ignores); the groups' best-IoU masks are united.
 """
 
 from __future__ import annotations
@@ -42,6 +53,10 @@ DECODER_INPUTS = {
             "orig_im_size"),
 }
 DEFAULT_ENCODER_SIZE = {"efficientvit": 512, "sam": 1024}
+#: How prompts are combined into queries (module docstring); the first is the default.
+PROMPT_MODES = ("joint", "union", "clusters")
+#: k-means of ``clusters``: OpenCV's, 10 k-means++ attempts, a fixed seed.
+CLUSTER_SEED = 0
 
 
 def _expected_text() -> str:
@@ -81,7 +96,8 @@ class SamOnnxExpander(MaskExpander):
     def __init__(self, encoder: str | Path | None = None, decoder: str | Path | None = None,
                  variant: str = "auto", device: str | None = None, batch_size: int = 64,
                  max_prompts: int | None = None, mask_threshold: float = 0.0,
-                 encoder_size: int | None = None, prompt_size: int = 1024, cache_size: int = 4):
+                 encoder_size: int | None = None, prompt_size: int = 1024, cache_size: int = 4,
+                 prompts: str = PROMPT_MODES[0], clusters: int = 8):
         encoder = encoder or os.environ.get(SAM_ENCODER_ENV)
         decoder = decoder or os.environ.get(SAM_DECODER_ENV)
         if not encoder or not decoder:
@@ -96,6 +112,11 @@ class SamOnnxExpander(MaskExpander):
         self.max_prompts = None if max_prompts is None else max(1, int(max_prompts))
         self.mask_threshold = float(mask_threshold)
         self.prompt_size = int(prompt_size)
+        if prompts not in PROMPT_MODES:
+            raise ScrbenchError(f"sam-onnx: unknown prompts mode {prompts!r}; known: {', '.join(PROMPT_MODES)}")
+        if int(clusters) < 1:
+            raise ScrbenchError(f"sam-onnx: clusters must be >= 1, got {clusters}")
+        self.prompts, self.clusters = prompts, int(clusters)
         self._check_encoder(encoder_size)
         self._cache = ImageCache(cache_size)
         self.encoder_runs = 0
@@ -169,19 +190,41 @@ class SamOnnxExpander(MaskExpander):
         h, w = image.shape[:2]
         scale = self.prompt_size / max(h, w)
         coords = (points * scale).astype(np.float32)
+        queries, labels = self._queries(coords)
         mask = np.zeros((h, w), dtype=bool)
         step = self.batch_size if self._batched else 1
-        for start in range(0, len(coords), step):
-            chunk = coords[start:start + step]
-            logits = self._decode(emb, chunk, (h, w))
+        for start in range(0, len(queries), step):
+            logits = self._decode(emb, queries[start:start + step], (h, w), labels[start:start + step])
             mask |= (logits > self.mask_threshold).any(axis=0)
         return mask
 
-    def _decode(self, emb: np.ndarray, coords: np.ndarray, size: tuple[int, int]) -> np.ndarray:
-        """Best-IoU mask logits (B, H, W) for B single-point queries."""
-        b = len(coords)
-        pts = coords[:, None, :]
-        labels = np.ones((b, 1), dtype=np.float32)
+    def _queries(self, coords: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The decoder's queries (Q, N, 2) and point labels (Q, N) for the prompts (P, 2), by mode."""
+        if self.prompts == "union":
+            return coords[:, None, :], np.ones((len(coords), 1), np.float32)
+        if self.prompts == "joint" or len(coords) <= 1:
+            return coords[None], np.ones((1, len(coords)), np.float32)
+        k = min(self.clusters, len(coords))
+        cv2.setRNGSeed(CLUSTER_SEED)
+        criteria = (cv2.TERM_CRITERIA_EPS + cv2.TERM_CRITERIA_MAX_ITER, 100, 0.1)
+        _, assigned, _ = cv2.kmeans(coords, k, None, criteria, 10, cv2.KMEANS_PP_CENTERS)
+        groups = [coords[assigned.ravel() == g] for g in range(k)]
+        groups = [g for g in groups if len(g)]  # (each group keeps the prompts' order: best first)
+        n = max(len(g) for g in groups)
+        queries = np.zeros((len(groups), n, 2), np.float32)
+        labels = -np.ones((len(groups), n), np.float32)  # -1: a padding point, not a prompt
+        for i, g in enumerate(groups):
+            queries[i, :len(g)], labels[i, :len(g)] = g, 1.0
+        return queries, labels
+
+    def _decode(self, emb: np.ndarray, pts: np.ndarray, size: tuple[int, int],
+                labels: np.ndarray | None = None) -> np.ndarray:
+        """Best-IoU mask logits (B, H, W) for B queries of points (B, N, 2) with labels (B, N)
+        (1 = foreground, -1 = padding; default all foreground)."""
+        if pts.ndim == 2:  # (B, 2): one point per query
+            pts = pts[:, None, :]
+        b = len(pts)
+        labels = np.ones(pts.shape[:2], np.float32) if labels is None else labels.astype(np.float32)
         feed: dict[str, np.ndarray] = {"image_embeddings": emb}
         if self.variant == "sam":
             # The original export expects a padding point after point-only prompts.

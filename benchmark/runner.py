@@ -55,6 +55,9 @@ class Job:
     device: str | None = None
     profile_overrides: tuple[tuple[str, Any], ...] = ()
     cache: bool = True   # reuse per-image results across jobs (<workdir>/cache); never changes results
+    #: measure the mapping time cold: no cache, and a stored run the cache shortened does not count as
+    #: done (it runs again, cold); the profile's ``cold_mapping_times`` (``paper``) or ``--cold-times``
+    cold: bool = False
     scene_fingerprint: str = ""  # of the scene's content when planned ("": computed when the job runs)
 
     @property
@@ -107,7 +110,7 @@ def plan_jobs(suite: Suite, store: str | Path, workdir: str | Path, data_root: s
     scenes = _plan_scenes(suite, data_root, cache)
     return [Job(suite=suite.name, method=m, scene_spec=spec, scene_path=str(path), scene_name=name, seed=seed,
                 profile=suite.profile, store=str(store), workdir=str(workdir), device=device,
-                profile_overrides=overrides, scene_fingerprint=fingerprint)
+                profile_overrides=overrides, scene_fingerprint=fingerprint, cold=profile.cold_mapping_times)
             for spec, path, name, fingerprint in scenes for m in suite.methods for seed in suite.seeds]
 
 
@@ -282,7 +285,8 @@ def _run_job(job: Job, phase: PhaseCallback | None = None) -> dict[str, Any]:
     phase("record")
     try:
         with ResultStore(job.store) as store:
-            run_id = store.record(RunRecord(**record), results, summary)
+            # a cold run takes the place of a done run of its key that the cache shortened
+            run_id = store.record(RunRecord(**record), results, summary, replace=job.cold)
     except StoreError as exc:
         return _store_failure_row(job, exc, workdir if workdir.is_dir() else None)
     extra = {"note": note} if note else {}
@@ -297,13 +301,20 @@ def job_cache(job: Job):
     """The suite's cache of per-image results (``<workdir>/cache``), or None when the job has it off."""
     from scrbench.methods.common.cache import ResultCache
 
-    return ResultCache(Path(job.workdir) / "cache") if job.cache else None
+    return ResultCache(Path(job.workdir) / "cache") if job.cache and not job.cold else None
 
 
 def _cache_lookup(store, job: Job, config_hash: str, fingerprint: str) -> tuple[int | None, str | None]:
     """(the done run that answers this job, None) when one ran on this content of the scene; else
     (None, a note when an earlier done run of the job ran on other content)."""
     runs = store.done_runs(job.suite, job.method, config_hash, job.scene_name, job.seed)
+    if job.cold:  # a run the cache served has a mapping time that depends on what ran before it
+        from scrbench.benchmark.provenance import cache_hits
+
+        shortened = [r for r in runs if cache_hits(_extra_of(r))]
+        runs = [r for r in runs if not cache_hits(_extra_of(r))]
+        if shortened and not any(r["scene_fingerprint"] == fingerprint for r in runs):
+            return None, f"cached run {shortened[0]['run_id']} had its mapping time shortened by the cache; ran cold"
     for run in runs:
         if run["scene_fingerprint"] == fingerprint:
             return run["run_id"], None
@@ -314,6 +325,18 @@ def _cache_lookup(store, job: Job, config_hash: str, fingerprint: str) -> tuple[
         return None, f"cached run {latest['run_id']} predates scene fingerprints; ran again"
     where = "" if latest["scene_path"] in (None, job.scene_path) else f" (it ran on {latest['scene_path']})"
     return None, f"scene changed since its cached run {latest['run_id']}{where}; ran again"
+
+
+def _extra_of(run: dict[str, Any]) -> dict[str, Any]:
+    extra = run.get("extra")
+    if isinstance(extra, str):
+        import json
+
+        try:
+            extra = json.loads(extra)
+        except ValueError:
+            return {}
+    return extra if isinstance(extra, dict) else {}
 
 
 def stops_suite(row: dict[str, Any]) -> bool:

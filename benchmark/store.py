@@ -478,13 +478,15 @@ class ResultStore:
 
     def done_runs(self, suite: str, method: str, config_hash: str, scene: str, seed: int) -> list[dict[str, Any]]:
         """The job's done runs on any content of the scene, latest first: run_id, scene_fingerprint,
-        scene_path (how the runner tells a changed scene from a cached one)."""
+        scene_path (how the runner tells a changed scene from a cached one) and extra (whether the
+        suite's cache served it: a cold rerun does not count such a run)."""
         key = (suite, method, config_hash, scene, seed)
         column = "scene_fingerprint" if self._version >= 2 else "''"
         rows = self._conn.execute(
-            self._done_where(None).replace("SELECT id", f"SELECT id, {column}, scene_path") + " ORDER BY id DESC",
-            self._done_params(key, None)).fetchall()
-        return [{"run_id": int(r[0]), "scene_fingerprint": r[1] or "", "scene_path": r[2]} for r in rows]
+            self._done_where(None).replace("SELECT id", f"SELECT id, {column}, scene_path, extra")
+            + " ORDER BY id DESC", self._done_params(key, None)).fetchall()
+        return [{"run_id": int(r[0]), "scene_fingerprint": r[1] or "", "scene_path": r[2], "extra": r[3]}
+                for r in rows]
 
     def record(
         self,

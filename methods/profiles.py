@@ -80,6 +80,9 @@ class Profile:
     ransac_refine_steps: int = _field(100, low=0, high=10**6, doc="refinement steps of the winner at most (dsac)")
     ransac_max_tries: int = _field(1_000_000, low=1, high=10**9,
                                    doc="draws per hypothesis before it is given up (dsac)")
+    # timing (``config`` scope: never hashed, results do not depend on it)
+    cold_mapping_times: bool = _field(True, "config", doc="measure mapping times cold: jobs run without the "
+                                      "suite's cache of per-image results (the paper's Mapping Time column)")
     # EGFS: the expander reads only the methods that expand masks (``config`` scope)
     mask_expander: str = _field("sam-onnx", "config", doc="EGFS's mask expander: sam-onnx (SCRBENCH_SAM_ENCODER / "
                                              "SCRBENCH_SAM_DECODER), segments, points, or a plugin's")
@@ -168,7 +171,7 @@ def field_docs() -> list[tuple[str, str, str]]:
 #: forward (sharing one scale: 1.6x faster per image on 2 cores), and the more accurate pose solver
 #: on kitti_seq1 (docs/measurements.md gives each measurement with its command).
 _CPU_CHOICES: dict[str, object] = {"backbone": "auto", "mask_expander": "segments", "fill_batch": 4,
-                                   "pose_solver": "opencv"}
+                                   "pose_solver": "opencv", "cold_mapping_times": False}
 
 PROFILES: dict[str, Profile] = {
     # The published setting (ACE's and EGFS's values, on a GPU). Nothing here falls back silently:

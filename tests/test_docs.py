@@ -114,7 +114,8 @@ def test_pages_cite_files_tests_and_names_that_exist(page):
     backticks (``tests/x.py::test_y`` with its test), and every constant-style NAME it mentions
     (a placeholder such as a never-committed ``SOME_MEASUREMENT`` fails here)."""
     text = (DOCS / page).read_text()
-    for ref in re.findall(r"`((?:benchmark|methods|datasets|tests|src|results/reference|results/baselines|docs)/[^`\s]+?)`", text):
+    roots = "benchmark|methods|datasets|tests|src|results/reference|results/baselines|docs"
+    for ref in re.findall(rf"`((?:{roots})/[^`\s]+?)`", text):
         path, _, test = ref.partition("::")
         target = ROOT / path.rstrip("/")
         assert target.exists() or "<" in path or "*" in path, (page, ref)

@@ -44,6 +44,9 @@ def _options(f):
         click.option("--no-cache", is_flag=True,
                      help="Recompute per-image results (backbone features, segmentations) instead of reusing "
                           "OUT/cache."),
+        click.option("--cold-times", is_flag=True,
+                     help="Measure mapping times cold (the default of the paper profile): no cache, and stored "
+                          "runs whose mapping time the cache shortened run again."),
         click.option("--slurm-partition", default=None), click.option("--slurm-gpus", type=int, default=None),
         click.option("--slurm-time", "slurm_time", type=int, default=None, help="Minutes per job."),
         click.option("--json", "as_json", is_flag=True, help="Print one JSON list of job rows on stdout."),
@@ -63,7 +66,8 @@ def run_suite(suite_name: str | Path, scenes=(), methods=(), profile=None, seeds
               store: Path | None = None, out: Path | None = None, data_root=None, device=None,
               executor: str = "auto", workers: int | None = None, slurm_partition=None, slurm_gpus=None,
               slurm_time=None, as_json: bool = False, no_report: bool = False, no_cache: bool = False,
-              suite_rename: str | None = None, record_figures: Path | None = None) -> list[dict]:
+              suite_rename: str | None = None, record_figures: Path | None = None,
+              cold_times: bool = False) -> list[dict]:
     from scrbench.benchmark.executors import execute
     from scrbench.benchmark.runner import plan_jobs, stops_suite
     from scrbench.benchmark.store import open_for_writing
@@ -90,6 +94,8 @@ def run_suite(suite_name: str | Path, scenes=(), methods=(), profile=None, seeds
                    err=True)
     if no_cache:
         jobs = [dataclasses.replace(job, cache=False) for job in jobs]
+    if cold_times:
+        jobs = [dataclasses.replace(job, cold=True) for job in jobs]
     open_for_writing(store)  # created here once the suite is sound, not by racing workers
     slurm = dict(suite.slurm)
     slurm.update({k: v for k, v in (("partition", slurm_partition), ("gpus", slurm_gpus),

@@ -35,9 +35,12 @@ def _table_name(value: str) -> str:
               help="Print each measured number with its spread in the wide CSV and LaTeX: ± std over seeds, or "
                    "[low, high], the bootstrap interval, where one seed ran (the long CSV always has them).")
 @click.option("--no-reference", is_flag=True, help="Measured rows only (no published numbers).")
+@click.option("--no-cached-times", is_flag=True,
+              help="Leave out (print -) the mapping times that the suite's cache of per-image results shortened "
+                   "(marked * otherwise); `scrbench run --cold-times` measures them cold.")
 @json_option()
 def tables(store: Path | None, out: Path | None, tables: tuple[str, ...], suites: tuple[str, ...], imported: bool,
-           spread: bool, no_reference: bool, as_json: bool) -> None:
+           spread: bool, no_reference: bool, no_cached_times: bool, as_json: bool) -> None:
     """Write the paper's tables (CSV + LaTeX) per suite of the store, joined with results/reference."""
     from scrbench.benchmark.store import ResultStore
     from scrbench.benchmark.tables.export import REPORTED_FOLDER, write_store_tables, write_tables
@@ -60,7 +63,8 @@ def tables(store: Path | None, out: Path | None, tables: tuple[str, ...], suites
     else:
         with ResultStore(path) as db:
             results = write_store_tables(root, db, suites=list(suites) or None, tables=list(tables) or None,
-                                         imported=imported, spread=spread, include_reference=not no_reference)
+                                         imported=imported, spread=spread, include_reference=not no_reference,
+                                         cached_times=not no_cached_times)
         if not results:
             click.echo(f"{path}: no scored runs (run `scrbench run` first); nothing to write", err=True)
         for r in results:

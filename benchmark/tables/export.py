@@ -34,6 +34,7 @@ def write_tables(
     imported: bool = False,
     spread: bool = False,
     measured_only_tables: bool = False,
+    cached_times: bool = True,
 ) -> list[Path]:
     """Write ``<table>.csv`` (long, numbers as printed), ``<table>_wide.csv`` (as printed) and
     ``<table>.tex`` for each table; returns the paths written. ``measured_only_tables`` skips the
@@ -44,7 +45,7 @@ def write_tables(
     written: list[Path] = []
     for name in [table_name(t) for t in (tables or list(TABLES))]:
         df = build_table(name, store, suites=suites, include_reference=include_reference,
-                         reference_dir=reference_dir, imported=imported)
+                         reference_dir=reference_dir, imported=imported, cached_times=cached_times)
         if df.empty or (measured_only_tables and measured_rows(df).empty):
             continue
         ensure_folder(out, "tables folder")
@@ -100,6 +101,7 @@ def write_store_tables(
     spread: bool = False,
     include_reference: bool = True,
     reference_dir: Path | str | None = None,
+    cached_times: bool = True,
 ) -> list[SuiteTables]:
     """Per suite (every suite of the store when ``suites`` is None), its tables in
     ``<out_dir>/<suite>/``: each of ``tables`` (default: all) that the suite has a measured row in.
@@ -116,7 +118,7 @@ def write_store_tables(
         folder = out / key
         written = write_tables(folder, store, tables=tables, suites=members, include_reference=include_reference,
                                reference_dir=reference_dir, imported=imported, spread=spread,
-                               measured_only_tables=True)
+                               measured_only_tables=True, cached_times=cached_times)
         left_out = 0
         if not imported:
             runs = store.latest_runs(scored=True, suite=members, family=IMPORTED_FAMILY)

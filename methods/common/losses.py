@@ -10,6 +10,7 @@ import torch
 from torch import Tensor
 
 from scrbench.methods.common.geometry import project, to_camera
+from scrbench.methods.common.pixels import CLAMP_MIN_PX, pixel_scale, scaled_px
 
 if TYPE_CHECKING:
     from scrbench.methods.common.buffer import Batch
@@ -17,10 +18,11 @@ if TYPE_CHECKING:
 
 
 def reprojection_tau(t: float, profile: Profile) -> float:
-    """Clamp for progress ``t`` in [0, 1]: (1 - w) * tau_max + 1 with w = 1 - sqrt(1 - t^2) (51 -> 1)."""
+    """Clamp for progress ``t`` in [0, 1]: (1 - w) * tau_max + 1 with w = 1 - sqrt(1 - t^2) (51 -> 1 px
+    at 480 px; both ends scale with the image height, ``methods.common.pixels``)."""
     t = min(max(float(t), 0.0), 1.0)
     w = 1.0 - math.sqrt(1.0 - t * t)
-    return (1.0 - w) * profile.repro_tau_max + 1.0
+    return (1.0 - w) * scaled_px(profile, "repro_tau_max") + CLAMP_MIN_PX * pixel_scale(profile)
 
 
 def dummy_target_camera(batch: Batch, depth: float) -> Tensor:
@@ -39,8 +41,10 @@ def dummy_target(batch: Batch, depth: float) -> Tensor:
 
 
 def validity(error: Tensor, depth: Tensor, profile: Profile) -> Tensor:
-    """A prediction is valid when it lies 0.1-1000 m in front of the camera and reprojects within 1000 px."""
-    return (depth >= profile.min_depth) & (depth <= profile.max_depth) & (error <= profile.max_repro_error)
+    """A prediction is valid when it lies 0.1-1000 m in front of the camera and reprojects within 1000 px
+    (at 480 px; scaled with the image height)."""
+    limit = scaled_px(profile, "max_repro_error")
+    return (depth >= profile.min_depth) & (depth <= profile.max_depth) & (error <= limit)
 
 
 def ace_terms(coords_world: Tensor, batch: Batch, tau: float, profile: Profile) -> tuple[Tensor, Tensor, Tensor]:

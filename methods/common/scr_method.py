@@ -32,6 +32,7 @@ from scrbench.methods.common.ensemble import EnsembleMethod
 from scrbench.methods.common.heads import ACE_HEAD_FORMAT, RegressionHead, load_head_file, save_head
 from scrbench.methods.common.images import load_frame_image
 from scrbench.methods.common.inference import coordinate_map, predict_image
+from scrbench.methods.common.pixels import pixel_scale, scaled_px
 from scrbench.methods.common.pose_solver import DEFAULT_BACKEND, PoseSolver
 from scrbench.methods.device import resolve_device
 from scrbench.methods.profiles import Profile, get_profile
@@ -65,6 +66,9 @@ class ScrConfig:
                 continue
             value = getattr(self, f.name)
             out[f.name] = value.identity(self.PROFILE_SCOPES) if f.name == "profile" else jsonable(value)
+        scale = pixel_scale(self.profile)
+        if scale != 1.0:  # the thresholds in use are the profile's times this (paper: 1, hashes as before)
+            out["pixel_scale"] = scale
         return out
 
 
@@ -93,7 +97,7 @@ def solver_options(backend: str, profile: Profile) -> dict[str, Any]:
     if backend != "dsac":
         return {}
     return {"hypotheses": profile.ransac_hypotheses, "inlier_alpha": profile.ransac_inlier_alpha,
-            "beta_factor": profile.ransac_inlier_beta, "max_reprojection_px": profile.ransac_max_error_px,
+            "beta_factor": profile.ransac_inlier_beta, "max_reprojection_px": scaled_px(profile, "ransac_max_error_px"),
             "max_refinement_steps": profile.ransac_refine_steps, "max_tries": profile.ransac_max_tries}
 
 
@@ -159,7 +163,7 @@ class ScrMethod(Method):
         ) if chosen]
         return {"profile": profile.base_name, "backbone": self.config.backbone, "expander": None,
                 "pose_solver": self.config.pose_backend, "overridden": overridden,
-                "profile_overrides": list(profile.overrides)}
+                "profile_overrides": list(profile.overrides), "pixel_scale": pixel_scale(profile)}
 
     def backbone(self) -> Backbone:
         if self._backbone is None:
@@ -186,7 +190,8 @@ class ScrMethod(Method):
     # -- localization ------------------------------------------------------------------------------
     def pose_solver(self) -> PoseSolver:
         backend = self.config.pose_backend
-        return PoseSolver(backend, self.profile.inlier_threshold_px, **solver_options(backend, self.profile))
+        return PoseSolver(backend, scaled_px(self.profile, "inlier_threshold_px"),
+                          **solver_options(backend, self.profile))
 
     @property
     def uses_trunk(self) -> bool:

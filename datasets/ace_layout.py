@@ -19,6 +19,7 @@ raises the first one.
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 import os
@@ -28,7 +29,6 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-import cv2
 import numpy as np
 from PIL import Image, UnidentifiedImageError
 
@@ -39,7 +39,7 @@ from scrbench.datasets.frame_names import (
     parse_source_names,
 )
 from scrbench.datasets.images import depth_millimetres
-from scrbench.datasets.poses import validate_pose
+from scrbench.datasets.poses import PgtEntry, match_pgt, validate_pose
 from scrbench.datasets.scene import Frame, Scene, validate_intrinsics
 from scrbench.errors import DataError, ScrbenchError
 from scrbench.files import atomic_write_bytes, os_cause, read_regular_text
@@ -324,6 +324,8 @@ def format_matrix(M: np.ndarray) -> str:
 
 
 def _encode(image: np.ndarray, ext: str, source: Path) -> bytes:
+    import cv2  # here, where images are written: reading a scene's text files (`scrbench score`) needs none
+
     params = [cv2.IMWRITE_JPEG_QUALITY, 95] if ext in (".jpg", ".jpeg") else []
     ok, buf = cv2.imencode(ext, image, params)
     if not ok:
@@ -366,7 +368,7 @@ def write_ace_frame(
     if isinstance(image, Path):
         atomic_write_bytes(image_path, image.read_bytes())
     else:
-        array = image if image.ndim == 2 else cv2.cvtColor(image, cv2.COLOR_RGB2BGR)
+        array = image if image.ndim == 2 else np.ascontiguousarray(image[..., ::-1])  # RGB -> BGR, as OpenCV encodes
         atomic_write_bytes(image_path, _encode(array, image_ext, image_path))
     if depth is not None:
         depth_path = root / "depth" / f"{stem}.png"
@@ -459,6 +461,32 @@ class PlannedFrame:
     source_name: str | None = None
 
 
+#: The reason ``apply_pgt`` gives for the frames it leaves out.
+NO_PGT_POSE = "no pseudo-ground-truth pose"
+
+
+def apply_pgt(frames: list[PlannedFrame], entries: list[PgtEntry]) -> tuple[list[PlannedFrame], dict[str, int]]:
+    """Planned frames with the poses (and focal lengths, when given) of pseudo-ground-truth lines, as
+    7-Scenes and 12-Scenes prepare them from the "Limits of Pseudo Ground Truth" release: each line
+    finds its frame by the one frame-name rule (``datasets.frame_names``); frames no line names are
+    dropped and counted; lines that name no frame of the raw scene are ignored (a release file lists
+    every sequence), unless no line names any, which means the wrong files."""
+    matched, _unknown = match_pgt(frames, entries)
+    if entries and not matched:
+        raise DataError(entries[0].where, f"no line of the pseudo-ground-truth file(s) names a frame of this scene "
+                                          f"(first line: {entries[0].name!r})")
+    out = []
+    for frame in frames:
+        entry = matched.get(frame.stem)
+        if entry is None:
+            continue
+        K = frame.K.copy()
+        if entry.focal is not None:  # the release's focal is for the image as stored (raw resolution)
+            K[0, 0] = K[1, 1] = entry.focal
+        out.append(dataclasses.replace(frame, cam_to_world=entry.cam_to_world, K=K))
+    return out, {NO_PGT_POSE: len(frames) - len(out)}
+
+
 @dataclass
 class PrepareReport:
     """What a prepare step did; ``dropped`` counts source frames left out, by reason."""
@@ -534,6 +562,8 @@ def _planned_depth(frame: PlannedFrame, new_size: tuple[int, int]) -> np.ndarray
         raise DataError(frame.copy_source or frame.stem,
                         f"depth is {depth.shape[1]}x{depth.shape[0]}, image is {frame.size[0]}x{frame.size[1]}")
     if new_size != tuple(frame.size):
+        import cv2
+
         depth = cv2.resize(depth, new_size, interpolation=cv2.INTER_NEAREST)
     return depth
 
@@ -561,6 +591,8 @@ def _prepare_frame(out: Path, frame: PlannedFrame, height: int | None) -> bool:
                 f"image is {image.shape[1]}x{image.shape[0]}, expected {frame.size[0]}x{frame.size[1]}",
             )
         if new_size != tuple(frame.size):
+            import cv2
+
             image = cv2.resize(image, new_size, interpolation=cv2.INTER_AREA)
     depth = _planned_depth(frame, new_size)
     write_ace_frame(out, frame.split, frame.stem, image, K, frame.cam_to_world, depth=depth, image_ext=ext)

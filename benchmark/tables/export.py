@@ -35,6 +35,7 @@ def write_tables(
     spread: bool = False,
     measured_only_tables: bool = False,
     cached_times: bool = True,
+    figures: Sequence[str] = (),
 ) -> list[Path]:
     """Write ``<table>.csv`` (long, numbers as printed), ``<table>_wide.csv`` (as printed) and
     ``<table>.tex`` for each table; returns the paths written. ``measured_only_tables`` skips the
@@ -45,7 +46,8 @@ def write_tables(
     written: list[Path] = []
     for name in [table_name(t) for t in (tables or list(TABLES))]:
         df = build_table(name, store, suites=suites, include_reference=include_reference,
-                         reference_dir=reference_dir, imported=imported, cached_times=cached_times)
+                         reference_dir=reference_dir, imported=imported, figures=figures,
+                         cached_times=cached_times)
         if df.empty or (measured_only_tables and measured_rows(df).empty):
             continue
         ensure_folder(out, "tables folder")
@@ -102,6 +104,7 @@ def write_store_tables(
     include_reference: bool = True,
     reference_dir: Path | str | None = None,
     cached_times: bool = True,
+    figures: Sequence[str] = (),
 ) -> list[SuiteTables]:
     """Per suite (every suite of the store when ``suites`` is None), its tables in
     ``<out_dir>/<suite>/``: each of ``tables`` (default: all) that the suite has a measured row in.
@@ -118,10 +121,41 @@ def write_store_tables(
         folder = out / key
         written = write_tables(folder, store, tables=tables, suites=members, include_reference=include_reference,
                                reference_dir=reference_dir, imported=imported, spread=spread,
-                               measured_only_tables=True, cached_times=cached_times)
+                               measured_only_tables=True, figures=figures, cached_times=cached_times)
         left_out = 0
         if not imported:
             runs = store.latest_runs(scored=True, suite=members, family=IMPORTED_FAMILY)
             left_out = len(runs)
+        if tables is None or "claims" in tables:
+            written += write_claims_table(folder, store, members)
         results.append(SuiteTables(key, folder, written, left_out))
     return results
+
+
+#: The file stem of the claims table in a suite's tables folder.
+CLAIMS_TABLE = "claims"
+
+
+def write_claims_table(folder: Path | str, store, suites: Sequence[str]) -> list[Path]:
+    """``claims.csv`` (one line per claim and scope: the claim's words, methods, figure, values, A - B,
+    its interval, the verdict and its basis) and ``claims.tex`` of the paper's claims judged on the
+    measured runs of ``suites`` (docs/claims.md); nothing when no claim could be judged there (every
+    row ``not run``: the suite ran none of the methods the claims name)."""
+    from scrbench.benchmark.claims import judge_claims, load_claims
+    from scrbench.benchmark.compare import Side, query_errors
+    from scrbench.benchmark.tables.latex import claims_to_latex
+
+    runs = store.latest_runs(scored=True, suite=list(suites))
+    runs = runs[runs["family"] != IMPORTED_FAMILY].reset_index(drop=True)
+    if runs.empty:
+        return []
+    side = Side(f"{store.path} suite {', '.join(suites)}", runs, {}, query_errors(store, runs))
+    table = judge_claims(load_claims(), side).table()
+    if (table["verdict"] == "not run").all():
+        return []
+    folder = Path(folder)
+    ensure_folder(folder, "tables folder")
+    csv_path, tex_path = folder / f"{CLAIMS_TABLE}.csv", folder / f"{CLAIMS_TABLE}.tex"
+    atomic_write_text(csv_path, table.to_csv(index=False))
+    atomic_write_text(tex_path, claims_to_latex(table))
+    return [csv_path, tex_path]

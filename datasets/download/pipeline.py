@@ -5,6 +5,7 @@ Layout under the data root::
     <data-root>/<dataset>/<Scene>/                    prepared scenes (what suites name)
     <data-root>/.scrbench-checksums.json              the checksum manifest (see ``manifest``)
     <data-root>/.scrbench-downloads/<dataset>/<file>  downloaded archives (``.part`` while incomplete)
+    <data-root>/.scrbench-downloads/<dataset>/<file>.redirected   the URL a redirect led to, if any
     <data-root>/.scrbench-work/<dataset>/<stem>/      unpacked archives, removed once their scenes pass
 
 An archive is unpacked into a hidden temporary folder that is renamed when complete, so an
@@ -34,10 +35,11 @@ from scrbench.datasets.download.archives import (
     unpack_archive,
 )
 from scrbench.datasets.download.catalog import Archive, DatasetSpec, PrepareOptions, get_dataset, resolve_scenes
-from scrbench.datasets.download.http import download, mirrored
+from scrbench.datasets.download.http import TransferLimits, download, mirrored
 from scrbench.datasets.download.manifest import Manifest
 from scrbench.defaults import MIRROR_ENV
 from scrbench.errors import DataError, ScrbenchError
+from scrbench.files import atomic_write_text, read_regular_text
 
 DOWNLOADS_DIR = ".scrbench-downloads"
 WORK_DIR = ".scrbench-work"
@@ -62,6 +64,9 @@ class DownloadOptions:
     #: dataset's default, ``DatasetSpec.unpack_limits``).
     max_unpacked: int | None = None
     max_ratio: float | None = None
+    #: Seconds one archive's download may take in all, and the slowest rate kept up (bytes/s over
+    #: ``TransferLimits.rate_window``); see ``http.TransferLimits``.
+    transfer: TransferLimits = field(default_factory=TransferLimits)
 
 
 @dataclass
@@ -71,6 +76,10 @@ class SceneOutcome:
     path: Path
     status: str  # "skipped" (already prepared and checked) or "prepared"
     report_lines: list[str] = field(default_factory=list)
+
+
+def _redirect_note(download: Path) -> Path:
+    return download.with_name(download.name + ".redirected")
 
 
 def scene_dir(data_root: Path, spec: DatasetSpec, scene: str) -> Path:
@@ -122,6 +131,8 @@ class Downloader:
         if options.max_ratio is not None:
             limits = dataclasses.replace(limits, max_ratio=options.max_ratio)
         self.limits: UnpackLimits = limits
+        #: Archive file name -> the URL its bytes came from, when a redirect led elsewhere.
+        self.redirected: dict[str, str] = {}
 
     # ------------------------------------------------------------------ archives
 
@@ -152,15 +163,24 @@ class Downloader:
             raise ScrbenchError(self.spec.manual or f"{self.spec.title} has no download link; use --from DIR")
         url = mirrored(archive.url, self.mirror)
         dest = self.root / DOWNLOADS_DIR / self.spec.name / archive.filename
+        # Where a redirect led, kept beside the download so that a later run still records it.
+        note = _redirect_note(dest)
         if dest.is_file():
             self.echo(f"{archive.filename}: using the download in {dest.parent}")
+            if note.is_file():
+                self.redirected[archive.filename] = read_regular_text(note, 64 << 10).strip()
             return dest, url, True
         self.echo(f"{archive.filename}: downloading {url}")
+        note.unlink(missing_ok=True)
         fetched = download(url, dest, progress=self.opts.prepare.progress, retries=self.opts.retries,
-                           backoff=self.opts.backoff)
+                           backoff=self.opts.backoff, limits=self.opts.transfer)
         notes = [f"resumed an earlier download at byte {fetched.resumed_from}"] if fetched.resumed_from else []
         if fetched.attempts > 1:
             notes.append(f"{fetched.attempts} connections")
+        if fetched.final_url and fetched.final_url != url:
+            self.redirected[archive.filename] = fetched.final_url
+            atomic_write_text(note, fetched.final_url + "\n")
+            notes.append(f"redirected to {fetched.final_url}")
         self.echo(f"{archive.filename}: {fetched.size} bytes" + (f" ({', '.join(notes)})" if notes else ""))
         return dest, url, True
 
@@ -175,6 +195,7 @@ class Downloader:
         except DataError as exc:
             if ours:
                 path.unlink(missing_ok=True)
+                _redirect_note(path).unlink(missing_ok=True)
                 raise DataError(exc.source, f"{exc.problem}; the download was deleted, rerun to fetch it again") \
                     from None
             raise
@@ -231,6 +252,11 @@ class Downloader:
         raise DataError(self._archive_label(archive), f"no {self.spec.title} scene {scene!r} in the archive "
                                                       f"(looked for a folder named {' or '.join(names)})")
 
+    def _redirect(self, archive: Archive) -> dict[str, str]:
+        """``{"redirected_to": URL}`` when the archive's bytes came from another URL than asked."""
+        final = self.redirected.get(archive.filename)
+        return {"redirected_to": final} if final else {}
+
     def _one_scene(self, archive: Archive) -> bool:
         return sum(self.spec.archive(s).filename == archive.filename for s in self.spec.scenes) == 1
 
@@ -284,10 +310,10 @@ class Downloader:
                                      f"first: {result.problems[0]})")
             # The unpacked folder prepare read from is temporary: name the archive instead.
             meta = json.loads((out / METADATA_FILE).read_text())
-            write_scene_metadata(out, {**meta, "source": source, "archive": key})
+            write_scene_metadata(out, {**meta, "source": source, "archive": key, **self._redirect(archive)})
             self.echo(f"{self.spec.name}/{scene}: prepared and checked ({'; '.join(report.lines())})")
             outcomes.append(SceneOutcome(self.spec.name, scene, out, "prepared", report.lines()))
-        self.manifest.record(key, path, digest, source)
+        self.manifest.record(key, path, digest, source, **self._redirect(archive))
         if not self.opts.keep_raw:
             shutil.rmtree(unpacked, ignore_errors=True)
         return outcomes

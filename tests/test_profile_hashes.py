@@ -9,7 +9,11 @@ flat names (a suite's ``[profile_overrides]``) and the provenance they record.
 
 A deliberate change of a method's configuration updates its pins in the same commit, saying why:
 ``egfs-nomask-noconf`` became EGFS's schedule without masks and confidence (commit 9e34880, no
-longer ACE itself), so its three pins are those of that change.
+longer ACE itself), so its three pins are those of that change. Pixel thresholds scale with the
+image height (``methods.common.pixels``): every ``cpu`` and ``quick`` pin moved with the scale factor
+now in their identity (``paper``'s, at 480 px, did not), and the methods that expand masks with SAM
+name how SAM combines the prompts (``expander_options.prompts``), which moved their ``paper`` pins;
+the provenance pins gained ``pixel_scale`` (and ``expander_prompts`` where SAM expands).
 """
 
 from __future__ import annotations
@@ -24,84 +28,84 @@ VERSION = "0.3.0"
 
 PINNED = {
     'ace/paper': '72a03a28c432806d',
-    'ace/cpu': '032c64669cb7b7ce',
-    'ace/quick': 'ae09a10f91ee5cce',
+    'ace/cpu': '25ed3fb8f3ca45e2',
+    'ace/quick': 'db8964f07f189de2',
     'ace-quad/paper': '9f83eaa9ef308da2',
-    'ace-quad/cpu': '47d3320e11258963',
-    'ace-quad/quick': 'bf4d0998c781b43e',
-    'egfs/paper': 'dab2245e48e2b3e7',
-    'egfs/cpu': '365332e11cca6d2e',
-    'egfs/quick': 'cdf2a4d73f92f462',
-    'egfs-dual/paper': '131f5abf63afa86c',
-    'egfs-dual/cpu': '8587de568f257c67',
-    'egfs-dual/quick': '4954db3d82e5cd15',
-    'egfs-mask-noconf/paper': 'c7f6c97f9b5c4c23',
-    'egfs-mask-noconf/cpu': '1f24bbde0e66798f',
-    'egfs-mask-noconf/quick': '87b4410f969673c2',
+    'ace-quad/cpu': '64c26290296b7ac2',
+    'ace-quad/quick': '7b550c074367002b',
+    'egfs/paper': '92a7d715168bb069',
+    'egfs/cpu': '1181b360dbde32d6',
+    'egfs/quick': '5d256eba90292cd3',
+    'egfs-dual/paper': '4c93691c331d63b7',
+    'egfs-dual/cpu': 'b4101c537fd9b282',
+    'egfs-dual/quick': '1495804afd2db65d',
+    'egfs-mask-noconf/paper': 'c7836385a0e001cb',
+    'egfs-mask-noconf/cpu': '4933b9326355521c',
+    'egfs-mask-noconf/quick': 'f7478b4f39c19578',
     'egfs-nomask-conf/paper': '05f69404b109563d',
-    'egfs-nomask-conf/cpu': '2d3343127bde33e1',
-    'egfs-nomask-conf/quick': '455a7fc2f0e81dd8',
+    'egfs-nomask-conf/cpu': '5b53f180bcedeb1d',
+    'egfs-nomask-conf/quick': '01d37c8d9aea0841',
     'egfs-nomask-noconf/paper': '3a92205895fd5e58',
-    'egfs-nomask-noconf/cpu': 'da2b2a5ca17a3ecc',
-    'egfs-nomask-noconf/quick': '6867a0ce156a2769',
-    'egfs-tau15/paper': '17dcc966407fdaf2',
-    'egfs-tau15/cpu': 'f3070c629d74bf3f',
-    'egfs-tau15/quick': '3a4b8951b6d6d69f',
-    'egfs-tau20/paper': '9c228367b73472b5',
-    'egfs-tau20/cpu': '6f528654f73d5117',
-    'egfs-tau20/quick': 'd00282ef5c758cec',
-    'egfs-tau5/paper': '04fcd9cbe18cd501',
-    'egfs-tau5/cpu': '957fb5adf72d5d29',
-    'egfs-tau5/quick': 'd037a7e8c6060b06',
+    'egfs-nomask-noconf/cpu': '93b51164126f5694',
+    'egfs-nomask-noconf/quick': 'e7ec80151decbef9',
+    'egfs-tau15/paper': '724ddab14f8e2b74',
+    'egfs-tau15/cpu': 'cb1b1f94db12afcf',
+    'egfs-tau15/quick': 'b68f485a1432be04',
+    'egfs-tau20/paper': 'b6fb9763c8fc52ad',
+    'egfs-tau20/cpu': '78d2f2209883f864',
+    'egfs-tau20/quick': 'b06fb29c901d67f3',
+    'egfs-tau5/paper': '40e247433be02c6a',
+    'egfs-tau5/cpu': '4def4e1b52284876',
+    'egfs-tau5/quick': '8c641dfa1bef377b',
     'quantile-conf-q0.3/paper': '11d5eef9f5b8640e',
-    'quantile-conf-q0.3/cpu': 'd916d4a21507bd39',
-    'quantile-conf-q0.3/quick': '9bcf33de962fc49c',
+    'quantile-conf-q0.3/cpu': '7dde8d76fdc56303',
+    'quantile-conf-q0.3/quick': '1e38ee8a3e04afa1',
     'quantile-conf-q0.4/paper': '11aec36cbe1073c2',
-    'quantile-conf-q0.4/cpu': '35dc7fbed3836505',
-    'quantile-conf-q0.4/quick': 'e66b694c99167883',
+    'quantile-conf-q0.4/cpu': '21fb23cc58ab3ffc',
+    'quantile-conf-q0.4/quick': 'a697aa181ea76c2a',
     'quantile-conf-q0.5/paper': 'b1dd9a9cf846b044',
-    'quantile-conf-q0.5/cpu': 'e0bf55cd19182396',
-    'quantile-conf-q0.5/quick': '7897acdb174c2702',
+    'quantile-conf-q0.5/cpu': 'fe8e817e1ef61229',
+    'quantile-conf-q0.5/quick': '5021c8f7b89eb348',
     'quantile-conf-q0.6/paper': 'cfc8b4bb91878222',
-    'quantile-conf-q0.6/cpu': '3614e8ab79ceaf61',
-    'quantile-conf-q0.6/quick': '1c4a161da03e263a',
+    'quantile-conf-q0.6/cpu': '7361231cfeace178',
+    'quantile-conf-q0.6/quick': 'c93cd8470dfe91d8',
     'quantile-conf-q0.7/paper': '13bedbca88bc05c7',
-    'quantile-conf-q0.7/cpu': 'c8c7210fa2e61982',
-    'quantile-conf-q0.7/quick': '0ce4b0b95554a213',
+    'quantile-conf-q0.7/cpu': '732b585c64c0cf12',
+    'quantile-conf-q0.7/quick': '83c33ce44ed31b7d',
     'quantile-q0.3/paper': '1ba87b4a21d6bece',
-    'quantile-q0.3/cpu': '918a62bef8ac91a2',
-    'quantile-q0.3/quick': '6bf02cdf3f3424ca',
+    'quantile-q0.3/cpu': '47295ba378b9d3d4',
+    'quantile-q0.3/quick': '161579718365e72c',
     'quantile-q0.4/paper': '732508c36c1bd1b6',
-    'quantile-q0.4/cpu': '2e6e1cd670cba322',
-    'quantile-q0.4/quick': 'f9fb94769a0c74c2',
+    'quantile-q0.4/cpu': '69659d07e8e023b5',
+    'quantile-q0.4/quick': '7b4dbad148cddb00',
     'quantile-q0.5/paper': 'eabc0f90da167582',
-    'quantile-q0.5/cpu': '6cdfebab7345c45f',
-    'quantile-q0.5/quick': '9b23fe27ce7cc5ea',
+    'quantile-q0.5/cpu': 'a740ebd2e36a31d0',
+    'quantile-q0.5/quick': '82eb61774aa51040',
     'quantile-q0.6/paper': '1a22f314fa2a8343',
-    'quantile-q0.6/cpu': '861f869d8ebc27c6',
-    'quantile-q0.6/quick': 'c8978f9b2b496605',
+    'quantile-q0.6/cpu': 'ce63f4e448d11e64',
+    'quantile-q0.6/quick': '22fdda0088fe63a6',
     'quantile-q0.7/paper': 'dc8d2cb2f317eaad',
-    'quantile-q0.7/cpu': '65c97a226ab119bf',
-    'quantile-q0.7/quick': '17c18c3480ded82e',
+    'quantile-q0.7/cpu': 'c6f164a25472986c',
+    'quantile-q0.7/quick': 'fec1131fb05a2736',
 }
 
 #: "<method>/<profile>:<overrides>" (flat field names, as suites and docs write them)
 PINNED_OVERRIDES = {
-    'ace/cpu:epochs=7': '83d3022d8be8c29e',
-    'egfs/cpu:epochs=7': 'a3a3601fca89d7b7',
-    'quantile-q0.5/cpu:epochs=7': '71d3c01f87c7ba25',
-    'ace/cpu:egfs_epochs=30': '032c64669cb7b7ce',
-    'egfs/cpu:egfs_epochs=30': '7684b0535ec0bff7',
-    'quantile-q0.5/cpu:egfs_epochs=30': '07a60b1d03e76da4',
-    'ace/cpu:egfs_prompt_fraction=0.2': '032c64669cb7b7ce',
-    'egfs/cpu:egfs_prompt_fraction=0.2': 'd10849f695a766ac',
-    'quantile-q0.5/cpu:egfs_prompt_fraction=0.2': 'ccba36131c9439a3',
-    'ace/cpu:mask_expander=points': '032c64669cb7b7ce',
-    'egfs/cpu:mask_expander=points': 'ae1f3aa4d2204180',
-    'quantile-q0.5/cpu:mask_expander=points': '6cdfebab7345c45f',
-    'ace/quick:backbone=xfeat,egfs_alpha=5': 'ae09a10f91ee5cce',
-    'egfs/quick:backbone=xfeat,egfs_alpha=5': 'b8722797a0094b48',
-    'quantile-q0.5/quick:backbone=xfeat,egfs_alpha=5': 'a8bc34ef5935be35',
+    'ace/cpu:epochs=7': 'fc49a1e2b737d13c',
+    'egfs/cpu:epochs=7': '64e8858fd7bcd70b',
+    'quantile-q0.5/cpu:epochs=7': 'fb6462148f97b068',
+    'ace/cpu:egfs_epochs=30': '25ed3fb8f3ca45e2',
+    'egfs/cpu:egfs_epochs=30': '46d3da3869888970',
+    'quantile-q0.5/cpu:egfs_epochs=30': '4f9f75eb98082805',
+    'ace/cpu:egfs_prompt_fraction=0.2': '25ed3fb8f3ca45e2',
+    'egfs/cpu:egfs_prompt_fraction=0.2': '19e71c88f530634b',
+    'quantile-q0.5/cpu:egfs_prompt_fraction=0.2': '651ea9f57b6c5f98',
+    'ace/cpu:mask_expander=points': '25ed3fb8f3ca45e2',
+    'egfs/cpu:mask_expander=points': '7298795a3ca2258d',
+    'quantile-q0.5/cpu:mask_expander=points': 'a740ebd2e36a31d0',
+    'ace/quick:backbone=xfeat,egfs_alpha=5': 'db8964f07f189de2',
+    'egfs/quick:backbone=xfeat,egfs_alpha=5': 'a7fa003bca10d16d',
+    'quantile-q0.5/quick:backbone=xfeat,egfs_alpha=5': '13e99537815c0662',
 }
 
 CASES = {"cpu:epochs=7": {"epochs": 7}, "cpu:egfs_epochs=30": {"egfs_epochs": 30},
@@ -118,7 +122,8 @@ PINNED_PROVENANCE = {
         "overridden": [],
         "profile_overrides": [
             "epochs"
-        ]
+        ],
+        "pixel_scale": 0.7666666666666667
     },
     "egfs/cpu:egfs_epochs=30": {
         "profile": "cpu",
@@ -128,7 +133,8 @@ PINNED_PROVENANCE = {
         "overridden": [],
         "profile_overrides": [
             "egfs_epochs"
-        ]
+        ],
+        "pixel_scale": 0.7666666666666667
     },
     "egfs/cpu:egfs_prompt_fraction=0.2": {
         "profile": "cpu",
@@ -138,7 +144,8 @@ PINNED_PROVENANCE = {
         "overridden": [],
         "profile_overrides": [
             "egfs_prompt_fraction"
-        ]
+        ],
+        "pixel_scale": 0.7666666666666667
     },
     "egfs/cpu:mask_expander=points": {
         "profile": "cpu",
@@ -150,7 +157,8 @@ PINNED_PROVENANCE = {
         ],
         "profile_overrides": [
             "mask_expander"
-        ]
+        ],
+        "pixel_scale": 0.7666666666666667
     },
     "egfs/quick:backbone=xfeat,egfs_alpha=5": {
         "profile": "quick",
@@ -163,7 +171,8 @@ PINNED_PROVENANCE = {
         "profile_overrides": [
             "backbone",
             "egfs_alpha"
-        ]
+        ],
+        "pixel_scale": 0.5
     }
 }
 

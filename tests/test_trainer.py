@@ -78,7 +78,8 @@ def test_custom_loss_fn_receives_batches(buffer):
     trainer = HeadTrainer(make_head(scene), PROFILE, 2, len(buf), "cpu", loss_fn=loss_fn)
     trainer.train_epochs(buf, 2, progress=False)
     assert len(seen) == 12 and all(b == 500 for b, _, _ in seen)
-    assert seen[0][1] == pytest.approx(51.0) and seen[-1][1] < seen[0][1]
+    # the clamp starts at 51 px at 480 px, scaled to the profile's height (methods.common.pixels)
+    assert seen[0][1] == pytest.approx(51.0 * PROFILE.image_height / 480) and seen[-1][1] < seen[0][1]
     assert max(i for *_, i in seen) < len(buf)
 
 

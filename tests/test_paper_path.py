@@ -84,7 +84,8 @@ def test_the_profile_names_the_solver_and_its_parameters():
 def test_dsac_gets_the_ransac_parameters_from_the_profile():
     """``ransac_hypotheses`` is read: the dsac solver a method builds carries the profile's values."""
     solver = create_method("ace", TINY.replace(pose_solver="dsac", ransac_hypotheses=24)).pose_solver()
-    assert solver.backend == "dsac" and solver.threshold_px == TINY.inlier_threshold_px
+    # the threshold in the profile's pixels: its value at 480 px times image_height / 480
+    assert solver.backend == "dsac" and solver.threshold_px == TINY.inlier_threshold_px * TINY.image_height / 480
     assert solver.options["hypotheses"] == 24 and solver.options["max_tries"] == TINY.ransac_max_tries
 
 

@@ -35,6 +35,7 @@ def write_tables(
     imported: bool = False,
     spread: bool = False,
     measured_only_tables: bool = False,
+    cached_times: bool = True,
     figures: Sequence[str] = (),
 ) -> list[Path]:
     """Write ``<table>.csv`` (long, numbers as printed), ``<table>_wide.csv`` (as printed) and
@@ -46,7 +47,8 @@ def write_tables(
     written: list[Path] = []
     for name in [table_name(t) for t in (tables or list(TABLES))]:
         df = build_table(name, store, suites=suites, include_reference=include_reference,
-                         reference_dir=reference_dir, imported=imported, figures=figures)
+                         reference_dir=reference_dir, imported=imported, figures=figures,
+                         cached_times=cached_times)
         if df.empty or (measured_only_tables and measured_rows(df).empty):
             continue
         ensure_folder(out, "tables folder")
@@ -102,6 +104,7 @@ def write_store_tables(
     spread: bool = False,
     include_reference: bool = True,
     reference_dir: Path | str | None = None,
+    cached_times: bool = True,
     figures: Sequence[str] = (),
 ) -> list[SuiteTables]:
     """Per suite (every suite of the store when ``suites`` is None), its tables in
@@ -119,7 +122,7 @@ def write_store_tables(
         folder = path_under(out, key)  # a suite named ../x or /tmp/x gets a folder of its own, inside
         written = write_tables(folder, store, tables=tables, suites=members, include_reference=include_reference,
                                reference_dir=reference_dir, imported=imported, spread=spread,
-                               measured_only_tables=True, figures=figures)
+                               measured_only_tables=True, figures=figures, cached_times=cached_times)
         left_out = 0
         if not imported:
             runs = store.latest_runs(scored=True, suite=members, family=IMPORTED_FAMILY)

@@ -166,3 +166,11 @@ def profile_changes(run: Mapping[str, Any]) -> dict[str, Any]:
 def describe_changes(changes: Mapping[str, Any]) -> str:
     """``epochs 40, head_width 256`` (empty when nothing differs)."""
     return ", ".join(f"{k} {v}" for k, v in sorted(changes.items()))
+
+
+def cache_hits(extra: Any) -> int:
+    """How many per-image results the suite's cache served a run (``extra["cache"]["hits"]``, what
+    the runner records): a run served any has a mapping time the cache shortened (docs/performance.md)."""
+    cache = extra.get("cache") if isinstance(extra, dict) else None
+    hits = cache.get("hits") if isinstance(cache, dict) else None
+    return int(hits) if isinstance(hits, (int, float)) and hits == hits else 0

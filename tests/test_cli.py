@@ -8,6 +8,7 @@ from __future__ import annotations
 import hashlib
 import json
 import os
+import re
 from pathlib import Path
 
 import click
@@ -137,6 +138,7 @@ def test_comma_lists_reach_the_commands(toys, data_root, tmp_path, capsys):
     out = tmp_path / "t"
     assert main(["tables", "--store", str(tmp_path / "s.sqlite"), "--out", str(out),
                  "--table", "cambridge,indoor6", "--table", "prompts"]) == 0
+    capsys.readouterr()
     assert sorted(p.name for p in (out / "tables" / "cli-check").glob("*.csv")) == [
         "cambridge.csv", "cambridge_wide.csv", "indoor6.csv", "indoor6_wide.csv"]  # prompts: no row of theirs
     assert main(["runs", "--store", str(tmp_path / "s.sqlite"), "--method", "nearest-cli,nearest-cli-b",
@@ -272,10 +274,12 @@ def test_json_documents_and_message_streams(toys, data_root, tmp_path, capsys):
         captured = capsys.readouterr()
         json.loads(captured.out)  # exactly one JSON document on stdout
         assert "wrote " not in captured.out, name
-    for name, argv in (("tables", cases["tables"][:-1]), ("synth", [*cases["synth"][:-1]]),
-                       ("export", cases["export"][:-1])):
+    for name, argv in (("synth", [*cases["synth"][:-1]]), ("export", cases["export"][:-1])):
         assert main(argv) == 0, name
         assert capsys.readouterr().out == "", f"{name} printed messages on stdout"
+    assert main(cases["tables"][:-1]) == 0  # the tables are its result: on stdout, the files written on stderr
+    captured = capsys.readouterr()
+    assert captured.out.startswith("== ") and "wrote " not in captured.out and "wrote " in captured.err
 
 
 def test_progress_is_plain_lines_off_a_terminal_and_quiet_silences_it(tmp_path, monkeypatch):
@@ -410,3 +414,62 @@ def test_help_states_the_real_defaults():
     for name, text in stores:
         if "default" in text:
             assert defaults.store_help() in text and ".db" not in text, name
+
+
+# -- the small things a new user met (issue 26, item 8) ---------------------------------------------------------
+
+
+def test_a_synthetic_scenes_options_are_not_split_at_their_commas():
+    spec = "synthetic:outdoor:0:n_mapping=24,n_query=12"
+    assert split_values((spec,)) == (spec,)
+    assert split_values((f"{spec},synthetic:indoor", "ace")) == (spec, "synthetic:indoor", "ace")
+    assert split_values(("synthetic:indoor:1:n_query=8,n_mapping=16,width=64",)) == (
+        "synthetic:indoor:1:n_query=8,n_mapping=16,width=64",)
+    assert split_values(("a,n_query=1",)) == ("a", "n_query=1")  # no options before it: a value of its own
+
+
+def test_run_accepts_a_synthetic_scene_with_two_options(toys, tmp_path, capsys):
+    assert main(["run", "--methods", "nearest-cli", "--scenes",
+                 "synthetic:outdoor:0:n_mapping=4,n_query=2,width=64,height=48", "--store",
+                 str(tmp_path / "s.sqlite"), "--out", str(tmp_path / "o"), "--no-report", "--json", "-q"]) == 0
+    captured = capsys.readouterr()
+    assert [r["status"] for r in json.loads(captured.out)] == ["done"]
+    # the run ends with its wall time, the load it met and the machine's calibration
+    last = captured.err.strip().splitlines()[-1]
+    assert re.fullmatch(r"run: \d+ s; load average [\d.]+ at the start, [\d.]+ at the end; "
+                        r"calibration \d+ GFLOP/s \(single-thread fp32 matmul\)", last), last
+    with ResultStore(tmp_path / "s.sqlite") as db:  # and every run records the machine's state in its extra
+        machine = db.runs().iloc[0]["extra"]["machine"]
+    assert machine["calibration_gflops"] > 0 and {"load_average", "load_average_end"} <= set(machine)
+
+
+def test_every_command_takes_quiet_after_its_name(tmp_path, capsys):
+    for name in COMMANDS:
+        command = LazyGroup.get_command(cli, click.Context(cli), name)
+        assert any(p.name == "quiet" and "-q" in p.opts for p in command.params), name
+    assert main(["score", "-q", "--help"]) == 0 and "--quiet" in capsys.readouterr().out
+
+
+def test_runs_shows_a_blank_error_for_a_done_run(tmp_path, capsys):
+    store = tmp_path / "s.sqlite"
+    res = make_results()
+    with ResultStore(store) as db:
+        db.record(make_run(), res, summarize(*res.errors(), res.seconds))
+        db.record(make_run(method="egfs", status="failed", error="RuntimeError: boom"), None, None)
+    assert main(["runs", "--store", str(store)]) == 0
+    out = capsys.readouterr().out
+    assert "RuntimeError: boom" in out and "None" not in out
+
+
+def test_the_public_api_is_listed_by_dir():
+    import scrbench
+
+    listed = dir(scrbench)
+    assert {"Method", "create_method", "register_method", "Estimate", "Model", "available_methods"} <= set(listed)
+
+
+def test_pytest_prints_skip_reasons():
+    import tomllib
+
+    config = tomllib.loads((Path(__file__).resolve().parents[1] / "pyproject.toml").read_text())
+    assert "-rs" in config["tool"]["pytest"]["ini_options"]["addopts"].split()

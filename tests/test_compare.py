@@ -11,6 +11,7 @@ import math
 import shutil
 
 import numpy as np
+import pandas as pd
 import pytest
 from helpers.errors import ErrorModel, results_with_errors
 from helpers.store import make_results, make_run
@@ -38,7 +39,8 @@ FAST = dict(n_resamples=1000)
 
 
 def _fill(path, t_noise=0.05, mapping_s=100.0, model_bytes=4 * 2**20, methods=("ace", "egfs"), suite="demo",
-          failed=(), host="testhost"):
+          failed=(), host="testhost", calibration=None):
+    extra = {} if calibration is None else {"machine": {"calibration_gflops": calibration, "load_average": 1.0}}
     with ResultStore(path) as store:
         for m in methods:
             for i, scene in enumerate(SCENES):
@@ -48,7 +50,7 @@ def _fill(path, t_noise=0.05, mapping_s=100.0, model_bytes=4 * 2**20, methods=("
                 noise = t_noise(m, scene) if callable(t_noise) else t_noise
                 res = make_results(n=60, seed=i, t_noise_m=noise, n_failed=3)
                 store.record(make_run(method=m, scene=scene, suite=suite, mapping_s=mapping_s, host=host,
-                                      model_bytes=model_bytes), res, summarize(*res.errors(), res.seconds))
+                                      model_bytes=model_bytes, extra=extra), res, summarize(*res.errors(), res.seconds))
 
 
 def _record_errors(store, runs, *, method="ace", scene="kitti", suite="demo", host="testhost", first_seed=0):
@@ -234,7 +236,7 @@ def test_identical_rerun_passes(base, tmp_path, capsys):
     _fill(new)
     assert main(["compare", str(base), str(new)]) == 0
     out = capsys.readouterr().out
-    assert "no regressions" in out and "| ace | synthetic-indoor | median_t_cm |" in out
+    assert "**pass**" in out and "| ace | synthetic-indoor | median_t_cm |" in out
     assert "[+0, +0]" in out  # identical per-query errors: the difference's interval is a point
     shutil.copy(base, tmp_path / "copy.sqlite")
     assert main(["compare", str(base), str(tmp_path / "copy.sqlite"), "--json"]) == 0
@@ -291,13 +293,34 @@ def test_time_and_size_are_ratios_on_the_same_host(base, tmp_path, capsys):
     assert main(["compare", str(base), str(slower), "--json"]) == 1
     rows = json.loads(capsys.readouterr().out)["rows"]
     assert {r["figure"] for r in rows if r["verdict"] == "regressed"} == {"mapping_s", "size_mib"}
-    assert {r["basis"] for r in rows if r["figure"] == "mapping_s"} == {"same host (testhost)"}
+    assert {r["basis"] for r in rows if r["figure"] == "mapping_s"} == {
+        "same host (testhost), machine state unknown (no calibration recorded)"}
     assert main(["compare", str(base), str(slower), "--no-timing", "--tol-size-ratio", "1.3"]) == 0
     faster = tmp_path / "faster.sqlite"
     _fill(faster, mapping_s=50.0)
     result = compare_stores(base, faster)
     assert not result.regressed
     assert set(result.rows.loc[result.rows["figure"] == "mapping_s", "verdict"]) == {"improved"}
+
+
+def test_times_are_judged_only_where_the_machine_ran_at_the_same_speed(tmp_path):
+    """The issue's case: two runs on one host meeting different loads. A time is judged only where both
+    sides' calibrations agree within the band; otherwise the row says the machine state differed."""
+    from scrbench.benchmark.perf.calibration import CALIBRATION_BAND
+
+    idle, busy, alike = tmp_path / "idle.sqlite", tmp_path / "busy.sqlite", tmp_path / "alike.sqlite"
+    _fill(idle, mapping_s=100.0, calibration=60.0)
+    _fill(busy, mapping_s=45.0, calibration=60.0 / (CALIBRATION_BAND * 1.5))  # "x0.45 improved" under load
+    _fill(alike, mapping_s=250.0, calibration=60.0 / (CALIBRATION_BAND * 0.9))
+    rows = compare_stores(idle, busy).rows
+    timed = rows[rows["figure"] == "mapping_s"]
+    assert set(timed["verdict"]) == {"info"}
+    assert set(timed["basis"]) == {"not judged: machine state differed (60 GFLOP/s vs 27 GFLOP/s)"}
+    assert set(rows.loc[rows["figure"] == "median_t_cm", "verdict"]) == {"ok"}  # accuracy still judged
+    result = compare_stores(idle, alike)
+    timed = result.rows[result.rows["figure"] == "mapping_s"]
+    assert set(timed["verdict"]) == {"regressed"} and result.regressed
+    assert set(timed["basis"]) == {"same host (testhost), calibrations agreed (60 GFLOP/s vs 44 GFLOP/s)"}
 
 
 def test_times_from_another_host_are_not_judged(base, tmp_path):
@@ -337,6 +360,24 @@ def test_missing_and_failed_in_new_are_regressions(base, tmp_path, capsys):
                       ("egfs-dual", "synthetic-indoor"): "added", ("egfs-dual", "synthetic-outdoor"): "added"}
     assert result.regressed
     assert "RuntimeError: boom" in result.to_markdown()
+    # the headline counts by verdict: what did not run is "missing", not a regression of what ran
+    counts = result.counts()
+    assert counts["missing"] == 1 and counts["failed"] == 1 and counts["added"] == 2 and "regressed" not in counts
+    headline = result.headline()
+    assert headline.startswith("1 missing, 1 failed") and "regress" not in headline
+    assert headline.endswith(f"in {len(result.rows)} comparisons") and f"- **FAIL**: {headline}" in result.to_markdown()
+    assert json.loads(result.to_json())["counts"] == counts
+
+
+def test_headline_counts_every_verdict_in_order():
+    from scrbench.benchmark.compare import Comparison
+
+    verdicts = ["ok", "info", "regressed", "missing", "missing", "improved", "regressed", "ok", "ok"]
+    rows = pd.DataFrame({"verdict": verdicts})
+    result = Comparison("a", "b", rows, [], 0.95, 10)
+    assert result.headline() == "2 regressed, 2 missing, 1 improved, 3 ok, 1 info in 9 comparisons"
+    assert result.regressed  # today's exit rule: a regressed, missing or failed row fails
+    assert Comparison("a", "b", rows[rows["verdict"].isin(["ok", "improved"])], [], 0.95, 10).regressed is False
 
 
 def test_suites_and_run_ids_in_one_store(tmp_path, capsys):

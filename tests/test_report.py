@@ -10,6 +10,7 @@ from html.parser import HTMLParser
 from pathlib import Path
 from urllib.parse import unquote, urlsplit
 
+import pandas as pd
 import pytest
 from helpers.report import DEMO_METHODS, SCENES, build_report_store, compare_stores_with_a_regression
 from helpers.store import make_results, make_run
@@ -18,6 +19,7 @@ from helpers.toy import registered_toys
 from scrbench.benchmark.cli import main
 from scrbench.benchmark.compare import compare_stores
 from scrbench.benchmark.report import write_compare_html, write_html_report
+from scrbench.benchmark.report.site import mask_coverage_rows
 from scrbench.benchmark.scoring.metrics import summarize
 from scrbench.benchmark.store import ResultStore
 from scrbench.datasets import synthetic
@@ -192,6 +194,18 @@ def test_egfs_pages_show_mask_rounds_and_confidence(site):
     assert len(pictures) == 2 * 3 + 2 * 2  # 2 rounds x (error map, expanded, refined) + confidence per round
     assert all(i["src"].endswith(".jpg") for i in pictures)
     assert any("reprojection error, 5 prompts" in i["alt"] for i in pictures)
+    # the masks' coverage the run recorded: kept share of cells, mean ± spread, grown and refined
+    text = page.path.read_text(encoding="utf-8")
+    assert "Mask coverage" in text and "41.2 ± 5.0 % (30-50 %)" in text and "20.6 ± 3.0 % (10-30 %)" in text
+
+
+def test_mask_coverage_rows_read_single_heads_and_ensembles():
+    cov = [{"round": 1, "expanded": {"mean": 0.5}, "refined": {"mean": 0.25}}]
+    single = pd.Series({"extra": {"model_meta": {"mask_coverage": cov}}})
+    dual = pd.Series({"extra": {"model_meta": {"heads": [{"meta": {"mask_coverage": cov}}, {"meta": {}}]}}})
+    assert mask_coverage_rows(single) == [{"head": "", **cov[0]}]
+    assert mask_coverage_rows(dual) == [{"head": "head 1", **cov[0]}]
+    assert mask_coverage_rows(pd.Series({"extra": None})) == []
 
 
 def test_second_render_reuses_figures_and_prunes_only_its_own_stale_files(tmp_path):
@@ -312,3 +326,78 @@ def test_run_writes_the_html_report_at_the_end(nearest_pose, tmp_path, capsys):
     page = Page(runs[0])
     thumbs = [i for i in page.images if i["src"].startswith("thumbs/")]
     assert len(thumbs) == 4 and all((out / "report" / i["src"]).is_file() for i in thumbs)  # the real query images
+
+
+# -- one suite per section, what differs from the profile, consistent decimals (issue 26, items 4-5) ----------
+
+
+def _two_suite_store(root: Path) -> Path:
+    """The demo's ace and egfs on two scenes, and a plugin-style suite whose ace ran 40 epochs (the quick
+    profile has 20): the case where the report used to show both suites' rows side by side."""
+    from scrbench.methods.profiles import get_profile
+
+    quick = get_profile("quick")
+    store_path = root / "s.sqlite"
+    with ResultStore(store_path) as store:
+        for suite, profile, epochs in (("demo", "quick", quick.epochs), ("mine", "quick+custom", 40)):
+            for method in ("ace", "egfs"):
+                for scene in ("synthetic-outdoor", "synthetic-indoor"):
+                    res = make_results(n=20, seed=len(suite + method + scene))
+                    values = {"epochs": epochs, "head_width": quick.head_width}
+                    config = {"name": method, "family": method, "config": {"profile": values}}
+                    store.record(make_run(method=method, scene=scene, suite=suite, profile=profile, config=config),
+                                 res, summarize(*res.errors(), res.seconds))
+    return store_path
+
+
+def test_table_and_scene_pages_have_one_section_per_suite_and_say_what_differs(tmp_path):
+    site = write_html_report(_two_suite_store(tmp_path), tmp_path / "site").parent
+    table = (site / "table-cambridge.html").read_text()
+    assert "<h2>Suite demo</h2>" in table and "<h2>Suite mine</h2>" in table
+    demo_part, mine_part = table.split("<h2>Suite mine</h2>")
+    assert "epochs 40" in mine_part and "epochs" not in demo_part.split("<h2>Suite demo</h2>")[1]
+    scene = (site / "scene-synthetic-indoor.html").read_text()
+    sections = re.findall(r'<section class="suite" id="(suite-[^"]+)"', scene)
+    assert sections == ["suite-demo", "suite-mine"]
+    mine = scene[scene.index('id="suite-mine"'):]
+    assert "not the profile&#39;s: epochs 40" in mine and "profile quick+custom" in mine
+    # each section's table holds its own suite's runs: two methods each, not four
+    assert scene.count('<th scope="row">') >= 4 and mine.count("seed 0</a>") == 2
+    # key figures first: the medians and the 5cm/5deg recall before seeds, size and times
+    header = re.search(r"<thead><tr>(.*?)</tr></thead>", scene, re.S).group(1)
+    columns = re.findall(r'<th scope="col">([^<]*)</th>', header)
+    assert columns[:4] == ["method", "median t (cm)", "median r (°)", "5cm/5deg (%)"], columns
+    index = (site / "index.html").read_text()
+    runs_header = index[index.index('id="runs"'):]
+    columns = re.findall(r'<th scope="col">([^<]*)</th>', runs_header[:runs_header.index("</thead>")])
+    assert columns.index("median t (cm)") < columns.index("status") and columns.index("5cm/5° (%)") == 7
+
+
+def test_profile_changes_are_read_from_a_real_methods_record():
+    """The recorded configuration of a method made with an overridden profile names what changed."""
+    from scrbench.benchmark.provenance import profile_changes
+    from scrbench.methods.profiles import get_profile
+    from scrbench.methods.registry import create_method
+
+    profile = get_profile("quick").override(epochs=40)
+    config = create_method("ace", profile=profile).describe()
+    assert profile_changes({"config": config, "profile": profile.name}) == {"epochs": 40}
+    plain = create_method("ace", profile=get_profile("quick")).describe()
+    assert profile_changes({"config": plain, "profile": "quick"}) == {}
+
+
+def test_numbers_keep_their_decimals(tmp_path):
+    """A recall of 15.0 reads 15.0 on a run page, as in the tables, not 15."""
+    from scrbench.benchmark.report.site import _figure
+
+    assert _figure(15.0, "recall_5cm_5deg_pct") == "15.0" and _figure(15.0, "localized_pct") == "15.0"
+    assert _figure(12.345, "median_t_cm") == "12" and _figure(0.25, "median_r_deg") == "0.3"
+    assert _figure(2.0, "mapping_s") == "2"
+    store = build_report_store(tmp_path, methods=("ace",), scenes=("synthetic-outdoor",), n_queries=20,
+                               two_seeds=(), failed=False, bench=False)
+    site = write_html_report(store, tmp_path / "site").parent
+    with ResultStore(store) as db:
+        run = db.latest_runs(scored=True).iloc[0]
+    page = (site / f"run-{int(run['run_id'])}.html").read_text()
+    recall = re.search(r'<th scope="row">recall_5cm_5deg_pct</th><td class="num">([^<]+)</td>', page).group(1)
+    assert recall == f"{run['recall_5cm_5deg_pct']:.1f}"

@@ -201,15 +201,14 @@ def check(seed_offset: int, methods: tuple[str, ...], confidence: float, as_json
 
         click.echo(f"compare: {write_compare_html(result, html)}", err=True)
     click.echo(result.to_json() if as_json else result.to_markdown().rstrip("\n"))
-    n_bad, n_unsure = len(result.regressions), len(result.inconclusive)
     expected = len(suite.methods) * (len(suite.scenes) - len(absent))
     compared = _compared_pairs(result)
     short = len(compared) < expected  # a gate that compared less than its suite passes nothing
     if short:
         verdict = f"FAILED: compared {len(compared)} of the suite's {expected} (method, scene) pairs"
     else:
-        verdict = f"FAILED: {n_bad} regression(s)" if result.regressed else "passed"
-    click.echo(f"gate {verdict} against {path} ({len(result.rows)} comparisons, {n_unsure} inconclusive)", err=True)
+        verdict = "FAILED" if result.regressed else "passed"
+    click.echo(f"gate {verdict} against {path}: {result.headline()}", err=True)
     exit_with(1 if result.regressed or short else 0)
 
 

@@ -38,9 +38,12 @@ def _table_name(value: str) -> str:
 @multi_option("--figure", "figures", choices=["dcre"], metavar="FIGURE",
               help="Optional figures in the recall cells of the runs that have them: dcre (the DCRE recall after "
                    "the pose recall, 'pose/DCRE')")
+@click.option("--no-cached-times", is_flag=True,
+              help="Leave out (print -) the mapping times that the suite's cache of per-image results shortened "
+                   "(marked * otherwise); `scrbench run --cold-times` measures them cold.")
 @json_option()
 def tables(store: Path | None, out: Path | None, tables: tuple[str, ...], suites: tuple[str, ...], imported: bool,
-           spread: bool, no_reference: bool, figures: tuple[str, ...], as_json: bool) -> None:
+           spread: bool, no_reference: bool, figures: tuple[str, ...], no_cached_times: bool, as_json: bool) -> None:
     """Write the paper's tables (CSV + LaTeX) per suite of the store, joined with results/reference."""
     from scrbench.benchmark.store import ResultStore
     from scrbench.benchmark.tables.export import REPORTED_FOLDER, write_store_tables, write_tables
@@ -64,7 +67,7 @@ def tables(store: Path | None, out: Path | None, tables: tuple[str, ...], suites
         with ResultStore(path) as db:
             results = write_store_tables(root, db, suites=list(suites) or None, tables=list(tables) or None,
                                          imported=imported, spread=spread, include_reference=not no_reference,
-                                         figures=figures)
+                                         figures=figures, cached_times=not no_cached_times)
         if not results:
             click.echo(f"{path}: no scored runs (run `scrbench run` first); nothing to write", err=True)
         for r in results:
@@ -80,3 +83,20 @@ def tables(store: Path | None, out: Path | None, tables: tuple[str, ...], suites
         emit_json(payload)
     else:
         wrote([p for s in payload["suites"] for p in s["written"]])
+        _print_tables(payload["suites"])
+
+
+def _print_tables(suites: list[dict]) -> None:
+    """The tables themselves on stdout (the command's result; the files written went to stderr): each
+    wide CSV as printed text, under a ``== suite / table ==`` line."""
+    import pandas as pd
+
+    blocks = []
+    for entry in suites:
+        for path in map(Path, entry["written"]):
+            if path.name.endswith("_wide.csv"):
+                table = pd.read_csv(path, keep_default_na=False, dtype=str)
+                title = f"== {entry['suite'] or 'reported'} / {path.name.removesuffix('_wide.csv')} =="
+                blocks.append(f"{title}\n{table.to_string(index=False)}")
+    if blocks:
+        click.echo("\n\n".join(blocks))

@@ -41,6 +41,7 @@ import numpy as np
 import pandas as pd
 
 from scrbench.benchmark import plots
+from scrbench.benchmark.provenance import describe_changes, profile_changes
 from scrbench.benchmark.report.assets_out import SiteFiles, content_key
 from scrbench.benchmark.report.model import (
     EXPANDER_KEYS,
@@ -54,6 +55,7 @@ from scrbench.benchmark.report.model import (
 )
 from scrbench.benchmark.report.paper_tables import html_table, recall_title, scene_rows
 from scrbench.benchmark.report.privacy import alias_hosts, hide_paths, host_aliases
+from scrbench.benchmark.tables.build import REPORTED
 from scrbench.benchmark.tables.reference import TABLES, format_value
 from scrbench.errors import ScrbenchError
 from scrbench.files import atomic_write_bytes, atomic_write_text
@@ -109,6 +111,18 @@ def _number(value: Any, digits: int = 3) -> str:
     return f"{v:.{digits + 1}g}"
 
 
+#: Summary figures printed with the tables' decimals (``format_value``): a recall of 15.0 reads "15.0" on
+#: every page, never "15" on one and "15.0" on another.
+_ACCURACY_PREFIXES = ("median_t_cm", "median_r_deg", "recall_", "localized_pct")
+
+
+def _figure(value: Any, key: str) -> str:
+    """A named summary figure: the tables' decimals for accuracy figures, ``_number`` for the rest."""
+    if isinstance(value, (int, float)) and not isinstance(value, bool) and str(key).startswith(_ACCURACY_PREFIXES):
+        return format_value(float(value), str(key)) or "-"
+    return _number(value)
+
+
 def _sort_value(value: Any) -> str:
     try:
         v = float(value)
@@ -129,6 +143,7 @@ def _environment() -> jinja2.Environment:
     env.filters["sortval"] = _sort_value
     env.filters["when"] = when
     env.filters["metric"] = lambda v, m: format_value(v, m) or "-"
+    env.filters["figure"] = _figure
     return env
 
 
@@ -247,7 +262,7 @@ def write_html_report(store_path: Path | str, out: Path | str, suites: Sequence[
 
 def _render_store(out: Path, data: ReportData, title: str, show_paths: bool) -> Path:
     """Every page of the store's report (``data.store`` open: per-query rows are read on demand)."""
-    from scrbench.benchmark.tables.build import build_table, table_separation
+    from scrbench.benchmark.tables.build import build_table
 
     if not show_paths:
         alias_hosts(host_aliases(data.runs, data.latest, data.bench), data.runs, data.latest, data.bench)
@@ -271,18 +286,22 @@ def _render_store(out: Path, data: ReportData, title: str, show_paths: bool) -> 
     for run_id in data.failed["run_id"]:
         _failed_page(site, int(run_id))
     listing = data.runs[["run_id", "finished_at", "status"]].to_numpy().tolist()
-    chosen = list(data.suites) if data.suites else None
-    separation = table_separation(data.store, chosen)  # one bootstrap per pair of rows, shared by the tables
     for name in TABLES:
         key = content_key("table-page", name, _template_fingerprint(), _tables_fingerprint(), site.nav_signature(),
-                          data.suites, listing)
+                          data.suites, listing, "per-suite")
         if site.reuse(table_href(name), key):
-            continue  # no run changed: the table built from them is the same
+            continue  # no run changed: the tables built from them are the same
         site.begin_page()
+        # one table per suite (the reported rows alone where no suite has a row): suites never mix;
         # the optional figures too: a run scored with DCRE shows it beside its recall
-        df = build_table(name, data.store, suites=chosen, figures=("dcre",), separation=separation)
-        site.write(table_href(name), "table.html", key=key, title=f"Table: {name}",
-                   table=html_table(df, TABLES[name], data, run_href))
+        per_suite = [(suite, build_table(name, data.store, suites=[suite], figures=("dcre",)))
+                     for suite in data.suite_names]
+        per_suite = [(suite, df) for suite, df in per_suite if (df["source"] != REPORTED).any()] or [
+            (None, build_table(name, data.store, suites=list(data.suites) if data.suites else None, figures=("dcre",)))]
+        sections = [{"suite": suite, "table": html_table(df, TABLES[name], data.for_suite(suite) if suite else data,
+                                                         run_href)} for suite, df in per_suite]
+        site.write(table_href(name), "table.html", key=key, title=f"Table: {name}", table=sections[0]["table"],
+                   sections=sections)
     _bench_page(site)
     _history_page(site, styles)
     if claims:
@@ -333,21 +352,32 @@ def _summary_errors(runs: pd.DataFrame, order: list[str]) -> list[plots.MethodEr
 
 
 def _scene_page(site: _Site, scene: str, styles: dict[str, plots.Style]) -> None:
-    data = site.data
-    runs = data.scene_runs(scene)
-    order = [m for m in data.methods if m in set(runs["method"])]
-    errors = _summary_errors(runs, order)
-    figure = None
-    if errors:
-        key = content_key("cumulative", scene, _scene_signature(data, scene),
-                          [(m, dataclasses.astuple(styles[m])) for m in order])
-        figure = site.files.figure(f"cumulative-{scene}", key, lambda: plots.cumulative_figure(
-            scene, plots.scene_errors(runs, data.queries, order), styles))
-    recalls, rows = scene_rows(data, scene, run_href)
-    legend = [{"method": e.method, "label": e.label(), "style": styles[e.method]} for e in errors]
-    site.write(scene_href(scene), "scene.html", title=f"Scene {scene}", scene=scene, figure=figure,
-               figure_alt=_cumulative_alt(scene, errors), rows=rows, recalls=[(c, recall_title(c)) for c in recalls],
-               legend=legend, method_anchor=method_anchor, dataset=", ".join(sorted(set(runs["dataset"]))))
+    """One section per suite that ran on the scene (its method table and its curves): a suite's rows
+    never stand beside another's as if one experiment."""
+    sections = []
+    for suite in site.data.suite_names:
+        data = site.data.for_suite(suite)
+        runs = data.scene_runs(scene)
+        if runs.empty:
+            continue
+        order = [m for m in data.methods if m in set(runs["method"])]
+        errors = _summary_errors(runs, order)
+        figure = None
+        if errors:
+            key = content_key("cumulative", suite, scene, _scene_signature(data, scene),
+                              [(m, dataclasses.astuple(styles[m])) for m in order])
+            figure = site.files.figure(f"cumulative-{suite}-{scene}", key, lambda runs=runs, order=order, data=data:
+                                       plots.cumulative_figure(scene, plots.scene_errors(runs, data.queries, order),
+                                                               styles))
+        recalls, rows = scene_rows(data, scene, run_href)
+        sections.append({
+            "suite": suite, "anchor": "suite-" + path_component(suite), "figure": figure,
+            "figure_alt": _cumulative_alt(scene, errors), "rows": rows,
+            "recalls": [(c, recall_title(c)) for c in recalls],
+            "legend": [{"method": e.method, "label": e.label(), "style": styles[e.method]} for e in errors]})
+    runs = site.data.scene_runs(scene)
+    site.write(scene_href(scene), "scene.html", title=f"Scene {scene}", scene=scene, sections=sections,
+               method_anchor=method_anchor, dataset=", ".join(sorted(set(runs["dataset"]))))
 
 
 def _cumulative_alt(scene: str, errors: list[plots.MethodErrors]) -> str:
@@ -402,7 +432,8 @@ def _run_page(site: _Site, run_id: int, painters: _Painters) -> None:
     data = site.data
     run = data.run(run_id)
     siblings = [{"seed": int(s), "href": run_href(int(r)), "current": int(r) == run_id}
-                for s, r in zip(*(data.seed_runs(run["method"], run["scene"])[c] for c in ("seed", "run_id")),
+                for s, r in zip(*(data.for_suite(run["suite"]).seed_runs(run["method"], run["scene"])[c]
+                                  for c in ("seed", "run_id")),
                                 strict=True)]
     page_key = content_key("run-page", _template_fingerprint(), run_id, run["finished_at"], run["scene_path"],
                            siblings, site.nav_signature(), _file_states(run, data.store_path))
@@ -441,7 +472,18 @@ def _run_page(site: _Site, run_id: int, painters: _Painters) -> None:
                trajectory_alt=(f"Top view of the {len(q)} query positions of run {run_id}, coloured by translation "
                                f"error; {int((~ok).sum())} failed queries marked with crosses."),
                missing_images=missing_images, siblings=siblings, scene_href=scene_href(run["scene"]),
-               egfs=_egfs_pictures(site, run))
+               egfs=_egfs_pictures(site, run), coverage=mask_coverage_rows(run))
+
+
+def mask_coverage_rows(run: pd.Series) -> list[dict[str, Any]]:
+    """The EGFS mask coverage a run recorded (``model_meta.mask_coverage``; per head for an ensemble):
+    one row per head and mask round, the kept share of cells per mapping image as mean and spread."""
+    extra = run["extra"] if isinstance(run["extra"], dict) else {}
+    meta = extra.get("model_meta") if isinstance(extra.get("model_meta"), dict) else {}
+    heads = [("", meta)] + [(f"head {k + 1}", h.get("meta") or {}) for k, h in enumerate(meta.get("heads") or [])
+                            if isinstance(h, dict)]
+    return [{"head": head, **entry} for head, m in heads if isinstance(m, dict)
+            for entry in m.get("mask_coverage") or [] if isinstance(entry, dict)]
 
 
 def _summary_rows(figures: dict[str, float]) -> tuple[list[dict[str, Any]], str]:
@@ -610,6 +652,7 @@ def _index_page(site: _Site) -> None:
         rows.append({"run": r, "href": href, "current": run_id in latest_ids or r.status == "failed",
                      "expander": config_value(config, EXPANDER_KEYS),
                      "pose_solver": config_value(config, POSE_SOLVER_KEYS),
+                     "changes": describe_changes(profile_changes({"config": config, "profile": r.profile})),
                      "median_t_cm": getattr(r, "median_t_cm", float("nan")),
                      "median_r_deg": getattr(r, "median_r_deg", float("nan")),
                      "recall": getattr(r, "recall_5cm_5deg_pct", float("nan")),

@@ -1,7 +1,8 @@
 """Writing the tables: per table ``<table>.csv`` (long, numbers as printed, with the spread and the
 provenance of every measured number), ``<table>_wide.csv`` (as printed) and ``<table>.tex``
-(booktabs LaTeX). Its own module so that building (``build``) and typesetting (``latex``) never
-import each other.
+(booktabs LaTeX, label ``tab:<suite>-<table>``); with the spread printed, ``<table>_spread_wide.csv``
+and ``<table>_spread.tex`` instead (label ``...-spread``), so the two forms never replace each
+other. Its own module so that building (``build``) and typesetting (``latex``) never import each other.
 
 ``write_store_tables`` writes one folder per suite (``<out>/<suite>/``): a table mixes no suites, so
 no suite's profile, seeds or scenes leak into another's numbers.
@@ -13,15 +14,8 @@ from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from scrbench.benchmark.tables.build import (
-    IMPORTED_FAMILY,
-    build_table,
-    long_to_csv_frame,
-    measured_rows,
-    table_separation,
-    to_wide,
-)
-from scrbench.benchmark.tables.latex import to_latex
+from scrbench.benchmark.tables.build import IMPORTED_FAMILY, build_table, long_to_csv_frame, measured_rows, to_wide
+from scrbench.benchmark.tables.latex import table_label, to_latex
 from scrbench.benchmark.tables.reference import TABLES, table_name
 from scrbench.errors import ScrbenchError
 from scrbench.files import atomic_write_text, ensure_folder
@@ -42,29 +36,38 @@ def write_tables(
     imported: bool = False,
     spread: bool = False,
     measured_only_tables: bool = False,
+    cached_times: bool = True,
     figures: Sequence[str] = (),
 ) -> list[Path]:
     """Write ``<table>.csv`` (long, numbers as printed), ``<table>_wide.csv`` (as printed) and
     ``<table>.tex`` for each table; returns the paths written. ``measured_only_tables`` skips the
     tables without a measured row; ``spread`` prints ``± std`` (or the interval) in the wide and LaTeX
-    forms (the long CSV always has the spread columns). Each file is written atomically: a full disk
-    leaves the previous file (or none), never an empty or truncated table."""
+    forms (the long CSV always has the spread columns), into files of their own (``<table>_spread*``).
+    Each file is written atomically: a full disk leaves the previous file (or none), never an empty or
+    truncated table. LaTeX labels name the suite (``tab:<suite>-<table>``): the one shown name of
+    ``suites``, ``reported`` without a store."""
+    from scrbench.benchmark.suites import shown_suite_name
+
     out = Path(out_dir)
     written: list[Path] = []
-    separation = table_separation(store, suites, imported) if store is not None else None  # shared bootstraps
+    shown = {shown_suite_name(s) for s in suites or ()}
+    suite = REPORTED_FOLDER if store is None else (next(iter(shown)) if len(shown) == 1 else None)
+    variant = "spread" if spread else ""
+    stem = "_spread" if spread else ""
     for name in [table_name(t) for t in (tables or list(TABLES))]:
         df = build_table(name, store, suites=suites, include_reference=include_reference,
-                         reference_dir=reference_dir, imported=imported, figures=figures, separation=separation)
+                         reference_dir=reference_dir, imported=imported, figures=figures,
+                         cached_times=cached_times)
         if df.empty or (measured_only_tables and measured_rows(df).empty):
             continue
         ensure_folder(out, "tables folder")
         long_path = out / f"{name}.csv"
         atomic_write_text(long_path, long_to_csv_frame(df).to_csv(index=False))
         wide = to_wide(df, name, spread=spread)
-        wide_path = out / f"{name}_wide.csv"
+        wide_path = out / f"{name}{stem}_wide.csv"
         atomic_write_text(wide_path, wide.cells.to_csv())
-        tex_path = out / f"{name}.tex"
-        atomic_write_text(tex_path, to_latex(wide))
+        tex_path = out / f"{name}{stem}.tex"
+        atomic_write_text(tex_path, to_latex(wide, label=table_label(name, suite, variant)))
         written += [long_path, wide_path, tex_path]
     return written
 
@@ -110,6 +113,7 @@ def write_store_tables(
     spread: bool = False,
     include_reference: bool = True,
     reference_dir: Path | str | None = None,
+    cached_times: bool = True,
     figures: Sequence[str] = (),
 ) -> list[SuiteTables]:
     """Per suite (every suite of the store when ``suites`` is None), its tables in
@@ -127,13 +131,13 @@ def write_store_tables(
         folder = path_under(out, key)  # a suite named ../x or /tmp/x gets a folder of its own, inside
         written = write_tables(folder, store, tables=tables, suites=members, include_reference=include_reference,
                                reference_dir=reference_dir, imported=imported, spread=spread,
-                               measured_only_tables=True, figures=figures)
+                               measured_only_tables=True, figures=figures, cached_times=cached_times)
         left_out = 0
         if not imported:
             runs = store.latest_runs(scored=True, suite=members, family=IMPORTED_FAMILY)
             left_out = len(runs)
         if tables is None or "claims" in tables:
-            written += write_claims_table(folder, store, members)
+            written += write_claims_table(folder, store, members, label=table_label(CLAIMS_TABLE, key))
         results.append(SuiteTables(key, folder, written, left_out))
     return results
 
@@ -142,7 +146,7 @@ def write_store_tables(
 CLAIMS_TABLE = "claims"
 
 
-def write_claims_table(folder: Path | str, store, suites: Sequence[str]) -> list[Path]:
+def write_claims_table(folder: Path | str, store, suites: Sequence[str], label: str = "tab:claims") -> list[Path]:
     """``claims.csv`` (one line per claim and scope: the claim's words, methods, figure, values, A - B,
     its interval, the verdict and its basis) and ``claims.tex`` of the paper's claims judged on the
     measured runs of ``suites`` (docs/claims.md); nothing when no claim could be judged there (every
@@ -163,5 +167,5 @@ def write_claims_table(folder: Path | str, store, suites: Sequence[str]) -> list
     ensure_folder(folder, "tables folder")
     csv_path, tex_path = folder / f"{CLAIMS_TABLE}.csv", folder / f"{CLAIMS_TABLE}.tex"
     atomic_write_text(csv_path, table.to_csv(index=False))
-    atomic_write_text(tex_path, claims_to_latex(table))
+    atomic_write_text(tex_path, claims_to_latex(table, label=label))
     return [csv_path, tex_path]

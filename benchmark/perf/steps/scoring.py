@@ -6,15 +6,16 @@ import time
 
 import numpy as np
 
+from scrbench.benchmark.perf.calibration import speed_vs_reference
 from scrbench.benchmark.perf.fixtures import synthetic_estimates
 from scrbench.benchmark.perf.sizes import BenchSize
 from scrbench.benchmark.perf.steps.base import BenchStep
-from scrbench.benchmark.perf.timing import interleaved_best
 
 
 def bench_scoring(size: BenchSize) -> dict[str, float]:
     """pose_errors + summarize (every threshold) of ``score_n`` estimates, 5 % of them failed;
-    ``score_1m_s`` only when that is a million (the figure the target reads)."""
+    ``score_1m_s`` only when that is a million (the figure the target reads); the speed against the
+    calibration matmul (``calibration.reference_loop``), interleaved, is what the CI benchmark checks."""
     from scrbench.benchmark.scoring import pose_errors, summarize
 
     n = size.score_n
@@ -30,8 +31,10 @@ def bench_scoring(size: BenchSize) -> dict[str, float]:
             raise RuntimeError("scoring lost estimates")
         return elapsed
 
-    best = interleaved_best({"score": score}, size.repeats)["score"]
-    out = {"score_s": best, "score_estimates_per_s": n / best}
+    rounds, vs_reference = speed_vs_reference(score, size.repeats)
+    best = min(rounds["work"])
+    # the CI benchmark's measure: speed against the calibration matmul in the same rounds, not seconds
+    out = {"score_s": best, "score_estimates_per_s": n / best, "score_vs_reference_ratio": vs_reference}
     if n == 1_000_000:
         out["score_1m_s"] = best
     return out

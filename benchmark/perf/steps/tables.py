@@ -5,14 +5,16 @@ from __future__ import annotations
 import itertools
 from pathlib import Path
 
+from scrbench.benchmark.perf.calibration import speed_vs_reference
 from scrbench.benchmark.perf.sizes import BenchSize
 from scrbench.benchmark.perf.steps.base import BenchStep
-from scrbench.benchmark.perf.timing import interleaved_best, timed
+from scrbench.benchmark.perf.timing import timed
 
 
 def bench_tables(size: BenchSize, workdir: Path) -> dict[str, float]:
     """write_tables of every paper table (CSV + wide CSV + LaTeX) from the reference numbers, each
-    repetition into a fresh folder (no file is overwritten in place)."""
+    repetition into a fresh folder (no file is overwritten in place); with its speed against the
+    calibration matmul in the same rounds (what the CI benchmark checks)."""
     from scrbench.benchmark.tables import write_tables
 
     counter = itertools.count()
@@ -20,7 +22,8 @@ def bench_tables(size: BenchSize, workdir: Path) -> dict[str, float]:
     def export() -> float:
         return timed(lambda: write_tables(workdir / f"tables{next(counter)}", None))
 
-    return {"tables_export_s": interleaved_best({"tables": export}, size.repeats)["tables"]}
+    rounds, vs_reference = speed_vs_reference(export, size.repeats)
+    return {"tables_export_s": min(rounds["work"]), "tables_vs_reference_ratio": vs_reference}
 
 
 STEP = BenchStep("tables", bench_tables, "seconds to write every paper table (CSV and LaTeX)", uses_device=False,

@@ -17,7 +17,11 @@ How a figure is judged (``Rule``: a column pattern, which direction is better, a
   would settle it); ``ok`` otherwise;
 - without per-query errors on both sides, the tolerance alone decides (the row says so);
 - times and throughputs (``mapping_s``, ``*_s``, ``*_per_s``): ratio tolerances, judged only where
-  both sides ran on one and the same host (``info``, "not judged: different hosts", otherwise);
+  both sides ran on one and the same host (``info``, "not judged: different hosts", otherwise) *and*
+  the machine ran at the same speed: each run records a calibration at its start (single-thread
+  matmul GFLOP/s, ``perf.calibration``, in ``extra["machine"]``); where both sides have one and they
+  differ by more than ``CALIBRATION_BAND``, the row is ``info``, "not judged: machine state differed
+  (x vs y)" (a run on a loaded machine is not a slower method); the basis says which held;
   within-run ratios (``*_ratio`` of ``scrbench bench``) are judged wherever they ran;
 - a (method, scene) of BASE missing or failed in NEW is a regression (``missing`` / ``failed``), one
   only in NEW is ``added``. Columns without a rule are shown (``info``), not judged.
@@ -38,6 +42,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from scrbench.benchmark.perf.calibration import calibrations_agree
 from scrbench.benchmark.scoring.bootstrap import (
     DEFAULT_LEVEL,
     DEFAULT_RESAMPLES,
@@ -55,6 +60,8 @@ from scrbench.registry import Registry, caller_origin
 NOT_FIGURES = {"run_id", "seed", "started_at", "finished_at", "model_bytes", "mapping_min", "n_seeds"}
 #: Verdicts that make ``scrbench compare`` exit 1.
 FAILING = ("regressed", "missing", "failed")
+#: The order the headline counts verdicts in: what fails first, then what needs a look, then the rest.
+VERDICT_ORDER = ("regressed", "missing", "failed", "inconclusive", "improved", "added", "ok", "info")
 #: Columns of ``Comparison.rows``.
 COLUMNS = ["method", "scene", "figure", "base", "new", "delta", "ratio", "ci_low", "ci_high", "kind", "tolerance",
            "allowed", "verdict", "basis", "seeds_needed", "n_seeds_base", "n_seeds_new", "note"]
@@ -302,6 +309,19 @@ class Comparison:
     def inconclusive(self) -> pd.DataFrame:
         return self.rows[self.rows["verdict"] == "inconclusive"]
 
+    def counts(self) -> dict[str, int]:
+        """Rows per verdict, in ``VERDICT_ORDER`` (verdicts with no row left out)."""
+        counts = self.rows["verdict"].value_counts()
+        known = [v for v in VERDICT_ORDER if counts.get(v, 0)]
+        return {v: int(counts[v]) for v in known + sorted(set(counts.index) - set(known))}
+
+    def headline(self) -> str:
+        """What happened, counted by verdict (``3 regressed, 27 missing, 40 ok in 70 comparisons``): a
+        BASE method not run in NEW is ``missing``, not counted as a regression of what did run."""
+        counts = self.counts()
+        parts = ", ".join(f"{n} {v}" for v, n in counts.items()) or "nothing compared"
+        return f"{parts} in {len(self.rows)} comparisons"
+
     def to_dict(self) -> dict:
         def clean(v):
             if isinstance(v, (float, np.floating)):
@@ -313,7 +333,7 @@ class Comparison:
         return {
             "base": self.base, "new": self.new, "confidence": self.level, "resamples": self.n_resamples,
             "regressed": self.regressed, "n_regressions": len(self.regressions),
-            "n_inconclusive": len(self.inconclusive), "n_compared": len(self.rows),
+            "n_inconclusive": len(self.inconclusive), "n_compared": len(self.rows), "counts": self.counts(),
             "rows": [{k: clean(v) for k, v in row.items()} for row in self.rows.to_dict(orient="records")],
             "rules": [asdict(r) for r in self.rules],
         }
@@ -325,12 +345,10 @@ class Comparison:
         rows = self.rows
         if only_changes:
             rows = rows[~rows["verdict"].isin(["ok", "info"])]
-        counts = self.rows["verdict"].value_counts()
-        verdict = (f"**{len(self.regressions)} regression(s)**" if self.regressed else "no regressions")
-        extra = "".join(f", {counts[v]} {v}" for v in ("inconclusive", "improved") if counts.get(v, 0))
         level = f"{100 * self.level:g}%"
+        failing = "FAIL" if self.regressed else "pass"
         lines = ["# scrbench compare", "", f"- base: {_md(self.base)}", f"- new: {_md(self.new)}",
-                 f"- {verdict}{extra} in {len(self.rows)} comparisons ({level} intervals, "
+                 f"- **{failing}**: {self.headline()} ({level} intervals, "
                  f"{self.n_resamples} bootstrap resamples; how to read it: docs/compare.md)", ""]
         if rows.empty:
             return "\n".join(lines) + "\n"
@@ -424,6 +442,7 @@ def compare_sides(base: Side, new: Side, rules: list[Rule], *, level: float = DE
             intervals, boot_basis = diff.intervals(level), diff.basis
         hosts_b, hosts_n = set(gb["host"]), set(gn["host"])
         same_host = len(hosts_b) == 1 and hosts_b == hosts_n
+        calibration = (run_calibration(gb), run_calibration(gn))
         for figure in figures:
             bv, nv = gb[figure].dropna(), gn[figure].dropna()
             if bv.empty or nv.empty:
@@ -436,9 +455,12 @@ def compare_sides(base: Side, new: Side, rules: list[Rule], *, level: float = DE
             elif rule.per_host and not same_host:
                 verdict = "info"
                 basis = f"not judged: different hosts ({', '.join(sorted(hosts_b))} vs {', '.join(sorted(hosts_n))})"
+            elif rule.per_host and calibrations_agree(*calibration) is False:
+                verdict = "info"
+                basis = f"not judged: machine state differed ({_gflops(calibration[0])} vs {_gflops(calibration[1])})"
             else:
                 verdict = judge(b, n, rule, ci if rule.kind != "ratio" else None)
-                basis = _basis(figure, rule, ci, boot_basis, accuracy, hosts_b)
+                basis = _basis(figure, rule, ci, boot_basis, accuracy, hosts_b, calibration)
             seeds = None
             if verdict == "inconclusive" and ci is not None and rule is not None:
                 seeds = seeds_to_settle(b, n, rule, ci, min(len(bv), len(nv)))
@@ -448,10 +470,28 @@ def compare_sides(base: Side, new: Side, rules: list[Rule], *, level: float = DE
     return Comparison(base.label, new.label, df, rules, level, int(n_resamples))
 
 
-def _basis(figure: str, rule: Rule, ci, boot_basis: str, accuracy: set[str], hosts: set[str]) -> str:
+def run_calibration(group: pd.DataFrame) -> float | None:
+    """The median calibration (single-thread matmul GFLOP/s, ``perf.calibration``) the runs of a group
+    recorded at their start in ``extra["machine"]``; None where none did (older runs, baselines)."""
+    if "extra" not in group:
+        return None
+    found = [e.get("machine", {}).get("calibration_gflops") for e in group["extra"] if isinstance(e, dict)]
+    found = [float(v) for v in found if v]
+    return float(np.median(found)) if found else None
+
+
+def _gflops(value: float | None) -> str:
+    return "no calibration" if value is None else f"{value:.0f} GFLOP/s"
+
+
+def _basis(figure: str, rule: Rule, ci, boot_basis: str, accuracy: set[str], hosts: set[str],
+           calibration: tuple[float | None, float | None] = (None, None)) -> str:
     if rule.kind == "ratio":
         if rule.per_host:
-            return f"same host ({next(iter(hosts))})"
+            host = f"same host ({next(iter(hosts))})"
+            if calibrations_agree(*calibration):
+                return f"{host}, calibrations agreed ({_gflops(calibration[0])} vs {_gflops(calibration[1])})"
+            return f"{host}, machine state unknown (no calibration recorded)"
         return "within-run ratio" if figure.endswith("_ratio") else "tolerance"
     if rule.better == "equal":
         return "exact"

@@ -251,6 +251,9 @@ class Profile:
     ransac_refine_steps: int = _field(100, low=0, high=10**6, doc="refinement steps of the winner at most (dsac)")
     ransac_max_tries: int = _field(1_000_000, low=1, high=10**9,
                                    doc="draws per hypothesis before it is given up (dsac)")
+    # timing (``config`` scope: never hashed, results do not depend on it)
+    cold_mapping_times: bool = _field(True, "config", doc="measure mapping times cold: jobs run without the "
+                                      "suite's cache of per-image results (the paper's Mapping Time column)")
 
     def __post_init__(self) -> None:
         for f in dataclasses.fields(self):
@@ -387,9 +390,12 @@ def field_docs() -> list[tuple[str, str, str]]:
 
 #: What the CPU profiles choose instead of the paper's GPU setting: the backbone that needs no
 #: weights file when none is given, four views per backbone forward (sharing one scale: 1.6x faster
-#: per image on 2 cores), and the more accurate pose solver on kitti_seq1 (MEASURED below). (The
-#: weight-free mask expander is EGFS's own field, methods/egfs/config.py.)
-_CPU_CHOICES: dict[str, object] = {"backbone": "auto", "fill_batch": 4, "pose_solver": "opencv"}
+#: per image on 2 cores), the more accurate pose solver on kitti_seq1 (docs/measurements.md gives each
+#: measurement with its command), and mapping times with the suite's cache (many EGFS variants share
+#: its per-image results; ``paper`` measures them cold). (The weight-free mask expander is EGFS's own
+#: field, methods/egfs/config.py.)
+_CPU_CHOICES: dict[str, object] = {"backbone": "auto", "fill_batch": 4, "pose_solver": "opencv",
+                                   "cold_mapping_times": False}
 
 PROFILES: dict[str, Profile] = {
     # The published setting (ACE's and EGFS's values, on a GPU). Nothing here falls back silently:

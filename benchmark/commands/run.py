@@ -48,6 +48,9 @@ def _options(f):
         click.option("--no-cache", is_flag=True,
                      help="Recompute per-image results (backbone features, segmentations) instead of reusing "
                           "OUT/cache."),
+        click.option("--cold-times", is_flag=True,
+                     help="Measure mapping times cold (the default of the paper profile): no cache, and stored "
+                          "runs whose mapping time the cache shortened run again."),
         click.option("--slurm-partition", default=None), click.option("--slurm-gpus", type=int, default=None),
         click.option("--slurm-time", "slurm_time", type=int, default=None, help="Minutes per job."),
         click.option("--json", "as_json", is_flag=True, help="Print one JSON list of job rows on stdout."),
@@ -67,14 +70,17 @@ def run_suite(suite_name: str | Path, scenes=(), methods=(), profile=None, seeds
               store: Path | None = None, out: Path | None = None, data_root=None, device=None,
               executor: str = "auto", workers: int | None = None, slurm_partition=None, slurm_gpus=None,
               slurm_time=None, as_json: bool = False, no_report: bool = False, no_cache: bool = False,
-              suite_rename: str | None = None, record_figures: Path | None = None) -> list[dict]:
+              suite_rename: str | None = None, record_figures: Path | None = None,
+              cold_times: bool = False) -> list[dict]:
     from scrbench.benchmark.executors import execute
+    from scrbench.benchmark.perf.calibration import calibrate
     from scrbench.benchmark.runner import plan_jobs, stops_suite
     from scrbench.benchmark.store import open_for_writing
     from scrbench.benchmark.suites import load_suite, parse_seeds, parse_settings, with_overrides
     from scrbench.files import ensure_folder
 
     started = time.perf_counter()
+    machine = calibrate()  # the machine's speed and load as the run starts: what its times are read against
     base = load_suite(suite_name)
     chosen = {**parse_settings(settings, "--set"),
               **{k: v for k, v in (("backbone", backbone), ("mask_expander", expander)) if v}}
@@ -95,6 +101,8 @@ def run_suite(suite_name: str | Path, scenes=(), methods=(), profile=None, seeds
                    err=True)
     if no_cache:
         jobs = [dataclasses.replace(job, cache=False) for job in jobs]
+    if cold_times:
+        jobs = [dataclasses.replace(job, cold=True) for job in jobs]
     open_for_writing(store)  # created here once the suite is sound, not by racing workers
     slurm = dict(suite.slurm)
     slurm.update({k: v for k, v in (("partition", slurm_partition), ("gpus", slurm_gpus),
@@ -116,12 +124,29 @@ def run_suite(suite_name: str | Path, scenes=(), methods=(), profile=None, seeds
         click.echo(json.dumps(rows, indent=None, default=str))
     else:
         _print_rows(rows)
+    wall_s = time.perf_counter() - started
     if record_figures is not None:
         from scrbench.benchmark.figures import collect, write_figures
 
-        path = write_figures(record_figures, collect(rows, suite, time.perf_counter() - started))
+        path = write_figures(record_figures, collect(rows, suite, wall_s, machine=machine))
         click.echo(f"wrote {path}", err=True)
+    click.echo(machine_line(wall_s, machine), err=True)
     return rows
+
+
+def machine_line(wall_s: float, machine: dict) -> str:
+    """The closing line of a run: its wall time, the load it met and the machine's calibration, so a
+    slower run than the README's says why (``run: 412 s; load average 6.1 at the start, 7.9 at the
+    end; calibration 31 GFLOP/s (single-thread fp32 matmul)``)."""
+    from scrbench.benchmark.perf.calibration import load_average
+
+    def load(value: float | None) -> str:
+        return "unknown" if value is None else f"{value:.1f}"
+
+    gflops = machine.get("calibration_gflops")
+    return (f"run: {wall_s:.0f} s; load average {load(machine.get('load_average'))} at the start, "
+            f"{load(load_average())} at the end; calibration "
+            + ("not measured" if gflops is None else f"{gflops:.0f} GFLOP/s (single-thread fp32 matmul)"))
 
 
 def _echo_cache(rows: list[dict], folder: Path) -> None:

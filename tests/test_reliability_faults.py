@@ -748,7 +748,10 @@ def test_a_linked_suite_folder_is_refused_before_anything_is_written(toy_registe
 
 def test_the_report_argument_writes_under_out(scene, tmp_path, capsys):
     """`scrbench report SUITE` files its plots under <out>/plots/<suite>: a stored suite named
-    ../../x (any name a poses import could give) stays under --out."""
+    ../../x stays under --out. `score` refuses such a name today (one naming rule), so the name is
+    written into the store directly, as an older scrbench or another tool could have left it."""
+    import sqlite3
+
     from scrbench.benchmark.cli import main
 
     store = tmp_path / "db.sqlite"
@@ -758,7 +761,13 @@ def test_the_report_argument_writes_under_out(scene, tmp_path, capsys):
     queries = load_scene(scene).queries
     poses.write_text("".join(f"{f.id} 1 0 0 0 0 0 0\n" for f in queries))
     assert main(["score", "--scene", str(scene), "--poses", str(poses), "--store", str(store), "--suite",
-                 "../../escaped-report"]) == 0
+                 "../../escaped-report"]) == 2
+    assert "invalid suite name '../../escaped-report'" in capsys.readouterr().err
+    assert main(["score", "--scene", str(scene), "--poses", str(poses), "--store", str(store), "--suite",
+                 "escaped-report"]) == 0
+    with sqlite3.connect(store) as db:
+        db.execute("UPDATE runs SET suite = '../../escaped-report'")
+    db.close()
     capsys.readouterr()
     out = tmp_path / "a" / "b" / "out"
     before = _tree(tmp_path, (out,))

@@ -109,6 +109,11 @@ def test_every_page_loads_cleanly_images_decode_links_resolve(driver, site):
         driver.get(page.resolve().as_uri())
         errors = _console_errors(driver)
         assert not errors, f"{page.name}: console errors {errors}"
+        # thumbnails load lazily (off-screen ones only when scrolled to): load and decode every image first
+        driver.execute_async_script(
+            "const done = arguments[arguments.length - 1]; const images = Array.from(document.images);"
+            "images.forEach(i => { i.loading = 'eager'; });"
+            "Promise.all(images.map(i => i.decode().catch(() => null))).then(() => done());")
         images = driver.execute_script(
             "return Array.from(document.images).map(i => [i.getAttribute('src'), i.complete, i.naturalWidth, i.alt]);")
         for src, complete, width, alt in images:
@@ -129,7 +134,7 @@ def test_every_page_loads_cleanly_images_decode_links_resolve(driver, site):
 
 def test_sortable_table_reorders_on_header_click(driver, site):
     _open(driver, site / "run-1.html")
-    column = 2  # t error (cm)
+    column = 3  # t error (cm), after the frame, which of worst/median/best it shows, and its image
 
     def keys():
         return driver.execute_script("return Array.from(document.querySelectorAll('#queries tbody tr'))"
@@ -158,7 +163,8 @@ def test_filter_hides_rows(driver, site):
     box.send_keys("quantile")
     shown = driver.execute_script(
         "return Array.from(document.querySelectorAll('#scene-methods tbody tr')).filter(r => !r.hidden)"
-        ".map(r => r.cells[0].textContent.trim());")
+        ".map(r => Array.from(r.cells[0].childNodes).filter(n => n.nodeType === Node.TEXT_NODE)"
+        ".map(n => n.textContent).join('').trim());")  # the name, without the row's "profile ..." note
     assert shown == [f"quantile-q0.{q}" for q in range(3, 8)]
 
 

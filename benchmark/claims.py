@@ -56,6 +56,7 @@ from scrbench.benchmark.scoring.bootstrap import (
 )
 from scrbench.errors import DataError, ScrbenchError
 from scrbench.files import read_regular_text
+from scrbench.jsonsafe import figure_value
 
 if sys.version_info >= (3, 11):
     import tomllib
@@ -545,14 +546,8 @@ class ClaimResults:
 
     def to_records(self) -> list[dict[str, Any]]:
         """The ``--json`` rows: exactly ``ROW_KEYS``, non-finite numbers as null."""
-        def clean(v):
-            if isinstance(v, (float, np.floating)):
-                return float(v) if math.isfinite(v) else None
-            if isinstance(v, np.integer):
-                return int(v)
-            return v
 
-        return [{k: clean(row[k]) for k in ROW_KEYS} for row in self.rows.to_dict(orient="records")]
+        return [{k: figure_value(row[k]) for k in ROW_KEYS} for row in self.rows.to_dict(orient="records")]
 
     def table(self) -> pd.DataFrame:
         """One line per claim and scope, for the tables folder and the report: the claim's words, the

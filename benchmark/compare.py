@@ -54,6 +54,7 @@ from scrbench.benchmark.scoring.bootstrap import (
     stream_seed,
 )
 from scrbench.errors import ScrbenchError
+from scrbench.jsonsafe import figure_value
 from scrbench.registry import Registry, caller_origin
 
 #: Columns of ``ResultStore.runs()`` that are bookkeeping, not figures to compare.
@@ -323,18 +324,12 @@ class Comparison:
         return f"{parts} in {len(self.rows)} comparisons"
 
     def to_dict(self) -> dict:
-        def clean(v):
-            if isinstance(v, (float, np.floating)):
-                return float(v) if math.isfinite(v) else None
-            if isinstance(v, np.integer):
-                return int(v)
-            return v
 
         return {
             "base": self.base, "new": self.new, "confidence": self.level, "resamples": self.n_resamples,
             "regressed": self.regressed, "n_regressions": len(self.regressions),
             "n_inconclusive": len(self.inconclusive), "n_compared": len(self.rows), "counts": self.counts(),
-            "rows": [{k: clean(v) for k, v in row.items()} for row in self.rows.to_dict(orient="records")],
+            "rows": [{k: figure_value(v) for k, v in row.items()} for row in self.rows.to_dict(orient="records")],
             "rules": [asdict(r) for r in self.rules],
         }
 

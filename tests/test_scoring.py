@@ -218,3 +218,15 @@ def test_from_estimates_matches_by_id_and_missing_fail():
     assert res.inliers.tolist() == [10, 0, 10]
     with pytest.raises(ScrbenchError, match="unknown frame 'z'"):
         QueryResults.from_estimates(["a"], gt[:1], [E("z", None)])
+
+
+def test_figures_become_json_values():
+    """One conversion for every --json output of figures: NumPy scalars as numbers, inf/NaN as null."""
+    import json
+
+    from scrbench.jsonsafe import figure_value
+
+    values = [np.float32(1.5), np.int64(3), float("inf"), np.float64("nan"), -np.inf, "ace", None, 2]
+    assert [figure_value(v) for v in values] == [1.5, 3, None, None, None, "ace", None, 2]
+    assert type(figure_value(np.int64(3))) is int
+    json.dumps([figure_value(v) for v in values], allow_nan=False)

@@ -11,7 +11,6 @@ exit status is the number of files that failed.
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -26,6 +25,7 @@ from scrbench.benchmark.commands.options import (
     store_option,
 )
 from scrbench.benchmark.external import FORMATS
+from scrbench.jsonsafe import figure_value
 
 #: Printed first, in this order; ``--json`` holds every summary key.
 SHOWN = ("n_queries", "localized_pct", "median_t_cm", "median_r_deg", "recall_10cm_5deg_pct",
@@ -33,10 +33,6 @@ SHOWN = ("n_queries", "localized_pct", "median_t_cm", "median_r_deg", "recall_10
          "recall_50cm_5deg_pct", "recall_5m_10deg_pct", "mean_query_s")
 
 
-def _jsonable(value):
-    if isinstance(value, float) and not math.isfinite(value):
-        return None  # JSON has no infinity/NaN: an all-failed median is null
-    return value
 
 
 @dataclass
@@ -205,7 +201,7 @@ def _show(results, failures, suite: str, store: Path | None, as_json: bool, sing
     the failures) or a block per file; the stored run ids on stderr."""
     documents = [{"method": job.method, "scene": scene.name, "suite": suite, "run_id": run_id,
                   "poses": str(job.path), "n_missing": len(imported.missing), "format": imported.format,
-                  **{k: _jsonable(v) for k, v in imported.summary.items()}}
+                  **{k: figure_value(v) for k, v in imported.summary.items()}}
                  for job, scene, imported, run_id in results]
     if as_json:
         if single and documents and not failures:

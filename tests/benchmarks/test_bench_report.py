@@ -1,7 +1,7 @@
 """Speed of the HTML report: a demo-sized store (2 scenes x 15 methods, 20 queries each, two methods
 with two seeds, EGFS mask records, a failed job, bench figures) renders from scratch at no more than
 ``FRESH_VS_REFERENCE`` times the calibration matmul (``perf.calibration.reference_loop``: idle, a render
-of about 3 s CPU), and a second render into the same folder reuses every figure and takes at most half
+of about 15 s on idle cores), and a second render into the same folder reuses every figure and takes at most half
 the time of a fresh one.
 
 No seconds are asserted (CI runs on a busy machine): both targets are ratios of the CPU seconds of loops
@@ -21,10 +21,9 @@ from scrbench.benchmark.perf.calibration import cpu_rounds, cpu_speed_ratio
 from scrbench.benchmark.perf.timing import timed
 from scrbench.benchmark.report import write_html_report
 
-#: A fresh render at most this many calibration-matmul loops, in CPU seconds. Not yet measured as a band (the
-#: measurement did not finish at load 30 on 2 cores): an estimate from the render's former CPU figure (about
-#: 3.5-5 s) over the loop's (about 0.035-0.05 s), with 2x room; docs/performance.md says so.
-FRESH_VS_REFERENCE = 250.0
+#: A fresh render at most this many calibration-matmul loops, in CPU seconds: measured 333 (in a CI run), 430
+#: (idle) and 474 (beside two CPU-bound processes) on 2 cores; about twice the highest (docs/performance.md).
+FRESH_VS_REFERENCE = 900.0
 #: A re-render at most this fraction of a fresh render's time.
 RERENDER_FRACTION = 0.5
 

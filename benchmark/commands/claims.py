@@ -13,20 +13,14 @@ import click
 
 from scrbench import defaults
 from scrbench.benchmark.cli import exit_with
-from scrbench.benchmark.commands.options import existing_store, store_option
-from scrbench.benchmark.scoring.bootstrap import DEFAULT_RESAMPLES, DEFAULT_SEED, MIN_RESAMPLES
+from scrbench.benchmark.commands.options import bootstrap_options, existing_store, store_option
 
 
 @click.command()
 @click.argument("files", nargs=-1, type=click.Path(dir_okay=False, path_type=Path))
 @store_option()
 @click.option("--suite", default=None, help="The suite whose runs are judged (default: the store's only suite).")
-@click.option("--confidence", type=click.FloatRange(0.5, 1.0, min_open=False, max_open=True), default=0.95,
-              show_default=True, help="Level of the differences' confidence intervals.")
-@click.option("--resamples", type=click.IntRange(min=MIN_RESAMPLES), default=DEFAULT_RESAMPLES, show_default=True,
-              help="Bootstrap resamples per (pair of methods, scene).")
-@click.option("--bootstrap-seed", type=int, default=DEFAULT_SEED, show_default=True,
-              help="Seed of the bootstrap (the same seed gives the same intervals).")
+@bootstrap_options("the differences' confidence intervals", "(pair of methods, scene)")
 @click.option("--strict", is_flag=True, help="Exit 1 when any claim is contradicted.")
 @click.option("--json", "as_json", is_flag=True,
               help="Print one JSON list of rows {id, scope, verdict, a_value, b_value, diff, ci_low, ci_high, "

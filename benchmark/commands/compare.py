@@ -17,8 +17,7 @@ from pathlib import Path
 import click
 
 from scrbench.benchmark.cli import exit_with
-from scrbench.benchmark.commands.options import multi_option
-from scrbench.benchmark.scoring.bootstrap import DEFAULT_RESAMPLES, DEFAULT_SEED, MIN_RESAMPLES
+from scrbench.benchmark.commands.options import bootstrap_options, multi_option
 
 
 @click.command()
@@ -28,12 +27,7 @@ from scrbench.benchmark.scoring.bootstrap import DEFAULT_RESAMPLES, DEFAULT_SEED
               help="Compare two suites or run ids inside this store instead of two store files.")
 @click.option("--suite", default=None, help="Two-store mode: only this suite's runs on both sides.")
 @multi_option("--method", "methods", metavar="METHOD", help="Only these methods")
-@click.option("--confidence", type=click.FloatRange(0.5, 1.0, min_open=False, max_open=True), default=0.95,
-              show_default=True, help="Level of the difference's confidence interval.")
-@click.option("--resamples", type=click.IntRange(min=MIN_RESAMPLES), default=DEFAULT_RESAMPLES, show_default=True,
-              help="Bootstrap resamples per (method, scene).")
-@click.option("--bootstrap-seed", type=int, default=DEFAULT_SEED, show_default=True,
-              help="Seed of the bootstrap (the same seed gives the same intervals).")
+@bootstrap_options("the difference's confidence interval", "(method, scene)")
 @click.option("--tol-median", type=float, default=0.10, show_default=True,
               help="Medians (t and r): allowed change as a fraction of BASE's median.")
 @click.option("--tol-t-cm", type=float, default=0.1, show_default=True,

@@ -17,6 +17,25 @@ def store_option(help_text: str = "Results database") -> click.Option:
                         help=f"{help_text} (default: {defaults.store_help()}).")
 
 
+def bootstrap_options(confidence_of: str, resamples_per: str):
+    """``--confidence``, ``--resamples`` and ``--bootstrap-seed``: the paired bootstrap's options, shared by
+    ``compare`` and ``claims`` (one machinery, scoring.bootstrap, so one spelling of its knobs)."""
+    from scrbench.benchmark.scoring.bootstrap import DEFAULT_RESAMPLES, DEFAULT_SEED, MIN_RESAMPLES
+
+    def decorate(f):
+        for option in reversed((
+            click.option("--confidence", type=click.FloatRange(0.5, 1.0, min_open=False, max_open=True), default=0.95,
+                         show_default=True, help=f"Level of {confidence_of}."),
+            click.option("--resamples", type=click.IntRange(min=MIN_RESAMPLES), default=DEFAULT_RESAMPLES,
+                         show_default=True, help=f"Bootstrap resamples per {resamples_per}."),
+            click.option("--bootstrap-seed", type=int, default=DEFAULT_SEED, show_default=True,
+                         help="Seed of the bootstrap (the same seed gives the same intervals)."),
+        )):
+            f = option(f)
+        return f
+    return decorate
+
+
 def out_option(help_text: str = "Folder for tables, plots, the report, models and generated scenes") -> click.Option:
     return click.option("--out", type=click.Path(file_okay=False, path_type=Path), default=None,
                         help=f"{help_text} (default: {defaults.OUT_RULE}).")

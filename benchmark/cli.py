@@ -15,7 +15,7 @@ import sys
 
 import click
 
-from scrbench.benchmark.signals import SIGINT_STATUS, interrupted_status
+from scrbench.benchmark.execution.signals import SIGINT_STATUS, interrupted_status
 from scrbench.defaults import QUIET_ENV
 from scrbench.errors import ScrbenchError, one_line
 from scrbench.progress import set_quiet

@@ -187,7 +187,7 @@ class Method(ABC):
         """What ran, in words a table can print (keys ``profile``, ``backbone``, ``expander``,
         ``pose_solver``), ``overridden`` (those of them the user chose against the profile) and
         ``profile_overrides`` (every profile field the user set). The runner stores it with every run
-        under ``config["provenance"]``, which ``scrbench.benchmark.provenance`` reads for the tables
+        under ``config["provenance"]``, which ``scrbench.benchmark.results.provenance`` reads for the tables
         and the report. A method without these parts says nothing."""
         return {}
 

@@ -16,17 +16,17 @@ import pytest
 from helpers.errors import ErrorModel, results_with_errors
 from helpers.store import make_run
 
-from scrbench.benchmark.baseline import (
+from scrbench.benchmark.cli import main
+from scrbench.benchmark.results.baseline import (
     FORMAT,
     baseline_document,
     is_baseline_file,
     read_baseline,
     write_baseline,
 )
-from scrbench.benchmark.cli import main
-from scrbench.benchmark.compare import compare_sides, default_rules, load_baseline_side, load_side
+from scrbench.benchmark.results.compare import compare_sides, default_rules, load_baseline_side, load_side
+from scrbench.benchmark.results.store import ResultStore
 from scrbench.benchmark.scoring.bootstrap import summarize_with_ci
-from scrbench.benchmark.store import ResultStore
 from scrbench.benchmark.suites import Suite
 from scrbench.errors import DataError, ScrbenchError
 
@@ -206,7 +206,7 @@ def test_infinite_summary_values_survive(tmp_path):
 def test_power_on_known_answers(tmp_path):
     """``gate_power`` on runs of known spread: a tripling is caught in every trial, and two sets of
     random draws of the same model are rarely told apart."""
-    from scrbench.benchmark.power import gate_power, seed_spread_table
+    from scrbench.benchmark.results.power import gate_power, seed_spread_table
 
     path = _fill(tmp_path / "many.sqlite", seeds=range(8))
     with ResultStore(path) as db:

@@ -13,7 +13,7 @@ from click.testing import CliRunner
 
 from scrbench.benchmark.cli import cli
 from scrbench.benchmark.perf import BENCH_STEPS, active_targets
-from scrbench.benchmark.store import ResultStore
+from scrbench.benchmark.results.store import ResultStore
 from scrbench.defaults import DEFAULT_STORE, STORE_ENV
 
 REQUIRED = ("trainer_vs_bare_ratio", "fill_vs_backbone_ratio", "score_1m_s", "pose_solver_queries_per_s", "device")

@@ -14,6 +14,7 @@ from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 from scipy import stats
 
+from scrbench.benchmark.results.store import ResultStore
 from scrbench.benchmark.scoring.bootstrap import (
     LEVEL_KEY,
     RESAMPLES_KEY,
@@ -29,7 +30,6 @@ from scrbench.benchmark.scoring.bootstrap import (
 )
 from scrbench.benchmark.scoring.metrics import summarize
 from scrbench.benchmark.scoring.thresholds import get_thresholds
-from scrbench.benchmark.store import ResultStore
 from scrbench.errors import ScrbenchError
 
 NAMES = accuracy_figures()

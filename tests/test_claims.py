@@ -1,4 +1,4 @@
-"""Claims as data (``benchmark/claims.py``, ``scrbench claims``): the shipped findings are valid, a bad
+"""Claims as data (``benchmark/results/claims.py``, ``scrbench claims``): the shipped findings are valid, a bad
 claims file is one line naming the file, the claim and the problem, and the verdicts follow the
 intervals of the bootstrap ``compare`` uses."""
 
@@ -11,7 +11,8 @@ import numpy as np
 import pytest
 from helpers.store import make_results, make_run
 
-from scrbench.benchmark.claims import (
+from scrbench.benchmark.cli import main
+from scrbench.benchmark.results.claims import (
     KINDS,
     ROW_KEYS,
     default_claims_path,
@@ -19,11 +20,10 @@ from scrbench.benchmark.claims import (
     known_figures,
     load_claims,
 )
-from scrbench.benchmark.cli import main
-from scrbench.benchmark.compare import load_side
+from scrbench.benchmark.results.compare import load_side
+from scrbench.benchmark.results.store import ResultStore
 from scrbench.benchmark.scoring.bootstrap import query_difference, stream_seed
 from scrbench.benchmark.scoring.metrics import summarize
-from scrbench.benchmark.store import ResultStore
 from scrbench.errors import DataError
 
 METHODS = {"ace", "egfs", "ace-quad", "egfs-dual", "quantile-q0.5"}
@@ -314,7 +314,7 @@ def test_several_suites_need_one_named(tmp_path, capsys):
 def test_each_suites_tables_folder_gets_the_claims_table(tmp_path, judged_store):
     import pandas as pd
 
-    from scrbench.benchmark.tables.export import write_store_tables
+    from scrbench.benchmark.presentation.tables.export import write_store_tables
 
     with ResultStore(judged_store, readonly=True) as store:
         results = write_store_tables(tmp_path / "tables", store)
@@ -330,7 +330,7 @@ def test_each_suites_tables_folder_gets_the_claims_table(tmp_path, judged_store)
 
 
 def test_the_report_has_a_claims_page_linked_from_the_overview(tmp_path, judged_store, capsys):
-    from scrbench.benchmark.report import write_html_report
+    from scrbench.benchmark.presentation.report import write_html_report
 
     index = write_html_report(judged_store, tmp_path / "site")
     page = tmp_path / "site" / "claims.html"

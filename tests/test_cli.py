@@ -20,8 +20,8 @@ from helpers.toy import registered_toys
 from scrbench import defaults
 from scrbench.benchmark.cli import COMMANDS, LazyGroup, cli, main
 from scrbench.benchmark.commands.options import split_values
+from scrbench.benchmark.results.store import ResultStore
 from scrbench.benchmark.scoring.metrics import summarize
-from scrbench.benchmark.store import ResultStore
 from scrbench.version import __version__
 
 TOYS = ("nearest-cli", "nearest-cli-b")
@@ -147,7 +147,7 @@ def test_comma_lists_reach_the_commands(toys, data_root, tmp_path, capsys):
 
 
 def test_scene_specs_map_to_the_names_the_store_shows(data_root, tmp_path, capsys):
-    from scrbench.benchmark.scenes import stored_scene_name
+    from scrbench.benchmark.execution.scenes import stored_scene_name
 
     assert stored_scene_name("synthetic:indoor") == "synthetic_indoor"
     assert stored_scene_name("synthetic:indoor:3") == "synthetic_indoor_seed3"
@@ -194,9 +194,9 @@ def test_check_generates_a_synthetic_spec(tmp_path, capsys):
 
 
 def test_suite_and_table_names_agree(tmp_path, capsys):
+    from scrbench.benchmark.presentation.tables import TABLES
+    from scrbench.benchmark.presentation.tables.reference import get_spec
     from scrbench.benchmark.suites import builtin_suites, load_suite
-    from scrbench.benchmark.tables import TABLES
-    from scrbench.benchmark.tables.reference import get_spec
 
     assert load_suite("error-mask").name == load_suite("error_mask").name == "error_mask"
     assert get_spec("error-mask").name == "error_mask"

@@ -7,9 +7,9 @@ import dataclasses
 
 from helpers.store import make_results, make_run
 
-from scrbench.benchmark.runner import Job, _cache_lookup, job_cache
+from scrbench.benchmark.execution.runner import Job, _cache_lookup, job_cache
+from scrbench.benchmark.results.store import ResultStore
 from scrbench.benchmark.scoring.bootstrap import summarize_with_ci
-from scrbench.benchmark.store import ResultStore
 from scrbench.methods.profiles import get_profile
 
 

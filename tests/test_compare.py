@@ -17,7 +17,7 @@ from helpers.errors import ErrorModel, results_with_errors
 from helpers.store import make_results, make_run
 
 from scrbench.benchmark.cli import main
-from scrbench.benchmark.compare import (
+from scrbench.benchmark.results.compare import (
     COMPARE_RULES,
     Comparison,
     Rule,
@@ -29,9 +29,9 @@ from scrbench.benchmark.compare import (
     rule_for,
     seeds_to_settle,
 )
+from scrbench.benchmark.results.store import ResultStore
 from scrbench.benchmark.scoring.bootstrap import accuracy_figures, query_difference, summarize_with_ci
 from scrbench.benchmark.scoring.metrics import summarize
-from scrbench.benchmark.store import ResultStore
 
 SCENES = ("synthetic-outdoor", "synthetic-indoor")
 ACCURACY = set(accuracy_figures())
@@ -370,7 +370,7 @@ def test_missing_and_failed_in_new_are_regressions(base, tmp_path, capsys):
 
 
 def test_headline_counts_every_verdict_in_order():
-    from scrbench.benchmark.compare import Comparison
+    from scrbench.benchmark.results.compare import Comparison
 
     verdicts = ["ok", "info", "regressed", "missing", "missing", "improved", "regressed", "ok", "ok"]
     rows = pd.DataFrame({"verdict": verdicts})

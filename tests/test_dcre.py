@@ -11,8 +11,8 @@ from helpers.raw import write_7scenes_raw
 from scipy.spatial.transform import Rotation
 
 from scrbench.benchmark.cli import main
+from scrbench.benchmark.results.store import ResultStore
 from scrbench.benchmark.scoring.dcre import dcre, dcre_summary, recall_key, threshold_px
-from scrbench.benchmark.store import ResultStore
 from scrbench.datasets.loader import load_scene
 from scrbench.datasets.sevenscenes import DEPTH_FOCAL_LENGTH, DEPTH_TO_RGB, FOCAL_LENGTH, register_depth_to_rgb
 

@@ -8,7 +8,7 @@ import pytest
 from helpers.store import make_results
 from scipy.spatial.transform import Rotation
 
-from scrbench.benchmark.faults import Degradation, degradation, parse_degradation
+from scrbench.benchmark.execution.faults import Degradation, degradation, parse_degradation
 from scrbench.benchmark.scoring.metrics import pose_errors
 from scrbench.defaults import FAULT_ENV
 from scrbench.errors import ScrbenchError

@@ -49,7 +49,7 @@ def _args(suite: Path, folder: Path) -> list[str]:
 
 
 def _estimates(store: Path) -> dict[tuple[int, str], tuple[np.ndarray, int]]:
-    from scrbench.benchmark.store import ResultStore
+    from scrbench.benchmark.results.store import ResultStore
 
     with ResultStore(store) as db:
         runs = db.runs(status="done")

@@ -30,9 +30,9 @@ from helpers.plugins import install_sleeper
 from helpers.processes import processes_in_group, processes_with_env
 from helpers.profiles import tiny_overrides_toml
 
-from scrbench.benchmark import executors
-from scrbench.benchmark.cpus import cgroup_cpu_limit, usable_cpus
-from scrbench.benchmark.signals import SIGINT_STATUS, SIGTERM_STATUS, Terminated, interrupted_status
+from scrbench.benchmark.execution import executors
+from scrbench.benchmark.execution.cpus import cgroup_cpu_limit, usable_cpus
+from scrbench.benchmark.execution.signals import SIGINT_STATUS, SIGTERM_STATUS, Terminated, interrupted_status
 from scrbench.datasets import synthetic
 from scrbench.defaults import FAULT_ENV, FAULT_ONCE_ENV
 from scrbench.errors import ScrbenchError
@@ -172,7 +172,7 @@ def sleeper(plugin_site, monkeypatch):
 
 
 def _plan(tmp_path: Path, scenes: list[Path], seeds=(0, 1), name: str = "db"):
-    from scrbench.benchmark.runner import plan_jobs
+    from scrbench.benchmark.execution.runner import plan_jobs
     from scrbench.benchmark.suites import Suite
 
     suite = Suite(name="pool", methods=("sleeper",), scenes=tuple(str(s) for s in scenes), seeds=tuple(seeds))
@@ -181,7 +181,7 @@ def _plan(tmp_path: Path, scenes: list[Path], seeds=(0, 1), name: str = "db"):
 
 def _stored(store: Path) -> dict[tuple, tuple]:
     """(method, scene, seed, frame) -> (estimated pose, inliers), and the model meta of each run."""
-    from scrbench.benchmark.store import ResultStore
+    from scrbench.benchmark.results.store import ResultStore
 
     out, metas = {}, {}
     with ResultStore(store) as db:
@@ -200,7 +200,7 @@ def _assert_same_estimates(a: dict, b: dict) -> None:
 
 
 def test_default_pool_runs_every_job_once_in_single_threaded_workers(sleeper, scenes, tmp_path, monkeypatch):
-    from scrbench.benchmark.executors import execute
+    from scrbench.benchmark.execution.executors import execute
 
     monkeypatch.setattr(executors, "usable_cpus", lambda: 2)
     jobs = _plan(tmp_path, scenes, seeds=(0, 1, 2))
@@ -230,7 +230,7 @@ def test_default_pool_runs_every_job_once_in_single_threaded_workers(sleeper, sc
 
 @pytest.mark.slow  # two pool runs and a successor worker: about a minute on two loaded cores
 def test_a_killed_worker_fails_its_job_alone(sleeper, scenes, tmp_path, monkeypatch):
-    from scrbench.benchmark.executors import execute
+    from scrbench.benchmark.execution.executors import execute
 
     monkeypatch.setenv(FAULT_ENV, "sleeper:map")
     monkeypatch.setenv(FAULT_ONCE_ENV, str(tmp_path / "fired"))
@@ -250,7 +250,7 @@ def test_a_killed_worker_fails_its_job_alone(sleeper, scenes, tmp_path, monkeypa
 def test_a_pool_starts_no_job_after_the_store_refused_one(sleeper, scenes, tmp_path):
     """The rule of every executor (``runner.stops_suite``): once a job's row says the store refused
     its write, no queued job starts; each is reported as skipped with the reason."""
-    from scrbench.benchmark.pool import LocalPool
+    from scrbench.benchmark.execution.pool import LocalPool
 
     jobs = _plan(tmp_path, scenes, seeds=(0, 1))
     seen: list[dict] = []

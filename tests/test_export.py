@@ -11,8 +11,8 @@ from helpers.store import make_results, make_run
 
 from scrbench.benchmark.cli import main
 from scrbench.benchmark.commands.export import COLUMNS
+from scrbench.benchmark.results.store import ResultStore
 from scrbench.benchmark.scoring.metrics import summarize
-from scrbench.benchmark.store import ResultStore
 
 
 @pytest.fixture

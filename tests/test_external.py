@@ -9,8 +9,8 @@ import pytest
 from scipy.spatial.transform import Rotation
 
 from scrbench.benchmark.cli import main
-from scrbench.benchmark.external import read_ace_poses, score_poses
-from scrbench.benchmark.store import ResultStore
+from scrbench.benchmark.results.external import read_ace_poses, score_poses
+from scrbench.benchmark.results.store import ResultStore
 from scrbench.datasets.ace_layout import write_ace_frame
 from scrbench.datasets.loader import load_scene
 from scrbench.datasets.scene import Frame, Scene

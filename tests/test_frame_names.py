@@ -16,7 +16,7 @@ from helpers.raw import (
 )
 from scipy.spatial.transform import Rotation
 
-from scrbench.benchmark.external import score_poses
+from scrbench.benchmark.results.external import score_poses
 from scrbench.datasets.cambridge import prepare_cambridge
 from scrbench.datasets.colmap import ColmapSplit, prepare_colmap
 from scrbench.datasets.frame_names import SOURCE_NAMES_FILE, FrameIndex, normalize, without_extension

@@ -8,9 +8,9 @@ import pytest
 from helpers.store import make_results, make_run
 
 from scrbench.benchmark.cli import main
-from scrbench.benchmark.history import history_figure, history_points, history_table
+from scrbench.benchmark.results.history import history_figure, history_points, history_table
+from scrbench.benchmark.results.store import ResultStore
 from scrbench.benchmark.scoring.bootstrap import summarize_with_ci
-from scrbench.benchmark.store import ResultStore
 from scrbench.errors import ScrbenchError
 
 COMMIT_A, COMMIT_B = "a" * 40, "b" * 40
@@ -104,7 +104,7 @@ def test_figure_draws_a_line_per_method_and_scene_and_ci_bars(store_path):
 
 
 def test_report_has_a_history_page_linked_from_the_overview(store_path, tmp_path):
-    from scrbench.benchmark.report import write_html_report
+    from scrbench.benchmark.presentation.report import write_html_report
 
     index = write_html_report(store_path, tmp_path / "site")
     assert 'href="history.html"' in index.read_text()

@@ -69,8 +69,8 @@ def _gate_files(tmp_path):
 
     from test_baseline import SUITE, _fill
 
-    from scrbench.benchmark.baseline import baseline_document, write_baseline
-    from scrbench.benchmark.store import ResultStore
+    from scrbench.benchmark.results.baseline import baseline_document, write_baseline
+    from scrbench.benchmark.results.store import ResultStore
 
     store = _fill(tmp_path / "base.sqlite", seeds=(0, 1))
     suite = tmp_path / "gt.toml"
@@ -89,7 +89,7 @@ def _check(store, suite, path, capsys) -> tuple[int, str]:
 
 
 def _rewrite(path, doc, **change):
-    from scrbench.benchmark.baseline import write_baseline
+    from scrbench.benchmark.results.baseline import write_baseline
 
     write_baseline({**doc, **change}, path)
 
@@ -122,7 +122,7 @@ def test_a_baseline_missing_a_scene_fails_the_gate(tmp_path, capsys):
 
 
 def test_negative_errors_in_a_baseline_are_refused(tmp_path, capsys):
-    from scrbench.benchmark.baseline import read_baseline
+    from scrbench.benchmark.results.baseline import read_baseline
     from scrbench.errors import DataError
 
     store, suite, path, doc = _gate_files(tmp_path)
@@ -240,7 +240,7 @@ def test_names_at_the_length_limit_run_and_report(tmp_path, capsys):
 
 
 def test_hide_paths_keeps_urls_relative_links_and_words():
-    from scrbench.benchmark.report.privacy import hide_paths
+    from scrbench.benchmark.presentation.report.privacy import hide_paths
 
     assert hide_paths("from <code>/home/ann/runs/store.sqlite</code>") == "from <code>…/store.sqlite</code>"
     assert hide_paths('File "/usr/lib/python3/site.py", line 3') == 'File "…/site.py", line 3'
@@ -258,7 +258,7 @@ def test_the_report_shows_no_absolute_path_or_host_unless_asked(tmp_path, capsys
     import platform
 
     from scrbench.benchmark.cli import main
-    from scrbench.benchmark.store import ResultStore
+    from scrbench.benchmark.results.store import ResultStore
 
     scene = _named_scene(tmp_path / "data", "a", "room")
     site = _run_and_report(tmp_path, [scene], ["nearest-private"], capsys)
@@ -294,7 +294,7 @@ def test_the_report_shows_no_absolute_path_or_host_unless_asked(tmp_path, capsys
 def test_compare_markdown_escapes_bars_and_html_in_names():
     import pandas as pd
 
-    from scrbench.benchmark.compare import COLUMNS, Comparison
+    from scrbench.benchmark.results.compare import COLUMNS, Comparison
 
     row = dict.fromkeys(COLUMNS, None)
     row.update(method="a|b", scene="<img src=x onerror=alert(1)>", figure="median_t_cm", base=1.0, new=1.0,
@@ -313,7 +313,7 @@ POSE = "1 0 0 0 0.5 0.25 2"
 
 def test_a_csv_with_a_utf8_byte_order_mark_reads_like_one_without(tmp_path):
     """Spreadsheet programs start a UTF-8 CSV with a BOM: its header lacked the column "frame" before."""
-    from scrbench.benchmark.external import read_poses
+    from scrbench.benchmark.results.external import read_poses
 
     path = tmp_path / "poses.csv"
     path.write_bytes(b"\xef\xbb\xbf" + b"frame,qw,qx,qy,qz,tx,ty,tz\nq0,1,0,0,0,0.5,0.25,2\n")
@@ -330,7 +330,7 @@ def test_a_scene_json_with_a_byte_order_mark_is_read(tmp_path):
 
 
 def test_a_space_inside_an_ace_frame_name_is_named(tmp_path):
-    from scrbench.benchmark.external import read_ace_poses
+    from scrbench.benchmark.results.external import read_ace_poses
     from scrbench.errors import DataError
 
     path = tmp_path / "poses.txt"
@@ -377,7 +377,7 @@ def test_a_symbolic_link_loop_is_named_as_such(command, loop, capsys):
 
 
 def test_a_poses_file_that_is_a_link_loop_is_named_as_such(loop):
-    from scrbench.benchmark.external import read_ace_poses
+    from scrbench.benchmark.results.external import read_ace_poses
     from scrbench.errors import DataError
 
     with pytest.raises(DataError, match="is a symbolic link loop"):
@@ -404,7 +404,7 @@ def test_an_export_into_a_read_only_folder_names_the_target(tmp_path, monkeypatc
 
     import scrbench.files
     from scrbench.benchmark.cli import main
-    from scrbench.benchmark.store import ResultStore
+    from scrbench.benchmark.results.store import ResultStore
 
     store = tmp_path / "s.sqlite"
     with ResultStore(store) as db:
@@ -448,7 +448,7 @@ def test_a_bad_estimate_fails_its_own_job_and_the_suite_goes_on(tmp_path, capsys
     from helpers.toy import registered_toys
 
     from scrbench.benchmark.cli import main
-    from scrbench.benchmark.store import ResultStore
+    from scrbench.benchmark.results.store import ResultStore
     from scrbench.methods import registry
 
     scene = _named_scene(tmp_path / "data", "a", "room")

@@ -11,11 +11,11 @@ from helpers.methods import planar_scene, write_scene
 from helpers.profiles import TINY, TINY_FIELDS
 
 from scrbench.benchmark.cli import main
-from scrbench.benchmark.provenance import paper_differences, run_provenance
-from scrbench.benchmark.runner import plan_jobs, run_job
-from scrbench.benchmark.store import ResultStore
+from scrbench.benchmark.execution.runner import plan_jobs, run_job
+from scrbench.benchmark.presentation.tables.rows import TABLE_ROWS
+from scrbench.benchmark.results.provenance import paper_differences, run_provenance
+from scrbench.benchmark.results.store import ResultStore
 from scrbench.benchmark.suites import Suite
-from scrbench.benchmark.tables.rows import TABLE_ROWS
 from scrbench.errors import ScrbenchError
 from scrbench.methods.common.scr_method import solver_options
 from scrbench.methods.profiles import PROFILES, get_profile

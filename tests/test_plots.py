@@ -12,8 +12,8 @@ from helpers.store import make_results, make_run
 from matplotlib.colors import to_rgba
 from matplotlib.image import imread
 
-from scrbench.benchmark import plots
-from scrbench.benchmark.plots import (
+from scrbench.benchmark.presentation import plots
+from scrbench.benchmark.presentation.plots import (
     average_curve,
     bench_figure,
     cumulative_figure,
@@ -23,10 +23,10 @@ from scrbench.benchmark.plots import (
     scene_errors,
     write_scene_plots,
 )
+from scrbench.benchmark.presentation.tables import build_table
+from scrbench.benchmark.presentation.tables.reference import format_value
+from scrbench.benchmark.results.store import ResultStore
 from scrbench.benchmark.scoring.metrics import summarize, upper_median
-from scrbench.benchmark.store import ResultStore
-from scrbench.benchmark.tables import build_table
-from scrbench.benchmark.tables.reference import format_value
 from scrbench.errors import ScrbenchError
 
 SCENE = "synthetic_outdoor"

@@ -14,7 +14,7 @@ from helpers.cli import run_cli
 from helpers.plugins import build_wheel, install
 from helpers.profiles import tiny_overrides_toml
 
-from scrbench.benchmark.store import ResultStore
+from scrbench.benchmark.results.store import ResultStore
 from scrbench.datasets import synthetic
 
 REPO = Path(__file__).resolve().parents[1]

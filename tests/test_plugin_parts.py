@@ -94,7 +94,7 @@ def test_a_suite_maps_with_a_plugin_backbone(plugin_env, tmp_path):
     assert out.returncode == 0, out.stdout[-2000:]
     (row,) = json.loads(out.stdout)
     assert row["status"] == "done"
-    from scrbench.benchmark.store import ResultStore
+    from scrbench.benchmark.results.store import ResultStore
 
     with ResultStore(tmp_path / "db.sqlite") as db:
         run = db.run(row["run_id"])

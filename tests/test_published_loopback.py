@@ -15,7 +15,7 @@ from helpers.raw import write_7scenes_raw
 from scipy.spatial.transform import Rotation
 
 from scrbench.benchmark.cli import main
-from scrbench.benchmark.store import ResultStore
+from scrbench.benchmark.results.store import ResultStore
 from scrbench.datasets.images import load_depth
 from scrbench.datasets.loader import load_scene
 
@@ -130,7 +130,7 @@ def test_release_formats_prepared_and_scored_end_to_end(release, tmp_path, capsy
             assert run["recall_dcre_10px_pct"] == pytest.approx(100.0 * np.mean(recalled))
 
     # the tables: the scene headed by its ground truth, the DCRE recall after the pose recall on request
-    from scrbench.benchmark.tables.build import build_table, to_wide
+    from scrbench.benchmark.presentation.tables.build import build_table, to_wide
 
     with ResultStore(store) as db:
         plain = to_wide(build_table("indoor6", db, include_reference=False, imported=True), "indoor6")

@@ -11,7 +11,14 @@ import click
 import pytest
 
 from scrbench.benchmark.cli import COMMANDS, LazyGroup, cli
-from scrbench.benchmark.figures import BLOCK_END, BLOCK_START, load_figures, readme_block, render, update_readme
+from scrbench.benchmark.presentation.figures import (
+    BLOCK_END,
+    BLOCK_START,
+    load_figures,
+    readme_block,
+    render,
+    update_readme,
+)
 
 ROOT = Path(__file__).resolve().parents[1]
 README = ROOT / "README.md"
@@ -21,7 +28,8 @@ FIGURES = ROOT / "docs" / "figures.json"
 def test_readme_figures_are_the_recorded_ones():
     figures = load_figures(FIGURES)
     assert readme_block(README.read_text()) == render(figures), (
-        "README's figures block is stale: python -m scrbench.benchmark.figures docs/figures.json README.md")
+        "README's figures block is stale: "
+        "python -m scrbench.benchmark.presentation.figures docs/figures.json README.md")
     # the file comes from a real run: every job of it accounted for, medians from stored results
     assert figures["jobs"] > 0 and figures["jobs_failed"] == 0 and figures["wall_s"] > 0
     assert figures["command"].startswith("scrbench run") and "--record-figures" in figures["command"]

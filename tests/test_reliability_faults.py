@@ -2,7 +2,7 @@
 
 A test-only plugin (``TOY_PLUGIN`` below, written into a temporary folder) provides tiny methods that
 train in milliseconds, can die for real half-way through training or localization (through
-``benchmark.faults.fault_point``), run out of memory, report divergence, or return garbage poses.
+``benchmark.execution.faults.fault_point``), run out of memory, report divergence, or return garbage poses.
 
 Fast (default set): the runner's failure recording, in process; a SIGKILL inside the store's write
 transaction (a tiny child process); RANSAC on garbage; the trainer's NaN detection.
@@ -36,7 +36,7 @@ from helpers.cli import run_cli
 from helpers.profiles import TINY as TINY_PROFILE
 from helpers.profiles import tiny_overrides_toml
 
-from scrbench.benchmark.faults import FAULT_ENV, FAULT_ONCE_ENV
+from scrbench.benchmark.execution.faults import FAULT_ENV, FAULT_ONCE_ENV
 from scrbench.datasets import synthetic
 
 REPO = Path(__file__).resolve().parents[1]
@@ -49,7 +49,7 @@ TOY_PLUGIN = textwrap.dedent('''
 
     import numpy as np
 
-    from scrbench.benchmark.faults import fault_point
+    from scrbench.benchmark.execution.faults import fault_point
     from scrbench.methods.base import Estimate, Method, Model
 
 
@@ -224,7 +224,7 @@ def _done_runs(path: Path) -> dict[tuple, int]:
 # -- fast: the runner records failures, in process ---------------------------------------------------
 
 def _jobs(tmp_path: Path, methods: tuple[str, ...], scenes: list[Path], seeds=(0,)):
-    from scrbench.benchmark.runner import plan_jobs
+    from scrbench.benchmark.execution.runner import plan_jobs
     from scrbench.benchmark.suites import Suite
 
     suite = Suite(name="reliability", methods=methods, scenes=tuple(str(s) for s in scenes), seeds=tuple(seeds))
@@ -240,8 +240,8 @@ def _jobs(tmp_path: Path, methods: tuple[str, ...], scenes: list[Path], seeds=(0
 ])
 def test_failing_job_is_recorded_with_its_reason_and_the_suite_goes_on(method, reason, toy_registered, scene,
                                                                         tmp_path):
-    from scrbench.benchmark.executors import execute
-    from scrbench.benchmark.store import ResultStore
+    from scrbench.benchmark.execution.executors import execute
+    from scrbench.benchmark.results.store import ResultStore
 
     jobs = _jobs(tmp_path, ("toy", method, "toy"), [scene], seeds=(0,))
     # "toy" twice in the suite is one job key: the planner keeps it twice, the second is served from the store
@@ -259,8 +259,8 @@ def test_failing_job_is_recorded_with_its_reason_and_the_suite_goes_on(method, r
 def test_ace_out_of_memory_is_a_failed_job(toy_registered, scene, tmp_path):
     """The real ACE asked for a training buffer no machine has: torch's allocator fails at once, the job
     is recorded as failed "out of memory", and the next job of the suite runs."""
-    from scrbench.benchmark.executors import execute
-    from scrbench.benchmark.runner import plan_jobs
+    from scrbench.benchmark.execution.executors import execute
+    from scrbench.benchmark.execution.runner import plan_jobs
     from scrbench.benchmark.suites import Suite
     suite = Suite(name="oom", methods=("ace", "toy"), scenes=(str(scene),),
                   profile_overrides={"buffer_size": 10**11, "image_height": 48})
@@ -274,8 +274,8 @@ def test_garbage_poses_fail_the_job_naming_the_field(toy_registered, scene, tmp_
     """None (not localized) is a pose a method may return; NaN, zero, infinite and non-rotation matrices
     are not: the job fails with one line naming the method, the frame and the field, nothing crashes,
     and the store stays sound (``methods.base.check_estimates``)."""
-    from scrbench.benchmark.executors import execute
-    from scrbench.benchmark.store import ResultStore
+    from scrbench.benchmark.execution.executors import execute
+    from scrbench.benchmark.results.store import ResultStore
 
     (row,) = execute(_jobs(tmp_path, ("toy-garbage",), [scene]))
     assert row["status"] == "failed", row
@@ -335,7 +335,7 @@ _STORE_KILL_CHILD = textwrap.dedent('''
     import sys, time
     import numpy as np
     from scrbench.benchmark.scoring.records import QueryResults
-    from scrbench.benchmark.store import ResultStore, RunRecord
+    from scrbench.benchmark.results.store import ResultStore, RunRecord
 
     def run(seed):
         return RunRecord(suite="s", method="m", family="f", config={}, config_hash="h", scene="sc",
@@ -627,7 +627,7 @@ def test_a_changed_scene_is_not_served_from_the_cache(change, toy_registered, sc
     assert again["note"].startswith(f"scene changed since its cached run {row['run_id']}"), again["note"]
     status, (cached,), _ = _main_rows(capsys, *common)
     assert cached["status"] == "cached" and cached["run_id"] == again["run_id"]
-    from scrbench.benchmark.store import ResultStore
+    from scrbench.benchmark.results.store import ResultStore
 
     with ResultStore(store) as db:
         runs = db.runs(status="done").set_index("run_id")
@@ -708,7 +708,7 @@ def test_the_runner_never_removes_a_folder_through_a_link(toy_registered, scene,
     """The model folder of an interrupted attempt is removed before a new one; where a symbolic link
     stands in its place (pointing outside --out), the runner refuses with one line naming it, and the
     folder it points to is untouched."""
-    from scrbench.benchmark.runner import model_dir, plan_jobs
+    from scrbench.benchmark.execution.runner import model_dir, plan_jobs
     from scrbench.benchmark.suites import load_suite
     from scrbench.methods.registry import create_method
 
@@ -799,7 +799,7 @@ def test_a_store_that_refuses_the_write_fails_the_job_keeps_the_model_and_stops(
     fails with one line naming the store and the cause, its trained model is kept, the suite stops
     (every further job would train for nothing), the command exits non-zero, and the store holds
     nothing half-written. The rerun, with the store fixed, completes the suite."""
-    from scrbench.benchmark import store as store_module
+    from scrbench.benchmark.results import store as store_module
 
     make, cause, text = STORE_FAILURES[failure]
     monkeypatch.setattr(store_module, "_LOCK_RETRY_S", (0.01, 0.01), raising=False)
@@ -838,7 +838,7 @@ def test_a_lock_released_during_the_retries_loses_nothing(toy_registered, scene,
     the write is retried with backoff and the job is recorded."""
     import threading
 
-    from scrbench.benchmark import store as store_module
+    from scrbench.benchmark.results import store as store_module
 
     monkeypatch.setattr(store_module, "_BUSY_TIMEOUT_MS", 50)
     monkeypatch.setattr(store_module, "_LOCK_RETRY_S", (0.2, 0.4, 0.8), raising=False)
@@ -860,7 +860,7 @@ def test_a_lock_released_during_the_retries_loses_nothing(toy_registered, scene,
 
 def test_a_lock_held_past_every_retry_is_a_failed_job_saying_locked(toy_registered, scene, tmp_path, capsys,
                                                                     monkeypatch):
-    from scrbench.benchmark import store as store_module
+    from scrbench.benchmark.results import store as store_module
 
     monkeypatch.setattr(store_module, "_BUSY_TIMEOUT_MS", 50)
     monkeypatch.setattr(store_module, "_LOCK_RETRY_S", (0.05, 0.05), raising=False)
@@ -914,7 +914,7 @@ def test_a_full_disk_under_the_store_is_one_line_saying_so(toy_registered, scene
     """A real full disk (a tiny tmpfs, filled): `scrbench run` says "disk full" in one line naming the
     store, exits non-zero, and the store it had is sound and unchanged."""
     db = tiny_disk / "db.sqlite"
-    from scrbench.benchmark.store import ResultStore
+    from scrbench.benchmark.results.store import ResultStore
 
     ResultStore(db).close()
     before = db.read_bytes()
@@ -950,7 +950,7 @@ def test_a_failed_table_write_keeps_the_previous_table(tmp_path, monkeypatch):
     """Simulated ENOSPC while a table is rewritten: the previous table is intact, no temporary file
     is left, and the error is one line naming the table."""
     from scrbench import files
-    from scrbench.benchmark.tables import write_tables
+    from scrbench.benchmark.presentation.tables import write_tables
     from scrbench.errors import DataError
 
     written = write_tables(tmp_path / "tables", None, tables=["cambridge"])

@@ -331,7 +331,7 @@ def _not_a_database(path: Path) -> None:
 
 
 def _newer_schema(path: Path) -> None:
-    from scrbench.benchmark.store import SCHEMA_VERSION, ResultStore
+    from scrbench.benchmark.results.store import SCHEMA_VERSION, ResultStore
 
     ResultStore(path).close()
     db = sqlite3.connect(path)
@@ -715,7 +715,7 @@ def _version_1_store(path: Path, scene: Path) -> int:
 
 
 def test_a_version_1_store_is_migrated_in_place_and_keeps_its_runs(ctx):
-    from scrbench.benchmark.store import SCHEMA_VERSION, ResultStore
+    from scrbench.benchmark.results.store import SCHEMA_VERSION, ResultStore
 
     store = ctx.tmp / "old.sqlite"
     run_id = _version_1_store(store, ctx.scene)
@@ -759,7 +759,7 @@ def test_a_read_only_store_with_an_unmerged_wal(shm, ctx, capsys):
     read through the shared-memory file when it is there (those runs included), refused with one
     line when it is not (reading it immutable would silently miss the runs). A real read-only bind
     mount: simulating it would let SQLite create the shared-memory file."""
-    from scrbench.benchmark.store import ResultStore
+    from scrbench.benchmark.results.store import ResultStore
 
     live = ctx.tmp / "live"
     live.mkdir()
@@ -793,7 +793,7 @@ def test_a_read_only_store_with_an_unmerged_wal(shm, ctx, capsys):
 def test_format_detection_obeys_the_line_cap(tmp_path):
     """Finding the first line of a file of newlines stops at the scene's line cap too (it once read
     up to ten million lines first)."""
-    from scrbench.benchmark.external import detect_format
+    from scrbench.benchmark.results.external import detect_format
     from scrbench.errors import DataError
 
     path = tmp_path / "blank.txt"

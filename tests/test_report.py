@@ -17,11 +17,11 @@ from helpers.store import make_results, make_run
 from helpers.toy import registered_toys
 
 from scrbench.benchmark.cli import main
-from scrbench.benchmark.compare import compare_stores
-from scrbench.benchmark.report import write_compare_html, write_html_report
-from scrbench.benchmark.report.site import mask_coverage_rows
+from scrbench.benchmark.presentation.report import write_compare_html, write_html_report
+from scrbench.benchmark.presentation.report.site import mask_coverage_rows
+from scrbench.benchmark.results.compare import compare_stores
+from scrbench.benchmark.results.store import ResultStore
 from scrbench.benchmark.scoring.metrics import summarize
-from scrbench.benchmark.store import ResultStore
 from scrbench.datasets import synthetic
 from scrbench.errors import ScrbenchError
 
@@ -375,7 +375,7 @@ def test_table_and_scene_pages_have_one_section_per_suite_and_say_what_differs(t
 
 def test_profile_changes_are_read_from_a_real_methods_record():
     """The recorded configuration of a method made with an overridden profile names what changed."""
-    from scrbench.benchmark.provenance import profile_changes
+    from scrbench.benchmark.results.provenance import profile_changes
     from scrbench.methods.profiles import get_profile
     from scrbench.methods.registry import create_method
 
@@ -388,7 +388,7 @@ def test_profile_changes_are_read_from_a_real_methods_record():
 
 def test_numbers_keep_their_decimals(tmp_path):
     """A recall of 15.0 reads 15.0 on a run page, as in the tables, not 15."""
-    from scrbench.benchmark.report.site import _figure
+    from scrbench.benchmark.presentation.report.site import _figure
 
     assert _figure(15.0, "recall_5cm_5deg_pct") == "15.0" and _figure(15.0, "localized_pct") == "15.0"
     assert _figure(12.345, "median_t_cm") == "12" and _figure(0.25, "median_r_deg") == "0.3"

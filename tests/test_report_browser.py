@@ -20,8 +20,8 @@ from urllib.parse import unquote, urlsplit
 import pytest
 from helpers.report import build_report_store, compare_stores_with_a_regression
 
-from scrbench.benchmark.compare import compare_stores
-from scrbench.benchmark.report import write_compare_html, write_html_report
+from scrbench.benchmark.presentation.report import write_compare_html, write_html_report
+from scrbench.benchmark.results.compare import compare_stores
 
 pytestmark = pytest.mark.browser
 

@@ -9,9 +9,9 @@ import re
 import pytest
 
 from scrbench.benchmark.perf.fixtures import synthetic_store
-from scrbench.benchmark.report import site
-from scrbench.benchmark.report.site import SHOWN_PER_GROUP, shown_queries, write_html_report
-from scrbench.benchmark.store import ResultStore
+from scrbench.benchmark.presentation.report import site
+from scrbench.benchmark.presentation.report.site import SHOWN_PER_GROUP, shown_queries, write_html_report
+from scrbench.benchmark.results.store import ResultStore
 
 
 @pytest.fixture()
@@ -64,7 +64,7 @@ def test_unchanged_store_rewrites_nothing_and_a_new_run_only_what_it_changes(sto
     extra = synthetic_store(tmp_path / "more.sqlite", 1, 40, n_scenes=1, seed=5)
     with ResultStore(extra.path) as src, ResultStore(store.path) as dst:
         run = src.run(1)
-        from scrbench.benchmark.store import RunRecord
+        from scrbench.benchmark.results.store import RunRecord
 
         record = RunRecord(**{k: run[k] for k in RunRecord.__dataclass_fields__})
         record.seed = 7

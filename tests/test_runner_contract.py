@@ -9,9 +9,9 @@ import pickle
 
 from helpers.toy import registered_toys
 
-from scrbench.benchmark.harness import EXTRA_KEY
-from scrbench.benchmark.runner import JobResult, not_run_row, plan_jobs, run_job, stops_suite
-from scrbench.benchmark.store import ResultStore, new_run_record, this_host
+from scrbench.benchmark.execution.harness import EXTRA_KEY
+from scrbench.benchmark.execution.runner import JobResult, not_run_row, plan_jobs, run_job, stops_suite
+from scrbench.benchmark.results.store import ResultStore, new_run_record, this_host
 from scrbench.benchmark.suites import Suite
 from scrbench.datasets import synthetic
 from scrbench.version import __version__

@@ -10,8 +10,8 @@ from helpers.raw import write_7scenes_raw
 from scipy.spatial.transform import Rotation
 
 from scrbench.benchmark.cli import main
-from scrbench.benchmark.external import NamePattern
-from scrbench.benchmark.store import ResultStore
+from scrbench.benchmark.results.external import NamePattern
+from scrbench.benchmark.results.store import ResultStore
 from scrbench.datasets.loader import load_scene
 from scrbench.datasets.sevenscenes import prepare_7scenes
 from scrbench.errors import ScrbenchError

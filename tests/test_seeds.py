@@ -17,7 +17,7 @@ import torch
 from helpers.methods import planar_scene, write_scene
 from helpers.profiles import TINY, TINY_FIELDS
 
-from scrbench.benchmark.runner import Job, run_job
+from scrbench.benchmark.execution.runner import Job, run_job
 from scrbench.methods.registry import create_method
 
 METHODS = ("ace", "ace-quad", "egfs", "egfs-dual")

@@ -8,7 +8,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from scrbench.benchmark.semantic import (
+from scrbench.benchmark.presentation.semantic import (
     breakdown_figure,
     cell_labels,
     plot_breakdown,

@@ -10,8 +10,8 @@ import numpy as np
 import pytest
 from helpers.store import make_results, make_run
 
+from scrbench.benchmark.results.store import SCHEMA_VERSION, ResultStore, StoreError
 from scrbench.benchmark.scoring.metrics import summarize
-from scrbench.benchmark.store import SCHEMA_VERSION, ResultStore, StoreError
 
 
 def _record(store: ResultStore, **kw) -> int:

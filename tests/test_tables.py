@@ -14,9 +14,7 @@ import pandas as pd
 import pytest
 from helpers.store import make_results, make_run
 
-from scrbench.benchmark.scoring.bootstrap import summarize_with_ci
-from scrbench.benchmark.store import ResultStore
-from scrbench.benchmark.tables import (
+from scrbench.benchmark.presentation.tables import (
     TABLE_ROWS,
     TABLES,
     build_table,
@@ -26,8 +24,10 @@ from scrbench.benchmark.tables import (
     to_wide,
     write_tables,
 )
-from scrbench.benchmark.tables.latex import PACKAGES, PREAMBLE, to_latex
-from scrbench.benchmark.tables.reference import REFERENCE_COLUMNS, format_value, round_printed
+from scrbench.benchmark.presentation.tables.latex import PACKAGES, PREAMBLE, to_latex
+from scrbench.benchmark.presentation.tables.reference import REFERENCE_COLUMNS, format_value, round_printed
+from scrbench.benchmark.results.store import ResultStore
+from scrbench.benchmark.scoring.bootstrap import summarize_with_ci
 
 
 @pytest.fixture(scope="module")
@@ -205,7 +205,7 @@ def test_measured_rows_and_columns(tmp_path):
 def test_every_table_places_the_synthetic_scenes_by_one_rule(tmp_path):
     """The outdoor scene stands in for Cambridge (median cm/deg cells), the indoor one for Indoor6
     (recall cells), in every table that has that dataset, and never in the other's columns."""
-    from scrbench.benchmark.tables.placement import block_style
+    from scrbench.benchmark.presentation.tables.placement import block_style
 
     methods = {m for t in TABLES for m in TABLE_ROWS[t].names()}
     with ResultStore(tmp_path / "s.sqlite") as store:
@@ -260,8 +260,8 @@ def test_marks_only_for_values_better_than_another_row(tmp_path):
 def test_bold_only_where_the_interval_separates_the_best_from_the_second(tmp_path):
     """A measured cell is bold only where the paired bootstrap of best minus second (the claims
     machinery) clears 0; a better printed number within the noise gets no mark, and nothing below it."""
-    from scrbench.benchmark.claims import Separation
-    from scrbench.benchmark.tables.build import table_runs
+    from scrbench.benchmark.presentation.tables.build import table_runs
+    from scrbench.benchmark.results.claims import Separation
 
     with ResultStore(tmp_path / "s.sqlite") as store:
         _record(store, "ace", "synthetic_outdoor", t_noise=0.30)
@@ -533,7 +533,7 @@ def _paper_store(path):
 
 def _generated_tables(tmp_path) -> list[Path]:
     """Every .tex the command writes for two suites, plain and with --spread, and the reported-only ones."""
-    from scrbench.benchmark.tables.export import write_store_tables
+    from scrbench.benchmark.presentation.tables.export import write_store_tables
 
     out = tmp_path / "tables"
     with _paper_store(tmp_path / "s.sqlite") as store:
@@ -598,7 +598,7 @@ def _doc_table(heading_text: str) -> list[list[str]]:
 
 
 def test_the_placement_rule_is_the_documented_one():
-    from scrbench.benchmark.tables.placement import INDOOR_DATASETS, OUTDOOR_DATASETS, place, stand_in
+    from scrbench.benchmark.presentation.tables.placement import INDOOR_DATASETS, OUTDOOR_DATASETS, place, stand_in
 
     rule = _doc_table("stands in for the paper dataset it resembles")
     outdoor, indoor = rule[0][0], rule[1][0]

@@ -11,8 +11,8 @@ from helpers.raw import write_7scenes_raw, write_12scenes_raw
 from scipy.spatial.transform import Rotation
 
 from scrbench.benchmark.cli import main
-from scrbench.benchmark.store import ResultStore
-from scrbench.benchmark.tables.build import build_table, to_wide
+from scrbench.benchmark.presentation.tables.build import build_table, to_wide
+from scrbench.benchmark.results.store import ResultStore
 from scrbench.datasets.loader import load_scene
 
 

@@ -55,7 +55,7 @@ def _common(f):
 
 def _present(suite, data_root):
     """The suite with only the scenes present here, and the specs of those that are not."""
-    from scrbench.benchmark.scenes import scene_available
+    from scrbench.benchmark.execution.scenes import scene_available
 
     absent = [spec for spec in suite.scenes if not scene_available(spec, data_root)]
     if absent and len(absent) == len(suite.scenes):
@@ -71,8 +71,8 @@ def _run_into(suite, folder: Path, data_root, workers: int) -> Path:
     core count (the thread count changes how reductions add up, and so the random draws of training)."""
     import torch
 
-    from scrbench.benchmark.executors import execute
-    from scrbench.benchmark.runner import plan_jobs
+    from scrbench.benchmark.execution.executors import execute
+    from scrbench.benchmark.execution.runner import plan_jobs
 
     store = folder / "store.sqlite"
     jobs = plan_jobs(suite, store, folder, data_root=data_root)
@@ -130,14 +130,14 @@ def baseline() -> None:
 def update(reason: str, allow_absent: bool, suite_name: str, baseline_file: Path | None, store: Path | None,
            keep: Path | None, workers: int, data_root: Path | None) -> None:
     """Refresh the baseline on purpose: run (or read) the suite and write results/baselines/<suite>.json."""
-    from scrbench.benchmark.baseline import (
+    from scrbench.benchmark.results.baseline import (
         baseline_document,
         baseline_path,
         is_baseline_file,
         read_baseline,
         write_baseline,
     )
-    from scrbench.benchmark.store import ResultStore
+    from scrbench.benchmark.results.store import ResultStore
     from scrbench.benchmark.suites import load_suite
 
     suite = load_suite(suite_name)
@@ -167,9 +167,9 @@ def check(seed_offset: int, methods: tuple[str, ...], confidence: float, as_json
           suite_name: str, baseline_file: Path | None, store: Path | None, keep: Path | None, workers: int,
           data_root: Path | None) -> None:
     """The regression gate: run the suite afresh and compare it with its baseline; exit 1 on a regression."""
-    from scrbench.benchmark.baseline import baseline_path
-    from scrbench.benchmark.compare import compare_sides, default_rules, load_baseline_side, load_side
-    from scrbench.benchmark.store import ResultStore
+    from scrbench.benchmark.results.baseline import baseline_path
+    from scrbench.benchmark.results.compare import compare_sides, default_rules, load_baseline_side, load_side
+    from scrbench.benchmark.results.store import ResultStore
     from scrbench.benchmark.suites import load_suite
     from scrbench.errors import ScrbenchError
 
@@ -197,7 +197,7 @@ def check(seed_offset: int, methods: tuple[str, ...], confidence: float, as_json
     # times depend on the machine and its load: shown, not judged
     result = compare_sides(base, new, default_rules(timing=False), level=confidence)
     if html is not None:
-        from scrbench.benchmark.report import write_compare_html
+        from scrbench.benchmark.presentation.report import write_compare_html
 
         click.echo(f"compare: {write_compare_html(result, html)}", err=True)
     click.echo(result.to_json() if as_json else result.to_markdown().rstrip("\n"))
@@ -222,7 +222,7 @@ def _check_baseline_covers(path: Path, base, suite) -> None:
     """Refuse a baseline that holds no run of one of the gated methods (the gate would compare nothing for
     it), and say so when another scrbench version computed it (compared anyway: that is what a
     refresh after an upgrade needs to see)."""
-    from scrbench.benchmark.baseline import read_baseline
+    from scrbench.benchmark.results.baseline import read_baseline
     from scrbench.errors import ScrbenchError
     from scrbench.version import __version__
 

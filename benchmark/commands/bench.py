@@ -32,7 +32,7 @@ def _format(value: float) -> str:
 
 
 def _record(store_path: Path, result, started: float, finished: float) -> int:
-    from scrbench.benchmark.store import ResultStore, new_run_record
+    from scrbench.benchmark.results.store import ResultStore, new_run_record
     from scrbench.methods.base import config_hash
 
     config = {"bench_size": result.size, "threads": result.info["threads"]}

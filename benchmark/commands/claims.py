@@ -30,9 +30,9 @@ from scrbench.benchmark.commands.options import bootstrap_options, existing_stor
 def claims(files: tuple[Path, ...], store: Path | None, suite: str | None, confidence: float, resamples: int,
            bootstrap_seed: int, strict: bool, as_json: bool, html: Path | None) -> None:
     """Judge the paper's claims (or FILE's) on a suite's runs; --strict exits 1 on a contradiction."""
-    from scrbench.benchmark.claims import judge_store, load_claims
     from scrbench.benchmark.commands.options import emit_json
-    from scrbench.benchmark.store import ResultStore
+    from scrbench.benchmark.results.claims import judge_store, load_claims
+    from scrbench.benchmark.results.store import ResultStore
     from scrbench.methods.registry import declared_methods
 
     path = defaults.store_path(store)
@@ -46,7 +46,7 @@ def claims(files: tuple[Path, ...], store: Path | None, suite: str | None, confi
     path = existing_store(store)
     result = judge_store(path, chosen, suite, level=confidence, n_resamples=resamples, seed=bootstrap_seed)
     if html is not None:
-        from scrbench.benchmark.report import write_claims_html
+        from scrbench.benchmark.presentation.report import write_claims_html
 
         click.echo(f"wrote {write_claims_html(result, html)}", err=True)
     if as_json:

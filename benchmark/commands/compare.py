@@ -49,7 +49,7 @@ def compare(base: str, new: str, store: Path | None, suite: str | None, methods:
             tol_r_deg: float, tol_recall_pct: float, tol_time_ratio: float, tol_size_ratio: float,
             no_timing: bool, changes_only: bool, as_json: bool, html: Path | None) -> None:
     """Compare two stores or runs; exit 1 on regressions."""
-    from scrbench.benchmark.compare import compare_in_store, compare_stores, default_rules
+    from scrbench.benchmark.results.compare import compare_in_store, compare_stores, default_rules
 
     rules = default_rules(tol_median=tol_median, tol_t_cm=tol_t_cm, tol_r_deg=tol_r_deg,
                           tol_recall_pct=tol_recall_pct, tol_time_ratio=tol_time_ratio,
@@ -60,7 +60,7 @@ def compare(base: str, new: str, store: Path | None, suite: str | None, methods:
     else:
         result = compare_stores(base, new, rules, suite=suite, methods=list(methods) or None, **settings)
     if html is not None:
-        from scrbench.benchmark.report import write_compare_html
+        from scrbench.benchmark.presentation.report import write_compare_html
 
         click.echo(f"wrote {write_compare_html(result, html)}", err=True)
     click.echo(result.to_json() if as_json else result.to_markdown(only_changes=changes_only).rstrip("\n"))

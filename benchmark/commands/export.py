@@ -93,7 +93,7 @@ def write_table(table, out: Path, fmt: str) -> None:
 def export(out: Path, suite: str | None, run_id: int | None, methods: tuple[str, ...], store: Path | None,
            fmt: str | None, as_json: bool) -> None:
     """Export the per-query results of runs (CSV or Parquet)."""
-    from scrbench.benchmark.store import ResultStore
+    from scrbench.benchmark.results.store import ResultStore
 
     path = store or defaults.store_path()
     if not path.is_file():

@@ -1,5 +1,5 @@
 """``scrbench history``: one figure of every done run over time, with the code (commit or version) that
-produced each run and the run's bootstrap interval; ``--out`` plots it (``benchmark/history.py``)."""
+produced each run and the run's bootstrap interval; ``--out`` plots it (``benchmark/results/history.py``)."""
 
 from __future__ import annotations
 
@@ -25,9 +25,9 @@ from scrbench.benchmark.commands.options import existing_store, json_option, mul
 def history(methods: tuple[str, ...], scenes: tuple[str, ...], figure: str, suite: str | None, store: Path | None,
             as_json: bool, out: Path | None) -> None:
     """A figure over time and commits, with its CIs."""
-    from scrbench.benchmark.history import history_figure, history_markdown, history_points, history_table
-    from scrbench.benchmark.scenes import stored_scene_names
-    from scrbench.benchmark.store import ResultStore
+    from scrbench.benchmark.execution.scenes import stored_scene_names
+    from scrbench.benchmark.results.history import history_figure, history_markdown, history_points, history_table
+    from scrbench.benchmark.results.store import ResultStore
 
     with ResultStore(existing_store(store)) as db:
         if scenes:  # specs as every command takes them, matched to the names the store shows

@@ -64,8 +64,8 @@ def suites(as_json: bool) -> None:
 def runs(store: Path, suites: tuple[str, ...], methods: tuple[str, ...], scenes: tuple[str, ...], status,
          data_root: Path | None, as_json: bool) -> None:
     """List the runs the store holds."""
-    from scrbench.benchmark.scenes import stored_scene_names
-    from scrbench.benchmark.store import ResultStore
+    from scrbench.benchmark.execution.scenes import stored_scene_names
+    from scrbench.benchmark.results.store import ResultStore
     from scrbench.benchmark.suites import suite_key
 
     store = existing_store(store)

@@ -27,8 +27,8 @@ def report(target: str | None, store: Path | None, out: Path | None, html: str |
     """With --html: a static site of the store (only suite TARGET's runs, if given; a run id TARGET
     prints its page). Without: TARGET is a run id (plots of that run) or a suite name (its tables and
     plots), as CSV, LaTeX and PNG files under --out."""
-    from scrbench.benchmark.report import write_html_report, write_run_report, write_suite_report
-    from scrbench.benchmark.store import ResultStore
+    from scrbench.benchmark.presentation.report import write_html_report, write_run_report, write_suite_report
+    from scrbench.benchmark.results.store import ResultStore
     from scrbench.errors import ScrbenchError
 
     store = existing_store(store)

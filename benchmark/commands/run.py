@@ -72,10 +72,10 @@ def run_suite(suite_name: str | Path, scenes=(), methods=(), profile=None, seeds
               slurm_time=None, as_json: bool = False, no_report: bool = False, no_cache: bool = False,
               suite_rename: str | None = None, record_figures: Path | None = None,
               cold_times: bool = False) -> list[dict]:
-    from scrbench.benchmark.executors import execute
+    from scrbench.benchmark.execution.executors import execute
+    from scrbench.benchmark.execution.runner import plan_jobs, stops_suite
     from scrbench.benchmark.perf.calibration import calibrate
-    from scrbench.benchmark.runner import plan_jobs, stops_suite
-    from scrbench.benchmark.store import open_for_writing
+    from scrbench.benchmark.results.store import open_for_writing
     from scrbench.benchmark.suites import load_suite, parse_seeds, parse_settings, with_overrides
     from scrbench.files import ensure_folder
 
@@ -114,7 +114,7 @@ def run_suite(suite_name: str | Path, scenes=(), methods=(), profile=None, seeds
         no_report = True  # the store refused a write: report the job rows, not a half-true report
         click.echo("not writing the tables and the report: the results store refused a write", err=True)
     if not no_report:
-        from scrbench.benchmark.report import write_html_report, write_suite_report
+        from scrbench.benchmark.presentation.report import write_html_report, write_suite_report
 
         written = write_suite_report(store, suite, out, plots=False)  # the plots are in the HTML report
         for path in written:
@@ -126,7 +126,7 @@ def run_suite(suite_name: str | Path, scenes=(), methods=(), profile=None, seeds
         _print_rows(rows)
     wall_s = time.perf_counter() - started
     if record_figures is not None:
-        from scrbench.benchmark.figures import collect, write_figures
+        from scrbench.benchmark.presentation.figures import collect, write_figures
 
         path = write_figures(record_figures, collect(rows, suite, wall_s, machine=machine))
         click.echo(f"wrote {path}", err=True)

@@ -1,6 +1,6 @@
 """``scrbench score``: score poses estimated elsewhere against a scene's ground truth and store them as
 a run of a named external method (formats: ACE poses file, camera-to-world CSV; see
-``benchmark.external``).
+``benchmark.results.external``).
 
 Many files in one call: ``--poses`` repeats and takes folders, ``--method-from '{scene}_{method}.txt'``
 names each file's method (and scene, among the ``--scene`` values) from its file name. Each scene is
@@ -24,7 +24,7 @@ from scrbench.benchmark.commands.options import (
     multi_option,
     store_option,
 )
-from scrbench.benchmark.external import FORMATS
+from scrbench.benchmark.results.external import FORMATS
 from scrbench.jsonsafe import figure_value
 
 #: Printed first, in this order; ``--json`` holds every summary key.
@@ -111,7 +111,8 @@ def score(scene_specs: tuple[str, ...], poses_paths: tuple[Path, ...], method_fr
     """Score and store poses estimated elsewhere (stored as imported runs: the tables show them only on
     request, as rows of their own). Exit status: the number of files that failed."""
     from scrbench.benchmark.cli import exit_with
-    from scrbench.benchmark.external import (
+    from scrbench.benchmark.execution.scenes import locate_scene
+    from scrbench.benchmark.results.external import (
         DcreOptions,
         NamePattern,
         scene_fingerprint_of,
@@ -119,8 +120,7 @@ def score(scene_specs: tuple[str, ...], poses_paths: tuple[Path, ...], method_fr
         score_poses,
         store_imported,
     )
-    from scrbench.benchmark.scenes import locate_scene
-    from scrbench.benchmark.store import ResultStore, StoreError, open_for_writing
+    from scrbench.benchmark.results.store import ResultStore, StoreError, open_for_writing
     from scrbench.datasets.loader import load_scene
     from scrbench.errors import DataError, ScrbenchError, one_line
     from scrbench.names import check_name

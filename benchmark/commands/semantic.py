@@ -23,7 +23,7 @@ from scrbench.benchmark.commands.options import (
 def _pick_run(db, method: str, scene: str, suite: str | None, seed: int | None, run_id: int | None,
               data_root: Path | None):
     """The stored run to analyse: ``run_id``, else the latest done run of (method, scene[, suite, seed])."""
-    from scrbench.benchmark.scenes import stored_scene_names
+    from scrbench.benchmark.execution.scenes import stored_scene_names
     from scrbench.benchmark.suites import suite_key
     from scrbench.errors import ScrbenchError
 
@@ -69,8 +69,8 @@ def semantic(method_name: str | None, scene_spec: str | None, suite: str | None,
              threshold: float, as_json: bool) -> None:
     """Median reprojection error and inlier ratio per semantic label class of a stored run's own model
     (CSV + bar chart, written next to the model)."""
-    from scrbench.benchmark.semantic import BREAKDOWN_CSV, BREAKDOWN_PNG, analyse_run
-    from scrbench.benchmark.store import ResultStore
+    from scrbench.benchmark.presentation.semantic import BREAKDOWN_CSV, BREAKDOWN_PNG, analyse_run
+    from scrbench.benchmark.results.store import ResultStore
 
     path = existing_store(store)
     with ResultStore(path) as db:

@@ -15,7 +15,7 @@ import click
 
 from scrbench import defaults
 from scrbench.benchmark.commands.options import emit_json, json_option, multi_option, out_option, wrote
-from scrbench.benchmark.tables.reference import TABLES
+from scrbench.benchmark.presentation.tables.reference import TABLES
 
 
 def _table_name(value: str) -> str:
@@ -45,8 +45,8 @@ def _table_name(value: str) -> str:
 def tables(store: Path | None, out: Path | None, tables: tuple[str, ...], suites: tuple[str, ...], imported: bool,
            spread: bool, no_reference: bool, figures: tuple[str, ...], no_cached_times: bool, as_json: bool) -> None:
     """Write the paper's tables (CSV + LaTeX) per suite of the store, joined with results/reference."""
-    from scrbench.benchmark.store import ResultStore
-    from scrbench.benchmark.tables.export import REPORTED_FOLDER, write_store_tables, write_tables
+    from scrbench.benchmark.presentation.tables.export import REPORTED_FOLDER, write_store_tables, write_tables
+    from scrbench.benchmark.results.store import ResultStore
     from scrbench.errors import DataError
 
     if store is not None and not store.is_file():

@@ -284,10 +284,10 @@ def synthetic_store(path: Path, n_runs: int, n_queries: int, *, scene_root: Path
     1,000-run store to about a minute on one core."""
     from scipy.spatial.transform import Rotation
 
+    from scrbench.benchmark.results.store import ResultStore, RunRecord
     from scrbench.benchmark.scoring.bootstrap import summary_intervals
     from scrbench.benchmark.scoring.metrics import summarize
     from scrbench.benchmark.scoring.records import QueryResults
-    from scrbench.benchmark.store import ResultStore, RunRecord
     from scrbench.methods.registry import method_family
 
     if n_runs < 1 or n_queries < 1:

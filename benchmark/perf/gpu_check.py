@@ -134,7 +134,7 @@ def gpu_check(device: str | None = None, scene: str = "synthetic:outdoor", metho
               echo: Callable[[str], None] = print) -> dict[str, Any]:
     """Run the check (``device`` None: CUDA when present): each method's line through ``echo`` as it
     finishes (and ``json_out`` rewritten); returns the figures (card, profile, rows)."""
-    from scrbench.benchmark.scenes import resolve_scene
+    from scrbench.benchmark.execution.scenes import resolve_scene
     from scrbench.datasets.loader import load_scene
     from scrbench.files import atomic_write_text, ensure_folder
     from scrbench.methods.device import resolve_device

@@ -25,7 +25,7 @@ from typing import Any
 
 import torch
 
-from scrbench.benchmark.scenes import resolve_scene
+from scrbench.benchmark.execution.scenes import resolve_scene
 from scrbench.datasets.loader import load_scene
 from scrbench.datasets.scene import Scene
 from scrbench.methods.common.buffer import fill_buffer

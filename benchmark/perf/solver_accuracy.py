@@ -23,7 +23,7 @@ from typing import Any
 
 import numpy as np
 
-from scrbench.benchmark.scenes import resolve_scene
+from scrbench.benchmark.execution.scenes import resolve_scene
 from scrbench.benchmark.scoring.metrics import pose_errors, upper_median
 from scrbench.datasets.loader import load_scene
 from scrbench.datasets.scene import Scene

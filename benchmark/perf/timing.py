@@ -77,7 +77,7 @@ def set_threads(n: int | None = None) -> int:
     the scheduler has parked: measured 8x per trainer step with 2 threads vs 1 at load 9 on 2 cores)."""
     import torch
 
-    from scrbench.benchmark.cpus import usable_cpus
+    from scrbench.benchmark.execution.cpus import usable_cpus
 
     if n is None:
         n = usable_cpus()

@@ -14,9 +14,9 @@ import time
 import pytest
 from helpers.store import make_results, make_run
 
-from scrbench.benchmark.claims import judge_store, load_claims
+from scrbench.benchmark.results.claims import judge_store, load_claims
+from scrbench.benchmark.results.store import ResultStore
 from scrbench.benchmark.scoring.metrics import summarize
-from scrbench.benchmark.store import ResultStore
 
 TARGET_S = 10.0
 METHODS = ["ace", "ace-quad", "egfs", "egfs-dual", *(f"quantile-q0.{k}" for k in range(3, 8)),

@@ -30,7 +30,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from scrbench.benchmark.cpus import usable_cpus
+from scrbench.benchmark.execution.cpus import usable_cpus
 
 pytestmark = [pytest.mark.benchmark, pytest.mark.slow]
 REPO = Path(__file__).resolve().parents[2]
@@ -124,7 +124,7 @@ def test_demo_under_two_competing_processes(benchmark, request, tmp_path):
 
 @pytest.fixture(scope="module")
 def outdoor(tmp_path_factory) -> Path:
-    from scrbench.benchmark.scenes import resolve_scene
+    from scrbench.benchmark.execution.scenes import resolve_scene
 
     return resolve_scene("synthetic:outdoor", None, tmp_path_factory.mktemp("demo-scenes"))
 
@@ -133,7 +133,7 @@ def _jobs(folder: Path, scene: Path, methods: tuple[str, ...], seeds: tuple[int,
           cache: bool = False):
     import dataclasses
 
-    from scrbench.benchmark.runner import plan_jobs
+    from scrbench.benchmark.execution.runner import plan_jobs
     from scrbench.benchmark.suites import Suite
 
     jobs = plan_jobs(Suite(name=suite, methods=methods, scenes=(str(scene),), seeds=seeds, profile="quick"),
@@ -144,8 +144,8 @@ def _jobs(folder: Path, scene: Path, methods: tuple[str, ...], seeds: tuple[int,
 def test_threads_per_worker(benchmark, outdoor, tmp_path):
     """2 workers x 1 thread against 1 worker x 2 threads on the same four jobs (each batch from an empty
     store, so every job runs), in the order A B A B ...; the median of the per-pair ratios."""
-    from scrbench.benchmark.executors import POOL_THREADS
-    from scrbench.benchmark.pool import LocalPool
+    from scrbench.benchmark.execution.executors import POOL_THREADS
+    from scrbench.benchmark.execution.pool import LocalPool
 
     if usable_cpus() < 2:
         pytest.skip("needs 2 usable CPUs")
@@ -181,8 +181,8 @@ def test_threads_per_worker(benchmark, outdoor, tmp_path):
 def test_cache_saving_on_mask_making(benchmark, outdoor, tmp_path):
     """Mask-making seconds (EGFS's ``mask_seconds``: error maps, expansion, refinement) of quick EGFS jobs
     with the cache (filled by one job first) and without it, alternating, in one single-threaded worker."""
-    from scrbench.benchmark.pool import LocalPool
-    from scrbench.benchmark.store import ResultStore
+    from scrbench.benchmark.execution.pool import LocalPool
+    from scrbench.benchmark.results.store import ResultStore
 
     seeds = (1, 2, 3)
     fill = _jobs(tmp_path, outdoor, ("egfs",), (0,), suite="cache-on", cache=True)

@@ -19,7 +19,7 @@ from helpers.report import build_report_store
 
 from scrbench.benchmark.perf.calibration import cpu_rounds, cpu_speed_ratio
 from scrbench.benchmark.perf.timing import timed
-from scrbench.benchmark.report import write_html_report
+from scrbench.benchmark.presentation.report import write_html_report
 
 #: A fresh render at most this many calibration-matmul loops, in CPU seconds: measured 333 (in a CI run), 430
 #: (idle) and 474 (beside two CPU-bound processes) on 2 cores; about twice the highest (docs/performance.md).

@@ -14,8 +14,8 @@ import cv2
 import numpy as np
 
 from helpers.store import make_results, make_run
+from scrbench.benchmark.results.store import ResultStore
 from scrbench.benchmark.scoring.metrics import summarize
-from scrbench.benchmark.store import ResultStore
 
 DEMO_METHODS = ("ace", "ace-quad", "egfs", "egfs-dual", "quantile-q0.3", "quantile-q0.4", "quantile-q0.5",
                 "quantile-q0.6", "quantile-q0.7", "egfs-nomask-noconf", "egfs-mask-noconf", "egfs-nomask-conf",

@@ -7,8 +7,8 @@ import time
 import numpy as np
 from scipy.spatial.transform import Rotation
 
+from scrbench.benchmark.results.store import RunRecord
 from scrbench.benchmark.scoring.records import QueryResults
-from scrbench.benchmark.store import RunRecord
 
 
 def make_results(n: int = 20, seed: int = 0, t_noise_m: float = 0.05, r_noise_deg: float = 1.0,

@@ -14,9 +14,15 @@ from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from scrbench.benchmark.tables.build import IMPORTED_FAMILY, build_table, long_to_csv_frame, measured_rows, to_wide
-from scrbench.benchmark.tables.latex import table_label, to_latex
-from scrbench.benchmark.tables.reference import TABLES, table_name
+from scrbench.benchmark.presentation.tables.build import (
+    IMPORTED_FAMILY,
+    build_table,
+    long_to_csv_frame,
+    measured_rows,
+    to_wide,
+)
+from scrbench.benchmark.presentation.tables.latex import table_label, to_latex
+from scrbench.benchmark.presentation.tables.reference import TABLES, table_name
 from scrbench.errors import ScrbenchError
 from scrbench.files import atomic_write_text, ensure_folder
 from scrbench.names import path_under
@@ -151,9 +157,9 @@ def write_claims_table(folder: Path | str, store, suites: Sequence[str], label: 
     its interval, the verdict and its basis) and ``claims.tex`` of the paper's claims judged on the
     measured runs of ``suites`` (docs/claims.md); nothing when no claim could be judged there (every
     row ``not run``: the suite ran none of the methods the claims name)."""
-    from scrbench.benchmark.claims import judge_claims, load_claims
-    from scrbench.benchmark.compare import Side, query_errors
-    from scrbench.benchmark.tables.latex import claims_to_latex
+    from scrbench.benchmark.presentation.tables.latex import claims_to_latex
+    from scrbench.benchmark.results.claims import judge_claims, load_claims
+    from scrbench.benchmark.results.compare import Side, query_errors
 
     runs = store.latest_runs(scored=True, suite=list(suites))
     runs = runs[runs["family"] != IMPORTED_FAMILY].reset_index(drop=True)

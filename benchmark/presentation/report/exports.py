@@ -1,6 +1,6 @@
 """The file exports of the store: the paper tables (CSV + LaTeX) and PNG plots, for a suite or a run.
 
-The HTML report (``benchmark.report.site``) shows the same numbers and figures in pages; these files
+The HTML report (``benchmark.presentation.report.site``) shows the same numbers and figures in pages; these files
 are for papers and scripts.
 """
 
@@ -17,10 +17,10 @@ def write_suite_report(store_path: Path, suite: Suite | str, out: Path, tables: 
     """``out/tables/<suite>/`` (CSV + LaTeX of the suite's tables that it has a measured row in, its rows
     beside the reported ones) and, with ``plots``, ``out/plots/<suite>/`` (cumulative error curves per
     scene, a trajectory per latest run and seed)."""
-    from scrbench.benchmark.plots import write_scene_plots
-    from scrbench.benchmark.store import ResultStore
+    from scrbench.benchmark.presentation.plots import write_scene_plots
+    from scrbench.benchmark.presentation.tables import write_tables
+    from scrbench.benchmark.results.store import ResultStore
     from scrbench.benchmark.suites import shown_suite_name
-    from scrbench.benchmark.tables import write_tables
 
     name = suite.name if isinstance(suite, Suite) else suite
     wanted = list(tables or (suite.tables if isinstance(suite, Suite) and suite.tables else KNOWN_TABLES))
@@ -34,13 +34,13 @@ def write_suite_report(store_path: Path, suite: Suite | str, out: Path, tables: 
 
 def write_run_report(store_path: Path, run_id: int, out: Path) -> list[Path]:
     """The trajectory of one run and the cumulative error curves of its scene (PNG)."""
-    from scrbench.benchmark.plots import (
+    from scrbench.benchmark.presentation.plots import (
         cumulative_filename,
         plot_cumulative_errors,
         plot_trajectory,
         trajectory_filename,
     )
-    from scrbench.benchmark.store import ResultStore
+    from scrbench.benchmark.results.store import ResultStore
 
     with ResultStore(store_path) as store:
         run = store.run(run_id)

@@ -6,7 +6,7 @@ rendering of the committed file (``docs/figures.json``).
 Refresh after a change that moves the numbers (on an idle machine):
 
     scrbench run --record-figures docs/figures.json
-    python -m scrbench.benchmark.figures docs/figures.json README.md
+    python -m scrbench.benchmark.presentation.figures docs/figures.json README.md
 """
 
 from __future__ import annotations
@@ -23,12 +23,13 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-from scrbench.benchmark.cpus import affinity_cpus
+from scrbench.benchmark.execution.cpus import affinity_cpus
 from scrbench.errors import DataError
 from scrbench.version import __version__
 
 FIGURES_VERSION = 1
-BLOCK_START = "<!-- figures:start (generated from docs/figures.json by `python -m scrbench.benchmark.figures`) -->"
+BLOCK_START = ("<!-- figures:start (generated from docs/figures.json by "
+               "`python -m scrbench.benchmark.presentation.figures`) -->")
 BLOCK_END = "<!-- figures:end -->"
 #: The methods the README names, in its order, with the names it prints.
 README_METHODS = {"ace": "ACE", "egfs": "EGFS", "ace-quad": "ACE (quad.)", "egfs-dual": "EGFS (dual)"}
@@ -186,7 +187,7 @@ def update_readme(readme: Path | str, figures: dict[str, Any]) -> bool:
 def main(argv: Sequence[str] | None = None) -> int:
     args = list(sys.argv[1:] if argv is None else argv)
     if len(args) != 2:
-        print("usage: python -m scrbench.benchmark.figures FIGURES.json README.md", file=sys.stderr)
+        print("usage: python -m scrbench.benchmark.presentation.figures FIGURES.json README.md", file=sys.stderr)
         return 2
     changed = update_readme(args[1], load_figures(args[0]))
     print(f"{args[1]}: figures block {'updated' if changed else 'already up to date'}", file=sys.stderr)

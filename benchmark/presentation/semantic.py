@@ -114,7 +114,7 @@ BREAKDOWN_PNG = "semantic.png"
 
 def model_folder(out: Path, run: pd.Series) -> Path:
     """Where the runner wrote a run's model (``runner.model_dir_of``)."""
-    from scrbench.benchmark.runner import model_dir_of
+    from scrbench.benchmark.execution.runner import model_dir_of
 
     return model_dir_of(out, str(run["suite"]), str(run["method"]), str(run["scene"]), int(run["seed"]),
                         str(run["config_hash"]), str(run.get("scene_fingerprint") or ""))
@@ -123,7 +123,7 @@ def model_folder(out: Path, run: pd.Series) -> Path:
 def _stored_profile(run: pd.Series):
     """The profile a run was made with: its profile by name, with the field values its recorded
     configuration holds (so runs of a suite's ``[profile_overrides]`` come back as they ran)."""
-    from scrbench.benchmark.provenance import find_in_config
+    from scrbench.benchmark.results.provenance import find_in_config
     from scrbench.methods.profiles import field_keys, get_profile
 
     name = str(run["profile"])

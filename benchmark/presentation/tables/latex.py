@@ -19,8 +19,8 @@ import string
 
 import pandas as pd
 
-from scrbench.benchmark.provenance import PAPER_PROVENANCE, describe
-from scrbench.benchmark.tables.build import CACHED_TIME_MARK, CACHED_TIME_NOTE, IMPORTED, WideTable
+from scrbench.benchmark.presentation.tables.build import CACHED_TIME_MARK, CACHED_TIME_NOTE, IMPORTED, WideTable
+from scrbench.benchmark.results.provenance import PAPER_PROVENANCE, describe
 
 #: The LaTeX packages every generated table needs (the first line of each .tex names them too).
 PACKAGES = ("booktabs", "multirow", "adjustbox")

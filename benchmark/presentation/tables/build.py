@@ -8,17 +8,17 @@
   ``scrbench score``: kept apart, and only when asked for);
 - ``block``: the column block the number sits in (``cambridge``, ``indoor6``, or
   ``measured-<paper dataset>:<dataset>`` for scenes that are not the paper's, e.g. the synthetic
-  ones; see ``benchmark.tables.placement``);
+  ones; see ``benchmark.presentation.tables.placement``);
 - ``run_method``: the registry name of the measured method (a table row can be fed by several);
   ``scenes``: the stored scene name of a per-scene number; ``suite``: the suite(s) of its runs;
 - the spread: ``n_seeds``, ``mean`` (the unrounded value), ``std`` (sample standard deviation over
   seeds; empty for one seed) and ``ci_low`` / ``ci_high`` (the run's stored bootstrap interval over
   queries when one seed ran);
 - ``size_mib``, ``mapping_min`` and the provenance: ``backbone``, ``expander``, ``pose_solver``,
-  ``profile``, ``device`` (``benchmark.provenance``).
+  ``profile``, ``device`` (``benchmark.results.provenance``).
 
 Measured runs: the latest done run per (method, scene, seed) of the selected suites counts; a run's
-``method`` maps to the paper's row label through ``benchmark.tables.rows``; seeds are averaged.
+``method`` maps to the paper's row label through ``benchmark.presentation.tables.rows``; seeds are averaged.
 Marks (best bold, second underlined where the paper has them) are dense ranks of the numbers *as
 printed*, ranked separately among the reported rows the paper ranks and among the measured rows (and
 among imported ones), so the paper's marks are reproduced and CPU numbers are never ranked against
@@ -39,19 +39,14 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from scrbench.benchmark.provenance import (
-    NONE,
-    PROVENANCE_FIELDS,
-    cache_hits,
-    describe,
-    merge,
-    paper_differences,
-    run_provenance,
+from scrbench.benchmark.presentation.tables.placement import (
+    block_style,
+    block_title,
+    is_measured_block,
+    measured_block,
+    place,
 )
-from scrbench.benchmark.scoring.bootstrap import seed_spread
-from scrbench.benchmark.scoring.dcre import recall_key
-from scrbench.benchmark.tables.placement import block_style, block_title, is_measured_block, measured_block, place
-from scrbench.benchmark.tables.reference import (
+from scrbench.benchmark.presentation.tables.reference import (
     AVERAGE,
     CAMBRIDGE_SCENES,
     INDOOR6_SCENES,
@@ -65,7 +60,18 @@ from scrbench.benchmark.tables.reference import (
     load_reference,
     round_printed,
 )
-from scrbench.benchmark.tables.rows import row_label, table_methods
+from scrbench.benchmark.presentation.tables.rows import row_label, table_methods
+from scrbench.benchmark.results.provenance import (
+    NONE,
+    PROVENANCE_FIELDS,
+    cache_hits,
+    describe,
+    merge,
+    paper_differences,
+    run_provenance,
+)
+from scrbench.benchmark.scoring.bootstrap import seed_spread
+from scrbench.benchmark.scoring.dcre import recall_key
 from scrbench.errors import ScrbenchError
 
 SPREAD_COLUMNS = ["n_seeds", "mean", "std", "ci_low", "ci_high"]
@@ -112,7 +118,7 @@ class RowInfo:
 
     @property
     def differences(self) -> dict[str, str]:
-        """Provenance fields that are not the paper's (``benchmark.provenance.PAPER_PROVENANCE``)."""
+        """Provenance fields that are not the paper's (``benchmark.results.provenance.PAPER_PROVENANCE``)."""
         return paper_differences(self.provenance) if self.source != REPORTED else {}
 
     def note(self) -> str:
@@ -423,7 +429,7 @@ def build_table(
     df = pd.concat(parts, ignore_index=True) if len(parts) > 1 else parts[0].reset_index(drop=True)
     separated = None
     if store is not None and (df["source"] != REPORTED).any():
-        from scrbench.benchmark.claims import Separation
+        from scrbench.benchmark.results.claims import Separation
 
         separated = Separation(store, table_runs(store, suites, imported))
     df["mark"] = compute_marks(df, spec, separated)

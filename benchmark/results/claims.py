@@ -480,7 +480,7 @@ def _row(claim: Claim, scope: str, verdict: str, a_value=math.nan, b_value=math.
 
 def claim_scenes(claim: Claim, runs: pd.DataFrame) -> tuple[list[str], list[str]]:
     """(the stored scenes the claim covers, the scenes it names that the runs lack)."""
-    from scrbench.benchmark.tables.placement import stand_in
+    from scrbench.benchmark.presentation.tables.placement import stand_in
 
     present = {}
     for scene, dataset in runs[["scene", "dataset"]].drop_duplicates().itertuples(index=False):
@@ -617,7 +617,7 @@ class Separation:
 
     def _samples(self, source: str) -> PairSamples:
         if source not in self._data:
-            from scrbench.benchmark.compare import Side, query_errors
+            from scrbench.benchmark.results.compare import Side, query_errors
 
             runs = self.runs[self.runs["source"] == source] if "source" in self.runs.columns else self.runs
             runs = runs.reset_index(drop=True)
@@ -655,8 +655,8 @@ def judge_store(store_path: Path | str, claims: Sequence[Claim], suite: str | No
                 level: float = DEFAULT_LEVEL, n_resamples: int = DEFAULT_RESAMPLES,
                 seed: int = DEFAULT_SEED) -> ClaimResults:
     """Judge ``claims`` on one suite of a store (its latest done runs per method, scene and seed)."""
-    from scrbench.benchmark.compare import load_side
-    from scrbench.benchmark.store import ResultStore
+    from scrbench.benchmark.results.compare import load_side
+    from scrbench.benchmark.results.store import ResultStore
 
     if not Path(store_path).is_file():
         raise ScrbenchError(f"{store_path}: results database not found")

@@ -36,7 +36,7 @@ from multiprocessing.connection import Connection, wait
 from typing import TYPE_CHECKING, Any
 
 if TYPE_CHECKING:
-    from scrbench.benchmark.runner import JobResult
+    from scrbench.benchmark.execution.runner import JobResult
 
 #: Environment variables that fix the thread pools of OpenMP and the BLAS libraries at their start.
 THREAD_ENV = ("OMP_NUM_THREADS", "MKL_NUM_THREADS", "OPENBLAS_NUM_THREADS", "NUMEXPR_NUM_THREADS")
@@ -84,7 +84,7 @@ def worker_main(conn: Connection, threads: int, parent: int) -> None:
     signal.signal(signal.SIGTERM, signal.SIG_DFL)
     _watch_parent(parent)
     limit_threads(threads)
-    from scrbench.benchmark.runner import run_job
+    from scrbench.benchmark.execution.runner import run_job
 
     while True:
         try:
@@ -116,7 +116,7 @@ def worker_main(conn: Connection, threads: int, parent: int) -> None:
 def lost_row(job: Any, exc: BaseException | str) -> JobResult:
     """The result (``runner.JobResult``) of a job that ended outside run_job's own error handling
     (nothing was recorded for it; a rerun runs it again)."""
-    from scrbench.benchmark.runner import JobResult
+    from scrbench.benchmark.execution.runner import JobResult
 
     if isinstance(exc, BaseException):
         text = str(exc).strip().splitlines()
@@ -215,7 +215,7 @@ class LocalPool:
         self.done(index, row)
         reason = self.stop_if(row) if self.stop_if is not None and self.pending else None
         if reason:
-            from scrbench.benchmark.runner import not_run_row
+            from scrbench.benchmark.execution.runner import not_run_row
 
             while self.pending:
                 queued = self.pending.popleft()

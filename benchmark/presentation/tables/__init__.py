@@ -1,10 +1,10 @@
 """The paper's tables (Cambridge, Indoor6, error-mask, ablation, prompts) as CSV and LaTeX, built from
 results/reference (published, "reported") and the results store ("measured")."""
 
-from scrbench.benchmark.tables.build import WideTable, build_table, compute_marks, to_wide
-from scrbench.benchmark.tables.export import write_store_tables, write_tables
-from scrbench.benchmark.tables.reference import TABLES, TableSpec, load_reference
-from scrbench.benchmark.tables.rows import TABLE_ROWS, register_table_row, row_label, table_methods
+from scrbench.benchmark.presentation.tables.build import WideTable, build_table, compute_marks, to_wide
+from scrbench.benchmark.presentation.tables.export import write_store_tables, write_tables
+from scrbench.benchmark.presentation.tables.reference import TABLES, TableSpec, load_reference
+from scrbench.benchmark.presentation.tables.rows import TABLE_ROWS, register_table_row, row_label, table_methods
 
 __all__ = [
     "TABLES",

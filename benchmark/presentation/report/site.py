@@ -13,7 +13,7 @@ Pages (flat, so every link is a plain file name):
   and confidence; a failed run's reason and traceback; at most ``MAX_RUN_PAGES`` run pages;
 - ``bench.html``: ``scrbench bench`` figures against their limits;
 - ``history.html``: median translation error of every run over time and commits, per scene, with CIs;
-- ``claims.html``: the paper's claims judged on each suite (``benchmark/claims.py``), linked from the
+- ``claims.html``: the paper's claims judged on each suite (``benchmark/results/claims.py``), linked from the
   overview; also written alone by ``scrbench claims --html``;
 - ``compare.html``: written by ``scrbench compare --html``.
 
@@ -40,10 +40,9 @@ import jinja2
 import numpy as np
 import pandas as pd
 
-from scrbench.benchmark import plots
-from scrbench.benchmark.provenance import describe_changes, profile_changes
-from scrbench.benchmark.report.assets_out import SiteFiles, content_key
-from scrbench.benchmark.report.model import (
+from scrbench.benchmark.presentation import plots
+from scrbench.benchmark.presentation.report.assets_out import SiteFiles, content_key
+from scrbench.benchmark.presentation.report.model import (
     EXPANDER_KEYS,
     POSE_SOLVER_KEYS,
     ReportData,
@@ -53,10 +52,11 @@ from scrbench.benchmark.report.model import (
     summary_figures,
     when,
 )
-from scrbench.benchmark.report.paper_tables import html_table, recall_title, scene_rows
-from scrbench.benchmark.report.privacy import alias_hosts, hide_paths, host_aliases
-from scrbench.benchmark.tables.build import REPORTED
-from scrbench.benchmark.tables.reference import TABLES, format_value
+from scrbench.benchmark.presentation.report.paper_tables import html_table, recall_title, scene_rows
+from scrbench.benchmark.presentation.report.privacy import alias_hosts, hide_paths, host_aliases
+from scrbench.benchmark.presentation.tables.build import REPORTED
+from scrbench.benchmark.presentation.tables.reference import TABLES, format_value
+from scrbench.benchmark.results.provenance import describe_changes, profile_changes
 from scrbench.errors import ScrbenchError
 from scrbench.files import atomic_write_bytes, atomic_write_text
 from scrbench.names import file_name, path_component
@@ -249,7 +249,7 @@ def write_html_report(store_path: Path | str, out: Path | str, suites: Sequence[
     """Render the report of everything the store holds (or only ``suites``' runs) into ``out``;
     returns the path of ``index.html``. Without ``show_paths`` no page shows an absolute path or a
     host name (``report/privacy.py``)."""
-    from scrbench.benchmark.store import ResultStore
+    from scrbench.benchmark.results.store import ResultStore
 
     store_path = Path(store_path)
     if not store_path.is_file():
@@ -262,7 +262,7 @@ def write_html_report(store_path: Path | str, out: Path | str, suites: Sequence[
 
 def _render_store(out: Path, data: ReportData, title: str, show_paths: bool) -> Path:
     """Every page of the store's report (``data.store`` open: per-query rows are read on demand)."""
-    from scrbench.benchmark.tables.build import build_table
+    from scrbench.benchmark.presentation.tables.build import build_table
 
     if not show_paths:
         alias_hosts(host_aliases(data.runs, data.latest, data.bench), data.runs, data.latest, data.bench)
@@ -605,8 +605,8 @@ def _bench_page(site: _Site) -> None:
 
 def _history_page(site: _Site, styles: dict[str, plots.Style]) -> None:
     """Median translation error of every done run over time, per scene: one line per method through
-    the mean of each commit's runs, each run with its bootstrap CI (``benchmark/history.py``)."""
-    from scrbench.benchmark.history import COLUMNS, DEFAULT_FIGURE, history_figure, history_points, history_rows
+    the mean of each commit's runs, each run with its bootstrap CI (``benchmark/results/history.py``)."""
+    from scrbench.benchmark.results.history import COLUMNS, DEFAULT_FIGURE, history_figure, history_points, history_rows
 
     runs = site.data.runs
     table = history_rows(runs, DEFAULT_FIGURE) if DEFAULT_FIGURE in runs.columns else pd.DataFrame(columns=COLUMNS)
@@ -678,10 +678,10 @@ def _verdict_column(rows: pd.DataFrame) -> str | None:
 def _judged_suites(store, suites: Sequence[str] | None) -> list[tuple[str, Any]]:
     """(suite, ``ClaimResults``) of the paper's claims on each suite's measured runs, for the suites
     where at least one claim could be judged."""
-    from scrbench.benchmark.claims import judge_claims, load_claims
-    from scrbench.benchmark.compare import Side, query_errors
-    from scrbench.benchmark.tables.build import IMPORTED_FAMILY
-    from scrbench.benchmark.tables.export import stored_suites
+    from scrbench.benchmark.presentation.tables.build import IMPORTED_FAMILY
+    from scrbench.benchmark.presentation.tables.export import stored_suites
+    from scrbench.benchmark.results.claims import judge_claims, load_claims
+    from scrbench.benchmark.results.compare import Side, query_errors
 
     claims = load_claims()
     judged = []

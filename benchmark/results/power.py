@@ -19,7 +19,7 @@ from collections.abc import Sequence
 import numpy as np
 import pandas as pd
 
-from scrbench.benchmark.compare import FAILING, Rule, Side, compare_sides
+from scrbench.benchmark.results.compare import FAILING, Rule, Side, compare_sides
 from scrbench.benchmark.scoring.metrics import summarize
 from scrbench.errors import ScrbenchError
 

@@ -369,7 +369,7 @@ def store_imported(store, scene: Scene, imported: ImportedPoses, method: str = "
     so importing the same file again is recognised (the existing run's id is returned). ``fingerprint``:
     the scene's (``scene_fingerprint``), when the caller stores many files of one scene (listing a
     scene of thousands of frames per file would cost more than scoring the file)."""
-    from scrbench.benchmark.store import new_run_record
+    from scrbench.benchmark.results.store import new_run_record
 
     assert imported.source is not None
     digest = file_digest(imported.source)  # streamed: the file may be tens of megabytes

@@ -27,9 +27,9 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from scrbench.benchmark.faults import degradation, fault_point
+from scrbench.benchmark.execution.faults import degradation, fault_point
+from scrbench.benchmark.execution.scenes import resolve_scene
 from scrbench.benchmark.perf.calibration import calibrate, load_average
-from scrbench.benchmark.scenes import resolve_scene
 from scrbench.benchmark.suites import Suite
 from scrbench.datasets.scene import stack_poses
 from scrbench.errors import ScrbenchError
@@ -237,7 +237,7 @@ def _job_lock(job: Job) -> Iterator[None]:
 def _run_job(job: Job, phase: PhaseCallback | None = None) -> JobResult:
     """The job's steps: find its cached run, else load, map, localize and score (``_attempt``), then
     record what happened, a failure with its reason included."""
-    from scrbench.benchmark.store import StoreError
+    from scrbench.benchmark.results.store import StoreError
     from scrbench.datasets.fingerprint import scene_fingerprint
 
     phase = phase or (lambda _name: None)
@@ -274,7 +274,7 @@ class _Planned:
 
 def _plan_attempt(job: Job, fingerprint: str) -> _Planned | JobResult:
     """The job's method and configuration hash; its stored run's result when one answers it."""
-    from scrbench.benchmark.store import ResultStore
+    from scrbench.benchmark.results.store import ResultStore
 
     with ResultStore(job.store) as store:
         method = create_job_method(job)
@@ -380,7 +380,7 @@ def _score(scene, estimates: list):
 def _run_record(job: Job, planned: _Planned, outcome: _Outcome, started: float):
     """The store's record of the attempt, done or failed (``store.new_run_record``: host, version and
     harness facts filled in alike for every writer)."""
-    from scrbench.benchmark.store import new_run_record
+    from scrbench.benchmark.results.store import new_run_record
     from scrbench.methods.base import jsonable
 
     method, model = planned.method, outcome.model
@@ -410,7 +410,7 @@ def _run_record(job: Job, planned: _Planned, outcome: _Outcome, started: float):
 def _record(job: Job, planned: _Planned, outcome: _Outcome, started: float) -> JobResult:
     """Record the attempt in one store transaction; the job's result (a store that refuses it: the
     failure, with the model's files kept)."""
-    from scrbench.benchmark.store import ResultStore, StoreError
+    from scrbench.benchmark.results.store import ResultStore, StoreError
 
     record = _run_record(job, planned, outcome, started)
     done = outcome.status == "done"
@@ -441,7 +441,7 @@ def _cache_lookup(store, job: Job, config_hash: str, fingerprint: str) -> tuple[
     (None, a note when an earlier done run of the job ran on other content)."""
     runs = store.done_runs(job.suite, job.method, config_hash, job.scene_name, job.seed)
     if job.cold:  # a run the cache served has a mapping time that depends on what ran before it
-        from scrbench.benchmark.provenance import cache_hits
+        from scrbench.benchmark.results.provenance import cache_hits
 
         shortened = [r for r in runs if cache_hits(_extra_of(r))]
         runs = [r for r in runs if not cache_hits(_extra_of(r))]

@@ -33,7 +33,7 @@ from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
 from matplotlib.ticker import FuncFormatter, LogLocator, NullFormatter
 
-from scrbench.benchmark.tables.reference import format_value
+from scrbench.benchmark.presentation.tables.reference import format_value
 from scrbench.errors import ScrbenchError
 from scrbench.files import save_figure
 from scrbench.names import file_name

@@ -21,7 +21,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 import pandas as pd
 
-from scrbench.benchmark.harness import run_harness, short_commit
+from scrbench.benchmark.execution.harness import run_harness, short_commit
 from scrbench.benchmark.scoring.bootstrap import ci_keys
 from scrbench.errors import ScrbenchError
 
@@ -97,7 +97,7 @@ def history_markdown(table: pd.DataFrame, figure: str) -> str:
     lines = [f"# scrbench history: {figure}", ""]
     if table.empty:
         return "\n".join(lines + ["No done runs with this figure.", ""])
-    from scrbench.benchmark.report.model import when
+    from scrbench.benchmark.presentation.report.model import when
 
     lines += [f"| finished | code | version | suite | method | scene | seed | {figure} | CI |",
               "|---|---|---|---|---|---|---:|---:|---:|"]
@@ -120,7 +120,7 @@ def history_figure(table: pd.DataFrame, figure: str) -> Figure:
     name the code (commit, or version) of each point. A log y axis when values span more than 20x."""
     from matplotlib.figure import Figure
 
-    from scrbench.benchmark import plots
+    from scrbench.benchmark.presentation import plots
 
     fig = Figure(figsize=(8.0, 4.2), layout="constrained")
     ax = fig.add_subplot()

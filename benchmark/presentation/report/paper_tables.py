@@ -10,12 +10,12 @@ from dataclasses import dataclass, field
 import numpy as np
 import pandas as pd
 
-from scrbench.benchmark.plots import format_mean_std, mean_std
-from scrbench.benchmark.provenance import describe_changes, profile_changes
-from scrbench.benchmark.report.model import ReportData
-from scrbench.benchmark.tables.build import REPORTED, WideTable, to_wide
-from scrbench.benchmark.tables.placement import block_style
-from scrbench.benchmark.tables.reference import AVERAGE, STYLE_METRICS, TableSpec, format_value
+from scrbench.benchmark.presentation.plots import format_mean_std, mean_std
+from scrbench.benchmark.presentation.report.model import ReportData
+from scrbench.benchmark.presentation.tables.build import REPORTED, WideTable, to_wide
+from scrbench.benchmark.presentation.tables.placement import block_style
+from scrbench.benchmark.presentation.tables.reference import AVERAGE, STYLE_METRICS, TableSpec, format_value
+from scrbench.benchmark.results.provenance import describe_changes, profile_changes
 
 #: The recall every table prints: shown first among a scene table's recalls.
 KEY_RECALL = "recall_5cm_5deg_pct"
@@ -137,7 +137,7 @@ def _measured_cell(cell: Cell, hit: tuple[str, str, str], block_scenes: dict, sp
 
 
 def runs_changes(runs: pd.DataFrame) -> str:
-    """What the runs behind a row set otherwise than their profile (``benchmark.provenance.profile_changes``):
+    """What the runs behind a row set otherwise than their profile (``benchmark.results.provenance.profile_changes``):
     ``not the profile's: epochs 40``; the distinct values joined where seeds or scenes differ."""
     merged: dict[str, list[str]] = {}
     for _, run in runs.iterrows():

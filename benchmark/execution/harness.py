@@ -1,6 +1,6 @@
 """Which code produced a run: the harness's version and, when scrbench runs from a git checkout, the
 commit and whether the package's source folders held uncommitted changes (which method parts made
-a run, its backbone, expander and solver, is ``benchmark.provenance``).
+a run, its backbone, expander and solver, is ``benchmark.results.provenance``).
 
 Why: a history of a figure (``scrbench history``) is only readable against the code that produced each
 point; the version number alone does not change between two commits. The runner stores

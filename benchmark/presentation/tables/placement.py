@@ -21,7 +21,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from scrbench.benchmark.tables.reference import PAPER_SCENES, STYLE_UNITS, Block
+from scrbench.benchmark.presentation.tables.reference import PAPER_SCENES, STYLE_UNITS, Block
 
 #: Datasets standing in for Cambridge Landmarks (outdoor) and for Indoor6 (indoor).
 OUTDOOR_DATASETS = frozenset({"cambridge", "kitti", "wayspots"})

@@ -4,7 +4,7 @@ Every executor calls the same ``run_job``; jobs write to the one store themselve
 busy timeout), so no executor needs to ship results back, and a job finished before a crash is kept.
 
 The default (``auto``) fits the machine: one single-threaded pool worker per CPU this process may use
-(affinity mask and cgroup quota, ``benchmark/cpus.py``); this process when that is one CPU, when the
+(affinity mask and cgroup quota, ``benchmark/execution/cpus.py``); this process when that is one CPU, when the
 jobs run on a GPU (workers would share it), or when a method was registered in this process only (a
 fresh worker process could not create it).
 """
@@ -16,10 +16,10 @@ from pathlib import Path
 from typing import Any
 
 from scrbench import defaults
-from scrbench.benchmark.cpus import usable_cpus
-from scrbench.benchmark.pool import LocalPool, lost_row
-from scrbench.benchmark.runner import Job, JobResult, not_run_row, run_job, stops_suite
-from scrbench.benchmark.signals import sigterm_raises
+from scrbench.benchmark.execution.cpus import usable_cpus
+from scrbench.benchmark.execution.pool import LocalPool, lost_row
+from scrbench.benchmark.execution.runner import Job, JobResult, not_run_row, run_job, stops_suite
+from scrbench.benchmark.execution.signals import sigterm_raises
 from scrbench.errors import ScrbenchError
 from scrbench.progress import progress_bar
 
@@ -52,7 +52,7 @@ def run_inprocess(jobs: Sequence[Job], desc: str = "suite") -> list[JobResult]:
 
 def run_pool(jobs: Sequence[Job], workers: int, desc: str = "suite", threads: int = POOL_THREADS,
              ) -> list[JobResult]:
-    """``workers`` worker processes of ``threads`` threads each (``benchmark/pool.py``); one bar for
+    """``workers`` worker processes of ``threads`` threads each (``benchmark/execution/pool.py``); one bar for
     the suite, its postfix the job and phase of every worker. Rows come back in the jobs' order."""
     with _bar(len(jobs), desc) as bar:
         doing: dict[int, str] = {}

@@ -92,7 +92,7 @@ def main(argv: list[str] | None = None) -> int:
     debug = "--debug" in argv
     quiet = os.environ.get(QUIET_ENV)  # --quiet sets it for this call (and its workers) only
     try:
-        # Not in standalone mode, click returns an `exit_with` code instead of raising it.
+        # Not in standalone mode, click returns the code of `exit_with` (commands/options.py) instead of raising it.
         status = cli.main(args=argv, prog_name="scrbench", standalone_mode=False)
     except ScrbenchError as exc:
         if debug:
@@ -130,11 +130,6 @@ def main(argv: list[str] | None = None) -> int:
         else:
             os.environ[QUIET_ENV] = quiet
     return status if isinstance(status, int) else 0
-
-
-def exit_with(code: int) -> None:
-    """Commands end with a status through this, so `main` returns it instead of click swallowing it."""
-    raise click.exceptions.Exit(code)
 
 
 if __name__ == "__main__":

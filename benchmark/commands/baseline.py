@@ -18,8 +18,7 @@ from pathlib import Path
 
 import click
 
-from scrbench.benchmark.cli import exit_with
-from scrbench.benchmark.commands.options import data_root_option, multi_option
+from scrbench.benchmark.commands.options import data_root_option, exit_with, multi_option
 
 DEFAULT_SUITE = "ci"
 #: The gate's confidence level: it judges about 40 figures at once, and at 0.95 two sets of random draws

@@ -11,8 +11,14 @@ from pathlib import Path
 import click
 
 from scrbench import defaults
-from scrbench.benchmark.cli import exit_with
-from scrbench.benchmark.commands.options import data_root_option, emit_json, json_option, quiet_option, store_option
+from scrbench.benchmark.commands.options import (
+    data_root_option,
+    emit_json,
+    exit_with,
+    json_option,
+    quiet_option,
+    store_option,
+)
 from scrbench.datasets.check import check_scene, format_summary
 from scrbench.errors import one_line
 

@@ -12,8 +12,7 @@ from pathlib import Path
 import click
 
 from scrbench import defaults
-from scrbench.benchmark.cli import exit_with
-from scrbench.benchmark.commands.options import bootstrap_options, existing_store, store_option
+from scrbench.benchmark.commands.options import bootstrap_options, existing_store, exit_with, store_option
 
 
 @click.command()

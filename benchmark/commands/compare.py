@@ -16,8 +16,7 @@ from pathlib import Path
 
 import click
 
-from scrbench.benchmark.cli import exit_with
-from scrbench.benchmark.commands.options import bootstrap_options, multi_option
+from scrbench.benchmark.commands.options import bootstrap_options, exit_with, multi_option
 
 
 @click.command()

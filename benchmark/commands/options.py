@@ -12,6 +12,11 @@ import click
 from scrbench import defaults
 
 
+def exit_with(code: int) -> None:
+    """Commands end with a status through this, so ``cli.main`` returns it instead of click swallowing it."""
+    raise click.exceptions.Exit(code)
+
+
 def store_option(help_text: str = "Results database") -> click.Option:
     return click.option("--store", type=click.Path(dir_okay=False, path_type=Path), default=None,
                         help=f"{help_text} (default: {defaults.store_help()}).")

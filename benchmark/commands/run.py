@@ -12,8 +12,14 @@ from pathlib import Path
 import click
 
 from scrbench import defaults
-from scrbench.benchmark.cli import exit_with
-from scrbench.benchmark.commands.options import data_root_option, multi_option, out_option, quiet_option, store_option
+from scrbench.benchmark.commands.options import (
+    data_root_option,
+    exit_with,
+    multi_option,
+    out_option,
+    quiet_option,
+    store_option,
+)
 
 
 def _options(f):

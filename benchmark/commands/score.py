@@ -20,6 +20,7 @@ from scrbench import defaults
 from scrbench.benchmark.commands.options import (
     data_root_option,
     emit_json,
+    exit_with,
     json_option,
     multi_option,
     store_option,
@@ -110,7 +111,6 @@ def score(scene_specs: tuple[str, ...], poses_paths: tuple[Path, ...], method_fr
           allow_empty: bool, with_dcre: bool, dcre_threshold: float, dcre_stride: int, as_json: bool) -> None:
     """Score and store poses estimated elsewhere (stored as imported runs: the tables show them only on
     request, as rows of their own). Exit status: the number of files that failed."""
-    from scrbench.benchmark.cli import exit_with
     from scrbench.benchmark.execution.scenes import locate_scene
     from scrbench.benchmark.results.external import (
         DcreOptions,

@@ -350,14 +350,16 @@ def _minus(a: float, b: float) -> float:
 
 
 class PairSamples:
-    """The suite's runs and the bootstrap samples of A - B per (pair, scene), each computed once (a pair
-    shared by several claims, or by several figures of one claim, is resampled once)."""
+    """The suite's runs and the bootstrap samples of A - B per (pair, scene, figure), each computed once
+    (a pair shared by several claims or table cells is resampled once), and only for the figures asked
+    for: a figure's samples are the same whether or not the others are computed beside it, and a
+    table's bold mark asks for one figure of most pairs."""
 
     def __init__(self, side, *, level: float, n_resamples: int, seed: int):
         self.side = side
         self.groups = side.groups()
         self.level, self.n_resamples, self.seed = level, int(n_resamples), int(seed)
-        self._query: dict[tuple[str, str, str], tuple[Any, bool]] = {}
+        self._query: dict[tuple[str, str, str, str], tuple[Any, bool]] = {}
         self._runfig: dict[tuple[str, str, str, str], np.ndarray] = {}
 
     def values(self, method: str, scene: str, figure: str) -> list[float]:
@@ -384,14 +386,15 @@ class PairSamples:
                 basis += f" ({ONE_SEED_NOTE})"
             return self._runfig[key], basis
         first, second = sorted((a, b))
-        key = (first, second, scene)
+        key = (first, second, scene, figure)
         if key not in self._query:
             ef, es = self.side.errors_of(self.groups[(first, scene)]), self.side.errors_of(self.groups[(second, scene)])
             if ef is None or es is None:
                 self._query[key] = (None, False)
             else:
                 self._query[key] = (query_difference(es, ef, level=self.level, n_resamples=self.n_resamples,
-                                                     seed=stream_seed(self.seed, first, second, scene)), True)
+                                                     seed=stream_seed(self.seed, first, second, scene),
+                                                     figures=[figure]), True)
         diff, ok = self._query[key]
         if not ok:
             return None

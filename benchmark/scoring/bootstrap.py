@@ -86,28 +86,64 @@ def _check_settings(level: float, n_resamples: int) -> None:
         raise ScrbenchError(f"at least {MIN_RESAMPLES} bootstrap resamples are needed, got {n_resamples}")
 
 
-def _ranks(x: np.ndarray, dtype: type) -> tuple[np.ndarray, np.ndarray]:
-    """(sorted values, rank of each value): the k-th smallest rank of a resample points at its k-th
-    smallest value, and small integer ranks partition several times faster than floats."""
+def _rank_order(x: np.ndarray, chunk: int) -> tuple[np.ndarray, np.ndarray]:
+    """(sorted values, the queries in rank order): rank ``p`` is query ``order[p]``. The order is
+    padded to a whole number of ``chunk``s with the index of the counts' zero column (``n``), so a
+    gather in rank order reshapes into chunks without a copy."""
     order = np.argsort(x, kind="stable")
-    ranks = np.empty(x.size, dtype=dtype)
-    ranks[order] = np.arange(x.size, dtype=dtype)
-    return x[order], ranks
+    padded = np.full(-(-x.size // chunk) * chunk, x.size, dtype=np.intp)
+    padded[: x.size] = order
+    return x[order], padded
+
+
+def _chunk(n: int) -> int:
+    """Ranks summed at once by the order statistic: about sqrt(n), so the coarse and the fine pass
+    cost about the same."""
+    return max(8, int(math.isqrt(max(n, 1))))
+
+
+def draw_counts(idx: np.ndarray, n: int) -> np.ndarray:
+    """``(rows, n + 1)``: how often each of ``n`` queries is drawn in each resample row of ``idx``
+    (rows of query indices), and a last column of zeros (what ``_rank_order``'s padding gathers).
+    A resample's figures depend on these counts alone, so one count matrix serves every run of a
+    paired bootstrap."""
+    rows = idx.shape[0]
+    flat = idx.astype(np.int64) + (np.arange(rows, dtype=np.int64) * (n + 1))[:, None]
+    counts = np.bincount(flat.ravel(), minlength=rows * (n + 1)).reshape(rows, n + 1)
+    return counts.astype(np.int32 if n > np.iinfo(np.int16).max else np.int16)
+
+
+def _kth_rank(counts: np.ndarray, order: np.ndarray, k: int, chunk: int) -> np.ndarray:
+    """Per row of ``counts``, the rank of its k-th smallest drawn value (0-based): the first rank at
+    which the drawn counts, summed in rank order, exceed ``k``. Found in two passes (the chunk
+    where the running sum crosses ``k``, then the rank inside it): the same order statistic as a
+    partition of the drawn ranks, without materialising or partitioning the draws."""
+    rows = counts.shape[0]
+    in_order = counts[:, order].reshape(rows, -1, chunk)  # (rows, chunks, chunk): counts in rank order
+    totals = np.cumsum(in_order.sum(axis=2, dtype=np.int32), axis=1)
+    j = np.argmax(totals > k, axis=1)  # the chunk holding the k-th smallest
+    row = np.arange(rows)
+    before = np.where(j > 0, totals[row, j - 1], 0)
+    inside = np.cumsum(in_order[row, j], axis=1, dtype=np.int32) + before[:, None]
+    return j * chunk + np.argmax(inside > k, axis=1)
 
 
 @dataclass(frozen=True)
 class RunErrors:
     """Per-query errors of one run, prepared for resampling (NaN counts as a failure, +inf).
 
-    ``codes`` pack, per query, whether it is localized and within each threshold into bytes (eight
-    flags a byte), so one gather of a byte array per eight flags serves all the recalls."""
+    A resample is evaluated from its draw counts (``draw_counts``): the upper medians are order
+    statistics found by summing the counts in rank order (``order_t``, ``order_r``), and the
+    localized share and each recall are the counts times the run's 0/1 flags (``flags``: queries x
+    (localized, thresholds...)), one matrix product for all of them. Both are exact (integer counts)
+    and several times faster than gathering and partitioning each resample's errors."""
 
     sorted_t: np.ndarray
-    rank_t: np.ndarray
+    order_t: np.ndarray
     sorted_r: np.ndarray
-    rank_r: np.ndarray
-    codes: tuple[np.ndarray, ...]
-    n_flags: int
+    order_r: np.ndarray
+    flags: np.ndarray
+    chunk: int
 
     @classmethod
     def of(cls, t_err_m: np.ndarray, r_err_deg: np.ndarray, thresholds: Sequence[Threshold]) -> RunErrors:
@@ -118,35 +154,46 @@ class RunErrors:
         t = np.where(np.isnan(t), np.inf, t)
         r = np.where(np.isnan(r), np.inf, r)
         flags = [np.isfinite(t) & np.isfinite(r)] + [(t < th.t_m) & (r < th.r_deg) for th in thresholds]
-        codes = []
-        for lo in range(0, len(flags), 8):
-            byte = np.zeros(t.size, dtype=np.uint8)
-            for bit, flag in enumerate(flags[lo:lo + 8]):
-                byte |= flag.astype(np.uint8) << np.uint8(bit)
-            codes.append(byte)
-        dtype = _index_dtype(t.size)
-        return cls(*_ranks(t, dtype), *_ranks(r, dtype), tuple(codes), len(flags))
+        # one zero row for the counts' padding column, so counts @ flags needs no slicing
+        matrix = np.zeros((t.size + 1, len(flags)), dtype=np.float32)
+        matrix[: t.size] = np.stack(flags, axis=1)
+        chunk = _chunk(t.size)
+        return cls(*_rank_order(t, chunk), *_rank_order(r, chunk), matrix, chunk)
 
     def __len__(self) -> int:
         return self.sorted_t.size
 
-    def figures(self, idx: np.ndarray) -> np.ndarray:
+    @property
+    def n_figures(self) -> int:
+        return 2 + self.flags.shape[1]
+
+    def figures(self, idx: np.ndarray, columns: Sequence[int] | None = None) -> np.ndarray:
         """``(resamples, figures)`` of the resamples ``idx`` (rows of query indices), in
-        ``accuracy_figures`` order, by the scorer's definitions."""
+        ``accuracy_figures`` order (``columns``: only those), by the scorer's definitions."""
+        return self.figures_of_counts(draw_counts(idx, len(self)), columns)
+
+    def figures_of_counts(self, counts: np.ndarray, columns: Sequence[int] | None = None,
+                          real_counts: np.ndarray | None = None) -> np.ndarray:
+        """``figures`` of resamples given by their draw counts (``draw_counts``; ``real_counts``: the
+        same as float32, made once where several runs share the counts)."""
         n = len(self)
-        k = n // 2
-        out = np.empty((idx.shape[0], 2 + self.n_flags))
-        # upper median of each resampled row: its k-th smallest value, as metrics.upper_median
-        out[:, 0] = 100.0 * self.sorted_t[np.partition(self.rank_t[idx], k, axis=1)[:, k]]
-        out[:, 1] = self.sorted_r[np.partition(self.rank_r[idx], k, axis=1)[:, k]]
-        # localized share and recalls: the resampled queries within (strict <), as a percentage
-        col = 2
-        for byte in self.codes:
-            drawn = byte[idx]
-            for bit in range(min(8, self.n_flags - (col - 2))):
-                out[:, col] = np.count_nonzero(drawn & np.uint8(1 << bit), axis=1)
-                col += 1
-        out[:, 2:] *= 100.0 / n
+        wanted = list(range(self.n_figures)) if columns is None else list(columns)
+        out = np.empty((counts.shape[0], len(wanted)))
+        shares = [(i, c - 2) for i, c in enumerate(wanted) if c >= 2]
+        for i, column in enumerate(wanted):
+            # upper median of each resample: its (n // 2)-th smallest value, as metrics.upper_median
+            if column == 0:
+                out[:, i] = 100.0 * self.sorted_t[_kth_rank(counts, self.order_t, n // 2, self.chunk)]
+            elif column == 1:
+                out[:, i] = self.sorted_r[_kth_rank(counts, self.order_r, n // 2, self.chunk)]
+        if shares:
+            # localized share and recalls: the resampled queries within (strict <), as a percentage
+            at, flag = zip(*shares)
+            if real_counts is None:
+                real_counts = counts.astype(np.float32)
+            # float32 sums of 0/1 products are exact integers up to 2**24 draws
+            out[:, list(at)] = real_counts @ self.flags[:, list(flag)]
+            out[:, list(at)] *= 100.0 / n
         return out
 
 
@@ -278,9 +325,10 @@ def t_quantile(q: float, df: int) -> float:
 
 
 def _side_samples(runs: Sequence[RunErrors], query_samples: np.ndarray, rng: np.random.Generator,
-                  level: float) -> np.ndarray:
+                  level: float, columns: Sequence[int] | None = None) -> np.ndarray:
     """``(resamples, figures)`` of a side's mean over seeds, from each seed's figures under the query
-    resamples (``query_samples``: ``(resamples, seeds, figures)``) and a resample of the seeds.
+    resamples (``query_samples``: ``(resamples, seeds, figures)``, the figures ``columns`` of
+``accuracy_figures``: None, all) and a resample of the seeds.
 
     Resampling seeds and queries both would count twice the query noise that makes one seed's figure
     differ from another's (it is in the query resamples and in the observed spread of the seeds). So,
@@ -292,11 +340,19 @@ def _side_samples(runs: Sequence[RunErrors], query_samples: np.ndarray, rng: np.
     (x2.2 for 3 seeds at 95 %, x1.4 for 5), which brings the interval's coverage back to its level.
     """
     b, n_seeds, _ = query_samples.shape
+    if n_seeds == 1:
+        with np.errstate(invalid="ignore"):
+            return query_samples.mean(axis=1)
+    observed = np.stack([run.figures(np.arange(len(run))[None])[0] for run in runs])  # the runs as they are
+    if columns is not None:
+        # the seed part's matrix product at the width of every figure, the figures not asked for
+        # standing still (their observed values): BLAS sums a column in an order that depends on the
+        # matrix's shape, and one figure must come out bit for bit as it does among all of them
+        full = np.broadcast_to(observed[None], (b, *observed.shape)).copy()
+        full[:, :, list(columns)] = query_samples
+        return _side_samples(runs, full, rng, level)[:, list(columns)]
     with np.errstate(invalid="ignore"):
         query_part = query_samples.mean(axis=1)
-    if n_seeds == 1:
-        return query_part
-    observed = np.stack([run.figures(np.arange(len(run))[None])[0] for run in runs])  # the runs as they are
     finite = np.isfinite(observed).all(axis=0) & np.isfinite(query_samples).all(axis=(0, 1))
     dev = np.where(finite, observed - observed.mean(axis=0), 0.0)  # (seeds, figures)
     spread = dev.var(axis=0, ddof=1)
@@ -324,13 +380,16 @@ def _feasible(names: Sequence[str]) -> tuple[np.ndarray, np.ndarray]:
 def difference_samples(base: Sequence[tuple[np.ndarray, np.ndarray]], new: Sequence[tuple[np.ndarray, np.ndarray]],
                        thresholds: Iterable[Threshold | str] | None = None, *, paired: bool = True,
                        level: float = DEFAULT_LEVEL, n_resamples: int = DEFAULT_RESAMPLES,
-                       seed: SeedLike = DEFAULT_SEED) -> tuple[list[str], np.ndarray]:
-    """Bootstrap distribution of NEW - BASE for each accuracy figure; a side's figure is the mean over
-    its seeds (one ``(t_err_m, r_err_deg)`` pair per seed).
+                       seed: SeedLike = DEFAULT_SEED, figures: Sequence[str] | None = None
+                       ) -> tuple[list[str], np.ndarray]:
+    """Bootstrap distribution of NEW - BASE for each accuracy figure (``figures``: only these, in
+    ``accuracy_figures`` order; a figure's samples do not depend on which others are computed, so
+    asking for one gives that column of all of them); a side's figure is the mean over its seeds (one
+    ``(t_err_m, r_err_deg)`` pair per seed).
 
     ``paired``: every run holds the same queries in the same order, and each resample draws one set
-    of query indices for all runs of both sides. Otherwise each run's queries are resampled on their
-    own. Seeds are resampled on each side independently (seed ``i`` of BASE has nothing to do with
+    of query indices for all runs of both sides (its draw counts are made once, for every run).
+    Otherwise each run's queries are resampled on their own. Seeds are resampled on each side independently (seed ``i`` of BASE has nothing to do with
     seed ``i`` of NEW; see ``_side_samples``). Where both sides' figure is infinite in a resample (a
     median of mostly failed queries on both) the difference is 0. ``level`` is the one the interval
     will be read at (it sets the small-sample widening of the seed part).
@@ -340,6 +399,13 @@ def difference_samples(base: Sequence[tuple[np.ndarray, np.ndarray]], new: Seque
         raise ScrbenchError("a bootstrap difference needs at least one run on each side")
     chosen = _resolve_thresholds(thresholds)
     names = accuracy_figures(chosen)
+    columns = None
+    if figures is not None:
+        unknown = sorted(set(figures) - set(names))
+        if unknown:
+            raise ScrbenchError(f"unknown bootstrap figure(s) {', '.join(unknown)}; known: {', '.join(names)}")
+        columns = [i for i, name in enumerate(names) if name in set(figures)]
+        names = [names[i] for i in columns]
     runs_b = [RunErrors.of(t, r, chosen) for t, r in base]
     runs_n = [RunErrors.of(t, r, chosen) for t, r in new]
     sizes = {len(x) for x in runs_b + runs_n}
@@ -352,15 +418,16 @@ def difference_samples(base: Sequence[tuple[np.ndarray, np.ndarray]], new: Seque
     parts_b, parts_n = [], []
     for size in _blocks(int(n_resamples), largest):
         if paired:
-            shared = _resample(rng, largest, size)
-            parts_b.append(np.stack([run.figures(shared) for run in runs_b], axis=1))
-            parts_n.append(np.stack([run.figures(shared) for run in runs_n], axis=1))
+            counts = draw_counts(_resample(rng, largest, size), largest)
+            real = counts.astype(np.float32)
+            parts_b.append(np.stack([run.figures_of_counts(counts, columns, real) for run in runs_b], axis=1))
+            parts_n.append(np.stack([run.figures_of_counts(counts, columns, real) for run in runs_n], axis=1))
         else:
-            parts_b.append(np.stack([run.figures(_resample(rng, len(run), size)) for run in runs_b], axis=1))
-            parts_n.append(np.stack([run.figures(_resample(rng, len(run), size)) for run in runs_n], axis=1))
+            parts_b.append(np.stack([run.figures(_resample(rng, len(run), size), columns) for run in runs_b], axis=1))
+            parts_n.append(np.stack([run.figures(_resample(rng, len(run), size), columns) for run in runs_n], axis=1))
     bounds = _feasible(names)
-    side_b = np.clip(_side_samples(runs_b, np.concatenate(parts_b), rng, level), *bounds)
-    side_n = np.clip(_side_samples(runs_n, np.concatenate(parts_n), rng, level), *bounds)
+    side_b = np.clip(_side_samples(runs_b, np.concatenate(parts_b), rng, level, columns), *bounds)
+    side_n = np.clip(_side_samples(runs_n, np.concatenate(parts_n), rng, level, columns), *bounds)
     with np.errstate(invalid="ignore"):
         delta = side_n - side_b
     return names, np.where(np.isnan(delta), 0.0, delta)
@@ -436,16 +503,18 @@ class RunDifference:
 
 def query_difference(base: Sequence[pd.DataFrame], new: Sequence[pd.DataFrame], *, level: float = DEFAULT_LEVEL,
                      n_resamples: int = DEFAULT_RESAMPLES, seed: SeedLike = DEFAULT_SEED,
-                     same_scene: bool = True) -> RunDifference:
+                     same_scene: bool = True, figures: Sequence[str] | None = None) -> RunDifference:
     """``difference_samples`` of stored runs, one per-query table (``frame_id``, ``t_err_m``,
     ``r_err_deg``, sorted by frame) per seed. Paired when every run holds the same frames of the same
     scene (``same_scene``: False when two runs of different scenes are compared); otherwise each run's
-    queries are resampled on their own and the basis says so."""
+    queries are resampled on their own and the basis says so. ``figures``: only these (as
+    ``difference_samples``)."""
     frames = {tuple(q["frame_id"]) for q in [*base, *new]}
     paired = same_scene and len(frames) == 1
     names, samples = difference_samples([(q["t_err_m"].to_numpy(), q["r_err_deg"].to_numpy()) for q in base],
                                         [(q["t_err_m"].to_numpy(), q["r_err_deg"].to_numpy()) for q in new],
-                                        paired=paired, level=level, n_resamples=n_resamples, seed=seed)
+                                        paired=paired, level=level, n_resamples=n_resamples, seed=seed,
+                                        figures=figures)
     sizes = sorted({len(q) for q in [*base, *new]})
     queries = f"{sizes[0]} queries" if len(sizes) == 1 else f"{sizes[0]}-{sizes[-1]} queries"
     kind = "paired bootstrap" if paired else "unpaired bootstrap (the runs' queries differ)"

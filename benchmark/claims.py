@@ -592,12 +592,16 @@ def escape_md(text: object) -> str:
 
 
 def judge_claims(claims: Sequence[Claim], side, *, level: float = DEFAULT_LEVEL,
-                 n_resamples: int = DEFAULT_RESAMPLES, seed: int = DEFAULT_SEED) -> ClaimResults:
+                 n_resamples: int = DEFAULT_RESAMPLES, seed: int = DEFAULT_SEED,
+                 samples: PairSamples | None = None) -> ClaimResults:
     """Judge ``claims`` on one side's runs (``compare.Side``: one suite's latest done runs and their
-    per-query errors)."""
+    per-query errors). ``samples``: the bootstrap samples already drawn on these runs with these
+    settings (the tables' marks, ``Separation.pair_samples``), so a pair is resampled once for both."""
     if not (0.0 < level < 1.0):
         raise ScrbenchError(f"--confidence must lie strictly between 0 and 1, got {level}")
-    data = PairSamples(side, level=level, n_resamples=n_resamples, seed=seed)
+    data = samples
+    if data is None or (data.level, data.n_resamples, data.seed) != (level, int(n_resamples), int(seed)):
+        data = PairSamples(side, level=level, n_resamples=n_resamples, seed=seed)
     rows: list[dict[str, Any]] = []
     for claim in claims:
         rows.extend(judge_claim(claim, data))
@@ -618,7 +622,8 @@ class Separation:
         self.settings = dict(level=level, n_resamples=n_resamples, seed=seed)
         self._data: dict[str, PairSamples] = {}
 
-    def _samples(self, source: str) -> PairSamples:
+    def pair_samples(self, source: str) -> PairSamples:
+        """The samples of ``source``'s runs (``measured``, ``imported``), drawn on first use."""
         if source not in self._data:
             from scrbench.benchmark.compare import Side, query_errors
 
@@ -631,7 +636,7 @@ class Separation:
     def __call__(self, source: str, a: str, b: str, scenes: Sequence[str], figure: str) -> bool:
         """True when A beats B on ``figure`` over ``scenes`` (their mean) with the interval clear of 0."""
         claim = Claim(id=f"{a}>{b}", kind="better", figure=figure, a=a, b=b)
-        judged = _judge_pair(claim, a, b, list(scenes), self._samples(source))
+        judged = _judge_pair(claim, a, b, list(scenes), self.pair_samples(source))
         return not isinstance(judged, str) and judged.verdict == "holds"
 
 

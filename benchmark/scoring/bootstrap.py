@@ -103,28 +103,28 @@ def _chunk(n: int) -> int:
 
 
 def draw_counts(idx: np.ndarray, n: int) -> np.ndarray:
-    """``(rows, n + 1)``: how often each of ``n`` queries is drawn in each resample row of ``idx``
-    (rows of query indices), and a last column of zeros (what ``_rank_order``'s padding gathers).
-    A resample's figures depend on these counts alone, so one count matrix serves every run of a
-    paired bootstrap."""
+    """``(n + 1, resamples)``: how often each of ``n`` queries is drawn in each resample (row) of
+    ``idx`` (rows of query indices), and a last row of zeros (what ``_rank_order``'s padding
+    gathers). A resample's figures depend on these counts alone, so one count matrix serves every
+    run of a paired bootstrap. Queries are rows so that a gather in rank order copies whole rows."""
     rows = idx.shape[0]
-    flat = idx.astype(np.int64) + (np.arange(rows, dtype=np.int64) * (n + 1))[:, None]
-    counts = np.bincount(flat.ravel(), minlength=rows * (n + 1)).reshape(rows, n + 1)
+    flat = idx.astype(np.int64) * rows + np.arange(rows, dtype=np.int64)[:, None]
+    counts = np.bincount(flat.ravel(), minlength=rows * (n + 1)).reshape(n + 1, rows)
     return counts.astype(np.int32 if n > np.iinfo(np.int16).max else np.int16)
 
 
 def _kth_rank(counts: np.ndarray, order: np.ndarray, k: int, chunk: int) -> np.ndarray:
-    """Per row of ``counts``, the rank of its k-th smallest drawn value (0-based): the first rank at
-    which the drawn counts, summed in rank order, exceed ``k``. Found in two passes (the chunk
-    where the running sum crosses ``k``, then the rank inside it): the same order statistic as a
-    partition of the drawn ranks, without materialising or partitioning the draws."""
-    rows = counts.shape[0]
-    in_order = counts[:, order].reshape(rows, -1, chunk)  # (rows, chunks, chunk): counts in rank order
-    totals = np.cumsum(in_order.sum(axis=2, dtype=np.int32), axis=1)
-    j = np.argmax(totals > k, axis=1)  # the chunk holding the k-th smallest
-    row = np.arange(rows)
-    before = np.where(j > 0, totals[row, j - 1], 0)
-    inside = np.cumsum(in_order[row, j], axis=1, dtype=np.int32) + before[:, None]
+    """Per resample (column of ``counts``), the rank of its k-th smallest drawn value (0-based): the
+    first rank at which the drawn counts, summed in rank order, exceed ``k``. Found in two passes
+    (the chunk where the running sum crosses ``k``, then the rank inside it): the same order
+    statistic as a partition of the drawn ranks, without materialising or partitioning the draws."""
+    resamples = counts.shape[1]
+    in_order = counts[order].reshape(-1, chunk, resamples)  # (chunks, chunk, resamples), in rank order
+    totals = np.cumsum(in_order.sum(axis=1, dtype=np.int32), axis=0)
+    j = np.argmax(totals > k, axis=0)  # per resample, the chunk holding the k-th smallest
+    col = np.arange(resamples)
+    before = np.where(j > 0, totals[j - 1, col], 0)
+    inside = np.cumsum(in_order[j, :, col], axis=1, dtype=np.int32) + before[:, None]  # (resamples, chunk)
     return j * chunk + np.argmax(inside > k, axis=1)
 
 
@@ -154,7 +154,7 @@ class RunErrors:
         t = np.where(np.isnan(t), np.inf, t)
         r = np.where(np.isnan(r), np.inf, r)
         flags = [np.isfinite(t) & np.isfinite(r)] + [(t < th.t_m) & (r < th.r_deg) for th in thresholds]
-        # one zero row for the counts' padding column, so counts @ flags needs no slicing
+        # one zero row for the counts' padding row, so flags.T @ counts needs no slicing
         matrix = np.zeros((t.size + 1, len(flags)), dtype=np.float32)
         matrix[: t.size] = np.stack(flags, axis=1)
         chunk = _chunk(t.size)
@@ -178,7 +178,7 @@ class RunErrors:
         same as float32, made once where several runs share the counts)."""
         n = len(self)
         wanted = list(range(self.n_figures)) if columns is None else list(columns)
-        out = np.empty((counts.shape[0], len(wanted)))
+        out = np.empty((counts.shape[1], len(wanted)))
         shares = [(i, c - 2) for i, c in enumerate(wanted) if c >= 2]
         for i, column in enumerate(wanted):
             # upper median of each resample: its (n // 2)-th smallest value, as metrics.upper_median
@@ -192,7 +192,7 @@ class RunErrors:
             if real_counts is None:
                 real_counts = counts.astype(np.float32)
             # float32 sums of 0/1 products are exact integers up to 2**24 draws
-            out[:, list(at)] = real_counts @ self.flags[:, list(flag)]
+            out[:, list(at)] = (self.flags[:, list(flag)].T @ real_counts).T
             out[:, list(at)] *= 100.0 / n
         return out
 
@@ -509,8 +509,10 @@ def query_difference(base: Sequence[pd.DataFrame], new: Sequence[pd.DataFrame], 
     scene (``same_scene``: False when two runs of different scenes are compared); otherwise each run's
     queries are resampled on their own and the basis says so. ``figures``: only these (as
     ``difference_samples``)."""
-    frames = {tuple(q["frame_id"]) for q in [*base, *new]}
-    paired = same_scene and len(frames) == 1
+    tables = [*base, *new]
+    frames = [q["frame_id"].to_numpy(dtype=object) for q in tables]  # compared as arrays, not per element in Python
+    paired = same_scene and bool(tables) and all(len(f) == len(frames[0]) and bool((f == frames[0]).all())
+                                                 for f in frames[1:])
     names, samples = difference_samples([(q["t_err_m"].to_numpy(), q["r_err_deg"].to_numpy()) for q in base],
                                         [(q["t_err_m"].to_numpy(), q["r_err_deg"].to_numpy()) for q in new],
                                         paired=paired, level=level, n_resamples=n_resamples, seed=seed,

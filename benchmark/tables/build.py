@@ -400,6 +400,7 @@ def build_table(
     imported: bool = False,
     figures: Sequence[str] = (),
     cached_times: bool = True,
+    separation: Callable[..., bool] | None = None,
 ) -> pd.DataFrame:
     """The long table (see the module docstring): reported rows from results/reference (unless
     ``include_reference`` is False), then measured rows from ``store`` (a ``ResultStore``; None for
@@ -407,7 +408,9 @@ def build_table(
     poses imported with ``scrbench score`` as rows of their own. ``figures`` (``OPTIONAL_FIGURES``:
     ``dcre``) adds those figures to the recall cells of the runs that have them. A mapping time the
     suite's cache shortened is marked ``CACHED_TIME_MARK``; with ``cached_times`` False it is left
-    out ("-")."""
+    out ("-"). ``separation``: the ``table_separation`` of the same store, suites and ``imported``,
+    shared by the tables of one suite so that each pair of rows is resampled once for all of them
+    (None: one of this table's own)."""
     unknown = sorted(set(figures) - set(OPTIONAL_FIGURES))
     if unknown:
         raise ScrbenchError(f"unknown table figure(s) {', '.join(unknown)}; known: {', '.join(OPTIONAL_FIGURES)}")
@@ -423,11 +426,18 @@ def build_table(
     df = pd.concat(parts, ignore_index=True) if len(parts) > 1 else parts[0].reset_index(drop=True)
     separated = None
     if store is not None and (df["source"] != REPORTED).any():
-        from scrbench.benchmark.claims import Separation
-
-        separated = Separation(store, table_runs(store, suites, imported))
+        separated = separation or table_separation(store, suites, imported)
     df["mark"] = compute_marks(df, spec, separated)
     return df[LONG_COLUMNS]
+
+
+def table_separation(store, suites: Sequence[str] | None, imported: bool = False):
+    """What decides the measured marks of the tables of ``suites`` (``claims.Separation`` over their
+    ``table_runs``): its bootstrap samples are drawn on first use and kept, so one per suite serves
+    every table of it (and its claims table, ``Separation.pair_samples``)."""
+    from scrbench.benchmark.claims import Separation
+
+    return Separation(store, table_runs(store, suites, imported))
 
 
 def _number(value, digits: int = 3) -> str:
@@ -656,4 +666,4 @@ def _to_wide_by_scene(df: pd.DataFrame, spec: TableSpec, spread: bool) -> WideTa
 
 
 __all__ = ["CellOrigin", "RowInfo", "WideTable", "block_title", "build_table", "cell_text", "compute_marks",
-           "long_to_csv_frame", "measured_rows", "table_runs", "to_wide"]
+           "long_to_csv_frame", "measured_rows", "table_runs", "table_separation", "to_wide"]

@@ -14,7 +14,15 @@ from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from scrbench.benchmark.tables.build import IMPORTED_FAMILY, build_table, long_to_csv_frame, measured_rows, to_wide
+from scrbench.benchmark.tables.build import (
+    IMPORTED_FAMILY,
+    MEASURED,
+    build_table,
+    long_to_csv_frame,
+    measured_rows,
+    table_separation,
+    to_wide,
+)
 from scrbench.benchmark.tables.latex import table_label, to_latex
 from scrbench.benchmark.tables.reference import TABLES, table_name
 from scrbench.errors import ScrbenchError
@@ -38,6 +46,7 @@ def write_tables(
     measured_only_tables: bool = False,
     cached_times: bool = True,
     figures: Sequence[str] = (),
+    separation=None,
 ) -> list[Path]:
     """Write ``<table>.csv`` (long, numbers as printed), ``<table>_wide.csv`` (as printed) and
     ``<table>.tex`` for each table; returns the paths written. ``measured_only_tables`` skips the
@@ -45,7 +54,8 @@ def write_tables(
     forms (the long CSV always has the spread columns), into files of their own (``<table>_spread*``).
     Each file is written atomically: a full disk leaves the previous file (or none), never an empty or
     truncated table. LaTeX labels name the suite (``tab:<suite>-<table>``): the one shown name of
-    ``suites``, ``reported`` without a store."""
+    ``suites``, ``reported`` without a store. ``separation``: the suite's ``table_separation`` (made
+    here when None), one for all its tables."""
     from scrbench.benchmark.suites import shown_suite_name
 
     out = Path(out_dir)
@@ -54,10 +64,12 @@ def write_tables(
     suite = REPORTED_FOLDER if store is None else (next(iter(shown)) if len(shown) == 1 else None)
     variant = "spread" if spread else ""
     stem = "_spread" if spread else ""
+    if store is not None and separation is None:
+        separation = table_separation(store, suites, imported)
     for name in [table_name(t) for t in (tables or list(TABLES))]:
         df = build_table(name, store, suites=suites, include_reference=include_reference,
                          reference_dir=reference_dir, imported=imported, figures=figures,
-                         cached_times=cached_times)
+                         cached_times=cached_times, separation=separation)
         if df.empty or (measured_only_tables and measured_rows(df).empty):
             continue
         ensure_folder(out, "tables folder")
@@ -129,15 +141,18 @@ def write_store_tables(
     results = []
     for key, members in by_name.items():
         folder = path_under(out, key)  # a suite named ../x or /tmp/x gets a folder of its own, inside
+        separation = table_separation(store, members, imported)
         written = write_tables(folder, store, tables=tables, suites=members, include_reference=include_reference,
                                reference_dir=reference_dir, imported=imported, spread=spread,
-                               measured_only_tables=True, figures=figures, cached_times=cached_times)
+                               measured_only_tables=True, figures=figures, cached_times=cached_times,
+                               separation=separation)
         left_out = 0
         if not imported:
             runs = store.latest_runs(scored=True, suite=members, family=IMPORTED_FAMILY)
             left_out = len(runs)
         if tables is None or "claims" in tables:
-            written += write_claims_table(folder, store, members, label=table_label(CLAIMS_TABLE, key))
+            written += write_claims_table(folder, store, members, label=table_label(CLAIMS_TABLE, key),
+                                          separation=separation)
         results.append(SuiteTables(key, folder, written, left_out))
     return results
 
@@ -146,11 +161,13 @@ def write_store_tables(
 CLAIMS_TABLE = "claims"
 
 
-def write_claims_table(folder: Path | str, store, suites: Sequence[str], label: str = "tab:claims") -> list[Path]:
+def write_claims_table(folder: Path | str, store, suites: Sequence[str], label: str = "tab:claims",
+                       separation=None) -> list[Path]:
     """``claims.csv`` (one line per claim and scope: the claim's words, methods, figure, values, A - B,
     its interval, the verdict and its basis) and ``claims.tex`` of the paper's claims judged on the
     measured runs of ``suites`` (docs/claims.md); nothing when no claim could be judged there (every
-    row ``not run``: the suite ran none of the methods the claims name)."""
+    row ``not run``: the suite ran none of the methods the claims name). ``separation``: the suite's
+    ``table_separation``; where its measured runs are the claims' runs, its samples serve both."""
     from scrbench.benchmark.claims import judge_claims, load_claims
     from scrbench.benchmark.compare import Side, query_errors
     from scrbench.benchmark.tables.latex import claims_to_latex
@@ -159,8 +176,14 @@ def write_claims_table(folder: Path | str, store, suites: Sequence[str], label: 
     runs = runs[runs["family"] != IMPORTED_FAMILY].reset_index(drop=True)
     if runs.empty:
         return []
-    side = Side(f"{store.path} suite {', '.join(suites)}", runs, {}, query_errors(store, runs))
-    table = judge_claims(load_claims(), side).table()
+    samples = None
+    if separation is not None:
+        measured = separation.runs[separation.runs["source"] == MEASURED]
+        if "run_id" in measured and set(measured["run_id"]) == set(runs["run_id"]):
+            samples = separation.pair_samples(MEASURED)  # the marks' draws: each pair resampled once for both
+    errors = samples.side.errors if samples is not None else query_errors(store, runs)
+    side = Side(f"{store.path} suite {', '.join(suites)}", runs, {}, errors)
+    table = judge_claims(load_claims(), side, samples=samples).table()
     if (table["verdict"] == "not run").all():
         return []
     folder = Path(folder)

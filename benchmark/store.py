@@ -15,12 +15,32 @@ Tables (schema version ``SCHEMA_VERSION``, kept in ``meta``):
   index): a cached run belongs to the scene's content, not to its name. The fingerprint is ''
   for runs recorded before fingerprints were (schema version 1) and for runs without a scene.
 - ``queries``: per run and query: frame id, estimated and ground-truth camera-to-world poses
-  (16 float64 little-endian, NULL estimate = failed), translation/rotation error, inliers, seconds,
-  and the DCRE (mean and max dense correspondence reprojection error in px, ``scoring.dcre``;
-  NULL where it was not computed, +inf for a failed query; added by schema version 3).
+  (float64 little-endian, row-major: the top 3 rows, 12 numbers, where the last row is exactly
+  0 0 0 1, as for every rigid pose, else all 16; NULL estimate = failed; schema version 3 and
+  before always wrote 16, and those blobs read as they are), translation/rotation error, inliers,
+  seconds, and the DCRE (mean and max dense correspondence reprojection error in px,
+  ``scoring.dcre``; NULL where it was not computed, +inf for a failed query; added by schema
+  version 3). This table is the one copy of per-query results: every command that shows a
+  query's figure reads it here.
 - ``summaries``: per run, ``key -> value`` (``median_t_cm``, ``recall_5cm_5deg_pct``, ...). Key-value,
   not fixed columns, so a suite that registers a threshold, or ``scrbench bench`` storing its timing
   figures, needs no schema change.
+
+Indexes, for the lookups the commands make: runs by (suite, method, config_hash, scene, seed)
+(the runner's cache, ``--suite``), by (method, scene, seed) (``history``, ``--method``) and by
+(scene, seed) (``--scene``); a run's queries and summaries by their primary keys (run_id, idx) and
+(run_id, key). Settings (``PRAGMA``) of a writable connection: ``journal_mode = WAL`` (readers
+never wait for the writer), ``synchronous = NORMAL`` (WAL's safe setting: a power cut may lose
+the last commits, never corrupt the file), ``foreign_keys = ON`` (deleting a run deletes its
+queries and summaries), ``busy_timeout`` 60 s (writers queue). Size, measured on a synthetic store
+of 1,000 runs x 2,000 queries (docs/performance.md): about 290 bytes per query, 192 of them the
+two poses.
+
+Opening checks the file without writing to it: its header and length (a truncated file is
+corrupt), the schema version, and SQLite's ``quick_check``: of the whole file up to
+``FULL_CHECK_BYTES``, of the tables other than ``queries`` beyond (a full check reads every page:
+2 s for a 700 MB store, which would be most of ``scrbench runs``); a damaged page of
+``queries`` in a larger store is reported (``corrupt``, one line) by the read that meets it.
 
 Opening a file that is not a SQLite database, is corrupt, is some other program's database, or has
 a newer schema version raises ``StoreError`` naming the file, without writing to it. An older schema
@@ -57,7 +77,10 @@ from scrbench.benchmark.faults import fault_point
 from scrbench.benchmark.scoring.records import QueryResults
 from scrbench.errors import ScrbenchError
 
-SCHEMA_VERSION = 3
+SCHEMA_VERSION = 4
+#: Stores up to this size are checked whole (``PRAGMA quick_check``) on opening; larger ones have
+#: their small tables checked (see the module docstring).
+FULL_CHECK_BYTES = 64 * 2**20
 _SQLITE_MAGIC = b"SQLite format 3\x00"
 _BUSY_TIMEOUT_MS = 60_000
 #: Seconds to wait before each new attempt of a write that found the store locked past the busy
@@ -83,6 +106,8 @@ CREATE TABLE runs (
 CREATE UNIQUE INDEX runs_done_key ON runs (suite, method, config_hash, scene, scene_fingerprint, seed)
     WHERE status = 'done';
 CREATE INDEX runs_key ON runs (suite, method, config_hash, scene, seed);
+CREATE INDEX runs_method_scene ON runs (method, scene, seed);
+CREATE INDEX runs_scene ON runs (scene, seed);
 CREATE TABLE queries (
     run_id INTEGER NOT NULL REFERENCES runs (id) ON DELETE CASCADE,
     idx INTEGER NOT NULL, frame_id TEXT NOT NULL,
@@ -108,6 +133,10 @@ _MIGRATIONS: dict[int, tuple[str, ...]] = {
     # DCRE per query (NULL: not computed, as for every run stored before)
     2: ("ALTER TABLE queries ADD COLUMN dcre_mean_px REAL",
         "ALTER TABLE queries ADD COLUMN dcre_max_px REAL"),
+    # run lookups by method/scene; poses of rigid transforms as 12 numbers (older 16-number blobs
+    # stay as they are and read as before: nothing is rewritten)
+    3: ("CREATE INDEX IF NOT EXISTS runs_method_scene ON runs (method, scene, seed)",
+        "CREATE INDEX IF NOT EXISTS runs_scene ON runs (scene, seed)"),
 }
 #: The DCRE columns of ``queries`` (schema version 3; ``QueryResults.dcre_mean_px`` / ``dcre_max_px``).
 _DCRE_COLUMNS = ("dcre_mean_px", "dcre_max_px")
@@ -206,18 +235,36 @@ def new_run_record(*, extra: dict | None = None, **fields: Any) -> RunRecord:
                      **fields)
 
 
+_RIGID_ROW = np.array([0.0, 0.0, 0.0, 1.0])
+_POSE_BYTES = {12 * 8: 3, 16 * 8: 4}  # blob length -> rows stored
+
+
 def _pose_blobs(T: np.ndarray) -> list[bytes | None]:
-    """Each pose of an (N, 4, 4) stack as 16 little-endian float64 (None for a failed, non-finite one);
-    the finiteness test and the byte order done once for the stack, not per row."""
+    """Each pose of an (N, 4, 4) stack as little-endian float64 (None for a failed, non-finite one):
+    its top 3 rows where the last row is exactly 0 0 0 1 (bit for bit what it was, 96 bytes instead
+    of 128), else all 16 numbers; the tests and the byte order done once for the stack, not per row."""
     stack = np.ascontiguousarray(T, dtype="<f8")
     finite = np.isfinite(stack).all(axis=(1, 2)).tolist()
-    return [pose.tobytes() if ok else None for pose, ok in zip(stack, finite, strict=True)]
+    rigid = (stack[:, 3] == _RIGID_ROW).all(axis=1).tolist()
+    top = np.ascontiguousarray(stack[:, :3])
+    return [None if not ok else (short.tobytes() if r else pose.tobytes())
+            for pose, short, ok, r in zip(stack, top, finite, rigid, strict=True)]
 
 
 def _blob_pose(b: bytes | None) -> np.ndarray:
+    """A stored pose as 4x4 (NaN for a failed one, NULL); a blob of another length than 12 or 16
+    float64 raises ``ValueError`` (the store names itself in the caller's error)."""
     if b is None:
         return np.full((4, 4), np.nan)
-    return np.frombuffer(b, dtype="<f8").reshape(4, 4).copy()
+    rows = _POSE_BYTES.get(len(b))
+    if rows is None:
+        raise ValueError(f"a stored pose of {len(b)} bytes (12 or 16 float64 expected)")
+    if rows == 4:
+        return np.frombuffer(b, dtype="<f8").reshape(4, 4).copy()
+    pose = np.empty((4, 4))
+    pose[:3] = np.frombuffer(b, dtype="<f8").reshape(3, 4)
+    pose[3] = _RIGID_ROW
+    return pose
 
 
 def _finite_or_none(x: Any) -> float | None:
@@ -362,7 +409,8 @@ class ResultStore:
             raise StoreError(f"{self.path}: not a regular file (a pipe or device), not a results database")
         try:
             with open(self.path, "rb") as fh:
-                head = fh.read(len(_SQLITE_MAGIC))
+                header = fh.read(100)
+            head = header[: len(_SQLITE_MAGIC)]
         except OSError as exc:
             raise StoreError(f"{self.path}: cannot read the results database ({exc.strerror or exc})",
                              failure_cause(exc)) from None
@@ -370,6 +418,7 @@ class ResultStore:
             return  # an empty file is an empty database
         if head != _SQLITE_MAGIC:
             raise StoreError(f"{self.path}: not a SQLite database (not a scrbench results store)")
+        self._check_length(header)
         try:
             db = sqlite3.connect(_read_only_uri(self.path), uri=True, timeout=_BUSY_TIMEOUT_MS / 1000)
         except sqlite3.Error as exc:
@@ -389,15 +438,40 @@ class ResultStore:
                     f"{self.path}: results database has schema version {version}, newer than this "
                     f"scrbench's {SCHEMA_VERSION}; upgrade scrbench to read it"
                 )
-            ok = db.execute("PRAGMA quick_check(1)").fetchone()[0]
-            if ok != "ok":
-                raise StoreError(f"{self.path}: results database is corrupt ({ok})", "corrupt")
+            self._check_pages(db, tables)
         except sqlite3.Error as exc:
             raise self._error(exc, "cannot read results database") from None
         except ValueError:
             raise StoreError(f"{self.path}: results database has a malformed schema version") from None
         finally:
             db.close()
+
+    def _check_length(self, header: bytes) -> None:
+        """The file's length against the page count its header (its first 100 bytes) gives: a
+        truncated file is corrupt, whatever SQLite would make of it."""
+        if len(header) < 100:
+            return
+        page_size = int.from_bytes(header[16:18], "big")
+        page_size = 65536 if page_size == 1 else page_size
+        pages = int.from_bytes(header[28:32], "big")
+        size = self.path.stat().st_size
+        # the header's page count is valid when its change counters agree (every SQLite since 3.7.0)
+        if page_size and pages and header[24:28] == header[92:96] and size < pages * page_size:
+            raise StoreError(f"{self.path}: results database is corrupt (truncated: {size} bytes, its header "
+                             f"announces {pages} pages of {page_size})", "corrupt")
+
+    def _check_pages(self, db: sqlite3.Connection, tables: set[str]) -> None:
+        """SQLite's ``quick_check`` of the whole file up to ``FULL_CHECK_BYTES``, of every table but
+        ``queries`` beyond (a whole check reads every page; the module docstring says why)."""
+        size = self.path.stat().st_size
+        if size <= FULL_CHECK_BYTES or sqlite3.sqlite_version_info < (3, 33, 0):
+            checks = ["PRAGMA quick_check(1)"]
+        else:  # quick_check(TABLE): that table and its indexes (SQLite 3.33+)
+            checks = [f'PRAGMA quick_check("{name}")' for name in sorted(tables - {"queries"})]
+        for check in checks:
+            ok = db.execute(check).fetchone()[0]
+            if ok != "ok":
+                raise StoreError(f"{self.path}: results database is corrupt ({ok})", "corrupt")
 
     def _schema_version(self) -> int:
         """The schema version of an open store (0: no tables yet)."""
@@ -449,6 +523,17 @@ class ResultStore:
                 with suppress(sqlite3.Error):  # SQLite may have rolled back by itself (after SQLITE_FULL)
                     db.execute("ROLLBACK")
             raise
+
+    @contextmanager
+    def _reading(self, doing: str) -> Iterator[None]:
+        """A read that meets a damaged page (or a pose blob of the wrong length) raises one line
+        naming the store and the cause, instead of SQLite's exception."""
+        try:
+            yield
+        except sqlite3.Error as exc:
+            raise self._error(exc, doing) from None
+        except ValueError as exc:  # a pose blob of the wrong length
+            raise StoreError(f"{self.path}: results database is corrupt; {doing} ({exc})", "corrupt") from None
 
     def _write(self, doing: str, write: Callable[[], T]) -> T:
         """Run ``write`` (one transaction); retry it while the store is locked past the busy timeout,
@@ -654,13 +739,14 @@ class ResultStore:
         columns = ["frame_id", "est_c2w", "gt_c2w", "t_err_m", "r_err_deg", "inliers", "seconds"]
         # a version-2 store opened read-only (not migrated) has no DCRE columns: they read as NULL
         dcre = list(_DCRE_COLUMNS) if self._version >= 3 else [f"NULL AS {c}" for c in _DCRE_COLUMNS]
-        rows = self._conn.execute(
-            f"SELECT {', '.join(columns + dcre)} FROM queries WHERE run_id = ? ORDER BY idx",
-            (int(run_id),),
-        ).fetchall()
-        df = pd.DataFrame(rows, columns=columns + list(_DCRE_COLUMNS))
-        df["est_c2w"] = df["est_c2w"].map(_blob_pose)
-        df["gt_c2w"] = df["gt_c2w"].map(_blob_pose)
+        with self._reading(f"cannot read the queries of run {run_id}"):
+            rows = self._conn.execute(
+                f"SELECT {', '.join(columns + dcre)} FROM queries WHERE run_id = ? ORDER BY idx",
+                (int(run_id),),
+            ).fetchall()
+            df = pd.DataFrame(rows, columns=columns + list(_DCRE_COLUMNS))
+            df["est_c2w"] = df["est_c2w"].map(_blob_pose)
+            df["gt_c2w"] = df["gt_c2w"].map(_blob_pose)
         for col in ("t_err_m", "r_err_deg"):
             df[col] = df[col].astype(float).fillna(np.inf)
         for col in _DCRE_COLUMNS:
@@ -672,12 +758,20 @@ class ResultStore:
         failed, inliers, seconds), in the order recorded: what the report ranks queries by, read
         without decoding two 4x4 matrices per query."""
         columns = ["frame_id", "t_err_m", "r_err_deg", "inliers", "seconds"]
-        rows = self._conn.execute(f"SELECT {', '.join(columns)} FROM queries WHERE run_id = ? ORDER BY idx",
-                                  (int(run_id),)).fetchall()
-        df = pd.DataFrame(rows, columns=columns)
-        for col in ("t_err_m", "r_err_deg"):
-            df[col] = df[col].astype(float).fillna(np.inf)
-        return df
+        with self._reading(f"cannot read the queries of run {run_id}"):
+            rows = self._conn.execute(f"SELECT {', '.join(columns)} FROM queries WHERE run_id = ? ORDER BY idx",
+                                      (int(run_id),)).fetchall()
+        if not rows:
+            df = pd.DataFrame(rows, columns=columns)
+            return df.astype({"t_err_m": float, "r_err_deg": float})
+        # column arrays built directly (NULL reads as NaN), 5x faster than a frame of row tuples:
+        # the paired bootstrap reads every run of a 1,000-run store this way
+        frames, t, r, inliers, seconds = zip(*rows, strict=True)
+        t_m, r_deg = np.array(t, dtype=np.float64), np.array(r, dtype=np.float64)
+        return pd.DataFrame({"frame_id": list(frames), "t_err_m": np.where(np.isnan(t_m), np.inf, t_m),
+                             "r_err_deg": np.where(np.isnan(r_deg), np.inf, r_deg),
+                             "inliers": np.array(inliers, dtype=np.int64),
+                             "seconds": np.array(seconds, dtype=np.float64)})
 
     def error_range(self, run_ids: list[int]) -> tuple[float, float] | None:
         """(smallest, largest) finite translation error in metres over the queries of ``run_ids``

@@ -273,14 +273,13 @@ def _version_2_store(path) -> int:
     return int(run_id)
 
 
-def test_a_copy_of_a_version_2_store_migrates_to_3_and_keeps_everything(tmp_path):
+def test_a_copy_of_a_version_2_store_migrates_and_keeps_everything(tmp_path):
     import shutil
 
     original = tmp_path / "v2.sqlite"
     run_id = _version_2_store(original)
     copy = tmp_path / "copy.sqlite"
     shutil.copyfile(original, copy)
-    assert SCHEMA_VERSION == 3
     with ResultStore(copy) as store:
         q = store.queries(run_id)
         assert q["frame_id"].tolist() == ["seq-03-frame-000000", "seq-03-frame-000001"]
@@ -298,7 +297,7 @@ def test_a_copy_of_a_version_2_store_migrates_to_3_and_keeps_everything(tmp_path
         np.testing.assert_array_equal(back.dcre_mean_px, [np.inf, 1.5, 2.0, np.nan])
     raw = sqlite3.connect(copy)
     try:
-        assert raw.execute("SELECT value FROM meta WHERE key = 'schema_version'").fetchone()[0] == "3"
+        assert raw.execute("SELECT value FROM meta WHERE key = 'schema_version'").fetchone()[0] == str(SCHEMA_VERSION)
         assert {"dcre_mean_px", "dcre_max_px"} <= {r[1] for r in raw.execute("PRAGMA table_info(queries)")}
         assert raw.execute("PRAGMA integrity_check").fetchone()[0] == "ok"
     finally:
@@ -326,3 +325,176 @@ def test_dcre_arrays_come_in_pairs_and_with_the_query_count():
         type(res)(*args, dcre_mean_px=np.zeros(3))
     with pytest.raises(Exception, match="3 frame ids but 2 rows in dcre_max_px"):
         type(res)(*args, dcre_mean_px=np.zeros(3), dcre_max_px=np.zeros(2))
+
+
+# -- schema version 4: run indexes, 12-number poses, checks that do not read every page ---------------------
+
+#: Schema version 3 exactly as it was written (a copy: the migration test must not follow later edits).
+_VERSION_3_SCHEMA = _VERSION_2_SCHEMA.replace(
+    "t_err_m REAL, r_err_deg REAL, inliers INTEGER NOT NULL, seconds REAL NOT NULL,\n",
+    "t_err_m REAL, r_err_deg REAL, inliers INTEGER NOT NULL, seconds REAL NOT NULL,\n"
+    "    dcre_mean_px REAL, dcre_max_px REAL,\n").replace("('schema_version', '2')", "('schema_version', '3')")
+
+
+def _version_3_store(path) -> tuple[int, bytes]:
+    """A store exactly as schema version 3 wrote it: one done run of 2 queries, poses as 16 float64."""
+    assert "dcre_mean_px REAL" in _VERSION_3_SCHEMA
+    db = sqlite3.connect(path)
+    db.executescript(_VERSION_3_SCHEMA)
+    pose = np.eye(4)
+    pose[:3, 3] = [1.0 / 3.0, -2.5e-7, 1e5]
+    blob = pose.astype("<f8").tobytes()
+    with db:
+        run_id = db.execute(
+            "INSERT INTO runs (suite, method, family, config, config_hash, scene, dataset, seed, profile, "
+            "code_version, device, host, started_at, finished_at, status, scene_fingerprint) VALUES "
+            "('old', 'ace', 'ace', '{}', 'h3', 'chess', '7scenes', 0, 'cpu', '0.2.0', 'cpu', 'h', 1, 2, 'done', "
+            "'f00d')").lastrowid
+        db.execute("INSERT INTO queries VALUES (?, 0, 'f0', ?, ?, 0.01, 0.5, 10, 0.1, 1.5, 3.0)", (run_id, blob, blob))
+        db.execute("INSERT INTO queries VALUES (?, 1, 'f1', NULL, ?, NULL, NULL, 0, 0.1, NULL, NULL)", (run_id, blob))
+        db.execute("INSERT INTO summaries VALUES (?, 'n_queries', 2)", (run_id,))
+    db.execute("PRAGMA journal_mode = DELETE")
+    db.close()
+    return int(run_id), blob
+
+
+def test_a_copy_of_a_version_3_store_migrates_to_4_and_loses_nothing(tmp_path):
+    import shutil
+
+    original = tmp_path / "v3.sqlite"
+    run_id, blob = _version_3_store(original)
+    copy = tmp_path / "copy.sqlite"
+    shutil.copyfile(original, copy)
+    raw = sqlite3.connect(copy)
+    before = {t: raw.execute(f"SELECT * FROM {t} ORDER BY 1, 2").fetchall() for t in ("runs", "queries", "summaries")}
+    raw.close()
+    with ResultStore(copy) as store:
+        back = store.query_results(run_id)  # the 16-number blobs read as they were written
+        np.testing.assert_array_equal(back.gt_c2w[0], np.frombuffer(blob, "<f8").reshape(4, 4))
+        assert np.isnan(back.est_c2w[1]).all()
+        np.testing.assert_array_equal(back.dcre_mean_px, [1.5, np.nan])
+        assert store.has_done("old", "ace", "h3", "chess", 0, "f00d")
+        new = store.record(make_run(suite="new"), make_results(n=3, n_failed=1), {"n_queries": 3})
+    raw = sqlite3.connect(copy)
+    try:
+        assert raw.execute("SELECT value FROM meta WHERE key = 'schema_version'").fetchone()[0] == "4"
+        # every row of version 3 is there, byte for byte; the new run beside it
+        for table, rows in before.items():
+            key = "id" if table == "runs" else "run_id"
+            assert raw.execute(f"SELECT * FROM {table} WHERE {key} = ? ORDER BY 1, 2", (run_id,)).fetchall() == rows
+        indexes = {r[0] for r in raw.execute("SELECT name FROM sqlite_master WHERE type = 'index'")}
+        assert {"runs_method_scene", "runs_scene", "runs_key", "runs_done_key"} <= indexes
+        lengths = {r[0] for r in raw.execute("SELECT length(gt_c2w) FROM queries WHERE run_id = ?", (new,))}
+        assert lengths == {96}  # new rigid poses as 12 numbers
+        assert raw.execute("PRAGMA integrity_check").fetchone()[0] == "ok"
+    finally:
+        raw.close()
+    raw = sqlite3.connect(original)  # the original is untouched
+    try:
+        assert raw.execute("SELECT value FROM meta WHERE key = 'schema_version'").fetchone()[0] == "3"
+    finally:
+        raw.close()
+
+
+def test_rigid_poses_are_stored_as_12_numbers_bit_for_bit_and_others_as_16(tmp_path):
+    res = make_results(n=6, n_failed=1)
+    est = res.est_c2w.copy()
+    est[2, 3] = [1e-300, 0.0, 0.0, 1.0]  # not rigid: kept whole
+    est[3, 3] = [0.0, 0.0, 0.0, 1.0 + 2**-52]
+    res = type(res)(res.frame_ids, est, res.gt_c2w, res.inliers, res.seconds)
+    with ResultStore(tmp_path / "s.sqlite") as store:
+        run_id = store.record(make_run(), res, {"n_queries": 6})
+        back = store.query_results(run_id)
+        np.testing.assert_array_equal(back.est_c2w, est)
+        np.testing.assert_array_equal(back.gt_c2w, res.gt_c2w)
+        lengths = [r[0] for r in store._conn.execute(
+            "SELECT length(est_c2w) FROM queries WHERE run_id = ? ORDER BY idx", (run_id,))]
+        assert lengths == [None, 96, 128, 128, 96, 96]
+        # a blob of another length is a damaged store: one line naming it, not a reshape error
+        store._conn.execute("UPDATE queries SET gt_c2w = x'00' WHERE run_id = ? AND idx = 1", (run_id,))
+        with pytest.raises(StoreError, match=r"s\.sqlite: results database is corrupt; .*run .*1 bytes") as err:
+            store.queries(run_id)
+        assert err.value.cause == "corrupt"
+
+
+def test_history_and_scene_lookups_use_an_index(tmp_path):
+    with ResultStore(tmp_path / "s.sqlite") as store:
+        _record(store)
+        plans = {sql: " ".join(r[-1] for r in store._conn.execute("EXPLAIN QUERY PLAN " + sql, params))
+                 for sql, params in (("SELECT * FROM runs WHERE method = ? AND scene = ?", ("ace", "a")),
+                                     ("SELECT * FROM runs WHERE scene = ?", ("a",)),
+                                     ("SELECT * FROM runs WHERE suite = ?", ("demo",)),
+                                     ("SELECT t_err_m FROM queries WHERE run_id = ? ORDER BY idx", (1,)))}
+    assert all("USING" in plan and "SCAN" not in plan for plan in plans.values()), plans
+
+
+def _large_store(tmp_path, monkeypatch) -> tuple[object, int]:
+    """A store opened as a large one is (FULL_CHECK_BYTES made 0), with 30 runs, checkpointed."""
+    import scrbench.benchmark.store as store_module
+
+    path = tmp_path / "large.sqlite"
+    with ResultStore(path) as store:
+        ids = [_record(store, scene=f"s{i}") for i in range(30)]
+    db = sqlite3.connect(path)
+    db.execute("PRAGMA wal_checkpoint(TRUNCATE)")
+    db.close()
+    monkeypatch.setattr(store_module, "FULL_CHECK_BYTES", 0)
+    return path, ids[-1]
+
+
+def _page_of(path, table: str) -> int:
+    """The page number of a table's root page: where garbage damages that table."""
+    db = sqlite3.connect(path)
+    try:
+        return int(db.execute("SELECT rootpage FROM sqlite_master WHERE name = ?", (table,)).fetchone()[0])
+    finally:
+        db.close()
+
+
+def test_a_large_store_checks_its_small_tables_on_opening_and_queries_when_read(tmp_path, monkeypatch):
+    path, _ = _large_store(tmp_path, monkeypatch)
+    data = bytearray(path.read_bytes())
+    good = bytes(data)
+    page = 4096
+    root = _page_of(path, "runs")
+    data[(root - 1) * page + 8: root * page] = b"\xff" * (page - 8)  # the runs table damaged: refused on opening
+    path.write_bytes(bytes(data))
+    with pytest.raises(StoreError, match=r"large\.sqlite: .*corrupt") as err:
+        ResultStore(path)
+    assert err.value.cause == "corrupt" and path.read_bytes() == bytes(data)
+
+    # a damaged page of queries: opening is quick (not every page read), the read that meets it says so
+    data = bytearray(good)
+    db = sqlite3.connect(path)
+    db.close()
+    path.write_bytes(good)
+    db = sqlite3.connect(path)
+    pages = [r[0] for r in db.execute("SELECT pageno FROM dbstat WHERE name = 'queries' AND pagetype = 'leaf'")] \
+        if _has_dbstat(db) else []
+    db.close()
+    if not pages:
+        pytest.skip("this SQLite has no dbstat table to find a page of queries")
+    victim = pages[-1]
+    data[(victim - 1) * page: victim * page] = b"\xff" * page
+    path.write_bytes(bytes(data))
+    with ResultStore(path, readonly=True) as store:
+        assert len(store.runs()) == 30
+        with pytest.raises(StoreError, match=r"large\.sqlite: results database is corrupt; cannot read the queries"):
+            for run_id in store.runs()["run_id"]:
+                store.queries(int(run_id))
+
+
+def _has_dbstat(db) -> bool:
+    try:
+        db.execute("SELECT 1 FROM dbstat LIMIT 1").fetchall()
+        return True
+    except sqlite3.Error:
+        return False
+
+
+def test_a_truncated_large_store_is_corrupt_on_opening(tmp_path, monkeypatch):
+    path, _ = _large_store(tmp_path, monkeypatch)
+    data = path.read_bytes()
+    path.write_bytes(data[: len(data) // 2])
+    with pytest.raises(StoreError, match=r"large\.sqlite: results database is corrupt \(truncated: "):
+        ResultStore(path)

@@ -77,7 +77,8 @@ def runs(store: Path, suites: tuple[str, ...], methods: tuple[str, ...], scenes:
             filters["suite"] = sorted({s for s in everything["suite"] if suite_key(s) in wanted}) or list(suites)
         if scenes:
             filters["scene"] = stored_scene_names(scenes, known=set(everything["scene"]), root=data_root)
-        table = db.runs(**{k: v for k, v in filters.items() if v})
+        chosen = {k: v for k, v in filters.items() if v}
+        table = db.runs(**chosen) if chosen else everything  # no filter: the listing already read
     cols = [c for c in ("run_id", "suite", "method", "scene", "seed", "status", "median_t_cm", "median_r_deg",
                         "recall_5cm_5deg_pct", "mapping_s", "model_bytes", "profile", "backbone", "device",
                         "code_version", "error") if c in table]

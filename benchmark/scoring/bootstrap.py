@@ -99,7 +99,7 @@ def _rank_order(x: np.ndarray, chunk: int) -> tuple[np.ndarray, np.ndarray]:
 def _chunk(n: int) -> int:
     """Ranks summed at once by the order statistic: about sqrt(n), so the coarse and the fine pass
     cost about the same."""
-    return max(8, int(math.isqrt(max(n, 1))))
+    return max(8, math.isqrt(max(n, 1)))
 
 
 def draw_counts(idx: np.ndarray, n: int) -> np.ndarray:
@@ -134,15 +134,15 @@ class RunErrors:
 
     A resample is evaluated from its draw counts (``draw_counts``): the upper medians are order
     statistics found by summing the counts in rank order (``order_t``, ``order_r``), and the
-    localized share and each recall are the counts times the run's 0/1 flags (``flags``: queries x
-    (localized, thresholds...)), one matrix product for all of them. Both are exact (integer counts)
-    and several times faster than gathering and partitioning each resample's errors."""
+    localized share and each recall are the sums of the counts of the queries flagged (``flagged``:
+    per flag, localized then each threshold, the indices of the queries it holds for). Both are exact
+    (integer counts) and several times faster than gathering and partitioning each resample's errors."""
 
     sorted_t: np.ndarray
     order_t: np.ndarray
     sorted_r: np.ndarray
     order_r: np.ndarray
-    flags: np.ndarray
+    flagged: tuple[np.ndarray, ...]
     chunk: int
 
     @classmethod
@@ -154,46 +154,36 @@ class RunErrors:
         t = np.where(np.isnan(t), np.inf, t)
         r = np.where(np.isnan(r), np.inf, r)
         flags = [np.isfinite(t) & np.isfinite(r)] + [(t < th.t_m) & (r < th.r_deg) for th in thresholds]
-        # one zero row for the counts' padding row, so flags.T @ counts needs no slicing
-        matrix = np.zeros((t.size + 1, len(flags)), dtype=np.float32)
-        matrix[: t.size] = np.stack(flags, axis=1)
         chunk = _chunk(t.size)
-        return cls(*_rank_order(t, chunk), *_rank_order(r, chunk), matrix, chunk)
+        return cls(*_rank_order(t, chunk), *_rank_order(r, chunk), tuple(np.flatnonzero(f) for f in flags), chunk)
 
     def __len__(self) -> int:
         return self.sorted_t.size
 
     @property
     def n_figures(self) -> int:
-        return 2 + self.flags.shape[1]
+        return 2 + len(self.flagged)
 
     def figures(self, idx: np.ndarray, columns: Sequence[int] | None = None) -> np.ndarray:
         """``(resamples, figures)`` of the resamples ``idx`` (rows of query indices), in
         ``accuracy_figures`` order (``columns``: only those), by the scorer's definitions."""
         return self.figures_of_counts(draw_counts(idx, len(self)), columns)
 
-    def figures_of_counts(self, counts: np.ndarray, columns: Sequence[int] | None = None,
-                          real_counts: np.ndarray | None = None) -> np.ndarray:
-        """``figures`` of resamples given by their draw counts (``draw_counts``; ``real_counts``: the
-        same as float32, made once where several runs share the counts)."""
+    def figures_of_counts(self, counts: np.ndarray, columns: Sequence[int] | None = None) -> np.ndarray:
+        """``figures`` of resamples given by their draw counts (``draw_counts``)."""
         n = len(self)
         wanted = list(range(self.n_figures)) if columns is None else list(columns)
         out = np.empty((counts.shape[1], len(wanted)))
-        shares = [(i, c - 2) for i, c in enumerate(wanted) if c >= 2]
         for i, column in enumerate(wanted):
             # upper median of each resample: its (n // 2)-th smallest value, as metrics.upper_median
             if column == 0:
                 out[:, i] = 100.0 * self.sorted_t[_kth_rank(counts, self.order_t, n // 2, self.chunk)]
             elif column == 1:
                 out[:, i] = self.sorted_r[_kth_rank(counts, self.order_r, n // 2, self.chunk)]
-        if shares:
-            # localized share and recalls: the resampled queries within (strict <), as a percentage
-            at, flag = zip(*shares)
-            if real_counts is None:
-                real_counts = counts.astype(np.float32)
-            # float32 sums of 0/1 products are exact integers up to 2**24 draws
-            out[:, list(at)] = (self.flags[:, list(flag)].T @ real_counts).T
-            out[:, list(at)] *= 100.0 / n
+            else:
+                # localized share and recalls: the resampled queries within (strict <), as a percentage
+                out[:, i] = counts[self.flagged[column - 2]].sum(axis=0, dtype=np.int64)
+                out[:, i] *= 100.0 / n
         return out
 
 
@@ -419,12 +409,13 @@ def difference_samples(base: Sequence[tuple[np.ndarray, np.ndarray]], new: Seque
     for size in _blocks(int(n_resamples), largest):
         if paired:
             counts = draw_counts(_resample(rng, largest, size), largest)
-            real = counts.astype(np.float32)
-            parts_b.append(np.stack([run.figures_of_counts(counts, columns, real) for run in runs_b], axis=1))
-            parts_n.append(np.stack([run.figures_of_counts(counts, columns, real) for run in runs_n], axis=1))
+            parts_b.append(np.stack([run.figures_of_counts(counts, columns) for run in runs_b], axis=1))
+            parts_n.append(np.stack([run.figures_of_counts(counts, columns) for run in runs_n], axis=1))
         else:
-            parts_b.append(np.stack([run.figures(_resample(rng, len(run), size), columns) for run in runs_b], axis=1))
-            parts_n.append(np.stack([run.figures(_resample(rng, len(run), size), columns) for run in runs_n], axis=1))
+            parts_b.append(np.stack([run.figures(_resample(rng, len(run), size), columns) for run in runs_b],
+                                    axis=1))
+            parts_n.append(np.stack([run.figures(_resample(rng, len(run), size), columns) for run in runs_n],
+                                    axis=1))
     bounds = _feasible(names)
     side_b = np.clip(_side_samples(runs_b, np.concatenate(parts_b), rng, level, columns), *bounds)
     side_n = np.clip(_side_samples(runs_n, np.concatenate(parts_n), rng, level, columns), *bounds)

@@ -380,8 +380,9 @@ def difference_samples(base: Sequence[tuple[np.ndarray, np.ndarray]], new: Seque
     ``paired``: every run holds the same queries in the same order, and each resample draws one set
     of query indices for all runs of both sides (its draw counts are made once, for every run).
     Otherwise each run's queries are resampled on their own. Seeds are resampled on each side
-    independently (seed ``i`` of BASE has nothing to do with seed ``i`` of NEW; see ``_side_samples``). Where both sides' figure is infinite in a resample (a
-    median of mostly failed queries on both) the difference is 0. ``level`` is the one the interval
+    independently (seed ``i`` of BASE has nothing to do with seed ``i`` of NEW; see ``_side_samples``).
+    Where both sides' figure is infinite in a resample (a median of mostly failed queries on both)
+    the difference is 0. ``level`` is the one the interval
     will be read at (it sets the small-sample widening of the seed part).
     """
     _check_settings(level, n_resamples)

@@ -426,6 +426,11 @@ def test_a_synthetic_scenes_options_are_not_split_at_their_commas():
     assert split_values(("synthetic:indoor:1:n_query=8,n_mapping=16,width=64",)) == (
         "synthetic:indoor:1:n_query=8,n_mapping=16,width=64",)
     assert split_values(("a,n_query=1",)) == ("a", "n_query=1")  # no options before it: a value of its own
+    # profile fields for --set: each FIELD=VALUE its own value (the scene rule glued them into one)
+    assert split_values(("repro_tau_max=100.0,max_repro_error=2000.0",)) == (
+        "repro_tau_max=100.0", "max_repro_error=2000.0")
+    assert split_values(("egfs.tau=0.2,synthetic:indoor:0:n_query=8,width=64",)) == (
+        "egfs.tau=0.2", "synthetic:indoor:0:n_query=8,width=64")
 
 
 def test_run_accepts_a_synthetic_scene_with_two_options(toys, tmp_path, capsys):

@@ -73,6 +73,14 @@ def existing_store(store: Path | None) -> Path:
 _OPTION_PART = re.compile(r"[A-Za-z_]\w*=[^:/\\]*")
 
 
+def _has_spec_options(value: str) -> bool:
+    """Whether ``value`` is a spec with ``:FIELD=VALUE`` options (``synthetic:indoor:0:n_query=60``),
+    whose next ``FIELD=VALUE`` part continues it. A bare ``FIELD=VALUE`` (``--set epochs=5``) has no
+    ``:`` before its ``=``, so ``--set a=1,b=2`` stays two values."""
+    name, sep, _ = value.partition("=")
+    return bool(sep) and ":" in name
+
+
 def split_values(values: tuple[str, ...] | list[str] | str | None) -> tuple[str, ...]:
     """Repeated flags and comma lists alike: ``("egfs,egfs-dual", "ace")`` -> ``("egfs", "egfs-dual", "ace")``
     (order kept, duplicates dropped, blanks ignored). A ``FIELD=VALUE`` part after a value that has
@@ -86,7 +94,7 @@ def split_values(values: tuple[str, ...] | list[str] | str | None) -> tuple[str,
         parts: list[str] = []
         for part in str(value).split(","):
             part = part.strip()
-            if parts and _OPTION_PART.fullmatch(part) and "=" in parts[-1]:
+            if parts and _OPTION_PART.fullmatch(part) and _has_spec_options(parts[-1]):
                 parts[-1] = f"{parts[-1]},{part}"
             elif part:
                 parts.append(part)

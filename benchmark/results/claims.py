@@ -350,14 +350,16 @@ def _minus(a: float, b: float) -> float:
 
 
 class PairSamples:
-    """The suite's runs and the bootstrap samples of A - B per (pair, scene), each computed once (a pair
-    shared by several claims, or by several figures of one claim, is resampled once)."""
+    """The suite's runs and the bootstrap samples of A - B per (pair, scene, figure), each computed once
+    (a pair shared by several claims or table cells is resampled once), and only for the figures asked
+    for: a figure's samples are the same whether or not the others are computed beside it, and a
+    table's bold mark asks for one figure of most pairs."""
 
     def __init__(self, side, *, level: float, n_resamples: int, seed: int):
         self.side = side
         self.groups = side.groups()
         self.level, self.n_resamples, self.seed = level, int(n_resamples), int(seed)
-        self._query: dict[tuple[str, str, str], tuple[Any, bool]] = {}
+        self._query: dict[tuple[str, str, str, str], tuple[Any, bool]] = {}
         self._runfig: dict[tuple[str, str, str, str], np.ndarray] = {}
 
     def values(self, method: str, scene: str, figure: str) -> list[float]:
@@ -384,14 +386,15 @@ class PairSamples:
                 basis += f" ({ONE_SEED_NOTE})"
             return self._runfig[key], basis
         first, second = sorted((a, b))
-        key = (first, second, scene)
+        key = (first, second, scene, figure)
         if key not in self._query:
             ef, es = self.side.errors_of(self.groups[(first, scene)]), self.side.errors_of(self.groups[(second, scene)])
             if ef is None or es is None:
                 self._query[key] = (None, False)
             else:
                 self._query[key] = (query_difference(es, ef, level=self.level, n_resamples=self.n_resamples,
-                                                     seed=stream_seed(self.seed, first, second, scene)), True)
+                                                     seed=stream_seed(self.seed, first, second, scene),
+                                                     figures=[figure]), True)
         diff, ok = self._query[key]
         if not ok:
             return None
@@ -589,12 +592,16 @@ def escape_md(text: object) -> str:
 
 
 def judge_claims(claims: Sequence[Claim], side, *, level: float = DEFAULT_LEVEL,
-                 n_resamples: int = DEFAULT_RESAMPLES, seed: int = DEFAULT_SEED) -> ClaimResults:
+                 n_resamples: int = DEFAULT_RESAMPLES, seed: int = DEFAULT_SEED,
+                 samples: PairSamples | None = None) -> ClaimResults:
     """Judge ``claims`` on one side's runs (``compare.Side``: one suite's latest done runs and their
-    per-query errors)."""
+    per-query errors). ``samples``: the bootstrap samples already drawn on these runs with these
+    settings (the tables' marks, ``Separation.pair_samples``), so a pair is resampled once for both."""
     if not (0.0 < level < 1.0):
         raise ScrbenchError(f"--confidence must lie strictly between 0 and 1, got {level}")
-    data = PairSamples(side, level=level, n_resamples=n_resamples, seed=seed)
+    data = samples
+    if data is None or (data.level, data.n_resamples, data.seed) != (level, int(n_resamples), int(seed)):
+        data = PairSamples(side, level=level, n_resamples=n_resamples, seed=seed)
     rows: list[dict[str, Any]] = []
     for claim in claims:
         rows.extend(judge_claim(claim, data))
@@ -615,7 +622,8 @@ class Separation:
         self.settings = dict(level=level, n_resamples=n_resamples, seed=seed)
         self._data: dict[str, PairSamples] = {}
 
-    def _samples(self, source: str) -> PairSamples:
+    def pair_samples(self, source: str) -> PairSamples:
+        """The samples of ``source``'s runs (``measured``, ``imported``), drawn on first use."""
         if source not in self._data:
             from scrbench.benchmark.results.compare import Side, query_errors
 
@@ -628,7 +636,7 @@ class Separation:
     def __call__(self, source: str, a: str, b: str, scenes: Sequence[str], figure: str) -> bool:
         """True when A beats B on ``figure`` over ``scenes`` (their mean) with the interval clear of 0."""
         claim = Claim(id=f"{a}>{b}", kind="better", figure=figure, a=a, b=b)
-        judged = _judge_pair(claim, a, b, list(scenes), self._samples(source))
+        judged = _judge_pair(claim, a, b, list(scenes), self.pair_samples(source))
         return not isinstance(judged, str) and judged.verdict == "holds"
 
 

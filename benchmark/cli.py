@@ -15,9 +15,11 @@ import sys
 
 import click
 
+from scrbench.benchmark.commands.options import with_quiet
 from scrbench.benchmark.execution.signals import SIGINT_STATUS, interrupted_status
 from scrbench.defaults import QUIET_ENV
 from scrbench.errors import ScrbenchError, one_line
+from scrbench.files import os_cause
 from scrbench.progress import set_quiet
 from scrbench.version import __version__
 
@@ -55,7 +57,6 @@ class LazyGroup(click.Group):
     def get_command(self, ctx: click.Context, name: str) -> click.Command | None:
         if name not in COMMANDS:
             return None
-        from scrbench.benchmark.commands.options import with_quiet
 
         module, attr = COMMANDS[name][0].split(":")
         return with_quiet(getattr(importlib.import_module(f"scrbench.benchmark.commands.{module}"), attr))
@@ -111,7 +112,6 @@ def main(argv: list[str] | None = None) -> int:
     except OSError as exc:
         if debug:
             raise
-        from scrbench.files import os_cause
 
         where = f"{exc.filename}: " if exc.filename else ""
         click.echo(f"error: {one_line(where)}{os_cause(exc)}", err=True)

@@ -328,6 +328,7 @@ def format_matrix(M: np.ndarray) -> str:
 
 
 def _encode(image: np.ndarray, ext: str, source: Path) -> bytes:
+    # lazy: loads cv2 ~0.4 s (cold); not every user of this module needs it
     import cv2  # here, where images are written: reading a scene's text files (`scrbench score`) needs none
 
     params = [cv2.IMWRITE_JPEG_QUALITY, 95] if ext in (".jpg", ".jpeg") else []
@@ -573,6 +574,7 @@ def _planned_depth(frame: PlannedFrame, new_size: tuple[int, int]) -> np.ndarray
         raise DataError(frame.copy_source or frame.stem,
                         f"depth is {depth.shape[1]}x{depth.shape[0]}, image is {frame.size[0]}x{frame.size[1]}")
     if new_size != tuple(frame.size):
+        # lazy: loads cv2 ~0.4 s (cold); not every user of this module needs it
         import cv2
 
         depth = cv2.resize(depth, new_size, interpolation=cv2.INTER_NEAREST)
@@ -602,6 +604,7 @@ def _prepare_frame(out: Path, frame: PlannedFrame, height: int | None) -> bool:
                 f"image is {image.shape[1]}x{image.shape[0]}, expected {frame.size[0]}x{frame.size[1]}",
             )
         if new_size != tuple(frame.size):
+            # lazy: loads cv2 ~0.4 s (cold); not every user of this module needs it
             import cv2
 
             image = cv2.resize(image, new_size, interpolation=cv2.INTER_AREA)

@@ -56,6 +56,7 @@ def is_colmap_model(path: Path) -> bool:
 
 
 def read_reconstruction(model_dir: Path):  # -> pycolmap.Reconstruction
+    # lazy: loads pycolmap ~0.6 s (cold); not every user of this module needs it
     import pycolmap
 
     model_dir = Path(model_dir)
@@ -195,6 +196,7 @@ def _loader(path: Path, camera, undistorted):
         image = load_rgb(path)
         if undistorted is None:
             return image
+        # lazy: loads pycolmap ~0.6 s (cold); not every user of this module needs it
         import pycolmap
 
         if (image.shape[1], image.shape[0]) != (camera.width, camera.height):
@@ -209,6 +211,7 @@ def _loader(path: Path, camera, undistorted):
 
 
 def plan_colmap(model_dir: Path, images_dir: Path, split: ColmapSplit) -> tuple[list[PlannedFrame], int]:
+    # lazy: loads pycolmap ~0.6 s (cold); not every user of this module needs it
     import pycolmap
 
     model_dir, images_dir = Path(model_dir), Path(images_dir)

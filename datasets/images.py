@@ -103,6 +103,7 @@ IMREAD_UNCHANGED, IMREAD_GRAYSCALE, IMREAD_COLOR = -1, 0, 1
 
 
 def _read(path: Path, flags: int, verify: bool = False) -> np.ndarray:
+    # lazy: loads cv2 ~0.4 s (cold); not every user of this module needs it
     import cv2
 
     path = Path(path)

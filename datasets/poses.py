@@ -13,6 +13,7 @@ from types import SimpleNamespace
 
 import numpy as np
 
+from scrbench.datasets.frame_names import FrameIndex
 from scrbench.errors import DataError
 from scrbench.files import read_regular_text
 
@@ -82,6 +83,7 @@ def pose_from(R: np.ndarray, t: np.ndarray) -> np.ndarray:
 
 def quaternion_to_matrix(q_wxyz: np.ndarray) -> np.ndarray:
     """Rotation matrix of a unit quaternion given w first (the datasets' and ACE's order)."""
+    # lazy: loads scipy ~1.4 s (cold); not every user of this module needs it
     from scipy.spatial.transform import Rotation  # here, not at import: the store's readers load this module
 
     w, x, y, z = np.asarray(q_wxyz, dtype=np.float64)
@@ -94,6 +96,7 @@ def quaternions_to_matrices(q_wxyz: np.ndarray) -> np.ndarray:
     q = np.asarray(q_wxyz, dtype=np.float64).reshape(-1, 4)
     if not len(q):
         return np.zeros((0, 3, 3))
+    # lazy: loads scipy ~1.4 s (cold); not every user of this module needs it
     from scipy.spatial.transform import Rotation
 
     return Rotation.from_quat(q[:, [1, 2, 3, 0]]).as_matrix()
@@ -153,7 +156,6 @@ def match_pgt(frames: Sequence, entries: Sequence[PgtEntry]) -> tuple[dict[str, 
     frame-name rule (``datasets.frame_names``); and the number of lines that name no frame of the raw
     scene (a release file lists every sequence; the raw folder may hold fewer). A line naming two
     frames, or a frame named twice, is a DataError naming the line."""
-    from scrbench.datasets.frame_names import FrameIndex
 
     named = [SimpleNamespace(id=f.stem, image=Path(f.source_name or f.stem), source_name=f.source_name)
              for f in frames]

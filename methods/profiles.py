@@ -29,10 +29,12 @@ import importlib
 import math
 import re
 from dataclasses import dataclass, field
+from importlib.metadata import entry_points
 from typing import Any
 
 from scrbench.errors import ScrbenchError
-from scrbench.registry import Registry
+from scrbench.methods.catalog import ACE_MODULE, EGFS_MODULE, ENTRY_POINT_GROUP
+from scrbench.registry import Registry, caller_origin
 
 SCOPES = ("scr", "config")
 #: The built-in profiles, each a column of every family's declared defaults.
@@ -109,7 +111,6 @@ def declare_fields(family: str, *fields: ProfileField) -> tuple[ProfileField, ..
     """Declare ``family``'s own profile fields (call it at import of the family's module). A wrong
     default, a key taken by a common field or another family, or a family name that is taken is
     one line; declaring the same fields again is a no-op. Returns the fields with their family set."""
-    from scrbench.registry import caller_origin
 
     declared = tuple(dataclasses.replace(f, family=family, key=f.key or f"{family}.{f.name}") for f in fields)
     for f in declared:
@@ -135,9 +136,7 @@ def _families() -> list[FieldFamily]:
     """Every declared family, after importing the modules that declare them: the built-in families'
     and the method plugins' (by their entry points' module names, as the method registry imports
     them; a plugin whose import fails declares nothing here, and the registry reports it when used)."""
-    from importlib.metadata import entry_points
 
-    from scrbench.methods.catalog import ACE_MODULE, EGFS_MODULE, ENTRY_POINT_GROUP
 
     global _imported
     if not _imported:

@@ -4,16 +4,27 @@ inside functions, under ``TYPE_CHECKING``):
 - one installed name: code imports ``scrbench.*``, never the bare folder names;
 - data flows one way: datasets -> methods -> benchmark (methods never import benchmark, scoring
   never imports methods, datasets import neither);
+- benchmark/ stands on floors, and a floor imports only the floors below it: ``scoring`` (pure
+  figures of poses) < ``results`` (the store and what is computed from stored runs) < ``execution``
+  (running jobs, which records results) < ``presentation`` (tables, plots, the report, which read
+  results); ``commands`` and ``cli`` are on top and nothing below imports them;
 - no import cycles between modules (a package's ``__init__`` importing its own submodules is how a
   package exposes them, not a cycle).
+
+The command line loads its commands by string (``cli.COMMANDS``, so ``--help`` imports none of them);
+those strings are edges of the graph too, and each must name a command that imports.
 """
 
 from __future__ import annotations
 
 import ast
+import importlib
 from pathlib import Path
 
+import click
 import pytest
+
+from scrbench.benchmark.cli import COMMANDS
 
 REPO = Path(__file__).resolve().parents[1]
 ROOTS = {"src/scrbench": "scrbench", "benchmark": "scrbench.benchmark", "methods": "scrbench.methods",
@@ -60,7 +71,20 @@ def _imports(module: str, path: Path) -> set[str]:
     return out
 
 
+def _command_module(target: str) -> str:
+    """The module of a ``cli.COMMANDS`` entry (``"module:attribute"`` under benchmark.commands)."""
+    return f"scrbench.benchmark.commands.{target.partition(':')[0]}"
+
+
 GRAPH = {module: _imports(module, path) for module, path in MODULES.items()}
+# the string-loaded commands are imports of the command line, as the architecture sees it
+GRAPH["scrbench.benchmark.cli"] |= {_command_module(target) for target, _ in COMMANDS.values()}
+
+#: benchmark/'s floors, lowest first: a module imports its own floor and the ones below, never above.
+FLOORS = ("scrbench.benchmark.scoring", "scrbench.benchmark.results", "scrbench.benchmark.execution",
+          "scrbench.benchmark.presentation")
+#: The top: what the user calls. Nothing of the floors, perf/ or suites/ imports it.
+TOP = ("scrbench.benchmark.commands", "scrbench.benchmark.cli")
 
 
 def _raw_imports(path: Path) -> list[str]:
@@ -95,6 +119,47 @@ def test_data_flows_one_way(layer, forbidden):
     assert not bad, "\n".join(sorted(bad))
 
 
+def _in(module: str, package: str) -> bool:
+    return module == package or module.startswith(package + ".")
+
+
+def _floor(module: str) -> int | None:
+    return next((i for i, floor in enumerate(FLOORS) if _in(module, floor)), None)
+
+
+def test_the_floors_are_found():
+    for floor in FLOORS:
+        assert floor in MODULES and any(_in(m, floor) and m != floor for m in MODULES), floor
+
+
+def test_floors_import_downwards_only():
+    bad = [f"{m} imports {d} (a higher floor)" for m, deps in GRAPH.items() if _floor(m) is not None
+           for d in deps if _floor(d) is not None and _floor(d) > _floor(m)]
+    assert not bad, "\n".join(sorted(bad))
+
+
+def test_nothing_below_the_commands_imports_them():
+    bad = [f"{m} imports {d}" for m, deps in GRAPH.items() if not any(_in(m, top) for top in TOP)
+           for d in deps if any(_in(d, top) for top in TOP)]
+    assert not bad, "\n".join(sorted(bad))
+
+
+def test_the_graph_sees_the_string_loaded_commands():
+    """Every entry of the lazy command table names a module of the tree, and the graph has the edge."""
+    for name, (target, _) in COMMANDS.items():
+        assert _command_module(target) in MODULES, f"{name}: {target} names no module of benchmark/commands"
+        assert _command_module(target) in GRAPH["scrbench.benchmark.cli"], name
+
+
+@pytest.mark.parametrize("name", sorted(COMMANDS))
+def test_each_string_loaded_command_imports(name):
+    """The string resolves: its module imports and its attribute is the click command of that name."""
+    module, _, attr = COMMANDS[name][0].partition(":")
+    command = getattr(importlib.import_module(f"scrbench.benchmark.commands.{module}"), attr)
+    assert isinstance(command, click.Command), name
+    assert command.name == name, f"{name} loads the command {command.name!r}"
+
+
 def _is_own_submodule(module: str, dep: str) -> bool:
     return MODULES[module].name == "__init__.py" and dep.startswith(module + ".")
 
@@ -118,3 +183,66 @@ def test_no_import_cycles():
         if state[node] == 0:
             visit(node)
     assert not cycles, "import cycles:\n" + "\n".join(cycles)
+
+
+def _top_level_imports(module: str, path: Path) -> set[str]:
+    """Modules of the tree that importing ``module`` runs: the imports at its top (not inside functions
+    nor under ``TYPE_CHECKING``), each with the packages above it, whose ``__init__`` runs first."""
+    is_package = path.name == "__init__.py"
+    out: set[str] = set()
+
+    def walk(body: list[ast.stmt]) -> None:
+        for node in body:
+            if isinstance(node, ast.If):
+                if not (isinstance(node.test, ast.Name) and node.test.id == "TYPE_CHECKING"):
+                    walk(node.body)
+                    walk(node.orelse)
+            elif isinstance(node, ast.Try):
+                walk(node.body)
+                for handler in node.handlers:
+                    walk(handler.body)
+            elif isinstance(node, ast.Import):
+                out.update(alias.name for alias in node.names)
+            elif isinstance(node, ast.ImportFrom):
+                base = node.module or ""
+                if node.level:
+                    anchor = module.split(".") if is_package else module.split(".")[:-1]
+                    anchor = anchor[: len(anchor) - (node.level - 1)]
+                    base = ".".join([*anchor, base] if base else anchor)
+                out.update(f"{base}.{a.name}" if f"{base}.{a.name}" in MODULES else base for a in node.names)
+
+    walk(ast.parse(path.read_text(), str(path)).body)
+    own = {module.rsplit(".", i)[0] for i in range(1, module.count(".") + 1)}
+    found = set()
+    for name in out:
+        while name and name not in MODULES:
+            name = name.rpartition(".")[0]
+        while name:
+            if name != module and name not in own:
+                found.add(name)
+            name = name.rpartition(".")[0]
+    return found
+
+
+def test_no_cycles_when_modules_load():
+    """Importing a module runs its top-level imports, and importing ``a.b.c`` from outside ``a.b`` runs
+    ``a/b/__init__`` first: no chain of these may come back to where it started (it would meet a
+    partly initialised module; an import inside a function is how such a chain is cut)."""
+    graph = {m: _top_level_imports(m, p) for m, p in MODULES.items()}
+    cycles, state, stack = [], dict.fromkeys(graph, 0), []
+
+    def visit(node: str) -> None:
+        state[node] = 1
+        stack.append(node)
+        for dep in sorted(graph[node]):
+            if state[dep] == 1:
+                cycles.append(" -> ".join([*stack[stack.index(dep):], dep]))
+            elif state[dep] == 0:
+                visit(dep)
+        stack.pop()
+        state[node] = 2
+
+    for node in sorted(graph):
+        if state[node] == 0:
+            visit(node)
+    assert not cycles, "cycles at load time:\n" + "\n".join(cycles)

@@ -1,4 +1,4 @@
-"""Claims as data (``benchmark/results/claims.py``, ``scrbench claims``): the shipped findings are valid, a bad
+"""Claims as data (``benchmark/presentation/claims.py``, ``scrbench claims``): the shipped findings are valid, a bad
 claims file is one line naming the file, the claim and the problem, and the verdicts follow the
 intervals of the bootstrap ``compare`` uses."""
 
@@ -12,7 +12,7 @@ import pytest
 from helpers.store import make_results, make_run
 
 from scrbench.benchmark.cli import main
-from scrbench.benchmark.results.claims import (
+from scrbench.benchmark.presentation.claims import (
     KINDS,
     ROW_KEYS,
     default_claims_path,

@@ -8,10 +8,10 @@ import pytest
 from helpers.store import make_results
 from scipy.spatial.transform import Rotation
 
-from scrbench.benchmark.execution.faults import Degradation, degradation, parse_degradation
 from scrbench.benchmark.scoring.metrics import pose_errors
 from scrbench.defaults import FAULT_ENV
 from scrbench.errors import ScrbenchError
+from scrbench.faults import Degradation, degradation, parse_degradation
 from scrbench.methods.base import Estimate
 from scrbench.methods.profiles import get_profile
 

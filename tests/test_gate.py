@@ -4,7 +4,7 @@ cheap where it can be (the tests' tiny profile on a tiny generated room) and slo
 
 What the gate must do: pass a rerun of unchanged code (exactly the baseline's numbers on the machine
 that wrote it), pass another set of random draws of unchanged code, fail a deliberate degradation
-(``SCRBENCH_FAULT=degrade:...``, benchmark/execution/faults.py).
+(``SCRBENCH_FAULT=degrade:...``, src/scrbench/faults.py).
 """
 
 from __future__ import annotations

@@ -8,7 +8,7 @@ from pathlib import Path
 
 import pytest
 
-from scrbench.benchmark.execution.harness import git_state, harness_info, run_harness, short_commit, source_folders
+from scrbench.benchmark.results.harness import git_state, harness_info, run_harness, short_commit, source_folders
 from scrbench.version import __version__
 
 needs_git = pytest.mark.skipif(shutil.which("git") is None, reason="git is not installed")

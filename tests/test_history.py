@@ -8,7 +8,7 @@ import pytest
 from helpers.store import make_results, make_run
 
 from scrbench.benchmark.cli import main
-from scrbench.benchmark.results.history import history_figure, history_points, history_table
+from scrbench.benchmark.presentation.history import history_figure, history_points, history_table
 from scrbench.benchmark.results.store import ResultStore
 from scrbench.benchmark.scoring.bootstrap import summarize_with_ci
 from scrbench.errors import ScrbenchError

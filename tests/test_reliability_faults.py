@@ -2,7 +2,7 @@
 
 A test-only plugin (``TOY_PLUGIN`` below, written into a temporary folder) provides tiny methods that
 train in milliseconds, can die for real half-way through training or localization (through
-``benchmark.execution.faults.fault_point``), run out of memory, report divergence, or return garbage poses.
+``scrbench.faults.fault_point``), run out of memory, report divergence, or return garbage poses.
 
 Fast (default set): the runner's failure recording, in process; a SIGKILL inside the store's write
 transaction (a tiny child process); RANSAC on garbage; the trainer's NaN detection.
@@ -36,8 +36,8 @@ from helpers.cli import run_cli
 from helpers.profiles import TINY as TINY_PROFILE
 from helpers.profiles import tiny_overrides_toml
 
-from scrbench.benchmark.execution.faults import FAULT_ENV, FAULT_ONCE_ENV
 from scrbench.datasets import synthetic
+from scrbench.faults import FAULT_ENV, FAULT_ONCE_ENV
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -49,7 +49,7 @@ TOY_PLUGIN = textwrap.dedent('''
 
     import numpy as np
 
-    from scrbench.benchmark.execution.faults import fault_point
+    from scrbench.faults import fault_point
     from scrbench.methods.base import Estimate, Method, Model
 
 

@@ -9,8 +9,8 @@ import pickle
 
 from helpers.toy import registered_toys
 
-from scrbench.benchmark.execution.harness import EXTRA_KEY
 from scrbench.benchmark.execution.runner import JobResult, not_run_row, plan_jobs, run_job, stops_suite
+from scrbench.benchmark.results.harness import EXTRA_KEY
 from scrbench.benchmark.results.store import ResultStore, new_run_record, this_host
 from scrbench.benchmark.suites import Suite
 from scrbench.datasets import synthetic

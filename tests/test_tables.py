@@ -260,8 +260,8 @@ def test_marks_only_for_values_better_than_another_row(tmp_path):
 def test_bold_only_where_the_interval_separates_the_best_from_the_second(tmp_path):
     """A measured cell is bold only where the paired bootstrap of best minus second (the claims
     machinery) clears 0; a better printed number within the noise gets no mark, and nothing below it."""
+    from scrbench.benchmark.presentation.claims import Separation
     from scrbench.benchmark.presentation.tables.build import table_runs
-    from scrbench.benchmark.results.claims import Separation
 
     with ResultStore(tmp_path / "s.sqlite") as store:
         _record(store, "ace", "synthetic_outdoor", t_noise=0.30)

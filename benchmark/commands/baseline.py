@@ -18,7 +18,14 @@ from pathlib import Path
 
 import click
 
+from scrbench import defaults
 from scrbench.benchmark.commands.options import data_root_option, exit_with, multi_option
+from scrbench.benchmark.execution.executors import execute
+from scrbench.benchmark.execution.runner import plan_jobs
+from scrbench.benchmark.execution.scenes import scene_available
+from scrbench.benchmark.suites import load_suite
+from scrbench.errors import ScrbenchError
+from scrbench.version import __version__
 
 DEFAULT_SUITE = "ci"
 #: The gate's confidence level: it judges about 40 figures at once, and at 0.95 two sets of random draws
@@ -54,12 +61,9 @@ def _common(f):
 
 def _present(suite, data_root):
     """The suite with only the scenes present here, and the specs of those that are not."""
-    from scrbench.benchmark.execution.scenes import scene_available
 
     absent = [spec for spec in suite.scenes if not scene_available(spec, data_root)]
     if absent and len(absent) == len(suite.scenes):
-        from scrbench.errors import ScrbenchError
-
         raise ScrbenchError(f"suite {suite.name!r}: none of its scenes is present ({', '.join(absent)})")
     return dataclasses.replace(suite, scenes=tuple(s for s in suite.scenes if s not in absent)), absent
 
@@ -68,10 +72,9 @@ def _run_into(suite, folder: Path, data_root, workers: int) -> Path:
     """Run ``suite`` into ``folder/store.sqlite`` (models and generated scenes under ``folder``), every
     job on one torch thread: a job's numbers then depend neither on ``--jobs`` nor on the machine's
     core count (the thread count changes how reductions add up, and so the random draws of training)."""
+    # lazy: loads torch ~6 s (cold); not every user of this module needs it
     import torch
 
-    from scrbench.benchmark.execution.executors import execute
-    from scrbench.benchmark.execution.runner import plan_jobs
 
     store = folder / "store.sqlite"
     jobs = plan_jobs(suite, store, folder, data_root=data_root)
@@ -89,7 +92,6 @@ def _run_into(suite, folder: Path, data_root, workers: int) -> Path:
 
 
 def _say_absent(absent: list[str], suite) -> None:
-    from scrbench import defaults
 
     for spec in absent:
         hint = f" (set {defaults.KITTI_ENV} to its folder)" if spec.startswith("kitti:") else ""
@@ -102,7 +104,6 @@ def _suite_store(suite, store: Path | None, folder: Path, data_root: Path | None
     """(the store holding the suite's runs, the suite's scenes absent here): ``store`` as given (it
     must exist), or the suite run afresh into ``folder`` on the scenes present here. A baseline
     update refuses absent scenes unless ``allow_absent`` (they would be left ungated)."""
-    from scrbench.errors import ScrbenchError
 
     if store is not None:
         if not store.is_file():
@@ -129,6 +130,7 @@ def baseline() -> None:
 def update(reason: str, allow_absent: bool, suite_name: str, baseline_file: Path | None, store: Path | None,
            keep: Path | None, workers: int, data_root: Path | None) -> None:
     """Refresh the baseline on purpose: run (or read) the suite and write results/baselines/<suite>.json."""
+    # lazy: loads pandas ~1.3 s (cold); not every user of this module needs it
     from scrbench.benchmark.results.baseline import (
         baseline_document,
         baseline_path,
@@ -137,7 +139,6 @@ def update(reason: str, allow_absent: bool, suite_name: str, baseline_file: Path
         write_baseline,
     )
     from scrbench.benchmark.results.store import ResultStore
-    from scrbench.benchmark.suites import load_suite
 
     suite = load_suite(suite_name)
     out = baseline_file or baseline_path(suite.name)
@@ -166,11 +167,10 @@ def check(seed_offset: int, methods: tuple[str, ...], confidence: float, as_json
           suite_name: str, baseline_file: Path | None, store: Path | None, keep: Path | None, workers: int,
           data_root: Path | None) -> None:
     """The regression gate: run the suite afresh and compare it with its baseline; exit 1 on a regression."""
+    # lazy: loads pandas ~1.3 s (cold); not every user of this module needs it
     from scrbench.benchmark.results.baseline import baseline_path
     from scrbench.benchmark.results.compare import compare_sides, default_rules, load_baseline_side, load_side
     from scrbench.benchmark.results.store import ResultStore
-    from scrbench.benchmark.suites import load_suite
-    from scrbench.errors import ScrbenchError
 
     suite = load_suite(suite_name)
     path = baseline_file or baseline_path(suite.name)
@@ -196,6 +196,7 @@ def check(seed_offset: int, methods: tuple[str, ...], confidence: float, as_json
     # times depend on the machine and its load: shown, not judged
     result = compare_sides(base, new, default_rules(timing=False), level=confidence)
     if html is not None:
+        # lazy: loads matplotlib ~1.9 s, pandas ~1.3 s, jinja2 ~0.2 s (cold); not every user of this module needs it
         from scrbench.benchmark.presentation.report import write_compare_html
 
         click.echo(f"compare: {write_compare_html(result, html)}", err=True)
@@ -221,9 +222,8 @@ def _check_baseline_covers(path: Path, base, suite) -> None:
     """Refuse a baseline that holds no run of one of the gated methods (the gate would compare nothing for
     it), and say so when another scrbench version computed it (compared anyway: that is what a
     refresh after an upgrade needs to see)."""
+    # lazy: loads pandas ~1.3 s (cold); not every user of this module needs it
     from scrbench.benchmark.results.baseline import read_baseline
-    from scrbench.errors import ScrbenchError
-    from scrbench.version import __version__
 
     whole = read_baseline(path)
     held = set(base.runs["method"]) if "method" in base.runs.columns else set()

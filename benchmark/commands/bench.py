@@ -14,8 +14,11 @@ import click
 
 from scrbench import defaults
 from scrbench.benchmark.commands.options import multi_option, quiet_option
-from scrbench.benchmark.perf import BENCH_STEPS, SIZES
+from scrbench.benchmark.perf import BENCH_STEPS, SIZES, active_targets, run_all
+from scrbench.benchmark.perf.steps import resolve_steps
 from scrbench.defaults import DEVICE_ENV, store_path
+from scrbench.methods.base import config_hash
+from scrbench.progress import is_quiet
 
 
 def _format(value: float) -> str:
@@ -32,8 +35,8 @@ def _format(value: float) -> str:
 
 
 def _record(store_path: Path, result, started: float, finished: float) -> int:
+    # lazy: loads pandas ~1.3 s (cold); not every user of this module needs it
     from scrbench.benchmark.results.store import ResultStore, new_run_record
-    from scrbench.methods.base import config_hash
 
     config = {"bench_size": result.size, "threads": result.info["threads"]}
     run = new_run_record(
@@ -64,9 +67,6 @@ def _record(store_path: Path, result, started: float, finished: float) -> int:
 def bench(quick: bool, size: str | None, as_json: bool, store: Path | None, no_store: bool, device: str | None,
           threads: int | None, only: tuple[str, ...]) -> None:
     """Benchmark the hot paths and store the figures."""
-    from scrbench.benchmark.perf import active_targets, run_all
-    from scrbench.benchmark.perf.steps import resolve_steps
-    from scrbench.progress import is_quiet
 
     name = size or ("quick" if quick else "full")
     steps = [step.name for step in resolve_steps(only or None)]  # unknown names: one line, before any work

@@ -19,6 +19,7 @@ from scrbench.benchmark.commands.options import (
     quiet_option,
     store_option,
 )
+from scrbench.benchmark.execution.scenes import locate_scene
 from scrbench.datasets.check import check_scene, format_summary
 from scrbench.errors import one_line
 
@@ -32,7 +33,6 @@ from scrbench.errors import one_line
 def check(scene: str, data_root: Path | None, store: Path | None, as_json: bool) -> None:
     """Read SCENE (a folder, a name under the data root, or synthetic:KIND[:SEED]), decode every image,
     print a summary; non-zero exit on any problem."""
-    from scrbench.benchmark.execution.scenes import locate_scene
 
     path = locate_scene(scene, data_root, defaults.out_dir(None, store) / "scenes")
     result = check_scene(path)

@@ -12,7 +12,8 @@ from pathlib import Path
 import click
 
 from scrbench import defaults
-from scrbench.benchmark.commands.options import bootstrap_options, existing_store, exit_with, store_option
+from scrbench.benchmark.commands.options import bootstrap_options, emit_json, existing_store, exit_with, store_option
+from scrbench.methods.registry import declared_methods
 
 
 @click.command()
@@ -29,10 +30,9 @@ from scrbench.benchmark.commands.options import bootstrap_options, existing_stor
 def claims(files: tuple[Path, ...], store: Path | None, suite: str | None, confidence: float, resamples: int,
            bootstrap_seed: int, strict: bool, as_json: bool, html: Path | None) -> None:
     """Judge the paper's claims (or FILE's) on a suite's runs; --strict exits 1 on a contradiction."""
-    from scrbench.benchmark.commands.options import emit_json
-    from scrbench.benchmark.results.claims import judge_store, load_claims
+    # lazy: loads pandas ~1.3 s (cold); not every user of this module needs it
+    from scrbench.benchmark.presentation.claims import judge_store, load_claims
     from scrbench.benchmark.results.store import ResultStore
-    from scrbench.methods.registry import declared_methods
 
     path = defaults.store_path(store)
     stored: set[str] = set()
@@ -45,6 +45,7 @@ def claims(files: tuple[Path, ...], store: Path | None, suite: str | None, confi
     path = existing_store(store)
     result = judge_store(path, chosen, suite, level=confidence, n_resamples=resamples, seed=bootstrap_seed)
     if html is not None:
+        # lazy: loads matplotlib ~1.9 s, pandas ~1.3 s, jinja2 ~0.2 s (cold); not every user of this module needs it
         from scrbench.benchmark.presentation.report import write_claims_html
 
         click.echo(f"wrote {write_claims_html(result, html)}", err=True)

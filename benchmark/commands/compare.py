@@ -48,6 +48,7 @@ def compare(base: str, new: str, store: Path | None, suite: str | None, methods:
             tol_r_deg: float, tol_recall_pct: float, tol_time_ratio: float, tol_size_ratio: float,
             no_timing: bool, changes_only: bool, as_json: bool, html: Path | None) -> None:
     """Compare two stores or runs; exit 1 on regressions."""
+    # lazy: loads pandas ~1.3 s (cold); not every user of this module needs it
     from scrbench.benchmark.results.compare import compare_in_store, compare_stores, default_rules
 
     rules = default_rules(tol_median=tol_median, tol_t_cm=tol_t_cm, tol_r_deg=tol_r_deg,
@@ -59,6 +60,7 @@ def compare(base: str, new: str, store: Path | None, suite: str | None, methods:
     else:
         result = compare_stores(base, new, rules, suite=suite, methods=list(methods) or None, **settings)
     if html is not None:
+        # lazy: loads matplotlib ~1.9 s, pandas ~1.3 s, jinja2 ~0.2 s (cold); not every user of this module needs it
         from scrbench.benchmark.presentation.report import write_compare_html
 
         click.echo(f"wrote {write_compare_html(result, html)}", err=True)

@@ -11,13 +11,17 @@ from pathlib import Path
 import click
 
 from scrbench.benchmark.commands.options import multi_option, quiet_option
+from scrbench.datasets.download import DATASET_NAMES, DownloadOptions, download_dataset, get_dataset
+from scrbench.datasets.download.archives import parse_size
+from scrbench.datasets.download.catalog import PrepareOptions
+from scrbench.datasets.download.http import TransferLimits
 from scrbench.defaults import DATA_ENV, MIRROR_ENV
 from scrbench.defaults import data_root as resolve_data_root
+from scrbench.errors import ScrbenchError
 
 
 def _size(ctx: click.Context, param: click.Parameter, value: str | None) -> int | None:
     """``--max-unpacked 64G`` -> bytes (units are powers of 1024)."""
-    from scrbench.datasets.download.archives import parse_size
 
     if value is None:
         return None
@@ -58,10 +62,6 @@ def download(dataset: str | None, scenes: tuple[str, ...], data_root: Path | Non
              keep_raw: bool, max_unpacked: int | None, max_ratio: float | None, deadline: float, min_rate: int,
              list_only: bool) -> None:
     """Download DATASET (cambridge, 7scenes, 12scenes, indoor6, wayspots) and prepare its scenes."""
-    from scrbench.datasets.download import DATASET_NAMES, DownloadOptions, download_dataset, get_dataset
-    from scrbench.datasets.download.catalog import PrepareOptions
-    from scrbench.datasets.download.http import TransferLimits
-    from scrbench.errors import ScrbenchError
 
     if list_only:
         for name in [dataset] if dataset else DATASET_NAMES:

@@ -13,9 +13,11 @@ import importlib.util
 from pathlib import Path
 
 import click
+import numpy as np
 
 from scrbench import defaults
 from scrbench.benchmark.commands.options import emit_json, json_option, multi_option, store_option
+from scrbench.benchmark.suites import suite_key
 from scrbench.errors import ScrbenchError
 from scrbench.files import atomic_write_bytes
 
@@ -28,7 +30,7 @@ COLUMNS = ["suite", "method", "scene", "seed", "run_id", "frame", "t_err_m", "r_
 def query_table(store, *, suite: str | None = None, run_id: int | None = None,
                 methods: list[str] | None = None):
     """The per-query rows (``COLUMNS``) of the selected runs, as a pandas DataFrame."""
-    import numpy as np
+    # lazy: loads pandas ~1.3 s (cold); not every user of this module needs it
     import pandas as pd
 
     if run_id is not None:
@@ -93,6 +95,7 @@ def write_table(table, out: Path, fmt: str) -> None:
 def export(out: Path, suite: str | None, run_id: int | None, methods: tuple[str, ...], store: Path | None,
            fmt: str | None, as_json: bool) -> None:
     """Export the per-query results of runs (CSV or Parquet)."""
+    # lazy: loads pandas ~1.3 s (cold); not every user of this module needs it
     from scrbench.benchmark.results.store import ResultStore
 
     path = store or defaults.store_path()
@@ -103,7 +106,6 @@ def export(out: Path, suite: str | None, run_id: int | None, methods: tuple[str,
         raise ScrbenchError("parquet export needs pyarrow: pip install scrbench[parquet]")
     with ResultStore(path) as db:
         if suite is not None:  # either spelling (error-mask, error_mask) of a stored suite
-            from scrbench.benchmark.suites import suite_key
 
             suite = next((s for s in sorted(set(db.runs()["suite"])) if suite_key(s) == suite_key(suite)), suite)
         table = query_table(db, suite=suite, run_id=run_id, methods=list(methods) or None)

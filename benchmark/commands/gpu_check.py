@@ -2,11 +2,15 @@
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
 import click
 
 from scrbench.benchmark.commands.options import multi_option, quiet_option
+from scrbench.benchmark.perf.gpu_check import METHODS
+from scrbench.benchmark.perf.gpu_check import gpu_check as run_check
+from scrbench.benchmark.suites import parse_settings
 
 
 @click.command("gpu-check")
@@ -33,11 +37,7 @@ def gpu_check(device: str | None, scene: str, methods: tuple[str, ...], backbone
               settings: tuple[str, ...], work: Path | None, json_out: Path | None, as_json: bool,
               budget_s: float) -> None:
     """The paper profile on one card: map a generated scene with ace and egfs, print what it cost."""
-    import json
 
-    from scrbench.benchmark.perf.gpu_check import METHODS
-    from scrbench.benchmark.perf.gpu_check import gpu_check as run_check
-    from scrbench.benchmark.suites import parse_settings
 
     figures = run_check(device, scene, methods or METHODS, backbone, expander, parse_settings(settings, "--set"),
                         work, json_out, budget_s, echo=lambda line: click.echo(line, err=as_json))

@@ -1,5 +1,5 @@
 """``scrbench history``: one figure of every done run over time, with the code (commit or version) that
-produced each run and the run's bootstrap interval; ``--out`` plots it (``benchmark/results/history.py``)."""
+produced each run and the run's bootstrap interval; ``--out`` plots it (``benchmark/presentation/history.py``)."""
 
 from __future__ import annotations
 
@@ -10,6 +10,8 @@ from pathlib import Path
 import click
 
 from scrbench.benchmark.commands.options import existing_store, json_option, multi_option, store_option
+from scrbench.benchmark.execution.scenes import stored_scene_names
+from scrbench.files import save_figure
 
 
 @click.command()
@@ -25,8 +27,8 @@ from scrbench.benchmark.commands.options import existing_store, json_option, mul
 def history(methods: tuple[str, ...], scenes: tuple[str, ...], figure: str, suite: str | None, store: Path | None,
             as_json: bool, out: Path | None) -> None:
     """A figure over time and commits, with its CIs."""
-    from scrbench.benchmark.execution.scenes import stored_scene_names
-    from scrbench.benchmark.results.history import history_figure, history_markdown, history_points, history_table
+    # lazy: loads pandas ~1.3 s (cold); not every user of this module needs it
+    from scrbench.benchmark.presentation.history import history_figure, history_markdown, history_points, history_table
     from scrbench.benchmark.results.store import ResultStore
 
     with ResultStore(existing_store(store)) as db:
@@ -34,8 +36,6 @@ def history(methods: tuple[str, ...], scenes: tuple[str, ...], figure: str, suit
             scenes = tuple(stored_scene_names(scenes, known=set(db.runs()["scene"])))
         table = history_table(db, figure, methods=list(methods) or None, scenes=list(scenes) or None, suite=suite)
     if out is not None:
-        from scrbench.files import save_figure
-
         click.echo(f"history: {save_figure(history_figure(table, figure), out)}", err=True)
     if as_json:
         def clean(v):

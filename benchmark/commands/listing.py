@@ -15,6 +15,9 @@ from scrbench.benchmark.commands.options import (
     multi_option,
     store_option,
 )
+from scrbench.benchmark.execution.scenes import stored_scene_names
+from scrbench.benchmark.suites import builtin_suites, load_suite, suite_key
+from scrbench.methods.registry import available_methods
 
 
 @click.command()
@@ -22,7 +25,6 @@ from scrbench.benchmark.commands.options import (
 def methods(as_json: bool) -> None:
     """List the registered methods: built-in ones and those of installed plugins (entry-point group
     ``scrbench.methods``)."""
-    from scrbench.methods.registry import available_methods
 
     found = available_methods()
     if as_json:
@@ -36,7 +38,6 @@ def methods(as_json: bool) -> None:
 @json_option()
 def suites(as_json: bool) -> None:
     """List the built-in suites."""
-    from scrbench.benchmark.suites import builtin_suites, load_suite
 
     rows = []
     for name in sorted(builtin_suites()):
@@ -64,9 +65,8 @@ def suites(as_json: bool) -> None:
 def runs(store: Path, suites: tuple[str, ...], methods: tuple[str, ...], scenes: tuple[str, ...], status,
          data_root: Path | None, as_json: bool) -> None:
     """List the runs the store holds."""
-    from scrbench.benchmark.execution.scenes import stored_scene_names
+    # lazy: loads pandas ~1.3 s (cold); not every user of this module needs it
     from scrbench.benchmark.results.store import ResultStore
-    from scrbench.benchmark.suites import suite_key
 
     store = existing_store(store)
     with ResultStore(store) as db:

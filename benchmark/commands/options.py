@@ -4,12 +4,17 @@ are read when the command runs, not when the module is imported)."""
 
 from __future__ import annotations
 
+import json
+import math
 import re
 from pathlib import Path
 
 import click
 
 from scrbench import defaults
+from scrbench.errors import DataError
+from scrbench.files import missing_reason
+from scrbench.progress import set_quiet
 
 
 def exit_with(code: int) -> None:
@@ -25,6 +30,7 @@ def store_option(help_text: str = "Results database") -> click.Option:
 def bootstrap_options(confidence_of: str, resamples_per: str):
     """``--confidence``, ``--resamples`` and ``--bootstrap-seed``: the paired bootstrap's options, shared by
     ``compare`` and ``claims`` (one machinery, scoring.bootstrap, so one spelling of its knobs)."""
+    # lazy: loads pandas ~1.3 s (cold); not every user of this module needs it
     from scrbench.benchmark.scoring.bootstrap import DEFAULT_RESAMPLES, DEFAULT_SEED, MIN_RESAMPLES
 
     def decorate(f):
@@ -58,12 +64,9 @@ def json_option() -> click.Option:
 
 def existing_store(store: Path | None) -> Path:
     """The store a read-only command reads: it must exist (one line naming it otherwise)."""
-    from scrbench.errors import DataError
 
     path = defaults.store_path(store)
     if not path.is_file():
-        from scrbench.files import missing_reason
-
         raise DataError(path, missing_reason(path, "results database not found"))
     if path.stat().st_size == 0:  # opening it would write a schema into a file that is no store
         raise DataError(path, "empty file, not a results database (`scrbench run --store FILE` makes one)")
@@ -130,8 +133,6 @@ def multi_option(*decls: str, help: str, choices: list[str] | tuple[str, ...] | 
 
 def _set_quiet(ctx: click.Context, param: click.Parameter, value: bool) -> bool:
     if value:
-        from scrbench.progress import set_quiet
-
         set_quiet(True)
     return value
 
@@ -152,8 +153,6 @@ def quiet_option() -> click.Option:
 
 def emit_json(payload) -> None:
     """The one JSON document a ``--json`` command prints on stdout (NaN and infinities as null)."""
-    import json
-    import math
 
     def clean(value):
         if isinstance(value, float) and not math.isfinite(value):

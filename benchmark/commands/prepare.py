@@ -12,6 +12,11 @@ import click
 
 from scrbench.benchmark.commands.options import emit_json, json_option, quiet_option
 from scrbench.datasets.ace_layout import PrepareReport
+from scrbench.datasets.cambridge import prepare_cambridge
+from scrbench.datasets.colmap import ColmapSplit, prepare_colmap
+from scrbench.datasets.indoor6 import prepare_indoor6
+from scrbench.datasets.sevenscenes import PoseVariant, prepare_7scenes
+from scrbench.datasets.twelvescenes import prepare_12scenes
 from scrbench.errors import ScrbenchError
 
 _existing_dir = click.Path(exists=True, file_okay=False, path_type=Path)
@@ -53,7 +58,6 @@ def prepare() -> None:
 @_json
 def cambridge(raw_scene: Path, out: Path, height: int, as_json: bool) -> None:
     """Cambridge Landmarks scene RAW_SCENE (dataset_*.txt, reconstruction.nvm, seq*/) -> OUT."""
-    from scrbench.datasets.cambridge import prepare_cambridge
 
     _report(prepare_cambridge(raw_scene, out, height=height), as_json)
 
@@ -67,7 +71,6 @@ def cambridge(raw_scene: Path, out: Path, height: int, as_json: bool) -> None:
 @_json
 def indoor6(raw_scene: Path, out: Path, height: int, include_val: bool, as_json: bool) -> None:
     """Indoor6 scene RAW_SCENE (images/, <scene>_{train,val,test}.txt) -> OUT."""
-    from scrbench.datasets.indoor6 import prepare_indoor6
 
     _report(prepare_indoor6(raw_scene, out, height=height, include_val=include_val), as_json)
 
@@ -87,7 +90,6 @@ def indoor6(raw_scene: Path, out: Path, height: int, include_val: bool, as_json:
 def sevenscenes(raw_scene: Path, out: Path, height: int, depth: bool, pose_files: tuple[Path, ...],
                 calibrated_poses: bool, gt_source: str | None, name: str | None, as_json: bool) -> None:
     """7-Scenes scene RAW_SCENE (TrainSplit.txt, TestSplit.txt, seq-NN/) -> OUT."""
-    from scrbench.datasets.sevenscenes import PoseVariant, prepare_7scenes
 
     if pose_files and calibrated_poses:
         raise ScrbenchError("choose one pose variant: --poses FILE (pseudo ground truth) or --calibrated-poses")
@@ -109,7 +111,6 @@ def sevenscenes(raw_scene: Path, out: Path, height: int, depth: bool, pose_files
 def twelvescenes(raw_scene: Path, out: Path, height: int, name: str | None, pose_files: tuple[Path, ...],
                  gt_source: str | None, as_json: bool) -> None:
     """12-Scenes room RAW_SCENE (info.txt, split.txt, data/), e.g. apt1/kitchen -> OUT."""
-    from scrbench.datasets.twelvescenes import prepare_12scenes
 
     _report(prepare_12scenes(raw_scene, out, height=height, name=name, pgt_files=pose_files, gt_source=gt_source),
             as_json)
@@ -133,7 +134,6 @@ def twelvescenes(raw_scene: Path, out: Path, height: int, name: str | None, pose
 def colmap(model: Path, images: Path, out: Path, test_list: Path | None, train_list: Path | None,
            test_every: int | None, height: int | None, metric: bool, name: str | None, as_json: bool) -> None:
     """COLMAP model MODEL (text or binary) with its IMAGES folder -> OUT (distorted cameras undistorted)."""
-    from scrbench.datasets.colmap import ColmapSplit, prepare_colmap
 
     if test_list is None and test_every is None:
         raise ScrbenchError("prepare colmap needs a split rule: --test-list FILE or --test-every N")

@@ -10,6 +10,7 @@ import click
 from scrbench import defaults
 from scrbench.benchmark.commands.options import emit_json, existing_store, json_option, out_option, store_option, wrote
 from scrbench.benchmark.suites import suite_key
+from scrbench.errors import ScrbenchError
 
 
 @click.command()
@@ -27,9 +28,9 @@ def report(target: str | None, store: Path | None, out: Path | None, html: str |
     """With --html: a static site of the store (only suite TARGET's runs, if given; a run id TARGET
     prints its page). Without: TARGET is a run id (plots of that run) or a suite name (its tables and
     plots), as CSV, LaTeX and PNG files under --out."""
+    # lazy: loads matplotlib ~1.9 s, pandas ~1.3 s, jinja2 ~0.2 s (cold); not every user of this module needs it
     from scrbench.benchmark.presentation.report import write_html_report, write_run_report, write_suite_report
     from scrbench.benchmark.results.store import ResultStore
-    from scrbench.errors import ScrbenchError
 
     store = existing_store(store)
     out = defaults.out_dir(out, store)

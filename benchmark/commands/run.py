@@ -20,6 +20,12 @@ from scrbench.benchmark.commands.options import (
     quiet_option,
     store_option,
 )
+from scrbench.benchmark.execution.executors import execute
+from scrbench.benchmark.execution.runner import plan_jobs, stops_suite
+from scrbench.benchmark.perf.calibration import calibrate, load_average
+from scrbench.benchmark.presentation.figures import collect, write_figures
+from scrbench.benchmark.suites import load_suite, parse_seeds, parse_settings, with_overrides
+from scrbench.files import ensure_folder
 
 
 def _options(f):
@@ -78,12 +84,8 @@ def run_suite(suite_name: str | Path, scenes=(), methods=(), profile=None, seeds
               slurm_time=None, as_json: bool = False, no_report: bool = False, no_cache: bool = False,
               suite_rename: str | None = None, record_figures: Path | None = None,
               cold_times: bool = False) -> list[dict]:
-    from scrbench.benchmark.execution.executors import execute
-    from scrbench.benchmark.execution.runner import plan_jobs, stops_suite
-    from scrbench.benchmark.perf.calibration import calibrate
+    # lazy: loads pandas ~1.3 s (cold); not every user of this module needs it
     from scrbench.benchmark.results.store import open_for_writing
-    from scrbench.benchmark.suites import load_suite, parse_seeds, parse_settings, with_overrides
-    from scrbench.files import ensure_folder
 
     started = time.perf_counter()
     machine = calibrate()  # the machine's speed and load as the run starts: what its times are read against
@@ -120,6 +122,7 @@ def run_suite(suite_name: str | Path, scenes=(), methods=(), profile=None, seeds
         no_report = True  # the store refused a write: report the job rows, not a half-true report
         click.echo("not writing the tables and the report: the results store refused a write", err=True)
     if not no_report:
+        # lazy: loads matplotlib ~1.9 s, pandas ~1.3 s, jinja2 ~0.2 s (cold); not every user of this module needs it
         from scrbench.benchmark.presentation.report import write_html_report, write_suite_report
 
         written = write_suite_report(store, suite, out, plots=False)  # the plots are in the HTML report
@@ -132,8 +135,6 @@ def run_suite(suite_name: str | Path, scenes=(), methods=(), profile=None, seeds
         _print_rows(rows)
     wall_s = time.perf_counter() - started
     if record_figures is not None:
-        from scrbench.benchmark.presentation.figures import collect, write_figures
-
         path = write_figures(record_figures, collect(rows, suite, wall_s, machine=machine))
         click.echo(f"wrote {path}", err=True)
     click.echo(machine_line(wall_s, machine), err=True)
@@ -144,7 +145,6 @@ def machine_line(wall_s: float, machine: dict) -> str:
     """The closing line of a run: its wall time, the load it met and the machine's calibration, so a
     slower run than the README's says why (``run: 412 s; load average 6.1 at the start, 7.9 at the
     end; calibration 31 GFLOP/s (single-thread fp32 matmul)``)."""
-    from scrbench.benchmark.perf.calibration import load_average
 
     def load(value: float | None) -> str:
         return "unknown" if value is None else f"{value:.1f}"

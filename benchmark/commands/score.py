@@ -25,8 +25,21 @@ from scrbench.benchmark.commands.options import (
     multi_option,
     store_option,
 )
-from scrbench.benchmark.results.external import FORMATS
+from scrbench.benchmark.execution.scenes import locate_scene
+from scrbench.benchmark.results.external import (
+    FORMATS,
+    DcreOptions,
+    NamePattern,
+    scene_fingerprint_of,
+    scene_indexes,
+    score_poses,
+    store_imported,
+)
+from scrbench.benchmark.results.store import ResultStore, StoreError, open_for_writing
+from scrbench.datasets.loader import load_scene
+from scrbench.errors import DataError, ScrbenchError, one_line
 from scrbench.jsonsafe import figure_value
+from scrbench.names import check_name
 
 #: Printed first, in this order; ``--json`` holds every summary key.
 SHOWN = ("n_queries", "localized_pct", "median_t_cm", "median_r_deg", "recall_10cm_5deg_pct",
@@ -49,7 +62,6 @@ class _Job:
 def _expand(poses: tuple[Path, ...], pattern, aliases: dict[str, str], method: str | None) -> list[_Job]:
     """The files to score: each ``--poses`` file, and every file of a ``--poses`` folder that the pattern
     matches (in name order); each with its scene and method, or the one-line reason it cannot be."""
-    from scrbench.errors import DataError
 
     jobs: list[_Job] = []
     for given in poses:
@@ -111,19 +123,6 @@ def score(scene_specs: tuple[str, ...], poses_paths: tuple[Path, ...], method_fr
           allow_empty: bool, with_dcre: bool, dcre_threshold: float, dcre_stride: int, as_json: bool) -> None:
     """Score and store poses estimated elsewhere (stored as imported runs: the tables show them only on
     request, as rows of their own). Exit status: the number of files that failed."""
-    from scrbench.benchmark.execution.scenes import locate_scene
-    from scrbench.benchmark.results.external import (
-        DcreOptions,
-        NamePattern,
-        scene_fingerprint_of,
-        scene_indexes,
-        score_poses,
-        store_imported,
-    )
-    from scrbench.benchmark.results.store import ResultStore, StoreError, open_for_writing
-    from scrbench.datasets.loader import load_scene
-    from scrbench.errors import DataError, ScrbenchError, one_line
-    from scrbench.names import check_name
 
     # names typed here (or read off file names) follow the one rule of `run --name` and of plugins
     check_name("suite", suite)

@@ -18,14 +18,14 @@ from scrbench.benchmark.commands.options import (
     store_option,
     wrote,
 )
+from scrbench.benchmark.execution.scenes import stored_scene_names
+from scrbench.benchmark.suites import suite_key
+from scrbench.errors import ScrbenchError
 
 
 def _pick_run(db, method: str, scene: str, suite: str | None, seed: int | None, run_id: int | None,
               data_root: Path | None):
     """The stored run to analyse: ``run_id``, else the latest done run of (method, scene[, suite, seed])."""
-    from scrbench.benchmark.execution.scenes import stored_scene_names
-    from scrbench.benchmark.suites import suite_key
-    from scrbench.errors import ScrbenchError
 
     if run_id is not None:
         run = db.run(run_id)
@@ -69,6 +69,7 @@ def semantic(method_name: str | None, scene_spec: str | None, suite: str | None,
              threshold: float, as_json: bool) -> None:
     """Median reprojection error and inlier ratio per semantic label class of a stored run's own model
     (CSV + bar chart, written next to the model)."""
+    # lazy: loads pandas ~1.3 s (cold); not every user of this module needs it
     from scrbench.benchmark.presentation.semantic import BREAKDOWN_CSV, BREAKDOWN_PNG, analyse_run
     from scrbench.benchmark.results.store import ResultStore
 

@@ -12,10 +12,14 @@ from __future__ import annotations
 from pathlib import Path
 
 import click
+import pandas as pd
 
 from scrbench import defaults
 from scrbench.benchmark.commands.options import emit_json, json_option, multi_option, out_option, wrote
+from scrbench.benchmark.presentation.tables.export import REPORTED_FOLDER, write_store_tables, write_tables
 from scrbench.benchmark.presentation.tables.reference import TABLES
+from scrbench.benchmark.results.store import ResultStore
+from scrbench.errors import DataError
 
 
 def _table_name(value: str) -> str:
@@ -45,9 +49,6 @@ def _table_name(value: str) -> str:
 def tables(store: Path | None, out: Path | None, tables: tuple[str, ...], suites: tuple[str, ...], imported: bool,
            spread: bool, no_reference: bool, figures: tuple[str, ...], no_cached_times: bool, as_json: bool) -> None:
     """Write the paper's tables (CSV + LaTeX) per suite of the store, joined with results/reference."""
-    from scrbench.benchmark.presentation.tables.export import REPORTED_FOLDER, write_store_tables, write_tables
-    from scrbench.benchmark.results.store import ResultStore
-    from scrbench.errors import DataError
 
     if store is not None and not store.is_file():
         raise DataError(store, "results database not found")
@@ -89,7 +90,6 @@ def tables(store: Path | None, out: Path | None, tables: tuple[str, ...], suites
 def _print_tables(suites: list[dict]) -> None:
     """The tables themselves on stdout (the command's result; the files written went to stderr): each
     wide CSV as printed text, under a ``== suite / table ==`` line."""
-    import pandas as pd
 
     blocks = []
     for entry in suites:

@@ -21,7 +21,9 @@ from scrbench.benchmark.execution.pool import LocalPool, lost_row
 from scrbench.benchmark.execution.runner import Job, JobResult, not_run_row, run_job, stops_suite
 from scrbench.benchmark.execution.signals import sigterm_raises
 from scrbench.errors import ScrbenchError
+from scrbench.methods.registry import METHODS
 from scrbench.progress import progress_bar
+from scrbench.registry import BUILTIN
 
 EXECUTORS = ("auto", "inprocess", "pool", "slurm", "submitit-local")
 #: Torch / OpenMP threads per pool worker. Measured on quick-profile jobs (docs/performance.md): two
@@ -72,8 +74,6 @@ def run_pool(jobs: Sequence[Job], workers: int, desc: str = "suite", threads: in
 def _fresh_process_can_create(jobs: Sequence[Job]) -> str | None:
     """The first method of ``jobs`` that only exists in this process (registered at run time, not
     built in nor an installed plugin), or None."""
-    from scrbench.methods.registry import METHODS
-    from scrbench.registry import BUILTIN
 
     for job in jobs:
         origin = METHODS.origin(job.method) if job.method in METHODS else BUILTIN
@@ -83,6 +83,7 @@ def _fresh_process_can_create(jobs: Sequence[Job]) -> str | None:
 
 
 def _on_gpu(jobs: Sequence[Job]) -> bool:
+    # lazy: loads torch ~6 s (cold); not every user of this module needs it
     from scrbench.methods.device import resolve_device
 
     return any(resolve_device(d).type != "cpu" for d in {job.device for job in jobs})
@@ -119,6 +120,7 @@ def run_submitit(jobs: Sequence[Job], folder: Path, cluster: str, slurm: dict[st
                  desc: str = "suite") -> list[JobResult]:
     """SLURM via submitit (``cluster="slurm"``), or submitit's local executor (real subprocesses, the same
     code path) with ``cluster="local"``, which is how the SLURM path is tested without a cluster."""
+    # lazy: loads submitit ~0.3 s (cold); not every user of this module needs it
     import submitit
 
     executor = submitit.AutoExecutor(folder=str(folder), cluster=cluster)

@@ -52,12 +52,14 @@ def limit_threads(threads: int) -> None:
     """This process's torch, OpenMP and OpenCV thread counts (a pool worker calls it first thing)."""
     for name in THREAD_ENV:
         os.environ[name] = str(threads)
+    # lazy: a worker sets its thread counts (the environment above) before torch loads
     import torch
 
     torch.set_num_threads(threads)
     with suppress(RuntimeError):  # only allowed before the first inter-op parallel work
         torch.set_num_interop_threads(threads)
     try:
+        # lazy: a worker sets its thread counts before OpenCV loads
         import cv2
 
         cv2.setNumThreads(threads)
@@ -84,6 +86,7 @@ def worker_main(conn: Connection, threads: int, parent: int) -> None:
     signal.signal(signal.SIGTERM, signal.SIG_DFL)
     _watch_parent(parent)
     limit_threads(threads)
+    # lazy: the runner loads numpy, whose BLAS reads the thread counts limit_threads just set
     from scrbench.benchmark.execution.runner import run_job
 
     while True:
@@ -116,6 +119,7 @@ def worker_main(conn: Connection, threads: int, parent: int) -> None:
 def lost_row(job: Any, exc: BaseException | str) -> JobResult:
     """The result (``runner.JobResult``) of a job that ended outside run_job's own error handling
     (nothing was recorded for it; a rerun runs it again)."""
+    # lazy: this module imports nothing of the harness at its top, so a worker starts with its threads set
     from scrbench.benchmark.execution.runner import JobResult
 
     if isinstance(exc, BaseException):
@@ -215,6 +219,7 @@ class LocalPool:
         self.done(index, row)
         reason = self.stop_if(row) if self.stop_if is not None and self.pending else None
         if reason:
+            # lazy: this module imports nothing of the harness at its top, so a worker starts with its threads set
             from scrbench.benchmark.execution.runner import not_run_row
 
             while self.pending:

@@ -17,6 +17,7 @@ the suite (``stops_suite``): every further job would train for nothing.
 from __future__ import annotations
 
 import dataclasses
+import json
 import math
 import shutil
 import time
@@ -27,12 +28,22 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from scrbench.benchmark.execution.faults import degradation, fault_point
 from scrbench.benchmark.execution.scenes import resolve_scene
 from scrbench.benchmark.perf.calibration import calibrate, load_average
+from scrbench.benchmark.results.provenance import cache_hits
+from scrbench.benchmark.scoring.records import QueryResults
 from scrbench.benchmark.suites import Suite
+from scrbench.datasets.check import preflight_scene
+from scrbench.datasets.fingerprint import scene_fingerprint
+from scrbench.datasets.loader import load_scene
 from scrbench.datasets.scene import stack_poses
 from scrbench.errors import ScrbenchError
+from scrbench.faults import degradation, fault_point
+from scrbench.files import exclusive_lock
+from scrbench.methods.base import check_estimates, jsonable
+from scrbench.methods.common.cache import ResultCache
+from scrbench.methods.profiles import get_profile
+from scrbench.methods.registry import available_methods, check_method, create_method
 from scrbench.names import check_label, inside, path_under
 from scrbench.seeds import seed_everything
 
@@ -71,7 +82,6 @@ def _profile(job: Job):
 
 
 def _resolve_profile(name: str, overrides: tuple[tuple[str, Any], ...]):
-    from scrbench.methods.profiles import get_profile
 
     # override(), not replace(): the run records which fields the user chose (its provenance)
     return get_profile(name).override(**dict(overrides))
@@ -79,7 +89,6 @@ def _resolve_profile(name: str, overrides: tuple[tuple[str, Any], ...]):
 
 def create_job_method(job: Job):
     """The configured method of a job, on the job's device (the seed goes to ``map``)."""
-    from scrbench.methods.registry import create_method
 
     return create_method(job.method, profile=_profile(job), device=job.device)
 
@@ -87,7 +96,6 @@ def create_job_method(job: Job):
 def plan_jobs(suite: Suite, store: str | Path, workdir: str | Path, data_root: str | Path | None = None,
               device: str | None = None) -> list[Job]:
     """Resolve the suite's scenes (generating synthetic ones) and list its jobs in a stable order."""
-    from scrbench.methods.registry import available_methods, check_method, create_method
 
     known = available_methods()
     unknown = [m for m in suite.methods if m not in known]
@@ -117,8 +125,6 @@ def _plan_scenes(suite: Suite, data_root: str | Path | None, cache: Path) -> lis
     validates it short of decoding pixels (``datasets.check.preflight_scene``): a scene that check
     refuses for anything but its pixels never starts a job. Two scenes of one name in one suite
     would mix their results in the tables: refused."""
-    from scrbench.datasets.check import preflight_scene
-    from scrbench.datasets.fingerprint import scene_fingerprint
 
     check_label("suite", suite.name)
     scenes: list[tuple[str, Path, str, str]] = []
@@ -227,7 +233,6 @@ def run_job(job: Job, phase: PhaseCallback | None = None) -> JobResult:
 def _job_lock(job: Job) -> Iterator[None]:
     """An exclusive lock on the job's lock file (``scrbench.files.exclusive_lock``: the kernel drops it
     when the holder dies, SIGKILL included, so an interrupted runner never leaves a stale lock)."""
-    from scrbench.files import exclusive_lock
 
     lock = path_under(models_root(job), job.suite, job.method, job.scene_name, f"seed{int(job.seed)}.lock")
     with exclusive_lock(lock):
@@ -237,8 +242,8 @@ def _job_lock(job: Job) -> Iterator[None]:
 def _run_job(job: Job, phase: PhaseCallback | None = None) -> JobResult:
     """The job's steps: find its cached run, else load, map, localize and score (``_attempt``), then
     record what happened, a failure with its reason included."""
+    # lazy: loads pandas ~1.3 s (cold); not every user of this module needs it
     from scrbench.benchmark.results.store import StoreError
-    from scrbench.datasets.fingerprint import scene_fingerprint
 
     phase = phase or (lambda _name: None)
     fingerprint = job.scene_fingerprint or scene_fingerprint(job.scene_path)
@@ -274,6 +279,7 @@ class _Planned:
 
 def _plan_attempt(job: Job, fingerprint: str) -> _Planned | JobResult:
     """The job's method and configuration hash; its stored run's result when one answers it."""
+    # lazy: loads pandas ~1.3 s (cold); not every user of this module needs it
     from scrbench.benchmark.results.store import ResultStore
 
     with ResultStore(job.store) as store:
@@ -334,7 +340,7 @@ def _attempt(job: Job, planned: _Planned, phase: PhaseCallback) -> _Outcome:
 def _load(job: Job, workdir: Path):
     """The job's scene and the device it runs on, and a clean model folder (a previous attempt that
     was interrupted left its files: removed first)."""
-    from scrbench.datasets.loader import load_scene
+    # lazy: loads torch ~6 s (cold); not every user of this module needs it
     from scrbench.methods.device import describe_device, resolve_device
 
     scene = load_scene(job.scene_path)
@@ -358,7 +364,6 @@ def _localize(job: Job, planned: _Planned, model, scene) -> list:
     """The estimates of the scene's queries, one per query in their order (a deliberate
     degradation, ``faults``, applied). Checked where they leave the method (``check_estimates``): a
     bad field fails this job, naming the method and the field, before it can fail the store's write."""
-    from scrbench.methods.base import check_estimates
 
     fault_point("runner:localize")
     estimates = check_estimates(job.method, planned.method.localize(model, scene.queries),
@@ -370,8 +375,8 @@ def _localize(job: Job, planned: _Planned, model, scene) -> list:
 
 def _score(scene, estimates: list):
     """Per-query results and their summary (medians, recalls, bootstrap intervals)."""
+    # lazy: loads pandas ~1.3 s (cold); not every user of this module needs it
     from scrbench.benchmark.scoring.bootstrap import summarize_with_ci
-    from scrbench.benchmark.scoring.records import QueryResults
 
     results = QueryResults.from_estimates([f.id for f in scene.queries], stack_poses(scene.queries), estimates)
     return results, summarize_with_ci(*results.errors(), query_seconds=results.seconds)
@@ -380,8 +385,8 @@ def _score(scene, estimates: list):
 def _run_record(job: Job, planned: _Planned, outcome: _Outcome, started: float):
     """The store's record of the attempt, done or failed (``store.new_run_record``: host, version and
     harness facts filled in alike for every writer)."""
+    # lazy: loads pandas ~1.3 s (cold); not every user of this module needs it
     from scrbench.benchmark.results.store import new_run_record
-    from scrbench.methods.base import jsonable
 
     method, model = planned.method, outcome.model
     provenance = {"profile": _profile(job).base_name, **method.provenance()}
@@ -410,6 +415,7 @@ def _run_record(job: Job, planned: _Planned, outcome: _Outcome, started: float):
 def _record(job: Job, planned: _Planned, outcome: _Outcome, started: float) -> JobResult:
     """Record the attempt in one store transaction; the job's result (a store that refuses it: the
     failure, with the model's files kept)."""
+    # lazy: loads pandas ~1.3 s (cold); not every user of this module needs it
     from scrbench.benchmark.results.store import ResultStore, StoreError
 
     record = _run_record(job, planned, outcome, started)
@@ -431,7 +437,6 @@ def _record(job: Job, planned: _Planned, outcome: _Outcome, started: float) -> J
 
 def job_cache(job: Job):
     """The suite's cache of per-image results (``<workdir>/cache``), or None when the job has it off."""
-    from scrbench.methods.common.cache import ResultCache
 
     return ResultCache(Path(job.workdir) / "cache") if job.cache and not job.cold else None
 
@@ -441,7 +446,6 @@ def _cache_lookup(store, job: Job, config_hash: str, fingerprint: str) -> tuple[
     (None, a note when an earlier done run of the job ran on other content)."""
     runs = store.done_runs(job.suite, job.method, config_hash, job.scene_name, job.seed)
     if job.cold:  # a run the cache served has a mapping time that depends on what ran before it
-        from scrbench.benchmark.results.provenance import cache_hits
 
         shortened = [r for r in runs if cache_hits(_extra_of(r))]
         runs = [r for r in runs if not cache_hits(_extra_of(r))]
@@ -462,8 +466,6 @@ def _cache_lookup(store, job: Job, config_hash: str, fingerprint: str) -> tuple[
 def _extra_of(run: dict[str, Any]) -> dict[str, Any]:
     extra = run.get("extra")
     if isinstance(extra, str):
-        import json
-
         try:
             extra = json.loads(extra)
         except ValueError:

@@ -22,8 +22,9 @@ import hashlib
 from collections.abc import Iterable
 from pathlib import Path
 
+from scrbench.datasets.ace_layout import read_scene_metadata
 from scrbench.defaults import KITTI_ENV, data_root, kitti_path
-from scrbench.errors import DataError
+from scrbench.errors import DataError, ScrbenchError
 
 #: The real sequences a ``kitti:`` spec may name (the one the tests and benchmarks use).
 KITTI_SEQUENCES = ("seq1",)
@@ -47,8 +48,8 @@ def parse_synthetic(spec: str) -> tuple[str, int, str] | None:
 
 def _synthetic_config(spec: str, options: str):
     """The ``SyntheticConfig`` of a spec's ``FIELD=VALUE,...`` part (numbers only: counts, sizes)."""
+    # lazy: loads cv2 ~0.4 s (cold); not every user of this module needs it
     from scrbench.datasets.synthetic import SyntheticConfig
-    from scrbench.errors import ScrbenchError
 
     fields = {f.name: f for f in dataclasses.fields(SyntheticConfig)}
     changes: dict[str, float | int] = {}
@@ -73,6 +74,7 @@ def _synthetic_config(spec: str, options: str):
 
 def _synthetic(spec: str, cache_dir: Path) -> Path:
     kind, seed, options = parse_synthetic(spec)
+    # lazy: loads cv2 ~0.4 s (cold); not every user of this module needs it
     from scrbench.datasets.synthetic import generate_scene
 
     config, folder = None, f"synthetic-{kind}-seed{seed}"
@@ -127,6 +129,7 @@ def stored_scene_name(spec: str, root: str | Path | None = None) -> str:
     name), anything else -> itself (already a stored name)."""
     synthetic = parse_synthetic(spec)
     if synthetic is not None:
+        # lazy: loads cv2 ~0.4 s (cold); not every user of this module needs it
         from scrbench.datasets.synthetic import synthetic_scene_name
 
         return synthetic_scene_name(*synthetic[:2])
@@ -135,8 +138,6 @@ def stored_scene_name(spec: str, root: str | Path | None = None) -> str:
         folders.insert(0, kitti_path())
     for folder in folders:
         if folder.is_dir():
-            from scrbench.datasets.ace_layout import read_scene_metadata
-
             try:
                 return str(read_scene_metadata(folder)["name"])
             except DataError:

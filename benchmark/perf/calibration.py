@@ -27,6 +27,8 @@ import time
 from collections.abc import Callable, Iterator
 from typing import TYPE_CHECKING
 
+import numpy as np
+
 from scrbench.benchmark.perf.timing import interleaved_rounds, sync
 
 if TYPE_CHECKING:
@@ -46,6 +48,7 @@ def matmul_loop(n: int, device: torch.device, dtype: torch.dtype,
                 flops: float = 2e9) -> tuple[Callable[[], float], int]:
     """A loop of n x n x n matmuls of about ``flops`` FLOP in all, returning its seconds, and the
     number of matmuls per call (the peak step and the calibration time the same loop)."""
+    # lazy: loads torch ~6 s (cold); not every user of this module needs it
     import torch
 
     reps = max(1, int(flops // (2 * n**3)))
@@ -65,6 +68,7 @@ def matmul_loop(n: int, device: torch.device, dtype: torch.dtype,
 @contextlib.contextmanager
 def one_thread() -> Iterator[None]:
     """torch at one intra-op thread inside the block, the caller's count restored after it."""
+    # lazy: loads torch ~6 s (cold); not every user of this module needs it
     import torch
 
     before = torch.get_num_threads()
@@ -80,6 +84,7 @@ def reference_loop(matmuls: int = 64) -> Callable[[], float]:
     sit inside one scheduler slice), as a loop for ``interleaved_rounds``: a speed target becomes "the
     work runs at least 1/K times as fast as this loop", K measured on idle and loaded cores
     (docs/performance.md)."""
+    # lazy: loads torch ~6 s (cold); not every user of this module needs it
     import torch
 
     run, _ = matmul_loop(CALIBRATION_N, torch.device("cpu"), torch.float32, flops=2 * CALIBRATION_N**3 * matmuls)
@@ -112,7 +117,6 @@ def cpu_rounds(loops: dict[str, Callable[[], float]], repeats: int,
 
 def cpu_speed_ratio(cpu: dict[str, list[float]], fast: str, slow: str = "reference") -> float:
     """Median over rounds of ``slow`` CPU seconds / ``fast`` CPU seconds (higher: ``fast`` is faster)."""
-    import numpy as np
 
     return float(np.median(np.asarray(cpu[slow]) / np.maximum(np.asarray(cpu[fast]), 1e-9)))
 
@@ -137,6 +141,7 @@ def load_average() -> float | None:
 def calibrate(seconds: float = CALIBRATION_SECONDS) -> dict[str, float | None]:
     """The machine's state now: the best single-thread fp32 GFLOP/s of the calibration matmul over
     ``seconds``, and the 1-minute load average. What a run stores in ``extra["machine"]``."""
+    # lazy: loads torch ~6 s (cold); not every user of this module needs it
     import torch
 
     n = CALIBRATION_N

@@ -17,6 +17,14 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from scrbench.benchmark.scoring.metrics import summarize
+from scrbench.benchmark.scoring.records import QueryResults
+from scrbench.datasets.ace_layout import format_matrix, write_scene_metadata
+from scrbench.datasets.frame_names import SOURCE_NAMES_FILE, format_source_names
+from scrbench.datasets.scene import Frame, Scene
+from scrbench.files import atomic_write_bytes
+from scrbench.methods.registry import method_family
+
 if TYPE_CHECKING:
     import torch
 
@@ -46,10 +54,10 @@ def planar_scene(root: Path, n_mapping: int = 6, n_queries: int = 2, size: tuple
     ``ring`` puts the mapping cameras evenly on a circle of radius 0.5 m (queries inside it): every
     split of a circle through its centre is an equally good 2-means clustering, so which one an
     ensemble picks depends on its seed alone."""
+    # lazy: loads scipy ~1.4 s, cv2 ~0.4 s (cold); not every user of this module needs it
     import cv2
     from scipy.spatial.transform import Rotation
 
-    from scrbench.datasets.scene import Frame, Scene
 
     rng = np.random.default_rng(seed)
     h, w = size
@@ -86,6 +94,7 @@ def planar_scene(root: Path, n_mapping: int = 6, n_queries: int = 2, size: tuple
 def synthetic_estimates(n: int) -> tuple[np.ndarray, np.ndarray]:
     """(estimated, ground-truth) camera-to-world stacks of ``n`` queries: random poses, estimates
     ~5 cm / ~1 deg off, every 20th a failure (NaN)."""
+    # lazy: loads scipy ~1.4 s (cold); not every user of this module needs it
     from scipy.spatial.transform import Rotation
 
     rng = np.random.default_rng(0)
@@ -102,6 +111,7 @@ def synthetic_estimates(n: int) -> tuple[np.ndarray, np.ndarray]:
 def synthetic_buffer(n: int, dim: int, device: torch.device | str = "cpu", views: int = 50,
                      seed: int = 0) -> TrainingBuffer:
     """Random fp16 features with real geometry: each pixel lies in front of its view's camera."""
+    # lazy: loads torch ~6 s, cv2 ~0.4 s (cold); not every user of this module needs it
     import torch
 
     from scrbench.methods.common.buffer import TrainingBuffer
@@ -134,6 +144,7 @@ def grid_query(rng: np.random.Generator, inlier_frac: float, cols: int = 80, row
     """The cells of a (8 cols) x (8 rows) px image at their centres (80 x 60 = 4800 for 640 x 480),
     f = 500 px; scene points 2-20 m deep, ``noise_m`` of noise on inliers, ``outlier_m`` (std) of
     error on outliers; a random rotation and a camera centre a few metres from the origin."""
+    # lazy: loads scipy ~1.4 s (cold); not every user of this module needs it
     from scipy.spatial.transform import Rotation
 
     w, h = 8 * cols, 8 * rows
@@ -173,11 +184,10 @@ def published_estimates(root: Path, queries: dict[str, int] | None = None,
     and method, in the release's format and names (``<scene>_<method>.txt``, world-to-camera lines with
     two extra columns, every tenth query a centimetre or more off). Written directly (one shared PNG,
     text files), so 17,000 queries take seconds. Returns the scene folders and the estimates folder."""
+    # lazy: loads scipy ~1.4 s, cv2 ~0.4 s (cold); not every user of this module needs it
     import cv2
     from scipy.spatial.transform import Rotation
 
-    from scrbench.datasets.ace_layout import format_matrix, write_scene_metadata
-    from scrbench.datasets.frame_names import SOURCE_NAMES_FILE, format_source_names
 
     rng = np.random.default_rng(seed)
     png = cv2.imencode(".png", np.full((8, 8, 3), 128, np.uint8))[1].tobytes()
@@ -242,6 +252,7 @@ class SyntheticStore:
 
 def _scene_poses(rng: np.random.Generator, n: int) -> np.ndarray:
     """Ground-truth camera-to-world poses along a smooth walk (what a query sequence looks like)."""
+    # lazy: loads scipy ~1.4 s (cold); not every user of this module needs it
     from scipy.spatial.transform import Rotation
 
     gt = np.tile(np.eye(4), (n, 1, 1))
@@ -253,9 +264,9 @@ def _scene_poses(rng: np.random.Generator, n: int) -> np.ndarray:
 def _write_query_images(folder: Path, frame_ids: list[str], rng: np.random.Generator,
                         size: tuple[int, int] = (48, 64)) -> None:
     """Tiny PNGs under ``<scene>/test/rgb/`` (where the report looks for a query's picture)."""
+    # lazy: loads cv2 ~0.4 s (cold); not every user of this module needs it
     import cv2
 
-    from scrbench.files import atomic_write_bytes
 
     base = rng.integers(0, 255, (*size, 3), dtype=np.uint8)
     for i, frame in enumerate(frame_ids):
@@ -282,13 +293,11 @@ def synthetic_store(path: Path, n_runs: int, n_queries: int, *, scene_root: Path
     ``scene_root/<scene>/test/rgb``, and record that folder as the run's scene path (the report's
     thumbnails read them). ``n_resamples`` of the bootstrap: 1000, the scorer's minimum, keeps a
     1,000-run store to about a minute on one core."""
+    # lazy: loads scipy ~1.4 s, pandas ~1.3 s (cold); not every user of this module needs it
     from scipy.spatial.transform import Rotation
 
     from scrbench.benchmark.results.store import ResultStore, RunRecord
     from scrbench.benchmark.scoring.bootstrap import summary_intervals
-    from scrbench.benchmark.scoring.metrics import summarize
-    from scrbench.benchmark.scoring.records import QueryResults
-    from scrbench.methods.registry import method_family
 
     if n_runs < 1 or n_queries < 1:
         raise ValueError(f"a synthetic store needs runs and queries, got {n_runs} x {n_queries}")

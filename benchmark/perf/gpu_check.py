@@ -29,11 +29,21 @@ from typing import Any
 
 import numpy as np
 
+from scrbench.benchmark.execution.scenes import resolve_scene
+from scrbench.benchmark.scoring.records import QueryResults
+from scrbench.datasets.loader import load_scene
+from scrbench.datasets.scene import stack_poses
+from scrbench.files import atomic_write_text, ensure_folder
+from scrbench.methods.profiles import get_profile
+from scrbench.methods.registry import check_method as check_files
+from scrbench.methods.registry import create_method
+
 METHODS = ("ace", "egfs")
 
 
 def card_description(device) -> dict[str, Any]:
     """The card (or CPU) the figures come from."""
+    # lazy: loads torch ~6 s (cold); not every user of this module needs it
     import torch
 
     info: dict[str, Any] = {"device": str(device), "torch": torch.__version__}
@@ -42,6 +52,7 @@ def card_description(device) -> dict[str, Any]:
         info.update(card=props.name, memory_gib=round(props.total_memory / 2**30, 1),
                     capability=f"{props.major}.{props.minor}", cuda=torch.version.cuda)
     else:
+        # lazy: loads torch ~6 s (cold); not every user of this module needs it
         from scrbench.methods.device import describe_device
 
         info["card"] = describe_device(device)
@@ -62,18 +73,15 @@ def _train_figures(meta: dict[str, Any]) -> dict[str, Any]:
 def score(scene, estimates) -> dict[str, float]:
     """The run's summary as the runner scores it (``scoring``: one conversion of the estimates, one
     error formula, upper medians; a failed query counts as infinitely wrong)."""
-    from scrbench.benchmark.scoring.records import QueryResults
-    from scrbench.datasets.scene import stack_poses
 
     return QueryResults.from_estimates([f.id for f in scene.queries], stack_poses(scene.queries), estimates).summary()
 
 
 def check_method(name: str, profile, scene, workdir: Path, device) -> dict[str, Any]:
     """Map and localize ``scene`` with one method; the figures of the check."""
+    # lazy: loads torch ~6 s (cold); not every user of this module needs it
     import torch
 
-    from scrbench.methods.registry import check_method as check_files
-    from scrbench.methods.registry import create_method
 
     cuda = device.type == "cuda"
     method = create_method(name, profile=profile, device=str(device))
@@ -134,12 +142,9 @@ def gpu_check(device: str | None = None, scene: str = "synthetic:outdoor", metho
               echo: Callable[[str], None] = print) -> dict[str, Any]:
     """Run the check (``device`` None: CUDA when present): each method's line through ``echo`` as it
     finishes (and ``json_out`` rewritten); returns the figures (card, profile, rows)."""
-    from scrbench.benchmark.execution.scenes import resolve_scene
-    from scrbench.datasets.loader import load_scene
-    from scrbench.files import atomic_write_text, ensure_folder
+    # lazy: loads torch ~6 s, cv2 ~0.4 s (cold); not every user of this module needs it
     from scrbench.methods.device import resolve_device
     from scrbench.methods.egfs import sam_files_from_env
-    from scrbench.methods.profiles import get_profile
 
     resolved = resolve_device(device)
     expander = expander or ("sam-onnx" if sam_files_from_env() else "segments")

@@ -81,6 +81,7 @@ def theoretical_peaks(cores: int) -> dict[str, float]:
 
 def machine_info(device: torch.device, threads: int | None = None) -> dict[str, object]:
     """Sets the torch thread count (``threads``, or the usable cores) and describes the machine."""
+    # lazy: loads torch ~6 s, cv2 ~0.4 s (cold); not every user of this module needs it
     import torch
 
     from scrbench.methods.common.trainer import cpu_has_bf16

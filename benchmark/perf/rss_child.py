@@ -17,6 +17,12 @@ import sys
 import time
 from pathlib import Path
 
+from scrbench.benchmark.perf.fixtures import planar_scene
+from scrbench.datasets.loader import load_scene
+from scrbench.errors import ScrbenchError
+from scrbench.methods.profiles import get_profile
+from scrbench.methods.registry import create_method
+
 RESULT_PREFIX = "rss-child-result: "
 #: The generated scene's mapping frames (320x240) when no real scene is given.
 PLANAR_FRAMES = 12
@@ -50,17 +56,13 @@ def peak_rss_kib() -> int:
 def map_scene(args: argparse.Namespace) -> dict[str, object]:
     """Map the scene the arguments name; the figures of the result line."""
     if args.scene is not None:  # first: a missing scene fails before torch is imported
-        from scrbench.datasets.loader import load_scene
 
         scene = load_scene(args.scene)
     else:
-        from scrbench.benchmark.perf.fixtures import planar_scene
-
         scene = planar_scene(args.work / "scene", n_mapping=args.frames, n_queries=1, size=(240, 320))
+    # lazy: loads torch ~6 s (cold); not every user of this module needs it
     import torch
 
-    from scrbench.methods.profiles import get_profile
-    from scrbench.methods.registry import create_method
 
     if args.threads:
         torch.set_num_threads(args.threads)
@@ -86,7 +88,6 @@ def parse_result(stdout: str) -> dict[str, object]:
 def main(argv: list[str] | None = None) -> int:
     """Map, print the result line; a ScrbenchError (a missing or corrupt scene...) is one line on
     stderr and exit status 2, which the parent reports."""
-    from scrbench.errors import ScrbenchError
 
     args = parser().parse_args(argv)
     try:

@@ -48,6 +48,7 @@ def run_all(size: BenchSize | str, device: torch.device | str | None = None,
     folder of its own; unknown step names fail before anything runs. Each step's wall time is
     ``step_<name>_seconds`` ("_seconds", not "_s": compare leaves it unjudged, since a step's wall
     time tracks the machine's load)."""
+    # lazy: loads torch ~6 s (cold); not every user of this module needs it
     import torch
 
     from scrbench.methods.device import resolve_device

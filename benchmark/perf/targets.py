@@ -58,6 +58,7 @@ DSAC_TARGETS: tuple[Target, ...] = (
 
 def active_targets() -> tuple[Target, ...]:
     """The targets that apply to this installation: the DSAC* ones only where the pose solver has it."""
+    # lazy: loads cv2 ~0.4 s (cold); not every user of this module needs it
     from scrbench.methods.common.pose_solver import BACKENDS
 
     return TARGETS + (DSAC_TARGETS if DSAC_BACKEND in BACKENDS else ())

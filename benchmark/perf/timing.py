@@ -15,6 +15,8 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from scrbench.benchmark.execution.cpus import usable_cpus
+
 if TYPE_CHECKING:
     import torch
 
@@ -66,6 +68,7 @@ def timed(fn: Callable[[], object]) -> float:
 def sync(device: torch.device) -> None:
     """Wait for the device's queued work, so a timer around GPU work measures the work."""
     if device.type == "cuda":
+        # lazy: loads torch ~6 s (cold); not every user of this module needs it
         import torch
 
         torch.cuda.synchronize(device)
@@ -75,9 +78,9 @@ def set_threads(n: int | None = None) -> int:
     """Intra-op threads: ``n``, or the usable cores (affinity and cgroup quota). On a machine loaded by
     other processes fewer threads can be much faster (every parallel op waits at a barrier for a thread
     the scheduler has parked: measured 8x per trainer step with 2 threads vs 1 at load 9 on 2 cores)."""
+    # lazy: loads torch ~6 s (cold); not every user of this module needs it
     import torch
 
-    from scrbench.benchmark.execution.cpus import usable_cpus
 
     if n is None:
         n = usable_cpus()

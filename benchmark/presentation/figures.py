@@ -24,7 +24,9 @@ from pathlib import Path
 from typing import Any
 
 from scrbench.benchmark.execution.cpus import affinity_cpus
+from scrbench.benchmark.perf.machine import cpu_model
 from scrbench.errors import DataError
+from scrbench.files import atomic_write_text, ensure_folder
 from scrbench.version import __version__
 
 FIGURES_VERSION = 1
@@ -45,6 +47,7 @@ def _finite(value: Any) -> float | None:
 def _peak_rss_mib() -> float | None:
     """Peak resident memory of this process and its finished children, in MiB (Linux reports KiB)."""
     try:
+        # lazy: a POSIX-only module, and this module imports on every platform
         import resource
     except ImportError:  # pragma: no cover (not POSIX)
         return None
@@ -60,7 +63,6 @@ def collect(rows: Sequence[dict], suite, wall_s: float, argv: Sequence[str] | No
     machine's calibration and load at the start, ``perf.calibration.calibrate``), how long the whole
     command took, its peak memory, and per method and scene the mean over seeds of the medians and
     the 5cm/5deg recall (with the seed count)."""
-    from scrbench.benchmark.perf.machine import cpu_model
 
     medians: dict[str, dict[str, dict[str, Any]]] = {}
     grouped: dict[tuple[str, str], list[dict]] = {}
@@ -92,7 +94,6 @@ def collect(rows: Sequence[dict], suite, wall_s: float, argv: Sequence[str] | No
 
 
 def write_figures(path: Path | str, figures: dict[str, Any]) -> Path:
-    from scrbench.files import atomic_write_text, ensure_folder
 
     path = Path(path)
     ensure_folder(path.parent)
@@ -178,7 +179,6 @@ def update_readme(readme: Path | str, figures: dict[str, Any]) -> bool:
     new = render(figures)
     if old == new:
         return False
-    from scrbench.files import atomic_write_text
 
     atomic_write_text(readme, text.replace(f"{BLOCK_START}\n{old}\n{BLOCK_END}", f"{BLOCK_START}\n{new}\n{BLOCK_END}"))
     return True

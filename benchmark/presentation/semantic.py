@@ -14,11 +14,17 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from scrbench.benchmark.execution.runner import model_dir_of
+from scrbench.benchmark.results.provenance import find_in_config
 from scrbench.datasets.images import load_labels
 from scrbench.datasets.labels import LABEL_NAMES
+from scrbench.datasets.loader import load_scene
 from scrbench.datasets.scene import Frame
 from scrbench.errors import DataError
-from scrbench.files import atomic_write_text
+from scrbench.files import atomic_write_text, ensure_folder, save_figure
+from scrbench.methods.base import Model
+from scrbench.methods.profiles import field_keys, get_profile
+from scrbench.methods.registry import create_method
 
 
 def reprojection_errors_px(coords: np.ndarray, pixels: np.ndarray, frame: Frame) -> np.ndarray:
@@ -72,6 +78,7 @@ def analyse(method, model, frames: Sequence[Frame], threshold_px: float = 10.0) 
 def breakdown_figure(table: pd.DataFrame, title: str):
     """The breakdown as two bar charts (median reprojection error, inlier share) on linear axes that
     start at zero: the bars compare magnitudes, which a log axis or a cut axis would misstate."""
+    # lazy: loads matplotlib ~1.9 s (cold); not every user of this module needs it
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
 
@@ -99,7 +106,6 @@ def breakdown_figure(table: pd.DataFrame, title: str):
 
 
 def plot_breakdown(table: pd.DataFrame, out_png: Path, title: str) -> Path:
-    from scrbench.files import ensure_folder, save_figure
 
     ensure_folder(out_png.parent)
     return save_figure(breakdown_figure(table, title), out_png, dpi=120)
@@ -114,7 +120,6 @@ BREAKDOWN_PNG = "semantic.png"
 
 def model_folder(out: Path, run: pd.Series) -> Path:
     """Where the runner wrote a run's model (``runner.model_dir_of``)."""
-    from scrbench.benchmark.execution.runner import model_dir_of
 
     return model_dir_of(out, str(run["suite"]), str(run["method"]), str(run["scene"]), int(run["seed"]),
                         str(run["config_hash"]), str(run.get("scene_fingerprint") or ""))
@@ -123,8 +128,6 @@ def model_folder(out: Path, run: pd.Series) -> Path:
 def _stored_profile(run: pd.Series):
     """The profile a run was made with: its profile by name, with the field values its recorded
     configuration holds (so runs of a suite's ``[profile_overrides]`` come back as they ran)."""
-    from scrbench.benchmark.results.provenance import find_in_config
-    from scrbench.methods.profiles import field_keys, get_profile
 
     name = str(run["profile"])
     profile = get_profile(name.removesuffix("+custom"))
@@ -142,7 +145,6 @@ def _stored_profile(run: pd.Series):
 def run_method(run: pd.Series, device: str | None = None):
     """The method that made ``run``, configured as it was (its configuration hash must match the
     stored one: another scrbench version would analyse another model)."""
-    from scrbench.methods.registry import create_method
 
     method = create_method(str(run["method"]), profile=_stored_profile(run), device=device)
     if method.config_hash != run["config_hash"]:
@@ -154,7 +156,7 @@ def run_method(run: pd.Series, device: str | None = None):
 
 def stored_model(method, run: pd.Series, folder: Path):
     """The ``Model`` of a stored run, rebuilt from its folder and its recorded ``model_meta``."""
-    from scrbench.methods.base import Model
+    # lazy: loads torch ~6 s, cv2 ~0.4 s (cold); not every user of this module needs it
     from scrbench.methods.common.scr_method import HEAD_FILE
 
     if not folder.is_dir():
@@ -172,7 +174,6 @@ def analyse_run(run: pd.Series, out: Path, threshold_px: float = 10.0, device: s
                 frames: Sequence[Frame] | None = None) -> tuple[pd.DataFrame, Path]:
     """The breakdown of a stored run's own model on its scene's queries, written next to the model
     (``semantic.csv`` and ``semantic.png``); returns it and the model folder."""
-    from scrbench.datasets.loader import load_scene
 
     folder = model_folder(out, run)
     method = run_method(run, device)

@@ -29,7 +29,8 @@ from typing import Any
 
 import pandas as pd
 
-from scrbench.benchmark.execution.harness import harness_info, run_harness
+from scrbench.benchmark.results.harness import harness_info, run_harness
+from scrbench.benchmark.results.store import this_host
 from scrbench.errors import DataError, ScrbenchError
 from scrbench.files import atomic_write_text
 from scrbench.names import file_name
@@ -86,7 +87,6 @@ def baseline_document(store, suite, *, reason: str, absent: list[str] | None = N
     if runs.empty:
         raise ScrbenchError(f"{store.path}: no done runs of suite {suite.name!r} (methods {', '.join(suite.methods)}, "
                             f"seeds {', '.join(map(str, suite.seeds))}) to make a baseline of")
-    from scrbench.benchmark.results.store import this_host
 
     skip = set(RUN_FIELDS) | {"run_id", "status", "error", "family", "config", "extra", "scene_path", "size_mib",
                               "mapping_min"}

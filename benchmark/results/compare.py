@@ -43,6 +43,8 @@ import numpy as np
 import pandas as pd
 
 from scrbench.benchmark.perf.calibration import calibrations_agree
+from scrbench.benchmark.results.baseline import is_baseline_file, read_baseline
+from scrbench.benchmark.results.store import ResultStore
 from scrbench.benchmark.scoring.bootstrap import (
     DEFAULT_LEVEL,
     DEFAULT_RESAMPLES,
@@ -208,7 +210,6 @@ def query_errors(store, runs: pd.DataFrame) -> dict[int, pd.DataFrame]:
 def load_baseline_side(path: Path | str, *, suite: str | None = None, methods: list[str] | None = None) -> Side:
     """One side from a baseline file (``scrbench baseline``; ``benchmark/results/baseline.py``): its runs and
     their per-query errors, as if read from a store."""
-    from scrbench.benchmark.results.baseline import read_baseline
 
     baseline = read_baseline(path)
     if suite is not None and baseline.suite != suite:
@@ -222,8 +223,6 @@ def load_baseline_side(path: Path | str, *, suite: str | None = None, methods: l
 
 def load_path_side(path: Path | str, *, suite: str | None = None, methods: list[str] | None = None) -> Side:
     """A side from a file: a baseline (JSON) or a results store (SQLite)."""
-    from scrbench.benchmark.results.baseline import is_baseline_file
-    from scrbench.benchmark.results.store import ResultStore
 
     if is_baseline_file(path):
         return load_baseline_side(path, suite=suite, methods=methods)
@@ -524,7 +523,6 @@ def compare_in_store(store_path: Path | str, base: str, new: str, rules: list[Ru
                      methods: list[str] | None = None, *, level: float = DEFAULT_LEVEL,
                      n_resamples: int = DEFAULT_RESAMPLES, seed: int = DEFAULT_SEED) -> Comparison:
     """Two selections of one store: each a run id (an integer) or a suite name."""
-    from scrbench.benchmark.results.store import ResultStore
 
     if not Path(store_path).is_file():
         raise ScrbenchError(f"{store_path}: results database not found")

@@ -47,9 +47,12 @@ from pathlib import Path
 
 import numpy as np
 
+from scrbench.benchmark.results.store import new_run_record
 from scrbench.benchmark.scoring.bootstrap import summarize_with_ci
 from scrbench.benchmark.scoring.dcre import DEFAULT_THRESHOLD_PX, dcre_summary, scene_dcre
 from scrbench.benchmark.scoring.records import QueryResults
+from scrbench.datasets.ace_layout import is_ace_layout
+from scrbench.datasets.fingerprint import scene_fingerprint
 from scrbench.datasets.frame_names import FrameIndex
 from scrbench.datasets.poses import quaternions_to_matrices
 from scrbench.datasets.scene import Scene, stack_poses
@@ -369,7 +372,6 @@ def store_imported(store, scene: Scene, imported: ImportedPoses, method: str = "
     so importing the same file again is recognised (the existing run's id is returned). ``fingerprint``:
     the scene's (``scene_fingerprint``), when the caller stores many files of one scene (listing a
     scene of thousands of frames per file would cost more than scoring the file)."""
-    from scrbench.benchmark.results.store import new_run_record
 
     assert imported.source is not None
     digest = file_digest(imported.source)  # streamed: the file may be tens of megabytes
@@ -394,8 +396,6 @@ def store_imported(store, scene: Scene, imported: ImportedPoses, method: str = "
 
 def scene_fingerprint_of(scene: Scene) -> str:
     """The scene's content fingerprint when it is a folder in the ACE layout ("" otherwise)."""
-    from scrbench.datasets.ace_layout import is_ace_layout
-    from scrbench.datasets.fingerprint import scene_fingerprint
 
     return scene_fingerprint(scene.root) if scene.root is not None and is_ace_layout(scene.root) else ""
 

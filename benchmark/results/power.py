@@ -20,6 +20,7 @@ import numpy as np
 import pandas as pd
 
 from scrbench.benchmark.results.compare import FAILING, Rule, Side, compare_sides
+from scrbench.benchmark.scoring.bootstrap import seed_spread
 from scrbench.benchmark.scoring.metrics import summarize
 from scrbench.errors import ScrbenchError
 
@@ -99,7 +100,6 @@ def gate_power(side: Side, rules: list[Rule], *, n_new: int, n_base: int | None 
 def seed_spread_table(side: Side, figures: Sequence[str] = ("median_t_cm", "median_r_deg")) -> pd.DataFrame:
     """Per (method, scene, figure): seeds, mean, standard deviation and its ratio to the mean (the
     coefficient of variation, what sets the seeds a gate needs) over the side's runs."""
-    from scrbench.benchmark.scoring.bootstrap import seed_spread
 
     spread = seed_spread(side.runs, list(figures))
     spread["cv"] = spread["std"] / spread["mean"]

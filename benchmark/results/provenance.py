@@ -13,7 +13,8 @@ from __future__ import annotations
 from collections.abc import Iterable, Mapping, Sequence
 from typing import Any
 
-from scrbench.methods.profiles import CUSTOM_SUFFIX
+from scrbench.errors import ScrbenchError
+from scrbench.methods.profiles import CUSTOM_SUFFIX, get_profile
 
 #: The fields every measured table row states, in this order.
 PROVENANCE_FIELDS = ("backbone", "expander", "pose_solver", "profile", "device")
@@ -145,8 +146,6 @@ def profile_changes(run: Mapping[str, Any]) -> dict[str, Any]:
     ``quick`` has 20), for a suite's ``[profile_overrides]``, a command-line choice or a plugin's own
     setting alike; empty where nothing differs or the run recorded no profile values. The report
     states them on every row, so two rows under one profile name never pass for one setting."""
-    from scrbench.errors import ScrbenchError
-    from scrbench.methods.profiles import CUSTOM_SUFFIX, get_profile
 
     recorded = _recorded_profile(run.get("config"))
     name = str(run.get("profile") or "").removesuffix(CUSTOM_SUFFIX)

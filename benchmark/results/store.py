@@ -73,9 +73,11 @@ from typing import Any, TypeVar
 import numpy as np
 import pandas as pd
 
-from scrbench.benchmark.execution.faults import fault_point
+from scrbench.benchmark.results.harness import EXTRA_KEY, harness_info
 from scrbench.benchmark.scoring.records import QueryResults
 from scrbench.errors import ScrbenchError
+from scrbench.faults import fault_point
+from scrbench.version import __version__
 
 SCHEMA_VERSION = 4
 #: Stores up to this size are checked whole (``PRAGMA quick_check``) on opening; larger ones have
@@ -228,8 +230,6 @@ def new_run_record(*, extra: dict | None = None, **fields: Any) -> RunRecord:
     """A ``RunRecord`` made here: this harness's version, this host, and the harness's facts (its
     code's commit, ``harness.EXTRA_KEY`` in ``extra``) filled in, so that every writer of runs (the
     runner, ``import``, ``bench``) records them alike; ``fields`` are the record's other fields."""
-    from scrbench.benchmark.execution.harness import EXTRA_KEY, harness_info
-    from scrbench.version import __version__
 
     return RunRecord(code_version=__version__, host=this_host(), extra={**(extra or {}), EXTRA_KEY: harness_info()},
                      **fields)

@@ -27,6 +27,9 @@ from collections.abc import Callable
 
 import numpy as np
 
+from scrbench.benchmark.scoring.metrics import upper_median
+from scrbench.datasets.ace_layout import image_size
+from scrbench.datasets.images import load_depth
 from scrbench.datasets.poses import invert_pose
 from scrbench.errors import DataError
 
@@ -103,7 +106,6 @@ def dcre_summary(mean_px: np.ndarray, max_px: np.ndarray, widths: np.ndarray,
     """The DCRE figures of a run: recall at the threshold (``recall_dcre_10px_pct``: the share of queries
     whose max DCRE is under ``threshold_px`` of their own image width; NaN counts as not recalled) and
     the upper medians of the max and mean DCRE (NaN and failures sort last, as infinite)."""
-    from scrbench.benchmark.scoring.metrics import upper_median
 
     mean_px, max_px = np.asarray(mean_px, dtype=np.float64), np.asarray(max_px, dtype=np.float64)
     limits = np.array([threshold_px(w, at_reference) for w in widths], dtype=np.float64)
@@ -119,8 +121,6 @@ def dcre_summary(mean_px: np.ndarray, max_px: np.ndarray, widths: np.ndarray,
 def scene_dcre(scene, results, stride: int = 1, where: object = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(mean, max, image widths) per query of ``results`` on ``scene`` (a ``datasets.scene.Scene``) from
     the queries' depth maps; a DataError naming ``where`` (the poses file) when the scene has no depth."""
-    from scrbench.datasets.ace_layout import image_size
-    from scrbench.datasets.images import load_depth
 
     frames = {f.id: f for f in scene.queries}
     queries = [frames[fid] for fid in results.frame_ids]

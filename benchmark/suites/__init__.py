@@ -9,6 +9,8 @@ characters; ``profile_overrides``: the profile's own field types and ranges).
 
 from __future__ import annotations
 
+import hashlib
+import json
 import sys
 from collections.abc import Sequence
 from dataclasses import dataclass, field, replace
@@ -19,7 +21,8 @@ from typing import Any
 import yaml
 
 from scrbench.errors import DataError, ScrbenchError
-from scrbench.files import read_regular_text
+from scrbench.files import missing_reason, read_regular_text
+from scrbench.methods.profiles import get_profile
 from scrbench.names import MAX_NAME, check_label, check_name, has_control, shown
 
 if sys.version_info >= (3, 11):
@@ -160,7 +163,6 @@ def _overrides(value: object, profile: str, path: Path) -> dict[str, Any]:
     """The profile overrides, checked against the suite's profile (types, ranges, unknown fields). A
     method family's fields may sit in a sub-table (``[profile_overrides.egfs]`` with ``tau = 0.2``),
     which is the dotted name ``egfs.tau``."""
-    from scrbench.methods.profiles import get_profile
 
     if not isinstance(value, dict) or not all(isinstance(k, str) for k in value):
         raise DataError(path, "'profile_overrides' must be a table of profile fields")
@@ -240,8 +242,6 @@ def load_suite(name_or_path: str | Path) -> Suite:
         if not path.suffix and not path.is_symlink():
             raise DataError(None, f"unknown suite {str(name_or_path)!r}; built-in: {', '.join(sorted(builtin))}")
         if not path.exists():
-            from scrbench.files import missing_reason
-
             raise DataError(path, missing_reason(path, "suite file not found"))
     return parse_suite(_read(path), path)
 
@@ -258,8 +258,6 @@ def with_overrides(suite: Suite, *, scenes: tuple[str, ...] = (), methods: tuple
     suite it started from): ``name`` if given, else ``<suite>+custom-<hash of the changes>``, the same
     name for the same changes. Other seeds keep the name (they repeat the same experiment; the tables
     state each row's seed count)."""
-    import hashlib
-    import json
 
     changes: dict[str, Any] = {}
     if scenes and tuple(scenes) != suite.scenes:

@@ -159,6 +159,7 @@ def _decode(blob: bytes) -> np.ndarray | None:
 def module_fingerprint(module: Any) -> str:
     """Hash of a torch module's state (parameters and buffers, names, dtypes, shapes, values), kept on
     the module: the weights part of a key, whatever file or package the weights came from."""
+    # lazy: loads torch ~6 s (cold); not every user of this module needs it
     import torch
 
     cached = getattr(module, "_scrbench_state_digest", None)
@@ -178,6 +179,7 @@ def module_fingerprint(module: Any) -> str:
 def compute_setting(device: Any) -> dict[str, Any]:
     """What besides the inputs can change a float result's last bits: torch's version, the device (the
     GPU's model) and the CPU thread count."""
+    # lazy: loads torch ~6 s (cold); not every user of this module needs it
     import torch
 
     device = torch.device(device)

@@ -162,6 +162,7 @@ class PoseSolver:
 
     def _solve_pycolmap(self, p2: np.ndarray, p3: np.ndarray, K: np.ndarray, seed: int
                         ) -> tuple[np.ndarray | None, int]:
+        # lazy: loads pycolmap ~0.6 s (cold); not every user of this module needs it
         import pycolmap
 
         o = self.options

@@ -23,6 +23,7 @@ from functools import partial
 from pathlib import Path
 from typing import Any, ClassVar
 
+import cv2
 import numpy as np
 import torch
 
@@ -411,8 +412,6 @@ def _rgb_at(frame: Frame, gray_and_K: tuple[np.ndarray, np.ndarray]) -> np.ndarr
     gray = gray_and_K[0]
     rgb, _ = resize_to_height(load_rgb(frame.image), frame.K, gray.shape[0])
     if rgb.shape[:2] != gray.shape:
-        import cv2
-
         rgb = cv2.resize(rgb, (gray.shape[1], gray.shape[0]), interpolation=cv2.INTER_AREA)
     return rgb
 

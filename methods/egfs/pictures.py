@@ -14,6 +14,7 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
+import cv2
 import matplotlib
 import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
@@ -71,7 +72,6 @@ def _shade(image: np.ndarray, mask: np.ndarray) -> np.ndarray:
 def mask_round_panels(record: dict[str, Any]) -> list[list[tuple[np.ndarray, str]]]:
     """Per round, three (RGB uint8 image, caption) panels: the error map (``ERROR_CMAP``, log scale over
     ``ERROR_RANGE``) with its prompts as green dots, the expanded mask, the confidence-refined mask."""
-    import cv2
 
     image, stride = record["image"], record["stride"]
     lo, hi = ERROR_RANGE

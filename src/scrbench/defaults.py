@@ -31,7 +31,7 @@ SAM_DECODER_ENV = "SCRBENCH_SAM_DECODER"
 DEVICE_ENV = "SCRBENCH_DEVICE"
 #: The small real-image sequence the tests and benchmarks use when it is present.
 KITTI_ENV = "SCRBENCH_KITTI"
-#: Fault injection for the reliability tests (see ``scrbench.benchmark.execution.faults``).
+#: Fault injection for the reliability tests (see ``scrbench.faults``).
 FAULT_ENV = "SCRBENCH_FAULT"
 FAULT_ONCE_ENV = "SCRBENCH_FAULT_ONCE"
 #: Any value but empty/0/false silences every progress bar (what ``--quiet`` sets for worker processes too).

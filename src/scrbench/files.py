@@ -12,6 +12,7 @@ Every failure is a one-line ``DataError`` naming the file and the cause.
 from __future__ import annotations
 
 import errno
+import io
 import os
 import stat
 from collections.abc import Iterator
@@ -222,8 +223,8 @@ def save_figure(fig: Any, out: str | Path, dpi: int = 110) -> Path:
     """Write a matplotlib ``fig`` as PNG or SVG (by the suffix of ``out``), atomically (a full disk
     leaves no truncated figure), through the Agg canvas (no pyplot state). The one figure saver of
     the project: plots, the report, the semantic breakdown and EGFS's mask pictures use it."""
-    import io
 
+    # lazy: loads matplotlib ~1.9 s (cold); not every user of this module needs it
     import matplotlib as mpl
     from matplotlib.backends.backend_agg import FigureCanvasAgg
 
@@ -259,6 +260,7 @@ def exclusive_lock(path: str | Path) -> Iterator[None]:
     lock. Where locks are unavailable (not POSIX, some NFS mounts) the block runs unlocked.
     """
     try:
+        # lazy: a POSIX-only module, and this module imports on every platform
         import fcntl
     except ImportError:  # pragma: no cover - not POSIX
         yield

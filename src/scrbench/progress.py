@@ -175,6 +175,7 @@ def progress_bar(iterable: Iterable | None = None, *, total: float | None = None
     terminal = _is_terminal(stream)
     off = bool(disable) or is_quiet() or (disable is None and not terminal)
     if terminal and not off:
+        # lazy: loads tqdm ~0.2 s (cold); not every user of this module needs it
         from tqdm import tqdm
 
         return tqdm(iterable, total=total, desc=desc, unit=unit, unit_scale=unit_scale, unit_divisor=unit_divisor,

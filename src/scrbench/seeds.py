@@ -24,6 +24,7 @@ def derive_seed(seed: int, *keys: int | str) -> int:
 
 def seed_everything(seed: int) -> None:
     """Seed Python's, NumPy's and torch's global generators (for code that uses them implicitly)."""
+    # lazy: loads torch ~6 s (cold); not every user of this module needs it
     import torch
 
     random.seed(seed)

@@ -14,7 +14,7 @@ import time
 import pytest
 from helpers.store import make_results, make_run
 
-from scrbench.benchmark.results.claims import judge_store, load_claims
+from scrbench.benchmark.presentation.claims import judge_store, load_claims
 from scrbench.benchmark.results.store import ResultStore
 from scrbench.benchmark.scoring.metrics import summarize
 

@@ -71,7 +71,7 @@ SLEEPER_PLUGIN = textwrap.dedent('''
 
     import numpy as np
 
-    from scrbench.benchmark.execution.faults import fault_point
+    from scrbench.faults import fault_point
     from scrbench.methods.base import Estimate, Method, Model
 
 

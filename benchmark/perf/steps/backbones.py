@@ -16,6 +16,7 @@ if TYPE_CHECKING:
 
 def gray_tensor(h: int, w: int, device: torch.device, seed: int = 0) -> torch.Tensor:
     """A random 1 x 1 x h x w image in [0, 1] (the speed of a forward does not depend on content)."""
+    # lazy: loads torch ~6 s (cold); not every user of this module needs it
     import torch
 
     g = torch.Generator().manual_seed(seed)
@@ -24,6 +25,7 @@ def gray_tensor(h: int, w: int, device: torch.device, seed: int = 0) -> torch.Te
 
 def conv_flops(model: torch.nn.Module, x: torch.Tensor) -> float:
     """FLOPs of one forward of ``model`` on ``x``, as torch's flop counter counts them."""
+    # lazy: loads torch ~6 s (cold); not every user of this module needs it
     import torch
     from torch.utils.flop_counter import FlopCounterMode
 
@@ -38,6 +40,7 @@ def bench_backbones(size: BenchSize, device: torch.device,
     architecture (random weights: the speed does not depend on them) at 640x480; FLOP/s of each,
     and the headline FLOP/s as a fraction of the fp32 peak in ``peaks`` (the backbone runs in fp32,
     no autocast) when that was measured."""
+    # lazy: loads torch ~6 s (cold); not every user of this module needs it
     import torch
 
     from scrbench.methods.common.backbones import AceEncoder, create_backbone

@@ -9,6 +9,7 @@ from typing import TYPE_CHECKING
 from scrbench.benchmark.perf.fixtures import planar_scene
 from scrbench.benchmark.perf.steps.base import BenchStep
 from scrbench.benchmark.perf.timing import interleaved_best, sync
+from scrbench.methods.profiles import get_profile
 
 if TYPE_CHECKING:
     import torch
@@ -23,12 +24,12 @@ def bench_fill(size: BenchSize, device: torch.device, workdir: Path) -> dict[str
     Two bare loops: one image per forward (how ACE fills its buffer: ``fill_vs_backbone_ratio``)
     and the fill's own batch (``fill_vs_batched_backbone_ratio``: what the fill adds to its forward
     passes, i.e. its overhead)."""
+    # lazy: loads torch ~6 s, cv2 ~0.4 s (cold); not every user of this module needs it
     import torch
 
     from scrbench.methods.common.backbones import create_backbone
     from scrbench.methods.common.buffer import fill_buffer
     from scrbench.methods.common.images import load_frame_image
-    from scrbench.methods.profiles import get_profile
 
     scene = planar_scene(workdir / "fill", n_mapping=6, n_queries=1, size=(240, 320))
     frames = scene.mapping

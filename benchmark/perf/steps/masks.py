@@ -10,6 +10,7 @@ from typing import TYPE_CHECKING
 from scrbench.benchmark.perf.calibration import speed_vs_reference
 from scrbench.benchmark.perf.fixtures import planar_scene
 from scrbench.benchmark.perf.steps.base import BenchStep
+from scrbench.methods.profiles import get_profile
 
 if TYPE_CHECKING:
     import torch
@@ -23,9 +24,9 @@ def bench_masks(size: BenchSize, device: torch.device, workdir: Path) -> dict[st
     (a first sight, the cost of round 1). Untrained head: the cost does not depend on its weights.
     ``mask_vs_reference_ratio``: the calibration matmul's seconds per image's mask step, both in the
     same interleaved rounds, in CPU seconds (what the CI benchmark checks instead of seconds)."""
+    # lazy: loads torch ~6 s, cv2 ~0.4 s (cold); not every user of this module needs it
     from scrbench.methods.common.images import load_frame_image
     from scrbench.methods.egfs import create_egfs
-    from scrbench.methods.profiles import get_profile
 
     profile = get_profile("cpu")
     scene = planar_scene(workdir / "masks", n_mapping=size.masks_images, n_queries=1, size=(240, 320), seed=1)

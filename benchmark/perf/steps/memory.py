@@ -14,6 +14,7 @@ from scrbench.benchmark.perf import rss_child
 from scrbench.benchmark.perf.steps.base import BenchStep
 from scrbench.defaults import KITTI_ENV, kitti_path
 from scrbench.errors import ScrbenchError
+from scrbench.methods.profiles import get_profile
 
 if TYPE_CHECKING:
     import torch
@@ -28,8 +29,8 @@ BUFFER_VIEW_BYTES = 4 * (16 + 9 + 9) + 8
 
 def buffer_figures() -> dict[str, float]:
     """Bytes per buffer row as TrainingBuffer stores them, and the paper profile's buffer size."""
+    # lazy: loads torch ~6 s, cv2 ~0.4 s (cold); not every user of this module needs it
     from scrbench.methods.common.buffer import bytes_per_feature
-    from scrbench.methods.profiles import get_profile
 
     paper = get_profile("paper")
     dim_ace, dim_xfeat = 512, 64
@@ -63,6 +64,7 @@ def bench_memory(size: BenchSize, device: torch.device, workdir: Path,
     """Bytes per buffer row, the paper buffer against a 24 GB GPU, and the peak RSS of mapping one
     scene with ACE in a child process (``rss_profile``; ``planar``: a 12-frame generated 320x240
     scene, ``kitti``: the sequence at ``$SCRBENCH_KITTI``, the generated scene when it is absent)."""
+    # lazy: loads torch ~6 s (cold); not every user of this module needs it
     import torch
 
     notes = {} if notes is None else notes

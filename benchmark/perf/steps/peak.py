@@ -18,6 +18,7 @@ if TYPE_CHECKING:
 
 def bench_peak(size: BenchSize, device: torch.device) -> dict[str, float]:
     """Best FLOP/s of an n x n x n matmul in fp32 and bf16 (the empirical peak of each precision)."""
+    # lazy: loads torch ~6 s (cold); not every user of this module needs it
     import torch
 
     n = size.matmul_n

@@ -39,6 +39,7 @@ Solve = Callable[[np.ndarray, np.ndarray, np.ndarray], "np.ndarray | None"]
 
 def pose_solver(backend: str, threads: int = 2) -> PoseSolver:
     """``backend`` at ACE's 10 px threshold, with ``threads`` RANSAC threads where it takes a count."""
+    # lazy: loads cv2 ~0.4 s (cold); not every user of this module needs it
     from scrbench.methods.common.pose_solver import DEFAULT_OPTIONS, PoseSolver
 
     options = {"threads": threads} if "threads" in DEFAULT_OPTIONS.get(backend, {}) else {}
@@ -53,6 +54,7 @@ def _backend(name: str, threads: int) -> Solve:
 def _pycolmap_defaults(threads: int) -> Solve:
     """pycolmap's estimate-and-refine with its default RANSAC options apart from the 10 px threshold
     and the thread count: the in-run yardstick for the ACE C++ reference figures."""
+    # lazy: loads pycolmap ~0.6 s (cold); not every user of this module needs it
     import pycolmap
 
     def solve(p2: np.ndarray, p3: np.ndarray, K: np.ndarray) -> np.ndarray | None:
@@ -80,6 +82,7 @@ def bench_pose(size: BenchSize, threads: int = 2, notes: dict[str, str] | None =
     (cm). The backends are interleaved per query. ``pose_solver_queries_per_s`` is the default
     backend's, over both fractions. Two RANSAC threads whatever torch uses (for the backends that
     take a thread count): the condition of the ACE C++ reference figures."""
+    # lazy: loads cv2 ~0.4 s (cold); not every user of this module needs it
     from scrbench.methods.common.pose_solver import BACKENDS, DEFAULT_BACKEND
 
     solvers = {b: _backend(b, threads) for b in BACKENDS}

@@ -10,13 +10,13 @@ from scrbench.benchmark.perf.calibration import speed_vs_reference
 from scrbench.benchmark.perf.fixtures import synthetic_estimates
 from scrbench.benchmark.perf.sizes import BenchSize
 from scrbench.benchmark.perf.steps.base import BenchStep
+from scrbench.benchmark.scoring import pose_errors, summarize
 
 
 def bench_scoring(size: BenchSize) -> dict[str, float]:
     """pose_errors + summarize (every threshold) of ``score_n`` estimates, 5 % of them failed;
     ``score_1m_s`` only when that is a million (the figure the target reads); the speed against the
     calibration matmul (``calibration.reference_loop``), interleaved, is what the CI benchmark checks."""
-    from scrbench.benchmark.scoring import pose_errors, summarize
 
     n = size.score_n
     est, gt = synthetic_estimates(n)

@@ -15,6 +15,7 @@ def bench_tables(size: BenchSize, workdir: Path) -> dict[str, float]:
     """write_tables of every paper table (CSV + wide CSV + LaTeX) from the reference numbers, each
     repetition into a fresh folder (no file is overwritten in place); with its speed against the
     calibration matmul in the same rounds (what the CI benchmark checks)."""
+    # lazy: loads pandas ~1.3 s (cold); not every user of this module needs it
     from scrbench.benchmark.presentation.tables import write_tables
 
     counter = itertools.count()

@@ -8,6 +8,7 @@ from typing import TYPE_CHECKING
 from scrbench.benchmark.perf.fixtures import synthetic_buffer
 from scrbench.benchmark.perf.steps.base import BenchStep
 from scrbench.benchmark.perf.timing import interleaved_rounds, median_speed_ratio, sync
+from scrbench.methods.profiles import get_profile
 
 if TYPE_CHECKING:
     import torch
@@ -17,6 +18,7 @@ if TYPE_CHECKING:
 
 def head_macs_per_sample(head: torch.nn.Module) -> int:
     """Multiply-accumulates of one row through the head: the sum of its Linear layers' in x out."""
+    # lazy: loads torch ~6 s (cold); not every user of this module needs it
     import torch
 
     return sum(m.in_features * m.out_features for m in head.modules() if isinstance(m, torch.nn.Linear))
@@ -27,13 +29,13 @@ def bench_trainer(size: BenchSize, device: torch.device, peaks: dict[str, float]
     step, precision; one pre-gathered batch, fixed tau, no schedule, no bookkeeping). The cpu
     profile's head (width 256) on xfeat's 64-dim features. With ``peaks`` (the peak step's
     figures), the trainer's FLOP/s as a fraction of the measured and theoretical peak."""
+    # lazy: loads torch ~6 s, cv2 ~0.4 s (cold); not every user of this module needs it
     import torch
 
     from scrbench.methods.common.buffer import gather_batch
     from scrbench.methods.common.heads import RegressionHead
     from scrbench.methods.common.losses import ace_loss
     from scrbench.methods.common.trainer import HeadTrainer
-    from scrbench.methods.profiles import get_profile
 
     profile = get_profile("cpu")
     dim, batch_size, steps = 64, size.trainer_batch or profile.batch_size, size.trainer_steps

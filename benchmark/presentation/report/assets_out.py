@@ -9,6 +9,7 @@ longer uses are removed at its end (``prune``), so a site never grows with stale
 from __future__ import annotations
 
 import hashlib
+import importlib.util
 import json
 from collections.abc import Callable
 from functools import cache
@@ -17,6 +18,7 @@ from typing import Any
 
 import numpy as np
 
+from scrbench.datasets.ace_layout import QUERY_SPLIT, frame_images
 from scrbench.files import atomic_write_bytes, atomic_write_text, ensure_folder, save_figure
 from scrbench.names import file_name
 
@@ -27,7 +29,6 @@ JPEG_QUALITY = 82
 @cache
 def _code_fingerprint() -> str:
     """A hash of the code that draws (the plots and the EGFS pictures): a change redraws everything."""
-    import importlib.util
 
     methods = importlib.util.find_spec("scrbench.methods")  # located, not imported (that would load torch)
     sources = [Path(__file__).resolve().parents[1] / "plots.py"]
@@ -47,6 +48,7 @@ def content_key(*parts: Any) -> str:
 
 
 def encode_jpeg(rgb: np.ndarray, path: Path, quality: int = JPEG_QUALITY) -> Path:
+    # lazy: loads cv2 ~0.4 s (cold); not every user of this module needs it
     import cv2
 
     ok, buf = cv2.imencode(".jpg", cv2.cvtColor(np.ascontiguousarray(rgb), cv2.COLOR_RGB2BGR),
@@ -140,7 +142,6 @@ def _inside(rel: object) -> bool:
 def query_image(scene_path: str | None, frame_id: str) -> Path | None:
     """The image of query ``frame_id`` of the scene at ``scene_path`` (the ACE layout's one reader
     of its folder names, ``datasets.ace_layout.frame_images``), or None."""
-    from scrbench.datasets.ace_layout import QUERY_SPLIT, frame_images
 
     if not scene_path:
         return None
@@ -149,6 +150,7 @@ def query_image(scene_path: str | None, frame_id: str) -> Path | None:
 
 
 def _thumb(source: Path) -> np.ndarray:
+    # lazy: loads cv2 ~0.4 s (cold); not every user of this module needs it
     import cv2
 
     bgr = cv2.imread(str(source), cv2.IMREAD_COLOR)

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from scrbench.benchmark.suites import KNOWN_TABLES, Suite
+from scrbench.benchmark.suites import KNOWN_TABLES, Suite, shown_suite_name
 from scrbench.names import path_under
 
 
@@ -17,10 +17,10 @@ def write_suite_report(store_path: Path, suite: Suite | str, out: Path, tables: 
     """``out/tables/<suite>/`` (CSV + LaTeX of the suite's tables that it has a measured row in, its rows
     beside the reported ones) and, with ``plots``, ``out/plots/<suite>/`` (cumulative error curves per
     scene, a trajectory per latest run and seed)."""
+    # lazy: loads matplotlib ~1.9 s, pandas ~1.3 s (cold); not every user of this module needs it
     from scrbench.benchmark.presentation.plots import write_scene_plots
     from scrbench.benchmark.presentation.tables import write_tables
     from scrbench.benchmark.results.store import ResultStore
-    from scrbench.benchmark.suites import shown_suite_name
 
     name = suite.name if isinstance(suite, Suite) else suite
     wanted = list(tables or (suite.tables if isinstance(suite, Suite) and suite.tables else KNOWN_TABLES))
@@ -34,6 +34,7 @@ def write_suite_report(store_path: Path, suite: Suite | str, out: Path, tables: 
 
 def write_run_report(store_path: Path, run_id: int, out: Path) -> list[Path]:
     """The trajectory of one run and the cumulative error curves of its scene (PNG)."""
+    # lazy: loads matplotlib ~1.9 s, pandas ~1.3 s (cold); not every user of this module needs it
     from scrbench.benchmark.presentation.plots import (
         cumulative_filename,
         plot_cumulative_errors,

@@ -20,6 +20,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
+from scrbench.benchmark.presentation.tables.rows import TABLE_ROWS
 from scrbench.benchmark.results.provenance import EXPANDER_KEYS, POSE_SOLVER_KEYS, config_value
 
 __all__ = ["EXPANDER_KEYS", "POSE_SOLVER_KEYS", "RUN_COLUMNS", "ReportData", "config_value", "first_line",
@@ -81,7 +82,6 @@ class ReportData:
     @property
     def methods(self) -> list[str]:
         """Methods of the scored runs, in the paper tables' order, then by name."""
-        from scrbench.benchmark.presentation.tables.rows import TABLE_ROWS
 
         known = list(dict.fromkeys(m for rows in TABLE_ROWS.values() for m in rows))
         names = set(self.latest["method"])

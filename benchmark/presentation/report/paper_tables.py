@@ -16,6 +16,7 @@ from scrbench.benchmark.presentation.tables.build import REPORTED, WideTable, to
 from scrbench.benchmark.presentation.tables.placement import block_style
 from scrbench.benchmark.presentation.tables.reference import AVERAGE, STYLE_METRICS, TableSpec, format_value
 from scrbench.benchmark.results.provenance import describe_changes, profile_changes
+from scrbench.benchmark.scoring.thresholds import get_thresholds
 
 #: The recall every table prints: shown first among a scene table's recalls.
 KEY_RECALL = "recall_5cm_5deg_pct"
@@ -153,7 +154,6 @@ def runs_changes(runs: pd.DataFrame) -> str:
 def scene_rows(data: ReportData, scene: str, run_href) -> tuple[list[str], list[dict]]:
     """The per-scene method table: (recall columns present, one dict per method)."""
     runs = data.scene_runs(scene)
-    from scrbench.benchmark.scoring.thresholds import get_thresholds
 
     known = [th.column for th in sorted(get_thresholds(), key=lambda th: (th.t_m, th.r_deg))]  # strictest first
     present = [c for c in runs.columns if c.startswith("recall_") and c.endswith("_pct") and runs[c].notna().any()]

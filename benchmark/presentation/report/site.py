@@ -13,7 +13,7 @@ Pages (flat, so every link is a plain file name):
   and confidence; a failed run's reason and traceback; at most ``MAX_RUN_PAGES`` run pages;
 - ``bench.html``: ``scrbench bench`` figures against their limits;
 - ``history.html``: median translation error of every run over time and commits, per scene, with CIs;
-- ``claims.html``: the paper's claims judged on each suite (``benchmark/results/claims.py``), linked from the
+- ``claims.html``: the paper's claims judged on each suite (``benchmark/presentation/claims.py``), linked from the
   overview; also written alone by ``scrbench claims --html``;
 - ``compare.html``: written by ``scrbench compare --html``.
 
@@ -28,19 +28,31 @@ from __future__ import annotations
 
 import dataclasses
 import functools
+import hashlib
 import json
 import math
 import time
 import zipfile
 from collections.abc import Sequence
+from importlib import resources
 from pathlib import Path
 from typing import Any
 
 import jinja2
+import matplotlib
 import numpy as np
 import pandas as pd
 
+from scrbench.benchmark.perf import targets
 from scrbench.benchmark.presentation import plots
+from scrbench.benchmark.presentation.claims import judge_claims, load_claims
+from scrbench.benchmark.presentation.history import (
+    COLUMNS,
+    DEFAULT_FIGURE,
+    history_figure,
+    history_points,
+    history_rows,
+)
 from scrbench.benchmark.presentation.report.assets_out import SiteFiles, content_key
 from scrbench.benchmark.presentation.report.model import (
     EXPANDER_KEYS,
@@ -54,12 +66,17 @@ from scrbench.benchmark.presentation.report.model import (
 )
 from scrbench.benchmark.presentation.report.paper_tables import html_table, recall_title, scene_rows
 from scrbench.benchmark.presentation.report.privacy import alias_hosts, hide_paths, host_aliases
-from scrbench.benchmark.presentation.tables.build import REPORTED
+from scrbench.benchmark.presentation.tables.build import IMPORTED_FAMILY, REPORTED, build_table
+from scrbench.benchmark.presentation.tables.export import stored_suites
 from scrbench.benchmark.presentation.tables.reference import TABLES, format_value
+from scrbench.benchmark.results.compare import Side, query_errors
 from scrbench.benchmark.results.provenance import describe_changes, profile_changes
+from scrbench.benchmark.results.store import ResultStore
+from scrbench.benchmark.scoring.bootstrap import LEVEL_KEY, RESAMPLES_KEY, ci_keys, is_interval_key
 from scrbench.errors import ScrbenchError
 from scrbench.files import atomic_write_bytes, atomic_write_text
 from scrbench.names import file_name, path_component
+from scrbench.version import __version__
 
 HERE = Path(__file__).resolve().parent
 ASSETS = ("report.css", "report.js")
@@ -191,7 +208,6 @@ class _Site:
         self._mark = len(self.files.claimed)
 
     def write(self, name: str, template: str, key: str | None = None, **context: Any) -> Path:
-        from scrbench.version import __version__
 
         html = self.env.get_template(template).render(
             nav=self.nav, site_title=self.title, page=name, version=__version__,
@@ -216,7 +232,6 @@ class _Site:
 @functools.cache
 def _template_fingerprint() -> str:
     """A hash of the templates: a changed template re-renders the pages kept from a previous render."""
-    import hashlib
 
     h = hashlib.sha256()
     for path in sorted((HERE / "templates").glob("*.html")):
@@ -229,8 +244,6 @@ def _template_fingerprint() -> str:
 def _tables_fingerprint() -> str:
     """A hash of what a paper table page is made from besides the runs: the published numbers and the
     code that builds and prints the tables."""
-    import hashlib
-    from importlib import resources
 
     h = hashlib.sha256()
     reference = Path(str(resources.files("scrbench.reference")))
@@ -249,7 +262,6 @@ def write_html_report(store_path: Path | str, out: Path | str, suites: Sequence[
     """Render the report of everything the store holds (or only ``suites``' runs) into ``out``;
     returns the path of ``index.html``. Without ``show_paths`` no page shows an absolute path or a
     host name (``report/privacy.py``)."""
-    from scrbench.benchmark.results.store import ResultStore
 
     store_path = Path(store_path)
     if not store_path.is_file():
@@ -262,7 +274,6 @@ def write_html_report(store_path: Path | str, out: Path | str, suites: Sequence[
 
 def _render_store(out: Path, data: ReportData, title: str, show_paths: bool) -> Path:
     """Every page of the store's report (``data.store`` open: per-query rows are read on demand)."""
-    from scrbench.benchmark.presentation.tables.build import build_table
 
     if not show_paths:
         alias_hosts(host_aliases(data.runs, data.latest, data.bench), data.runs, data.latest, data.bench)
@@ -489,7 +500,6 @@ def mask_coverage_rows(run: pd.Series) -> list[dict[str, Any]]:
 def _summary_rows(figures: dict[str, float]) -> tuple[list[dict[str, Any]], str]:
     """A run's figures as rows of (figure, value, interval low, high), each bootstrap interval beside
     its figure instead of as rows of its own, and the interval's heading ("95 % CI, 2000 resamples")."""
-    from scrbench.benchmark.scoring.bootstrap import LEVEL_KEY, RESAMPLES_KEY, ci_keys, is_interval_key
 
     rows = []
     for key, value in figures.items():
@@ -534,6 +544,7 @@ def _egfs_pictures(site: _Site, run: pd.Series) -> dict[str, Any] | None:
         return None
     if not path.is_file():
         return {"error": f"mask record {path} not found (models are kept under the run's --out folder)"}
+    # lazy: loads torch ~6 s, cv2 ~0.4 s (cold); not every user of this module needs it
     from scrbench.methods.egfs.method import load_round_record
     from scrbench.methods.egfs.pictures import (
         CONFIDENCE_CMAP,
@@ -573,7 +584,6 @@ def _egfs_pictures(site: _Site, run: pd.Series) -> dict[str, Any] | None:
 
 
 def _colour_scale(site: _Site, cmap: str, log: bool = False) -> str:
-    import matplotlib
 
     def strip() -> np.ndarray:
         ramp = matplotlib.colormaps[cmap](np.linspace(0, 1, 256))[:, :3]
@@ -583,7 +593,6 @@ def _colour_scale(site: _Site, cmap: str, log: bool = False) -> str:
 
 
 def _bench_page(site: _Site) -> None:
-    from scrbench.benchmark.perf import targets
 
     entries = []
     for row in site.data.bench.sort_values("finished_at", ascending=False).itertuples(index=False):
@@ -605,8 +614,7 @@ def _bench_page(site: _Site) -> None:
 
 def _history_page(site: _Site, styles: dict[str, plots.Style]) -> None:
     """Median translation error of every done run over time, per scene: one line per method through
-    the mean of each commit's runs, each run with its bootstrap CI (``benchmark/results/history.py``)."""
-    from scrbench.benchmark.results.history import COLUMNS, DEFAULT_FIGURE, history_figure, history_points, history_rows
+    the mean of each commit's runs, each run with its bootstrap CI (``benchmark/presentation/history.py``)."""
 
     runs = site.data.runs
     table = history_rows(runs, DEFAULT_FIGURE) if DEFAULT_FIGURE in runs.columns else pd.DataFrame(columns=COLUMNS)
@@ -678,10 +686,6 @@ def _verdict_column(rows: pd.DataFrame) -> str | None:
 def _judged_suites(store, suites: Sequence[str] | None) -> list[tuple[str, Any]]:
     """(suite, ``ClaimResults``) of the paper's claims on each suite's measured runs, for the suites
     where at least one claim could be judged."""
-    from scrbench.benchmark.presentation.tables.build import IMPORTED_FAMILY
-    from scrbench.benchmark.presentation.tables.export import stored_suites
-    from scrbench.benchmark.results.claims import judge_claims, load_claims
-    from scrbench.benchmark.results.compare import Side, query_errors
 
     claims = load_claims()
     judged = []

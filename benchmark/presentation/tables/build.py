@@ -441,7 +441,8 @@ def table_separation(store, suites: Sequence[str] | None, imported: bool = False
     """What decides the measured marks of the tables of ``suites`` (``claims.Separation`` over their
     ``table_runs``): its bootstrap samples are drawn on first use and kept, so one per suite serves
     every table of it (and its claims table, ``Separation.pair_samples``)."""
-    from scrbench.benchmark.results.claims import Separation
+    # here, not at the top: claims imports tables.placement, and loading the tables package loads this module
+    from scrbench.benchmark.presentation.claims import Separation
 
     return Separation(store, table_runs(store, suites, imported))
 

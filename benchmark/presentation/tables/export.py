@@ -23,8 +23,10 @@ from scrbench.benchmark.presentation.tables.build import (
     table_separation,
     to_wide,
 )
-from scrbench.benchmark.presentation.tables.latex import table_label, to_latex
+from scrbench.benchmark.presentation.tables.latex import claims_to_latex, table_label, to_latex
 from scrbench.benchmark.presentation.tables.reference import TABLES, table_name
+from scrbench.benchmark.results.compare import Side, query_errors
+from scrbench.benchmark.suites import shown_suite_name, suite_key
 from scrbench.errors import ScrbenchError
 from scrbench.files import atomic_write_text, ensure_folder
 from scrbench.names import path_under
@@ -56,7 +58,6 @@ def write_tables(
     truncated table. LaTeX labels name the suite (``tab:<suite>-<table>``): the one shown name of
     ``suites``, ``reported`` without a store. ``separation``: the suite's ``table_separation`` (made
     here when None), one for all its tables."""
-    from scrbench.benchmark.suites import shown_suite_name
 
     out = Path(out_dir)
     written: list[Path] = []
@@ -98,7 +99,6 @@ def stored_suites(store, requested: Sequence[str] | None = None) -> list[str]:
     """The store's suite names with scored runs (``bench`` figures are not a suite of tables), or the
     stored names of ``requested`` (either spelling, ``error-mask`` / ``error_mask``); an unknown suite
     is an error naming the ones the store holds."""
-    from scrbench.benchmark.suites import suite_key
 
     runs = store.runs(status="done")
     scored = runs[runs.get("n_queries", 0).fillna(0) > 0] if "n_queries" in runs else runs.iloc[0:0]
@@ -131,7 +131,6 @@ def write_store_tables(
     """Per suite (every suite of the store when ``suites`` is None), its tables in
     ``<out_dir>/<suite>/``: each of ``tables`` (default: all) that the suite has a measured row in.
     Suites spelled differently in the store (``error-mask``, ``error_mask``) share a folder."""
-    from scrbench.benchmark.suites import shown_suite_name
 
     out = Path(out_dir)
     names = stored_suites(store, suites)
@@ -168,9 +167,8 @@ def write_claims_table(folder: Path | str, store, suites: Sequence[str], label: 
     measured runs of ``suites`` (docs/claims.md); nothing when no claim could be judged there (every
     row ``not run``: the suite ran none of the methods the claims name). ``separation``: the suite's
     ``table_separation``; where its measured runs are the claims' runs, its samples serve both."""
-    from scrbench.benchmark.presentation.tables.latex import claims_to_latex
-    from scrbench.benchmark.results.claims import judge_claims, load_claims
-    from scrbench.benchmark.results.compare import Side, query_errors
+    # here, not at the top: claims imports tables.placement, and loading the tables package loads this module
+    from scrbench.benchmark.presentation.claims import judge_claims, load_claims
 
     runs = store.latest_runs(scored=True, suite=list(suites))
     runs = runs[runs["family"] != IMPORTED_FAMILY].reset_index(drop=True)

@@ -21,6 +21,7 @@ import pandas as pd
 
 from scrbench.benchmark.presentation.tables.build import CACHED_TIME_MARK, CACHED_TIME_NOTE, IMPORTED, WideTable
 from scrbench.benchmark.results.provenance import PAPER_PROVENANCE, describe
+from scrbench.names import path_component
 
 #: The LaTeX packages every generated table needs (the first line of each .tex names them too).
 PACKAGES = ("booktabs", "multirow", "adjustbox")
@@ -84,7 +85,6 @@ def _caption(wide: WideTable) -> str:
 def table_label(table: str, suite: str | None = None, variant: str = "") -> str:
     """``tab:<suite>-<table>[-<variant>]`` (``tab:<table>`` without a suite): unique per suite and
     per variant (``spread``), so two suites' tables can be included in one document."""
-    from scrbench.names import path_component
 
     parts = [path_component(suite)] if suite else []
     parts += [table.replace("_", "-")] + ([variant] if variant else [])

@@ -64,6 +64,7 @@ def _expected_text() -> str:
 
 
 def _session(path: Path, providers: list[str], what: str) -> Any:
+    # lazy: loads onnxruntime ~0.7 s (cold); not every user of this module needs it
     import onnxruntime as ort
 
     if not path.is_file():
@@ -78,6 +79,7 @@ def _session(path: Path, providers: list[str], what: str) -> Any:
 
 
 def _providers(device: str | None) -> list[str]:
+    # lazy: loads onnxruntime ~0.7 s (cold); not every user of this module needs it
     import onnxruntime as ort
 
     available = ort.get_available_providers()

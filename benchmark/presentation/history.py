@@ -21,9 +21,11 @@ from typing import TYPE_CHECKING
 import numpy as np
 import pandas as pd
 
-from scrbench.benchmark.execution.harness import run_harness, short_commit
+from scrbench.benchmark.presentation.report.model import when
+from scrbench.benchmark.results.harness import run_harness, short_commit
 from scrbench.benchmark.scoring.bootstrap import ci_keys
 from scrbench.errors import ScrbenchError
+from scrbench.files import save_figure
 
 if TYPE_CHECKING:
     from matplotlib.figure import Figure  # imported where a figure is drawn: the table needs none
@@ -97,7 +99,6 @@ def history_markdown(table: pd.DataFrame, figure: str) -> str:
     lines = [f"# scrbench history: {figure}", ""]
     if table.empty:
         return "\n".join(lines + ["No done runs with this figure.", ""])
-    from scrbench.benchmark.presentation.report.model import when
 
     lines += [f"| finished | code | version | suite | method | scene | seed | {figure} | CI |",
               "|---|---|---|---|---|---|---:|---:|---:|"]
@@ -109,6 +110,7 @@ def history_markdown(table: pd.DataFrame, figure: str) -> str:
 
 
 def _dates(seconds: pd.Series) -> np.ndarray:
+    # lazy: loads matplotlib ~1.9 s (cold); not every user of this module needs it
     from matplotlib.dates import date2num
 
     return date2num(pd.to_datetime(seconds.to_numpy(float), unit="s").to_numpy())
@@ -118,6 +120,7 @@ def history_figure(table: pd.DataFrame, figure: str) -> Figure:
     """Per (method, scene): every run as a marker with its bootstrap CI as error bar, and a line through
     the mean of each code's runs (``history_points``); x is when they finished (UTC), the x tick labels
     name the code (commit, or version) of each point. A log y axis when values span more than 20x."""
+    # lazy: loads matplotlib ~1.9 s (cold); not every user of this module needs it
     from matplotlib.figure import Figure
 
     from scrbench.benchmark.presentation import plots
@@ -161,6 +164,5 @@ def history_figure(table: pd.DataFrame, figure: str) -> Figure:
 
 def write_history_plot(store, out: Path | str, figure: str = DEFAULT_FIGURE, **filters) -> Path:
     """``history_figure`` of a store's runs written to ``out`` (.png or .svg)."""
-    from scrbench.files import save_figure
 
     return save_figure(history_figure(history_table(store, figure, **filters), figure), out)

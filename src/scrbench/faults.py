@@ -42,6 +42,7 @@ The runner reads it once per job (``degradation()``), applies it around the meth
 
 from __future__ import annotations
 
+import dataclasses
 import os
 import signal
 from dataclasses import dataclass
@@ -107,8 +108,8 @@ class Degradation:
         """``estimates`` with each pose's error scaled by ``error`` about the ground truth ``gt_c2w``."""
         if self.error == 1.0:
             return list(estimates)
-        import dataclasses
 
+        # lazy: loads scipy ~1.4 s (cold); not every user of this module needs it
         from scipy.spatial.transform import Rotation
 
         out = []

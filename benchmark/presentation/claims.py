@@ -42,6 +42,9 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
+from scrbench.benchmark.presentation.tables.placement import stand_in
+from scrbench.benchmark.results.compare import Side, load_side, query_errors
+from scrbench.benchmark.results.store import ResultStore
 from scrbench.benchmark.scoring.bootstrap import (
     DEFAULT_LEVEL,
     DEFAULT_RESAMPLES,
@@ -54,6 +57,7 @@ from scrbench.benchmark.scoring.bootstrap import (
     seeds_to_clear,
     stream_seed,
 )
+from scrbench.benchmark.suites import same_suite
 from scrbench.errors import DataError, ScrbenchError
 from scrbench.files import read_regular_text
 from scrbench.jsonsafe import figure_value
@@ -483,7 +487,6 @@ def _row(claim: Claim, scope: str, verdict: str, a_value=math.nan, b_value=math.
 
 def claim_scenes(claim: Claim, runs: pd.DataFrame) -> tuple[list[str], list[str]]:
     """(the stored scenes the claim covers, the scenes it names that the runs lack)."""
-    from scrbench.benchmark.presentation.tables.placement import stand_in
 
     present = {}
     for scene, dataset in runs[["scene", "dataset"]].drop_duplicates().itertuples(index=False):
@@ -625,8 +628,6 @@ class Separation:
     def pair_samples(self, source: str) -> PairSamples:
         """The samples of ``source``'s runs (``measured``, ``imported``), drawn on first use."""
         if source not in self._data:
-            from scrbench.benchmark.results.compare import Side, query_errors
-
             runs = self.runs[self.runs["source"] == source] if "source" in self.runs.columns else self.runs
             runs = runs.reset_index(drop=True)
             side = Side(f"{self.store.path} ({source})", runs, {}, query_errors(self.store, runs))
@@ -645,8 +646,6 @@ def suite_of_store(store, suite: str | None) -> str:
     runs = store.runs(status="done")
     suites = sorted({str(s) for s in runs["suite"]})
     if suite is not None:
-        from scrbench.benchmark.suites import same_suite
-
         match = [s for s in suites if same_suite(s, suite)]
         if not match:
             raise ScrbenchError(f"{store.path}: no done runs of suite {suite!r}"
@@ -663,8 +662,6 @@ def judge_store(store_path: Path | str, claims: Sequence[Claim], suite: str | No
                 level: float = DEFAULT_LEVEL, n_resamples: int = DEFAULT_RESAMPLES,
                 seed: int = DEFAULT_SEED) -> ClaimResults:
     """Judge ``claims`` on one suite of a store (its latest done runs per method, scene and seed)."""
-    from scrbench.benchmark.results.compare import load_side
-    from scrbench.benchmark.results.store import ResultStore
 
     if not Path(store_path).is_file():
         raise ScrbenchError(f"{store_path}: results database not found")

@@ -14,6 +14,7 @@ the package is not in a git checkout (an installed wheel), git is missing, or it
 from __future__ import annotations
 
 import functools
+import importlib.util
 import shutil
 import subprocess
 from pathlib import Path
@@ -29,7 +30,6 @@ _GIT_TIMEOUT_S = 10.0
 def source_folders() -> list[Path]:
     """The folders the installed ``scrbench`` package is read from (``scrbench``, and the ``benchmark``,
     ``methods`` and ``datasets`` folders setup.py maps under it), located without importing them."""
-    import importlib.util
 
     folders = []
     for name in ("scrbench", "scrbench.benchmark", "scrbench.methods", "scrbench.datasets"):

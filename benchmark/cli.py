@@ -15,7 +15,6 @@ import sys
 
 import click
 
-from scrbench.benchmark.commands.options import with_quiet
 from scrbench.benchmark.execution.signals import SIGINT_STATUS, interrupted_status
 from scrbench.defaults import QUIET_ENV
 from scrbench.errors import ScrbenchError, one_line
@@ -57,6 +56,8 @@ class LazyGroup(click.Group):
     def get_command(self, ctx: click.Context, name: str) -> click.Command | None:
         if name not in COMMANDS:
             return None
+        # lazy: the options load numpy (~0.3 s, the JSON conversion), which `scrbench --version` and --help skip
+        from scrbench.benchmark.commands.options import with_quiet
 
         module, attr = COMMANDS[name][0].split(":")
         return with_quiet(getattr(importlib.import_module(f"scrbench.benchmark.commands.{module}"), attr))

@@ -569,7 +569,7 @@ def _planned_depth(frame: PlannedFrame, new_size: tuple[int, int]) -> np.ndarray
     """The frame's depth map resized to ``new_size``, or None when none is planned."""
     if frame.load_depth is None:
         return None
-    depth = np.asarray(frame.load_depth(), dtype=np.float32)
+    depth: np.ndarray = np.asarray(frame.load_depth(), dtype=np.float32)
     if depth.shape != (frame.size[1], frame.size[0]):
         raise DataError(frame.copy_source or frame.stem,
                         f"depth is {depth.shape[1]}x{depth.shape[0]}, image is {frame.size[0]}x{frame.size[1]}")

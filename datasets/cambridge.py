@@ -13,6 +13,7 @@ from __future__ import annotations
 
 from collections import Counter
 from dataclasses import dataclass
+from functools import partial
 from pathlib import Path
 
 import numpy as np
@@ -142,7 +143,7 @@ def plan_cambridge(raw_scene: Path) -> tuple[list[PlannedFrame], dict[str, int]]
                     K=K,
                     cam_to_world=cam_to_world,
                     size=(width, height),
-                    load=lambda image=image: load_rgb(image),
+                    load=partial(load_rgb, image),
                     copy_source=image,
                     source_name=entry.image,
                 )

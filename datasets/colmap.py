@@ -15,6 +15,7 @@ from __future__ import annotations
 from collections import Counter
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -121,7 +122,7 @@ class _ColmapImage:
     name: str
     split: str
     cam_to_world: np.ndarray
-    camera: object  # pycolmap.Camera
+    camera: Any  # pycolmap.Camera (pycolmap ships no type information)
 
 
 def _posed_images(model_dir: Path, split: ColmapSplit) -> tuple[list[_ColmapImage], int]:

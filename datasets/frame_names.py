@@ -33,6 +33,7 @@ import re
 import unicodedata
 from collections.abc import Callable, Iterable, Mapping, Sequence
 from pathlib import Path
+from typing import Any
 
 from scrbench.errors import DataError
 
@@ -164,7 +165,7 @@ class FrameIndex:
                     return hit
         return []
 
-    def find(self, name: str, where: str) -> object:
+    def find(self, name: str, where: str) -> Any:
         """The one frame ``name`` names, or a DataError at ``where`` (unknown, with the closest names;
         ambiguous, with the frames it matches)."""
         hit = self.lookup(name)

@@ -13,6 +13,7 @@ list is left out unless ``include_val`` is set (then it joins the mapping split)
 from __future__ import annotations
 
 import re
+from functools import partial
 from pathlib import Path
 
 import numpy as np
@@ -140,7 +141,7 @@ def plan_indoor6(raw_scene: Path, include_val: bool = False) -> list[PlannedFram
                         f"intrinsics are for {size[0]}x{size[1]} but the image is {actual[0]}x{actual[1]}",
                     )
                 frames.append(
-                    PlannedFrame(split, stem, K, cam_to_world, size, lambda image=image: load_rgb(image), image,
+                    PlannedFrame(split, stem, K, cam_to_world, size, partial(load_rgb, image), image,
                                  source_name=f"images/{name}")
                 )
     return frames

@@ -73,7 +73,7 @@ def scan_scene(path: Path) -> tuple[Scene | None, list[DataError]]:
 
 
 def load_scene(
-    path: Path,
+    path: str | Path,
     *,
     images: Path | None = None,
     split: ColmapSplit | None = None,

@@ -55,7 +55,7 @@ def rigid_mask(T: np.ndarray) -> np.ndarray:
     """Per pose of an (N, 4, 4) stack: finite, a rotation (orthonormal, det +1, within
     ``ROTATION_TOLERANCE``) and a last row of 0 0 0 1 (vectorised ``validate_pose``, as a mask)."""
     T = np.asarray(T, dtype=np.float64).reshape(-1, 4, 4)
-    finite = np.isfinite(T).all(axis=(1, 2))
+    finite = np.asarray(np.isfinite(T).all(axis=(1, 2)))
     safe = np.where(finite[:, None, None], T, np.eye(4))
     R = safe[:, :3, :3]
     ortho = np.abs(np.einsum("nki,nkj->nij", R, R) - np.eye(3)).max(axis=(1, 2))

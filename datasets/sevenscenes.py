@@ -30,6 +30,7 @@ from __future__ import annotations
 import re
 from collections.abc import Iterable
 from enum import Enum
+from functools import partial
 from pathlib import Path
 
 import numpy as np
@@ -198,7 +199,7 @@ def plan_7scenes(
                     K=K,
                     cam_to_world=cam_to_world,
                     size=(width, height),
-                    load=lambda image=image: load_rgb(image),
+                    load=partial(load_rgb, image),
                     copy_source=image,
                     load_depth=_depth_loader(depth_path, (width, height), registered) if depth else None,
                     source_name=f"{sequence}/{image.name}",

@@ -19,6 +19,7 @@ from __future__ import annotations
 import math
 import re
 from collections.abc import Sequence
+from functools import partial
 from pathlib import Path
 
 import numpy as np
@@ -160,7 +161,7 @@ def plan_12scenes(raw_scene: Path, pgt_files: Sequence[Path] = ()) -> tuple[list
             K=K,
             cam_to_world=cam_to_world,
             size=size,
-            load=lambda image=image: load_rgb(image),
+            load=partial(load_rgb, image),
             copy_source=image,
             source_name=f"{DATA_DIR}/{image.name}",
         ))

@@ -12,7 +12,9 @@ to 480 px height as ACE loads it.
 
 from __future__ import annotations
 
+from functools import partial
 from pathlib import Path
+from typing import Any
 
 from scrbench.datasets.ace_layout import (
     IMAGE_EXTENSIONS,
@@ -92,7 +94,7 @@ def plan_ace_folder(root: Path) -> tuple[list[PlannedFrame], dict[str, str]]:
                 K=read_calibration_file(calibration, image),
                 cam_to_world=read_pose_file(pose),
                 size=image_size(image),
-                load=lambda image=image: load_rgb(image),
+                load=partial(load_rgb, image),
                 copy_source=image,
                 source_name=f"{split}/rgb/{image.name}",
             ))
@@ -108,7 +110,7 @@ def prepare_wayspots(
     raw_scene: Path, out: Path, height: int = 480, name: str | None = None, progress: bool = True
 ) -> PrepareReport:
     """Convert a released Wayspots scene folder to the ACE layout at ``height`` px."""
-    def plan(raw: Path) -> tuple[list[PlannedFrame], dict[str, int], dict[str, str]]:
+    def plan(raw: Path) -> tuple[list[PlannedFrame], dict[str, int], dict[str, Any]]:
         frames, pairing = plan_ace_folder(raw)
         return frames, {}, {"paired_by": pairing}
 

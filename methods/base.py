@@ -9,7 +9,6 @@ the configuration hash, which covers exactly what changes results.
 
 from __future__ import annotations
 
-import dataclasses
 import hashlib
 import json
 import math
@@ -24,6 +23,7 @@ import numpy as np
 from scrbench.datasets.poses import rigid_mask
 from scrbench.datasets.scene import Frame, Scene
 from scrbench.errors import ScrbenchError
+from scrbench.jsonsafe import jsonable
 from scrbench.names import shown
 from scrbench.version import __version__
 
@@ -113,23 +113,6 @@ def check_estimates(method: str, estimates: Any, frame_ids: Sequence[str]) -> li
         what = f"no estimate for frame {shown(missing[0])}" if missing else "estimates not in the order of the queries"
         raise ScrbenchError(f"{where}: {len(items)} estimates for {len(expected)} queries ({what})")
     return items
-
-
-def jsonable(value: Any) -> Any:
-    """``value`` as plain JSON types (dataclasses, paths, tuples, NumPy scalars and arrays)."""
-    if dataclasses.is_dataclass(value) and not isinstance(value, type):
-        return jsonable(dataclasses.asdict(value))
-    if isinstance(value, dict):
-        return {str(k): jsonable(v) for k, v in value.items()}
-    if isinstance(value, (list, tuple)):
-        return [jsonable(v) for v in value]
-    if isinstance(value, np.generic):
-        return value.item()
-    if isinstance(value, np.ndarray):
-        return value.tolist()
-    if isinstance(value, Path):
-        return str(value)
-    return value
 
 
 def config_hash(identity: Any, version: str = __version__) -> str:

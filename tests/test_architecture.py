@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import ast
 import importlib
+import re
 from pathlib import Path
 
 import click
@@ -246,3 +247,31 @@ def test_no_cycles_when_modules_load():
         if state[node] == 0:
             visit(node)
     assert not cycles, "cycles at load time:\n" + "\n".join(cycles)
+
+
+def test_the_house_map_names_every_folder_and_floor():
+    """docs/README.md's map of the house lists every package folder of benchmark/ and the layers, and
+    every folder it names exists (a moved folder makes the map wrong, and this test says so)."""
+    text = (REPO / "docs" / "README.md").read_text()
+    house = text.split("## The house", 1)[1]
+    named = {m.rstrip("/") for m in re.findall(r"`((?:src/scrbench|benchmark|methods|datasets|results|tests)[\w/]*/)`",
+                                                  house)}
+    packages = {f"benchmark/{p.name}" for p in (REPO / "benchmark").iterdir() if (p / "__init__.py").is_file()}
+    assert packages | {"src/scrbench", "datasets", "methods", "results/reference"} <= named, sorted(packages - named)
+    assert all((REPO / folder).is_dir() for folder in named), sorted(f for f in named if not (REPO / f).is_dir())
+    for floor in FLOORS:
+        assert floor.rsplit(".", 1)[1] in house.split("```")[1], f"the import diagram lacks {floor}"
+
+
+def test_the_layers_are_reachable_as_files_under_src():
+    """A static reader (mypy, an editor) finds every ``scrbench.*`` module as a file under src/: the
+    layers are links there (docs/README.md, "Why links")."""
+    for link, target in {"benchmark": "benchmark", "methods": "methods", "datasets": "datasets",
+                         "reference": "results/reference"}.items():
+        path = REPO / "src" / "scrbench" / link
+        assert path.is_symlink() and path.resolve() == (REPO / target).resolve(), path
+    for module, path in MODULES.items():
+        under_src = REPO / "src" / Path(*module.split(".")) / ("__init__.py" if path.name == "__init__.py" else "")
+        if path.name != "__init__.py":
+            under_src = under_src.with_suffix(".py")
+        assert under_src.resolve() == path.resolve(), module

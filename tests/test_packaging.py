@@ -48,6 +48,30 @@ def test_the_wheel_has_one_top_level_name(wheel):
         assert zipfile.ZipFile(wheel).read(listed).decode().split() == ["scrbench"]
 
 
+def test_the_wheel_holds_files_not_links(wheel):
+    """The layers are links under src/scrbench (docs/README.md); the wheel must carry their files."""
+    infos = zipfile.ZipFile(wheel).infolist()
+    links = [i.filename for i in infos if (i.external_attr >> 16) & 0o170000 == 0o120000]
+    assert not links, links
+    sizes = {i.filename: i.file_size for i in infos}
+    assert sizes["scrbench/benchmark/results/store.py"] == (REPO / "benchmark/results/store.py").stat().st_size
+
+
+def test_the_editable_install_is_a_plain_path(tmp_path):
+    """An editable install puts ``src/`` on the path (one .pth line), no import hook: a reader that
+    does not run hooks (mypy, an editor) finds the same files Python imports."""
+    build = subprocess.run([sys.executable, "-c", "import sys; from setuptools import build_meta as b; "
+                            "print(b.build_editable(sys.argv[1]))", str(tmp_path)],
+                           capture_output=True, text=True, timeout=600, cwd=REPO)
+    assert build.returncode == 0, build.stderr[-3000:]
+    wheel = tmp_path / build.stdout.strip().splitlines()[-1]
+    names = zipfile.ZipFile(wheel).namelist()
+    pth = [n for n in names if n.endswith(".pth")]
+    assert len(pth) == 1 and not any("finder" in n for n in names), names
+    lines = zipfile.ZipFile(wheel).read(pth[0]).decode().split()
+    assert [Path(line).resolve() for line in lines] == [(REPO / "src").resolve()], lines
+
+
 STAND_IN = 'WHO = "stand-in {name}"\n'
 
 

@@ -19,7 +19,7 @@ from pathlib import Path
 import click
 
 from scrbench import defaults
-from scrbench.benchmark.commands.options import data_root_option, exit_with, multi_option
+from scrbench.benchmark.commands.options import data_root_option, exit_with, json_option, multi_option, store_option
 from scrbench.benchmark.execution.executors import execute
 from scrbench.benchmark.execution.runner import plan_jobs
 from scrbench.benchmark.execution.scenes import scene_available
@@ -46,8 +46,8 @@ def _file_option(f):
 def _common(f):
     options = [
         _suite_option, _file_option,
-        click.option("--store", type=click.Path(dir_okay=False, path_type=Path), default=None,
-                     help="Read the suite's runs from this store instead of running it into a fresh temporary one."),
+        store_option("Read the suite's runs from this store instead of running it into a fresh temporary one.",
+                     default_note=None),
         click.option("--keep", type=click.Path(file_okay=False, path_type=Path), default=None,
                      help="Run into this folder (store, models, scenes) and keep it, instead of a temporary one."),
         click.option("--jobs", "workers", type=click.IntRange(min=1), default=2, show_default=True,
@@ -159,7 +159,7 @@ def update(reason: str, allow_absent: bool, suite_name: str, baseline_file: Path
 @click.option("--confidence", type=click.FloatRange(0.5, 1.0, max_open=True), default=GATE_LEVEL, show_default=True,
               help="Level of the difference's confidence interval (a gate judges many figures at once: "
                    "docs/compare.md says why 0.99).")
-@click.option("--json", "as_json", is_flag=True, help="Print the comparison as one JSON object.")
+@json_option("Print the comparison as one JSON object.")
 @click.option("--html", type=click.Path(file_okay=False, path_type=Path), default=None,
               help="Also write OUT/compare.html.")
 @_common

@@ -12,11 +12,10 @@ from pathlib import Path
 
 import click
 
-from scrbench import defaults
-from scrbench.benchmark.commands.options import multi_option, quiet_option
+from scrbench.benchmark.commands.options import device_option, json_option, multi_option, quiet_option, store_option
 from scrbench.benchmark.perf import BENCH_STEPS, SIZES, active_targets, run_all
 from scrbench.benchmark.perf.steps import resolve_steps
-from scrbench.defaults import DEVICE_ENV, store_path
+from scrbench.defaults import store_path
 from scrbench.methods.base import config_hash
 from scrbench.progress import is_quiet
 
@@ -53,11 +52,10 @@ def _record(store_path: Path, result, started: float, finished: float) -> int:
 @click.option("--quick", is_flag=True, help="The CI size: under 2 minutes on 2 cores.")
 @click.option("--size", type=click.Choice(list(SIZES)), default=None,
               help="Explicit size (smoke: seconds, for tests; default full, or quick with --quick).")
-@click.option("--json", "as_json", is_flag=True, help="Print one JSON object instead of the table.")
-@click.option("--store", type=click.Path(dir_okay=False, path_type=Path), default=None,
-              help=f"Results database (default: {defaults.store_help()}).")
+@json_option("Print one JSON object instead of the table.")
+@store_option()
 @click.option("--no-store", is_flag=True, help="Measure and print only.")
-@click.option("--device", default=None, help=f"cpu, cuda, cuda:N (default: ${DEVICE_ENV} or auto).")
+@device_option()
 @click.option("--threads", type=click.IntRange(min=1), default=None,
               help="torch threads (default: the usable cores; 1 is often faster on a machine loaded by others). "
               "RANSAC always runs 2 threads, the condition of the ACE C++ reference times.")
@@ -91,9 +89,9 @@ def bench(quick: bool, size: str | None, as_json: bool, store: Path | None, no_s
     for key, value in result.figures.items():
         click.echo(f"  {key:<{width}}  {_format(value)}")
     click.echo("targets:")
-    for t, value, met in checked:
+    for t, measured, met in checked:
         state = "not measured" if met is None else ("met" if met else "MISSED")
-        shown = "-" if value is None else _format(value)
+        shown = "-" if measured is None else _format(measured)
         click.echo(f"  {t.figure:<{width}}  {shown} {t.op} {t.value:.3g}: {state} ({t.measures})")
     for key, note in result.notes.items():
         if key != "size":

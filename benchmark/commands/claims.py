@@ -12,7 +12,14 @@ from pathlib import Path
 import click
 
 from scrbench import defaults
-from scrbench.benchmark.commands.options import bootstrap_options, emit_json, existing_store, exit_with, store_option
+from scrbench.benchmark.commands.options import (
+    bootstrap_options,
+    emit_json,
+    existing_store,
+    exit_with,
+    json_option,
+    store_option,
+)
 from scrbench.methods.registry import declared_methods
 
 
@@ -22,9 +29,8 @@ from scrbench.methods.registry import declared_methods
 @click.option("--suite", default=None, help="The suite whose runs are judged (default: the store's only suite).")
 @bootstrap_options("the differences' confidence intervals", "(pair of methods, scene)")
 @click.option("--strict", is_flag=True, help="Exit 1 when any claim is contradicted.")
-@click.option("--json", "as_json", is_flag=True,
-              help="Print one JSON list of rows {id, scope, verdict, a_value, b_value, diff, ci_low, ci_high, "
-                   "n_seeds_a, n_seeds_b, basis}.")
+@json_option("Print one JSON list of rows {id, scope, verdict, a_value, b_value, diff, ci_low, ci_high, "
+             "n_seeds_a, n_seeds_b, basis}.")
 @click.option("--html", "html", type=click.Path(file_okay=False, path_type=Path), default=None,
               help="Also write OUT/claims.html; OUT may be a report folder.")
 def claims(files: tuple[Path, ...], store: Path | None, suite: str | None, confidence: float, resamples: int,

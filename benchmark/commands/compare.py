@@ -16,14 +16,13 @@ from pathlib import Path
 
 import click
 
-from scrbench.benchmark.commands.options import bootstrap_options, exit_with, multi_option
+from scrbench.benchmark.commands.options import bootstrap_options, exit_with, json_option, multi_option, store_option
 
 
 @click.command()
 @click.argument("base")
 @click.argument("new")
-@click.option("--store", type=click.Path(dir_okay=False, path_type=Path), default=None,
-              help="Compare two suites or run ids inside this store instead of two store files.")
+@store_option("Compare two suites or run ids inside this store instead of two store files.", default_note=None)
 @click.option("--suite", default=None, help="Two-store mode: only this suite's runs on both sides.")
 @multi_option("--method", "methods", metavar="METHOD", help="Only these methods")
 @bootstrap_options("the difference's confidence interval", "(method, scene)")
@@ -40,7 +39,7 @@ from scrbench.benchmark.commands.options import bootstrap_options, exit_with, mu
 @click.option("--tol-size-ratio", type=float, default=1.01, show_default=True, help="Model size factor.")
 @click.option("--no-timing", is_flag=True, help="Show times and ratios but do not judge them.")
 @click.option("--changes-only", is_flag=True, help="Markdown: list only rows that are not ok (or unjudged).")
-@click.option("--json", "as_json", is_flag=True, help="Print one JSON object instead of markdown.")
+@json_option("Print one JSON object instead of markdown.")
 @click.option("--html", "html", type=click.Path(file_okay=False, path_type=Path), default=None,
               help="Also write OUT/compare.html (regressions highlighted); OUT may be a report folder.")
 def compare(base: str, new: str, store: Path | None, suite: str | None, methods: tuple[str, ...],
@@ -54,11 +53,12 @@ def compare(base: str, new: str, store: Path | None, suite: str | None, methods:
     rules = default_rules(tol_median=tol_median, tol_t_cm=tol_t_cm, tol_r_deg=tol_r_deg,
                           tol_recall_pct=tol_recall_pct, tol_time_ratio=tol_time_ratio,
                           tol_size_ratio=tol_size_ratio, timing=not no_timing)
-    settings = dict(level=confidence, n_resamples=resamples, seed=bootstrap_seed)
     if store is not None:
-        result = compare_in_store(store, base, new, rules, methods=list(methods) or None, **settings)
+        result = compare_in_store(store, base, new, rules, methods=list(methods) or None, level=confidence,
+                                  n_resamples=resamples, seed=bootstrap_seed)
     else:
-        result = compare_stores(base, new, rules, suite=suite, methods=list(methods) or None, **settings)
+        result = compare_stores(base, new, rules, suite=suite, methods=list(methods) or None,
+                                level=confidence, n_resamples=resamples, seed=bootstrap_seed)
     if html is not None:
         # lazy: loads matplotlib ~1.9 s, pandas ~1.3 s, jinja2 ~0.2 s (cold); not every user of this module needs it
         from scrbench.benchmark.presentation.report import write_compare_html

@@ -7,14 +7,14 @@ from pathlib import Path
 
 import click
 
-from scrbench.benchmark.commands.options import multi_option, quiet_option
+from scrbench.benchmark.commands.options import device_option, json_option, multi_option, quiet_option
 from scrbench.benchmark.perf.gpu_check import METHODS
 from scrbench.benchmark.perf.gpu_check import gpu_check as run_check
 from scrbench.benchmark.suites import parse_settings
 
 
 @click.command("gpu-check")
-@click.option("--device", default=None, help="auto (default: CUDA when present), cuda, cuda:N or cpu.")
+@device_option("auto (default: CUDA when present), cuda, cuda:N or cpu.")
 @click.option("--scene", default="synthetic:outdoor", show_default=True,
               help="A scene folder or synthetic:KIND[:SEED] (generated under --work).")
 @multi_option("--methods", "methods", metavar="METHOD", help="Methods to check (default: ace, egfs).")
@@ -28,8 +28,7 @@ from scrbench.benchmark.suites import parse_settings
 @click.option("--record", "json_out", type=click.Path(dir_okay=False, path_type=Path), default=None,
               help="Write the figures to this JSON file, rewritten after every method (a run stopped by a time "
                    "limit keeps the methods that finished).")
-@click.option("--json", "as_json", is_flag=True,
-              help="Print the figures as one JSON document on stdout (the lines go to stderr).")
+@json_option("Print the figures as one JSON document on stdout (the lines go to stderr).")
 @click.option("--budget-s", type=float, default=540.0, show_default=True,
               help="Skip a method predicted to end past this many seconds.")
 @quiet_option()

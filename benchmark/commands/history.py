@@ -3,13 +3,11 @@ produced each run and the run's bootstrap interval; ``--out`` plots it (``benchm
 
 from __future__ import annotations
 
-import json
-import math
 from pathlib import Path
 
 import click
 
-from scrbench.benchmark.commands.options import existing_store, json_option, multi_option, store_option
+from scrbench.benchmark.commands.options import emit_json, existing_store, json_option, multi_option, store_option
 from scrbench.benchmark.execution.scenes import stored_scene_names
 from scrbench.files import save_figure
 
@@ -38,12 +36,7 @@ def history(methods: tuple[str, ...], scenes: tuple[str, ...], figure: str, suit
     if out is not None:
         click.echo(f"history: {save_figure(history_figure(table, figure), out)}", err=True)
     if as_json:
-        def clean(v):
-            return None if isinstance(v, float) and not math.isfinite(v) else v
-
-        doc = {"figure": figure,
-               "runs": [{k: clean(v) for k, v in r.items()} for r in table.to_dict(orient="records")],
-               "points": [{k: clean(v) for k, v in r.items()} for r in history_points(table).to_dict(orient="records")]}
-        click.echo(json.dumps(doc, default=str))
+        emit_json({"figure": figure, "runs": table.to_dict(orient="records"),
+                   "points": history_points(table).to_dict(orient="records")})
     else:
         click.echo(history_markdown(table, figure).rstrip("\n"))

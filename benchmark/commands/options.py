@@ -5,16 +5,22 @@ are read when the command runs, not when the module is imported)."""
 from __future__ import annotations
 
 import json
-import math
 import re
+from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
 import click
+from click.decorators import FC
 
 from scrbench import defaults
 from scrbench.errors import DataError
 from scrbench.files import missing_reason
+from scrbench.jsonsafe import json_document
 from scrbench.progress import set_quiet
+
+#: What ``click.option(...)`` returns: a decorator that adds the option to a command function.
+OptionDecorator = Callable[[FC], FC]
 
 
 def exit_with(code: int) -> None:
@@ -22,18 +28,20 @@ def exit_with(code: int) -> None:
     raise click.exceptions.Exit(code)
 
 
-def store_option(help_text: str = "Results database") -> click.Option:
-    return click.option("--store", type=click.Path(dir_okay=False, path_type=Path), default=None,
-                        help=f"{help_text} (default: {defaults.store_help()}).")
+def store_option(help_text: str = "Results database", default_note: str | None = "") -> OptionDecorator:
+    """``--store FILE``; its help ends with the default store and ``default_note`` (None: the option
+    has no default store, e.g. ``compare --store`` switches to comparing inside one store)."""
+    shown = help_text if default_note is None else f"{help_text} (default: {defaults.store_help()}{default_note})."
+    return click.option("--store", type=click.Path(dir_okay=False, path_type=Path), default=None, help=shown)
 
 
-def bootstrap_options(confidence_of: str, resamples_per: str):
+def bootstrap_options(confidence_of: str, resamples_per: str) -> OptionDecorator:
     """``--confidence``, ``--resamples`` and ``--bootstrap-seed``: the paired bootstrap's options, shared by
     ``compare`` and ``claims`` (one machinery, scoring.bootstrap, so one spelling of its knobs)."""
     # lazy: loads pandas ~1.3 s (cold); not every user of this module needs it
     from scrbench.benchmark.scoring.bootstrap import DEFAULT_RESAMPLES, DEFAULT_SEED, MIN_RESAMPLES
 
-    def decorate(f):
+    def decorate(f: FC) -> FC:
         for option in reversed((
             click.option("--confidence", type=click.FloatRange(0.5, 1.0, min_open=False, max_open=True), default=0.95,
                          show_default=True, help=f"Level of {confidence_of}."),
@@ -47,19 +55,23 @@ def bootstrap_options(confidence_of: str, resamples_per: str):
     return decorate
 
 
-def out_option(help_text: str = "Folder for tables, plots, the report, models and generated scenes") -> click.Option:
+def out_option(help_text: str = "Folder for tables, plots, the report, models and generated scenes") -> OptionDecorator:
     return click.option("--out", type=click.Path(file_okay=False, path_type=Path), default=None,
                         help=f"{help_text} (default: {defaults.OUT_RULE}).")
 
 
-def data_root_option() -> click.Option:
+def data_root_option() -> OptionDecorator:
     return click.option("--data-root", type=click.Path(file_okay=False, path_type=Path), default=None,
                         help=f"Root of prepared datasets (default: ${defaults.DATA_ENV} or "
                              f"{defaults.DEFAULT_DATA_ROOT.as_posix()}).")
 
 
-def json_option() -> click.Option:
-    return click.option("--json", "as_json", is_flag=True, help="Print one JSON document on stdout.")
+def json_option(help_text: str = "Print one JSON document on stdout.") -> OptionDecorator:
+    return click.option("--json", "as_json", is_flag=True, help=help_text)
+
+
+def device_option(help_text: str = f"cpu, cuda, cuda:N (default: ${defaults.DEVICE_ENV} or auto).") -> OptionDecorator:
+    return click.option("--device", default=None, help=help_text)
 
 
 def existing_store(store: Path | None) -> Path:
@@ -111,7 +123,8 @@ def split_values(values: tuple[str, ...] | list[str] | str | None) -> tuple[str,
 
 
 def multi_option(*decls: str, help: str, choices: list[str] | tuple[str, ...] | None = None,
-                 normalize=None, metavar: str | None = None, **kwargs) -> click.Option:
+                 normalize: Callable[[str], str] | None = None, metavar: str | None = None,
+                 **kwargs: Any) -> OptionDecorator:
     """A multi-value option that takes repeated flags and comma lists (``--methods a,b --methods c``).
     ``choices`` are checked after splitting (with ``normalize`` applied to each value first, e.g. to
     accept both spellings of a name); the callback hands the command a tuple of values."""
@@ -145,29 +158,15 @@ def with_quiet(command: click.Command) -> click.Command:
     return command
 
 
-def quiet_option() -> click.Option:
+def quiet_option() -> OptionDecorator:
     """``--quiet``: no progress bars or progress lines (also ``scrbench --quiet CMD`` and $SCRBENCH_QUIET)."""
     return click.option("--quiet", "-q", is_flag=True, expose_value=False, is_eager=True, callback=_set_quiet,
                         help=f"No progress bars or progress lines (also: scrbench --quiet, ${defaults.QUIET_ENV}=1).")
 
 
-def emit_json(payload) -> None:
+def emit_json(payload: Any) -> None:
     """The one JSON document a ``--json`` command prints on stdout (NaN and infinities as null)."""
-
-    def clean(value):
-        if isinstance(value, float) and not math.isfinite(value):
-            return None
-        if isinstance(value, dict):
-            return {str(k): clean(v) for k, v in value.items()}
-        if isinstance(value, (list, tuple)):
-            return [clean(v) for v in value]
-        if isinstance(value, Path):
-            return str(value)
-        if hasattr(value, "item") and callable(value.item):  # NumPy scalars
-            return clean(value.item())
-        return value
-
-    click.echo(json.dumps(clean(payload), default=str))
+    click.echo(json.dumps(json_document(payload), default=str))
 
 
 def wrote(paths, as_json: bool = False) -> None:

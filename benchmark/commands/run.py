@@ -14,7 +14,9 @@ import click
 from scrbench import defaults
 from scrbench.benchmark.commands.options import (
     data_root_option,
+    device_option,
     exit_with,
+    json_option,
     multi_option,
     out_option,
     quiet_option,
@@ -50,7 +52,7 @@ def _options(f):
         store_option(),
         out_option(),
         data_root_option(),
-        click.option("--device", default=None, help="auto (default), cpu, cuda, cuda:1 ..."),
+        device_option("auto (default), cpu, cuda, cuda:1 ..."),
         click.option("--executor", type=click.Choice(["auto", "inprocess", "pool", "slurm", "submitit-local"]),
                      default="auto", show_default=True,
                      help="auto: a process pool of one single-threaded worker per usable CPU (affinity and "
@@ -65,7 +67,7 @@ def _options(f):
                           "runs whose mapping time the cache shortened run again."),
         click.option("--slurm-partition", default=None), click.option("--slurm-gpus", type=int, default=None),
         click.option("--slurm-time", "slurm_time", type=int, default=None, help="Minutes per job."),
-        click.option("--json", "as_json", is_flag=True, help="Print one JSON list of job rows on stdout."),
+        json_option("Print one JSON list of job rows on stdout."),
         click.option("--no-report", is_flag=True, help="Skip writing the tables and the HTML report."),
         click.option("--record-figures", "record_figures", type=click.Path(dir_okay=False, path_type=Path),
                      default=None, help="Write the run's figures (wall time, peak memory, medians) to this JSON "

@@ -10,6 +10,7 @@ import click
 from scrbench import defaults
 from scrbench.benchmark.commands.options import (
     data_root_option,
+    device_option,
     emit_json,
     existing_store,
     json_option,
@@ -23,8 +24,8 @@ from scrbench.benchmark.suites import suite_key
 from scrbench.errors import ScrbenchError
 
 
-def _pick_run(db, method: str, scene: str, suite: str | None, seed: int | None, run_id: int | None,
-              data_root: Path | None):
+def _pick_run(db, method: str | None, scene: str | None, suite: str | None, seed: int | None,
+              run_id: int | None, data_root: Path | None):
     """The stored run to analyse: ``run_id``, else the latest done run of (method, scene[, suite, seed])."""
 
     if run_id is not None:
@@ -60,7 +61,7 @@ def _pick_run(db, method: str, scene: str, suite: str | None, seed: int | None, 
 @store_option()
 @out_option("Folder the run's models are under (its models/)")
 @data_root_option()
-@click.option("--device", default=None, help=f"cpu, cuda, cuda:N (default: ${defaults.DEVICE_ENV} or auto).")
+@device_option()
 @click.option("--threshold", type=float, default=10.0, show_default=True, help="Inlier threshold (px).")
 @json_option()
 @quiet_option()

@@ -15,7 +15,7 @@ import click
 import pandas as pd
 
 from scrbench import defaults
-from scrbench.benchmark.commands.options import emit_json, json_option, multi_option, out_option, wrote
+from scrbench.benchmark.commands.options import emit_json, json_option, multi_option, out_option, store_option, wrote
 from scrbench.benchmark.presentation.tables.export import REPORTED_FOLDER, write_store_tables, write_tables
 from scrbench.benchmark.presentation.tables.reference import TABLES
 from scrbench.benchmark.results.store import ResultStore
@@ -27,8 +27,7 @@ def _table_name(value: str) -> str:
 
 
 @click.command()
-@click.option("--store", type=click.Path(dir_okay=False, path_type=Path), default=None,
-              help=f"Results database (default: {defaults.store_help()}, when it exists).")
+@store_option(default_note=", when it exists")
 @out_option("Folder whose tables/<suite>/ receives the tables")
 @multi_option("--table", "tables", choices=list(TABLES), normalize=_table_name, metavar="TABLE",
               help=f"Only these tables ({', '.join(TABLES)}; default: each table the suite has a row in)")

@@ -224,8 +224,9 @@ class LocalPool:
 
             while self.pending:
                 queued = self.pending.popleft()
-                self.rows[queued] = not_run_row(self.jobs[queued], reason)
-                self.done(queued, self.rows[queued])
+                not_run = not_run_row(self.jobs[queued], reason)
+                self.rows[queued] = not_run
+                self.done(queued, not_run)
 
     def _handle(self, slot: int, message: tuple) -> None:
         worker = self.workers[slot]

@@ -40,7 +40,8 @@ from scrbench.datasets.scene import stack_poses
 from scrbench.errors import ScrbenchError
 from scrbench.faults import degradation, fault_point
 from scrbench.files import exclusive_lock
-from scrbench.methods.base import check_estimates, jsonable
+from scrbench.jsonsafe import jsonable
+from scrbench.methods.base import check_estimates
 from scrbench.methods.common.cache import ResultCache
 from scrbench.methods.profiles import get_profile
 from scrbench.methods.registry import available_methods, check_method, create_method
@@ -201,9 +202,8 @@ class JobResult:
     @classmethod
     def of(cls, job: Job, status: str, summary: dict | None = None, **fields: Any) -> JobResult:
         """The result of ``job`` with ``summary``'s figures (a stored run's row, or a fresh summary)."""
-        summary = summary or {}
-        return cls(job.suite, job.method, job.scene_name, job.seed, status,
-                   **{key: summary.get(key) for key in SUMMARY_KEYS}, **fields)
+        figures: dict[str, Any] = {key: (summary or {}).get(key) for key in SUMMARY_KEYS}
+        return cls(job.suite, job.method, job.scene_name, job.seed, status, **figures, **fields)
 
     def to_row(self) -> dict[str, Any]:
         """The result as one JSON row: the situational keys (``note``, ``store_failed``,

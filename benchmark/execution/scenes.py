@@ -21,6 +21,7 @@ import dataclasses
 import hashlib
 from collections.abc import Iterable
 from pathlib import Path
+from typing import Any
 
 from scrbench.datasets.ace_layout import read_scene_metadata
 from scrbench.defaults import KITTI_ENV, data_root, kitti_path
@@ -52,7 +53,7 @@ def _synthetic_config(spec: str, options: str):
     from scrbench.datasets.synthetic import SyntheticConfig
 
     fields = {f.name: f for f in dataclasses.fields(SyntheticConfig)}
-    changes: dict[str, float | int] = {}
+    changes: dict[str, Any] = {}  # numbers by field name, checked by SyntheticConfig
     for item in options.split(","):
         name, sep, text = item.partition("=")
         name = name.strip()
@@ -73,7 +74,10 @@ def _synthetic_config(spec: str, options: str):
 
 
 def _synthetic(spec: str, cache_dir: Path) -> Path:
-    kind, seed, options = parse_synthetic(spec)
+    parsed = parse_synthetic(spec)
+    if parsed is None:
+        raise ScrbenchError(f"not a synthetic scene spec: {spec!r}")
+    kind, seed, options = parsed
     # lazy: loads cv2 ~0.4 s (cold); not every user of this module needs it
     from scrbench.datasets.synthetic import generate_scene
 
@@ -134,8 +138,9 @@ def stored_scene_name(spec: str, root: str | Path | None = None) -> str:
 
         return synthetic_scene_name(*synthetic[:2])
     folders = [Path(spec).expanduser(), data_root(root) / spec]
-    if spec.startswith("kitti:") and kitti_path() is not None:
-        folders.insert(0, kitti_path())
+    kitti = kitti_path() if spec.startswith("kitti:") else None
+    if kitti is not None:
+        folders.insert(0, kitti)
     for folder in folders:
         if folder.is_dir():
             try:

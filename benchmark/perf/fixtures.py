@@ -313,8 +313,9 @@ def synthetic_store(path: Path, n_runs: int, n_queries: int, *, scene_root: Path
     for _, scene in scenes:
         folders[scene] = None
         if scene_root is not None:
-            folders[scene] = scene_root / "".join(c if c.isalnum() or c in "-_" else "_" for c in scene)
-            _write_query_images(folders[scene], frame_ids, rng)
+            scene_folder = scene_root / "".join(c if c.isalnum() or c in "-_" else "_" for c in scene)
+            folders[scene] = scene_folder
+            _write_query_images(scene_folder, frame_ids, rng)
     intervals: dict[tuple[str, str], dict[str, float]] = {}
     accuracy_m = {m: 0.04 * (1 + i) / 2 for i, m in enumerate(methods)}
     start = 1.7e9

@@ -21,7 +21,7 @@ import tempfile
 from collections.abc import Sequence
 from functools import partial
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any, cast
 
 import torch
 
@@ -35,6 +35,9 @@ from scrbench.methods.egfs import EgfsMethod, create_egfs
 from scrbench.methods.egfs.confidence import egfs_loss
 from scrbench.methods.profiles import Profile, get_profile
 from scrbench.seeds import derive_seed
+
+if TYPE_CHECKING:
+    from scrbench.methods.egfs.method import EgfsMethod
 
 TAUS = (0.05, 0.10, 0.15, 0.20)
 
@@ -65,10 +68,11 @@ def measure(scene_specs: Sequence[str | Scene], profile: Profile, taus: Sequence
         for spec in scene_specs:
             scene = spec if isinstance(spec, Scene) else load_scene(resolve_scene(spec, None, Path(tmp) / "scenes"))
             images = [load_frame_image(f, profile.image_height) for f in scene.mapping]
-            head = round_one_head(create_egfs(profile, expander_options=options), scene, images, seed)
+            first = cast("EgfsMethod", create_egfs(profile, expander_options=options))
+            head = round_one_head(first, scene, images, seed)
             rows = {}
             for tau in taus:
-                method = create_egfs(profile, prompt_fraction=tau, expander_options=options)
+                method = cast("EgfsMethod", create_egfs(profile, prompt_fraction=tau, expander_options=options))
                 _, info = method.mask_round(scene.mapping, images, head)
                 rows[f"{tau:g}"] = {**info["coverage"], "prompts_per_image": info["prompts_per_image"]}
             out["scenes"][scene.name] = rows

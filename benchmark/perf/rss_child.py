@@ -16,12 +16,16 @@ import resource
 import sys
 import time
 from pathlib import Path
+from typing import TYPE_CHECKING, Any, cast
 
 from scrbench.benchmark.perf.fixtures import planar_scene
 from scrbench.datasets.loader import load_scene
 from scrbench.errors import ScrbenchError
 from scrbench.methods.profiles import get_profile
 from scrbench.methods.registry import create_method
+
+if TYPE_CHECKING:
+    from scrbench.methods.ace.method import AceMethod
 
 RESULT_PREFIX = "rss-child-result: "
 #: The generated scene's mapping frames (320x240) when no real scene is given.
@@ -70,14 +74,14 @@ def map_scene(args: argparse.Namespace) -> dict[str, object]:
     changes = {k: v for k, v in (("epochs", args.epochs), ("buffer_size", args.buffer_size)) if v is not None}
     if changes:
         profile = profile.replace(**changes)
-    method = create_method("ace", profile, args.device)
+    method = cast("AceMethod", create_method("ace", profile, args.device))
     start = time.perf_counter()
     method.map(scene, args.work / "model", progress=False)
     seconds = time.perf_counter() - start
     return {"seconds": seconds, "frames": len(scene.mapping), "scene": scene.name, "hwm_kib": peak_rss_kib()}
 
 
-def parse_result(stdout: str) -> dict[str, object]:
+def parse_result(stdout: str) -> dict[str, Any]:
     """The result object of a child's stdout (the last result line); a ValueError when there is none."""
     for line in reversed(stdout.splitlines()):
         if line.startswith(RESULT_PREFIX):

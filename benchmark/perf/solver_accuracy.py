@@ -19,7 +19,7 @@ import sys
 import tempfile
 from collections.abc import Sequence
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any, cast
 
 import numpy as np
 
@@ -30,6 +30,9 @@ from scrbench.datasets.scene import Scene
 from scrbench.methods.common.pose_solver import BACKENDS
 from scrbench.methods.profiles import Profile, get_profile
 from scrbench.methods.registry import create_method
+
+if TYPE_CHECKING:
+    from scrbench.methods.ace.method import AceMethod
 
 
 def _errors(estimates, frames) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -53,7 +56,7 @@ def measure(scene_spec: str | Scene, profile: Profile, seeds: Sequence[int],
                                                                                           root / "scenes"))
         per_solver: dict[str, dict[str, Any]] = {s: {"seeds": [], "t": [], "r": []} for s in solvers}
         for seed in seeds:
-            mapper = create_method("ace", profile.replace(pose_solver=solvers[0]))
+            mapper = cast("AceMethod", create_method("ace", profile.replace(pose_solver=solvers[0])))
             model = mapper.map(scene, root / f"seed{seed}", seed=seed, progress=False)
             for solver in solvers:
                 method = create_method("ace", profile.replace(pose_solver=solver))

@@ -37,7 +37,7 @@ from dataclasses import dataclass, field
 from importlib import resources
 from itertools import combinations
 from pathlib import Path
-from typing import Any
+from typing import Any, NoReturn
 
 import numpy as np
 import pandas as pd
@@ -177,7 +177,7 @@ def _parse_claim(raw: Any, index: int, path: Path, methods: set[str] | None, fig
     cid = raw.get("id")
     label = f"claim {cid!r}" if isinstance(cid, str) and cid else f"claim #{index + 1}"
 
-    def fail(problem: str):
+    def fail(problem: str) -> NoReturn:
         raise DataError(path, f"{label}: {problem}")
 
     if not isinstance(cid, str) or not cid.strip() or any(ch.isspace() for ch in cid) or len(cid) > 100:
@@ -488,7 +488,7 @@ def _row(claim: Claim, scope: str, verdict: str, a_value=math.nan, b_value=math.
 def claim_scenes(claim: Claim, runs: pd.DataFrame) -> tuple[list[str], list[str]]:
     """(the stored scenes the claim covers, the scenes it names that the runs lack)."""
 
-    present = {}
+    present: dict[str, str] = {}
     for scene, dataset in runs[["scene", "dataset"]].drop_duplicates().itertuples(index=False):
         present.setdefault(str(scene), str(dataset))
     if isinstance(claim.over, tuple):
@@ -622,7 +622,7 @@ class Separation:
     def __init__(self, store, runs: pd.DataFrame, *, level: float = DEFAULT_LEVEL,
                  n_resamples: int = DEFAULT_RESAMPLES, seed: int = DEFAULT_SEED):
         self.store, self.runs = store, runs
-        self.settings = dict(level=level, n_resamples=n_resamples, seed=seed)
+        self.settings: dict[str, Any] = dict(level=level, n_resamples=n_resamples, seed=seed)
         self._data: dict[str, PairSamples] = {}
 
     def pair_samples(self, source: str) -> PairSamples:

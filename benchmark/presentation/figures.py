@@ -73,7 +73,8 @@ def collect(rows: Sequence[dict], suite, wall_s: float, argv: Sequence[str] | No
         entry: dict[str, Any] = {"n_seeds": len(rs)}
         for key in ("median_t_cm", "median_r_deg", "recall_5cm_5deg_pct"):
             values = [_finite(r.get(key)) for r in rs]
-            entry[key] = None if any(v is None for v in values) else sum(values) / len(values)  # type: ignore[misc]
+            known = [v for v in values if v is not None]
+            entry[key] = sum(known) / len(known) if len(known) == len(values) else None
         medians.setdefault(method, {})[scene] = entry
     load = os.getloadavg()[0] if hasattr(os, "getloadavg") else None
     return {

@@ -24,10 +24,12 @@ from __future__ import annotations
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import matplotlib as mpl
 import numpy as np
 import pandas as pd
+from matplotlib.colorbar import Colorbar
 from matplotlib.colors import LogNorm
 from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
@@ -67,7 +69,7 @@ class Style:
 
     color: str
     dash_name: str
-    dashes: str | tuple
+    dashes: Any  # a named line style or a dash tuple (offset, (on, off, ...)), as matplotlib takes it
     marker: str
 
 
@@ -303,7 +305,7 @@ class TrajectoryPainter:
         self.points = ax.scatter(np.zeros(0), np.zeros(0), c=np.zeros(0), cmap=cmap,
                                  norm=norm or LogNorm(1, 10), s=26, zorder=2, edgecolors="0.3", linewidths=0.3)
         self.failed = ax.scatter(np.zeros(0), np.zeros(0), marker="x", color="black", s=36, zorder=3)
-        self.bar = None
+        self.bar: Colorbar | None = None
         if norm is not None:
             self._colour_bar()
         ax.set_xlabel("first main axis of the query positions (m)")
@@ -311,10 +313,10 @@ class TrajectoryPainter:
         ax.grid(True, alpha=0.2)
 
     def _colour_bar(self) -> None:
-        self.bar = self.fig.colorbar(self.points, cax=self.cax, label="translation error (cm, log scale)")
-        _plain_log_ticks(self.bar.ax.yaxis)
-        if self.bar.solids is not None:
-            self.bar.solids.set_rasterized(False)  # vector, as the rest of the figure
+        bar = self.bar = self.fig.colorbar(self.points, cax=self.cax, label="translation error (cm, log scale)")
+        _plain_log_ticks(bar.ax.yaxis)
+        if bar.solids is not None:
+            bar.solids.set_rasterized(False)  # vector, as the rest of the figure
 
     def figure(self, gt_xyz: np.ndarray, t_cm: np.ndarray, title: str) -> Figure:
         """Query positions (N, 3) coloured by translation error (cm); failures (inf) as crosses."""

@@ -170,7 +170,8 @@ class Side:
     def errors_of(self, group: pd.DataFrame) -> list[pd.DataFrame] | None:
         """The per-query tables of a group's runs, in its order; None when any run has none."""
         runs = [self.errors.get(int(rid)) for rid in group["run_id"]]
-        return None if any(r is None for r in runs) else runs  # type: ignore[return-value]
+        found = [r for r in runs if r is not None]
+        return found if len(found) == len(runs) else None
 
 
 def load_side(store, *, suite: str | None = None, run_id: int | None = None,
@@ -410,7 +411,9 @@ def compare_sides(base: Side, new: Side, rules: list[Rule], *, level: float = DE
         if len(groups_b) != 1 or len(groups_n) != 1:
             raise ScrbenchError("comparing two runs needs one done run on each side")
         (kb, gb), (kn, gn) = next(iter(groups_b.items())), next(iter(groups_n.items()))
-        key = tuple(a if a == b else f"{a}->{b}" for a, b in zip(kb, kn, strict=True))
+        (method_b, scene_b), (method_n, scene_n) = kb, kn
+        key = (method_b if method_b == method_n else f"{method_b}->{method_n}",
+               scene_b if scene_b == scene_n else f"{scene_b}->{scene_n}")
         same_scene = kb[1] == kn[1]
         groups_b, groups_n = {key: gb}, {key: gn}
     figures = [f for f in base.figures() if f in set(new.figures())]

@@ -15,6 +15,7 @@ numbers; its seeds share nothing with the baseline's but the method.
 from __future__ import annotations
 
 from collections.abc import Sequence
+from typing import Any
 
 import numpy as np
 import pandas as pd
@@ -29,7 +30,7 @@ COLUMNS = ["method", "scene", "factor", "n_base", "n_new", "trials", "regressed_
            "figures_regressed"]
 
 
-def _scaled(side: Side, run_ids: Sequence[int], factor: float, offset: int) -> tuple[pd.DataFrame, dict]:
+def _scaled(side: Side, run_ids: Sequence[int] | np.ndarray, factor: float, offset: int) -> tuple[pd.DataFrame, dict]:
     """The runs ``run_ids`` of ``side`` with every error times ``factor`` (figures recomputed), under
     new run ids (``offset`` + i) so that two subsets of one side never share an id."""
     rows, errors = [], {}
@@ -65,10 +66,14 @@ def gate_power(side: Side, rules: list[Rule], *, n_new: int, n_base: int | None 
         raise ScrbenchError(f"{k[0]} @ {k[1]} has {n} seeds; {n_new} NEW and {n_base or 'the other'} BASE seeds "
                             f"need at least {need}")
     rng = np.random.default_rng(seed)
-    counts = {key: {"regressed": 0, "inconclusive": 0, "figures": set()} for key in groups}
+    counts: dict[tuple[str, str], dict[str, Any]] = {
+        key: {"regressed": 0, "inconclusive": 0, "figures": set()} for key in groups}
     failed_trials = 0
     for t in range(trials):
-        base_rows, base_err, new_rows, new_err = [], {}, [], {}
+        base_rows: list[pd.DataFrame] = []
+        new_rows: list[pd.DataFrame] = []
+        base_err: dict[int, pd.DataFrame] = {}
+        new_err: dict[int, pd.DataFrame] = {}
         for g in groups.values():
             ids = rng.permutation(g["run_id"].to_numpy())
             new_ids = ids[:n_new]

@@ -73,13 +73,14 @@ def _text(value: Any) -> str:
 def run_provenance(run: Mapping[str, Any]) -> dict[str, Any]:
     """The run's ``PROVENANCE_FIELDS`` as text (``NONE`` where not applicable or not recorded), plus
     ``overridden``: the fields set explicitly against the profile's choice (empty when unknown)."""
-    config = run.get("config") if isinstance(run.get("config"), dict) else {}
+    raw_config = run.get("config")
+    config: dict[str, Any] = raw_config if isinstance(raw_config, dict) else {}
     stored = find_in_config(config, ("provenance",))  # top level, or nested with an ensemble's member
     stored = stored if isinstance(stored, dict) else {}
     if run.get("family") == "external":
         return {**dict.fromkeys(PROVENANCE_FIELDS, NONE), "profile": "imported", "device": NONE,
                 "overridden": ()}
-    out = {
+    out: dict[str, Any] = {
         "backbone": _text(stored.get("backbone") or run.get("backbone")),
         "expander": _text(stored["expander"]) if "expander" in stored else
         (config_value(config, EXPANDER_KEYS) if _uses_expander(config) else NONE),

@@ -648,7 +648,7 @@ class ResultStore:
                     run.scene_path, extra_json, fingerprint,
                 ),
             )
-            run_id = int(cur.lastrowid)
+            run_id = int(cur.lastrowid)  # type: ignore[arg-type]  # the INSERT above set it
             if results is not None:
                 t_err, r_err = results.errors()
                 dcre_mean, dcre_max = results.dcre_columns()

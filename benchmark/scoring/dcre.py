@@ -24,6 +24,8 @@ as is the query's max then.
 from __future__ import annotations
 
 from collections.abc import Callable
+from functools import partial
+from pathlib import Path
 
 import numpy as np
 
@@ -118,7 +120,8 @@ def dcre_summary(mean_px: np.ndarray, max_px: np.ndarray, widths: np.ndarray,
     }
 
 
-def scene_dcre(scene, results, stride: int = 1, where: object = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def scene_dcre(scene, results, stride: int = 1,
+               where: str | Path | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(mean, max, image widths) per query of ``results`` on ``scene`` (a ``datasets.scene.Scene``) from
     the queries' depth maps; a DataError naming ``where`` (the poses file) when the scene has no depth."""
 
@@ -128,7 +131,8 @@ def scene_dcre(scene, results, stride: int = 1, where: object = None) -> tuple[n
         raise DataError(where if where is not None else scene.root,
                         f"DCRE needs depth maps, and scene {scene.name!r} has none (prepare it with --depth; "
                         "7-Scenes: scrbench prepare 7scenes --depth --calibrated-poses)")
-    depths = [(lambda p=f.depth: load_depth(p)) if f.depth is not None else None for f in queries]
+    depths: list[Callable[[], np.ndarray] | None] = [
+        partial(load_depth, f.depth) if f.depth is not None else None for f in queries]
     mean, top = dcre_per_query(depths, [f.K for f in queries], results.gt_c2w, results.est_c2w, stride)
     widths = np.array([image_size(f.image)[0] for f in queries], dtype=np.float64)
     return mean, top, widths

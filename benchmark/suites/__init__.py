@@ -150,7 +150,8 @@ def _slurm(value: object, path: Path) -> dict[str, Any]:
         raise DataError(path, f"'slurm' accepts only: {', '.join(sorted(_SLURM_KEYS))}")
     for key, item in value.items():
         kind, low = _SLURM_KEYS[key]
-        ok = isinstance(item, kind) and not isinstance(item, bool) and (low is None or item >= low)
+        # item is an instance of kind, a number wherever low is set
+        ok = isinstance(item, kind) and not isinstance(item, bool) and (low is None or item >= low)  # type: ignore[operator]
         if kind is str:
             ok = ok and bool(item) and not has_control(item) and len(item) <= MAX_NAME
         if not ok:

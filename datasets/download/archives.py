@@ -37,6 +37,7 @@ import zlib
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager, suppress
 from dataclasses import dataclass, field
+from functools import partial
 from pathlib import Path
 from typing import IO
 
@@ -266,15 +267,17 @@ def _members(path: Path, kind: str) -> Iterator[Iterator[_Member]]:
     has advanced since the member began)."""
     if kind == "zip":
         with zipfile.ZipFile(path) as zf:
-            yield (_Member(_zip_entry(info), lambda info=info: zf.open(info),
-                           lambda info=info: info.compress_size) for info in zf.infolist())
+            yield (_Member(_zip_entry(info), partial(zf.open, info),
+                           lambda info=info: info.compress_size)  # type: ignore[misc]  # default binds the loop's value
+                   for info in zf.infolist())
         return
     with open(path, "rb") as raw, tarfile.open(fileobj=raw, mode="r:*") as tf:
         def tar_members() -> Iterator[_Member]:
             for member in tf:
                 start = raw.tell()
-                yield _Member(_tar_entry(member), lambda member=member: tf.extractfile(member),
-                              lambda start=start: raw.tell() - start)
+                # opened only for regular files (entry kind "file"), for which extractfile never returns None
+                yield _Member(_tar_entry(member), lambda member=member: tf.extractfile(member),  # type: ignore[misc, arg-type]
+                              lambda start=start: raw.tell() - start)  # type: ignore[misc]  # default binds the loop's value
         yield tar_members()
 
 

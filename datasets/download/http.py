@@ -98,7 +98,7 @@ class _TooSlow(Exception):
 class _Redirects(urllib.request.HTTPRedirectHandler):
     """Follow redirects to http(s) URLs only (urllib would also follow one to ftp)."""
 
-    def redirect_request(self, req, fp, code, msg, headers, newurl):  # type: ignore[no-untyped-def]
+    def redirect_request(self, req, fp, code, msg, headers, newurl):
         if urlsplit(newurl).scheme not in ("http", "https"):
             raise DataError(req.full_url, f"redirected to {newurl!r}, which is not an http(s) URL; refused")
         return super().redirect_request(req, fp, code, msg, headers, newurl)

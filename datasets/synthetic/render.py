@@ -75,7 +75,7 @@ def render_view(model: SceneModel, K: np.ndarray, cam_to_world: np.ndarray, widt
         labels[pix] = int(quad.label)
 
     colour *= np.float32(light.gain) * np.asarray(light.tint, np.float32)
-    img = colour.reshape(height, width, 3)
+    img: np.ndarray = colour.reshape(height, width, 3)
     if rng is not None:
         img = img * np.float32(1.0 + rng.uniform(-cfg.exposure_jitter, cfg.exposure_jitter))
         if cfg.blur_sigma_px > 0:

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from typing import Any, cast
 
 import numpy as np
 
@@ -277,7 +278,7 @@ def build_indoor(rng: Rng, cfg: SyntheticConfig) -> SceneModel:
     # furniture against the walls, posters and a door in the free stretches
     # occupied stretches per wall: "low" (furniture, door) and "high" (posters, tall furniture, door);
     # a poster may hang above a cabinet but not across a bookshelf
-    used = {"low": [[] for _ in walls], "high": [[] for _ in walls]}
+    used: dict[str, list[list[Any]]] = {"low": [[] for _ in walls], "high": [[] for _ in walls]}
 
     def place_on_wall(width: float, levels: tuple[str, ...], tries: int = 40) -> tuple[int, float] | None:
         for _ in range(tries):
@@ -388,7 +389,7 @@ def build_indoor(rng: Rng, cfg: SyntheticConfig) -> SceneModel:
     corner = corners[int(rng.integers(0, 4))] * 0.85 + centre * 0.15
     query = Lighting(ambient=0.42, sun_dir=window_light(az + math.radians(rng.uniform(120, 240)), math.radians(55)),
                      sun=0.25, lamp_pos=(float(corner[0]), float(corner[1]), 1.6), lamp=0.7, lamp_range=2.5,
-                     gain=cfg.query_gain, tint=tuple(cfg.query_tint))
+                     gain=cfg.query_gain, tint=cast("tuple[float, float, float]", tuple(cfg.query_tint)))
     info = {"room_size_m": list(cfg.room_size), "posters": cfg.n_posters, "rugs": cfg.n_rugs,
             "furniture": cfg.n_furniture, "movers": cfg.n_movers}
     return SceneModel("indoor", quads, movers, {"mapping": mapping, "query": query}, None, info)

@@ -19,6 +19,7 @@ from __future__ import annotations
 import math
 from collections.abc import Iterator, Mapping, Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import cv2
 import numpy as np
@@ -124,7 +125,8 @@ class AugmentedView:
 JITTER_ADJUSTMENTS = ("brightness", "contrast", "saturation", "hue")
 
 
-def color_jitter(image: np.ndarray, brightness: float, contrast: float, order: Sequence[int]) -> np.ndarray:
+def color_jitter(image: np.ndarray, brightness: float, contrast: float,
+                 order: Sequence[int] | np.ndarray) -> np.ndarray:
     """ACE's photometric augmentation, torchvision's ``ColorJitter(brightness, contrast)`` on a
     grayscale image: in the drawn ``order``, brightness ``clip(b x)`` and contrast
     ``clip(c x + (1 - c) mean(x))``, the mean over the *whole* image as it is at that point (after
@@ -259,7 +261,9 @@ def fill_buffer(frames: Sequence[Frame], backbone: Backbone, profile: Profile, d
     features = torch.empty((budget, C), dtype=torch.float16, device=device)
     pixels = torch.empty((budget, 2), dtype=torch.float32)
     view_index = torch.empty(budget, dtype=torch.int64)
-    poses, Ks, sources = [], [], []
+    poses: list[np.ndarray] = []
+    Ks: list[np.ndarray] = []
+    sources: list[Any] = []
     filled = 0
     bar = progress_bar(total=budget, desc="buffer", unit="feat", unit_scale=True, disable=not progress, leave=False)
     backbone_device = backbone.device(default=device)

@@ -13,7 +13,7 @@ import json
 import time
 from collections.abc import Sequence
 from pathlib import Path
-from typing import ClassVar
+from typing import Any, ClassVar
 
 import cv2
 import numpy as np
@@ -94,7 +94,8 @@ class EnsembleMethod(Method):
     def map(self, scene: Scene, workdir: Path, seed: int = 0) -> Model:
         workdir = Path(workdir)
         labels = cluster_cameras(scene.mapping_centers(), self.n_heads, derive_seed(seed, "clusters"))
-        files, members = [], []
+        files: list[Path] = []
+        members: list[dict[str, Any]] = []
         start = time.perf_counter()
         for k in range(self.n_heads):
             frames = tuple(f for f, label in zip(scene.mapping, labels, strict=True) if label == k)
@@ -104,7 +105,7 @@ class EnsembleMethod(Method):
             files.extend(model.files)
             members.append({"files": [str(f) for f in model.files], "meta": model.meta, "seed": model.seed,
                             "frames": len(frames)})
-        meta = {"heads": members, "n_heads": self.n_heads, "clusters": labels.tolist(),
+        meta: dict[str, Any] = {"heads": members, "n_heads": self.n_heads, "clusters": labels.tolist(),
                 "seconds": time.perf_counter() - start}
         for key in ("backbone", "device"):
             if members and key in members[0]["meta"]:

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import math
 from pathlib import Path
+from typing import TypeVar, cast
 
 import torch
 import torch.nn.functional as F
@@ -64,7 +65,7 @@ class RegressionHead(nn.Module):
         y = F.relu(self.res3_conv2(y))
         y = F.relu(self.res3_conv3(y))
         res = self.head_skip(x) + y
-        for c1, c2, c3 in self.res_blocks:
+        for c1, c2, c3 in cast("list[nn.ModuleList]", self.res_blocks):  # blocks of three layers
             y = F.relu(c1(res))
             y = F.relu(c2(y))
             y = F.relu(c3(y))
@@ -120,8 +121,12 @@ def save_head(head: nn.Module, path: str | Path, fmt: str = ACE_HEAD_FORMAT) -> 
     return path
 
 
-def load_head_file(path: str | Path, cls: type[nn.Module], device: torch.device | str | None = None,
-                   fmt: str | None = None, what: str = "scrbench head") -> nn.Module:
+#: A head class ``load_head_file`` rebuilds (``RegressionHead``, EGFS's ``ConfidenceHead``).
+HeadT = TypeVar("HeadT", bound=nn.Module)
+
+
+def load_head_file(path: str | Path, cls: type[HeadT], device: torch.device | str | None = None,
+                   fmt: str | None = None, what: str = "scrbench head") -> HeadT:
     """Rebuild a head saved by ``save_head``; ``fmt`` (when given) must match the file's format."""
     path = Path(path)
     if not path.is_file():

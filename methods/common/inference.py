@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from typing import Protocol
+
 import numpy as np
 import torch
 
@@ -9,7 +11,6 @@ from scrbench.datasets.scene import Frame
 from scrbench.methods.base import CoordinateMap
 from scrbench.methods.common.backbones import Backbone, cell_centers
 from scrbench.methods.common.cache import ResultCache, array_digest, compute_setting, module_fingerprint
-from scrbench.methods.common.heads import RegressionHead
 from scrbench.methods.common.images import load_frame_image
 
 
@@ -36,8 +37,17 @@ def image_features(backbone: Backbone, image: np.ndarray, device: torch.device |
     return features
 
 
+class CoordinateHead(Protocol):
+    """What predicting scene coordinates needs of a head: ACE's ``RegressionHead`` and EGFS's
+    ``ConfidenceHead`` (which wraps one) both have it."""
+
+    def trunk(self, features: torch.Tensor) -> torch.Tensor: ...
+
+    def coordinates(self, trunk_out: torch.Tensor) -> torch.Tensor: ...
+
+
 @torch.no_grad()
-def predict_image(backbone: Backbone, head: RegressionHead, image: np.ndarray, device: torch.device | str,
+def predict_image(backbone: Backbone, head: CoordinateHead, image: np.ndarray, device: torch.device | str,
                   with_trunk: bool = False, cache: ResultCache | None = None,
                   ) -> tuple[np.ndarray, np.ndarray, torch.Tensor | None]:
     """``image`` (H, W) uint8 -> coords (h, w, 3) float32, cell-centre pixels (h, w, 2) float32 and,
@@ -53,7 +63,7 @@ def predict_image(backbone: Backbone, head: RegressionHead, image: np.ndarray, d
     return coords, pixels, (trunk.reshape(h, w, -1) if with_trunk else None)
 
 
-def coordinate_map(backbone: Backbone, head: RegressionHead, frame: Frame, height: int,
+def coordinate_map(backbone: Backbone, head: CoordinateHead, frame: Frame, height: int,
                    device: torch.device | str) -> CoordinateMap:
     """Dense predictions of one frame with cell centres mapped back to the frame's original pixels, so
     analyses can pair them with ``frame.K`` and the frame's label image."""

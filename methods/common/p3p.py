@@ -22,6 +22,8 @@ is the idea of Persson and Nordberg's Lambda Twist (ECCV 2018); this is an indep
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+
 import numpy as np
 
 MAX_SOLUTIONS = 4
@@ -73,7 +75,7 @@ def _cubic_root(c3: np.ndarray, c2: np.ndarray, c1: np.ndarray, c0: np.ndarray) 
     return np.where(np.isfinite(step), x - step, x)
 
 
-def p3p_invariants(rays, world) -> tuple[np.ndarray, ...]:
+def p3p_invariants(rays, world) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """(a12, a13, a23, b12, b13, b23): squared world side lengths and ray cosines of triples given as
     three (3, m) ray arrays and three (3, m) world point arrays (components first)."""
     y1, y2, y3 = rays
@@ -117,7 +119,7 @@ def p3p_depths(a12: np.ndarray, a13: np.ndarray, a23: np.ndarray, b12: np.ndarra
         adj = (S * V - U * U, Re * U - Qe * V, Qe * U - Re * S, P * V - Re * Re, Qe * Re - P * U, P * S - Qe * Qe)
         d0, d1, d2 = np.abs(adj[0]), np.abs(adj[3]), np.abs(adj[5])
         first, second = (d0 >= d1) & (d0 >= d2), d1 > d2
-        n = [np.where(first, adj[0], np.where(second, adj[1], adj[2])),
+        n: Sequence[np.ndarray] = [np.where(first, adj[0], np.where(second, adj[1], adj[2])),
              np.where(first, adj[1], np.where(second, adj[3], adj[4])),
              np.where(first, adj[2], np.where(second, adj[4], adj[5]))]
         # orient n into z >= 0 and normalise: then an orthonormal basis (e, f) of its plane is
@@ -181,7 +183,7 @@ def gauss_newton_step(depths: np.ndarray, a12, a13, a23, b12, b13, b23) -> np.nd
         return np.where(np.isfinite(step).all(0), depths - step, depths)
 
 
-def triangle_frame_inverse(world: tuple[np.ndarray, np.ndarray, np.ndarray]) -> np.ndarray:
+def triangle_frame_inverse(world: Sequence[np.ndarray]) -> np.ndarray:
     """Rows (3, 3, m) of the inverse of X = [x2 - x1, x3 - x1, n], n = (x2 - x1) x (x3 - x1): they map
     a world offset from x1 to its coordinates in the triangle's frame. With det X = |n|^2 the rows
     are (d3 x n, n x d2, n) / |n|^2 (NaN where the triangle is degenerate)."""
@@ -201,8 +203,8 @@ def nearest_rotation(M: np.ndarray) -> np.ndarray:
     return U @ Vt
 
 
-def poses_from_depths(depths: np.ndarray, rays: tuple[np.ndarray, np.ndarray, np.ndarray],
-                      world: tuple[np.ndarray, np.ndarray, np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
+def poses_from_depths(depths: np.ndarray, rays: Sequence[np.ndarray],
+                      world: Sequence[np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
     """World-to-camera poses of depth solutions: ``depths`` (3, ...) broadcasting against the (3, m)
     ray and world arrays -> R (..., 3, 3) (the rotation nearest to ``Y X^-1``), t (..., 3)."""
     lead = (1,) * (depths.ndim - 2)  # the solution axes between xyz and the triple axis

@@ -133,7 +133,7 @@ class PoseSolver:
         # one stage, but 1.7x the time on the 4800-point benchmark, past the speed target, so one
         # stage stays the default.
         mask = np.zeros(len(p2), bool)
-        mask[np.asarray(idx).ravel()] = True
+        mask[np.asarray(idx).ravel()] = True  # type: ignore[index]  # cv2's inlier indices are integers
         rvec, tvec = rvec.reshape(3, 1), tvec.reshape(3, 1)
         fitted = False  # whether (rvec, tvec) is already LM's optimum on ``mask``
         for stage in o["refine_stages"]:

@@ -16,7 +16,7 @@ import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, ClassVar, TypeVar
+from typing import Any, ClassVar, TypeVar, cast
 
 import numpy as np
 import torch
@@ -25,13 +25,14 @@ from scrbench.datasets.scene import Frame
 from scrbench.defaults import ACE_ENCODER_ENV
 from scrbench.errors import DataError, ScrbenchError
 from scrbench.fingerprints import file_digest
-from scrbench.methods.base import CoordinateMap, Estimate, Method, Model, jsonable
+from scrbench.jsonsafe import jsonable
+from scrbench.methods.base import CoordinateMap, Estimate, Method, Model
 from scrbench.methods.common.backbones import Backbone, create_backbone, resolve_backbone_name
 from scrbench.methods.common.cache import ResultCache
 from scrbench.methods.common.ensemble import EnsembleMethod
 from scrbench.methods.common.heads import ACE_HEAD_FORMAT, RegressionHead, load_head_file, save_head
 from scrbench.methods.common.images import load_frame_image
-from scrbench.methods.common.inference import coordinate_map, predict_image
+from scrbench.methods.common.inference import CoordinateHead, coordinate_map, predict_image
 from scrbench.methods.common.pixels import pixel_scale, scaled_px
 from scrbench.methods.common.pose_solver import DEFAULT_BACKEND, PoseSolver
 from scrbench.methods.device import resolve_device
@@ -86,7 +87,7 @@ def make_config(cls: type[C], profile: str | Profile = "cpu", backbone: str | No
     weights = encoder_weights or os.environ.get(ACE_ENCODER_ENV) or None
     name = resolve_backbone_name(backbone or profile.backbone, weights)
     ace = bool(weights) and name == "ace"
-    fingerprint = file_digest(weights)[:16] if ace and Path(weights).is_file() else ""
+    fingerprint = file_digest(weights)[:16] if ace and weights and Path(weights).is_file() else ""
     return cls(profile=profile, backbone=name, encoder_weights=str(weights) if ace else None,
                encoder_fingerprint=fingerprint, pose_backend=pose_backend or profile.pose_solver, **fields)
 
@@ -212,15 +213,16 @@ class ScrMethod(Method):
     def localize_frame(self, head: torch.nn.Module, solver: PoseSolver, frame: Frame, seed: int = 0) -> Estimate:
         start = time.perf_counter()
         image, K = load_frame_image(frame, self.profile.image_height)
-        coords, pixels, trunk = predict_image(self.backbone(), head, image, self.device, with_trunk=self.uses_trunk)
+        coords, pixels, trunk = predict_image(self.backbone(), cast(CoordinateHead, head), image, self.device,
+                                              with_trunk=self.uses_trunk)
         coords, pixels = self.select_cells(head, coords, pixels, trunk)
         result = solver.solve(pixels, coords, K, seed=seed)
         return Estimate(frame.id, result.cam_to_world, result.inliers, time.perf_counter() - start)
 
     def predict_coordinates(self, model: Model, frame: Frame) -> CoordinateMap:
         """Every cell's prediction (before any cell selection), for the semantic error analysis."""
-        return coordinate_map(self.backbone(), self.load_model_head(model), frame, self.profile.image_height,
-                              self.device)
+        head = cast(CoordinateHead, self.load_model_head(model))
+        return coordinate_map(self.backbone(), head, frame, self.profile.image_height, self.device)
 
 
 M = TypeVar("M", bound=ScrMethod)

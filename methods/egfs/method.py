@@ -21,7 +21,7 @@ from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 from functools import partial
 from pathlib import Path
-from typing import Any, ClassVar
+from typing import Any, ClassVar, cast
 
 import cv2
 import numpy as np
@@ -37,7 +37,7 @@ from scrbench.methods.base import Model
 from scrbench.methods.common.buffer import fill_buffer
 from scrbench.methods.common.heads import ACE_HEAD_FORMAT, RegressionHead
 from scrbench.methods.common.images import load_frame_image, resize_to_height
-from scrbench.methods.common.inference import predict_image
+from scrbench.methods.common.inference import CoordinateHead, predict_image
 from scrbench.methods.common.scr_method import ScrConfig, ScrMethod
 from scrbench.methods.common.trainer import HeadTrainer, head_ace_loss
 from scrbench.methods.device import describe_device
@@ -279,7 +279,7 @@ class EgfsMethod(ScrMethod):
         timings = timings if timings is not None else {}
         stride = self.backbone().stride
         t0 = time.perf_counter()
-        coords, pixels, trunk = predict_image(self.backbone(), head, image, self.device,
+        coords, pixels, trunk = predict_image(self.backbone(), cast(CoordinateHead, head), image, self.device,
                                               with_trunk=cfg.confidence, cache=self.results_cache)
         errors = error_map(coords, pixels, frame.world_to_cam, K, self.profile)
         confidence = None
@@ -344,14 +344,14 @@ class EgfsMethod(ScrMethod):
                 diagnostics_cpu += time.process_time() - c0
             if i == picture and record is not None:
                 record.append(step)
-        kept = float(np.mean([m.mean() for m in masks.values()]))
+        kept_share = float(np.mean([m.mean() for m in masks.values()]))
         coverage = {"expanded": cell_coverage(expanded_masks, stride), "refined": cell_coverage(masks.values(), stride)}
         info: dict[str, Any] = {
             "seconds": time.perf_counter() - start - diagnostics,
             "cpu_seconds": time.process_time() - cpu_start - diagnostics_cpu,
             **{f"{k}_seconds": v for k, v in timings.items()},
             "diagnostics_seconds": diagnostics,
-            "kept_fraction": kept, "coverage": coverage, "prompts_per_image": prompts / max(1, len(frames)),
+            "kept_fraction": kept_share, "coverage": coverage, "prompts_per_image": prompts / max(1, len(frames)),
             "empty_masks": sum(1 for m in masks.values() if not m.any()),
         }
         if counts:
@@ -383,9 +383,9 @@ class EgfsMethod(ScrMethod):
         """(RGB image at the profile's height, (h, w) confidence) of one frame, for pictures."""
         if not self.config.confidence:
             raise ScrbenchError(f"method {self.name!r} has no confidence head")
-        head = self.load_model_head(model)
+        head = cast(ConfidenceHead, self.load_model_head(model))
         image, K = load_frame_image(frame, self.profile.image_height)
-        _, _, trunk = predict_image(self.backbone(), head, image, self.device, with_trunk=True)
+        _, _, trunk = predict_image(self.backbone(), cast(CoordinateHead, head), image, self.device, with_trunk=True)
         with torch.no_grad():
             conf = head.confidence(trunk).cpu().numpy()
         return _rgb_at(frame, (image, K)), conf
@@ -427,7 +427,7 @@ def save_round_record(path: Path, frame_id: str, image: np.ndarray, stride: int,
             if value is not None:
                 arrays[f"r{r}_{key}"] = value
     buffer = io.BytesIO()
-    np.savez_compressed(buffer, **arrays)
+    np.savez_compressed(buffer, **arrays)  # type: ignore[arg-type]  # arrays by name, not the options
     atomic_write_bytes(path, buffer.getvalue())
     return path
 

@@ -26,7 +26,8 @@ class DataError(ScrbenchError):
         super().__init__(problem if where is None else f"{where}: {problem}")
 
 
-def one_line(text: str) -> str:
-    """``text`` with its control characters escaped (a newline becomes ``\\n``): what an error line
-    prints, so that a name holding a newline never splits one problem into two lines."""
+def one_line(text: object) -> str:
+    """``text`` (a message, or an exception as ``str`` shows it) with its control characters escaped (a
+    newline becomes ``\\n``): what an error line prints, so that a name holding a newline never splits one
+    problem into two lines."""
     return "".join(repr(ch)[1:-1] if unicodedata.category(ch) == "Cc" else ch for ch in str(text))

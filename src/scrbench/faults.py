@@ -45,7 +45,9 @@ from __future__ import annotations
 import dataclasses
 import os
 import signal
+from collections.abc import Iterable
 from dataclasses import dataclass
+from typing import Any, ClassVar, Protocol, TypeVar
 
 import numpy as np
 
@@ -88,6 +90,29 @@ def fault_point(name: str) -> None:
 # -- deliberate degradations ------------------------------------------------------------------------------
 
 
+class _Profile(Protocol):
+    """What a degradation needs of a profile (``scrbench.methods.profiles.Profile``, which this
+    foundation module does not import): its name and ``replace``."""
+
+    @property
+    def name(self) -> str: ...
+
+    def replace(self: ProfileT, **changes: Any) -> ProfileT: ...
+
+
+class _Estimate(Protocol):
+    """What a degradation needs of an estimate (``scrbench.methods.base.Estimate``, a dataclass)."""
+
+    __dataclass_fields__: ClassVar[dict[str, Any]]
+
+    @property
+    def cam_to_world(self) -> Any: ...
+
+
+ProfileT = TypeVar("ProfileT", bound=_Profile)
+EstimateT = TypeVar("EstimateT", bound=_Estimate)
+
+
 @dataclass(frozen=True)
 class Degradation:
     """A deliberate degradation (see the module doc): factors on the training schedule and on the
@@ -97,14 +122,14 @@ class Degradation:
     iterations: float = 1.0
     error: float = 1.0
 
-    def profile(self, profile):
+    def profile(self, profile: ProfileT) -> ProfileT:
         """``profile`` with its epochs scaled (the profile unchanged for a factor of 1)."""
         if self.iterations == 1.0:
             return profile
         scaled = {name: max(1, round(getattr(profile, name) * self.iterations)) for name in ("epochs", "egfs_epochs")}
         return profile.replace(name=f"{profile.name}+degraded", **scaled)
 
-    def estimates(self, estimates, gt_c2w: np.ndarray) -> list:
+    def estimates(self, estimates: Iterable[EstimateT], gt_c2w: np.ndarray) -> list[EstimateT]:
         """``estimates`` with each pose's error scaled by ``error`` about the ground truth ``gt_c2w``."""
         if self.error == 1.0:
             return list(estimates)
@@ -112,7 +137,7 @@ class Degradation:
         # lazy: loads scipy ~1.4 s (cold); not every user of this module needs it
         from scipy.spatial.transform import Rotation
 
-        out = []
+        out: list[EstimateT] = []
         for est, gt in zip(estimates, gt_c2w, strict=True):
             if est.cam_to_world is None:
                 out.append(est)

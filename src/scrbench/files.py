@@ -216,7 +216,8 @@ def atomic_output(path: str | Path) -> Iterator[Path]:
 
 
 #: SVGs keep their text as text and no random ids or dates, so a figure drawn twice is byte-identical.
-SVG_RC = {"svg.fonttype": "none", "svg.hashsalt": "scrbench", "path.simplify": True}
+# keys typed Any: matplotlib types rc_context's keys as a Literal of every rc name
+SVG_RC: dict[Any, Any] = {"svg.fonttype": "none", "svg.hashsalt": "scrbench", "path.simplify": True}
 
 
 def save_figure(fig: Any, out: str | Path, dpi: int = 110) -> Path:

@@ -74,7 +74,7 @@ def check_name(kind: str, name: object, pattern: re.Pattern[str] = SAFE_NAME) ->
     """``name`` if it is a valid name of a ``kind`` looked up by name (a method, a plugin, a backbone),
     else a one-line ScrbenchError naming the rule: ``check_label``'s (type, length, control characters),
     then the letters allowed."""
-    check_label(kind, name)
+    name = check_label(kind, name)
     if not pattern.match(name):
         raise ScrbenchError(f"invalid {kind} name {shown(name)}: use letters, digits and . _ + - (not starting "
                             f"with a dot), at most {MAX_NAME} characters")

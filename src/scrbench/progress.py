@@ -69,7 +69,7 @@ def _scaled(value: float, unit_scale: bool, divisor: int) -> str:
 class PlainProgress:
     """Progress as periodic plain lines (no carriage returns, no cursor codes)."""
 
-    def __init__(self, iterable: Iterable | None = None, total: float | None = None, desc: str = "",
+    def __init__(self, iterable: Iterable[Any] | None = None, total: float | None = None, desc: str = "",
                  unit: str = "it", unit_scale: bool = False, unit_divisor: int = 1000, leave: bool = True,
                  initial: float = 0, disable: bool = False, file: TextIO | None = None,
                  interval: float | None = None):
@@ -91,7 +91,7 @@ class PlainProgress:
         self.closed = False
 
     # -- the tqdm surface ------------------------------------------------------------------------
-    def __iter__(self) -> Iterator:
+    def __iter__(self) -> Iterator[Any]:
         if self.iterable is None:
             raise TypeError("this progress bar has nothing to iterate")
         try:
@@ -111,7 +111,7 @@ class PlainProgress:
         self.n += n
         self._maybe_print()
 
-    def set_postfix(self, ordered_dict: dict | None = None, refresh: bool = True, **kwargs: Any) -> None:
+    def set_postfix(self, ordered_dict: dict[str, Any] | None = None, refresh: bool = True, **kwargs: Any) -> None:
         items = {**(ordered_dict or {}), **kwargs}
         self.postfix = ", ".join(f"{k}={v}" for k, v in items.items())
 
@@ -165,7 +165,7 @@ class PlainProgress:
         self.printed = True
 
 
-def progress_bar(iterable: Iterable | None = None, *, total: float | None = None, desc: str = "",
+def progress_bar(iterable: Iterable[Any] | None = None, *, total: float | None = None, desc: str = "",
                  unit: str = "it", unit_scale: bool = False, unit_divisor: int = 1000, leave: bool = True,
                  initial: float = 0, disable: bool | None = False, file: TextIO | None = None) -> Any:
     """A progress bar over ``iterable`` (or updated by hand up to ``total``): tqdm's on a terminal,

@@ -25,7 +25,7 @@ import logging
 import re
 import sys
 from collections.abc import Callable, Iterator, Mapping, Sequence
-from importlib.metadata import entry_points
+from importlib.metadata import EntryPoint, entry_points
 from typing import Generic, TypeVar, overload
 
 from scrbench.errors import ScrbenchError
@@ -80,7 +80,7 @@ class Registry(Generic[T]):
     @overload
     def register(self, name: str, item: None = None, *, origin: str | None = None) -> Callable[[T], T]: ...
 
-    def register(self, name: str, item: T | None = None, *, origin: str | None = None):
+    def register(self, name: str, item: T | None = None, *, origin: str | None = None) -> T | Callable[[T], T]:
         """Add ``item`` under ``name`` (or use as a decorator). Entries registered by code of the
         ``scrbench`` package are built-in; others are ``runtime`` unless ``origin`` says.
         Registering the same object twice under one name is a no-op; another object under a taken
@@ -119,7 +119,7 @@ class Registry(Generic[T]):
             for ep in entry_points(group=self.group):
                 self._load_plugin(ep)
 
-    def _load_plugin(self, ep) -> None:
+    def _load_plugin(self, ep: EntryPoint) -> None:
         origin = f"plugin:{ep.value}"
         if ep.name in self._items:
             holder = self._origin[ep.name]

@@ -9,6 +9,8 @@ from scrbench.benchmark.perf.steps.base import BenchStep
 from scrbench.benchmark.perf.timing import interleaved_best, sync
 
 if TYPE_CHECKING:
+    from collections.abc import Callable
+
     import torch
 
     from scrbench.benchmark.perf.sizes import BenchSize
@@ -47,7 +49,8 @@ def bench_backbones(size: BenchSize, device: torch.device,
 
     models = {"xfeat": create_backbone("xfeat", device=device), "ace": AceEncoder().to(device).eval()}
     cases = {f"{name}_{w}x{h}": (models[name], h, w) for name, h, w in size.backbone_sizes}
-    loops, flops = {}, {}
+    loops: dict[str, Callable[[], float]] = {}
+    flops = {}
     for name, (model, h, w) in cases.items():
         x = gray_tensor(h, w, device)
         flops[name] = conv_flops(model, x)

@@ -5,7 +5,7 @@ from __future__ import annotations
 import math
 import time
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, cast
 
 from scrbench.benchmark.perf.calibration import speed_vs_reference
 from scrbench.benchmark.perf.fixtures import planar_scene
@@ -16,6 +16,7 @@ if TYPE_CHECKING:
     import torch
 
     from scrbench.benchmark.perf.sizes import BenchSize
+    from scrbench.methods.egfs.method import EgfsMethod
 
 
 def bench_masks(size: BenchSize, device: torch.device, workdir: Path) -> dict[str, float]:
@@ -31,7 +32,7 @@ def bench_masks(size: BenchSize, device: torch.device, workdir: Path) -> dict[st
     profile = get_profile("cpu")
     scene = planar_scene(workdir / "masks", n_mapping=size.masks_images, n_queries=1, size=(240, 320), seed=1)
     frames = scene.mapping
-    method = create_egfs(profile, device=str(device))
+    method = cast("EgfsMethod", create_egfs(profile, device=str(device)))
     images = [load_frame_image(f, profile.image_height) for f in frames]
     head = method.new_head(frames).to(device).eval()
     expander = method.expander()

@@ -120,8 +120,8 @@ def _measured_cell(cell: Cell, hit: tuple[str, str, str], block_scenes: dict, sp
             return
         first = runs.iloc[0]
         cell.href = run_href(int(first["run_id"]))
-        seeds = ", ".join(f"seed {int(s)}: run {int(r)}" for s, r in zip(runs["seed"], runs["run_id"], strict=True))
-        cell.title = f"{run_method} on {stored_scene} ({seeds})"
+        seed_runs = ", ".join(f"seed {int(s)}: run {int(r)}" for s, r in zip(runs["seed"], runs["run_id"], strict=True))
+        cell.title = f"{run_method} on {stored_scene} ({seed_runs})"
         if len(runs) > 1:
             cell.spread = _spread([runs[m].astype(float).tolist() for m in metrics], metrics)
         return

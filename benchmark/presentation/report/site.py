@@ -183,6 +183,14 @@ class _Site:
         self.reused_pages = 0
         self._mark = 0
 
+    @property
+    def store_data(self) -> ReportData:
+        """The store's data, for the pages only a report of a store has (compare and claims pages render
+        without one)."""
+        if self.data is None:
+            raise ScrbenchError("this page of the report needs a results store")
+        return self.data
+
     def nav_signature(self) -> str:
         """What every page's navigation shows: a page made under another one is stale."""
         return content_key(self.nav, self.title, self.show_paths, str(self.data.store_path) if self.data else "")
@@ -305,8 +313,8 @@ def _render_store(out: Path, data: ReportData, title: str, show_paths: bool) -> 
         site.begin_page()
         # one table per suite (the reported rows alone where no suite has a row): suites never mix;
         # the optional figures too: a run scored with DCRE shows it beside its recall
-        per_suite = [(suite, build_table(name, data.store, suites=[suite], figures=("dcre",)))
-                     for suite in data.suite_names]
+        per_suite: list[tuple[str | None, pd.DataFrame]] = [
+            (suite, build_table(name, data.store, suites=[suite], figures=("dcre",))) for suite in data.suite_names]
         per_suite = [(suite, df) for suite, df in per_suite if (df["source"] != REPORTED).any()] or [
             (None, build_table(name, data.store, suites=list(data.suites) if data.suites else None, figures=("dcre",)))]
         sections = [{"suite": suite, "table": html_table(df, TABLES[name], data.for_suite(suite) if suite else data,
@@ -366,8 +374,8 @@ def _scene_page(site: _Site, scene: str, styles: dict[str, plots.Style]) -> None
     """One section per suite that ran on the scene (its method table and its curves): a suite's rows
     never stand beside another's as if one experiment."""
     sections = []
-    for suite in site.data.suite_names:
-        data = site.data.for_suite(suite)
+    for suite in site.store_data.suite_names:
+        data = site.store_data.for_suite(suite)
         runs = data.scene_runs(scene)
         if runs.empty:
             continue
@@ -377,7 +385,7 @@ def _scene_page(site: _Site, scene: str, styles: dict[str, plots.Style]) -> None
         if errors:
             key = content_key("cumulative", suite, scene, _scene_signature(data, scene),
                               [(m, dataclasses.astuple(styles[m])) for m in order])
-            figure = site.files.figure(f"cumulative-{suite}-{scene}", key, lambda runs=runs, order=order, data=data:
+            figure = site.files.figure(f"cumulative-{suite}-{scene}", key, lambda runs=runs, order=order, data=data:  # type: ignore[misc]  # defaults bind the loop's values
                                        plots.cumulative_figure(scene, plots.scene_errors(runs, data.queries, order),
                                                                styles))
         recalls, rows = scene_rows(data, scene, run_href)
@@ -386,7 +394,7 @@ def _scene_page(site: _Site, scene: str, styles: dict[str, plots.Style]) -> None
             "figure_alt": _cumulative_alt(scene, errors), "rows": rows,
             "recalls": [(c, recall_title(c)) for c in recalls],
             "legend": [{"method": e.method, "label": e.label(), "style": styles[e.method]} for e in errors]})
-    runs = site.data.scene_runs(scene)
+    runs = site.store_data.scene_runs(scene)
     site.write(scene_href(scene), "scene.html", title=f"Scene {scene}", scene=scene, sections=sections,
                method_anchor=method_anchor, dataset=", ".join(sorted(set(runs["dataset"]))))
 
@@ -440,7 +448,7 @@ def _file_states(run: pd.Series, store_path: Path) -> list:
 def _run_page(site: _Site, run_id: int, painters: _Painters) -> None:
     """A run's page: summary, trajectory and a fixed number of its queries (worst, median, best) with
     thumbnails. Skipped (the previous render's page kept) when nothing it shows changed."""
-    data = site.data
+    data = site.store_data
     run = data.run(run_id)
     siblings = [{"seed": int(s), "href": run_href(int(r)), "current": int(r) == run_id}
                 for s, r in zip(*(data.for_suite(run["suite"]).seed_runs(run["method"], run["scene"])[c]
@@ -490,7 +498,8 @@ def mask_coverage_rows(run: pd.Series) -> list[dict[str, Any]]:
     """The EGFS mask coverage a run recorded (``model_meta.mask_coverage``; per head for an ensemble):
     one row per head and mask round, the kept share of cells per mapping image as mean and spread."""
     extra = run["extra"] if isinstance(run["extra"], dict) else {}
-    meta = extra.get("model_meta") if isinstance(extra.get("model_meta"), dict) else {}
+    stored = extra.get("model_meta")
+    meta: dict[str, Any] = stored if isinstance(stored, dict) else {}
     heads = [("", meta)] + [(f"head {k + 1}", h.get("meta") or {}) for k, h in enumerate(meta.get("heads") or [])
                             if isinstance(h, dict)]
     return [{"head": head, **entry} for head, m in heads if isinstance(m, dict)
@@ -513,7 +522,7 @@ def _summary_rows(figures: dict[str, float]) -> tuple[list[dict[str, Any]], str]
 
 
 def _failed_page(site: _Site, run_id: int) -> None:
-    run = site.data.run(run_id)
+    run = site.store_data.run(run_id)
     extra = run["extra"] if isinstance(run["extra"], dict) else {}
     site.write(run_href(run_id), "failed.html", title=f"Run {run_id} (failed): {run['method']} on {run['scene']}",
                **_run_common(run), reason=first_line(run["error"]), error=run["error"] or "",
@@ -532,14 +541,15 @@ def _stored_path(recorded: str, store_path: Path) -> Path:
 
 def _picture_record_path(run: pd.Series, store_path: Path) -> Path | None:
     extra = run["extra"] if isinstance(run["extra"], dict) else {}
-    meta = extra.get("model_meta") if isinstance(extra.get("model_meta"), dict) else {}
+    stored = extra.get("model_meta")
+    meta: dict[str, Any] = stored if isinstance(stored, dict) else {}
     record = meta.get("picture_record")
     return _stored_path(str(record), store_path) if record else None
 
 
 def _egfs_pictures(site: _Site, run: pd.Series) -> dict[str, Any] | None:
     """The mask rounds and confidence maps of an EGFS-family run whose model kept its round record."""
-    path = _picture_record_path(run, site.data.store_path)
+    path = _picture_record_path(run, site.store_data.store_path)
     if path is None:
         return None
     if not path.is_file():
@@ -566,7 +576,7 @@ def _egfs_pictures(site: _Site, run: pd.Series) -> dict[str, Any] | None:
     rounds = []
     panels = mask_round_panels(record)
     for r, row in enumerate(panels):
-        rounds.append([{"src": site.files.jpeg("pictures", f"{name}-r{r + 1}-{k}", base, lambda im=image: im),
+        rounds.append([{"src": site.files.jpeg("pictures", f"{name}-r{r + 1}-{k}", base, lambda im=image: im),  # type: ignore[misc]  # defaults bind the loop's values
                         "caption": caption, "alt": f"Mapping frame {record['frame_id']}, {caption}"}
                        for k, (image, caption) in enumerate(row)])
     confidence = []
@@ -575,7 +585,7 @@ def _egfs_pictures(site: _Site, run: pd.Series) -> dict[str, Any] | None:
             continue
         for k, (image, caption) in enumerate(confidence_panels(record["image"], step["confidence"],
                                                                record["stride"], quantile)):
-            confidence.append({"src": site.files.jpeg("pictures", f"{name}-conf{r + 1}-{k}", base, lambda im=image: im),
+            confidence.append({"src": site.files.jpeg("pictures", f"{name}-conf{r + 1}-{k}", base, lambda im=image: im),  # type: ignore[misc]  # defaults bind the loop's values
                                "caption": f"after round {r + 1}: {caption}",
                                "alt": f"Mapping frame {record['frame_id']} after round {r + 1}: {caption}"})
     scales = {"error": _colour_scale(site, ERROR_CMAP, log=True), "confidence": _colour_scale(site, CONFIDENCE_CMAP)}
@@ -595,14 +605,14 @@ def _colour_scale(site: _Site, cmap: str, log: bool = False) -> str:
 def _bench_page(site: _Site) -> None:
 
     entries = []
-    for row in site.data.bench.sort_values("finished_at", ascending=False).itertuples(index=False):
-        run = site.data.run(int(row.run_id))
+    for row in site.store_data.bench.sort_values("finished_at", ascending=False).itertuples(index=False):
+        run = site.store_data.run(int(row.run_id))
         figures = summary_figures(run)
         rows = targets(figures)
         key = content_key("bench", int(run["run_id"]), run["finished_at"], rows)
         title = f"scrbench bench on {run['scene']} ({run['profile']}, {when(run['finished_at'])})"
         figure = site.files.figure(f"bench-{run['scene']}-run{int(run['run_id'])}", key,
-                                   lambda rows=rows, title=title: plots.bench_figure(rows, title))
+                                   lambda rows=rows, title=title: plots.bench_figure(rows, title))  # type: ignore[misc]  # defaults bind the loop's values
         met = sum(1 for r in rows if r[4])
         missed = sum(1 for r in rows if r[4] is False)
         entries.append({"run": run, "figure": figure, "targets": rows, "figures": figures,
@@ -616,14 +626,14 @@ def _history_page(site: _Site, styles: dict[str, plots.Style]) -> None:
     """Median translation error of every done run over time, per scene: one line per method through
     the mean of each commit's runs, each run with its bootstrap CI (``benchmark/presentation/history.py``)."""
 
-    runs = site.data.runs
+    runs = site.store_data.runs
     table = history_rows(runs, DEFAULT_FIGURE) if DEFAULT_FIGURE in runs.columns else pd.DataFrame(columns=COLUMNS)
     sections = []
     for scene in sorted(set(table["scene"])):
         rows = table[table["scene"] == scene]
         key = content_key("history", scene, DEFAULT_FIGURE, sorted(zip(rows["run_id"].tolist(),
                                                                        rows["finished_at"].tolist(), strict=True)))
-        figure = site.files.figure(f"history-{scene}", key, lambda rows=rows: history_figure(rows, DEFAULT_FIGURE))
+        figure = site.files.figure(f"history-{scene}", key, lambda rows=rows: history_figure(rows, DEFAULT_FIGURE))  # type: ignore[misc]  # defaults bind the loop's values
         points = history_points(rows)
         sections.append({"scene": scene, "figure": figure, "points": points.to_dict(orient="records"),
                          "n_runs": len(rows), "n_codes": points["code"].nunique(),
@@ -634,7 +644,7 @@ def _history_page(site: _Site, styles: dict[str, plots.Style]) -> None:
 
 
 def _index_page(site: _Site) -> None:
-    data = site.data
+    data = site.store_data
     runs = data.runs
     latest_ids = set(data.latest["run_id"]) | set(data.bench["run_id"])
     suites = []
@@ -743,7 +753,7 @@ def write_compare_html(comparison, out: Path | str, title: str = "scrbench compa
                                 "numeric": isinstance(rec[c], (int, float, np.integer, np.floating))
                                 and not isinstance(rec[c], bool)} for c in columns]})
     counts = rows[verdict].value_counts().to_dict() if verdict and len(rows) else {}
-    rules = [dataclasses.asdict(r) if dataclasses.is_dataclass(r) else {"rule": str(r)}
+    rules = [dataclasses.asdict(r) if dataclasses.is_dataclass(r) and not isinstance(r, type) else {"rule": str(r)}
              for r in getattr(comparison, "rules", [])]
     site = _Site(out, None, title)
     site.nav["compare"] = True

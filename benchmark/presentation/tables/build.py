@@ -585,10 +585,10 @@ def to_wide(df: pd.DataFrame, table: str, spread: bool = False) -> WideTable:
     styles = {b.key: b.style for b in blocks}
     for key, grp in df.groupby(["source", "group", "method", "run_method", "block", "scene"], sort=False):
         source, group, method, rm, block, scene = key
-        row = row_of.get((source, group, method, rm))
-        col = col_of.get((block, scene))
-        if row is None or col is None:
+        placed_row, placed_col = row_of.get((source, group, method, rm)), col_of.get((block, scene))
+        if placed_row is None or placed_col is None:
             continue
+        row, col = placed_row, placed_col
         text = cell_text(grp, cell_metrics(styles[block], grp["metric"]), spread)
         if text is not None:
             cells.loc[row, col] = text
@@ -655,9 +655,10 @@ def _to_wide_by_scene(df: pd.DataFrame, spec: TableSpec, spread: bool) -> WideTa
     origins: dict = {}
     for key, grp in df.groupby(["source", "method", "run_method", "block", "scene"], sort=False):
         source, method, rm, block, scene = key
-        row, col = row_of.get((source, block, scene)), col_of.get((source, method, rm))
-        if row is None or col is None:
+        placed_row, placed_col = row_of.get((source, block, scene)), col_of.get((source, method, rm))
+        if placed_row is None or placed_col is None:
             continue
+        row, col = placed_row, placed_col
         text = cell_text(grp, cell_metrics(block_style(block, spec.blocks), grp["metric"]), spread)
         if text is not None:
             cells.loc[row, col] = text

@@ -31,6 +31,7 @@ class AceEncoder(Backbone):
 
     name = "ace"
     feature_dim = 512
+    weights_path: str  # the file the weights were read from (set by the loader)
 
     def __init__(self) -> None:
         super().__init__()

@@ -19,7 +19,7 @@ class PointsExpander(MaskExpander):
         self.radius = max(0, int(radius))
 
     def _expand(self, image: np.ndarray, points: np.ndarray) -> np.ndarray:
-        mask = np.zeros(image.shape[:2], dtype=np.uint8)
+        mask: np.ndarray = np.zeros(image.shape[:2], dtype=np.uint8)
         rows, cols = points_to_pixels(points, mask.shape)
         mask[rows, cols] = 1
         if self.radius > 0:

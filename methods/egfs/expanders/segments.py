@@ -87,7 +87,7 @@ def merge_regions(image: np.ndarray, labels: np.ndarray, scale: float) -> np.nda
     flat = labels.ravel()
     n = int(flat.max()) + 1
     counts = np.bincount(flat, minlength=n).astype(np.float32)
-    means = np.stack([np.bincount(flat, weights=lab[:, c], minlength=n) for c in range(3)], 1)
+    means: np.ndarray = np.stack([np.bincount(flat, weights=lab[:, c], minlength=n) for c in range(3)], 1)
     means /= np.maximum(counts, 1)[:, None]
     pairs = np.concatenate([
         np.stack([labels[:, :-1].ravel(), labels[:, 1:].ravel()], 1),

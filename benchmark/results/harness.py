@@ -29,7 +29,7 @@ _GIT_TIMEOUT_S = 10.0
 
 def source_folders() -> list[Path]:
     """The folders the installed ``scrbench`` package is read from (``scrbench``, and the ``benchmark``,
-    ``methods`` and ``datasets`` folders setup.py maps under it), located without importing them."""
+    ``methods`` and ``datasets`` folders linked under it, resolved), located without importing them."""
 
     folders = []
     for name in ("scrbench", "scrbench.benchmark", "scrbench.methods", "scrbench.datasets"):

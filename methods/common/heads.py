@@ -29,6 +29,8 @@ class RegressionHead(nn.Module):
     """Residual block (with a skip that maps ``in_dim`` to ``width``), ``blocks`` more residual blocks,
     then fc1, fc2 (ReLU) and fc3 with 4 outputs (x, y, z, h)."""
 
+    scene_mean: Tensor  # a registered buffer (the scene's mean coordinate)
+
     def __init__(self, in_dim: int, width: int, blocks: int, scene_mean: Tensor | None = None):
         super().__init__()
         self.in_dim, self.width, self.blocks = int(in_dim), int(width), int(blocks)

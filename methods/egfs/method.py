@@ -150,6 +150,12 @@ class ImageMasks:
     confidence: np.ndarray | None
 
 
+def _confidence(head: torch.nn.Module, trunk: torch.Tensor | None) -> torch.Tensor:
+    """The confidence branch on a trunk output: ``head`` is a ``ConfidenceHead`` and ``trunk`` is there
+    wherever an EGFS method with confidence asks (its prediction keeps the trunk)."""
+    return cast(ConfidenceHead, head).confidence(cast(torch.Tensor, trunk))
+
+
 class EgfsMethod(ScrMethod):
     family: ClassVar[str] = "egfs"
     config: EgfsConfig
@@ -285,7 +291,7 @@ class EgfsMethod(ScrMethod):
         confidence = None
         if cfg.confidence:
             with torch.no_grad():
-                confidence = head.confidence(trunk).cpu().numpy()
+                confidence = _confidence(head, trunk).cpu().numpy()
         t1 = time.perf_counter()
         if cfg.mask_source == "quantile":
             prompts = np.zeros((0, 2), np.float32)
@@ -375,7 +381,7 @@ class EgfsMethod(ScrMethod):
         if not self.config.confidence or trunk is None:
             return coords, pixels
         with torch.no_grad():
-            conf = head.confidence(trunk).reshape(-1).cpu().numpy()
+            conf = _confidence(head, trunk).reshape(-1).cpu().numpy()
         keep = conf > confidence_threshold(conf, self.config.inference_quantile)
         return coords[keep], pixels[keep]
 
@@ -387,7 +393,7 @@ class EgfsMethod(ScrMethod):
         image, K = load_frame_image(frame, self.profile.image_height)
         _, _, trunk = predict_image(self.backbone(), cast(CoordinateHead, head), image, self.device, with_trunk=True)
         with torch.no_grad():
-            conf = head.confidence(trunk).cpu().numpy()
+            conf = _confidence(head, trunk).cpu().numpy()
         return _rgb_at(frame, (image, K)), conf
 
 

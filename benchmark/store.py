@@ -753,25 +753,29 @@ class ResultStore:
             df[col] = df[col].astype(float)
         return df
 
-    def query_errors(self, run_id: int) -> pd.DataFrame:
+    def query_errors(self, run_id: int, dcre: bool = False) -> pd.DataFrame:
         """A run's per-query rows without the poses (frame_id, t_err_m, r_err_deg with inf when
-        failed, inliers, seconds), in the order recorded: what the report ranks queries by, read
-        without decoding two 4x4 matrices per query."""
+        failed, inliers, seconds; with ``dcre`` also dcre_mean_px / dcre_max_px, NaN where not
+        computed), in the order recorded: what the report ranks queries by and ``export`` writes,
+        read without decoding two 4x4 matrices per query."""
         columns = ["frame_id", "t_err_m", "r_err_deg", "inliers", "seconds"]
+        extra = list(_DCRE_COLUMNS) if dcre else []
+        selected = extra if self._version >= 3 else [f"NULL AS {c}" for c in extra]  # see ``queries``
         with self._reading(f"cannot read the queries of run {run_id}"):
-            rows = self._conn.execute(f"SELECT {', '.join(columns)} FROM queries WHERE run_id = ? ORDER BY idx",
-                                      (int(run_id),)).fetchall()
+            rows = self._conn.execute(f"SELECT {', '.join(columns + selected)} FROM queries WHERE run_id = ? "
+                                      "ORDER BY idx", (int(run_id),)).fetchall()
         if not rows:
-            df = pd.DataFrame(rows, columns=columns)
-            return df.astype({"t_err_m": float, "r_err_deg": float})
+            df = pd.DataFrame(rows, columns=columns + extra)
+            return df.astype({c: float for c in ("t_err_m", "r_err_deg", *extra)})
         # column arrays built directly (NULL reads as NaN), 5x faster than a frame of row tuples:
         # the paired bootstrap reads every run of a 1,000-run store this way
-        frames, t, r, inliers, seconds = zip(*rows, strict=True)
+        frames, t, r, inliers, seconds, *more = zip(*rows, strict=True)
         t_m, r_deg = np.array(t, dtype=np.float64), np.array(r, dtype=np.float64)
         return pd.DataFrame({"frame_id": list(frames), "t_err_m": np.where(np.isnan(t_m), np.inf, t_m),
                              "r_err_deg": np.where(np.isnan(r_deg), np.inf, r_deg),
                              "inliers": np.array(inliers, dtype=np.int64),
-                             "seconds": np.array(seconds, dtype=np.float64)})
+                             "seconds": np.array(seconds, dtype=np.float64),
+                             **{c: np.array(v, dtype=np.float64) for c, v in zip(extra, more, strict=True)}})
 
     def error_range(self, run_ids: list[int]) -> tuple[float, float] | None:
         """(smallest, largest) finite translation error in metres over the queries of ``run_ids``

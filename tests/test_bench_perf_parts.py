@@ -4,6 +4,7 @@ fallback of the peak-RSS step and its child process. Fast: no step here measures
 
 from __future__ import annotations
 
+import math
 import os
 import subprocess
 import sys
@@ -31,7 +32,7 @@ from scrbench.errors import ScrbenchError
 from scrbench.methods.common import pose_solver
 
 #: The built-in steps in run order: stored bench runs name their figures after these.
-BUILTIN_STEPS = ["peak", "backbones", "fill", "trainer", "masks", "pose", "scoring", "tables", "memory"]
+BUILTIN_STEPS = ["peak", "backbones", "fill", "trainer", "masks", "pose", "scoring", "tables", "store", "memory"]
 
 
 def test_builtin_steps_in_run_order():
@@ -103,7 +104,8 @@ def test_cpuinfo_absent_or_without_clock(cpuinfo):
 def test_targets_name_what_they_measure():
     assert [t.figure for t in TARGETS] == ["trainer_vs_bare_ratio", "fill_vs_backbone_ratio",
                                            "pose_default_vs_ace_cpp_50pct_ratio",
-                                           "pose_default_vs_ace_cpp_20pct_ratio", "score_1m_s"]
+                                           "pose_default_vs_ace_cpp_20pct_ratio", "score_1m_s", "store_runs_1000_s",
+                                           "store_tables_1000_s", "store_history_1000_s", "store_compare_1000_s"]
     assert all(t.measures and "issue" not in t.measures.lower() for t in active_targets())
     rows = {row[0]: row for row in targets({"trainer_vs_bare_ratio": 0.95, "score_1m_s": 0.5,
                                             "pose_default_vs_ace_cpp_50pct_ratio": 1 / 0.7})}
@@ -216,3 +218,31 @@ def test_interleaved_rounds_run_on_until_their_time_floor():
     assert time.perf_counter() - start >= 0.1
     assert len(rounds["a"]) == len(rounds["b"]) >= 4  # each round takes >= 0.02 s
     assert len(interleaved_rounds({"a": loop}, 2)["a"]) == 2  # no floor: exactly the repeats
+
+
+def test_store_step_growth_exponent_and_one_command():
+    from scrbench.benchmark.perf.steps.store import growth_exponent, run_command
+
+    # the slope of log seconds against log N: a power law's exponent, exactly
+    assert growth_exponent([10, 100, 1000], [0.5, 5.0, 50.0]) == pytest.approx(1.0)
+    assert growth_exponent([10, 100, 1000], [2.0, 2.0, 2.0]) == pytest.approx(0.0, abs=1e-12)
+    assert growth_exponent([10, 1000], [1.0, 100.0 ** 0.5]) == pytest.approx(0.5)
+    assert math.isnan(growth_exponent([10], [1.0]))
+    wall, cpu, peak_kib = run_command(["--version"])
+    assert wall > 0 and cpu > 0 and peak_kib > 10_000  # a Python process's peak, in KiB
+    with pytest.raises(RuntimeError, match="exited 2"):
+        run_command(["no-such-command"])
+
+
+@pytest.mark.slow
+def test_store_step_at_the_smoke_size(tmp_path):
+    from scrbench.benchmark.perf.steps.store import COMMANDS
+
+    figures = BENCH_STEPS.get("store").run(SIZES["smoke"], None, tmp_path, {}, {})
+    for n in SIZES["smoke"].store_runs:
+        for command in COMMANDS:
+            assert figures[f"store_{command}_{n}_cpu_s"] > 0
+        assert figures[f"store_export_{n}_rss_mib"] > 10
+    assert all(math.isfinite(figures[f"store_{c}_growth_exponent"]) for c in COMMANDS)
+    assert figures["store_bytes_per_query"] > 100
+    assert not list(tmp_path.iterdir()) or all(not p.name.startswith("store") for p in tmp_path.iterdir())

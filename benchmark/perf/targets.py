@@ -45,6 +45,10 @@ TARGETS: tuple[Target, ...] = (
     Target("fill_vs_backbone_ratio", ">=", 0.8, "buffer fill speed against the bare backbone, one image at a time"),
     *_pose_targets("default", POSE_TARGET_FRACTION, "default pose backend"),
     Target("score_1m_s", "<", 0.5, "seconds to score a million estimates"),
+    # issue 24's figures on a store of 1,000 runs x 2,000 queries (the full size's store step)
+    Target("store_runs_1000_s", "<", 0.5, "seconds of `scrbench runs --store F` on a 1,000-run store"),
+    *(Target(f"store_{command}_1000_s", "<", 2.0, f"seconds of `scrbench {command}` on a 1,000-run store")
+      for command in ("tables", "history", "compare")),
 )
 
 #: Where the pose solver has DSAC*'s RANSAC: as fast as ACE's C++ RANSAC at an equal or better median error.

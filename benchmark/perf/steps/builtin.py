@@ -12,9 +12,10 @@ from scrbench.benchmark.perf.steps import (
     pose,
     register_step,
     scoring,
+    store,
     tables,
     trainer,
 )
 
-for _module in (peak, backbones, fill, trainer, masks, pose, scoring, tables, memory):
+for _module in (peak, backbones, fill, trainer, masks, pose, scoring, tables, store, memory):
     register_step(_module.STEP)

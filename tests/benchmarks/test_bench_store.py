@@ -1,0 +1,34 @@
+"""The ``store`` bench step (issue 24): the store-reading commands on synthetic stores of N runs, each a
+fresh ``scrbench`` process, with the growth fitted. No seconds are asserted (a shared machine's wall
+times measure its neighbours); what is checked holds under load: each command's CPU time grows at most
+about linearly in N (fitted exponent), and ``export``'s peak memory is flat in N (it streams). Quick
+size: N = 10, 40 at 500 queries; ``--bench-full``: N = 10, 100, 1,000 at 2,000 (the issue's sizes, and
+its seconds as the targets ``scrbench bench`` prints). Run:
+``pytest -m benchmark --benchmark-enable tests/benchmarks/test_bench_store.py -s``
+"""
+
+from __future__ import annotations
+
+import pytest
+
+from scrbench.benchmark.perf import BENCH_STEPS, SIZES
+from scrbench.benchmark.perf.steps.store import COMMANDS
+
+pytestmark = pytest.mark.benchmark
+#: Largest accepted growth exponent of a command's CPU seconds in N: linear (1), with room for noise
+#: on a loaded machine (measured: docs/performance.md).
+MAX_EXPONENT = 1.3
+#: Largest accepted ratio of export's peak RSS at the largest N to the smallest (flat: about 1).
+MAX_RSS_GROWTH = 1.5
+
+
+def test_store_commands_grow_at_most_linearly_and_export_streams(benchmark, request, tmp_path):
+    size = SIZES["full" if request.config.getoption("--bench-full") else "quick"]
+    figures = benchmark.pedantic(BENCH_STEPS.get("store").run, args=(size, None, tmp_path, {}, {}), rounds=1,
+                                 iterations=1)
+    benchmark.extra_info.update(figures)
+    print("\n" + "\n".join(f"  {k}: {v:.4g}" for k, v in figures.items()))
+    low, high = size.store_runs[0], size.store_runs[-1]
+    for command in COMMANDS:
+        assert figures[f"store_{command}_growth_exponent"] <= MAX_EXPONENT, command
+    assert figures[f"store_export_{high}_rss_mib"] <= MAX_RSS_GROWTH * figures[f"store_export_{low}_rss_mib"]

@@ -285,3 +285,53 @@ def test_key_columns_are_visible_at_1280x800_without_scrolling_the_page(driver, 
         assert abs(left) < 2, f"the run column scrolled away ({left:.0f} px)"
     finally:
         driver.set_window_size(WIDTH, HEIGHT)
+
+
+@pytest.fixture(scope="module")
+def paged_site(tmp_path_factory) -> Path:
+    """A report of 8 runs whose run list shows 3 rows a page."""
+    from scrbench.benchmark.perf.fixtures import synthetic_store
+    from scrbench.benchmark.report import site as site_module
+
+    root = tmp_path_factory.mktemp("paged-report")
+    store = synthetic_store(root / "s.sqlite", 8, 20, n_scenes=1)
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(site_module, "RUNS_PAGE_SIZE", 3)
+        write_html_report(store.path, root / "site")
+    return root / "site"
+
+
+def _shown_runs(driver) -> list[str]:
+    return driver.execute_script("return Array.from(document.querySelectorAll('#runs tbody tr'))"
+                                 ".filter(r => !r.hidden).map(r => r.cells[0].textContent.trim());")
+
+
+def test_run_list_pages_and_filters_client_side(driver, paged_site):
+    _open(driver, paged_site / "index.html")
+    everything = driver.execute_script("return Array.from(document.querySelectorAll('#runs tbody tr'))"
+                                       ".map(r => r.cells[0].textContent.trim());")
+    assert len(everything) == 8
+    status = driver.find_element("css selector", ".pager .pager-status")
+    assert _shown_runs(driver) == everything[:3] and status.text == "rows 1–3 of 8, page 1 of 3"
+    prev, nxt = (driver.find_element("css selector", f".pager .pager-{d}") for d in ("prev", "next"))
+    assert not prev.is_enabled()
+    nxt.click()
+    assert _shown_runs(driver) == everything[3:6] and status.text == "rows 4–6 of 8, page 2 of 3"
+    nxt.click()
+    assert _shown_runs(driver) == everything[6:] and not nxt.is_enabled()
+    # a filter pages over the matching rows, from the first page
+    box = driver.find_element("css selector", "input[data-filter='runs']")
+    box.send_keys("egfs")  # egfs and egfs-dual: 4 of the 8 runs
+    shown = _shown_runs(driver)
+    assert len(shown) == 3 and status.text == "rows 1–3 of 4 matching (8 in all), page 1 of 2"
+    nxt.click()
+    assert len(_shown_runs(driver)) == 1
+    box.clear()
+    box.send_keys(" ")  # an empty query: every row again, from page 1
+    assert _shown_runs(driver) == everything[:3]
+    # sorting reorders the whole list and shows its first page
+    header = driver.find_element("css selector", "#runs thead th:first-child button")
+    header.click()
+    header.click()  # descending run ids
+    assert _shown_runs(driver) == sorted(everything, key=int, reverse=True)[:3]
+    assert not _console_errors(driver)

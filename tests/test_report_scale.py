@@ -89,3 +89,65 @@ def test_store_beyond_the_page_bound_renders_with_a_line(store, tmp_path, monkey
     assert "5 older current runs have no page of their own" in index
     # the most recent runs got the pages
     assert {p.name for p in out.glob("run-*.html")} == {"run-6.html", "run-7.html", "run-8.html"}
+
+
+def _digests(folder) -> dict[str, str]:
+    import hashlib
+
+    return {p.relative_to(folder).as_posix(): hashlib.sha256(p.read_bytes()).hexdigest()
+            for p in folder.rglob("*") if p.is_file()}
+
+
+def test_run_page_shows_its_error_cdf_drawn_once(store, tmp_path):
+    out = write_html_report(store.path, tmp_path / "site").parent
+    page = (out / "run-1.html").read_text()
+    cdf = re.search(r'<h2 id="h-cdf">Error distribution</h2>.*?<img src="(figures/cdf-[^"]+\.svg)" alt="([^"]+)"',
+                    page, re.S)
+    assert cdf and "40 queries of run 1" in cdf.group(2)
+    svg = out / cdf.group(1)
+    assert svg.stat().st_size > 1000 and "<svg" in svg.read_text()[:500]
+    # keyed by the run and its finish time: an unchanged run is not redrawn
+    before = svg.stat().st_mtime_ns
+    write_html_report(store.path, out)
+    assert svg.stat().st_mtime_ns == before and svg.name in (out / "run-1.html").read_text()
+
+
+def test_an_interrupted_render_leaves_the_previous_report_whole(store, tmp_path, monkeypatch):
+    out = write_html_report(store.path, tmp_path / "site").parent
+    (out / "compare.html").write_text("<p>a comparison written here</p>")  # not the report's: kept
+    before = _digests(out)
+    with ResultStore(store.path) as db:  # a change, so that the next render rewrites pages
+        db._conn.execute("UPDATE runs SET finished_at = finished_at + 1")
+
+    def interrupted(*args, **kwargs):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(site, "_index_page", interrupted)  # the last page: everything else already rendered
+    with pytest.raises(KeyboardInterrupt):
+        write_html_report(store.path, out)
+    assert _digests(out) == before  # not a page of the half-done render in it
+    assert [p.name for p in tmp_path.iterdir() if p.name.startswith(".site.") and p.is_dir()] == []
+    monkeypatch.undo()
+    write_html_report(store.path, out)
+    after = _digests(out)
+    assert after["compare.html"] == before["compare.html"]
+    assert after["run-1.html"] != before["run-1.html"]  # the new render is in place, whole
+
+
+def test_a_folder_of_other_files_is_rendered_into_never_swapped_away(store, tmp_path):
+    folder = tmp_path / "results"
+    folder.mkdir()
+    (folder / "notes.txt").write_text("mine")
+    write_html_report(store.path, folder)
+    assert (folder / "notes.txt").read_text() == "mine" and (folder / "index.html").is_file()
+
+
+def test_the_run_list_pages_in_the_browser(store, tmp_path, monkeypatch):
+    """The overview's run list carries its page size; report.js pages it (the browser test clicks it)."""
+    monkeypatch.setattr(site, "RUNS_PAGE_SIZE", 3)
+    out = write_html_report(store.path, tmp_path / "site").parent
+    index = (out / "index.html").read_text()
+    assert re.search(r'<table class="sortable[^"]*" id="runs" data-page-size="3">', index)
+    assert index.count('<tr class="') >= 8  # every run is in the page: paging is the browser's, not the site's
+    script = (out / "assets" / "report.js").read_text()
+    assert "table[data-page-size]" in script and "pager" in script

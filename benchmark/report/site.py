@@ -42,7 +42,7 @@ import pandas as pd
 
 from scrbench.benchmark import plots
 from scrbench.benchmark.provenance import describe_changes, profile_changes
-from scrbench.benchmark.report.assets_out import SiteFiles, content_key
+from scrbench.benchmark.report.assets_out import MANIFEST, SiteFiles, content_key
 from scrbench.benchmark.report.model import (
     EXPANDER_KEYS,
     POSE_SOLVER_KEYS,
@@ -58,7 +58,7 @@ from scrbench.benchmark.report.privacy import alias_hosts, hide_paths, host_alia
 from scrbench.benchmark.tables.build import REPORTED
 from scrbench.benchmark.tables.reference import TABLES, format_value
 from scrbench.errors import ScrbenchError
-from scrbench.files import atomic_write_bytes, atomic_write_text
+from scrbench.files import atomic_folder, atomic_write_bytes, atomic_write_text
 from scrbench.names import file_name, path_component
 
 HERE = Path(__file__).resolve().parent
@@ -68,6 +68,9 @@ ASSETS = ("report.css", "report.js")
 SHOWN_PER_GROUP = 4
 #: Run pages a report renders at most (the most recent runs); the index says how many were left out.
 MAX_RUN_PAGES = 5000
+#: Rows of the overview's run list shown at a time (``report.js`` pages and filters it in the browser;
+#: without JavaScript every row shows).
+RUNS_PAGE_SIZE = 100
 #: Verdicts of ``scrbench compare`` and how the compare page styles them.
 BAD_VERDICTS = ("regressed", "missing", "failed")
 
@@ -255,9 +258,16 @@ def write_html_report(store_path: Path | str, out: Path | str, suites: Sequence[
     if not store_path.is_file():
         raise ScrbenchError(f"{store_path}: results database not found")
     out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
     with ResultStore(store_path) as store:
-        return _render_store(out, load_report_data(store, suites), title, show_paths)
+        data = load_report_data(store, suites)
+        if out.is_dir() and any(out.iterdir()) and not (out / MANIFEST).is_file():
+            # a folder of other files, not a report: rendered into, as it always was (never swapped away)
+            return _render_store(out, data, title, show_paths)
+        # a previous report (or none): rendered beside it and swapped in whole, so an interrupted
+        # render leaves the previous report as it was, never half old and half new
+        with atomic_folder(out) as stage:
+            index = _render_store(stage, data, title, show_paths)
+        return out / index.relative_to(stage)
 
 
 def _render_store(out: Path, data: ReportData, title: str, show_paths: bool) -> Path:
@@ -452,6 +462,7 @@ def _run_page(site: _Site, run_id: int, painters: _Painters) -> None:
             return painters[run["scene"]].figure(gt, t_cm, plots.run_title(run, t_cm))
 
         trajectory = site.files.figure(name, key, draw)
+    cdf = _run_cdf(site, run, q) if len(q) else None
     groups = []
     missing_images = 0
     scene_path = str(_stored_path(run["scene_path"], data.store_path)) if run["scene_path"] else None
@@ -471,8 +482,24 @@ def _run_page(site: _Site, run_id: int, painters: _Painters) -> None:
                n_queries=len(q), trajectory=trajectory,
                trajectory_alt=(f"Top view of the {len(q)} query positions of run {run_id}, coloured by translation "
                                f"error; {int((~ok).sum())} failed queries marked with crosses."),
+               cdf=cdf, cdf_alt=(f"Cumulative distributions of the translation and rotation errors of the {len(q)} "
+                                 f"queries of run {run_id}; {int((~ok).sum())} failed queries never reach the curve."),
                missing_images=missing_images, siblings=siblings, scene_href=scene_href(run["scene"]),
                egfs=_egfs_pictures(site, run), coverage=mask_coverage_rows(run))
+
+
+def _run_cdf(site: _Site, run: pd.Series, q: pd.DataFrame) -> str:
+    """The run's error CDF (translation and rotation, ``plots.cumulative_figure`` of this one seed),
+    keyed by the run and its finish time: a run's queries never change, so it is drawn once."""
+    run_id = int(run["run_id"])
+    figures = summary_figures(run)
+    errors = plots.MethodErrors(str(run["method"]), [int(run["seed"])], [q["t_err_m"].to_numpy(float) * 100.0],
+                                [q["r_err_deg"].to_numpy(float)],
+                                *([float(figures.get(k, math.nan))] for k in ("median_t_cm", "median_r_deg",
+                                                                              "localized_pct")))
+    key = content_key("run-cdf", run_id, run["finished_at"])
+    name = f"cdf-{run['method']}-{run['scene']}-seed{int(run['seed'])}-run{run_id}"
+    return site.files.figure(name, key, lambda: plots.cumulative_figure(str(run["scene"]), [errors]))
 
 
 def mask_coverage_rows(run: pd.Series) -> list[dict[str, Any]]:
@@ -661,7 +688,7 @@ def _index_page(site: _Site) -> None:
               for r in data.failed.itertuples(index=False)]
     site.write("index.html", "index.html", title="Overview", suites=suites, rows=rows, failed=failed,
                n_runs=len(runs), n_done=int((runs["status"] == "done").sum()), n_failed=len(failed),
-               left_out=site.left_out, max_run_pages=MAX_RUN_PAGES,
+               left_out=site.left_out, max_run_pages=MAX_RUN_PAGES, runs_page_size=RUNS_PAGE_SIZE,
                suite_filter=", ".join(data.suites) if data.suites else "")
 
 

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import errno
 import os
+import shutil
 import stat
 from collections.abc import Iterator
 from contextlib import contextmanager, suppress
@@ -245,6 +246,60 @@ def save_figure(fig: Any, out: str | Path, dpi: int = 110) -> Path:
 def atomic_write_text(path: str | Path, text: str) -> None:
     """``atomic_write_bytes`` of UTF-8 text."""
     atomic_write_bytes(path, text.encode("utf-8"))
+
+
+def _mirror(source: Path, target: Path) -> None:
+    """``target`` made to hold every file of ``source`` under the same names, as hard links where the
+    file system has them (copies elsewhere): the staging folder of ``atomic_folder`` starts as the
+    previous version, so incremental writers find what they keep. Writers replace files by rename
+    (this module), so a linked file is never changed in place under the previous version."""
+    for folder, dirs, files in os.walk(source):
+        rel = Path(folder).relative_to(source)
+        (target / rel).mkdir(parents=True, exist_ok=True)
+        for name in files:
+            src, dst = Path(folder) / name, target / rel / name
+            if src.is_symlink():
+                os.symlink(os.readlink(src), dst)
+                continue
+            try:
+                os.link(src, dst)
+            except OSError:
+                shutil.copy2(src, dst)
+        for name in [d for d in dirs if (Path(folder) / d).is_symlink()]:
+            os.symlink(os.readlink(Path(folder) / name), target / rel / name)  # the link, not what it points at
+            dirs.remove(name)
+
+
+@contextmanager
+def atomic_folder(path: str | Path) -> Iterator[Path]:
+    """Replace the folder ``path`` as a whole: yields a hidden staging folder beside it, filled with
+    the current folder's files (hard links), and when the block ends without an error swaps it into
+    place (two renames: the old folder aside, the new one in, then the old one deleted). An
+    interrupted block leaves the previous folder as it was (its staging folder is removed the next
+    time), so a reader never sees half the old version and half the new. One process at a time per
+    folder (a lock beside it)."""
+    path = Path(path)
+    parent = ensure_folder(path.parent, "folder")
+    if path.exists() and not path.is_dir():
+        raise DataError(path, "cannot write the folder: a file of that name is in the way")
+    with exclusive_lock(parent / f".{path.name}.lock"):
+        for stale in [*parent.glob(f".{path.name}.new-*"), *parent.glob(f".{path.name}.old-*")]:
+            shutil.rmtree(stale, ignore_errors=True)  # left by an interrupted replacement
+        stage = parent / f".{path.name}.new-{os.getpid()}"
+        old = parent / f".{path.name}.old-{os.getpid()}"
+        try:
+            stage.mkdir()
+            if path.is_dir():
+                _mirror(path, stage)
+            yield stage
+            if path.is_dir():
+                os.rename(path, old)
+            os.rename(stage, path)
+        except OSError as exc:
+            raise DataError(path, f"cannot replace the folder ({os_cause(exc)})") from None
+        finally:
+            shutil.rmtree(stage, ignore_errors=True)
+            shutil.rmtree(old, ignore_errors=True)
 
 
 # --------------------------------------------------------------------------------------------- locking

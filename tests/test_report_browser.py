@@ -20,8 +20,8 @@ from urllib.parse import unquote, urlsplit
 import pytest
 from helpers.report import build_report_store, compare_stores_with_a_regression
 
-from scrbench.benchmark.compare import compare_stores
-from scrbench.benchmark.report import write_compare_html, write_html_report
+from scrbench.benchmark.presentation.report import write_compare_html, write_html_report
+from scrbench.benchmark.results.compare import compare_stores
 
 pytestmark = pytest.mark.browser
 
@@ -291,7 +291,7 @@ def test_key_columns_are_visible_at_1280x800_without_scrolling_the_page(driver, 
 def paged_site(tmp_path_factory) -> Path:
     """A report of 8 runs whose run list shows 3 rows a page."""
     from scrbench.benchmark.perf.fixtures import synthetic_store
-    from scrbench.benchmark.report import site as site_module
+    from scrbench.benchmark.presentation.report import site as site_module
 
     root = tmp_path_factory.mktemp("paged-report")
     store = synthetic_store(root / "s.sqlite", 8, 20, n_scenes=1)

@@ -10,8 +10,8 @@ import numpy as np
 import pytest
 from helpers.store import make_results, make_run
 
+from scrbench.benchmark.results.store import SCHEMA_VERSION, ResultStore, StoreError
 from scrbench.benchmark.scoring.metrics import summarize
-from scrbench.benchmark.store import SCHEMA_VERSION, ResultStore, StoreError
 
 
 def _record(store: ResultStore, **kw) -> int:
@@ -430,7 +430,7 @@ def test_history_and_scene_lookups_use_an_index(tmp_path):
 
 def _large_store(tmp_path, monkeypatch) -> tuple[object, int]:
     """A store opened as a large one is (FULL_CHECK_BYTES made 0), with 30 runs, checkpointed."""
-    import scrbench.benchmark.store as store_module
+    import scrbench.benchmark.results.store as store_module
 
     path = tmp_path / "large.sqlite"
     with ResultStore(path) as store:

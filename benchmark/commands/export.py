@@ -19,7 +19,7 @@ import click
 from scrbench import defaults
 from scrbench.benchmark.commands.options import emit_json, json_option, multi_option, store_option
 from scrbench.errors import ScrbenchError
-from scrbench.files import atomic_output
+from scrbench.files import atomic_stream
 
 FORMATS = ("csv", "parquet")
 #: ``dcre_mean_px`` / ``dcre_max_px``: the DCRE of runs scored with ``scrbench score --dcre`` (empty elsewhere).
@@ -101,28 +101,24 @@ def export_queries(store, out: Path, fmt: str, *, suite: str | None = None, run_
         raise ScrbenchError(f"{out}: is a directory; give a file name to export to")
     runs = selected_runs(store, suite=suite, run_id=run_id, methods=methods)
     n_rows = n_runs = 0
-    with atomic_output(out) as tmp:
+    with atomic_stream(out) as fh:
         writer = None
         try:
-            with open(tmp, "wb") as fh:
-                for part in iter_query_tables(store, runs):
-                    if fmt == "parquet":
-                        import pyarrow as pa
-                        import pyarrow.parquet as pq
+            for part in iter_query_tables(store, runs):
+                if fmt == "parquet":
+                    import pyarrow as pa
+                    import pyarrow.parquet as pq
 
-                        table = pa.Table.from_pandas(part, preserve_index=False)
-                        writer = writer or pq.ParquetWriter(fh, table.schema)
-                        writer.write_table(table.cast(writer.schema))
-                    else:
-                        fh.write(part.to_csv(index=False, header=n_runs == 0).encode("utf-8"))
-                    n_rows += len(part)
-                    n_runs += 1
-                if writer is not None:
-                    writer.close()
-                    writer = None
+                    table = pa.Table.from_pandas(part, preserve_index=False)
+                    writer = writer or pq.ParquetWriter(fh, table.schema)
+                    writer.write_table(table.cast(writer.schema))
+                else:
+                    fh.write(part.to_csv(index=False, header=n_runs == 0).encode("utf-8"))
+                n_rows += len(part)
+                n_runs += 1
         finally:
             if writer is not None:
-                writer.close()
+                writer.close()  # the Parquet footer, before the file is renamed into place
         if not n_runs:
             raise _nothing_to_export(store, suite, run_id)  # the temporary file goes, nothing is written
     return n_rows, n_runs
@@ -140,7 +136,7 @@ def export_queries(store, out: Path, fmt: str, *, suite: str | None = None, run_
 def export(out: Path, suite: str | None, run_id: int | None, methods: tuple[str, ...], store: Path | None,
            fmt: str | None, as_json: bool) -> None:
     """Export the per-query results of runs (CSV or Parquet)."""
-    from scrbench.benchmark.store import ResultStore
+    from scrbench.benchmark.results.store import ResultStore
 
     path = store or defaults.store_path()
     if not path.is_file():

@@ -18,7 +18,7 @@ import stat
 from collections.abc import Iterator
 from contextlib import contextmanager, suppress
 from pathlib import Path
-from typing import Any
+from typing import Any, BinaryIO
 
 from scrbench.errors import DataError, ScrbenchError
 
@@ -246,6 +246,25 @@ def save_figure(fig: Any, out: str | Path, dpi: int = 110) -> Path:
 def atomic_write_text(path: str | Path, text: str) -> None:
     """``atomic_write_bytes`` of UTF-8 text."""
     atomic_write_bytes(path, text.encode("utf-8"))
+
+
+@contextmanager
+def atomic_stream(path: str | Path) -> Iterator[BinaryIO]:
+    """A binary file to write ``path`` piece by piece (an export of millions of rows, never held whole
+    in memory): a hidden temporary file beside it, renamed into place when the block ends without an
+    error and deleted otherwise, so ``path`` is the previous file, or none, until the whole one is
+    written."""
+    path = Path(path)
+    ensure_folder(path.parent, "folder")
+    tmp = _tmp_path(path)
+    try:
+        with open(tmp, "wb") as fh:
+            yield fh
+        os.replace(tmp, path)
+    except OSError as exc:
+        raise DataError(path, f"cannot write file ({os_cause(exc)})") from None
+    finally:
+        tmp.unlink(missing_ok=True)
 
 
 def _mirror(source: Path, target: Path) -> None:

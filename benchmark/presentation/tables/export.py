@@ -14,7 +14,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from scrbench.benchmark.tables.build import (
+from scrbench.benchmark.presentation.tables.build import (
     IMPORTED_FAMILY,
     MEASURED,
     build_table,
@@ -23,8 +23,8 @@ from scrbench.benchmark.tables.build import (
     table_separation,
     to_wide,
 )
-from scrbench.benchmark.tables.latex import table_label, to_latex
-from scrbench.benchmark.tables.reference import TABLES, table_name
+from scrbench.benchmark.presentation.tables.latex import table_label, to_latex
+from scrbench.benchmark.presentation.tables.reference import TABLES, table_name
 from scrbench.errors import ScrbenchError
 from scrbench.files import atomic_write_text, ensure_folder
 from scrbench.names import path_under
@@ -168,9 +168,9 @@ def write_claims_table(folder: Path | str, store, suites: Sequence[str], label: 
     measured runs of ``suites`` (docs/claims.md); nothing when no claim could be judged there (every
     row ``not run``: the suite ran none of the methods the claims name). ``separation``: the suite's
     ``table_separation``; where its measured runs are the claims' runs, its samples serve both."""
-    from scrbench.benchmark.claims import judge_claims, load_claims
-    from scrbench.benchmark.compare import Side, query_errors
-    from scrbench.benchmark.tables.latex import claims_to_latex
+    from scrbench.benchmark.presentation.tables.latex import claims_to_latex
+    from scrbench.benchmark.results.claims import judge_claims, load_claims
+    from scrbench.benchmark.results.compare import Side, query_errors
 
     runs = store.latest_runs(scored=True, suite=list(suites))
     runs = runs[runs["family"] != IMPORTED_FAMILY].reset_index(drop=True)

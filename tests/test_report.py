@@ -227,8 +227,8 @@ def test_second_render_reuses_figures_and_prunes_only_its_own_stale_files(tmp_pa
     write_html_report(store, out)
     names = {p.name for p in (out / "figures").glob("*")} - {foreign.name}
     old = {p.name for p in before}
-    # the scene's cumulative curves, its history plot and the new run's trajectory
-    assert {n.split("-")[0] for n in names - old} == {"cumulative", "history", "trajectory"}
+    # the scene's cumulative curves, its history plot and the new run's trajectory and error CDF
+    assert {n.split("-")[0] for n in names - old} == {"cumulative", "history", "trajectory", "cdf"}
     assert [n for n in old - names if n.startswith("cumulative")] and not any(
         n.startswith("cumulative") for n in old & names)
     assert foreign.exists()

@@ -92,3 +92,24 @@ def test_parquet_without_pyarrow_says_what_to_install(store, tmp_path, capsys, m
     assert err == "error: parquet export needs pyarrow: pip install scrbench[parquet]"
     assert not out.exists()
     assert main(["export", "--store", str(store), "--format", "csv", str(out)]) == 0  # CSV needs no pyarrow
+
+
+def test_streamed_export_equals_the_table_in_memory_and_writes_nothing_when_empty(tmp_path):
+    """export_queries writes run by run (memory flat in the rows: tests/benchmarks/test_bench_store.py
+    measures it); what it writes is the one table query_table builds, in CSV and Parquet."""
+    from scrbench.benchmark.commands.export import export_queries, query_table
+    from scrbench.benchmark.perf.fixtures import synthetic_store
+    from scrbench.errors import ScrbenchError
+
+    made = synthetic_store(tmp_path / "s.sqlite", 6, 15, n_scenes=1)
+    with ResultStore(made.path) as store:
+        whole = query_table(store)
+        for name in ("q.csv", "q.parquet"):
+            out = tmp_path / name
+            assert export_queries(store, out, "csv" if name.endswith("csv") else "parquet") == (90, 6)
+            back = pd.read_csv(out) if name.endswith("csv") else pd.read_parquet(out)
+            pd.testing.assert_frame_equal(back, whole, check_dtype=False)
+        assert (tmp_path / "q.csv").read_text() == whole.to_csv(index=False)  # the bytes of one to_csv
+        with pytest.raises(ScrbenchError, match="no per-query results"):
+            export_queries(store, tmp_path / "none.csv", "csv", methods=["absent"])
+    assert not (tmp_path / "none.csv").exists() and not list(tmp_path.glob(".none.csv*"))

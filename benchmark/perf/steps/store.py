@@ -95,8 +95,8 @@ def bench_store(size: BenchSize, workdir: Path) -> dict[str, float]:
                 figures[f"store_export_{n}_rss_mib"] = peak_kib / 1024
         figures["store_bytes_per_query"] = made.path.stat().st_size / (n * size.store_queries)
         shutil.rmtree(folder)  # a 1,000-run store is 600 MB: the next size needs the room
-    for name, values in cpu.items():
-        figures[f"store_{name}_growth_exponent"] = growth_exponent(list(size.store_runs), values)
+    for name, cpu_seconds in cpu.items():
+        figures[f"store_{name}_growth_exponent"] = growth_exponent(list(size.store_runs), cpu_seconds)
     return figures
 
 

@@ -343,3 +343,23 @@ def test_the_report_has_a_claims_page_linked_from_the_overview(tmp_path, judged_
                  "--resamples", "1000"]) == 0
     alone = (tmp_path / "alone" / "claims.html").read_text()
     assert "egfs-beats-ace" in alone and "t1-egfs-beats-ace-t" not in alone and path.name in alone
+
+
+def test_scenes_narrow_what_is_judged(tmp_path, judged_store, capsys):
+    """A scene where only some of a claim's methods ran makes the claim `not run`; --scenes judges the
+    others alone (docs/fidelity.md judges the generated scenes without kitti_seq1's partial runs)."""
+    everywhere = _rows(_judge(tmp_path, judged_store, BETTER))
+    assert {("egfs-beats-ace", "synthetic_outdoor"), ("egfs-beats-ace", "synthetic_indoor")} <= set(everywhere)
+    outdoor = _rows(_judge(tmp_path, judged_store, BETTER, scenes=["synthetic_outdoor"]))
+    assert ("egfs-beats-ace", "synthetic_indoor") not in outdoor
+    assert outdoor[("egfs-beats-ace", "synthetic_outdoor")] == everywhere[("egfs-beats-ace", "synthetic_outdoor")]
+    assert "each of 1 scene(s)" in outdoor[("egfs-beats-ace", "claim")]["basis"]
+    path = _claims_file(tmp_path, BETTER)
+    assert main(["claims", str(path), "--store", str(judged_store), "--scenes", "synthetic_indoor", "--json"]) == 0
+    rows = json.loads(capsys.readouterr().out)
+    assert {r["scope"] for r in rows} == {"synthetic_indoor", "claim"}
+    assert main(["claims", str(path), "--store", str(judged_store), "--scenes", "nowhere"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.count("\n") == 0 and "no runs of scene(s) nowhere" in err and str(judged_store) in err
+    assert main(["claims", str(path), "--store", str(judged_store), "--scenes", "synthetic_indoor"]) == 0
+    assert "scenes synthetic_indoor" in capsys.readouterr().out.splitlines()[0]

@@ -18,6 +18,7 @@ from scrbench.benchmark.commands.options import (
     existing_store,
     exit_with,
     json_option,
+    multi_option,
     store_option,
 )
 from scrbench.methods.registry import declared_methods
@@ -27,14 +28,17 @@ from scrbench.methods.registry import declared_methods
 @click.argument("files", nargs=-1, type=click.Path(dir_okay=False, path_type=Path))
 @store_option()
 @click.option("--suite", default=None, help="The suite whose runs are judged (default: the store's only suite).")
+@multi_option("--scenes", metavar="SCENE", help="Judge only these stored scenes (names as `scrbench runs` lists them; "
+              "repeat the option or separate with commas); every claim's scenes and average are then these.")
 @bootstrap_options("the differences' confidence intervals", "(pair of methods, scene)")
 @click.option("--strict", is_flag=True, help="Exit 1 when any claim is contradicted.")
 @json_option("Print one JSON list of rows {id, scope, verdict, a_value, b_value, diff, ci_low, ci_high, "
              "n_seeds_a, n_seeds_b, basis}.")
 @click.option("--html", "html", type=click.Path(file_okay=False, path_type=Path), default=None,
               help="Also write OUT/claims.html; OUT may be a report folder.")
-def claims(files: tuple[Path, ...], store: Path | None, suite: str | None, confidence: float, resamples: int,
-           bootstrap_seed: int, strict: bool, as_json: bool, html: Path | None) -> None:
+def claims(files: tuple[Path, ...], store: Path | None, suite: str | None, scenes: tuple[str, ...],
+           confidence: float, resamples: int, bootstrap_seed: int, strict: bool, as_json: bool,
+           html: Path | None) -> None:
     """Judge the paper's claims (or FILE's) on a suite's runs; --strict exits 1 on a contradiction."""
     # lazy: loads pandas ~1.3 s (cold); not every user of this module needs it
     from scrbench.benchmark.presentation.claims import judge_store, load_claims
@@ -49,7 +53,8 @@ def claims(files: tuple[Path, ...], store: Path | None, suite: str | None, confi
     # store holds (a plugin's, poses imported with `scrbench score`)
     chosen = load_claims(list(files) or None, methods=set(declared_methods()) | stored)
     path = existing_store(store)
-    result = judge_store(path, chosen, suite, level=confidence, n_resamples=resamples, seed=bootstrap_seed)
+    result = judge_store(path, chosen, suite, level=confidence, n_resamples=resamples, seed=bootstrap_seed,
+                         scenes=scenes or None)
     if html is not None:
         # lazy: loads matplotlib ~1.9 s, pandas ~1.3 s, jinja2 ~0.2 s (cold); not every user of this module needs it
         from scrbench.benchmark.presentation.report import write_claims_html

@@ -660,12 +660,13 @@ def suite_of_store(store, suite: str | None) -> str:
 
 def judge_store(store_path: Path | str, claims: Sequence[Claim], suite: str | None = None, *,
                 level: float = DEFAULT_LEVEL, n_resamples: int = DEFAULT_RESAMPLES,
-                seed: int = DEFAULT_SEED) -> ClaimResults:
-    """Judge ``claims`` on one suite of a store (its latest done runs per method, scene and seed)."""
+                seed: int = DEFAULT_SEED, scenes: Sequence[str] | None = None) -> ClaimResults:
+    """Judge ``claims`` on one suite of a store (its latest done runs per method, scene and seed), on
+    ``scenes`` only when given (a claim's scenes and average are then those of the chosen ones)."""
 
     if not Path(store_path).is_file():
         raise ScrbenchError(f"{store_path}: results database not found")
     with ResultStore(store_path, readonly=True) as store:
         chosen = suite_of_store(store, suite)
-        side = load_side(store, suite=chosen)
+        side = load_side(store, suite=chosen, scenes=list(scenes) if scenes else None)
     return judge_claims(claims, side, level=level, n_resamples=n_resamples, seed=seed)

@@ -175,10 +175,11 @@ class Side:
 
 
 def load_side(store, *, suite: str | None = None, run_id: int | None = None,
-              methods: list[str] | None = None) -> Side:
-    """One side from a store: a run id, or the latest done runs of a suite (all suites when None)."""
-    everything = store.runs(suite=suite, method=methods or None)
-    label = str(store.path) + (f" suite {suite}" if suite else "")
+              methods: list[str] | None = None, scenes: list[str] | None = None) -> Side:
+    """One side from a store: a run id, or the latest done runs of a suite (all suites when None),
+    of ``methods`` and ``scenes`` only when given."""
+    everything = store.runs(suite=suite, method=methods or None, scene=scenes or None)
+    label = str(store.path) + (f" suite {suite}" if suite else "") + (f" scenes {', '.join(scenes)}" if scenes else "")
     if run_id is not None:
         everything = everything[everything["run_id"] == int(run_id)]
         if everything.empty:
@@ -186,9 +187,12 @@ def load_side(store, *, suite: str | None = None, run_id: int | None = None,
         label = f"{store.path} run {run_id}"
         done = everything[everything["status"] == "done"].reset_index(drop=True)
     else:
+        if scenes and everything.empty:
+            raise ScrbenchError(f"{store.path}: no runs of scene(s) {', '.join(scenes)}"
+                                + (f" in suite {suite!r}" if suite else ""))
         if suite is not None and everything.empty:
             raise ScrbenchError(f"{store.path}: no runs of suite {suite!r}")
-        done = store.latest_runs(suite=suite, method=methods or None)
+        done = store.latest_runs(suite=suite, method=methods or None, scene=scenes or None)
     done_keys = set(zip(done["method"], done["scene"], strict=True))
     failed = {(m, s): str(e) for m, s, e in everything.loc[everything["status"] == "failed",
                                                            ["method", "scene", "error"]].itertuples(index=False)

@@ -165,8 +165,8 @@ def _is_own_submodule(module: str, dep: str) -> bool:
     return MODULES[module].name == "__init__.py" and dep.startswith(module + ".")
 
 
-def test_no_import_cycles():
-    graph = {m: {d for d in deps if not _is_own_submodule(m, d)} for m, deps in GRAPH.items()}
+def _cycles(graph: dict[str, set[str]]) -> list[str]:
+    """Every cycle a depth-first walk of ``graph`` meets, as ``a -> b -> a``."""
     cycles, state, stack = [], dict.fromkeys(graph, 0), []
 
     def visit(node: str) -> None:
@@ -183,6 +183,12 @@ def test_no_import_cycles():
     for node in sorted(graph):
         if state[node] == 0:
             visit(node)
+    return cycles
+
+
+def test_no_import_cycles():
+    graph = {m: {d for d in deps if not _is_own_submodule(m, d)} for m, deps in GRAPH.items()}
+    cycles = _cycles(graph)
     assert not cycles, "import cycles:\n" + "\n".join(cycles)
 
 
@@ -230,22 +236,7 @@ def test_no_cycles_when_modules_load():
     ``a/b/__init__`` first: no chain of these may come back to where it started (it would meet a
     partly initialised module; an import inside a function is how such a chain is cut)."""
     graph = {m: _top_level_imports(m, p) for m, p in MODULES.items()}
-    cycles, state, stack = [], dict.fromkeys(graph, 0), []
-
-    def visit(node: str) -> None:
-        state[node] = 1
-        stack.append(node)
-        for dep in sorted(graph[node]):
-            if state[dep] == 1:
-                cycles.append(" -> ".join([*stack[stack.index(dep):], dep]))
-            elif state[dep] == 0:
-                visit(dep)
-        stack.pop()
-        state[node] = 2
-
-    for node in sorted(graph):
-        if state[node] == 0:
-            visit(node)
+    cycles = _cycles(graph)
     assert not cycles, "cycles at load time:\n" + "\n".join(cycles)
 
 

@@ -255,18 +255,9 @@ def atomic_stream(path: str | Path) -> Iterator[BinaryIO]:
     """A binary file to write ``path`` piece by piece (an export of millions of rows, never held whole
     in memory): a hidden temporary file beside it, renamed into place when the block ends without an
     error and deleted otherwise, so ``path`` is the previous file, or none, until the whole one is
-    written."""
-    path = Path(path)
-    ensure_folder(path.parent, "folder")
-    tmp = _tmp_path(path)
-    try:
-        with open(tmp, "wb") as fh:
-            yield fh
-        os.replace(tmp, path)
-    except OSError as exc:
-        raise DataError(path, f"cannot write file ({os_cause(exc)})") from None
-    finally:
-        tmp.unlink(missing_ok=True)
+    written (``atomic_output``'s temporary path, opened for writing)."""
+    with atomic_output(path) as tmp, open(tmp, "wb") as fh:
+        yield fh
 
 
 def _mirror(source: Path, target: Path) -> None:

@@ -608,6 +608,8 @@ def test_the_placement_rule_is_the_documented_one():
     assert stand_in("synthetic_indoor", "synthetic") == ("indoor6",)
     assert stand_in("chess", "7scenes") == ("indoor6",) and stand_in("seq1", "kitti") == ("cambridge",)
     assert stand_in("mystery", "colmap") == ("cambridge", "indoor6")
+    # the shared KITTI sequence is stored with dataset "ace" (the ACE layout default): its name places it
+    assert stand_in("kitti_seq1", "ace") == ("cambridge",)
     styles = {"tr": "median cm / deg", "pct": "recall %"}
     for table, outdoor_cell, indoor_cell in _doc_table("the demo's two synthetic scenes land as follows"):
         name = re.match(r"(\w+)", table).group(1)

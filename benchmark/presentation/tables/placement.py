@@ -4,8 +4,8 @@
 - Any other scene *stands in* for the paper dataset it resembles: an outdoor scene for Cambridge
   Landmarks (cells: median cm / deg), an indoor scene for Indoor6 (cells: 5cm/5deg recall, %).
   Outdoor: datasets ``OUTDOOR_DATASETS`` or a name or dataset saying "outdoor" (the demo's
-  ``synthetic_outdoor``); indoor: ``INDOOR_DATASETS`` or "indoor" (``synthetic_indoor``). A scene
-  the rule cannot place stands in for both.
+  ``synthetic_outdoor``, or a name naming such a dataset: ``kitti_seq1``); indoor: ``INDOOR_DATASETS``
+  or "indoor" (``synthetic_indoor``). A scene the rule cannot place stands in for both.
 - Every table applies the rule the same way: a table shows the scenes standing in for the datasets
   it has (Table 1 the outdoor ones, Table 2 the indoor ones, Tables 3-5 each in its dataset's
   block), in a block of their own per dataset beside the paper's columns, never mixed into them.
@@ -39,9 +39,10 @@ def stand_in(scene: str, dataset: str) -> tuple[str, ...]:
     if scene in PAPER_SCENES:
         return (PAPER_SCENES[scene][0],)
     dataset_l, hint = str(dataset).lower(), f"{scene} {dataset}".lower()
-    if dataset_l in OUTDOOR_DATASETS or "outdoor" in hint:
+    # a scene's name may say its dataset where its scene.json does not (``kitti_seq1``, dataset "ace")
+    if dataset_l in OUTDOOR_DATASETS or any(word in hint for word in ("outdoor", *OUTDOOR_DATASETS)):
         return ("cambridge",)
-    if dataset_l in INDOOR_DATASETS or "indoor" in hint:
+    if dataset_l in INDOOR_DATASETS or any(word in hint for word in ("indoor", *INDOOR_DATASETS)):
         return ("indoor6",)
     return ("cambridge", "indoor6")
 

@@ -478,3 +478,13 @@ def test_pytest_prints_skip_reasons():
 
     config = tomllib.loads((Path(__file__).resolve().parents[1] / "pyproject.toml").read_text())
     assert "-rs" in config["tool"]["pytest"]["ini_options"]["addopts"].split()
+
+
+def test_a_suites_indoor_recall_is_recorded_with_its_runs(toys, tmp_path, capsys):
+    suite = tmp_path / "room.toml"
+    suite.write_text('name = "room"\nprofile = "quick"\nmethods = ["nearest-cli"]\nindoor_recall = "50cm_5deg"\n'
+                     'scenes = ["synthetic:indoor:0:n_mapping=4,n_query=2,width=64,height=48"]\n')
+    assert main(["run", "--suite", str(suite), "--store", str(tmp_path / "s.sqlite"), "--out", str(tmp_path / "o"),
+                 "--no-report", "-q"]) == 0
+    with ResultStore(tmp_path / "s.sqlite") as db:
+        assert db.runs().iloc[0]["extra"]["indoor_recall"] == "50cm_5deg"

@@ -28,6 +28,7 @@ from scrbench.benchmark.presentation.tables.latex import PACKAGES, PREAMBLE, to_
 from scrbench.benchmark.presentation.tables.reference import REFERENCE_COLUMNS, format_value, round_printed
 from scrbench.benchmark.results.store import ResultStore
 from scrbench.benchmark.scoring.bootstrap import summarize_with_ci
+from scrbench.errors import DataError
 
 
 @pytest.fixture(scope="module")
@@ -619,3 +620,43 @@ def test_the_placement_rule_is_the_documented_one():
             documented = {s for s, words in styles.items() if words in cell or
                           (s == "tr" and "Cambridge-style" in cell) or (s == "pct" and "Indoor6-style" in cell)}
             assert placed == documented, (name, scene, cell)
+
+
+def test_a_suites_indoor_recall_gets_a_block_of_its_own(tmp_path):
+    """A suite's ``indoor_recall`` (recorded with each run) makes its indoor scenes show that recall, in a
+    block titled by it; runs of another suite keep the paper's 5cm/5deg in a block of their own, and
+    the ranking is by the block's own recall."""
+    wide_recall = {"indoor_recall": "50cm_5deg"}
+    with ResultStore(tmp_path / "s.sqlite") as store:
+        ace = _record(store, "ace", "synthetic-indoor", t_noise=0.4, extra=wide_recall)
+        egfs = _record(store, "egfs", "synthetic-indoor", t_noise=0.02, extra=wide_recall)
+        plain = _record(store, "ace", "synthetic-indoor", t_noise=0.03, suite="other")
+        only = to_wide(build_table("indoor6", store, suites=["demo"]), "indoor6")
+        both = to_wide(build_table("indoor6", store), "indoor6")
+    wide_title = "Measured: synthetic (50cm/5deg recall, %)"
+    assert {b for b, _ in only.cells.columns} >= {wide_title} and SYN_PCT not in {b for b, _ in only.cells.columns}
+    for method, summary in (("ACE", ace), ("EGFS", egfs)):
+        text = only.cells.loc[("Measured", method), (wide_title, "synthetic-indoor")]
+        assert text.split(" ")[0] == format_value(summary["recall_50cm_5deg_pct"], "recall_50cm_5deg_pct")
+    assert ace["recall_50cm_5deg_pct"] != ace["recall_5cm_5deg_pct"]  # the test tells the two apart
+    # the better row by 50cm/5deg is the one marked (EGFS: 2 cm noise against ACE's 40 cm)
+    assert egfs["recall_50cm_5deg_pct"] > ace["recall_50cm_5deg_pct"]
+    assert only.marks.loc[("Measured", "EGFS"), (wide_title, "synthetic-indoor")] == "best"  # 95 % vs 32 %
+    assert only.marks.loc[("Measured", "ACE"), (wide_title, "synthetic-indoor")] == ""
+    # two suites, two thresholds: never one column
+    blocks = {b for b, _ in both.cells.columns}
+    assert {wide_title, SYN_PCT} <= blocks
+    shown_plain = both.cells.loc[("Measured", "ACE"), (SYN_PCT, "synthetic-indoor")]
+    assert shown_plain.split(" ")[0] == format_value(plain["recall_5cm_5deg_pct"], "recall_5cm_5deg_pct")
+
+
+def test_a_suites_indoor_recall_is_a_known_threshold(tmp_path):
+    from scrbench.benchmark.suites import load_suite, parse_suite
+
+    data = {"name": "s", "methods": ["ace"], "scenes": ["synthetic:indoor"], "indoor_recall": "50cm_5deg"}
+    assert parse_suite(data, tmp_path / "s.toml").indoor_recall == "50cm_5deg"
+    assert parse_suite({**data, "indoor_recall": ""}, tmp_path / "s.toml").indoor_recall == ""
+    for bad in ("50cm", 5, "../x"):
+        with pytest.raises(DataError, match=r"s\.toml.*'indoor_recall' must name a recall threshold"):
+            parse_suite({**data, "indoor_recall": bad}, tmp_path / "s.toml")
+    assert load_suite("ci").indoor_recall == ""  # the gate's suite keeps the paper's figure

@@ -32,7 +32,7 @@ from scrbench.benchmark.execution.scenes import resolve_scene
 from scrbench.benchmark.perf.calibration import calibrate, load_average
 from scrbench.benchmark.results.provenance import cache_hits
 from scrbench.benchmark.scoring.records import QueryResults
-from scrbench.benchmark.suites import Suite
+from scrbench.benchmark.suites import INDOOR_RECALL_KEY, Suite
 from scrbench.datasets.check import preflight_scene
 from scrbench.datasets.fingerprint import scene_fingerprint
 from scrbench.datasets.loader import load_scene
@@ -69,6 +69,7 @@ class Job:
     #: done (it runs again, cold); the profile's ``cold_mapping_times`` (``paper``) or ``--cold-times``
     cold: bool = False
     scene_fingerprint: str = ""  # of the scene's content when planned ("": computed when the job runs)
+    indoor_recall: str = ""  # the suite's ``indoor_recall``, recorded with the run for its tables
 
     @property
     def label(self) -> str:
@@ -117,7 +118,8 @@ def plan_jobs(suite: Suite, store: str | Path, workdir: str | Path, data_root: s
     scenes = _plan_scenes(suite, data_root, cache)
     return [Job(suite=suite.name, method=m, scene_spec=spec, scene_path=str(path), scene_name=name, seed=seed,
                 profile=suite.profile, store=str(store), workdir=str(workdir), device=device,
-                profile_overrides=overrides, scene_fingerprint=fingerprint, cold=profile.cold_mapping_times)
+                profile_overrides=overrides, scene_fingerprint=fingerprint, cold=profile.cold_mapping_times,
+                indoor_recall=suite.indoor_recall)
             for spec, path, name, fingerprint in scenes for m in suite.methods for seed in suite.seeds]
 
 
@@ -397,6 +399,8 @@ def _run_record(job: Job, planned: _Planned, outcome: _Outcome, started: float):
             extra["cache"] = planned.cache.summary()
         if planned.degraded is not None:
             extra["fault"] = planned.degraded.spec
+        if job.indoor_recall:
+            extra[INDOOR_RECALL_KEY] = job.indoor_recall
     else:
         extra = {"traceback": outcome.traceback}
     if outcome.machine:

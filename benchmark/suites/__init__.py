@@ -31,7 +31,11 @@ else:  # pragma: no cover
     import tomli as tomllib
 
 KNOWN_TABLES = ("cambridge", "indoor6", "error_mask", "ablation", "prompts")
-_KEYS = {"name", "description", "tables", "profile", "seeds", "methods", "scenes", "slurm", "profile_overrides"}
+_KEYS = {"name", "description", "tables", "profile", "seeds", "methods", "scenes", "slurm", "profile_overrides",
+         "indoor_recall"}
+#: Where a run records its suite's ``indoor_recall`` (``extra``): the tables read it from the runs, so
+#: a store's tables need no suite file, and runs of suites that differ in it never share a block.
+INDOOR_RECALL_KEY = "indoor_recall"
 #: SLURM keys and their (type, lowest value) (strings: no bound).
 _SLURM_KEYS: dict[str, tuple[type, int | None]] = {
     "partition": (str, None), "gpus": (int, 0), "time_min": (int, 1), "cpus": (int, 1), "mem_gb": (int, 1),
@@ -57,6 +61,10 @@ class Suite:
     slurm: dict[str, Any] = field(default_factory=dict)
     profile_overrides: dict[str, Any] = field(default_factory=dict)
     source: str = ""
+    #: The recall (a threshold name, ``50cm_5deg``) the tables show for this suite's indoor scenes
+    #: standing in for Indoor6; "" is the paper's 5cm/5deg. A scene whose recall lies at 0 or 100 %
+    #: at the suite's budget tells no method from another (docs/tables.md).
+    indoor_recall: str = ""
 
 
 def suite_key(name: str) -> str:
@@ -230,7 +238,27 @@ def parse_suite(data: dict[str, Any], path: Path) -> Suite:
     slurm = _slurm(data.get("slurm", {}), path)
     overrides = _overrides(data.get("profile_overrides", {}), profile, path)
     return Suite(name=name, methods=methods, scenes=scenes, profile=profile, seeds=seeds, tables=tables,
-                 description=description, slurm=slurm, profile_overrides=overrides, source=str(path))
+                 description=description, slurm=slurm, profile_overrides=overrides, source=str(path),
+                 indoor_recall=_recall(data.get("indoor_recall", ""), path))
+
+
+def _recall(value: object, path: Path) -> str:
+    """A registered threshold's name (docs/scoring.md), or "" for the paper's 5cm/5deg."""
+    # lazy: the scoring package loads NumPy; suites are read by commands that never score
+    from scrbench.benchmark.scoring.thresholds import THRESHOLDS
+
+    if value == "":
+        return ""
+    if not isinstance(value, str) or value not in THRESHOLDS:
+        raise DataError(path, f"'indoor_recall' must name a recall threshold ({', '.join(THRESHOLDS.names())}), "
+                              f"got {shown(value)}")
+    return value
+
+
+def recorded_indoor_recall(extra: object) -> str | None:
+    """The ``indoor_recall`` a run recorded (None: none, the paper's 5cm/5deg)."""
+    value = extra.get(INDOOR_RECALL_KEY) if isinstance(extra, dict) else None
+    return str(value) if value else None
 
 
 def load_suite(name_or_path: str | Path) -> Suite:

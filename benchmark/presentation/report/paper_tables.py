@@ -14,7 +14,7 @@ from scrbench.benchmark.presentation.plots import format_mean_std, mean_std
 from scrbench.benchmark.presentation.report.model import ReportData
 from scrbench.benchmark.presentation.tables.build import REPORTED, WideTable, to_wide
 from scrbench.benchmark.presentation.tables.placement import block_style
-from scrbench.benchmark.presentation.tables.reference import AVERAGE, STYLE_METRICS, TableSpec, format_value
+from scrbench.benchmark.presentation.tables.reference import AVERAGE, TableSpec, format_value, style_metrics
 from scrbench.benchmark.results.provenance import describe_changes, profile_changes
 from scrbench.benchmark.scoring.thresholds import get_thresholds
 
@@ -112,7 +112,7 @@ def html_table(df: pd.DataFrame, spec: TableSpec, data: ReportData, run_href) ->
 def _measured_cell(cell: Cell, hit: tuple[str, str, str], block_scenes: dict, spec: TableSpec, data: ReportData,
                    run_href) -> None:
     run_method, block, stored_scene = hit
-    metrics = STYLE_METRICS[block_style(block, spec.blocks)]  # the figures the cell's intervals are about
+    metrics = style_metrics(block_style(block, spec.blocks))  # the figures the cell's intervals are about
     cell.measured = True
     if stored_scene:  # one scene's cell: its runs, one per seed
         runs = data.seed_runs(run_method, stored_scene)

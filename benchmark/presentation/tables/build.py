@@ -52,13 +52,15 @@ from scrbench.benchmark.presentation.tables.reference import (
     INDOOR6_SCENES,
     REFERENCE_COLUMNS,
     STYLE_HIGHER_IS_BETTER,
-    STYLE_METRICS,
     Block,
     TableSpec,
+    base_style,
     format_value,
     get_spec,
     load_reference,
+    recall_style,
     round_printed,
+    style_metrics,
 )
 from scrbench.benchmark.presentation.tables.rows import row_label, table_methods
 from scrbench.benchmark.results.provenance import (
@@ -72,6 +74,7 @@ from scrbench.benchmark.results.provenance import (
 )
 from scrbench.benchmark.scoring.bootstrap import seed_spread
 from scrbench.benchmark.scoring.dcre import recall_key
+from scrbench.benchmark.suites import recorded_indoor_recall
 from scrbench.errors import ScrbenchError
 
 SPREAD_COLUMNS = ["n_seeds", "mean", "std", "ci_low", "ci_high"]
@@ -200,8 +203,8 @@ def cell_metrics(style: str, present: Iterable[str] = ()) -> tuple[str, ...]:
     """The metrics a cell of ``style`` prints: the style's own, then each optional figure ``present``
     in its rows (a recall cell of a run scored with DCRE reads "pose recall/DCRE recall")."""
     present = set(present)
-    extra = tuple(m for m in OPTIONAL_FIGURES.values() if m in present) if style == "pct" else ()
-    return STYLE_METRICS[style] + extra
+    extra = tuple(m for m in OPTIONAL_FIGURES.values() if m in present) if base_style(style) == "pct" else ()
+    return style_metrics(style) + extra
 
 
 def _measured_long(store, spec: TableSpec, suites: Sequence[str] | None, imported: bool,
@@ -214,7 +217,9 @@ def _measured_long(store, spec: TableSpec, suites: Sequence[str] | None, importe
     if runs.empty:
         return pd.DataFrame(columns=LONG_COLUMNS)
     optional = [OPTIONAL_FIGURES[f] for f in figures]
-    metrics = sorted({m for b in spec.blocks for m in STYLE_METRICS[b.style]} | set(optional))
+    recalls = {recall_style(r) for r in runs["extra"].map(recorded_indoor_recall)} if "extra" in runs else set()
+    metrics = sorted({m for b in spec.blocks for m in style_metrics(b.style)} | set(optional)
+                     | {m for style in recalls for m in style_metrics(style)})
     for m in metrics:
         if m not in runs.columns:
             runs[m] = np.nan
@@ -231,7 +236,7 @@ def _measured_long(store, spec: TableSpec, suites: Sequence[str] | None, importe
         # block key -> column label -> (stored scene, run indices)
         cells: dict[str, dict[str, tuple[str, list[int]]]] = {}
         for (scene, dataset), sg in grp.groupby(["scene", "dataset"], sort=True):
-            for p in place(scene, dataset, spec.blocks, gt_source=_gt_source(sg)):
+            for p in place(scene, dataset, spec.blocks, gt_source=_gt_source(sg), recall=_indoor_recall(sg)):
                 cells.setdefault(p.block, {})[p.column] = (scene, list(sg.index))
         common = dict(spec=spec, label=label, method=method, source=source, size_mib=size_mib,
                       mapping_min=mapping_min, cache_hits=hits)
@@ -245,11 +250,11 @@ def _measured_long(store, spec: TableSpec, suites: Sequence[str] | None, importe
                 wanted = tuple(sorted(columns))
                 shown = list(wanted)
                 has_average = len(wanted) > 1  # one dataset's scenes: measured blocks are per dataset
-            cell_figures = STYLE_METRICS[style] + (tuple(optional) if style == "pct" else ())
+            cell_figures = style_metrics(style) + (tuple(optional) if base_style(style) == "pct" else ())
             for column in shown:
                 scene, idx = columns[column]
                 for metric in cell_figures:
-                    if metric not in STYLE_METRICS[style] and pd.isna(spread[(scene, metric)]["mean"]):
+                    if metric not in style_metrics(style) and pd.isna(spread[(scene, metric)]["mean"]):
                         continue  # an optional figure the runs lack (scored without DCRE): not printed
                     rows.append(_long_row(**common, block=block_key, column=column, metric=metric,
                                           spread=spread[(scene, metric)], scene=scene, runs=grp.loc[idx],
@@ -258,11 +263,18 @@ def _measured_long(store, spec: TableSpec, suites: Sequence[str] | None, importe
                 idx = [i for c in wanted for i in columns[c][1]]
                 for metric in cell_figures:
                     avg = _average_spread([spread[(columns[c][0], metric)] for c in wanted])
-                    if metric not in STYLE_METRICS[style] and pd.isna(avg["mean"]):
+                    if metric not in style_metrics(style) and pd.isna(avg["mean"]):
                         continue
                     rows.append(_long_row(**common, block=block_key, column=AVERAGE, metric=metric, spread=avg,
                                           scene="", runs=grp.loc[idx], provenance=[provenance[i] for i in idx]))
     return pd.DataFrame(rows, columns=LONG_COLUMNS)
+
+
+def _indoor_recall(runs: pd.DataFrame) -> str | None:
+    """The recall a scene's runs asked an Indoor6 stand-in block to show (their suite's
+    ``indoor_recall``, recorded with each run), when they agree on one; None: the paper's 5cm/5deg."""
+    found = {recorded_indoor_recall(e) for e in runs["extra"]} if "extra" in runs else set()
+    return found.pop() if len(found) == 1 else None
 
 
 def _gt_source(runs: pd.DataFrame) -> str | None:
@@ -349,13 +361,13 @@ def compute_marks(df: pd.DataFrame, spec: TableSpec, separated: Callable[..., bo
         ranked |= (df["source"] == REPORTED) & df["group"].isin(spec.ranked_groups)
     for (source, block, _scene), cell in df[ranked].groupby(["source", "block", "scene"], sort=False):
         style = block_style(block, spec.blocks)
-        sign = -1.0 if STYLE_HIGHER_IS_BETTER[style] else 1.0
+        sign = -1.0 if STYLE_HIGHER_IS_BETTER[base_style(style)] else 1.0
         keys: dict[str, tuple[float, ...]] = {}
         for row, grp in cell.groupby("_row", sort=False):
             vals = dict(zip(grp["metric"], grp["value"], strict=True))
-            if not all(m in vals and not np.isnan(vals[m]) for m in STYLE_METRICS[style]):
+            if not all(m in vals and not np.isnan(vals[m]) for m in style_metrics(style)):
                 continue
-            keys[row] = tuple(sign * round_printed(vals[m], m) for m in STYLE_METRICS[style])
+            keys[row] = tuple(sign * round_printed(vals[m], m) for m in style_metrics(style))
         if len(keys) < 2:
             continue  # one number alone is not "best" of anything
         distinct = sorted(set(keys.values()))
@@ -368,7 +380,7 @@ def compute_marks(df: pd.DataFrame, spec: TableSpec, separated: Callable[..., bo
             if separated is not None and source != REPORTED:
                 following = sorted(set(keys.values()))[rank + 1]
                 runners = {row for row, k in keys.items() if k == following}
-                if not _all_separated(cell, block, STYLE_METRICS[style][0], winners, runners, scenes_of,
+                if not _all_separated(cell, block, style_metrics(style)[0], winners, runners, scenes_of,
                                       separated):
                     break  # within the noise of the next row: no mark, and none below it
             hit = cell.index[cell["_row"].isin(winners)]

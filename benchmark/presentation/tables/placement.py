@@ -21,7 +21,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from scrbench.benchmark.presentation.tables.reference import PAPER_SCENES, STYLE_UNITS, Block
+from scrbench.benchmark.presentation.tables.reference import PAPER_SCENES, Block, recall_style, style_units
 
 #: Datasets standing in for Cambridge Landmarks (outdoor) and for Indoor6 (indoor).
 OUTDOOR_DATASETS = frozenset({"cambridge", "kitti", "wayspots"})
@@ -56,9 +56,12 @@ class Placement:
     style: str
 
 
-def measured_block_key(paper_dataset: str, dataset: str) -> str:
-    """``measured-cambridge:synthetic``: the block of a dataset's scenes standing in for a paper dataset."""
-    return f"{MEASURED_PREFIX}{paper_dataset}:{dataset}"
+def measured_block_key(paper_dataset: str, dataset: str, style: str = "") -> str:
+    """``measured-cambridge:synthetic``: the block of a dataset's scenes standing in for a paper dataset;
+    ``measured-indoor6@50cm_5deg:synthetic`` for scenes whose runs asked for another recall (a block of
+    their own: cells of two thresholds never share a column or a ranking)."""
+    threshold = style.partition("@")[2]
+    return f"{MEASURED_PREFIX}{paper_dataset}{'@' + threshold if threshold else ''}:{dataset}"
 
 
 def is_measured_block(key: str) -> bool:
@@ -68,8 +71,9 @@ def is_measured_block(key: str) -> bool:
 def measured_block(key: str, scenes: tuple[str, ...] = ()) -> Block:
     """The Block of a measured-scenes key, titled by its dataset and cell style."""
     paper_dataset, dataset = key[len(MEASURED_PREFIX):].split(":", 1)
-    style = STAND_IN_STYLE[paper_dataset]
-    return Block(key, f"Measured: {dataset} ({STYLE_UNITS[style]})", style, scenes)
+    paper_dataset, _, threshold = paper_dataset.partition("@")
+    style = recall_style(threshold) if threshold else STAND_IN_STYLE[paper_dataset]
+    return Block(key, f"Measured: {dataset} ({style_units(style)})", style, scenes)
 
 
 def block_style(key: str, blocks: tuple[Block, ...] = ()) -> str:
@@ -97,12 +101,15 @@ def column_label(scene: str, dataset: str, gt_source: str | None = None) -> str:
     return scene
 
 
-def place(scene: str, dataset: str, blocks: tuple[Block, ...], gt_source: str | None = None) -> list[Placement]:
-    """Every place the rule gives a scene in a table with these paper ``blocks``."""
+def place(scene: str, dataset: str, blocks: tuple[Block, ...], gt_source: str | None = None,
+          recall: str | None = None) -> list[Placement]:
+    """Every place the rule gives a scene in a table with these paper ``blocks``; ``recall`` (a threshold
+    name) is the recall its runs asked an Indoor6 stand-in to show (their suite's ``indoor_recall``)."""
     by_key = {b.key: b for b in blocks}
     if scene in PAPER_SCENES:
         key, column = PAPER_SCENES[scene]
         return [Placement(key, column, by_key[key].style)] if key in by_key else []
     label = column_label(scene, dataset, gt_source)
-    return [Placement(measured_block_key(d, str(dataset) or "other"), label, STAND_IN_STYLE[d])
-            for d in stand_in(scene, dataset) if d in by_key]
+    styles = {d: recall_style(recall) if d == "indoor6" else STAND_IN_STYLE[d] for d in stand_in(scene, dataset)}
+    return [Placement(measured_block_key(d, str(dataset) or "other", style), label, style)
+            for d, style in styles.items() if d in by_key]

@@ -29,9 +29,36 @@ AVERAGE = "Average"
 
 #: Metrics a cell shows, per cell style: "tr" = median translation (cm) / rotation (deg) as "17/0.3"
 #: (lower is better, ranked by translation then rotation); "pct" = 5cm/5deg recall in % (higher is better).
+#: A measured block may show another recall than 5cm/5deg: style ``pct@<threshold>`` (``pct@50cm_5deg``),
+#: where a suite's ``indoor_recall`` asks for it (``recall_style``).
 STYLE_METRICS: dict[str, tuple[str, ...]] = {"tr": ("median_t_cm", "median_r_deg"), "pct": ("recall_5cm_5deg_pct",)}
 STYLE_HIGHER_IS_BETTER = {"tr": False, "pct": True}
 STYLE_UNITS = {"tr": "median cm / deg", "pct": "5cm/5deg recall, %"}
+#: The recall of a plain ``pct`` cell: Indoor6's figure in the paper.
+DEFAULT_RECALL = "5cm_5deg"
+
+
+def recall_style(threshold: str | None) -> str:
+    """The cell style showing the recall at ``threshold`` (a threshold name, ``50cm_5deg``): ``pct`` for
+    the paper's 5cm/5deg (or none), else ``pct@<threshold>``."""
+    return "pct" if not threshold or threshold == DEFAULT_RECALL else f"pct@{threshold}"
+
+
+def base_style(style: str) -> str:
+    """``tr`` or ``pct``: what a style ranks and how it prints."""
+    return style.partition("@")[0]
+
+
+def style_metrics(style: str) -> tuple[str, ...]:
+    """The metrics a cell of ``style`` shows (``pct@50cm_5deg``: ``recall_50cm_5deg_pct``)."""
+    base, _, threshold = style.partition("@")
+    return (f"recall_{threshold}_pct",) if threshold else STYLE_METRICS[base]
+
+
+def style_units(style: str) -> str:
+    """What a style's cells are, for a block's title: ``50cm/5deg recall, %``."""
+    base, _, threshold = style.partition("@")
+    return f"{threshold.replace('_', '/')} recall, %" if threshold else STYLE_UNITS[base]
 DECIMALS: dict[str, int] = {"median_t_cm": 0, "median_r_deg": 1}
 DEFAULT_DECIMALS = 1
 

@@ -140,3 +140,12 @@ def test_t_quantile_matches_scipy():
             assert t_quantile(q, df) == pytest.approx(stats.t.ppf(q, df), rel=1e-10, abs=1e-12)
     with pytest.raises(ValueError):
         t_quantile(0.975, 0)
+
+
+@pytest.mark.parametrize("command", [["--version"], ["runs"], ["runs", "--method", "ace,egfs", "--status", "done"]])
+def test_listing_loads_neither_pandas_nor_numpy(command, store, tmp_path):
+    """The text listing reads the store with sqlite3 alone: pandas' import (0.5-0.9 CPU s) would be
+    most of ``scrbench runs``'s start-up (docs/performance.md)."""
+    args = command if command == ["--version"] else [*command, "--store", str(store)]
+    modules = _check(args, tmp_path)
+    assert not modules & {"pandas", "numpy"}, sorted(modules & {"pandas", "numpy"})

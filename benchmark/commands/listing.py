@@ -15,9 +15,11 @@ from scrbench.benchmark.commands.options import (
     multi_option,
     store_option,
 )
-from scrbench.benchmark.execution.scenes import stored_scene_names
-from scrbench.benchmark.suites import builtin_suites, load_suite, suite_key
-from scrbench.methods.registry import available_methods
+
+#: The columns ``scrbench runs`` lists (those the store has), in this order.
+_LISTED = ("run_id", "suite", "method", "scene", "seed", "status", "median_t_cm", "median_r_deg",
+           "recall_5cm_5deg_pct", "mapping_s", "model_bytes", "profile", "backbone", "device", "code_version",
+           "error")
 
 
 @click.command()
@@ -25,6 +27,8 @@ from scrbench.methods.registry import available_methods
 def methods(as_json: bool) -> None:
     """List the registered methods: built-in ones and those of installed plugins (entry-point group
     ``scrbench.methods``)."""
+
+    from scrbench.methods.registry import available_methods  # lazy: `runs` needs no registry
 
     found = available_methods()
     if as_json:
@@ -38,6 +42,8 @@ def methods(as_json: bool) -> None:
 @json_option()
 def suites(as_json: bool) -> None:
     """List the built-in suites."""
+
+    from scrbench.benchmark.suites import builtin_suites, load_suite  # lazy: `runs` reads no suite
 
     rows = []
     for name in sorted(builtin_suites()):
@@ -65,29 +71,38 @@ def suites(as_json: bool) -> None:
 def runs(store: Path, suites: tuple[str, ...], methods: tuple[str, ...], scenes: tuple[str, ...], status,
          data_root: Path | None, as_json: bool) -> None:
     """List the runs the store holds."""
-    # lazy: loads pandas ~1.3 s (cold); not every user of this module needs it
+    # lazy: the store module imports neither pandas nor NumPy; the text listing below needs neither
+    # (--json keeps pandas' conversion of the frame, so its numbers are written as before)
     from scrbench.benchmark.results.store import ResultStore
 
     store = existing_store(store)
     with ResultStore(store) as db:
-        everything = db.runs()
+        everything = db.run_rows()
         filters: dict = {"status": status, "method": list(methods) or None}
         if suites:
+            from scrbench.benchmark.suites import suite_key  # lazy: loads YAML and the method profiles
+
             wanted = {suite_key(s) for s in suites}
-            filters["suite"] = sorted({s for s in everything["suite"] if suite_key(s) in wanted}) or list(suites)
+            known_suites = sorted({r["suite"] for r in everything})
+            filters["suite"] = sorted({s for s in known_suites if suite_key(s) in wanted}) or list(suites)
         if scenes:
-            filters["scene"] = stored_scene_names(scenes, known=set(everything["scene"]), root=data_root)
+            from scrbench.benchmark.execution.scenes import stored_scene_names  # lazy: loads the scene readers
+
+            filters["scene"] = stored_scene_names(scenes, known={r["scene"] for r in everything}, root=data_root)
         chosen = {k: v for k, v in filters.items() if v}
-        table = db.runs(**chosen) if chosen else everything  # no filter: the listing already read
-    cols = [c for c in ("run_id", "suite", "method", "scene", "seed", "status", "median_t_cm", "median_r_deg",
-                        "recall_5cm_5deg_pct", "mapping_s", "model_bytes", "profile", "backbone", "device",
-                        "code_version", "error") if c in table]
-    table = table[cols]
-    if "error" in table:  # a done run has no error: a blank cell, not "None"
-        table = table.assign(error=table["error"].fillna("").astype(str))
+        if as_json:
+            table = db.runs(**chosen)
+        rows = db.run_rows(**chosen) if chosen else everything  # no filter: the listing already read
     if as_json:
+        table = table[[c for c in _LISTED if c in table]]
+        if "error" in table:  # a done run has no error: a blank cell, not "None"
+            table = table.assign(error=table["error"].fillna("").astype(str))
         emit_json(json.loads(table.to_json(orient="records")))
-    elif table.empty:
+    elif not rows:
         click.echo("no runs", err=True)
     else:
-        click.echo(table.to_string(index=False, float_format=lambda v: f"{v:.3g}"))
+        from scrbench.benchmark.presentation.text_table import text_table
+
+        cols = [c for c in _LISTED if c in rows[0]]  # every row has the same keys
+        shown = [{**r, "error": "" if r.get("error") is None else str(r["error"])} for r in rows]
+        click.echo(text_table(shown, cols, float_format=lambda v: f"{v:.3g}"))

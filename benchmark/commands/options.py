@@ -16,7 +16,6 @@ from click.decorators import FC
 from scrbench import defaults
 from scrbench.errors import DataError
 from scrbench.files import missing_reason
-from scrbench.jsonsafe import json_document
 from scrbench.progress import set_quiet
 
 #: What ``click.option(...)`` returns: a decorator that adds the option to a command function.
@@ -166,6 +165,8 @@ def quiet_option() -> OptionDecorator:
 
 def emit_json(payload: Any) -> None:
     """The one JSON document a ``--json`` command prints on stdout (NaN and infinities as null)."""
+    from scrbench.jsonsafe import json_document  # lazy: loads NumPy, which a text listing (`runs`) never needs
+
     click.echo(json.dumps(json_document(payload), default=str))
 
 

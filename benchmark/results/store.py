@@ -63,21 +63,28 @@ import math
 import os
 import socket
 import sqlite3
+import sys
 import time
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager, suppress
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
-from typing import Any, TypeVar
-
-import numpy as np
-import pandas as pd
+from typing import TYPE_CHECKING, Any, TypeVar
 
 from scrbench.benchmark.results.harness import EXTRA_KEY, harness_info
-from scrbench.benchmark.scoring.records import QueryResults
 from scrbench.errors import ScrbenchError
 from scrbench.faults import fault_point
 from scrbench.version import __version__
+
+if TYPE_CHECKING:
+    import numpy as np
+    import pandas as pd
+
+    from scrbench.benchmark.scoring.records import QueryResults
+
+# NumPy and pandas are imported by the functions that use them (``import numpy as np`` in the
+# body): ``scrbench runs`` reads its listing with sqlite3 alone (``run_rows``), and pandas' import
+# (0.5-0.9 CPU s) would be most of its start-up.
 
 SCHEMA_VERSION = 4
 #: Stores up to this size are checked whole (``PRAGMA quick_check``) on opening; larger ones have
@@ -235,7 +242,7 @@ def new_run_record(*, extra: dict | None = None, **fields: Any) -> RunRecord:
                      **fields)
 
 
-_RIGID_ROW = np.array([0.0, 0.0, 0.0, 1.0])
+_RIGID_ROW = (0.0, 0.0, 0.0, 1.0)  # the last row of a rigid pose
 _POSE_BYTES = {12 * 8: 3, 16 * 8: 4}  # blob length -> rows stored
 
 
@@ -243,6 +250,7 @@ def _pose_blobs(T: np.ndarray) -> list[bytes | None]:
     """Each pose of an (N, 4, 4) stack as little-endian float64 (None for a failed, non-finite one):
     its top 3 rows where the last row is exactly 0 0 0 1 (bit for bit what it was, 96 bytes instead
     of 128), else all 16 numbers; the tests and the byte order done once for the stack, not per row."""
+    import numpy as np
     stack = np.ascontiguousarray(T, dtype="<f8")
     finite = np.isfinite(stack).all(axis=(1, 2)).tolist()
     rigid = (stack[:, 3] == _RIGID_ROW).all(axis=1).tolist()
@@ -254,6 +262,7 @@ def _pose_blobs(T: np.ndarray) -> list[bytes | None]:
 def _blob_pose(b: bytes | None) -> np.ndarray:
     """A stored pose as 4x4 (NaN for a failed one, NULL); a blob of another length than 12 or 16
     float64 raises ``ValueError`` (the store names itself in the caller's error)."""
+    import numpy as np
     if b is None:
         return np.full((4, 4), np.nan)
     rows = _POSE_BYTES.get(len(b))
@@ -313,6 +322,8 @@ def _check_record_values(path: Path, run: RunRecord, results: QueryResults | Non
     refused with one line naming the run and the query instead."""
     if results is None:
         return
+    import numpy as np
+
     bad = ~np.isfinite(results.seconds) | (results.seconds < 0)
     if bad.any():
         i = int(np.flatnonzero(bad)[0])
@@ -323,6 +334,38 @@ def _check_record_values(path: Path, run: RunRecord, results: QueryResults | Non
         i = int(np.flatnonzero(bad)[0])
         raise StoreError(f"{path}: run {run.method} @ {run.scene}: query {results.frame_ids[i]!r} has "
                          f"{results.inliers[i]} inliers (must be >= 0)")
+
+
+def _plain(value: Any) -> Any:
+    """A NumPy scalar as the Python scalar sqlite3 binds (NumPy is not imported to ask: without
+    it loaded, no value is one)."""
+    numpy = sys.modules.get("numpy")
+    return value.item() if numpy is not None and isinstance(value, numpy.generic) else value
+
+
+def _run_where(filters: dict[str, Any]) -> tuple[str, list[Any]]:
+    """The ``WHERE`` clause (with its leading space; '' for no filter) and parameters of the run
+    filters of ``ResultStore.runs``: equality, a list or tuple meaning "any of these"."""
+    unknown = sorted(set(filters) - set(_RUN_FILTERS))
+    if unknown:
+        raise StoreError(f"unknown run filter(s) {', '.join(unknown)}; known: {', '.join(_RUN_FILTERS)}")
+    where, params = [], []
+    for name, value in filters.items():
+        if value is None:
+            continue
+        value = _plain(value)
+        name = "id" if name == "run_id" else name  # the column's name in SQL
+        if isinstance(value, (list, tuple, set)):
+            values = [_plain(v) for v in value]
+            if not values:
+                where.append("0")
+                continue
+            where.append(f"{name} IN ({', '.join('?' * len(values))})")
+            params.extend(values)
+        else:
+            where.append(f"{name} = ?")
+            params.append(value)
+    return (" WHERE " + " AND ".join(where) if where else ""), params
 
 
 def open_for_writing(path: Path | str) -> None:
@@ -624,6 +667,7 @@ class ResultStore:
 
     def _record_once(self, run: RunRecord, results: QueryResults | None, summary: dict | None, replace: bool,
                      config_json: str, extra_json: str) -> int:
+        import numpy as np
         fingerprint = run.scene_fingerprint or ""
         job = (run.suite, run.method, run.config_hash, run.scene, int(run.seed))
         with self._transaction() as db:
@@ -678,27 +722,10 @@ class ResultStore:
         ``config_hash``, ``seed``, ``profile``; a list or tuple value means "any of these". Adds
         ``size_mib`` (model bytes / 2**20) and ``mapping_min``.
         """
-        unknown = sorted(set(filters) - set(_RUN_FILTERS))
-        if unknown:
-            raise StoreError(f"unknown run filter(s) {', '.join(unknown)}; known: {', '.join(_RUN_FILTERS)}")
-        where, params = [], []
-        for name, value in filters.items():
-            if value is None:
-                continue
-            if isinstance(value, np.generic):
-                value = value.item()  # sqlite3 binds Python scalars only
-            name = "id" if name == "run_id" else name  # the column's name in SQL
-            if isinstance(value, (list, tuple, set)):
-                values = [v.item() if isinstance(v, np.generic) else v for v in value]
-                if not values:
-                    where.append("0")
-                    continue
-                where.append(f"{name} IN ({', '.join('?' * len(values))})")
-                params.extend(values)
-            else:
-                where.append(f"{name} = ?")
-                params.append(value)
-        sql = "SELECT * FROM runs" + (" WHERE " + " AND ".join(where) if where else "") + " ORDER BY id"
+        import pandas as pd
+
+        where, params = _run_where(filters)
+        sql = "SELECT * FROM runs" + where + " ORDER BY id"
         runs = pd.read_sql_query(sql, self._conn, params=params)
         runs = runs.rename(columns={"id": "run_id"})
         if "scene_fingerprint" not in runs.columns:  # a version-1 store opened read-only (not migrated)
@@ -707,8 +734,8 @@ class ResultStore:
         runs["extra"] = runs["extra"].map(json.loads)
         if len(runs):
             summ = pd.read_sql_query(
-                "SELECT s.run_id, s.key, s.value FROM summaries s JOIN runs ON runs.id = s.run_id"
-                + (" WHERE " + " AND ".join(where) if where else ""), self._conn, params=params)
+                "SELECT s.run_id, s.key, s.value FROM summaries s JOIN runs ON runs.id = s.run_id" + where,
+                self._conn, params=params)
             if len(summ):
                 wide = summ.pivot(index="run_id", columns="key", values="value").astype(float)
                 wide.columns.name = None
@@ -719,10 +746,38 @@ class ResultStore:
         runs["mapping_min"] = runs["mapping_s"].astype(float) / 60.0
         return runs
 
+    def run_rows(self, **filters: Any) -> list[dict[str, Any]]:
+        """The runs ``filters`` select (as ``runs``), as plain rows read with sqlite3 alone: each a
+        dict of the ``runs`` columns (``id`` as ``run_id``; config and extra as stored, JSON text),
+        then the summary keys (a float; NaN where the run lacks the key; ``summary_`` before a key
+        that is also a column's name), in ``run_id`` order. What ``runs`` holds, without its
+        derived columns (``size_mib``, ``mapping_min``), for ``scrbench runs`` to list a store
+        without importing pandas."""
+        where, params = _run_where(filters)
+        with self._reading("cannot read the runs"):
+            cur = self._conn.execute("SELECT * FROM runs" + where + " ORDER BY id", params)
+            names = ["run_id" if d[0] == "id" else d[0] for d in cur.description]
+            rows = [dict(zip(names, r, strict=True)) for r in cur.fetchall()]
+            summaries = self._conn.execute(
+                "SELECT s.run_id, s.key, s.value FROM summaries s JOIN runs ON runs.id = s.run_id" + where,
+                params).fetchall() if rows else []
+        for row in rows:
+            row.setdefault("scene_fingerprint", "")  # a version-1 store opened read-only (not migrated)
+        keys = sorted({key for _, key, _ in summaries})
+        columns = {key: f"summary_{key}" if key in rows[0] else key for key in keys} if rows else {}
+        by_id = {row["run_id"]: row for row in rows}
+        for row in rows:
+            row.update(dict.fromkeys(columns.values(), math.nan))
+        for run_id, key, value in summaries:
+            by_id[run_id][columns[key]] = math.nan if value is None else float(value)
+        return rows
+
     def latest_runs(self, *, scored: bool = False, **filters: Any) -> pd.DataFrame:
         """The latest done run per (method, scene, seed) among the runs ``filters`` select (as
         ``runs``): a rerun with new code supersedes the old run of its key. ``scored`` keeps only
         runs with per-query results (not, say, the stored figures of ``scrbench bench``)."""
+        import numpy as np
+        import pandas as pd
         filters.setdefault("status", "done")
         runs = self.runs(**filters)
         runs = runs[runs["status"] == "done"]
@@ -736,6 +791,8 @@ class ResultStore:
         """Per-query rows of a run, in the order recorded: frame_id, est_c2w / gt_c2w (4x4 arrays,
         NaN for a failed estimate), t_err_m, r_err_deg (inf when failed), inliers, seconds,
         dcre_mean_px / dcre_max_px (NaN where not computed, inf for a failed query)."""
+        import numpy as np
+        import pandas as pd
         columns = ["frame_id", "est_c2w", "gt_c2w", "t_err_m", "r_err_deg", "inliers", "seconds"]
         # a version-2 store opened read-only (not migrated) has no DCRE columns: they read as NULL
         dcre = list(_DCRE_COLUMNS) if self._version >= 3 else [f"NULL AS {c}" for c in _DCRE_COLUMNS]
@@ -758,6 +815,8 @@ class ResultStore:
         failed, inliers, seconds; with ``dcre`` also dcre_mean_px / dcre_max_px, NaN where not
         computed), in the order recorded: what the report ranks queries by and ``export`` writes,
         read without decoding two 4x4 matrices per query."""
+        import numpy as np
+        import pandas as pd
         columns = ["frame_id", "t_err_m", "r_err_deg", "inliers", "seconds"]
         extra = list(_DCRE_COLUMNS) if dcre else []
         selected = extra if self._version >= 3 else [f"NULL AS {c}" for c in extra]  # see ``queries``
@@ -790,6 +849,9 @@ class ResultStore:
 
     def query_results(self, run_id: int) -> QueryResults:
         """A run's per-query rows as the typed record the scorer takes (for re-scoring and plots)."""
+        import numpy as np
+
+        from scrbench.benchmark.scoring.records import QueryResults
         q = self.queries(run_id)
         est = np.stack(q["est_c2w"].tolist()) if len(q) else np.zeros((0, 4, 4))
         gt = np.stack(q["gt_c2w"].tolist()) if len(q) else np.zeros((0, 4, 4))

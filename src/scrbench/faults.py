@@ -43,16 +43,18 @@ The runner reads it once per job (``degradation()``), applies it around the meth
 from __future__ import annotations
 
 import dataclasses
+import math
 import os
 import signal
 from collections.abc import Iterable
 from dataclasses import dataclass
-from typing import Any, ClassVar, Protocol, TypeVar
-
-import numpy as np
+from typing import TYPE_CHECKING, Any, ClassVar, Protocol, TypeVar
 
 from scrbench.defaults import FAULT_ENV, FAULT_ONCE_ENV
 from scrbench.errors import ScrbenchError
+
+if TYPE_CHECKING:  # the store imports this module; NumPy is loaded where a degradation needs it
+    import numpy as np
 
 DEGRADE = "degrade:"
 
@@ -134,6 +136,8 @@ class Degradation:
         if self.error == 1.0:
             return list(estimates)
 
+        import numpy as np
+
         # lazy: loads scipy ~1.4 s (cold); not every user of this module needs it
         from scipy.spatial.transform import Rotation
 
@@ -162,7 +166,7 @@ def parse_degradation(spec: str) -> Degradation:
             value = float(text)
         except ValueError:
             raise ScrbenchError(f"{FAULT_ENV}={spec!r}: {name} must be a number, got {text!r}") from None
-        if not (value > 0 and np.isfinite(value)):
+        if not (value > 0 and math.isfinite(value)):
             raise ScrbenchError(f"{FAULT_ENV}={spec!r}: {name} must be a positive factor, got {text!r}")
         factors[name] = value
     if not factors:

@@ -377,7 +377,7 @@ def test_a_copy_of_a_version_3_store_migrates_to_4_and_loses_nothing(tmp_path):
         new = store.record(make_run(suite="new"), make_results(n=3, n_failed=1), {"n_queries": 3})
     raw = sqlite3.connect(copy)
     try:
-        assert raw.execute("SELECT value FROM meta WHERE key = 'schema_version'").fetchone()[0] == "4"
+        assert raw.execute("SELECT value FROM meta WHERE key = 'schema_version'").fetchone()[0] == str(SCHEMA_VERSION)
         # every row of version 3 is there, byte for byte; the new run beside it
         for table, rows in before.items():
             key = "id" if table == "runs" else "run_id"
@@ -392,6 +392,69 @@ def test_a_copy_of_a_version_3_store_migrates_to_4_and_loses_nothing(tmp_path):
     raw = sqlite3.connect(original)  # the original is untouched
     try:
         assert raw.execute("SELECT value FROM meta WHERE key = 'schema_version'").fetchone()[0] == "3"
+    finally:
+        raw.close()
+
+
+# -- schema version 5: derived results (kept bootstrap samples) -------------------------------------------
+
+#: Schema version 4 exactly as it was written (a copy: the migration test must not follow later edits).
+_VERSION_4_SCHEMA = _VERSION_3_SCHEMA.replace(
+    "CREATE INDEX runs_key ON runs (suite, method, config_hash, scene, seed);\n",
+    "CREATE INDEX runs_key ON runs (suite, method, config_hash, scene, seed);\n"
+    "CREATE INDEX runs_method_scene ON runs (method, scene, seed);\n"
+    "CREATE INDEX runs_scene ON runs (scene, seed);\n").replace("('schema_version', '3')", "('schema_version', '4')")
+
+
+def _version_4_store(path) -> int:
+    """A store exactly as schema version 4 wrote it: one done run of 2 queries (12-number poses)."""
+    assert "runs_scene" in _VERSION_4_SCHEMA and "derived" not in _VERSION_4_SCHEMA
+    db = sqlite3.connect(path)
+    db.executescript(_VERSION_4_SCHEMA)
+    blob = np.eye(4)[:3].astype("<f8").tobytes()
+    with db:
+        run_id = db.execute(
+            "INSERT INTO runs (suite, method, family, config, config_hash, scene, dataset, seed, profile, "
+            "code_version, device, host, started_at, finished_at, status, scene_fingerprint) VALUES "
+            "('old', 'ace', 'ace', '{}', 'h4', 'chess', '7scenes', 0, 'cpu', '0.3.0', 'cpu', 'h', 1, 2, 'done', "
+            "'f00d')").lastrowid
+        db.execute("INSERT INTO queries VALUES (?, 0, 'f0', ?, ?, 0.01, 0.5, 10, 0.1, 1.5, 3.0)", (run_id, blob, blob))
+        db.execute("INSERT INTO queries VALUES (?, 1, 'f1', NULL, ?, NULL, NULL, 0, 0.1, NULL, NULL)", (run_id, blob))
+        db.execute("INSERT INTO summaries VALUES (?, 'n_queries', 2)", (run_id,))
+    db.execute("PRAGMA journal_mode = DELETE")
+    db.close()
+    return int(run_id)
+
+
+def test_a_copy_of_a_version_4_store_migrates_to_5_and_loses_nothing(tmp_path):
+    import shutil
+
+    original = tmp_path / "v4.sqlite"
+    run_id = _version_4_store(original)
+    # read-only, a version-4 store answers and keeps nothing (it has no derived table)
+    with ResultStore(original, readonly=True) as store:
+        assert store.derived("k") is None and store.store_derived("k", b"v") is False
+        assert store.query_errors(run_id)["t_err_m"].tolist() == [0.01, np.inf]
+    copy = tmp_path / "copy.sqlite"
+    shutil.copyfile(original, copy)
+    raw = sqlite3.connect(copy)
+    before = {t: raw.execute(f"SELECT * FROM {t} ORDER BY 1, 2").fetchall() for t in ("runs", "queries", "summaries")}
+    raw.close()
+    with ResultStore(copy) as store:
+        assert store.derived("k") is None
+        assert store.store_derived("k", b"\x00v") is True and store.derived("k") == b"\x00v"
+    raw = sqlite3.connect(copy)
+    try:
+        assert raw.execute("SELECT value FROM meta WHERE key = 'schema_version'").fetchone()[0] == "5"
+        for table, rows in before.items():
+            assert raw.execute(f"SELECT * FROM {table} ORDER BY 1, 2").fetchall() == rows
+        assert raw.execute("SELECT key, value FROM derived").fetchall() == [("k", b"\x00v")]
+        assert raw.execute("PRAGMA integrity_check").fetchone()[0] == "ok"
+    finally:
+        raw.close()
+    raw = sqlite3.connect(original)  # the original is untouched
+    try:
+        assert raw.execute("SELECT value FROM meta WHERE key = 'schema_version'").fetchone()[0] == "4"
     finally:
         raw.close()
 

@@ -30,6 +30,9 @@ side's value, and of each scene's bootstrap samples (scenes are independent draw
 
 from __future__ import annotations
 
+import functools
+import hashlib
+import json
 import math
 import sys
 from collections.abc import Iterable, Sequence
@@ -43,13 +46,14 @@ import numpy as np
 import pandas as pd
 
 from scrbench.benchmark.presentation.tables.placement import stand_in
-from scrbench.benchmark.results.compare import Side, load_side, query_errors
+from scrbench.benchmark.results.compare import Side, StoredErrors, load_side
 from scrbench.benchmark.results.store import ResultStore
 from scrbench.benchmark.scoring.bootstrap import (
     DEFAULT_LEVEL,
     DEFAULT_RESAMPLES,
     DEFAULT_SEED,
     ONE_SEED_NOTE,
+    RunDifference,
     accuracy_figures,
     percentile_interval,
     query_difference,
@@ -60,6 +64,7 @@ from scrbench.benchmark.scoring.bootstrap import (
 from scrbench.benchmark.suites import same_suite
 from scrbench.errors import DataError, ScrbenchError
 from scrbench.files import read_regular_text
+from scrbench.fingerprints import files_fingerprint
 from scrbench.jsonsafe import figure_value
 
 if sys.version_info >= (3, 11):
@@ -359,8 +364,11 @@ class PairSamples:
     for: a figure's samples are the same whether or not the others are computed beside it, and a
     table's bold mark asks for one figure of most pairs."""
 
-    def __init__(self, side, *, level: float, n_resamples: int, seed: int):
-        self.side = side
+    def __init__(self, side, *, level: float, n_resamples: int, seed: int, store=None):
+        """``store``: the open store the side's runs and errors were read from; given, the paired
+        samples are kept there (``ResultStore.derived``, under ``_samples_key``) and read back by the
+        next call instead of resampled, and the side's errors are read only for pairs not kept."""
+        self.side, self.store = side, store
         self.groups = side.groups()
         self.level, self.n_resamples, self.seed = level, int(n_resamples), int(seed)
         self._query: dict[tuple[str, str, str, str], tuple[Any, bool]] = {}
@@ -392,18 +400,60 @@ class PairSamples:
         first, second = sorted((a, b))
         key = (first, second, scene, figure)
         if key not in self._query:
-            ef, es = self.side.errors_of(self.groups[(first, scene)]), self.side.errors_of(self.groups[(second, scene)])
-            if ef is None or es is None:
-                self._query[key] = (None, False)
-            else:
-                self._query[key] = (query_difference(es, ef, level=self.level, n_resamples=self.n_resamples,
-                                                     seed=stream_seed(self.seed, first, second, scene),
-                                                     figures=[figure]), True)
+            self._query[key] = self._query_difference(first, second, scene, figure)
         diff, ok = self._query[key]
         if not ok:
             return None
         column = diff.samples[:, diff.names.index(figure)]
         return (column if a == first else -column), diff.basis  # diff is FIRST - SECOND
+
+
+    def _query_difference(self, first: str, second: str, scene: str, figure: str) -> tuple[Any, bool]:
+        """(FIRST - SECOND's ``RunDifference`` of ``figure`` on ``scene``, True), or (None, False)
+        when a run lacks per-query errors: read from the store when kept there, else resampled (and
+        kept, best effort)."""
+        g_first, g_second = self.groups[(first, scene)], self.groups[(second, scene)]
+        seed = stream_seed(self.seed, first, second, scene)
+        cache_key = None
+        if self.store is not None:
+            cache_key = _samples_key(list(g_second["run_id"]), list(g_first["run_id"]), self.level,
+                                     self.n_resamples, seed, figure)
+            kept = self.store.derived(cache_key)
+            diff = RunDifference.from_bytes(kept) if kept is not None else None
+            if diff is not None:
+                return diff, True
+        ef, es = self.side.errors_of(g_first), self.side.errors_of(g_second)
+        if ef is None or es is None:
+            return None, False
+        diff = query_difference(es, ef, level=self.level, n_resamples=self.n_resamples, seed=seed, figures=[figure])
+        if cache_key is not None:
+            self.store.store_derived(cache_key, diff.to_bytes())
+        return diff, True
+
+
+#: The modules whose code makes the paired samples from stored runs: their sources are part of a
+#: kept sample's key, so a change to any of them computes the samples again.
+_SAMPLES_CODE = ("scrbench.benchmark.scoring.bootstrap", "scrbench.benchmark.scoring.metrics",
+                 "scrbench.benchmark.scoring.thresholds", "scrbench.benchmark.results.compare",
+                 "scrbench.benchmark.results.store")
+
+
+@functools.cache
+def _samples_code() -> str:
+    """A fingerprint of the code behind the paired samples (``_SAMPLES_CODE``) and NumPy's version
+    (its random streams)."""
+    paths = [sys.modules[name].__file__ or name for name in _SAMPLES_CODE]
+    return f"{files_fingerprint(paths)} numpy {np.__version__}"
+
+
+def _samples_key(base_runs: Sequence[int], new_runs: Sequence[int], level: float, n_resamples: int,
+                 seed: Sequence[int], figure: str) -> str:
+    """The key of ``query_difference(base, new, ...)``'s samples of ``figure`` in a store's
+    ``derived`` table: a hash of the runs' ids in order (within a store, an id names one content:
+    runs are never updated, ids never reused), the settings, the stream seed and the code."""
+    parts = ["query_difference", _samples_code(), [int(r) for r in base_runs], [int(r) for r in new_runs],
+             float(level), int(n_resamples), [int(x) for x in seed], str(figure)]
+    return "query_difference:" + hashlib.sha256(json.dumps(parts).encode()).hexdigest()
 
 
 def _interval(samples: np.ndarray, level: float) -> tuple[float, float]:
@@ -630,8 +680,8 @@ class Separation:
         if source not in self._data:
             runs = self.runs[self.runs["source"] == source] if "source" in self.runs.columns else self.runs
             runs = runs.reset_index(drop=True)
-            side = Side(f"{self.store.path} ({source})", runs, {}, query_errors(self.store, runs))
-            self._data[source] = PairSamples(side, **self.settings)
+            side = Side(f"{self.store.path} ({source})", runs, {}, StoredErrors(self.store, runs))
+            self._data[source] = PairSamples(side, **self.settings, store=self.store)
         return self._data[source]
 
     def __call__(self, source: str, a: str, b: str, scenes: Sequence[str], figure: str) -> bool:

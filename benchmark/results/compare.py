@@ -36,6 +36,7 @@ import html
 import json
 import math
 import re
+from collections.abc import Iterator, Mapping
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
@@ -158,7 +159,7 @@ class Side:
     label: str
     runs: pd.DataFrame
     failed: dict[tuple[str, str], str] = field(default_factory=dict)
-    errors: dict[int, pd.DataFrame] = field(default_factory=dict)
+    errors: Mapping[int, pd.DataFrame] = field(default_factory=dict)
 
     def figures(self) -> list[str]:
         return [c for c in self.runs.columns if c not in NOT_FIGURES and not is_interval_key(c)
@@ -210,6 +211,35 @@ def query_errors(store, runs: pd.DataFrame) -> dict[int, pd.DataFrame]:
             q = store.query_errors(int(rid))
             errors[int(rid)] = q.sort_values("frame_id", kind="stable").reset_index(drop=True)
     return errors
+
+
+class StoredErrors(Mapping[int, pd.DataFrame]):
+    """``query_errors`` read on demand: run id -> its per-query errors (sorted by frame), each run
+    read from the store when first asked for, then kept. What the tables' marks use: the bootstrap
+    samples they need are mostly kept in the store (``ResultStore.derived``), and reading every
+    run's errors first (4 s for 1,000 runs of 2,000 queries) would then be most of the command.
+    The store must stay open while it is used."""
+
+    def __init__(self, store, runs: pd.DataFrame):
+        self.store = store
+        n_queries = runs["n_queries"] if "n_queries" in runs.columns else pd.Series(0, index=runs.index)
+        self._ids = [int(r) for r, n in zip(runs["run_id"], n_queries.fillna(0), strict=True) if n > 0]
+        self._read: dict[int, pd.DataFrame] = {}
+
+    def __getitem__(self, run_id: int) -> pd.DataFrame:
+        run_id = int(run_id)
+        if run_id not in self._read:
+            if run_id not in self._ids:
+                raise KeyError(run_id)
+            q = self.store.query_errors(run_id)
+            self._read[run_id] = q.sort_values("frame_id", kind="stable").reset_index(drop=True)
+        return self._read[run_id]
+
+    def __iter__(self) -> Iterator[int]:
+        return iter(self._ids)
+
+    def __len__(self) -> int:
+        return len(self._ids)
 
 
 def load_baseline_side(path: Path | str, *, suite: str | None = None, methods: list[str] | None = None) -> Side:

@@ -25,6 +25,15 @@ Tables (schema version ``SCHEMA_VERSION``, kept in ``meta``):
 - ``summaries``: per run, ``key -> value`` (``median_t_cm``, ``recall_5cm_5deg_pct``, ...). Key-value,
   not fixed columns, so a suite that registers a threshold, or ``scrbench bench`` storing its timing
   figures, needs no schema change.
+- ``derived``: results computed from runs, ``key -> value`` (a blob) and when it was stored: the
+  bootstrap samples of ``scrbench tables`` / ``claims`` (``presentation.claims.PairSamples``), so that
+  a second call on an unchanged store reads them instead of resampling (bit for bit the same). A key
+  is a hash of everything the value depends on: the runs' ids (a run's rows are never updated, and
+  ``AUTOINCREMENT`` never gives an id twice, so an id names one content within its file), the
+  settings and the code that computes it; a new or replaced run has a new id, so a stale value is
+  never looked up. A cache, not a copy of ``queries``: it can be emptied at any time. Written best
+  effort (``store_derived``): a read-only store, or one whose lock another writer holds, just does
+  not keep the value. Added by schema version 5.
 
 Indexes, for the lookups the commands make: runs by (suite, method, config_hash, scene, seed)
 (the runner's cache, ``--suite``), by (method, scene, seed) (``history``, ``--method``) and by
@@ -86,7 +95,7 @@ if TYPE_CHECKING:
 # body): ``scrbench runs`` reads its listing with sqlite3 alone (``run_rows``), and pandas' import
 # (0.5-0.9 CPU s) would be most of its start-up.
 
-SCHEMA_VERSION = 4
+SCHEMA_VERSION = 5
 #: Stores up to this size are checked whole (``PRAGMA quick_check``) on opening; larger ones have
 #: their small tables checked (see the module docstring).
 FULL_CHECK_BYTES = 64 * 2**20
@@ -130,6 +139,7 @@ CREATE TABLE summaries (
     key TEXT NOT NULL, value REAL,
     PRIMARY KEY (run_id, key)
 );
+CREATE TABLE derived (key TEXT PRIMARY KEY, value BLOB NOT NULL, created_at REAL NOT NULL);
 """
 
 
@@ -146,7 +156,12 @@ _MIGRATIONS: dict[int, tuple[str, ...]] = {
     # stay as they are and read as before: nothing is rewritten)
     3: ("CREATE INDEX IF NOT EXISTS runs_method_scene ON runs (method, scene, seed)",
         "CREATE INDEX IF NOT EXISTS runs_scene ON runs (scene, seed)"),
+    # results derived from runs (bootstrap samples), kept by a content key (``derived``)
+    4: ("CREATE TABLE IF NOT EXISTS derived (key TEXT PRIMARY KEY, value BLOB NOT NULL, created_at REAL NOT NULL)",),
 }
+#: How long a best-effort write of a derived result waits for another writer's lock, in ms (the
+#: result is only a cache: a reader never queues behind a runner for it).
+_DERIVED_TIMEOUT_MS = 200
 #: The DCRE columns of ``queries`` (schema version 3; ``QueryResults.dcre_mean_px`` / ``dcre_max_px``).
 _DCRE_COLUMNS = ("dcre_mean_px", "dcre_max_px")
 
@@ -846,6 +861,34 @@ class ResultStore:
             f"SELECT MIN(t_err_m), MAX(t_err_m) FROM queries WHERE run_id IN ({', '.join('?' * len(ids))}) "
             "AND t_err_m IS NOT NULL AND t_err_m < 1e308", ids).fetchone()
         return None if row is None or row[0] is None else (float(row[0]), float(row[1]))
+
+    def derived(self, key: str) -> bytes | None:
+        """The derived result stored under ``key`` (module docstring), or None (never stored; a store
+        of schema version 4 or older opened read-only has no such table)."""
+        if self._version < 5:
+            return None
+        with self._reading("cannot read a derived result"):
+            row = self._conn.execute("SELECT value FROM derived WHERE key = ?", (key,)).fetchone()
+        return None if row is None else bytes(row[0])
+
+    def store_derived(self, key: str, value: bytes) -> bool:
+        """Keep ``value`` under ``key``, best effort: False, with nothing written, when the store is
+        read-only or older than schema version 5 (opened read-only), its lock is held by another
+        writer for more than a moment, or the write fails (a full disk): the value is only a cache."""
+        if self.readonly or self._version < 5:
+            return False
+        db = self._conn
+        try:
+            db.execute(f"PRAGMA busy_timeout = {_DERIVED_TIMEOUT_MS}")
+            with self._transaction():
+                db.execute("INSERT OR REPLACE INTO derived (key, value, created_at) VALUES (?, ?, ?)",
+                           (key, sqlite3.Binary(value), time.time()))
+        except (sqlite3.Error, OSError):
+            return False
+        finally:
+            with suppress(sqlite3.Error):
+                db.execute(f"PRAGMA busy_timeout = {_BUSY_TIMEOUT_MS}")
+        return True
 
     def query_results(self, run_id: int) -> QueryResults:
         """A run's per-query rows as the typed record the scorer takes (for re-scoring and plots)."""

@@ -27,6 +27,7 @@ Four uses:
 
 from __future__ import annotations
 
+import json
 import math
 import zlib
 from collections.abc import Iterable, Sequence
@@ -491,6 +492,30 @@ class RunDifference:
     def intervals(self, level: float = DEFAULT_LEVEL) -> dict[str, tuple[float, float]]:
         low, high = percentile_interval(self.samples, level)
         return {n: (float(lo), float(hi)) for n, lo, hi in zip(self.names, low, high, strict=True)}
+
+    def to_bytes(self) -> bytes:
+        """The distribution as bytes (a JSON line of names, pairing, basis and shape, then the samples
+        as little-endian float64): what the store keeps of it (``ResultStore.store_derived``), read
+        back bit for bit by ``from_bytes``."""
+        samples = np.ascontiguousarray(self.samples, dtype="<f8")
+        head = json.dumps({"names": list(self.names), "paired": bool(self.paired), "basis": self.basis,
+                           "shape": list(samples.shape)})
+        return head.encode() + b"\n" + samples.tobytes()
+
+    @classmethod
+    def from_bytes(cls, data: bytes) -> RunDifference | None:
+        """The distribution ``to_bytes`` wrote; None for bytes that are not one (a damaged cache
+        entry is recomputed, never believed)."""
+        try:
+            head, _, body = data.partition(b"\n")
+            meta = json.loads(head)
+            shape = tuple(int(n) for n in meta["shape"])
+            if len(shape) != 2 or shape[1] != len(meta["names"]) or len(body) != 8 * shape[0] * shape[1]:
+                return None
+            samples = np.frombuffer(body, dtype="<f8").reshape(shape).astype(np.float64)
+            return cls([str(n) for n in meta["names"]], samples, bool(meta["paired"]), str(meta["basis"]))
+        except (ValueError, KeyError, TypeError):
+            return None
 
 
 def query_difference(base: Sequence[pd.DataFrame], new: Sequence[pd.DataFrame], *, level: float = DEFAULT_LEVEL,

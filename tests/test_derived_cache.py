@@ -5,6 +5,7 @@ is recomputed, never believed."""
 
 from __future__ import annotations
 
+import os
 import shutil
 import sqlite3
 
@@ -145,3 +146,63 @@ def test_a_locked_or_read_only_store_answers_without_keeping(tmp_path):
         assert db.store_derived("k", b"v") is True and db.derived("k") == b"v"
     with ResultStore(path, readonly=True) as db:
         assert db.derived("k") == b"v" and db.store_derived("k2", b"w") is False
+
+
+# -- compare: two stores, results keyed by the runs' content ------------------------------------------------
+
+
+def _compare(base, new, monkeypatch=None, readonly=False):
+    from scrbench.benchmark.results import compare as compare_module
+
+    counted = _Counting()
+    if monkeypatch is not None:
+        monkeypatch.setattr(compare_module, "query_difference", counted)
+    if readonly:
+        for p in (base, new):
+            p.chmod(0o444)
+    try:
+        rows = compare_module.compare_stores(base, new, n_resamples=1000).rows
+    finally:
+        for p in (base, new):
+            p.chmod(0o644)
+    return rows.to_csv(index=False), counted.calls
+
+
+def test_compare_keeps_its_samples_by_content_and_a_changed_run_misses(built, tmp_path, monkeypatch):
+    base, new = tmp_path / "base.sqlite", tmp_path / "new.sqlite"
+    shutil.copyfile(built, base)
+    shutil.copyfile(built, new)
+    first, computed = _compare(base, new, monkeypatch)
+    assert computed > 0
+    kinds = {k.split(":")[0] for k, _ in _derived_rows(new)}
+    assert kinds == {"compare", "errors"}
+    again, calls = _compare(base, new, monkeypatch)
+    assert calls == 0 and again == first  # read back, the same rows
+    # a copy of NEW under another name shares its kept results: keys name content, not files
+    other = tmp_path / "other.sqlite"
+    shutil.copyfile(new, other)
+    assert _compare(base, other, monkeypatch) == (first, 0)
+    # the same as two stores without kept results, read-only (nothing kept)
+    plain_base, plain_new = tmp_path / "pb.sqlite", tmp_path / "pn.sqlite"
+    shutil.copyfile(built, plain_base)
+    shutil.copyfile(built, plain_new)
+    if os.geteuid() != 0:  # root writes read-only files anyway
+        assert _compare(plain_base, plain_new, readonly=True)[0] == first
+        assert _derived_rows(plain_new) == []
+    # a run of NEW replaced by a worse one: its (method, scene) is resampled, the others read back
+    with ResultStore(new) as db:
+        run = db.runs(status="done").iloc[0]
+        res = db.query_results(int(run["run_id"]))
+        worse = type(res)(res.frame_ids, res.est_c2w.copy(), res.gt_c2w, res.inliers, res.seconds)
+        worse.est_c2w[:, :3, 3] += 0.5
+        rec = make_run(method=run["method"], scene=run["scene"], seed=int(run["seed"]), suite=run["suite"],
+                       config_hash=run["config_hash"], dataset=run["dataset"],
+                       scene_fingerprint=run["scene_fingerprint"], family=run["family"])
+        db.record(rec, worse, summarize(*worse.errors(), worse.seconds), replace=True)
+    changed, calls = _compare(base, new, monkeypatch)
+    assert calls == 1 and changed != first
+    fresh = tmp_path / "fresh.sqlite"
+    shutil.copyfile(new, fresh)
+    with sqlite3.connect(fresh) as raw:
+        raw.execute("DELETE FROM derived")
+    assert _compare(base, fresh)[0] == changed

@@ -49,6 +49,9 @@ TARGETS: tuple[Target, ...] = (
     Target("store_runs_1000_s", "<", 0.5, "seconds of `scrbench runs --store F` on a 1,000-run store"),
     *(Target(f"store_{command}_1000_s", "<", 2.0, f"seconds of `scrbench {command}` on a 1,000-run store")
       for command in ("tables", "history", "compare")),
+    *(Target(f"store_{command}_again_1000_s", "<", 2.0,
+             f"seconds of a second `scrbench {command}` on the unchanged 1,000-run store")
+      for command in ("tables", "compare")),
 )
 
 #: Where the pose solver has DSAC*'s RANSAC: as fast as ACE's C++ RANSAC at an equal or better median error.

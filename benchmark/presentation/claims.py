@@ -30,9 +30,6 @@ side's value, and of each scene's bootstrap samples (scenes are independent draw
 
 from __future__ import annotations
 
-import functools
-import hashlib
-import json
 import math
 import sys
 from collections.abc import Iterable, Sequence
@@ -46,7 +43,7 @@ import numpy as np
 import pandas as pd
 
 from scrbench.benchmark.presentation.tables.placement import stand_in
-from scrbench.benchmark.results.compare import Side, StoredErrors, load_side
+from scrbench.benchmark.results.compare import Side, StoredErrors, derived_key, load_side
 from scrbench.benchmark.results.store import ResultStore
 from scrbench.benchmark.scoring.bootstrap import (
     DEFAULT_LEVEL,
@@ -64,7 +61,6 @@ from scrbench.benchmark.scoring.bootstrap import (
 from scrbench.benchmark.suites import same_suite
 from scrbench.errors import DataError, ScrbenchError
 from scrbench.files import read_regular_text
-from scrbench.fingerprints import files_fingerprint
 from scrbench.jsonsafe import figure_value
 
 if sys.version_info >= (3, 11):
@@ -431,29 +427,13 @@ class PairSamples:
         return diff, True
 
 
-#: The modules whose code makes the paired samples from stored runs: their sources are part of a
-#: kept sample's key, so a change to any of them computes the samples again.
-_SAMPLES_CODE = ("scrbench.benchmark.scoring.bootstrap", "scrbench.benchmark.scoring.metrics",
-                 "scrbench.benchmark.scoring.thresholds", "scrbench.benchmark.results.compare",
-                 "scrbench.benchmark.results.store")
-
-
-@functools.cache
-def _samples_code() -> str:
-    """A fingerprint of the code behind the paired samples (``_SAMPLES_CODE``) and NumPy's version
-    (its random streams)."""
-    paths = [sys.modules[name].__file__ or name for name in _SAMPLES_CODE]
-    return f"{files_fingerprint(paths)} numpy {np.__version__}"
-
-
 def _samples_key(base_runs: Sequence[int], new_runs: Sequence[int], level: float, n_resamples: int,
                  seed: Sequence[int], figure: str) -> str:
     """The key of ``query_difference(base, new, ...)``'s samples of ``figure`` in a store's
-    ``derived`` table: a hash of the runs' ids in order (within a store, an id names one content:
-    runs are never updated, ids never reused), the settings, the stream seed and the code."""
-    parts = ["query_difference", _samples_code(), [int(r) for r in base_runs], [int(r) for r in new_runs],
-             float(level), int(n_resamples), [int(x) for x in seed], str(figure)]
-    return "query_difference:" + hashlib.sha256(json.dumps(parts).encode()).hexdigest()
+    ``derived`` table: the runs' ids in order (within a store, an id names one content: runs are
+    never updated, ids never reused), the settings and the stream seed (``compare.derived_key``)."""
+    return derived_key("query_difference", [int(r) for r in base_runs], [int(r) for r in new_runs], float(level),
+                       int(n_resamples), [int(x) for x in seed], str(figure))
 
 
 def _interval(samples: np.ndarray, level: float) -> tuple[float, float]:

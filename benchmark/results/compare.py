@@ -32,11 +32,16 @@ The first matching rule wins; ``register_rule`` puts a rule in front (``COMPARE_
 from __future__ import annotations
 
 import fnmatch
+import functools
+import hashlib
 import html
+import importlib
 import json
 import math
 import re
-from collections.abc import Iterator, Mapping
+import sys
+from collections.abc import Iterator, Mapping, Sequence
+from contextlib import ExitStack
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
@@ -50,6 +55,7 @@ from scrbench.benchmark.scoring.bootstrap import (
     DEFAULT_LEVEL,
     DEFAULT_RESAMPLES,
     DEFAULT_SEED,
+    RunDifference,
     accuracy_figures,
     is_interval_key,
     query_difference,
@@ -57,6 +63,7 @@ from scrbench.benchmark.scoring.bootstrap import (
     stream_seed,
 )
 from scrbench.errors import ScrbenchError
+from scrbench.fingerprints import files_fingerprint
 from scrbench.jsonsafe import figure_value
 from scrbench.registry import Registry, caller_origin
 
@@ -160,6 +167,9 @@ class Side:
     runs: pd.DataFrame
     failed: dict[tuple[str, str], str] = field(default_factory=dict)
     errors: Mapping[int, pd.DataFrame] = field(default_factory=dict)
+    #: The open store the runs were read from (None: a baseline file, or a store closed since):
+    #: where the comparison keeps its derived results (``derived_difference``).
+    store: Any = None
 
     def figures(self) -> list[str]:
         return [c for c in self.runs.columns if c not in NOT_FIGURES and not is_interval_key(c)
@@ -174,11 +184,91 @@ class Side:
         found = [r for r in runs if r is not None]
         return found if len(found) == len(runs) else None
 
+    def digests_of(self, group: pd.DataFrame) -> list[str] | None:
+        """The ``errors_digest`` of each of a group's runs, in its order (None when any run has no
+        per-query errors): what names the runs' content across stores. Kept in the side's store
+        (``derived`` under ``errors:<run id>``: a run's rows never change), so a second comparison
+        reads no errors at all."""
+        out = []
+        for rid in (int(r) for r in group["run_id"]):
+            key = f"errors:{rid}"
+            kept = self.store.derived(key) if self.store is not None else None
+            if kept is None:
+                errors = self.errors.get(rid)
+                if errors is None:
+                    return None
+                kept = errors_digest(errors).encode()
+                if self.store is not None:
+                    self.store.store_derived(key, kept)
+            out.append(kept.decode())
+        return out
+
+
+def errors_digest(errors: pd.DataFrame) -> str:
+    """sha256 of a run's per-query errors as the paired bootstrap reads them (frame ids, then the
+    translation and rotation errors as float64, in the table's order)."""
+    h = hashlib.sha256("\x00".join(map(str, errors["frame_id"])).encode())
+    for column in ("t_err_m", "r_err_deg"):
+        h.update(np.ascontiguousarray(errors[column].to_numpy(np.float64), dtype="<f8").tobytes())
+    return h.hexdigest()
+
+
+#: The modules whose code makes bootstrap samples from stored runs: their sources are part of a
+#: kept result's key (``derived_key``), so a change to any of them computes the results again.
+_DERIVED_CODE = ("scrbench.benchmark.scoring.bootstrap", "scrbench.benchmark.scoring.metrics",
+                 "scrbench.benchmark.scoring.thresholds", "scrbench.benchmark.results.compare",
+                 "scrbench.benchmark.results.store")
+
+
+@functools.cache
+def _derived_code() -> str:
+    """A fingerprint of the code behind derived results (``_DERIVED_CODE``) and NumPy's version
+    (its random streams)."""
+    importlib.import_module("scrbench.benchmark.scoring.bootstrap")
+    paths = [sys.modules[name].__file__ or name for name in _DERIVED_CODE]
+    return f"{files_fingerprint(paths)} numpy {np.__version__}"
+
+
+def derived_key(kind: str, *parts: Any) -> str:
+    """The key of a derived result in a store's ``derived`` table (``ResultStore.derived``):
+    ``kind`` and a hash of ``parts`` (JSON: what names the inputs, the settings) and the code."""
+    return f"{kind}:" + hashlib.sha256(json.dumps([kind, _derived_code(), *parts]).encode()).hexdigest()
+
+
+def derived_difference(base: Side, new: Side, gb: pd.DataFrame, gn: pd.DataFrame, *, level: float,
+                       n_resamples: int, seed: Sequence[int], same_scene: bool) -> RunDifference | None:
+    """``query_difference`` of two groups of runs (None when a run lacks per-query errors), read
+    from a side's store when kept there (NEW's first, then BASE's; keyed by the runs' content,
+    ``errors_digest``, so two stores, or a store and its copy, share it), else computed and kept in
+    NEW's store (BASE's when NEW is a baseline file), best effort."""
+    stores = [s.store for s in (new, base) if s.store is not None]
+    key = None
+    if stores:
+        db, dn = base.digests_of(gb), new.digests_of(gn)
+        if db is None or dn is None:
+            return None
+        key = derived_key("compare", db, dn, float(level), int(n_resamples), [int(x) for x in seed],
+                          bool(same_scene))
+        for store in stores:
+            kept = store.derived(key)
+            diff = RunDifference.from_bytes(kept) if kept is not None else None
+            if diff is not None:
+                return diff
+    eb, en = base.errors_of(gb), new.errors_of(gn)
+    if eb is None or en is None:
+        return None
+    diff = query_difference(eb, en, level=level, n_resamples=n_resamples, seed=list(seed), same_scene=same_scene)
+    if key is not None:
+        stores[0].store_derived(key, diff.to_bytes())
+    return diff
+
 
 def load_side(store, *, suite: str | None = None, run_id: int | None = None,
-              methods: list[str] | None = None, scenes: list[str] | None = None) -> Side:
+              methods: list[str] | None = None, scenes: list[str] | None = None, lazy: bool = False) -> Side:
     """One side from a store: a run id, or the latest done runs of a suite (all suites when None),
-    of ``methods`` and ``scenes`` only when given."""
+    of ``methods`` and ``scenes`` only when given. ``lazy``: the per-query errors are read when
+    first needed (``StoredErrors``) and the side keeps the store, which must stay open while it is
+    used; otherwise they are read now."""
     everything = store.runs(suite=suite, method=methods or None, scene=scenes or None)
     label = str(store.path) + (f" suite {suite}" if suite else "") + (f" scenes {', '.join(scenes)}" if scenes else "")
     if run_id is not None:
@@ -198,6 +288,8 @@ def load_side(store, *, suite: str | None = None, run_id: int | None = None,
     failed = {(m, s): str(e) for m, s, e in everything.loc[everything["status"] == "failed",
                                                            ["method", "scene", "error"]].itertuples(index=False)
               if (m, s) not in done_keys}
+    if lazy:
+        return Side(label, done, failed, StoredErrors(store, done), store=store)
     return Side(label, done, failed, query_errors(store, done))
 
 
@@ -256,13 +348,17 @@ def load_baseline_side(path: Path | str, *, suite: str | None = None, methods: l
     return Side(f"{path} (baseline of suite {baseline.suite})", runs, {}, errors)
 
 
-def load_path_side(path: Path | str, *, suite: str | None = None, methods: list[str] | None = None) -> Side:
-    """A side from a file: a baseline (JSON) or a results store (SQLite)."""
+def load_path_side(path: Path | str, *, suite: str | None = None, methods: list[str] | None = None,
+                   stack: ExitStack | None = None) -> Side:
+    """A side from a file: a baseline (JSON) or a results store (SQLite). ``stack``: the store is
+    left open on it and the side reads its errors when needed (``load_side(lazy=True)``)."""
 
     if is_baseline_file(path):
         return load_baseline_side(path, suite=suite, methods=methods)
     if not Path(path).is_file():
         raise ScrbenchError(f"{path}: results database not found")
+    if stack is not None:
+        return load_side(stack.enter_context(ResultStore(path)), suite=suite, methods=methods, lazy=True)
     with ResultStore(path) as store:
         return load_side(store, suite=suite, methods=methods)
 
@@ -465,11 +561,10 @@ def compare_sides(base: Side, new: Side, rules: list[Rule], *, level: float = DE
             rows.append(_row(method, scene, "-", verdict="added", basis="only in NEW"))
             continue
         gb, gn = groups_b[key], groups_n[key]
-        eb, en = base.errors_of(gb), new.errors_of(gn)
         intervals, boot_basis = ({}, "")
-        if eb is not None and en is not None:
-            diff = query_difference(eb, en, level=level, n_resamples=n_resamples,
-                                    seed=stream_seed(seed, method, scene), same_scene=same_scene)
+        diff = derived_difference(base, new, gb, gn, level=level, n_resamples=n_resamples,
+                                  seed=stream_seed(seed, method, scene), same_scene=same_scene)
+        if diff is not None:
             intervals, boot_basis = diff.intervals(level), diff.basis
         hosts_b, hosts_n = set(gb["host"]), set(gn["host"])
         same_host = len(hosts_b) == 1 and hosts_b == hosts_n
@@ -551,9 +646,10 @@ def compare_stores(base_path: Path | str, new_path: Path | str, rules: list[Rule
     for p in (base_path, new_path):
         if not Path(p).is_file():
             raise ScrbenchError(f"{p}: results database not found")
-    base = load_path_side(base_path, suite=suite, methods=methods)
-    new = load_path_side(new_path, suite=suite, methods=methods)
-    return compare_sides(base, new, rules or default_rules(), level=level, n_resamples=n_resamples, seed=seed)
+    with ExitStack() as stack:  # the stores stay open: errors are read only for results not kept there
+        base = load_path_side(base_path, suite=suite, methods=methods, stack=stack)
+        new = load_path_side(new_path, suite=suite, methods=methods, stack=stack)
+        return compare_sides(base, new, rules or default_rules(), level=level, n_resamples=n_resamples, seed=seed)
 
 
 def compare_in_store(store_path: Path | str, base: str, new: str, rules: list[Rule] | None = None,
@@ -564,7 +660,7 @@ def compare_in_store(store_path: Path | str, base: str, new: str, rules: list[Ru
     if not Path(store_path).is_file():
         raise ScrbenchError(f"{store_path}: results database not found")
     with ResultStore(store_path) as db:
-        sides = [load_side(db, run_id=int(spec)) if spec.isdigit() else load_side(db, suite=spec, methods=methods)
-                 for spec in (base, new)]
-    return compare_sides(sides[0], sides[1], rules or default_rules(), level=level, n_resamples=n_resamples,
-                         seed=seed, pair=base.isdigit() and new.isdigit())
+        sides = [load_side(db, run_id=int(spec), lazy=True) if spec.isdigit()
+                 else load_side(db, suite=spec, methods=methods, lazy=True) for spec in (base, new)]
+        return compare_sides(sides[0], sides[1], rules or default_rules(), level=level, n_resamples=n_resamples,
+                             seed=seed, pair=base.isdigit() and new.isdigit())

@@ -1,6 +1,7 @@
 """The store-reading commands at a researcher's scale: ``runs``, ``tables``, ``history``, ``compare`` and
-``export`` on synthetic stores of N runs x M queries (``fixtures.synthetic_store``), each command a
-fresh ``scrbench`` process (its start-up counts, as it does for a person), and the growth fitted.
+``export`` (``tables`` and ``compare`` twice: cold, then again on the unchanged store) on synthetic
+stores of N runs x M queries (``fixtures.synthetic_store``), each command a fresh ``scrbench``
+process (its start-up counts, as it does for a person), and the growth fitted.
 
 Figures, per N of the size's ``store_runs``: ``store_<command>_<N>_s`` (wall seconds) and
 ``store_<command>_<N>_cpu_s`` (the child's user + system CPU seconds: on a shared machine the wall
@@ -25,13 +26,17 @@ import numpy as np
 from scrbench.benchmark.perf.sizes import BenchSize
 from scrbench.benchmark.perf.steps.base import BenchStep
 
-#: The commands measured: name -> the arguments after ``scrbench`` (``{store}``, ``{other}``, ``{out}``
-#: filled in). ``compare`` compares the store with a copy of itself (every method and scene paired).
+#: The commands measured, in this order: name -> the arguments after ``scrbench`` (``{store}``,
+#: ``{other}``, ``{out}`` filled in). ``compare`` compares the store with a copy of itself (every method
+#: and scene paired); ``*_again`` is the same command a second time (warm: its kept results are read).
 COMMANDS: dict[str, tuple[str, ...]] = {
     "runs": ("runs", "--store", "{store}"),
     "history": ("history", "--method", "ace", "--scene", "{scene}", "--store", "{store}"),
     "tables": ("tables", "--store", "{store}", "--out", "{out}"),
+    # the same again on the unchanged store: the bootstrap samples kept by the first call are read back
+    "tables_again": ("tables", "--store", "{store}", "--out", "{out}"),
     "compare": ("compare", "{store}", "{other}"),
+    "compare_again": ("compare", "{store}", "{other}"),
     "export": ("export", "{out}/queries.csv", "--store", "{store}"),
 }
 _PEAK_LINE = "store-step-peak-kib: "

@@ -105,7 +105,8 @@ def test_targets_name_what_they_measure():
     assert [t.figure for t in TARGETS] == ["trainer_vs_bare_ratio", "fill_vs_backbone_ratio",
                                            "pose_default_vs_ace_cpp_50pct_ratio",
                                            "pose_default_vs_ace_cpp_20pct_ratio", "score_1m_s", "store_runs_1000_s",
-                                           "store_tables_1000_s", "store_history_1000_s", "store_compare_1000_s"]
+                                           "store_tables_1000_s", "store_history_1000_s", "store_compare_1000_s",
+                                           "store_tables_again_1000_s", "store_compare_again_1000_s"]
     assert all(t.measures and "issue" not in t.measures.lower() for t in active_targets())
     rows = {row[0]: row for row in targets({"trainer_vs_bare_ratio": 0.95, "score_1m_s": 0.5,
                                             "pose_default_vs_ace_cpp_50pct_ratio": 1 / 0.7})}

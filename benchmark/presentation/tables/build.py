@@ -205,8 +205,10 @@ def cell_metrics(style: str, present: Iterable[str] = ()) -> tuple[str, ...]:
 
 
 def _measured_long(store, spec: TableSpec, suites: Sequence[str] | None, imported: bool,
-                   figures: Sequence[str] = (), cached_times: bool = True) -> pd.DataFrame:
-    runs = table_runs(store, suites, imported)
+                   figures: Sequence[str] = (), cached_times: bool = True,
+                   runs: pd.DataFrame | None = None) -> pd.DataFrame:
+    """The measured rows of ``spec`` (``runs``: the ``table_runs`` of these arguments, when read already)."""
+    runs = table_runs(store, suites, imported) if runs is None else runs
     if runs.empty:
         return pd.DataFrame(columns=LONG_COLUMNS)
     runs = runs.assign(label=[row_label(spec.name, m) for m in runs["method"]])
@@ -425,7 +427,9 @@ def build_table(
     if include_reference:
         parts.append(_reported_long(spec, reference_dir))
     if store is not None:
-        parts.append(_measured_long(store, spec, suites, imported, figures, cached_times))
+        # a suite's separation holds its table_runs: read once for every table of the suite, not per table
+        known = getattr(separation, "runs", None)
+        parts.append(_measured_long(store, spec, suites, imported, figures, cached_times, runs=known))
     parts = [p for p in parts if not p.empty]
     if not parts:
         return pd.DataFrame(columns=LONG_COLUMNS)
@@ -494,7 +498,11 @@ def _seed_text(counts: Iterable[float]) -> str:
 def cell_text(grp: pd.DataFrame, metrics: Sequence[str], spread: bool = False) -> str | None:
     """A cell as printed ("17/0.3", "52.9"); with ``spread``, each number with its spread: ``± std``
     over seeds, or ``[low, high]``, the bootstrap interval, where one seed ran. None when incomplete."""
-    by_metric = {r["metric"]: r for r in grp.to_dict("records")}
+    # only the columns read here, as lists: converting every cell's rows (``to_dict``) was most of the
+    # tables of a 1,000-run store once the bootstrap samples are kept
+    used = [c for c in ("metric", "value", "source", "std", "ci_low", "ci_high") if c in grp.columns]
+    values = [grp[c].tolist() for c in used]  # a frame's to_dict per cell costs 10x its columns' tolist
+    by_metric = {r["metric"]: r for r in (dict(zip(used, row, strict=True)) for row in zip(*values, strict=True))}
     if not all(m in by_metric and not pd.isna(by_metric[m]["value"]) for m in metrics):
         return None
     parts = []

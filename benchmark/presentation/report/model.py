@@ -70,6 +70,7 @@ class ReportData:
     _queries: dict[int, pd.DataFrame] = field(default_factory=dict)
     _by_key: dict[tuple[str, str], pd.DataFrame] | None = None
     _by_id: dict[int, pd.Series] | None = None
+    _per_suite: dict[str, ReportData] = field(default_factory=dict)
 
     @property
     def failed(self) -> pd.DataFrame:
@@ -94,9 +95,13 @@ class ReportData:
         return sorted(self.latest["suite"].unique())
 
     def for_suite(self, suite: str) -> ReportData:
-        """This data narrowed to one suite's latest runs (per-query rows shared, not read again)."""
-        return dataclasses.replace(self, latest=self.latest[self.latest["suite"] == suite].reset_index(drop=True),
-                                   suites=[suite], _by_key=None, _by_id=None)
+        """This data narrowed to one suite's latest runs (per-query rows shared, not read again); made
+        once per suite (every run page asks for its suite's, and each narrowing groups its runs anew)."""
+        if suite not in self._per_suite:
+            self._per_suite[suite] = dataclasses.replace(
+                self, latest=self.latest[self.latest["suite"] == suite].reset_index(drop=True), suites=[suite],
+                _by_key=None, _by_id=None, _per_suite={})
+        return self._per_suite[suite]
 
     def queries(self, run_id: int) -> pd.DataFrame:
         """A run's per-query rows with poses (``ResultStore.queries``); the last few are kept, since a

@@ -45,7 +45,7 @@ import pandas as pd
 
 from scrbench.benchmark.perf import targets
 from scrbench.benchmark.presentation import plots
-from scrbench.benchmark.presentation.claims import judge_claims, load_claims
+from scrbench.benchmark.presentation.claims import PairSamples, judge_claims, load_claims
 from scrbench.benchmark.presentation.history import (
     COLUMNS,
     DEFAULT_FIGURE,
@@ -69,10 +69,18 @@ from scrbench.benchmark.presentation.report.privacy import alias_hosts, hide_pat
 from scrbench.benchmark.presentation.tables.build import IMPORTED_FAMILY, REPORTED, build_table
 from scrbench.benchmark.presentation.tables.export import stored_suites
 from scrbench.benchmark.presentation.tables.reference import TABLES, format_value
-from scrbench.benchmark.results.compare import Side, query_errors
+from scrbench.benchmark.results.compare import Side, StoredErrors
 from scrbench.benchmark.results.provenance import describe_changes, profile_changes
 from scrbench.benchmark.results.store import ResultStore
-from scrbench.benchmark.scoring.bootstrap import LEVEL_KEY, RESAMPLES_KEY, ci_keys, is_interval_key
+from scrbench.benchmark.scoring.bootstrap import (
+    DEFAULT_LEVEL,
+    DEFAULT_RESAMPLES,
+    DEFAULT_SEED,
+    LEVEL_KEY,
+    RESAMPLES_KEY,
+    ci_keys,
+    is_interval_key,
+)
 from scrbench.errors import ScrbenchError
 from scrbench.files import atomic_folder, atomic_write_bytes, atomic_write_text
 from scrbench.names import file_name, path_component
@@ -729,7 +737,12 @@ def _judged_suites(store, suites: Sequence[str] | None) -> list[tuple[str, Any]]
     for suite in stored_suites(store, list(suites) if suites else None):
         runs = store.latest_runs(scored=True, suite=suite)
         runs = runs[runs["family"] != IMPORTED_FAMILY].reset_index(drop=True)
-        result = judge_claims(claims, Side(f"suite {suite}", runs, {}, query_errors(store, runs)))
+        # the store keeps the samples (as it does for ``scrbench tables``, under the same keys), so an
+        # unchanged store's claims are read back, and only the pairs not kept read per-query errors
+        side = Side(f"suite {suite}", runs, {}, StoredErrors(store, runs))
+        samples = PairSamples(side, level=DEFAULT_LEVEL, n_resamples=DEFAULT_RESAMPLES, seed=DEFAULT_SEED,
+                              store=store)
+        result = judge_claims(claims, side, samples=samples)
         if (result.rows["verdict"] != "not run").any():
             judged.append((suite, result))
     return judged

@@ -206,3 +206,31 @@ def test_compare_keeps_its_samples_by_content_and_a_changed_run_misses(built, tm
     with sqlite3.connect(fresh) as raw:
         raw.execute("DELETE FROM derived")
     assert _compare(base, fresh)[0] == changed
+
+
+def test_an_unchanged_report_draws_no_sample_and_narrows_once_per_suite(built, tmp_path, monkeypatch):
+    """The report's paper tables and claims page read the samples kept by its previous render (or by
+    ``tables``: the same keys); its run pages share one narrowing of the runs per suite."""
+    from scrbench.benchmark.presentation.report.model import load_report_data
+    from scrbench.benchmark.presentation.report.site import write_html_report
+
+    store = tmp_path / "s.sqlite"
+    shutil.copyfile(built, store)
+    counted = _Counting()
+    monkeypatch.setattr(claims_module, "query_difference", counted)
+    write_html_report(store, tmp_path / "site")
+    first = counted.calls
+    assert first > 0
+    def claims_page():  # without its "Generated <minute>" line
+        text = (tmp_path / "site" / "claims.html").read_text()
+        return [line for line in text.splitlines() if "Generated" not in line]
+
+    before = claims_page()
+    write_html_report(store, tmp_path / "site")
+    assert counted.calls == first  # nothing drawn again
+    assert claims_page() == before
+    with ResultStore(store) as db:
+        data = load_report_data(db)
+        suite = data.suite_names[0]
+        assert data.for_suite(suite) is data.for_suite(suite)
+        assert set(data.for_suite(suite).latest["suite"]) == {suite}

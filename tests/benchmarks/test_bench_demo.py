@@ -2,7 +2,7 @@
 the two measurements behind its defaults (threads per pool worker, the suite cache's saving).
 
 - demo on idle cores: ``python -m scrbench.benchmark.cli run`` (the demo, default executor, tables and
-  HTML report included) from an empty store and output folder; target <= 300 s on 2 idle cores.
+  HTML report included) from an empty store and output folder; target <= 660 s on 2 idle cores.
 - demo under load: two CPU-bound processes started here compete for the cores while the demo runs;
   target: wall time <= 2x the idle wall time measured in this same pytest run (the idle benchmark's
   figure when it ran in this session, else measured here first).
@@ -34,7 +34,9 @@ from scrbench.benchmark.execution.cpus import usable_cpus
 
 pytestmark = [pytest.mark.benchmark, pytest.mark.slow]
 REPO = Path(__file__).resolve().parents[2]
-DEMO_TARGET_S = 300.0
+#: 300 s until the demo ran twice the quick epochs (demo.toml, 2026-12-21: 579 s at a calibration
+#: of 91 GFLOP/s, docs/performance.md); the room's tables said nothing at half the training.
+DEMO_TARGET_S = 660.0
 LOAD_RATIO_TARGET = 2.0
 #: The idle demo's figures, when its benchmark ran in this session (the load benchmark reuses them).
 _IDLE: dict[str, float] = {}

@@ -252,25 +252,32 @@ INSERT INTO meta VALUES ('schema_version', '2');
 """
 
 
-def _version_2_store(path) -> int:
-    """A store exactly as schema version 2 wrote it (no DCRE columns), with one done run of 2 queries."""
+def _old_store(path, schema: str, config_hash: str, code_version: str, queries: list[tuple]) -> int:
+    """A store made with an old version's ``schema``: one done run of suite 'old' (ace on chess, seed 0,
+    fingerprint f00d) with the given ``queries`` rows (each without its leading run id), ``n_queries``
+    summarised. Returns the run's id."""
     db = sqlite3.connect(path)
-    db.executescript(_VERSION_2_SCHEMA)
-    eye = np.eye(4).astype("<f8").tobytes()
+    db.executescript(schema)
     with db:
         run_id = db.execute(
             "INSERT INTO runs (suite, method, family, config, config_hash, scene, dataset, seed, profile, "
             "code_version, device, host, started_at, finished_at, status, scene_fingerprint) VALUES "
-            "('old', 'ace', 'ace', '{}', 'h2', 'chess', '7scenes', 0, 'cpu', '0.1.0', 'cpu', 'h', 1, 2, 'done', "
-            "'f00d')").lastrowid
-        db.execute("INSERT INTO queries VALUES (?, 0, 'seq-03-frame-000000', ?, ?, 0.01, 0.5, 10, 0.1)",
-                   (run_id, eye, eye))
-        db.execute("INSERT INTO queries VALUES (?, 1, 'seq-03-frame-000001', NULL, ?, NULL, NULL, 0, 0.1)",
-                   (run_id, eye))
-        db.execute("INSERT INTO summaries VALUES (?, 'n_queries', 2)", (run_id,))
+            "('old', 'ace', 'ace', '{}', ?, 'chess', '7scenes', 0, 'cpu', ?, 'cpu', 'h', 1, 2, 'done', 'f00d')",
+            (config_hash, code_version)).lastrowid
+        for row in queries:
+            db.execute(f"INSERT INTO queries VALUES (?, {', '.join('?' * len(row))})", (run_id, *row))
+        db.execute("INSERT INTO summaries VALUES (?, 'n_queries', ?)", (run_id, len(queries)))
     db.execute("PRAGMA journal_mode = DELETE")
     db.close()
     return int(run_id)
+
+
+def _version_2_store(path) -> int:
+    """A store exactly as schema version 2 wrote it (no DCRE columns), with one done run of 2 queries."""
+    eye = np.eye(4).astype("<f8").tobytes()
+    return _old_store(path, _VERSION_2_SCHEMA, "h2", "0.1.0", [
+        (0, "seq-03-frame-000000", eye, eye, 0.01, 0.5, 10, 0.1),
+        (1, "seq-03-frame-000001", None, eye, None, None, 0, 0.1)])
 
 
 def test_a_copy_of_a_version_2_store_migrates_and_keeps_everything(tmp_path):
@@ -339,23 +346,12 @@ _VERSION_3_SCHEMA = _VERSION_2_SCHEMA.replace(
 def _version_3_store(path) -> tuple[int, bytes]:
     """A store exactly as schema version 3 wrote it: one done run of 2 queries, poses as 16 float64."""
     assert "dcre_mean_px REAL" in _VERSION_3_SCHEMA
-    db = sqlite3.connect(path)
-    db.executescript(_VERSION_3_SCHEMA)
     pose = np.eye(4)
     pose[:3, 3] = [1.0 / 3.0, -2.5e-7, 1e5]
     blob = pose.astype("<f8").tobytes()
-    with db:
-        run_id = db.execute(
-            "INSERT INTO runs (suite, method, family, config, config_hash, scene, dataset, seed, profile, "
-            "code_version, device, host, started_at, finished_at, status, scene_fingerprint) VALUES "
-            "('old', 'ace', 'ace', '{}', 'h3', 'chess', '7scenes', 0, 'cpu', '0.2.0', 'cpu', 'h', 1, 2, 'done', "
-            "'f00d')").lastrowid
-        db.execute("INSERT INTO queries VALUES (?, 0, 'f0', ?, ?, 0.01, 0.5, 10, 0.1, 1.5, 3.0)", (run_id, blob, blob))
-        db.execute("INSERT INTO queries VALUES (?, 1, 'f1', NULL, ?, NULL, NULL, 0, 0.1, NULL, NULL)", (run_id, blob))
-        db.execute("INSERT INTO summaries VALUES (?, 'n_queries', 2)", (run_id,))
-    db.execute("PRAGMA journal_mode = DELETE")
-    db.close()
-    return int(run_id), blob
+    run_id = _old_store(path, _VERSION_3_SCHEMA, "h3", "0.2.0", [
+        (0, "f0", blob, blob, 0.01, 0.5, 10, 0.1, 1.5, 3.0), (1, "f1", None, blob, None, None, 0, 0.1, None, None)])
+    return run_id, blob
 
 
 def test_a_copy_of_a_version_3_store_migrates_to_4_and_loses_nothing(tmp_path):
@@ -409,21 +405,9 @@ _VERSION_4_SCHEMA = _VERSION_3_SCHEMA.replace(
 def _version_4_store(path) -> int:
     """A store exactly as schema version 4 wrote it: one done run of 2 queries (12-number poses)."""
     assert "runs_scene" in _VERSION_4_SCHEMA and "derived" not in _VERSION_4_SCHEMA
-    db = sqlite3.connect(path)
-    db.executescript(_VERSION_4_SCHEMA)
     blob = np.eye(4)[:3].astype("<f8").tobytes()
-    with db:
-        run_id = db.execute(
-            "INSERT INTO runs (suite, method, family, config, config_hash, scene, dataset, seed, profile, "
-            "code_version, device, host, started_at, finished_at, status, scene_fingerprint) VALUES "
-            "('old', 'ace', 'ace', '{}', 'h4', 'chess', '7scenes', 0, 'cpu', '0.3.0', 'cpu', 'h', 1, 2, 'done', "
-            "'f00d')").lastrowid
-        db.execute("INSERT INTO queries VALUES (?, 0, 'f0', ?, ?, 0.01, 0.5, 10, 0.1, 1.5, 3.0)", (run_id, blob, blob))
-        db.execute("INSERT INTO queries VALUES (?, 1, 'f1', NULL, ?, NULL, NULL, 0, 0.1, NULL, NULL)", (run_id, blob))
-        db.execute("INSERT INTO summaries VALUES (?, 'n_queries', 2)", (run_id,))
-    db.execute("PRAGMA journal_mode = DELETE")
-    db.close()
-    return int(run_id)
+    return _old_store(path, _VERSION_4_SCHEMA, "h4", "0.3.0", [
+        (0, "f0", blob, blob, 0.01, 0.5, 10, 0.1, 1.5, 3.0), (1, "f1", None, blob, None, None, 0, 0.1, None, None)])
 
 
 def test_a_copy_of_a_version_4_store_migrates_to_5_and_loses_nothing(tmp_path):

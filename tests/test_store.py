@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import hashlib
 import multiprocessing as mp
+import shutil
 import sqlite3
 
 import numpy as np
@@ -252,6 +253,26 @@ INSERT INTO meta VALUES ('schema_version', '2');
 """
 
 
+def _schema_version(path) -> str:
+    """The schema version a store file says it has, read without scrbench (which would migrate it)."""
+    raw = sqlite3.connect(path)
+    try:
+        return str(raw.execute("SELECT value FROM meta WHERE key = 'schema_version'").fetchone()[0])
+    finally:
+        raw.close()
+
+
+def _copy_with_rows(original, copy) -> dict[str, list]:
+    """Copy a store file; the rows of its runs, queries and summaries, as the copy holds them before
+    scrbench opens it."""
+    shutil.copyfile(original, copy)
+    raw = sqlite3.connect(copy)
+    try:
+        return {t: raw.execute(f"SELECT * FROM {t} ORDER BY 1, 2").fetchall() for t in ("runs", "queries", "summaries")}
+    finally:
+        raw.close()
+
+
 def _old_store(path, schema: str, config_hash: str, code_version: str, queries: list[tuple]) -> int:
     """A store made with an old version's ``schema``: one done run of suite 'old' (ace on chess, seed 0,
     fingerprint f00d) with the given ``queries`` rows (each without its leading run id), ``n_queries``
@@ -281,8 +302,6 @@ def _version_2_store(path) -> int:
 
 
 def test_a_copy_of_a_version_2_store_migrates_and_keeps_everything(tmp_path):
-    import shutil
-
     original = tmp_path / "v2.sqlite"
     run_id = _version_2_store(original)
     copy = tmp_path / "copy.sqlite"
@@ -355,15 +374,10 @@ def _version_3_store(path) -> tuple[int, bytes]:
 
 
 def test_a_copy_of_a_version_3_store_migrates_to_4_and_loses_nothing(tmp_path):
-    import shutil
-
     original = tmp_path / "v3.sqlite"
     run_id, blob = _version_3_store(original)
     copy = tmp_path / "copy.sqlite"
-    shutil.copyfile(original, copy)
-    raw = sqlite3.connect(copy)
-    before = {t: raw.execute(f"SELECT * FROM {t} ORDER BY 1, 2").fetchall() for t in ("runs", "queries", "summaries")}
-    raw.close()
+    before = _copy_with_rows(original, copy)
     with ResultStore(copy) as store:
         back = store.query_results(run_id)  # the 16-number blobs read as they were written
         np.testing.assert_array_equal(back.gt_c2w[0], np.frombuffer(blob, "<f8").reshape(4, 4))
@@ -385,11 +399,7 @@ def test_a_copy_of_a_version_3_store_migrates_to_4_and_loses_nothing(tmp_path):
         assert raw.execute("PRAGMA integrity_check").fetchone()[0] == "ok"
     finally:
         raw.close()
-    raw = sqlite3.connect(original)  # the original is untouched
-    try:
-        assert raw.execute("SELECT value FROM meta WHERE key = 'schema_version'").fetchone()[0] == "3"
-    finally:
-        raw.close()
+    assert _schema_version(original) == "3"  # the original is untouched
 
 
 # -- schema version 5: derived results (kept bootstrap samples) -------------------------------------------
@@ -411,8 +421,6 @@ def _version_4_store(path) -> int:
 
 
 def test_a_copy_of_a_version_4_store_migrates_to_5_and_loses_nothing(tmp_path):
-    import shutil
-
     original = tmp_path / "v4.sqlite"
     run_id = _version_4_store(original)
     # read-only, a version-4 store answers and keeps nothing (it has no derived table)
@@ -420,10 +428,7 @@ def test_a_copy_of_a_version_4_store_migrates_to_5_and_loses_nothing(tmp_path):
         assert store.derived("k") is None and store.store_derived("k", b"v") is False
         assert store.query_errors(run_id)["t_err_m"].tolist() == [0.01, np.inf]
     copy = tmp_path / "copy.sqlite"
-    shutil.copyfile(original, copy)
-    raw = sqlite3.connect(copy)
-    before = {t: raw.execute(f"SELECT * FROM {t} ORDER BY 1, 2").fetchall() for t in ("runs", "queries", "summaries")}
-    raw.close()
+    before = _copy_with_rows(original, copy)
     with ResultStore(copy) as store:
         assert store.derived("k") is None
         assert store.store_derived("k", b"\x00v") is True and store.derived("k") == b"\x00v"
@@ -436,11 +441,7 @@ def test_a_copy_of_a_version_4_store_migrates_to_5_and_loses_nothing(tmp_path):
         assert raw.execute("PRAGMA integrity_check").fetchone()[0] == "ok"
     finally:
         raw.close()
-    raw = sqlite3.connect(original)  # the original is untouched
-    try:
-        assert raw.execute("SELECT value FROM meta WHERE key = 'schema_version'").fetchone()[0] == "4"
-    finally:
-        raw.close()
+    assert _schema_version(original) == "4"  # the original is untouched
 
 
 def test_rigid_poses_are_stored_as_12_numbers_bit_for_bit_and_others_as_16(tmp_path):

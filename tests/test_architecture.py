@@ -47,28 +47,36 @@ def _modules() -> dict[str, Path]:
 MODULES = _modules()
 
 
+def _imported_names(node: ast.Import | ast.ImportFrom, module: str, is_package: bool) -> list[str]:
+    """The absolute names one import statement of ``module`` names: relative imports resolved, and a
+    name imported from a package taken as the package's submodule when one exists by that name."""
+    if isinstance(node, ast.Import):
+        return [alias.name for alias in node.names]
+    base = node.module or ""
+    if node.level:
+        anchor = module.split(".") if is_package else module.split(".")[:-1]
+        anchor = anchor[: len(anchor) - (node.level - 1)]
+        base = ".".join([*anchor, base] if base else anchor)
+    return [f"{base}.{alias.name}" if f"{base}.{alias.name}" in MODULES else base for alias in node.names]
+
+
+def _tree_module(name: str) -> str:
+    """The module of the tree a dotted name lies in ('' for a name outside the tree)."""
+    while name and name not in MODULES:
+        name = name.rpartition(".")[0]
+    return name
+
+
 def _imports(module: str, path: Path) -> set[str]:
     """Modules of the tree that ``module`` imports (a name imported from a package counts as the
     package's submodule when one exists by that name)."""
     is_package = path.name == "__init__.py"
     out: set[str] = set()
     for node in ast.walk(ast.parse(path.read_text(), str(path))):
-        if isinstance(node, ast.Import):
-            names = [alias.name for alias in node.names]
-        elif isinstance(node, ast.ImportFrom):
-            base = node.module or ""
-            if node.level:
-                anchor = module.split(".") if is_package else module.split(".")[:-1]
-                anchor = anchor[: len(anchor) - (node.level - 1)]
-                base = ".".join([*anchor, base] if base else anchor)
-            names = [f"{base}.{alias.name}" if f"{base}.{alias.name}" in MODULES else base for alias in node.names]
-        else:
-            continue
-        for name in names:
-            while name and name not in MODULES:
-                name = name.rpartition(".")[0]
-            if name and name != module:
-                out.add(name)
+        if isinstance(node, (ast.Import, ast.ImportFrom)):
+            for name in map(_tree_module, _imported_names(node, module, is_package)):
+                if name and name != module:
+                    out.add(name)
     return out
 
 
@@ -208,22 +216,13 @@ def _top_level_imports(module: str, path: Path) -> set[str]:
                 walk(node.body)
                 for handler in node.handlers:
                     walk(handler.body)
-            elif isinstance(node, ast.Import):
-                out.update(alias.name for alias in node.names)
-            elif isinstance(node, ast.ImportFrom):
-                base = node.module or ""
-                if node.level:
-                    anchor = module.split(".") if is_package else module.split(".")[:-1]
-                    anchor = anchor[: len(anchor) - (node.level - 1)]
-                    base = ".".join([*anchor, base] if base else anchor)
-                out.update(f"{base}.{a.name}" if f"{base}.{a.name}" in MODULES else base for a in node.names)
+            elif isinstance(node, (ast.Import, ast.ImportFrom)):
+                out.update(_imported_names(node, module, is_package))
 
     walk(ast.parse(path.read_text(), str(path)).body)
     own = {module.rsplit(".", i)[0] for i in range(1, module.count(".") + 1)}
     found = set()
-    for name in out:
-        while name and name not in MODULES:
-            name = name.rpartition(".")[0]
+    for name in map(_tree_module, out):
         while name:
             if name != module and name not in own:
                 found.add(name)

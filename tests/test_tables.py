@@ -631,6 +631,8 @@ def test_a_suites_indoor_recall_gets_a_block_of_its_own(tmp_path):
         ace = _record(store, "ace", "synthetic-indoor", t_noise=0.4, extra=wide_recall)
         egfs = _record(store, "egfs", "synthetic-indoor", t_noise=0.02, extra=wide_recall)
         plain = _record(store, "ace", "synthetic-indoor", t_noise=0.03, suite="other")
+        _record(store, "ace-quad", "synthetic-indoor", t_noise=0.1, extra=wide_recall)
+        _record(store, "egfs", "synthetic-indoor", seed=1, t_noise=0.02, suite="other")  # EGFS: two choices
         only = to_wide(build_table("indoor6", store, suites=["demo"]), "indoor6")
         both = to_wide(build_table("indoor6", store), "indoor6")
     wide_title = "Measured: synthetic (50cm/5deg recall, %)"
@@ -648,6 +650,11 @@ def test_a_suites_indoor_recall_gets_a_block_of_its_own(tmp_path):
     assert {wide_title, SYN_PCT} <= blocks
     shown_plain = both.cells.loc[("Measured", "ACE"), (SYN_PCT, "synthetic-indoor")]
     assert shown_plain.split(" ")[0] == format_value(plain["recall_5cm_5deg_pct"], "recall_5cm_5deg_pct")
+    # a row whose seeds chose differently (two suites in one table) shows the paper's recall, which
+    # every run has: no cell averages two thresholds
+    assert both.cells.loc[("Measured", "EGFS"), (wide_title, "synthetic-indoor")] == "-"
+    assert both.cells.loc[("Measured", "EGFS"), (SYN_PCT, "synthetic-indoor")] != "-"
+    assert both.cells.loc[("Measured", "ACE (quad.)"), (wide_title, "synthetic-indoor")] != "-"
 
 
 def test_a_suites_indoor_recall_is_a_known_threshold(tmp_path):

@@ -34,7 +34,8 @@ KNOWN_TABLES = ("cambridge", "indoor6", "error_mask", "ablation", "prompts")
 _KEYS = {"name", "description", "tables", "profile", "seeds", "methods", "scenes", "slurm", "profile_overrides",
          "indoor_recall"}
 #: Where a run records its suite's ``indoor_recall`` (``extra``): the tables read it from the runs, so
-#: a store's tables need no suite file, and runs of suites that differ in it never share a block.
+#: a store's tables need no suite file, and runs that differ in it never share a block (a row whose
+#: runs disagree shows the paper's 5cm/5deg, which every run has).
 INDOOR_RECALL_KEY = "indoor_recall"
 #: SLURM keys and their (type, lowest value) (strings: no bound).
 _SLURM_KEYS: dict[str, tuple[type, int | None]] = {

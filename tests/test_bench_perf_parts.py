@@ -106,7 +106,9 @@ def test_targets_name_what_they_measure():
                                            "pose_default_vs_ace_cpp_50pct_ratio",
                                            "pose_default_vs_ace_cpp_20pct_ratio", "score_1m_s", "store_runs_1000_s",
                                            "store_tables_1000_s", "store_history_1000_s", "store_compare_1000_s",
-                                           "store_tables_again_1000_s", "store_compare_again_1000_s"]
+                                           "store_tables_again_1000_s", "store_compare_again_1000_s",
+                                           "store_report_1000_s", "store_report_again_1000_s",
+                                           "store_report_1000_site_mib"]
     assert all(t.measures and "issue" not in t.measures.lower() for t in active_targets())
     rows = {row[0]: row for row in targets({"trainer_vs_bare_ratio": 0.95, "score_1m_s": 0.5,
                                             "pose_default_vs_ace_cpp_50pct_ratio": 1 / 0.7})}
@@ -244,6 +246,7 @@ def test_store_step_at_the_smoke_size(tmp_path):
         for command in COMMANDS:
             assert figures[f"store_{command}_{n}_cpu_s"] > 0
         assert figures[f"store_export_{n}_rss_mib"] > 10
+        assert 0.01 < figures[f"store_report_{n}_site_mib"] < 50  # the site was written and measured
     assert all(math.isfinite(figures[f"store_{c}_growth_exponent"]) for c in COMMANDS)
     assert figures["store_bytes_per_query"] > 100
     assert not list(tmp_path.iterdir()) or all(not p.name.startswith("store") for p in tmp_path.iterdir())

@@ -42,7 +42,8 @@ def test_the_wheel_has_one_top_level_name(wheel):
     assert {t for t in top if not t.endswith(".dist-info")} == {"scrbench"}
     # the layers, their data and the published numbers all travel inside it
     for member in ("scrbench/benchmark/cli.py", "scrbench/methods/base.py", "scrbench/datasets/scene.py",
-                   "scrbench/benchmark/suites/demo.toml", "scrbench/reference/cambridge.csv"):
+                   "scrbench/benchmark/suites/demo.toml", "scrbench/reference/cambridge.csv",
+                   "scrbench/benchmark/presentation/report/assets/plots.js"):
         assert member in names, member
     for listed in [n for n in names if n.endswith(".dist-info/top_level.txt")]:
         assert zipfile.ZipFile(wheel).read(listed).decode().split() == ["scrbench"]

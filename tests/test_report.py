@@ -10,13 +10,22 @@ from html.parser import HTMLParser
 from pathlib import Path
 from urllib.parse import unquote, urlsplit
 
+import numpy as np
 import pandas as pd
 import pytest
-from helpers.report import DEMO_METHODS, SCENES, build_report_store, compare_stores_with_a_regression
+from helpers.report import (
+    DEMO_METHODS,
+    SCENES,
+    build_report_store,
+    compare_stores_with_a_regression,
+    plot_data,
+    positions,
+)
 from helpers.store import make_results, make_run
 from helpers.toy import registered_toys
 
 from scrbench.benchmark.cli import main
+from scrbench.benchmark.presentation import plots
 from scrbench.benchmark.presentation.report import write_compare_html, write_html_report
 from scrbench.benchmark.presentation.report.site import mask_coverage_rows
 from scrbench.benchmark.results.compare import compare_stores
@@ -56,8 +65,8 @@ class Page(HTMLParser):
                 self._td[1].append(a["href"])
         if tag == "img":
             self.images.append(a)
-        if tag == "script":
-            self.scripts.append(a.get("src", ""))
+        if tag == "script" and "src" in a:  # an inline script (a plot's data) points nowhere
+            self.scripts.append(a["src"])
         if tag == "link":
             self.styles.append(a.get("href", ""))
         if tag == "table":
@@ -129,15 +138,32 @@ def test_site_is_self_contained_accessible_and_linked(site):
 
 
 def test_figures_are_svg_and_pictures_jpeg(site):
-    _, folder = site
+    store, folder = site
     figures = list((folder / "figures").glob("*"))
     assert figures and all(f.suffix == ".svg" for f in figures)
     for f in figures:
         assert "<image" not in f.read_text()  # plots stay vectors
-    # one trajectory per run, named by run id and seed: two seeds never share a file
-    run = Page(folder / "run-1.html")
-    trajectory = [i["src"] for i in run.images if "trajectory-" in i["src"]]
-    assert len(trajectory) == 1 and re.search(r"seed\d+-run1-", trajectory[0])
+    # a run's trajectory is drawn by the browser from its own errors and its scene's positions, one
+    # file per scene's queries, shared by every run of that scene
+    assert not [f for f in figures if f.name.startswith(("trajectory-", "cdf-"))]
+    with ResultStore(store) as db:
+        runs = db.latest_runs()
+        for run_id in runs["run_id"].head(6):
+            page = (folder / f"run-{run_id}.html").read_text()
+            data = plot_data(page)["trajectory"]
+            where = positions(folder, page, data)
+            t = db.query_errors(int(run_id))["t_err_m"].to_numpy() * 100
+            frames, centres = db.query_centres(int(run_id))
+            assert where["frames"] == frames == db.query_errors(int(run_id))["frame_id"].tolist()
+            assert [v is None for v in data["t_cm"]] == (~np.isfinite(t)).tolist()
+            assert np.allclose([v for v in data["t_cm"] if v is not None], t[np.isfinite(t)], rtol=5e-3)
+            # the centres on their two main axes (as ``scrbench plot`` draws them), to the millimetre
+            xy = np.column_stack([where["x"], where["y"]])
+            assert np.abs(xy - (centres - centres.mean(0)) @ plots.plane_axes(centres).T).max() <= 5e-4
+        # one file per distinct set of positions (this store's runs each have their own ground truth)
+        centres = [db.query_centres(int(r))[1] for r in runs["run_id"]]
+        distinct = {c.tobytes() for c in centres if len(c)}
+    assert len(list((folder / "data").glob("positions-*.js"))) == len(distinct) < len(runs)
     thumbs = list((folder / "thumbs").glob("*.jpg"))
     assert len(thumbs) == 2 * 20  # one per query image of each scene, shared by every run on it
     assert all(t.read_bytes()[:3] == b"\xff\xd8\xff" for t in thumbs)
@@ -227,8 +253,8 @@ def test_second_render_reuses_figures_and_prunes_only_its_own_stale_files(tmp_pa
     write_html_report(store, out)
     names = {p.name for p in (out / "figures").glob("*")} - {foreign.name}
     old = {p.name for p in before}
-    # the scene's cumulative curves, its history plot and the new run's trajectory and error CDF
-    assert {n.split("-")[0] for n in names - old} == {"cumulative", "history", "trajectory", "cdf"}
+    # the scene's cumulative curves and its history plot (a run's own plots are drawn by its page)
+    assert {n.split("-")[0] for n in names - old} == {"cumulative", "history"}
     assert [n for n in old - names if n.startswith("cumulative")] and not any(
         n.startswith("cumulative") for n in old & names)
     assert foreign.exists()

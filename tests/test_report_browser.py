@@ -132,6 +132,38 @@ def test_every_page_loads_cleanly_images_decode_links_resolve(driver, site):
     assert n_images > 100 and n_links > 200
 
 
+def test_run_pages_draw_their_trajectory_and_error_curves(driver, site):
+    """The plots a run page draws in the browser (``assets/plots.js``): a mark per query (failures
+    as crosses), coloured on the scene's scale, and one curve per error with its median."""
+    from helpers.report import plot_data
+
+    drawn = 0
+    for page in sorted(site.glob("run-*.html"))[:6]:
+        data = plot_data(page.read_text())
+        if "trajectory" not in data:
+            continue
+        _open(driver, page)
+        assert not _console_errors(driver), page.name
+        marks = driver.execute_script(
+            "const t = document.querySelector('figure[data-plot=trajectory] svg');"
+            "return t && [t.querySelectorAll('circle.query').length, t.querySelectorAll('path.failed').length,"
+            " Array.from(t.querySelectorAll('circle.query')).map(c => c.getAttribute('fill')),"
+            " t.querySelectorAll('circle.query title').length];")
+        t_cm = data["trajectory"]["t_cm"]
+        n_failed = sum(v is None for v in t_cm)
+        assert marks[:2] == [len(t_cm) - n_failed, n_failed], page.name
+        assert marks[3] == len(t_cm) - n_failed  # each point names its frame and error on hover
+        assert set(marks[2]) <= set(data["trajectory"]["palette"]) and len(set(marks[2])) > 1
+        curves = driver.execute_script(
+            "const c = document.querySelector('figure[data-plot=cdf] svg');"
+            "return [c.querySelectorAll('polyline.curve').length, c.querySelectorAll('circle.median').length,"
+            " c.querySelector('polyline.curve').getAttribute('points').split(' ').length];")
+        steps = len(data["cdf"]["panels"][0]["x"])
+        assert curves[:2] == [2, 2] and curves[2] == 3 * steps - 1, page.name
+        drawn += 1
+    assert drawn >= 3
+
+
 def test_sortable_table_reorders_on_header_click(driver, site):
     _open(driver, site / "run-1.html")
     column = 3  # t error (cm), after the frame, which of worst/median/best it shows, and its image

@@ -6,7 +6,9 @@ from __future__ import annotations
 
 import re
 
+import numpy as np
 import pytest
+from helpers.report import plot_data
 
 from scrbench.benchmark.perf.fixtures import synthetic_store
 from scrbench.benchmark.presentation.report import site
@@ -98,18 +100,33 @@ def _digests(folder) -> dict[str, str]:
             for p in folder.rglob("*") if p.is_file()}
 
 
-def test_run_page_shows_its_error_cdf_drawn_once(store, tmp_path):
+def test_run_page_carries_its_error_cdf_as_the_scorer_counts_it(store, tmp_path):
     out = write_html_report(store.path, tmp_path / "site").parent
     page = (out / "run-1.html").read_text()
-    cdf = re.search(r'<h2 id="h-cdf">Error distribution</h2>.*?<img src="(figures/cdf-[^"]+\.svg)" alt="([^"]+)"',
-                    page, re.S)
-    assert cdf and "40 queries of run 1" in cdf.group(2)
-    svg = out / cdf.group(1)
-    assert svg.stat().st_size > 1000 and "<svg" in svg.read_text()[:500]
-    # keyed by the run and its finish time: an unchanged run is not redrawn
-    before = svg.stat().st_mtime_ns
-    write_html_report(store.path, out)
-    assert svg.stat().st_mtime_ns == before and svg.name in (out / "run-1.html").read_text()
+    alt = re.search(r'<figure class="plot" data-plot="cdf" role="img" aria-label="([^"]+)"', page)
+    assert alt and "40 queries of run 1" in alt.group(1)
+    cdf = plot_data(page)["cdf"]
+    with ResultStore(store.path) as db:
+        q = db.query_errors(1)
+        summary = db.run(1)
+    for panel, errors, median in ((cdf["panels"][0], q["t_err_m"].to_numpy() * 100, summary["median_t_cm"]),
+                                  (cdf["panels"][1], q["r_err_deg"].to_numpy(), summary["median_r_deg"])):
+        finite = np.sort(errors[np.isfinite(errors)])
+        # 40 queries: the empirical CDF exactly, one step per localized query, 2.5 % each
+        assert np.allclose(panel["x"], finite, rtol=5e-3)
+        assert np.allclose(panel["y"], 100 * np.arange(len(finite) + 1) / 40)
+        assert panel["median"] == pytest.approx(median, rel=5e-3)
+    assert cdf["threshold"] == 5.0
+
+
+def test_a_long_run_s_cdf_is_thinned_to_evenly_spaced_levels():
+    from scrbench.benchmark.presentation.report.browser_plots import CDF_LEVELS, cdf_data
+
+    t = np.r_[np.geomspace(0.1, 100.0, 4990), np.full(10, np.inf)]
+    panel = cdf_data(t, t, 3.0, 3.0)["panels"][0]
+    assert len(panel["x"]) == CDF_LEVELS  # the last level (99.5 %) still lies below the failures' 0.2 %
+    assert np.allclose(np.diff(panel["y"]), 100 / CDF_LEVELS)
+    assert np.all(np.diff(panel["x"]) >= 0) and panel["x"][CDF_LEVELS // 2] == pytest.approx(np.median(t), rel=5e-3)
 
 
 def test_an_interrupted_render_leaves_the_previous_report_whole(store, tmp_path, monkeypatch):
@@ -151,3 +168,11 @@ def test_the_run_list_pages_in_the_browser(store, tmp_path, monkeypatch):
     assert index.count('<tr class="') >= 8  # every run is in the page: paging is the browser's, not the site's
     script = (out / "assets" / "report.js").read_text()
     assert "table[data-page-size]" in script and "pager" in script
+
+
+def test_plot_numbers_keep_three_significant_digits():
+    from scrbench.benchmark.presentation.report.browser_plots import _rounded
+
+    values = np.array([0.0, 1234.5, 0.0012345, -2.5e-7, 99.95, 5.0, np.inf, np.nan])
+    assert _rounded(values) == [0.0, 1230.0, 0.00123, -2.5e-7, 100.0, 5.0, None, None]
+    assert _rounded(np.array([123456.0]), 2) == [120000.0]

@@ -465,6 +465,26 @@ def test_rigid_poses_are_stored_as_12_numbers_bit_for_bit_and_others_as_16(tmp_p
         assert err.value.cause == "corrupt"
 
 
+def test_query_centres_are_the_ground_truth_positions_whatever_the_stored_layout(tmp_path):
+    res = make_results(n=5, n_failed=1)
+    gt = res.gt_c2w.copy()
+    with ResultStore(tmp_path / "s.sqlite") as store:
+        rigid = store.record(make_run(seed=0), res, {"n_queries": 5})
+        gt[:, 3] = [1e-300, 0.0, 0.0, 1.0]  # every pose kept as 16 numbers
+        full = store.record(make_run(seed=2), type(res)(res.frame_ids, res.est_c2w, gt, res.inliers, res.seconds),
+                            {"n_queries": 5})
+        gt[0, 3] = [0.0, 0.0, 0.0, 1.0]  # 12 and 16 numbers in one run: the row-by-row path
+        mixed = store.record(make_run(seed=1), type(res)(res.frame_ids, res.est_c2w, gt, res.inliers, res.seconds),
+                             {"n_queries": 5})
+        for run_id in (rigid, full, mixed):
+            frames, centres = store.query_centres(run_id)
+            assert frames == res.frame_ids
+            np.testing.assert_array_equal(centres, res.gt_c2w[:, :3, 3])
+        store._conn.execute("UPDATE queries SET gt_c2w = x'00' WHERE run_id = ? AND idx = 2", (mixed,))
+        with pytest.raises(StoreError, match=r"s\.sqlite: run \d+: a stored pose of 1 bytes"):
+            store.query_centres(mixed)
+
+
 def test_history_and_scene_lookups_use_an_index(tmp_path):
     with ResultStore(tmp_path / "s.sqlite") as store:
         _record(store)

@@ -52,6 +52,9 @@ TARGETS: tuple[Target, ...] = (
     *(Target(f"store_{command}_again_1000_s", "<", 2.0,
              f"seconds of a second `scrbench {command}` on the unchanged 1,000-run store")
       for command in ("tables", "compare")),
+    Target("store_report_1000_s", "<", 60.0, "seconds of `scrbench report --html` on a 1,000-run store, new folder"),
+    Target("store_report_again_1000_s", "<", 5.0, "seconds of `scrbench report --html` again, unchanged store"),
+    Target("store_report_1000_site_mib", "<", 50.0, "MiB of the report site of a 1,000-run store"),
 )
 
 #: Where the pose solver has DSAC*'s RANSAC: as fast as ACE's C++ RANSAC at an equal or better median error.

@@ -48,6 +48,8 @@ LINESTYLES: tuple[tuple[str, str | tuple], ...] = (
 MARKERS = ("o", "s", "^", "D", "v", "P", "X", "*", "<", ">", "h")
 #: Most levels a cumulative curve is drawn at: thousands of queries still make a small SVG.
 MAX_LEVELS = 400
+#: Levels of a faint single-seed curve under a method's average: a scene of 100 runs stays a small file.
+SEED_LEVELS = 50
 TRAJECTORY_CMAP = "RdYlBu_r"
 #: Colours of the trajectory's error scale: few enough that the colour bar stays vector in SVG.
 TRAJECTORY_LEVELS = 40
@@ -134,12 +136,12 @@ class MethodErrors:
                 f"{format_mean_std(self.median_r_deg, 'median_r_deg')}° ({loc:.0f}% localized{seeds})")
 
 
-def _levels(sizes: Sequence[int]) -> np.ndarray:
+def _levels(sizes: Sequence[int], max_levels: int = MAX_LEVELS) -> np.ndarray:
     """Heights (shares of queries, 0..1) where some seed's empirical CDF jumps; 0.5 always included,
-    thinned to ``MAX_LEVELS`` for long runs."""
+    thinned to ``max_levels`` for long runs."""
     total = sum(sizes)
-    if total > MAX_LEVELS:
-        return np.linspace(0.0, 1.0, MAX_LEVELS + 1)[:-1]
+    if total > max_levels:
+        return np.linspace(0.0, 1.0, max_levels + 1)[:-1]
     levels = np.unique(np.concatenate([np.arange(n) / n for n in sizes if n] + [np.array([0.5])]))
     return levels
 
@@ -152,30 +154,38 @@ def _upper_quantile(sorted_values: np.ndarray, levels: np.ndarray) -> np.ndarray
     return sorted_values[idx]
 
 
-def average_curve(per_seed: Sequence[np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
-    """The cumulative curve of several seeds as a staircase (x = error, y = % of queries): at each
-    level, the mean over seeds of their quantiles (``MethodErrors``'s docstring says why). Infinite
-    errors (failed queries) end the curve; one seed gives its own empirical CDF exactly."""
+def curve_steps(per_seed: Sequence[np.ndarray],
+                max_levels: int = MAX_LEVELS) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The steps of the cumulative curve of several seeds: for step k, the error ``x[k]`` (the mean
+    over seeds of their quantiles at that level, ``MethodErrors``'s docstring says why) where the
+    curve rises from ``bottom[k]`` to ``top[k]`` (shares of queries, 0..1). Infinite errors (failed
+    queries) end the curve; one seed gives its own empirical CDF exactly. ``average_curve`` draws
+    the staircase in matplotlib, the report's run pages in the browser, both from these steps; at
+    most ``max_levels`` steps (a long run's curve is drawn at evenly spaced levels)."""
     arrays = [np.sort(np.where(np.isnan(a), np.inf, np.asarray(a, float))) for a in per_seed if len(a)]
     if not arrays:
-        return np.zeros(0), np.zeros(0)
-    levels = _levels([a.size for a in arrays])
+        return np.zeros(0), np.zeros(0), np.zeros(0)
+    levels = _levels([a.size for a in arrays], max_levels)
     x = np.mean([_upper_quantile(a, levels) for a in arrays], axis=0)
     finite = np.isfinite(x)
     if not finite.any():
-        return np.zeros(0), np.zeros(0)
+        return np.zeros(0), np.zeros(0), np.zeros(0)
     last = int(np.flatnonzero(finite)[-1])  # quantiles grow with the level: finite ones come first
-    x = x[: last + 1]
     top = np.append(levels[1:], 1.0)[: last + 1]  # each level's step rises to the next level
-    xs = np.repeat(x, 2)
-    ys = np.column_stack([levels[: last + 1], top]).ravel()
-    return xs, 100.0 * ys
+    return x[: last + 1], levels[: last + 1], top
+
+
+def average_curve(per_seed: Sequence[np.ndarray], max_levels: int = MAX_LEVELS) -> tuple[np.ndarray, np.ndarray]:
+    """The cumulative curve of several seeds as a staircase (x = error, y = % of queries) through
+    the steps of ``curve_steps``."""
+    x, bottom, top = curve_steps(per_seed, max_levels)
+    return np.repeat(x, 2), 100.0 * np.column_stack([bottom, top]).ravel()
 
 
 def scene_errors(runs: pd.DataFrame, queries: Callable[[int], pd.DataFrame],
                  methods: Sequence[str] | None = None) -> list[MethodErrors]:
     """``MethodErrors`` per method from one scene's latest runs (one row per seed) and a function
-    returning a run's per-query rows (``ResultStore.queries`` or a cache of it)."""
+    returning a run's per-query errors (``ResultStore.query_errors``: no poses needed)."""
     order = list(methods) if methods else sorted(runs["method"].unique())
     out = []
     for method in order:
@@ -217,7 +227,7 @@ def cumulative_figure(scene: str, errors: Sequence[MethodErrors], styles: dict[s
                                            (ax_r, "r", errs.r_deg, errs.median_r_deg)):
             if len(per_seed) > 1:
                 for values in per_seed:
-                    xs, ys = average_curve([values])
+                    xs, ys = average_curve([values], SEED_LEVELS)
                     ax.plot(xs, ys, color=st.color, lw=0.7, alpha=0.35, linestyle=st.dashes)
             xs, ys = average_curve(per_seed)
             ax.plot(xs, ys, color=st.color, lw=1.7, linestyle=st.dashes)
@@ -268,7 +278,7 @@ def plot_cumulative_errors(store, scene: str, out: Path | str, methods: Sequence
 # -- trajectories -----------------------------------------------------------------------------------------
 
 
-def _plane_axes(points: np.ndarray) -> np.ndarray:
+def plane_axes(points: np.ndarray) -> np.ndarray:
     """Two orthonormal axes of largest spread (PCA); a degenerate set gets x/y."""
     centred = points - points.mean(axis=0)
     if len(points) < 2 or not np.any(centred):
@@ -277,15 +287,22 @@ def _plane_axes(points: np.ndarray) -> np.ndarray:
     return vt[:2] if vt.shape[0] >= 2 else np.eye(3)[:2]
 
 
-def error_norm(t_cm: np.ndarray) -> LogNorm | None:
-    """The colour scale of translation errors (cm, log) spanning ``t_cm``'s finite values; share one
-    across the runs of a scene so a colour means the same error on each of its trajectories."""
+def error_span(t_cm: np.ndarray) -> tuple[float, float] | None:
+    """The span (cm) of the trajectories' log colour scale over ``t_cm``'s finite values (at least a
+    factor of ten wide: one error alone still gets a scale); share one across the runs of a scene so
+    a colour means the same error on each of its trajectories."""
     finite = np.asarray(t_cm, float)
     finite = np.clip(finite[np.isfinite(finite)], 1e-2, None)
     if finite.size == 0:
         return None
     lo, hi = float(finite.min()), float(finite.max())
-    return LogNorm(vmin=lo, vmax=hi if hi > lo * 1.01 else lo * 10)
+    return lo, hi if hi > lo * 1.01 else lo * 10
+
+
+def error_norm(t_cm: np.ndarray) -> LogNorm | None:
+    """The colour scale of translation errors (cm, log) over ``error_span``."""
+    span = error_span(t_cm)
+    return None if span is None else LogNorm(vmin=span[0], vmax=span[1])
 
 
 class TrajectoryPainter:
@@ -322,7 +339,7 @@ class TrajectoryPainter:
         """Query positions (N, 3) coloured by translation error (cm); failures (inf) as crosses."""
         gt_xyz = np.asarray(gt_xyz, float).reshape(-1, 3)
         t_cm = np.asarray(t_cm, float)
-        xy = (gt_xyz - gt_xyz.mean(axis=0)) @ _plane_axes(gt_xyz).T if len(gt_xyz) else np.zeros((0, 2))
+        xy = (gt_xyz - gt_xyz.mean(axis=0)) @ plane_axes(gt_xyz).T if len(gt_xyz) else np.zeros((0, 2))
         ok = np.isfinite(t_cm)
         ax = self.ax
         self.path.set_data(xy[:, 0], xy[:, 1])

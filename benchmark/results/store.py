@@ -851,6 +851,28 @@ class ResultStore:
                              "seconds": np.array(seconds, dtype=np.float64),
                              **{c: np.array(v, dtype=np.float64) for c, v in zip(extra, more, strict=True)}})
 
+    def query_centres(self, run_id: int) -> tuple[list[str], np.ndarray]:
+        """A run's query frame ids and ground-truth camera centres (N, 3), in the order recorded:
+        what a trajectory shows, read without decoding the rest of either pose (the centre is the
+        last column of the stored top rows; NaN where no ground truth is stored)."""
+        import numpy as np
+        with self._reading(f"cannot read the queries of run {run_id}"):
+            rows = self._conn.execute("SELECT frame_id, gt_c2w FROM queries WHERE run_id = ? ORDER BY idx",
+                                      (int(run_id),)).fetchall()
+        frames = [str(r[0]) for r in rows]
+        blobs = [r[1] for r in rows]
+        lengths = {None if b is None else len(b) for b in blobs}
+        if len(lengths) == 1 and (length := next(iter(lengths))) in _POSE_BYTES:  # one layout: one decode
+            return frames, np.frombuffer(b"".join(blobs), dtype="<f8").reshape(-1, length // 8)[:, 3:12:4].copy()
+        centres = np.full((len(rows), 3), np.nan)
+        for i, blob in enumerate(blobs):
+            if blob is not None:
+                if len(blob) not in _POSE_BYTES:
+                    raise StoreError(f"{self.path}: run {run_id}: a stored pose of {len(blob)} bytes "
+                                     "(12 or 16 float64 expected)")
+                centres[i] = np.frombuffer(blob, dtype="<f8", count=12)[3::4]  # rows 0-2, column 3
+        return frames, centres
+
     def error_range(self, run_ids: list[int]) -> tuple[float, float] | None:
         """(smallest, largest) finite translation error in metres over the queries of ``run_ids``
         (None when none is finite): a scene's colour scale, computed by SQLite, not in Python."""

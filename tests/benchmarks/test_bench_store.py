@@ -1,7 +1,8 @@
 """The ``store`` bench step (issue 24): the store-reading commands on synthetic stores of N runs, each a
 fresh ``scrbench`` process, with the growth fitted. No seconds are asserted (a shared machine's wall
 times measure its neighbours); what is checked holds under load: each command's CPU time grows at most
-about linearly in N (fitted exponent), and ``export``'s peak memory is flat in N (it streams). Quick
+about linearly in N (fitted exponent), ``export``'s peak memory is flat in N (it streams), and the report's
+site grows at most linearly. Quick
 size: N = 10, 40 at 500 queries; ``--bench-full``: N = 10, 100, 1,000 at 2,000 (the issue's sizes, and
 its seconds as the targets ``scrbench bench`` prints). Run:
 ``pytest -m benchmark --benchmark-enable tests/benchmarks/test_bench_store.py -s``
@@ -32,3 +33,6 @@ def test_store_commands_grow_at_most_linearly_and_export_streams(benchmark, requ
     for command in COMMANDS:
         assert figures[f"store_{command}_growth_exponent"] <= MAX_EXPONENT, command
     assert figures[f"store_export_{high}_rss_mib"] <= MAX_RSS_GROWTH * figures[f"store_export_{low}_rss_mib"]
+    # the report site grows at most linearly in the runs (a run page, its thumbnails, its share of the figures)
+    site = figures[f"store_report_{high}_site_mib"] / figures[f"store_report_{low}_site_mib"]
+    assert site <= MAX_EXPONENT * high / low

@@ -117,3 +117,27 @@ def compare_stores_with_a_regression(root: Path, n: int = 30, seed: int = 3) -> 
                           summarize(*res.errors(), res.seconds))
         paths.append(path)
     return paths[0], paths[1]
+
+
+def plot_data(page: str) -> dict[str, dict]:
+    """The data of a run page's browser-drawn plots (``report/browser_plots.py``) by kind
+    (``cdf``, ``trajectory``), as the page carries it."""
+    import json
+    import re
+
+    found = re.findall(r'<figure class="plot" data-plot="(\w+)"[^>]*>\s*<script type="application/json" '
+                       r'class="plot-data">(.*?)</script>', page, re.S)
+    return {kind: json.loads(blob) for kind, blob in found}
+
+
+def positions(folder: Path, page: str, data: dict) -> dict:
+    """The query positions a trajectory's data names, read from the script file its page loads."""
+    import json
+    import re
+
+    (src,) = re.findall(r'<script src="(data/positions-[^"]+\.js)"></script>', page)
+    text = (folder / src).read_text()
+    key, blob = re.fullmatch(r'\(window\.scrbenchPositions = window\.scrbenchPositions \|\| \{\}\)\[("[^"]+")\] = '
+                             r'(.*);\n', text, re.S).groups()
+    assert json.loads(key) == data["positions"]
+    return json.loads(blob)

@@ -1,15 +1,16 @@
-"""The store-reading commands at a researcher's scale: ``runs``, ``tables``, ``history``, ``compare`` and
-``export`` (``tables`` and ``compare`` twice: cold, then again on the unchanged store) on synthetic
-stores of N runs x M queries (``fixtures.synthetic_store``), each command a fresh ``scrbench``
-process (its start-up counts, as it does for a person), and the growth fitted.
+"""The store-reading commands at a researcher's scale: ``runs``, ``tables``, ``history``, ``compare``,
+``export`` and ``report`` (``tables``, ``compare`` and ``report`` twice: cold, then again on the
+unchanged store) on synthetic stores of N runs x M queries (``fixtures.synthetic_store``), each
+command a fresh ``scrbench`` process (its start-up counts, as it does for a person), and the growth
+fitted.
 
 Figures, per N of the size's ``store_runs``: ``store_<command>_<N>_s`` (wall seconds) and
 ``store_<command>_<N>_cpu_s`` (the child's user + system CPU seconds: on a shared machine the wall
 time measures the neighbours too), ``store_export_<N>_rss_mib`` (the export's peak RSS: flat in N
-when it streams), and per command ``store_<command>_growth_exponent``: the slope of log CPU seconds
-against log N over the sizes (1 is linear; start-up, the same at every N, pulls it below 1).
-``store_bytes_per_query`` is the file's size over its queries at the largest N.
-"""
+when it streams), ``store_report_<N>_site_mib`` (the report site's size), and per command
+``store_<command>_growth_exponent``: the slope of log CPU seconds against log N over the sizes (1 is
+linear; start-up, the same at every N, pulls it below 1). ``store_bytes_per_query`` is the file's
+size over its queries at the largest N."""
 
 from __future__ import annotations
 
@@ -38,6 +39,10 @@ COMMANDS: dict[str, tuple[str, ...]] = {
     "compare": ("compare", "{store}", "{other}"),
     "compare_again": ("compare", "{store}", "{other}"),
     "export": ("export", "{out}/queries.csv", "--store", "{store}"),
+    # the HTML report into a new folder (the tables' samples kept by ``tables`` above), then again
+    # into the same folder on the unchanged store (incremental: nothing redrawn)
+    "report": ("report", "--html", "{out}/site", "--store", "{store}"),
+    "report_again": ("report", "--html", "{out}/site", "--store", "{store}"),
 }
 _PEAK_LINE = "store-step-peak-kib: "
 #: Runs ``scrbench`` in this process and prints its peak RSS (VmHWM) when it exits, however it exits.
@@ -98,6 +103,10 @@ def bench_store(size: BenchSize, workdir: Path) -> dict[str, float]:
             cpu[name].append(cpu_s)
             if name == "export":
                 figures[f"store_export_{n}_rss_mib"] = peak_kib / 1024
+            if name == "report":
+                site = Path(values["out"]) / "site"
+                figures[f"store_report_{n}_site_mib"] = sum(
+                    f.stat().st_size for f in site.rglob("*") if f.is_file()) / 2**20
         figures["store_bytes_per_query"] = made.path.stat().st_size / (n * size.store_queries)
         shutil.rmtree(folder)  # a 1,000-run store is 600 MB: the next size needs the room
     for name, cpu_seconds in cpu.items():
@@ -105,5 +114,6 @@ def bench_store(size: BenchSize, workdir: Path) -> dict[str, float]:
     return figures
 
 
-STEP = BenchStep("store", bench_store, "store-reading commands (runs, history, tables, compare, export) at N runs",
+STEP = BenchStep("store", bench_store,
+                 "store-reading commands (runs, history, tables, compare, export, report) at N runs",
                  uses_device=False, uses_workdir=True)

@@ -1,4 +1,4 @@
-"""Files the report's pages point at: figures (SVG), query thumbnails and EGFS pictures (JPEG).
+"""Files the report's pages point at: figures (SVG), plot data (JS), query thumbnails and EGFS pictures (JPEG).
 
 Every file is named by a hash of what it shows (the runs and their finish times, the styles, the
 plotting code), so a figure is drawn once per site and reused: by every page that shows it within
@@ -28,10 +28,12 @@ JPEG_QUALITY = 82
 
 @cache
 def _code_fingerprint() -> str:
-    """A hash of the code that draws (the plots and the EGFS pictures): a change redraws everything."""
+    """A hash of the code that draws (the plots, the browser plots' data and the EGFS pictures): a
+    change redraws everything."""
 
     methods = importlib.util.find_spec("scrbench.methods")  # located, not imported (that would load torch)
-    sources = [Path(__file__).resolve().parents[1] / "plots.py"]
+    here = Path(__file__).resolve().parent
+    sources = [here.parent / "plots.py", here / "browser_plots.py"]
     if methods is not None and methods.submodule_search_locations:
         sources.append(Path(next(iter(methods.submodule_search_locations))) / "egfs" / "pictures.py")
     h = hashlib.sha256()
@@ -74,6 +76,7 @@ class SiteFiles:
         self.claimed: list[str] = []  # in claim order: a page's files are those claimed while it renders
         self.drawn = 0
         self.reused = 0
+        self._digests: dict[Path, str] = {}
         #: page name -> {"key": what it showed, "assets": the files it points at}, of this render
         self.pages: dict[str, dict[str, Any]] = {}
         try:
@@ -104,6 +107,10 @@ class SiteFiles:
         """An SVG of the matplotlib ``Figure`` that ``draw`` returns, drawn only if not on disk."""
         return self._claim(f"figures/{file_name(name, suffix=f'-{key}.svg')}", lambda p: save_figure(draw(), p))
 
+    def text(self, rel: str, make: Callable[[], str]) -> str:
+        """A text file of the site (a plot's data script) that ``make`` returns, written only if not on disk."""
+        return self._claim(rel, lambda p: atomic_write_text(p, make()))
+
     def jpeg(self, folder: str, name: str, key: str, rgb: Callable[[], np.ndarray]) -> str:
         return self._claim(f"{folder}/{file_name(name, suffix=f'-{key}.jpg')}", lambda p: encode_jpeg(rgb(), p))
 
@@ -115,7 +122,9 @@ class SiteFiles:
         if source is None:
             return None
         try:
-            digest = hashlib.sha256(source.read_bytes()).hexdigest()[:20]
+            digest = self._digests.get(source)
+            if digest is None:  # an image shown by many runs is hashed once per render
+                digest = self._digests[source] = hashlib.sha256(source.read_bytes()).hexdigest()[:20]
             return self._claim(f"thumbs/{digest}-w{THUMB_WIDTH}.jpg", lambda p: encode_jpeg(_thumb(source), p))
         except (OSError, ValueError):  # unreadable or undecodable: the page shows none, the report still renders
             return None

@@ -1,7 +1,7 @@
 """What the HTML report shows, read from the store: every run, the latest done run per (method,
 scene, seed) (``ResultStore.latest_runs``, the one definition of "current" that the tables use too),
 failed jobs and ``scrbench bench`` figures up front; per-query rows only when a page or a figure
-that is not already drawn needs them (``queries``, ``query_errors``), one run at a time.
+that is not already drawn needs them (``query_errors``, ``query_centres``), one run at a time.
 
 Why on demand: a store of 1,000 runs x 2,000 queries holds two million rows, and a report of an
 unchanged store draws nothing new (its figures and pages are keyed by the runs they show), so it
@@ -103,23 +103,24 @@ class ReportData:
                 _by_key=None, _by_id=None, _per_suite={})
         return self._per_suite[suite]
 
-    def queries(self, run_id: int) -> pd.DataFrame:
-        """A run's per-query rows with poses (``ResultStore.queries``); the last few are kept, since a
-        scene's figure and its runs' pages ask for the same runs one after another."""
+    def query_errors(self, run_id: int) -> pd.DataFrame:
+        """A run's per-query errors without poses (``ResultStore.query_errors``: what a run page ranks
+        its queries by and a scene's curves draw); the last few are kept, since a scene's figure and
+        its runs' pages may ask for the same runs one after another."""
         run_id = int(run_id)
         if run_id not in self._queries:
             if self.store is None:
                 return _EMPTY_QUERIES
             if len(self._queries) >= _KEPT_RUNS:
                 self._queries.pop(next(iter(self._queries)))
-            self._queries[run_id] = self.store.queries(run_id)
+            self._queries[run_id] = self.store.query_errors(run_id)
         return self._queries[run_id]
 
-    def query_errors(self, run_id: int) -> pd.DataFrame:
-        """A run's per-query errors without poses (what a run page ranks its queries by)."""
-        if int(run_id) in self._queries:
-            return self._queries[int(run_id)]
-        return self.store.query_errors(int(run_id)) if self.store is not None else _EMPTY_QUERIES
+    def query_centres(self, run_id: int) -> tuple[list[str], np.ndarray]:
+        """A run's query frame ids and ground-truth camera centres (``ResultStore.query_centres``)."""
+        if self.store is None:
+            return [], np.zeros((0, 3))
+        return self.store.query_centres(int(run_id))
 
     def run(self, run_id: int) -> pd.Series:
         if self._by_id is None:
@@ -136,9 +137,11 @@ class ReportData:
         return self._by_key.get((method, scene), self.latest.iloc[0:0])
 
 
-#: Runs whose per-query rows ``ReportData`` keeps at once (a scene's seeds of one method, roughly).
-_KEPT_RUNS = 8
-_EMPTY_QUERIES = pd.DataFrame(columns=["frame_id", "est_c2w", "gt_c2w", "t_err_m", "r_err_deg", "inliers", "seconds"])
+#: Runs whose per-query errors ``ReportData`` keeps at once: a scene's runs, read by its curves, are still
+#: kept when its run pages render right after (100 runs a scene in a 1,000-run store; 2,000 rows a run
+#: are about 0.3 MB).
+_KEPT_RUNS = 128
+_EMPTY_QUERIES = pd.DataFrame(columns=["frame_id", "t_err_m", "r_err_deg", "inliers", "seconds"])
 
 
 def load_report_data(store, suites: Sequence[str] | None = None) -> ReportData:

@@ -8,7 +8,9 @@ Pages (flat, so every link is a plain file name):
 - ``table-<name>.html``: each paper table as printed, measured rows beside the reported ones, every
   measured cell linked to its run page, ``± std`` over seeds;
 - ``scene-<scene>.html``: cumulative error curves of every method and a sortable table of them;
-- ``run-<id>.html``: a run's trajectory, its worst / median / best queries with thumbnails (a fixed
+- ``run-<id>.html``: a run's error curves and trajectory (drawn by the browser, ``browser_plots``: the
+  matplotlib files of 1,000 runs were most of a report's time and size), its worst / median / best
+  queries with thumbnails (a fixed
   number: the page is bounded by what a person looks at, ``SHOWN_PER_GROUP``), EGFS mask rounds
   and confidence; a failed run's reason and traceback; at most ``MAX_RUN_PAGES`` run pages;
 - ``bench.html``: ``scrbench bench`` figures against their limits;
@@ -21,7 +23,8 @@ A render into the folder of a previous one is incremental: figures are named by 
 and run and table pages whose inputs did not change are kept with their files (``_Site.reuse``).
 
 Nothing loads from the network: CSS and JS are the package's own files (``assets/``), figures are SVG,
-pictures JPEG, all under the site's folder. Templates: ``templates/`` (Jinja2, autoescaped).
+pictures JPEG, plot data JSON in the pages and scripts under ``data/``, all under the site's folder.
+Templates: ``templates/`` (Jinja2, autoescaped).
 """
 
 from __future__ import annotations
@@ -53,6 +56,7 @@ from scrbench.benchmark.presentation.history import (
     history_points,
     history_rows,
 )
+from scrbench.benchmark.presentation.report import browser_plots
 from scrbench.benchmark.presentation.report.assets_out import MANIFEST, SiteFiles, content_key
 from scrbench.benchmark.presentation.report.model import (
     EXPANDER_KEYS,
@@ -87,7 +91,7 @@ from scrbench.names import file_name, path_component
 from scrbench.version import __version__
 
 HERE = Path(__file__).resolve().parent
-ASSETS = ("report.css", "report.js")
+ASSETS = ("report.css", "report.js", "plots.js")
 #: Queries a run page shows per group (worst, around the median, best), each with its thumbnail: the
 #: page is bounded by what a person looks at, not by the run's size (all rows: ``scrbench export``).
 SHOWN_PER_GROUP = 4
@@ -172,6 +176,8 @@ def _environment() -> jinja2.Environment:
     env.filters["when"] = when
     env.filters["metric"] = lambda v, m: format_value(v, m) or "-"
     env.filters["figure"] = _figure
+    # plot data on the run pages: compact JSON (``tojson`` still escapes <, >, & and ')
+    env.policies["json.dumps_kwargs"] = {"sort_keys": True, "separators": (",", ":")}
     return env
 
 
@@ -311,15 +317,16 @@ def _render_store(out: Path, data: ReportData, title: str, show_paths: bool) -> 
     claims = _judged_suites(data.store, data.suites)
     site.nav["claims"] = bool(claims)  # before any page: every page's navigation links it
     styles = plots.method_styles(data.methods)
-    painters = _Painters(data)
+    scales = _ErrorScales(data)
 
-    for scene in data.scenes:
-        _scene_page(site, scene, styles)
     shown = data.latest.sort_values(["finished_at", "run_id"]).tail(MAX_RUN_PAGES)
     site.left_out = len(data.latest) - len(shown)
     site.paged_runs = {int(r) for r in shown["run_id"]}
-    for run_id in shown["run_id"]:
-        _run_page(site, int(run_id), painters)
+    for scene in data.scenes:
+        # a scene's run pages right after its curves: the errors the curves read are still kept
+        _scene_page(site, scene, styles)
+        for run_id in shown.loc[shown["scene"] == scene, "run_id"]:
+            _run_page(site, int(run_id), scales)
     for run_id in data.failed["run_id"]:
         _failed_page(site, int(run_id))
     listing = data.runs[["run_id", "finished_at", "status"]].to_numpy().tolist()
@@ -349,22 +356,22 @@ def _render_store(out: Path, data: ReportData, title: str, show_paths: bool) -> 
     return out / "index.html"
 
 
-class _Painters:
-    """One trajectory painter per scene (its colour scale), made when a figure needs drawing: the
-    scale spans the finite errors of the scene's runs, which SQLite finds (``error_range``) only
-    then, so an unchanged report reads no per-query rows for it."""
+class _ErrorScales:
+    """Per scene, the span (cm) of the trajectories' colour scale, found when a page needs it: the
+    finite errors of the scene's runs, which SQLite finds (``error_range``), so an unchanged report
+    reads no per-query rows for it. One scale per scene: a colour means the same error on each of
+    its runs' trajectories."""
 
     def __init__(self, data: ReportData):
         self.data = data
-        self._painters: dict[str, plots.TrajectoryPainter] = {}
+        self._scales: dict[str, tuple[float, float] | None] = {}
 
-    def __getitem__(self, scene: str) -> plots.TrajectoryPainter:
-        if scene not in self._painters:
+    def __getitem__(self, scene: str) -> tuple[float, float] | None:
+        if scene not in self._scales:
             ids = self.data.scene_runs(scene)["run_id"].astype(int).tolist()
             span = self.data.store.error_range(ids) if self.data.store is not None else None
-            norm = None if span is None else plots.error_norm(100.0 * np.array(span))
-            self._painters[scene] = plots.TrajectoryPainter(norm)
-        return self._painters[scene]
+            self._scales[scene] = None if span is None else plots.error_span(100.0 * np.array(span))
+        return self._scales[scene]
 
 
 def _scene_signature(data: ReportData, scene: str) -> list:
@@ -403,9 +410,12 @@ def _scene_page(site: _Site, scene: str, styles: dict[str, plots.Style]) -> None
         if errors:
             key = content_key("cumulative", suite, scene, _scene_signature(data, scene),
                               [(m, dataclasses.astuple(styles[m])) for m in order])
-            figure = site.files.figure(f"cumulative-{suite}-{scene}", key, lambda runs=runs, order=order, data=data:  # type: ignore[misc]  # defaults bind the loop's values
-                                       plots.cumulative_figure(scene, plots.scene_errors(runs, data.queries, order),
-                                                               styles))
+
+            def draw(runs: pd.DataFrame = runs, order: list[str] = order, data: ReportData = data) -> Any:
+                # the defaults bind this iteration's values: the figure is drawn (if at all) right away
+                return plots.cumulative_figure(scene, plots.scene_errors(runs, data.query_errors, order), styles)
+
+            figure = site.files.figure(f"cumulative-{suite}-{scene}", key, draw)
         recalls, rows = scene_rows(data, scene, run_href)
         sections.append({
             "suite": suite, "anchor": "suite-" + path_component(suite), "figure": figure,
@@ -463,7 +473,7 @@ def _file_states(run: pd.Series, store_path: Path) -> list:
     return states
 
 
-def _run_page(site: _Site, run_id: int, painters: _Painters) -> None:
+def _run_page(site: _Site, run_id: int, scales: _ErrorScales) -> None:
     """A run's page: summary, trajectory and a fixed number of its queries (worst, median, best) with
     thumbnails. Skipped (the previous render's page kept) when nothing it shows changed."""
     data = site.store_data
@@ -479,17 +489,8 @@ def _run_page(site: _Site, run_id: int, painters: _Painters) -> None:
     site.begin_page()
     q = data.query_errors(run_id)
     t_cm = q["t_err_m"].to_numpy(float) * 100.0
-    trajectory = None
-    if len(q):
-        key = content_key("trajectory", run_id, run["finished_at"], _scene_signature(data, run["scene"]))
-        name = f"trajectory-{run['method']}-{run['scene']}-seed{int(run['seed'])}-run{run_id}"
-
-        def draw() -> Any:
-            gt = np.stack([T[:3, 3] for T in data.queries(run_id)["gt_c2w"]])
-            return painters[run["scene"]].figure(gt, t_cm, plots.run_title(run, t_cm))
-
-        trajectory = site.files.figure(name, key, draw)
-    cdf = _run_cdf(site, run, q) if len(q) else None
+    trajectory = _run_trajectory(site, run, t_cm, scales) if len(q) else None
+    cdf = _run_cdf(run, q) if len(q) else None
     groups = []
     missing_images = 0
     scene_path = str(_stored_path(run["scene_path"], data.store_path)) if run["scene_path"] else None
@@ -515,18 +516,23 @@ def _run_page(site: _Site, run_id: int, painters: _Painters) -> None:
                egfs=_egfs_pictures(site, run), coverage=mask_coverage_rows(run))
 
 
-def _run_cdf(site: _Site, run: pd.Series, q: pd.DataFrame) -> str:
-    """The run's error CDF (translation and rotation, ``plots.cumulative_figure`` of this one seed),
-    keyed by the run and its finish time: a run's queries never change, so it is drawn once."""
-    run_id = int(run["run_id"])
+def _run_trajectory(site: _Site, run: pd.Series, t_cm: np.ndarray, scales: _ErrorScales) -> dict[str, Any]:
+    """The data of a run's trajectory (``browser_plots``): its errors on the page, its queries'
+    positions in a file of the site shared by every run of the scene with the same queries."""
+    frames, centres = site.store_data.query_centres(int(run["run_id"]))
+    key = browser_plots.positions_key(frames, centres)
+    script = site.files.text(f"data/positions-{key}-{content_key('positions', key)}.js",
+                             lambda: browser_plots.positions_script(key, frames, centres))
+    return {"script": script, "data": browser_plots.trajectory_data(key, t_cm, scales[str(run["scene"])])}
+
+
+def _run_cdf(run: pd.Series, q: pd.DataFrame) -> dict[str, Any]:
+    """The data of a run's error CDF (translation and rotation, ``browser_plots.cdf_data``), with the
+    medians its summary reports."""
     figures = summary_figures(run)
-    errors = plots.MethodErrors(str(run["method"]), [int(run["seed"])], [q["t_err_m"].to_numpy(float) * 100.0],
-                                [q["r_err_deg"].to_numpy(float)],
-                                *([float(figures.get(k, math.nan))] for k in ("median_t_cm", "median_r_deg",
-                                                                              "localized_pct")))
-    key = content_key("run-cdf", run_id, run["finished_at"])
-    name = f"cdf-{run['method']}-{run['scene']}-seed{int(run['seed'])}-run{run_id}"
-    return site.files.figure(name, key, lambda: plots.cumulative_figure(str(run["scene"]), [errors]))
+    return browser_plots.cdf_data(q["t_err_m"].to_numpy(float) * 100.0, q["r_err_deg"].to_numpy(float),
+                                  float(figures.get("median_t_cm", math.nan)),
+                                  float(figures.get("median_r_deg", math.nan)))
 
 
 def mask_coverage_rows(run: pd.Series) -> list[dict[str, Any]]:

@@ -14,6 +14,7 @@ from scrbench.benchmark.perf.fixtures import synthetic_store
 from scrbench.benchmark.presentation.report import site
 from scrbench.benchmark.presentation.report.site import SHOWN_PER_GROUP, shown_queries, write_html_report
 from scrbench.benchmark.results.store import ResultStore
+from scrbench.errors import ScrbenchError
 
 
 @pytest.fixture()
@@ -176,3 +177,40 @@ def test_plot_numbers_keep_three_significant_digits():
     values = np.array([0.0, 1234.5, 0.0012345, -2.5e-7, 99.95, 5.0, np.inf, np.nan])
     assert _rounded(values) == [0.0, 1230.0, 0.00123, -2.5e-7, 100.0, 5.0, None, None]
     assert _rounded(np.array([123456.0]), 2) == [120000.0]
+
+
+def test_scenes_rendered_in_worker_processes_give_the_same_site(tmp_path, monkeypatch):
+    import multiprocessing
+
+    store = synthetic_store(tmp_path / "two.sqlite", 12, 30, n_scenes=3, scene_root=tmp_path / "scenes")
+    # pages print the minute they were made: both renders in one minute
+    monkeypatch.setattr(site.time, "strftime", lambda fmt, *args: "2026-12-21 12:00")
+    monkeypatch.setenv("SCRBENCH_REPORT_WORKERS", "1")
+    serial = write_html_report(store.path, tmp_path / "serial").parent
+    forks = []
+    real = multiprocessing.get_context
+
+    def counted(method=None):
+        forks.append(method)
+        return real(method)
+
+    monkeypatch.setattr(site.multiprocessing, "get_context", counted)
+    monkeypatch.setenv("SCRBENCH_REPORT_WORKERS", "2")
+    parallel = write_html_report(store.path, tmp_path / "parallel").parent
+    assert forks == ["fork"]
+    assert _digests(parallel) == _digests(serial)  # every page, figure, thumbnail and the manifest
+    # and again into the same folder: the workers keep what did not change, as one process does
+    before = _mtimes(parallel)
+    write_html_report(store.path, parallel)
+    after = _mtimes(parallel)
+    assert all(after[n] == before[n] for n in before if n.startswith(("run-", "figures/", "thumbs/", "data/")))
+
+
+def test_worker_count_follows_the_override_and_refuses_nonsense(monkeypatch):
+    monkeypatch.setenv("SCRBENCH_REPORT_WORKERS", "3")
+    assert site.render_workers(5) == 3
+    monkeypatch.setenv("SCRBENCH_REPORT_WORKERS", "many")
+    with pytest.raises(ScrbenchError, match="SCRBENCH_REPORT_WORKERS='many': not a number"):
+        site.render_workers(5)
+    monkeypatch.delenv("SCRBENCH_REPORT_WORKERS")
+    assert site.render_workers(site.PARALLEL_MIN_RUNS - 1) == 1

@@ -139,7 +139,8 @@ class SiteFiles:
                 path.unlink()
                 removed += 1
         listed = sorted(str(p.relative_to(self.root)) for p in keep if p.is_relative_to(self.root))
-        atomic_write_text(self.root / MANIFEST, json.dumps({"generated": listed, "pages": self.pages}, indent=0))
+        atomic_write_text(self.root / MANIFEST, json.dumps({"generated": listed, "pages": self.pages}, indent=0,
+                                                        sort_keys=True))
         return removed
 
 

@@ -72,6 +72,13 @@ class ReportData:
     _by_id: dict[int, pd.Series] | None = None
     _per_suite: dict[str, ReportData] = field(default_factory=dict)
 
+    def attach(self, store: Any) -> None:
+        """Read per-query rows from ``store`` from now on, with nothing kept from the previous one: a
+        forked render process opens its own connection (SQLite's must not cross a fork)."""
+        self.store = store
+        self._queries = {}
+        self._per_suite = {}
+
     @property
     def failed(self) -> pd.DataFrame:
         return self.runs[self.runs["status"] == "failed"]

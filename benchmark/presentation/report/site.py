@@ -34,6 +34,9 @@ import functools
 import hashlib
 import json
 import math
+import multiprocessing
+import os
+import sys
 import time
 import zipfile
 from collections.abc import Sequence
@@ -92,6 +95,10 @@ from scrbench.version import __version__
 
 HERE = Path(__file__).resolve().parent
 ASSETS = ("report.css", "report.js", "plots.js")
+#: Runs from which the scene and run pages render in several processes (``render_workers``): below it
+#: starting them costs more than it saves.
+PARALLEL_MIN_RUNS = 200
+MAX_WORKERS = 4
 #: Queries a run page shows per group (worst, around the median, best), each with its thumbnail: the
 #: page is bounded by what a person looks at, not by the run's size (all rows: ``scrbench export``).
 SHOWN_PER_GROUP = 4
@@ -317,16 +324,12 @@ def _render_store(out: Path, data: ReportData, title: str, show_paths: bool) -> 
     claims = _judged_suites(data.store, data.suites)
     site.nav["claims"] = bool(claims)  # before any page: every page's navigation links it
     styles = plots.method_styles(data.methods)
-    scales = _ErrorScales(data)
 
     shown = data.latest.sort_values(["finished_at", "run_id"]).tail(MAX_RUN_PAGES)
     site.left_out = len(data.latest) - len(shown)
     site.paged_runs = {int(r) for r in shown["run_id"]}
-    for scene in data.scenes:
-        # a scene's run pages right after its curves: the errors the curves read are still kept
-        _scene_page(site, scene, styles)
-        for run_id in shown.loc[shown["scene"] == scene, "run_id"]:
-            _run_page(site, int(run_id), scales)
+    scenes = [(scene, [int(r) for r in shown.loc[shown["scene"] == scene, "run_id"]]) for scene in data.scenes]
+    _render_scenes(site, scenes, styles, render_workers(len(shown)))
     for run_id in data.failed["run_id"]:
         _failed_page(site, int(run_id))
     listing = data.runs[["run_id", "finished_at", "status"]].to_numpy().tolist()
@@ -354,6 +357,81 @@ def _render_store(out: Path, data: ReportData, title: str, show_paths: bool) -> 
     site.copy_assets()
     site.files.prune(keep=set(site.pages) | set(site.assets))
     return out / "index.html"
+
+
+# -- the scenes' and runs' pages, in worker processes ----------------------------------------------------
+
+
+def render_workers(n_runs: int) -> int:
+    """Processes that render the scene and run pages: one per usable CPU (at most ``MAX_WORKERS``) for
+    a store of at least ``PARALLEL_MIN_RUNS`` runs on Linux (the workers are forked, which shares
+    the loaded data without pickling it), else 1. ``SCRBENCH_REPORT_WORKERS`` overrides it."""
+    override = os.environ.get("SCRBENCH_REPORT_WORKERS", "").strip()
+    if override:
+        try:
+            return max(1, int(override))
+        except ValueError:
+            raise ScrbenchError(f"SCRBENCH_REPORT_WORKERS={override!r}: not a number of processes") from None
+    if not sys.platform.startswith("linux") or n_runs < PARALLEL_MIN_RUNS:
+        return 1
+    return max(1, min(MAX_WORKERS, len(os.sched_getaffinity(0))))
+
+
+def _render_scenes(site: _Site, scenes: list[tuple[str, list[int]]], styles: dict[str, plots.Style],
+                   workers: int) -> None:
+    """Each scene's page, then its runs' pages (the errors its curves read are still kept for them).
+    With several ``workers`` the scenes are split between forked processes by their numbers of runs,
+    and what each wrote is merged into ``site`` as if rendered here: the pages are the same files."""
+    if workers <= 1 or len(scenes) < 2:
+        _render_scene_group(site, scenes, styles)
+        return
+    groups: list[list[tuple[str, list[int]]]] = [[] for _ in range(min(workers, len(scenes)))]
+    loads = [0] * len(groups)
+    for scene, run_ids in sorted(scenes, key=lambda s: -len(s[1])):  # largest first, to the least loaded
+        k = loads.index(min(loads))
+        groups[k].append((scene, run_ids))
+        loads[k] += len(run_ids) + 1
+    global _FORKED
+    _FORKED = (site, styles)
+    try:
+        with multiprocessing.get_context("fork").Pool(len(groups)) as pool:
+            done = pool.map(_forked_scene_group, groups, chunksize=1)
+    finally:
+        _FORKED = None
+    for pages, used, entries, reused_pages, drawn, reused in done:
+        site.pages.extend(pages)
+        site.files.used.update(used)
+        site.files.pages.update(entries)
+        site.reused_pages += reused_pages
+        site.files.drawn += drawn
+        site.files.reused += reused
+
+
+#: What a forked worker renders with (set by ``_render_scenes`` in the parent just before the fork).
+_FORKED: tuple[_Site, dict[str, plots.Style]] | None = None
+
+
+def _forked_scene_group(group: list[tuple[str, list[int]]]) -> tuple:
+    """A worker's scenes and runs, on its own read-only connection to the store; returns what
+    it wrote (pages, files used, manifest entries, counters) for the parent to merge."""
+    assert _FORKED is not None
+    site, styles = _FORKED
+    site.pages, site.reused_pages = [], 0
+    site.files.used, site.files.claimed, site.files.pages = set(), [], {}
+    site.files.drawn = site.files.reused = 0
+    with ResultStore(site.store_data.store_path, readonly=True) as store:
+        site.store_data.attach(store)
+        _render_scene_group(site, group, styles)
+    return (site.pages, site.files.used, site.files.pages, site.reused_pages, site.files.drawn,
+            site.files.reused)
+
+
+def _render_scene_group(site: _Site, scenes: list[tuple[str, list[int]]], styles: dict[str, plots.Style]) -> None:
+    scales = _ErrorScales(site.store_data)
+    for scene, run_ids in scenes:
+        _scene_page(site, scene, styles)
+        for run_id in run_ids:
+            _run_page(site, run_id, scales)
 
 
 class _ErrorScales:

@@ -16,7 +16,7 @@ import pandas as pd
 
 from scrbench import defaults
 from scrbench.benchmark.commands.options import emit_json, json_option, multi_option, out_option, store_option, wrote
-from scrbench.benchmark.presentation.tables.export import REPORTED_FOLDER, write_store_tables, write_tables
+from scrbench.benchmark.presentation.tables.export import REPORTED_FOLDER, write_kept_store_tables, write_tables
 from scrbench.benchmark.presentation.tables.reference import TABLES
 from scrbench.benchmark.results.store import ResultStore
 from scrbench.errors import DataError
@@ -65,9 +65,9 @@ def tables(store: Path | None, out: Path | None, tables: tuple[str, ...], suites
                                   "written": [str(p) for p in written]})
     else:
         with ResultStore(path) as db:
-            results = write_store_tables(root, db, suites=list(suites) or None, tables=list(tables) or None,
-                                         imported=imported, spread=spread, include_reference=not no_reference,
-                                         figures=figures, cached_times=not no_cached_times)
+            results = write_kept_store_tables(root, db, suites=list(suites) or None, tables=list(tables) or None,
+                                              imported=imported, spread=spread, include_reference=not no_reference,
+                                              figures=figures, cached_times=not no_cached_times)
         if not results:
             click.echo(f"{path}: no scored runs (run `scrbench run` first); nothing to write", err=True)
         for r in results:

@@ -692,11 +692,16 @@ def judge_store(store_path: Path | str, claims: Sequence[Claim], suite: str | No
                 level: float = DEFAULT_LEVEL, n_resamples: int = DEFAULT_RESAMPLES,
                 seed: int = DEFAULT_SEED, scenes: Sequence[str] | None = None) -> ClaimResults:
     """Judge ``claims`` on one suite of a store (its latest done runs per method, scene and seed), on
-    ``scenes`` only when given (a claim's scenes and average are then those of the chosen ones)."""
+    ``scenes`` only when given (a claim's scenes and average are then those of the chosen ones).
+    The paired samples are kept in the store as ``tables`` keeps them (``PairSamples`` with the
+    store; the same keys, so a claim judged on the runs behind a table's marks reads their samples),
+    and a run's per-query errors are read only for a pair not kept; a store that cannot be written
+    is judged without keeping anything."""
 
     if not Path(store_path).is_file():
         raise ScrbenchError(f"{store_path}: results database not found")
-    with ResultStore(store_path, readonly=True) as store:
+    with ResultStore(store_path) as store:
         chosen = suite_of_store(store, suite)
-        side = load_side(store, suite=chosen, scenes=list(scenes) if scenes else None)
-    return judge_claims(claims, side, level=level, n_resamples=n_resamples, seed=seed)
+        side = load_side(store, suite=chosen, scenes=list(scenes) if scenes else None, lazy=True)
+        samples = PairSamples(side, level=level, n_resamples=n_resamples, seed=seed, store=store)
+        return judge_claims(claims, side, level=level, n_resamples=n_resamples, seed=seed, samples=samples)

@@ -33,7 +33,10 @@ Tables (schema version ``SCHEMA_VERSION``, kept in ``meta``):
   settings and the code that computes it; a new or replaced run has a new id, so a stale value is
   never looked up. A cache, not a copy of ``queries``: it can be emptied at any time. Written best
   effort (``store_derived``): a read-only store, or one whose lock another writer holds, just does
-  not keep the value. Added by schema version 5.
+  not keep the value. Also ``tables``' files (``presentation.tables.export.write_kept_store_tables``),
+  one entry per set of options, replaced when the store changes. Bounded: beyond
+  ``DERIVED_MAX_BYTES`` the oldest entries are deleted (a stale key is never read again, so without
+  a bound replaced runs would leave their samples behind for ever). Added by schema version 5.
 
 Indexes, for the lookups the commands make: runs by (suite, method, config_hash, scene, seed)
 (the runner's cache, ``--suite``), by (method, scene, seed) (``history``, ``--method``) and by
@@ -162,6 +165,10 @@ _MIGRATIONS: dict[int, tuple[str, ...]] = {
 #: How long a best-effort write of a derived result waits for another writer's lock, in ms (the
 #: result is only a cache: a reader never queues behind a runner for it).
 _DERIVED_TIMEOUT_MS = 200
+#: The most bytes of derived results a store keeps (``ResultStore.store_derived``): 40 times what
+#: ``tables`` and ``compare`` keep for a store of 1,000 runs x 2,000 queries (7.3 MB); the oldest go
+#: first, and an entry deleted is only computed again.
+DERIVED_MAX_BYTES = 256 * 2**20
 #: The DCRE columns of ``queries`` (schema version 3; ``QueryResults.dcre_mean_px`` / ``dcre_max_px``).
 _DCRE_COLUMNS = ("dcre_mean_px", "dcre_max_px")
 
@@ -402,6 +409,7 @@ class ResultStore:
     def __init__(self, path: Path | str, readonly: bool | None = None):
         self.path = Path(path)
         self._db: sqlite3.Connection | None = None
+        self._derived_trimmed = False
         self._check_existing()
         if readonly is None:
             readonly = self.path.exists() and not _writable(self.path)
@@ -871,24 +879,49 @@ class ResultStore:
             row = self._conn.execute("SELECT value FROM derived WHERE key = ?", (key,)).fetchone()
         return None if row is None else bytes(row[0])
 
-    def store_derived(self, key: str, value: bytes) -> bool:
+    def store_derived(self, key: str, value: bytes, replaces: str | None = None) -> bool:
         """Keep ``value`` under ``key``, best effort: False, with nothing written, when the store is
         read-only or older than schema version 5 (opened read-only), its lock is held by another
-        writer for more than a moment, or the write fails (a full disk): the value is only a cache."""
+        writer for more than a moment, or the write fails (a full disk): the value is only a cache.
+        ``replaces``: a key prefix; the other entries under it are deleted in the same transaction
+        (a result that supersedes its earlier versions, as ``tables``' files of the same options do).
+        The first write of a connection also trims the table to ``DERIVED_MAX_BYTES`` (the module
+        docstring)."""
         if self.readonly or self._version < 5:
             return False
         db = self._conn
         try:
             db.execute(f"PRAGMA busy_timeout = {_DERIVED_TIMEOUT_MS}")
             with self._transaction():
+                if replaces is not None:
+                    db.execute("DELETE FROM derived WHERE substr(key, 1, ?) = ? AND key != ?",
+                               (len(replaces), replaces, key))
                 db.execute("INSERT OR REPLACE INTO derived (key, value, created_at) VALUES (?, ?, ?)",
                            (key, sqlite3.Binary(value), time.time()))
+                if not self._derived_trimmed:
+                    self._trim_derived(db)
+            self._derived_trimmed = True
         except (sqlite3.Error, OSError):
             return False
         finally:
             with suppress(sqlite3.Error):
                 db.execute(f"PRAGMA busy_timeout = {_BUSY_TIMEOUT_MS}")
         return True
+
+    def _trim_derived(self, db: sqlite3.Connection) -> None:
+        """Delete the oldest derived results beyond ``DERIVED_MAX_BYTES`` in all (newest first, by
+        when each was stored; the newest is always kept). Once per connection, not per write: a
+        command adds a few MB at most, so the table stays within the bound plus one command's."""
+        sizes = db.execute("SELECT key, length(value) FROM derived ORDER BY created_at DESC, key").fetchall()
+        total = list(itertools.accumulate(size for _, size in sizes))
+        old = [(key,) for n, (key, _) in enumerate(sizes) if n > 0 and total[n] > DERIVED_MAX_BYTES]
+        db.executemany("DELETE FROM derived WHERE key = ?", old)
+
+    def run_ids(self) -> list[int]:
+        """Every run's id, in order: within a store, what names its content (a run's rows are never
+        updated and ``AUTOINCREMENT`` never gives an id twice; the module docstring)."""
+        with self._reading("cannot read the runs"):
+            return [int(r[0]) for r in self._conn.execute("SELECT id FROM runs ORDER BY id")]
 
     def query_results(self, run_id: int) -> QueryResults:
         """A run's per-query rows as the typed record the scorer takes (for re-scoring and plots)."""

@@ -5,7 +5,10 @@ from __future__ import annotations
 
 import functools
 import hashlib
+import os
+import sys
 from collections.abc import Iterable
+from importlib import metadata
 from pathlib import Path
 
 from scrbench.errors import DataError
@@ -48,3 +51,41 @@ def file_digest(path: str | Path) -> str:
 def files_fingerprint(paths: Iterable[str | Path]) -> str:
     """One short fingerprint of several files' contents, in the given order."""
     return hashlib.sha256("".join(file_digest(p) for p in paths).encode()).hexdigest()[:16]
+
+
+def tree_digest(root: str | Path) -> str:
+    """sha256 of every file under ``root`` (relative names, sizes and bytes, in name order; links
+    followed, a link loop walked once, ``__pycache__`` left out): a folder's content in one hash."""
+    root = Path(root)
+    h = hashlib.sha256()
+    seen: set[str] = set()
+    for folder, subfolders, files in os.walk(root, followlinks=True):  # an editable install links its subpackages
+        real = os.path.realpath(folder)
+        if real in seen:
+            subfolders[:] = []
+            continue
+        seen.add(real)
+        subfolders[:] = sorted(d for d in subfolders if d != "__pycache__")
+        for name in sorted(files):
+            path = Path(folder, name)
+            data = path.read_bytes()
+            h.update(f"{path.relative_to(root).as_posix()}\0{len(data)}\0".encode() + data)
+    return h.hexdigest()
+
+
+@functools.cache
+def package_fingerprint(*distributions: str) -> str:
+    """A hash of every file of the installed ``scrbench`` package (``tree_digest``: its code and its
+    data, the published numbers, the claims, the templates) and of the versions of Python and
+    ``distributions`` (None for one not installed). What a result kept across calls that depends on
+    much of the code (``tables``' files) is keyed by: naming the modules it reads would miss one, and a
+    change anywhere costs only a recomputation. 1.4 MB of files: about 10 ms, once per process."""
+
+    versions = [sys.version]
+    for name in distributions:
+        try:
+            versions.append(f"{name} {metadata.version(name)}")
+        except metadata.PackageNotFoundError:
+            versions.append(f"{name} None")
+    digest = tree_digest(Path(__file__).resolve().parent)
+    return hashlib.sha256("\0".join([*versions, digest]).encode()).hexdigest()[:16]

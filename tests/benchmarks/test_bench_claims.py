@@ -9,7 +9,10 @@ thread), the work it does whatever else runs on the shared machine. Quick mode (
 
 from __future__ import annotations
 
+import itertools
+import shutil
 import time
+from pathlib import Path
 
 import pytest
 from helpers.store import make_results, make_run
@@ -43,12 +46,22 @@ def store(tmp_path_factory):
 def test_judge_the_papers_claims_on_a_suite_sized_store(benchmark, store, request):
     claims = load_claims()
     assert len(claims) >= 20
-    judge_store(store, claims)  # imports (scipy.stats) are not the judgement's cost
+
+    def fresh() -> Path:
+        """A copy of the store: a judgement keeps its samples in the store it reads, and a second one
+        there would read them instead of judging (what is measured here is the judgement itself)."""
+        path = store.with_name(f"copy{next(copies)}.sqlite")
+        shutil.copyfile(store, path)
+        return path
+
+    copies = itertools.count()
     cpu: list[float] = []
+    judge_store(fresh(), claims)  # imports (scipy.stats) are not the judgement's cost
 
     def judge():
+        path = fresh()
         start = time.process_time()
-        result = judge_store(store, claims)
+        result = judge_store(path, claims)
         cpu.append(time.process_time() - start)
         return result
 

@@ -10,6 +10,9 @@ no suite's profile, seeds or scenes leak into another's numbers.
 
 from __future__ import annotations
 
+import hashlib
+import json
+import zlib
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -25,11 +28,12 @@ from scrbench.benchmark.presentation.tables.build import (
 )
 from scrbench.benchmark.presentation.tables.latex import claims_to_latex, table_label, to_latex
 from scrbench.benchmark.presentation.tables.reference import TABLES, table_name
+from scrbench.benchmark.presentation.tables.rows import TABLE_ROWS
 from scrbench.benchmark.results.compare import Side, query_errors
 from scrbench.benchmark.suites import shown_suite_name, suite_key
 from scrbench.errors import ScrbenchError
 from scrbench.files import atomic_write_text, ensure_folder
-from scrbench.names import path_under
+from scrbench.names import is_path_component, path_under
 
 #: The folder of the reported-only tables (no store, or nothing measured).
 REPORTED_FOLDER = "reported"
@@ -49,6 +53,7 @@ def write_tables(
     cached_times: bool = True,
     figures: Sequence[str] = (),
     separation=None,
+    texts: dict[Path, str] | None = None,
 ) -> list[Path]:
     """Write ``<table>.csv`` (long, numbers as printed), ``<table>_wide.csv`` (as printed) and
     ``<table>.tex`` for each table; returns the paths written. ``measured_only_tables`` skips the
@@ -57,7 +62,8 @@ def write_tables(
     Each file is written atomically: a full disk leaves the previous file (or none), never an empty or
     truncated table. LaTeX labels name the suite (``tab:<suite>-<table>``): the one shown name of
     ``suites``, ``reported`` without a store. ``separation``: the suite's ``table_separation`` (made
-    here when None), one for all its tables."""
+    here when None), one for all its tables. ``texts``: receives each file's text (what
+    ``write_kept_store_tables`` keeps)."""
 
     out = Path(out_dir)
     written: list[Path] = []
@@ -74,15 +80,19 @@ def write_tables(
         if df.empty or (measured_only_tables and measured_rows(df).empty):
             continue
         ensure_folder(out, "tables folder")
-        long_path = out / f"{name}.csv"
-        atomic_write_text(long_path, long_to_csv_frame(df).to_csv(index=False))
+        written.append(_write(out / f"{name}.csv", long_to_csv_frame(df).to_csv(index=False), texts))
         wide = to_wide(df, name, spread=spread)
-        wide_path = out / f"{name}{stem}_wide.csv"
-        atomic_write_text(wide_path, wide.cells.to_csv())
-        tex_path = out / f"{name}{stem}.tex"
-        atomic_write_text(tex_path, to_latex(wide, label=table_label(name, suite, variant)))
-        written += [long_path, wide_path, tex_path]
+        written += [_write(out / f"{name}{stem}_wide.csv", wide.cells.to_csv(), texts),
+                    _write(out / f"{name}{stem}.tex", to_latex(wide, label=table_label(name, suite, variant)), texts)]
     return written
+
+
+def _write(path: Path, text: str, texts: dict[Path, str] | None) -> Path:
+    """``atomic_write_text``, noting the text in ``texts`` (when given); returns ``path``."""
+    atomic_write_text(path, text)
+    if texts is not None:
+        texts[path] = text
+    return path
 
 
 @dataclass
@@ -127,10 +137,12 @@ def write_store_tables(
     reference_dir: Path | str | None = None,
     cached_times: bool = True,
     figures: Sequence[str] = (),
+    texts: dict[Path, str] | None = None,
 ) -> list[SuiteTables]:
     """Per suite (every suite of the store when ``suites`` is None), its tables in
     ``<out_dir>/<suite>/``: each of ``tables`` (default: all) that the suite has a measured row in.
-    Suites spelled differently in the store (``error-mask``, ``error_mask``) share a folder."""
+    Suites spelled differently in the store (``error-mask``, ``error_mask``) share a folder.
+    ``texts``: receives each file's text."""
 
     out = Path(out_dir)
     names = stored_suites(store, suites)
@@ -144,15 +156,97 @@ def write_store_tables(
         written = write_tables(folder, store, tables=tables, suites=members, include_reference=include_reference,
                                reference_dir=reference_dir, imported=imported, spread=spread,
                                measured_only_tables=True, figures=figures, cached_times=cached_times,
-                               separation=separation)
+                               separation=separation, texts=texts)
         left_out = 0
         if not imported:
             runs = store.latest_runs(scored=True, suite=members, family=IMPORTED_FAMILY)
             left_out = len(runs)
         if tables is None or "claims" in tables:
             written += write_claims_table(folder, store, members, label=table_label(CLAIMS_TABLE, key),
-                                          separation=separation)
+                                          separation=separation, texts=texts)
         results.append(SuiteTables(key, folder, written, left_out))
+    return results
+
+
+#: The version of what ``write_kept_store_tables`` keeps (a change makes every kept entry miss).
+KEPT_FORMAT = 1
+#: The libraries whose versions can change a table's bytes (pandas' CSV writer and its strings,
+#: NumPy's numbers and random streams): part of a kept entry's key.
+_TABLE_LIBRARIES = ("numpy", "pandas", "pyarrow")
+
+
+def write_kept_store_tables(
+    out_dir: Path | str,
+    store,
+    *,
+    suites: Sequence[str] | None = None,
+    tables: Sequence[str] | None = None,
+    imported: bool = False,
+    spread: bool = False,
+    include_reference: bool = True,
+    cached_times: bool = True,
+    figures: Sequence[str] = (),
+) -> list[SuiteTables]:
+    """``write_store_tables`` (what ``scrbench tables`` writes), with the files kept in the store's
+    ``derived`` table: a second call on an unchanged store writes the kept files, the same bytes,
+    without building a table or reading a run (a 1,000-run store: 3 CPU s -> well under 1).
+
+    The entry's key (``_kept_key``) is every run id of the store (runs are never updated and ids
+    never reused, so a new, replaced or deleted run changes it), the options, the table rows
+    registered in this process, and a fingerprint of the whole installed package (code, published
+    numbers, claims) and of Python's and ``_TABLE_LIBRARIES``' versions. One entry per set of
+    options: it replaces the previous one (best effort, as every derived result: a read-only or
+    locked store writes the tables without keeping them). An entry that does not read back as what
+    this function keeps (damaged, or a file name that is not a plain ``.csv`` or ``.tex`` one) is
+    ignored and replaced."""
+
+    options = {"suites": None if suites is None else list(suites), "tables": None if tables is None else list(tables),
+               "imported": bool(imported), "spread": bool(spread), "include_reference": bool(include_reference),
+               "cached_times": bool(cached_times), "figures": list(figures)}
+    prefix, key = _kept_key(store, options)
+    kept = store.derived(key)
+    results = _write_kept(Path(out_dir), kept) if kept is not None else None
+    if results is not None:
+        return results
+    texts: dict[Path, str] = {}
+    results = write_store_tables(out_dir, store, texts=texts, **options)
+    entry = {"format": KEPT_FORMAT, "suites": [
+        {"suite": r.suite, "imported_left_out": r.imported_left_out,
+         "files": [[p.name, texts[p]] for p in r.written]} for r in results]}
+    store.store_derived(key, zlib.compress(json.dumps(entry).encode("utf-8")), replaces=prefix)
+    return results
+
+
+def _kept_key(store, options: dict) -> tuple[str, str]:
+    """(the prefix of the options' entries, the key of this store state's entry) in ``derived``."""
+    # here, not at the top: the package's fingerprint is read only by the calls that keep tables
+    from scrbench.fingerprints import package_fingerprint
+
+    rows = {table: list(registry.items()) for table, registry in TABLE_ROWS.items()}
+    prefix = "tables:" + hashlib.sha256(json.dumps(["tables", KEPT_FORMAT, options]).encode()).hexdigest()[:32] + ":"
+    state = [package_fingerprint(*_TABLE_LIBRARIES), rows, store.run_ids()]
+    return prefix, prefix + hashlib.sha256(json.dumps(state).encode()).hexdigest()
+
+
+def _write_kept(out: Path, kept: bytes) -> list[SuiteTables] | None:
+    """Write the files of a kept entry (``write_kept_store_tables``) under ``out`` as
+    ``write_store_tables`` wrote them; None, with nothing written, when the entry is not one."""
+    try:
+        entry = json.loads(zlib.decompress(kept).decode("utf-8"))
+        suites = [(str(s["suite"]), int(s["imported_left_out"]), [(str(n), str(t)) for n, t in s["files"]])
+                  for s in entry["suites"]] if entry["format"] == KEPT_FORMAT else None
+    except (zlib.error, UnicodeDecodeError, ValueError, KeyError, TypeError):
+        return None
+    if suites is None or not all(is_path_component(name) and name.endswith((".csv", ".tex"))
+                                 for _, _, files in suites for name, _ in files):
+        return None
+    results = []
+    for suite, left_out, files in suites:
+        folder = path_under(out, suite)
+        if files:
+            ensure_folder(folder, "tables folder")
+        results.append(SuiteTables(suite, folder, [_write(folder / name, text, None) for name, text in files],
+                                   left_out))
     return results
 
 
@@ -161,12 +255,13 @@ CLAIMS_TABLE = "claims"
 
 
 def write_claims_table(folder: Path | str, store, suites: Sequence[str], label: str = "tab:claims",
-                       separation=None) -> list[Path]:
+                       separation=None, texts: dict[Path, str] | None = None) -> list[Path]:
     """``claims.csv`` (one line per claim and scope: the claim's words, methods, figure, values, A - B,
     its interval, the verdict and its basis) and ``claims.tex`` of the paper's claims judged on the
     measured runs of ``suites`` (docs/claims.md); nothing when no claim could be judged there (every
     row ``not run``: the suite ran none of the methods the claims name). ``separation``: the suite's
-    ``table_separation``; where its measured runs are the claims' runs, its samples serve both."""
+    ``table_separation``; where its measured runs are the claims' runs, its samples serve both.
+    ``texts``: receives each file's text."""
     # here, not at the top: claims imports tables.placement, and loading the tables package loads this module
     from scrbench.benchmark.presentation.claims import judge_claims, load_claims
 
@@ -186,7 +281,5 @@ def write_claims_table(folder: Path | str, store, suites: Sequence[str], label: 
         return []
     folder = Path(folder)
     ensure_folder(folder, "tables folder")
-    csv_path, tex_path = folder / f"{CLAIMS_TABLE}.csv", folder / f"{CLAIMS_TABLE}.tex"
-    atomic_write_text(csv_path, table.to_csv(index=False))
-    atomic_write_text(tex_path, claims_to_latex(table, label=label))
-    return [csv_path, tex_path]
+    return [_write(folder / f"{CLAIMS_TABLE}.csv", table.to_csv(index=False), texts),
+            _write(folder / f"{CLAIMS_TABLE}.tex", claims_to_latex(table, label=label), texts)]

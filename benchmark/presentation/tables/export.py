@@ -16,6 +16,7 @@ import zlib
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 from scrbench.benchmark.presentation.tables.build import (
     IMPORTED_FAMILY,
@@ -200,7 +201,8 @@ def write_kept_store_tables(
     this function keeps (damaged, or a file name that is not a plain ``.csv`` or ``.tex`` one) is
     ignored and replaced."""
 
-    options = {"suites": None if suites is None else list(suites), "tables": None if tables is None else list(tables),
+    options: dict[str, Any] = {"suites": None if suites is None else list(suites),
+               "tables": None if tables is None else list(tables),
                "imported": bool(imported), "spread": bool(spread), "include_reference": bool(include_reference),
                "cached_times": bool(cached_times), "figures": list(figures)}
     prefix, key = _kept_key(store, options)

@@ -73,7 +73,9 @@ def test_unchanged_store_rewrites_nothing_and_a_new_run_only_what_it_changes(sto
         record.seed = 7
         record.scene_path = dst.run(1)["scene_path"]
         record.finished_at += 10**6
-        dst.record(record, src.query_results(1), {"n_queries": 40, "median_t_cm": 1.0})
+        # the errors of a stored run: the scene's colour scale stays as it was
+        results = dst.query_results(1)
+        dst.record(record, results, {"n_queries": 40, "median_t_cm": 1.0})
     write_html_report(store.path, out)
     third = _mtimes(out)
     with ResultStore(store.path) as db:
@@ -82,6 +84,18 @@ def test_unchanged_store_rewrites_nothing_and_a_new_run_only_what_it_changes(sto
     egfs = runs[runs["method"] == "egfs"]["run_id"].astype(int).tolist()
     assert all(third[f"run-{r}.html"] != after.get(f"run-{r}.html") for r in ace)
     assert all(third[f"run-{r}.html"] == after[f"run-{r}.html"] for r in egfs)
+    # a run with an error beyond the scene's scale widens it: every trajectory of the scene is redrawn
+    est = results.est_c2w.copy()
+    est[-1, :3, 3] += 1e4
+    record.seed, record.finished_at = 8, record.finished_at + 1
+    with ResultStore(store.path) as dst:
+        dst.record(record, type(results)(results.frame_ids, est, results.gt_c2w, results.inliers, results.seconds),
+                   {"n_queries": 40, "median_t_cm": 1.0})
+    write_html_report(store.path, out)
+    fourth = _mtimes(out)
+    assert all(fourth[f"run-{r}.html"] != third[f"run-{r}.html"] for r in egfs)
+    scale = plot_data((out / f"run-{egfs[0]}.html").read_text())["trajectory"]["scale"]
+    assert scale[1] > 0.9e6  # cm: the new run's 10 km error
 
 
 def test_store_beyond_the_page_bound_renders_with_a_line(store, tmp_path, monkeypatch):

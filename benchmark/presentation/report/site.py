@@ -560,8 +560,9 @@ def _run_page(site: _Site, run_id: int, scales: _ErrorScales) -> None:
                 for s, r in zip(*(data.for_suite(run["suite"]).seed_runs(run["method"], run["scene"])[c]
                                   for c in ("seed", "run_id")),
                                 strict=True)]
+    # the scene's colour scale too: a run that widens it redraws every trajectory of the scene
     page_key = content_key("run-page", _template_fingerprint(), run_id, run["finished_at"], run["scene_path"],
-                           siblings, site.nav_signature(), _file_states(run, data.store_path))
+                           siblings, site.nav_signature(), _file_states(run, data.store_path), scales[run["scene"]])
     if site.reuse(run_href(run_id), page_key):
         return
     site.begin_page()

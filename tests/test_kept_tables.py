@@ -224,7 +224,10 @@ def test_tree_digest_sees_every_file_and_walks_a_link_loop_once(tmp_path):
     (tmp_path / "pkg" / "__pycache__" / "a.pyc").write_bytes(b"recompiled")
     assert tree_digest(tmp_path / "pkg") == first  # compiled files are not the code
     (tmp_path / "pkg" / "sub" / "data.csv").write_text("y\n")
-    assert tree_digest(tmp_path / "pkg") != first
+    changed = tree_digest(tmp_path / "pkg")
+    assert changed != first
+    (tmp_path / "pkg" / "dangling").symlink_to(tmp_path / "nowhere")  # named, not read, no error
+    assert tree_digest(tmp_path / "pkg") not in (first, changed)
 
 
 # -- claims: the samples kept as the tables keep them ------------------------------------------------------

@@ -7,6 +7,7 @@ import functools
 import hashlib
 import os
 import sys
+import time
 from collections.abc import Iterable
 from importlib import metadata
 from pathlib import Path
@@ -68,7 +69,10 @@ def tree_digest(root: str | Path) -> str:
         subfolders[:] = sorted(d for d in subfolders if d != "__pycache__")
         for name in sorted(files):
             path = Path(folder, name)
-            data = path.read_bytes()
+            try:
+                data = path.read_bytes()
+            except OSError:  # a dangling link, a file without read permission: named, not read
+                data = b"\0unreadable"
             h.update(f"{path.relative_to(root).as_posix()}\0{len(data)}\0".encode() + data)
     return h.hexdigest()
 
@@ -87,5 +91,8 @@ def package_fingerprint(*distributions: str) -> str:
             versions.append(f"{name} {metadata.version(name)}")
         except metadata.PackageNotFoundError:
             versions.append(f"{name} None")
-    digest = tree_digest(Path(__file__).resolve().parent)
+    root = Path(__file__).resolve().parent
+    # a package imported from an archive (a zip) has no folder to hash: a value of this process's own,
+    # so nothing kept under it is ever read back by another
+    digest = tree_digest(root) if root.is_dir() else f"unhashed {os.getpid()} {time.time_ns()}"
     return hashlib.sha256("\0".join([*versions, digest]).encode()).hexdigest()[:16]

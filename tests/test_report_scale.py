@@ -4,6 +4,7 @@ figures kept when nothing they show changed, and a line saying which runs got no
 
 from __future__ import annotations
 
+import json
 import re
 
 import numpy as np
@@ -228,3 +229,26 @@ def test_worker_count_follows_the_override_and_refuses_nonsense(monkeypatch):
         site.render_workers(5)
     monkeypatch.delenv("SCRBENCH_REPORT_WORKERS")
     assert site.render_workers(site.PARALLEL_MIN_RUNS - 1) == 1
+
+
+def test_a_scene_s_colour_scale_is_kept_in_the_store_and_a_damaged_one_recomputed(store, tmp_path, monkeypatch):
+    monkeypatch.setattr(site.time, "strftime", lambda fmt, *args: "2026-12-21 12:00")  # pages compared below
+    out = write_html_report(store.path, tmp_path / "site").parent
+    page = (out / "run-1.html").read_text()
+    with ResultStore(store.path) as db:
+        kept = db._conn.execute("SELECT key, value FROM derived WHERE key LIKE 'report-error-range:%'").fetchall()
+        low, high = db.error_range(db.runs()["run_id"].astype(int).tolist())
+    assert len(kept) == 1 and json.loads(kept[0][1]) == [low, high]
+
+    def no_scan(self, run_ids):
+        raise AssertionError("the kept range should have been read")
+
+    with monkeypatch.context() as scans:
+        scans.setattr(ResultStore, "error_range", no_scan)
+        write_html_report(store.path, tmp_path / "again")
+    assert (tmp_path / "again" / "run-1.html").read_text() == page
+    for damaged in (b"[1e999, 2]", b"not json", b'["a", "b"]', b"[3.0, 1.0]"):
+        with ResultStore(store.path) as db:
+            db._conn.execute("UPDATE derived SET value = ? WHERE key = ?", (damaged, kept[0][0]))
+        write_html_report(store.path, tmp_path / "damaged")
+        assert (tmp_path / "damaged" / "run-1.html").read_text() == page

@@ -382,9 +382,12 @@ def _render_scenes(site: _Site, scenes: list[tuple[str, list[int]]], styles: dic
     """Each scene's page, then its runs' pages (the errors its curves read are still kept for them).
     With several ``workers`` the scenes are split between forked processes by their numbers of runs,
     and what each wrote is merged into ``site`` as if rendered here: the pages are the same files."""
+    scales = _ErrorScales(site.store_data)
     if workers <= 1 or len(scenes) < 2:
-        _render_scene_group(site, scenes, styles)
+        _render_scene_group(site, scenes, styles, scales)
         return
+    for scene, _ in scenes:  # found (and kept in the store) here, where the store is writable
+        scales[scene]
     groups: list[list[tuple[str, list[int]]]] = [[] for _ in range(min(workers, len(scenes)))]
     loads = [0] * len(groups)
     for scene, run_ids in sorted(scenes, key=lambda s: -len(s[1])):  # largest first, to the least loaded
@@ -392,7 +395,7 @@ def _render_scenes(site: _Site, scenes: list[tuple[str, list[int]]], styles: dic
         groups[k].append((scene, run_ids))
         loads[k] += len(run_ids) + 1
     global _FORKED
-    _FORKED = (site, styles)
+    _FORKED = (site, styles, scales)
     try:
         with multiprocessing.get_context("fork").Pool(len(groups)) as pool:
             done = pool.map(_forked_scene_group, groups, chunksize=1)
@@ -408,26 +411,26 @@ def _render_scenes(site: _Site, scenes: list[tuple[str, list[int]]], styles: dic
 
 
 #: What a forked worker renders with (set by ``_render_scenes`` in the parent just before the fork).
-_FORKED: tuple[_Site, dict[str, plots.Style]] | None = None
+_FORKED: tuple[_Site, dict[str, plots.Style], _ErrorScales] | None = None
 
 
 def _forked_scene_group(group: list[tuple[str, list[int]]]) -> tuple:
     """A worker's scenes and runs, on its own read-only connection to the store; returns what
     it wrote (pages, files used, manifest entries, counters) for the parent to merge."""
     assert _FORKED is not None
-    site, styles = _FORKED
+    site, styles, scales = _FORKED
     site.pages, site.reused_pages = [], 0
     site.files.used, site.files.claimed, site.files.pages = set(), [], {}
     site.files.drawn = site.files.reused = 0
     with ResultStore(site.store_data.store_path, readonly=True) as store:
         site.store_data.attach(store)
-        _render_scene_group(site, group, styles)
+        _render_scene_group(site, group, styles, scales)
     return (site.pages, site.files.used, site.files.pages, site.reused_pages, site.files.drawn,
             site.files.reused)
 
 
-def _render_scene_group(site: _Site, scenes: list[tuple[str, list[int]]], styles: dict[str, plots.Style]) -> None:
-    scales = _ErrorScales(site.store_data)
+def _render_scene_group(site: _Site, scenes: list[tuple[str, list[int]]], styles: dict[str, plots.Style],
+                        scales: _ErrorScales) -> None:
     for scene, run_ids in scenes:
         _scene_page(site, scene, styles)
         for run_id in run_ids:
@@ -435,10 +438,11 @@ def _render_scene_group(site: _Site, scenes: list[tuple[str, list[int]]], styles
 
 
 class _ErrorScales:
-    """Per scene, the span (cm) of the trajectories' colour scale, found when a page needs it: the
-    finite errors of the scene's runs, which SQLite finds (``error_range``), so an unchanged report
-    reads no per-query rows for it. One scale per scene: a colour means the same error on each of
-    its runs' trajectories."""
+    """Per scene, the span (cm) of the trajectories' colour scale: the finite errors of the scene's
+    runs, which SQLite finds (``error_range``, 80 ms for 100 runs of 2,000 queries). One scale per
+    scene: a colour means the same error on each of its runs' trajectories. Every run page's key
+    holds it, so an unchanged report needs it too: the store keeps it as a derived result under
+    the scene's run ids (runs are immutable and ids never reused, so the ids fix the errors)."""
 
     def __init__(self, data: ReportData):
         self.data = data
@@ -446,10 +450,32 @@ class _ErrorScales:
 
     def __getitem__(self, scene: str) -> tuple[float, float] | None:
         if scene not in self._scales:
-            ids = self.data.scene_runs(scene)["run_id"].astype(int).tolist()
-            span = self.data.store.error_range(ids) if self.data.store is not None else None
-            self._scales[scene] = None if span is None else plots.error_span(100.0 * np.array(span))
+            ids = sorted(self.data.scene_runs(scene)["run_id"].astype(int).tolist())
+            store = self.data.store
+            span: list[float] = []  # no finite error (or no store): no scale
+            if store is not None:
+                key = "report-error-range:" + hashlib.sha256(json.dumps(ids).encode()).hexdigest()[:32]
+                kept = _kept_range(store.derived(key))
+                if kept is None:
+                    found = store.error_range(ids)
+                    kept = [] if found is None else [float(found[0]), float(found[1])]
+                    store.store_derived(key, json.dumps(kept).encode())
+                span = kept
+            self._scales[scene] = plots.error_span(100.0 * np.array(span)) if span else None
         return self._scales[scene]
+
+
+def _kept_range(kept: bytes | None) -> list[float] | None:
+    """A kept error range: [low, high] metres, [] for a scene without a finite error; None when
+    nothing usable is kept (never kept, or not what ``_ErrorScales`` writes: recomputed)."""
+    try:
+        value = json.loads(kept) if kept is not None else None
+    except ValueError:
+        return None
+    if value == [] or (isinstance(value, list) and len(value) == 2 and all(
+            isinstance(v, float) and math.isfinite(v) for v in value) and value[0] <= value[1]):
+        return value
+    return None
 
 
 def _scene_signature(data: ReportData, scene: str) -> list:

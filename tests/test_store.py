@@ -481,8 +481,9 @@ def test_query_centres_are_the_ground_truth_positions_whatever_the_stored_layout
             assert frames == res.frame_ids
             np.testing.assert_array_equal(centres, res.gt_c2w[:, :3, 3])
         store._conn.execute("UPDATE queries SET gt_c2w = x'00' WHERE run_id = ? AND idx = 2", (mixed,))
-        with pytest.raises(StoreError, match=r"s\.sqlite: run \d+: a stored pose of 1 bytes"):
+        with pytest.raises(StoreError, match=r"s\.sqlite: results database is corrupt; .*run \d+ .*1 bytes") as err:
             store.query_centres(mixed)
+        assert err.value.cause == "corrupt"
 
 
 def test_history_and_scene_lookups_use_an_index(tmp_path):

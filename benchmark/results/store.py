@@ -867,18 +867,13 @@ class ResultStore:
         with self._reading(f"cannot read the queries of run {run_id}"):
             rows = self._conn.execute("SELECT frame_id, gt_c2w FROM queries WHERE run_id = ? ORDER BY idx",
                                       (int(run_id),)).fetchall()
-        frames = [str(r[0]) for r in rows]
-        blobs = [r[1] for r in rows]
-        lengths = {None if b is None else len(b) for b in blobs}
-        if len(lengths) == 1 and (length := next(iter(lengths))) in _POSE_BYTES:  # one layout: one decode
-            return frames, np.frombuffer(b"".join(blobs), dtype="<f8").reshape(-1, length // 8)[:, 3:12:4].copy()
-        centres = np.full((len(rows), 3), np.nan)
-        for i, blob in enumerate(blobs):
-            if blob is not None:
-                if len(blob) not in _POSE_BYTES:
-                    raise StoreError(f"{self.path}: run {run_id}: a stored pose of {len(blob)} bytes "
-                                     "(12 or 16 float64 expected)")
-                centres[i] = np.frombuffer(blob, dtype="<f8", count=12)[3::4]  # rows 0-2, column 3
+            frames = [str(r[0]) for r in rows]
+            blobs = [r[1] for r in rows]
+            lengths = {None if b is None else len(b) for b in blobs}
+            if len(lengths) == 1 and (length := next(iter(lengths))) in _POSE_BYTES:  # one layout: one decode
+                centres = np.frombuffer(b"".join(blobs), dtype="<f8").reshape(-1, length // 8)[:, 3:12:4].copy()
+            else:  # mixed layouts, a missing or a damaged pose: each through the one decoder of a blob
+                centres = np.array([_blob_pose(b)[:3, 3] for b in blobs]).reshape(-1, 3)
         return frames, centres
 
     def error_range(self, run_ids: list[int]) -> tuple[float, float] | None:

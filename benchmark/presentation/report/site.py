@@ -594,8 +594,9 @@ def _run_page(site: _Site, run_id: int, scales: _ErrorScales) -> None:
     site.begin_page()
     q = data.query_errors(run_id)
     t_cm = q["t_err_m"].to_numpy(float) * 100.0
+    figures = summary_figures(run)
     trajectory = _run_trajectory(site, run, t_cm, scales) if len(q) else None
-    cdf = _run_cdf(run, q) if len(q) else None
+    cdf = _run_cdf(t_cm, q, figures) if len(q) else None
     groups = []
     missing_images = 0
     scene_path = str(_stored_path(run["scene_path"], data.store_path)) if run["scene_path"] else None
@@ -608,7 +609,7 @@ def _run_page(site: _Site, run_id: int, scales: _ErrorScales) -> None:
                          "inliers": rec.inliers, "seconds": rec.seconds, "failed": not np.isfinite(rec.t_err_m),
                          "group": group})
         groups.extend(rows)
-    summary, ci_label = _summary_rows(summary_figures(run))
+    summary, ci_label = _summary_rows(figures)
     ok = np.isfinite(t_cm)
     site.write(run_href(run_id), "run.html", title=f"Run {run_id}: {run['method']} on {run['scene']}",
                key=page_key, **_run_common(run), summary=summary, ci_label=ci_label, queries=groups,
@@ -631,11 +632,10 @@ def _run_trajectory(site: _Site, run: pd.Series, t_cm: np.ndarray, scales: _Erro
     return {"script": script, "data": browser_plots.trajectory_data(key, t_cm, scales[str(run["scene"])])}
 
 
-def _run_cdf(run: pd.Series, q: pd.DataFrame) -> dict[str, Any]:
+def _run_cdf(t_cm: np.ndarray, q: pd.DataFrame, figures: dict[str, float]) -> dict[str, Any]:
     """The data of a run's error CDF (translation and rotation, ``browser_plots.cdf_data``), with the
-    medians its summary reports."""
-    figures = summary_figures(run)
-    return browser_plots.cdf_data(q["t_err_m"].to_numpy(float) * 100.0, q["r_err_deg"].to_numpy(float),
+    medians its summary ``figures`` report."""
+    return browser_plots.cdf_data(t_cm, q["r_err_deg"].to_numpy(float),
                                   float(figures.get("median_t_cm", math.nan)),
                                   float(figures.get("median_r_deg", math.nan)))
 

@@ -72,11 +72,10 @@ def trajectory_palette() -> tuple[str, ...]:
 
 def trajectory_data(positions: str, t_cm: np.ndarray, scale: tuple[float, float] | None) -> dict[str, Any]:
     """A run's trajectory: its translation errors (cm; None for a failed query) coloured on the
-    scene's log scale ``scale`` (cm, ``plots.error_span``; None: the run's own errors)."""
-    t_cm = np.asarray(t_cm, float)
-    if scale is None:
-        scale = plots.error_span(t_cm)
-    return {"positions": positions, "t_cm": _rounded(t_cm), "scale": scale, "palette": list(trajectory_palette())}
+    scene's log scale ``scale`` (cm, ``plots.error_span`` of the scene's runs; None when no run of
+    the scene has a finite error, so there is nothing to colour)."""
+    return {"positions": positions, "t_cm": _rounded(np.asarray(t_cm, float)), "scale": scale,
+            "palette": list(trajectory_palette())}
 
 
 def cdf_data(t_cm: np.ndarray, r_deg: np.ndarray, median_t_cm: float, median_r_deg: float) -> dict[str, Any]:

@@ -76,7 +76,7 @@ from scrbench.benchmark.presentation.report.privacy import alias_hosts, hide_pat
 from scrbench.benchmark.presentation.tables.build import IMPORTED_FAMILY, REPORTED, build_table
 from scrbench.benchmark.presentation.tables.export import stored_suites
 from scrbench.benchmark.presentation.tables.reference import TABLES, format_value
-from scrbench.benchmark.results.compare import Side, StoredErrors
+from scrbench.benchmark.results.compare import Side, StoredErrors, derived_key
 from scrbench.benchmark.results.provenance import describe_changes, profile_changes
 from scrbench.benchmark.results.store import ResultStore
 from scrbench.benchmark.scoring.bootstrap import (
@@ -454,7 +454,7 @@ class _ErrorScales:
             store = self.data.store
             span: list[float] = []  # no finite error (or no store): no scale
             if store is not None:
-                key = "report-error-range:" + hashlib.sha256(json.dumps(ids).encode()).hexdigest()[:32]
+                key = derived_key("report-error-range", ids)
                 kept = _kept_range(store.derived(key))
                 if kept is None:
                     found = store.error_range(ids)

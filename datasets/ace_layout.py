@@ -477,13 +477,22 @@ class PlannedFrame:
 NO_PGT_POSE = "no pseudo-ground-truth pose"
 
 
-def apply_pgt(frames: list[PlannedFrame], entries: list[PgtEntry]) -> tuple[list[PlannedFrame], dict[str, int]]:
+#: scene.json key: the pseudo-ground-truth lines that name frames the raw scene does not hold
+#: (``{"count": N, "first": [names]}``), written by ``apply_pgt``'s callers and shown by ``PrepareReport``.
+POSES_NOT_HELD = "poses_not_held"
+#: How many of those names scene.json and the report show.
+NOT_HELD_SHOWN = 5
+
+
+def apply_pgt(frames: list[PlannedFrame], entries: list[PgtEntry],
+              ) -> tuple[list[PlannedFrame], dict[str, int], dict[str, Any]]:
     """Planned frames with the poses (and focal lengths, when given) of pseudo-ground-truth lines, as
     7-Scenes and 12-Scenes prepare them from the "Limits of Pseudo Ground Truth" release: each line
     finds its frame by the one frame-name rule (``datasets.frame_names``); frames no line names are
-    dropped and counted; lines that name no frame of the raw scene are ignored (a release file lists
-    every sequence), unless no line names any, which means the wrong files."""
-    matched, _unknown = match_pgt(frames, entries)
+    dropped and counted; lines that name no frame of the raw scene are left out (a release file lists
+    every sequence) and counted for scene.json (``POSES_NOT_HELD``, the third value), unless no line
+    names any, which means the wrong files."""
+    matched, unheld = match_pgt(frames, entries)
     if entries and not matched:
         raise DataError(entries[0].where, f"no line of the pseudo-ground-truth file(s) names a frame of this scene "
                                           f"(first line: {entries[0].name!r})")
@@ -496,7 +505,9 @@ def apply_pgt(frames: list[PlannedFrame], entries: list[PgtEntry]) -> tuple[list
         if entry.focal is not None:  # the release's focal is for the image as stored (raw resolution)
             K[0, 0] = K[1, 1] = entry.focal
         out.append(dataclasses.replace(frame, cam_to_world=entry.cam_to_world, K=K))
-    return out, {NO_PGT_POSE: len(frames) - len(out)}
+    found = ({POSES_NOT_HELD: {"count": len(unheld), "first": [e.name for e in unheld[:NOT_HELD_SHOWN]]}}
+             if unheld else {})
+    return out, {NO_PGT_POSE: len(frames) - len(out)}, found
 
 
 @dataclass
@@ -509,6 +520,8 @@ class PrepareReport:
     removed: int = 0
     frames: dict[str, int] = field(default_factory=dict)
     dropped: dict[str, int] = field(default_factory=dict)
+    #: lines to show after the counts (pose lines naming frames the raw scene does not hold)
+    notes: list[str] = field(default_factory=list)
 
     def lines(self) -> list[str]:
         splits = ", ".join(f"{n} {split}" for split, n in self.frames.items())
@@ -516,7 +529,7 @@ class PrepareReport:
         if self.removed:
             out.append(f"removed {self.removed} stale frames")
         out += [f"dropped {n} frames: {reason}" for reason, n in self.dropped.items() if n]
-        return out
+        return out + self.notes
 
 
 def resized_size(size: tuple[int, int], height: int | None) -> tuple[int, int]:
@@ -631,6 +644,10 @@ def write_prepared_scene(
     out = Path(out)
     _check_output_folder(out, meta["dataset"])
     report = PrepareReport(out=out, dropped=dict(dropped or {}))
+    not_held = meta.get(POSES_NOT_HELD)
+    if not_held:
+        report.notes.append(f"{not_held['count']} poses name frames this scene does not hold (first: "
+                            f"{', '.join(not_held['first'])}); left out, never matched to another frame")
     for split in SPLITS:
         report.frames[split] = sum(f.split == split for f in frames)
         if report.frames[split] == 0:

@@ -16,6 +16,15 @@ made elsewhere use either, so every poses reader matches a line's name through `
 4. a bare file name (no folder) also matches the file name of a source name
    (``frame00001.png`` finds ``seq1/frame00001.png``).
 
+A folder the name states is never dropped to reach a frame of another folder of the scene: when a
+match leaves out folders of the frame's source name (it came through the id, the image file name or
+the bare file name), no dropped folder may look like one of them and differ from it ("look like":
+equal once every run of digits is one digit, so ``seq-02`` looks like ``seq-01``, ``chess`` and
+``data`` do not). ``seq-02/frame-000768.color.png`` is then unknown in a scene that holds only
+``seq-01/frame-000768.color.png`` (a partial raw folder, a release file listing every sequence),
+instead of that other sequence's frame; folders outside the scene (``/data/chess/``) and layouts whose
+ids carry no folder keep matching.
+
 The first step that finds anything decides; when what it finds is more than one frame (two
 sequences with a ``frame-000000``) the name is ambiguous and an error lists the frames it matches.
 
@@ -122,6 +131,26 @@ def parse_source_names(path: Path, lines: Iterable[str]) -> dict[str, str]:
 # -- matching ----------------------------------------------------------------------------------------------
 
 
+_DIGITS = re.compile(r"\d+")
+
+
+def _looks(folder: str) -> str:
+    """What kind of folder a name is, for telling sequences apart: digit runs made one (``seq-02`` ->
+    ``seq-0``), so two sequences of one dataset look alike and a folder outside the scene does not."""
+    return _DIGITS.sub("0", unicodedata.normalize("NFC", folder))
+
+
+def _names_another(dropped: Sequence[str], unstated: tuple[str, ...]) -> bool:
+    """Whether a folder dropped from a name states another folder than one of ``unstated``, the folders
+    of the frame's source name that the matching key left out (``seq-02`` against ``seq-01``)."""
+    if not unstated or not dropped:
+        return False
+    said = {unicodedata.normalize("NFC", d) for d in dropped}
+    held = set(unstated)
+    kinds = {_looks(u) for u in held}
+    return any(d not in held and _looks(d) in kinds for d in said)
+
+
 class FrameIndex:
     """Finds frames by the names other tools write (the module docstring's rule).
 
@@ -134,19 +163,24 @@ class FrameIndex:
         self.frames = list(frames)
         self.recorded = recorded
         self.where = where
-        self._full: dict[str, list] = {}
-        self._bare: dict[str, list] = {}
+        # key -> (frame, the folders of its source name the key does not hold) for each frame it names
+        self._full: dict[str, list[tuple[Any, tuple[str, ...]]]] = {}
+        self._bare: dict[str, list[tuple[Any, tuple[str, ...]]]] = {}
         for f in self.frames:
-            keys = {unicodedata.normalize("NFC", f.id), *_variants(f.image.name)}
+            source_keys: set[str] = set()
+            folders: tuple[str, ...] = ()
             if f.source_name:
-                keys |= set(_variants(f.source_name))
-                bare_keys = set(_variants(f.source_name.rpartition("/")[2]))
-            else:
-                bare_keys = set()
-            for key in keys:
-                self._full.setdefault(key, []).append(f)
-            for key in bare_keys - keys:
-                self._bare.setdefault(key, []).append(f)
+                source = unicodedata.normalize("NFC", normalize(f.source_name))
+                folders = tuple(p for p in source.split("/")[:-1] if p)
+                source_keys = set(_variants(f.source_name))
+            other_keys = {unicodedata.normalize("NFC", f.id), *_variants(f.image.name)} - source_keys
+            bare_keys = set(_variants(f.source_name.rpartition("/")[2])) if f.source_name else set()
+            for key in source_keys:
+                self._full.setdefault(key, []).append((f, ()))
+            for key in other_keys:
+                self._full.setdefault(key, []).append((f, folders))
+            for key in bare_keys - source_keys - other_keys:
+                self._bare.setdefault(key, []).append((f, folders))
 
     def lookup(self, name: str) -> list:
         """Every frame the first matching step of the rule finds (empty: none)."""
@@ -154,13 +188,14 @@ class FrameIndex:
         parts = name.split("/")
         for start in range(len(parts)):
             suffix = "/".join(parts[start:])
+            dropped = parts[:start]
             for key in _variants(suffix):
-                hit = self._full.get(key)
+                hit = [f for f, unstated in self._full.get(key, ()) if not _names_another(dropped, unstated)]
                 if hit:
                     return hit
         if len(parts) == 1:
             for key in _variants(name):
-                hit = self._bare.get(key)
+                hit = [f for f, _ in self._bare.get(key, ())]
                 if hit:
                     return hit
         return []

@@ -151,27 +151,27 @@ def read_pgt_lines(paths: Iterable[Path]) -> list[PgtEntry]:
     return entries
 
 
-def match_pgt(frames: Sequence, entries: Sequence[PgtEntry]) -> tuple[dict[str, PgtEntry], int]:
+def match_pgt(frames: Sequence, entries: Sequence[PgtEntry]) -> tuple[dict[str, PgtEntry], list[PgtEntry]]:
     """stem -> its pseudo-ground-truth entry, for planned frames (``ace_layout.PlannedFrame``), by the one
-    frame-name rule (``datasets.frame_names``); and the number of lines that name no frame of the raw
-    scene (a release file lists every sequence; the raw folder may hold fewer). A line naming two
-    frames, or a frame named twice, is a DataError naming the line."""
+    frame-name rule (``datasets.frame_names``); and the entries that name no frame of the raw scene (a
+    release file lists every sequence; the raw folder may hold fewer): never matched to a frame of
+    another sequence. A line naming two frames, or a frame named twice, is a DataError naming the line."""
 
     named = [SimpleNamespace(id=f.stem, image=Path(f.source_name or f.stem), source_name=f.source_name)
              for f in frames]
     index = FrameIndex(named)
     matched: dict[str, PgtEntry] = {}
-    unknown = 0
+    unheld: list[PgtEntry] = []
     for entry in entries:
         hit = index.lookup(entry.name)
         if not hit:
-            unknown += 1
+            unheld.append(entry)
             continue
         stem = index.find(entry.name, entry.where).id  # raises when the name is ambiguous
         if stem in matched:
             raise DataError(entry.where, f"frame {entry.name!r} already listed in {matched[stem].where}")
         matched[stem] = entry
-    return matched, unknown
+    return matched, unheld
 
 
 #: The two pseudo ground truths of 7-Scenes and 12-Scenes (``gt_source`` in scene.json): the poses as the

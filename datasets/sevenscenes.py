@@ -32,6 +32,7 @@ from collections.abc import Iterable
 from enum import Enum
 from functools import partial
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -165,8 +166,9 @@ def plan_7scenes(
     variant: PoseVariant = PoseVariant.ORIGINAL,
     pgt_files: Iterable[Path] = (),
     depth: bool = False,
-) -> tuple[list[PlannedFrame], dict[str, int]]:
-    """The frames to write (at the raw images' resolution) and the counts of dropped frames."""
+) -> tuple[list[PlannedFrame], dict[str, int], dict[str, Any]]:
+    """The frames to write (at the raw images' resolution), the counts of dropped frames, and what
+    scene.json records of the pose lines (``apply_pgt``)."""
     raw_scene = Path(raw_scene)
     variant = PoseVariant(variant)
     pgt_files = list(pgt_files)
@@ -205,9 +207,10 @@ def plan_7scenes(
                     source_name=f"{sequence}/{image.name}",
                 ))
     dropped: dict[str, int] = {}
+    found: dict[str, Any] = {}
     if variant is PoseVariant.PGT:
-        frames, dropped = apply_pgt(frames, pgt_entries)
-    return frames, dropped
+        frames, dropped, found = apply_pgt(frames, pgt_entries)
+    return frames, dropped, found
 
 
 _GT_SOURCES = {

@@ -21,6 +21,7 @@ import re
 from collections.abc import Sequence
 from functools import partial
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -125,8 +126,10 @@ def scene_name(raw_scene: Path) -> str:
     return raw_scene.name
 
 
-def plan_12scenes(raw_scene: Path, pgt_files: Sequence[Path] = ()) -> tuple[list[PlannedFrame], dict[str, int]]:
-    """The frames to write (at the raw images' resolution) and the counts of dropped frames. With
+def plan_12scenes(raw_scene: Path, pgt_files: Sequence[Path] = (),
+                  ) -> tuple[list[PlannedFrame], dict[str, int], dict[str, Any]]:
+    """The frames to write (at the raw images' resolution), the counts of dropped frames, and what
+    scene.json records of the pose lines (``ace_layout.apply_pgt``). With
     ``pgt_files`` (the release's format, e.g. ``pgt/sfm/12scenes/apt1_kitchen_{train,test}.txt``) their
     poses and focal lengths replace the shipped ones (``ace_layout.apply_pgt``); the split stays."""
     raw_scene = Path(raw_scene)
@@ -165,10 +168,11 @@ def plan_12scenes(raw_scene: Path, pgt_files: Sequence[Path] = ()) -> tuple[list
             copy_source=image,
             source_name=f"{DATA_DIR}/{image.name}",
         ))
+    found: dict[str, Any] = {}
     if pgt_files:
-        frames, no_pgt = apply_pgt(frames, read_pgt_lines(pgt_files))
+        frames, no_pgt, found = apply_pgt(frames, read_pgt_lines(pgt_files))
         dropped.update(no_pgt)
-    return frames, dropped
+    return frames, dropped, found
 
 
 def prepare_12scenes(

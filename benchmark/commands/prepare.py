@@ -39,7 +39,8 @@ def _report(report: PrepareReport, as_json: bool) -> None:
     """The prepared scene's counts: what the step did, so messages (stderr); the JSON document on stdout."""
     if as_json:
         emit_json({"out": str(report.out), "frames": report.frames, "written": report.written,
-                   "skipped": report.skipped, "removed": report.removed, "dropped": report.dropped})
+                   "skipped": report.skipped, "removed": report.removed, "dropped": report.dropped,
+                   "notes": report.notes})
         return
     for line in report.lines():
         click.echo(line, err=True)

@@ -98,24 +98,30 @@ def inspect_frame(frame: Frame) -> tuple[tuple[int, int] | None, list[DataError]
         return None, [exc]
     problems = _principal_point(frame, width, height)
     for kind, path in (("depth", frame.depth), ("labels", frame.labels)):
-        if path is None:
-            continue
-        problem = truncation(path)
-        if problem is not None:
+        if path is not None and (problem := inspect_map(kind, path, (width, height))) is not None:
             problems.append(problem)
-            continue
-        try:
-            with open(path, "rb") as fh, Image.open(fh) as im:
-                size, mode = im.size, im.mode
-        except (UnidentifiedImageError, OSError, ValueError):
-            problems.append(DataError(path, "cannot read image header (corrupt or unsupported format)"))
-            continue
-        if size != (width, height):
-            problems.append(DataError(path, f"{kind} is {size[0]}x{size[1]}, image is {width}x{height}"))
-        elif mode not in _MAP_MODES[kind]:
-            what = "a single-channel 16-bit PNG" if kind == "depth" else "a single-channel image"
-            problems.append(DataError(path, f"{kind} must be {what}, got image mode {mode}"))
     return (width, height), problems
+
+
+def inspect_map(kind: str, path: Path, size: tuple[int, int]) -> DataError | None:
+    """What the header and tail of a frame's ``kind`` map ("depth" or "labels") say against its image's
+    (width, height): truncated, unreadable, another size or the wrong bit depth (None: sound). Shared by
+    ``check``, ``run``'s preflight and ``score --dcre``, so each refuses the same maps."""
+    problem = truncation(path)
+    if problem is not None:
+        return problem
+    try:
+        with open(path, "rb") as fh, Image.open(fh) as im:
+            found, mode = im.size, im.mode
+    except (UnidentifiedImageError, OSError, ValueError):
+        return DataError(path, "cannot read image header (corrupt or unsupported format)")
+    width, height = size
+    if found != (width, height):
+        return DataError(path, f"{kind} is {found[0]}x{found[1]}, image is {width}x{height}")
+    if mode not in _MAP_MODES[kind]:
+        what = "a single-channel 16-bit PNG" if kind == "depth" else "a single-channel image"
+        return DataError(path, f"{kind} must be {what}, got image mode {mode}")
+    return None
 
 
 def preflight_scene(path: Path, workers: int | None = None) -> Scene:

@@ -92,6 +92,31 @@ def _expand(poses: tuple[Path, ...], pattern, aliases: dict[str, str], method: s
     return jobs
 
 
+def _refuse_clashes(jobs: list[_Job]) -> list[_Job]:
+    """The jobs, each file once, and every file whose (scene, method) another file of this call also
+    names given a one-line error instead: the two would be stored as two runs of one (method, scene,
+    seed), of which the tables show one."""
+    out: list[_Job] = []
+    seen: set[Path] = set()
+    by_key: dict[tuple[str, str], list[_Job]] = {}
+    for job in jobs:
+        resolved = job.path.resolve()
+        if resolved in seen:  # the same file twice (given, and matched in its folder): scored once
+            continue
+        seen.add(resolved)
+        out.append(job)
+        if job.error is None and job.scene is not None and job.method is not None:
+            by_key.setdefault((job.scene, job.method), []).append(job)
+    for (scene, method), clash in by_key.items():
+        if len(clash) < 2:
+            continue
+        for job in clash:
+            others = ", ".join(str(o.path) for o in clash if o is not job)
+            job.error = (f"{job.path}: method {method!r} on scene {scene!r} also comes from {others}; one method "
+                         "and scene take one file per call (name the files apart, e.g. with --method-from)")
+    return out
+
+
 @click.command()
 @multi_option("--scene", "scene_specs", required=True, metavar="SCENE",
               help="The scene whose query ground truth the poses are scored against: a folder (ACE layout), a "
@@ -145,14 +170,21 @@ def score(scene_specs: tuple[str, ...], poses_paths: tuple[Path, ...], method_fr
 
     scenes_dir = defaults.out_dir(None, store) / "scenes"
     scenes = {}
+    given: dict[str, tuple[str, str]] = {}  # scene name -> (the --scene value, what it is) of the first
     aliases: dict[str, str] = {}
     for spec in scene_specs:  # each scene read once, for all its files
         scene = load_scene(locate_scene(spec, data_root, scenes_dir))
+        identity = str(Path(scene.root).resolve()) if scene.root is not None else spec
+        if scene.name in given and given[scene.name][1] != identity:
+            # the second would replace the first, and its files be scored against the wrong ground truth
+            raise ScrbenchError(f"--scene {spec!r} and --scene {given[scene.name][0]!r} are two scenes named "
+                                f"{scene.name!r}; score them in separate calls (or rename one in its scene.json)")
+        given.setdefault(scene.name, (spec, identity))
         scenes[scene.name] = scene
         for alias in (scene.name, scene.metadata.get("dataset_scene")):
             if isinstance(alias, str) and alias:
                 aliases.setdefault(alias, scene.name)
-    jobs = _expand(poses_paths, pattern, aliases, method)
+    jobs = _refuse_clashes(_expand(poses_paths, pattern, aliases, method))
     dcre = DcreOptions(dcre_threshold, dcre_stride) if with_dcre else None
     indexes, fingerprints = {}, {}
     results, failures = [], []

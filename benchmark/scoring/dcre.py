@@ -19,6 +19,13 @@ Numerics: per query, the rigid transform ``T = est_c2w^-1 @ gt_c2w`` maps ground
 coordinates to estimated camera coordinates, so the reprojection is one 3x3 multiply-add per point.
 A point that lands behind the estimated camera (z <= 0) has no image position: its error is infinite,
 as is the query's max then.
+
+Bounds: before any map is decoded, every query's depth header is checked against its image as
+``scrbench check`` does (``datasets.check.inspect_map``: another size or bit depth is refused naming
+the file), and a map above ``MAX_DEPTH_PIXELS`` is refused. A map is then reprojected
+``CHUNK_PIXELS`` points at a time, so the memory of one query is its decoded map (4 bytes a pixel)
+plus under 100 MB, whatever its size (two 8000x6000 maps took 7.3 GB when the whole map was one
+array of points).
 """
 
 from __future__ import annotations
@@ -31,6 +38,7 @@ import numpy as np
 
 from scrbench.benchmark.scoring.metrics import upper_median
 from scrbench.datasets.ace_layout import image_size
+from scrbench.datasets.check import inspect_map
 from scrbench.datasets.images import load_depth
 from scrbench.datasets.poses import invert_pose
 from scrbench.errors import DataError
@@ -40,6 +48,11 @@ MAX_DEPTH_M = 10.0
 #: The default recall threshold: this many pixels of an image ``REFERENCE_WIDTH_PX`` wide.
 DEFAULT_THRESHOLD_PX = 10.0
 REFERENCE_WIDTH_PX = 640.0
+#: The largest depth map DCRE reads: 100 megapixels (12,000 x 8,000); decoded, 400 MB of float32.
+MAX_DEPTH_PIXELS = 100_000_000
+#: Depth pixels reprojected at a time: about 160 bytes of temporaries each, so at most ~85 MB per query
+#: beyond the decoded map (measured with tracemalloc on a 4000x3000 map, docs/measurements.md).
+CHUNK_PIXELS = 1 << 19
 
 
 def threshold_px(width: float, at_reference: float = DEFAULT_THRESHOLD_PX) -> float:
@@ -60,30 +73,38 @@ def dcre(depth_m: np.ndarray, K: np.ndarray, gt_c2w: np.ndarray, est_c2w: np.nda
     depth; inf for a failed (non-finite) estimate."""
     if not np.isfinite(est_c2w).all():
         return np.inf, np.inf
-    depth = np.asarray(depth_m, dtype=np.float64)[::stride, ::stride]
-    rows, cols = np.nonzero((depth >= MIN_DEPTH_M) & (depth <= MAX_DEPTH_M))
-    if not len(rows):
-        return np.nan, np.nan
-    z = depth[rows, cols]
-    # pixel centres of the sampled pixels, in the full image's coordinates
-    u = (cols * stride + 0.5).astype(np.float64)
-    v = (rows * stride + 0.5).astype(np.float64)
+    depth = np.asarray(depth_m)[::stride, ::stride]  # a view: no copy of the whole map
     fx, fy, cx, cy, skew = K[0, 0], K[1, 1], K[0, 2], K[1, 2], K[0, 1]
-    # back-project: camera coordinates under the ground-truth pose
-    y_cam = (v - cy) / fy * z
-    x_cam = ((u - cx) - skew * (y_cam / z)) / fx * z
-    points = np.stack([x_cam, y_cam, z])  # 3 x N
     # ground-truth camera -> world -> estimated camera, in one transform
     T = invert_pose(np.asarray(est_c2w, dtype=np.float64)) @ np.asarray(gt_c2w, dtype=np.float64)
-    moved = T[:3, :3] @ points + T[:3, 3:4]
-    zs = moved[2]
-    front = zs > 1e-9
-    with np.errstate(divide="ignore", invalid="ignore"):
-        pu = fx * moved[0] / zs + skew * moved[1] / zs + cx
-        pv = fy * moved[1] / zs + cy
-        err = np.hypot(pu - u, pv - v)
-    err = np.where(front, err, np.inf)  # behind the estimated camera: no position in its image
-    return float(err.mean()), float(err.max())
+    total, count, top = 0.0, 0, -np.inf
+    band = max(1, CHUNK_PIXELS // max(1, depth.shape[1]))  # rows per chunk
+    for first in range(0, depth.shape[0], band):
+        block = np.asarray(depth[first:first + band], dtype=np.float64)
+        rows, cols = np.nonzero((block >= MIN_DEPTH_M) & (block <= MAX_DEPTH_M))
+        if not len(rows):
+            continue
+        z = block[rows, cols]
+        # pixel centres of the sampled pixels, in the full image's coordinates
+        u = (cols * stride + 0.5).astype(np.float64)
+        v = ((rows + first) * stride + 0.5).astype(np.float64)
+        # back-project: camera coordinates under the ground-truth pose
+        y_cam = (v - cy) / fy * z
+        x_cam = ((u - cx) - skew * (y_cam / z)) / fx * z
+        moved = T[:3, :3] @ np.stack([x_cam, y_cam, z]) + T[:3, 3:4]  # 3 x N, in the estimated camera
+        zs = moved[2]
+        front = zs > 1e-9
+        with np.errstate(divide="ignore", invalid="ignore"):
+            pu = fx * moved[0] / zs + skew * moved[1] / zs + cx
+            pv = fy * moved[1] / zs + cy
+            err = np.hypot(pu - u, pv - v)
+        err = np.where(front, err, np.inf)  # behind the estimated camera: no position in its image
+        total += float(err.sum())
+        count += len(err)
+        top = max(top, float(err.max()))
+    if not count:
+        return np.nan, np.nan
+    return total / count, top
 
 
 def dcre_per_query(depths: list[Callable[[], np.ndarray] | None], Ks: list[np.ndarray], gt_c2w: np.ndarray,
@@ -131,8 +152,18 @@ def scene_dcre(scene, results, stride: int = 1,
         raise DataError(where if where is not None else scene.root,
                         f"DCRE needs depth maps, and scene {scene.name!r} has none (prepare it with --depth; "
                         "7-Scenes: scrbench prepare 7scenes --depth --calibrated-poses)")
+    sizes = [image_size(f.image) for f in queries]
+    for frame, (width, height) in zip(queries, sizes, strict=True):  # every header before any decoding
+        if frame.depth is None:
+            continue
+        problem = inspect_map("depth", frame.depth, (width, height))
+        if problem is not None:
+            raise problem
+        if width * height > MAX_DEPTH_PIXELS:
+            raise DataError(frame.depth, f"depth map is {width}x{height}, above the {MAX_DEPTH_PIXELS:,} pixels "
+                                         "DCRE reads (scoring.dcre.MAX_DEPTH_PIXELS)")
     depths: list[Callable[[], np.ndarray] | None] = [
         partial(load_depth, f.depth) if f.depth is not None else None for f in queries]
     mean, top = dcre_per_query(depths, [f.K for f in queries], results.gt_c2w, results.est_c2w, stride)
-    widths = np.array([image_size(f.image)[0] for f in queries], dtype=np.float64)
+    widths = np.array([w for w, _ in sizes], dtype=np.float64)
     return mean, top, widths

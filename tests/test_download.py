@@ -5,9 +5,13 @@ poses and focal lengths the fixture wrote."""
 
 from __future__ import annotations
 
+import bz2
+import dataclasses
+import gzip
 import hashlib
 import io
 import json
+import lzma
 import tarfile
 import zipfile
 from pathlib import Path
@@ -32,7 +36,7 @@ from scrbench.benchmark.cli import main
 from scrbench.datasets.ace_layout import read_ace_scene
 from scrbench.datasets.check import check_scene
 from scrbench.datasets.download import get_dataset
-from scrbench.datasets.download.archives import check_archive, unpack_archive
+from scrbench.datasets.download.archives import check_archive, end_problem, unpack_archive
 from scrbench.datasets.download.http import TransferLimits, download, mirrored
 from scrbench.datasets.download.manifest import MANIFEST_NAME
 from scrbench.datasets.download.pipeline import DOWNLOADS_DIR
@@ -797,3 +801,123 @@ def test_a_real_full_disk_leaves_no_empty_part(server, tmp_path):
         assert sorted(p.name for p in disk.iterdir()) == ["filler"]
     finally:
         subprocess.run(["umount", str(disk)], check=True)
+
+
+# --------------------------------------------------------------------------------------------- sizes (issue 33 item 6)
+
+
+def test_a_body_without_length_stops_at_the_cap_and_the_passing_chunk_is_not_written(server, tmp_path):
+    data = _random(3_000_000)
+    server.files["/f.bin"] = data
+    server.no_length = True
+    limits = dataclasses.replace(QUICK, max_bytes=1_000_000)
+    with pytest.raises(DataError, match=r"would pass the 977 KiB \(1000000 bytes\) it may take \(--max-download"):
+        download(server.url + "f.bin", tmp_path / "f.bin", progress=False, limits=limits)
+    kept = (tmp_path / "f.bin.part").read_bytes()
+    assert len(kept) <= 1_000_000 and kept == data[:len(kept)]  # never past the cap, and kept to resume
+    assert not (tmp_path / "f.bin").exists()
+
+
+def test_an_announced_size_above_the_cap_is_refused_before_a_byte(server, tmp_path):
+    server.files["/f.bin"] = _random(300_000)
+    with pytest.raises(DataError, match=r"announces 300000 bytes .*more than the 97.7 KiB \(100000 bytes\) this"):
+        download(server.url + "f.bin", tmp_path / "f.bin", progress=False,
+                 limits=dataclasses.replace(QUICK, max_bytes=100_000))
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_the_cap_is_the_datasets_own_and_max_download_raises_it(server, cambridge, tmp_path, capsys, monkeypatch):
+    from scrbench.datasets.download import catalog
+
+    _, data = cambridge
+    server.files[url_path("cambridge", "ShopFacade")] = data
+    server.no_length = True  # the worst case: nothing announced, the cap alone stops the body
+    monkeypatch.setitem(catalog.UNPACK_ESTIMATES, "cambridge", (len(data) // 8, len(data) // 2))
+    root = tmp_path / "data"
+    args = ("cambridge", "--scenes", "ShopFacade", "--mirror", server.url, "--height", "108")
+    assert run_download(root, *args) == 2
+    err = _error_lines(capsys.readouterr().err)
+    assert len(err.splitlines()) == 1 and "--max-download raises it" in err
+    assert not (root / MANIFEST_NAME).exists()
+    assert run_download(root, *args, "--max-download", "100M", "--max-unpacked", "1G") == 0
+    assert (root / DOWNLOADS_DIR / "cambridge" / "ShopFacade.zip").read_bytes() == data
+    assert get_dataset("cambridge").max_download == len(data) // 2  # the cap follows the estimate
+
+
+@pytest.mark.parametrize("kind", ["zip", "tar.gz"])
+def test_a_connection_closed_before_the_archives_end_is_incomplete(server, cambridge, tmp_path, kind):
+    """No length stated: the close is the only end the client sees. A cut archive is resumed with a
+    Range request, never renamed as whole."""
+    raw, data = cambridge
+    if kind == "tar.gz":
+        data = tar_tree([raw.root], tmp_path / "ShopFacade.tar.gz").read_bytes()
+    server.files["/a"] = data
+    server.no_length = True
+    server.drop_after = len(data) // 2
+    fetched = download(server.url + "a", tmp_path / f"a.{kind}", progress=False, backoff=0, limits=QUICK,
+                       complete=end_problem)
+    assert (tmp_path / f"a.{kind}").read_bytes() == data and fetched.attempts == 2
+    assert [r.range for r in server.requests] == [None, f"bytes={len(data) // 2}-"]
+
+
+def test_a_cut_archive_without_length_is_never_taken_as_whole(server, cambridge, tmp_path, capsys):
+    raw, data = cambridge
+    # a server that cuts every answer and cannot resume: the part file is kept, never renamed as whole
+    server.files["/cut.zip"] = data[: len(data) // 2]
+    server.no_length = server.ignore_range = True
+    with pytest.raises(DataError, match=r"after 2 retries at byte \d+ \(connection closed at byte \d+ before the "
+                                        r"archive's end \(a zip without its end record\)\); rerun to resume"):
+        download(server.url + "cut.zip", tmp_path / "cut.zip", progress=False, retries=2, backoff=0, limits=QUICK,
+                 complete=end_problem)
+    assert not (tmp_path / "cut.zip").exists() and (tmp_path / "cut.zip.part").exists()
+    # through `scrbench download`: the cut is resumed, and the scene comes from the whole archive
+    server.ignore_range = False
+    server.files[url_path("cambridge", "ShopFacade")] = data
+    server.drop_after = len(data) // 3
+    root = tmp_path / "data"
+    assert run_download(root, "cambridge", "--scenes", "ShopFacade", "--mirror", server.url, "--height", "108") == 0
+    assert f"ShopFacade.zip: {len(data)} bytes (2 connections)" in capsys.readouterr().err
+    assert_cambridge_scene(root / "cambridge" / "ShopFacade", raw, height=108)
+
+
+def test_a_first_download_that_gives_no_checked_scene_is_not_reused(server, cambridge, tmp_path, capsys):
+    """A whole zip of the wrong content (no manifest entry yet): it is deleted, and the rerun fetches
+    again instead of reusing it."""
+    raw, _ = cambridge
+    other = tmp_path / "src" / "Elsewhere"
+    other.mkdir(parents=True)
+    (other / "README.txt").write_text("not a scene\n")
+    server.files[url_path("cambridge", "ShopFacade")] = zip_tree(other, tmp_path / "wrong.zip").read_bytes()
+    root = tmp_path / "data"
+    args = ("cambridge", "--scenes", "ShopFacade", "--mirror", server.url, "--height", "108")
+    assert run_download(root, *args) == 2
+    err = _error_lines(capsys.readouterr().err)
+    assert len(err.splitlines()) == 1 and "no Cambridge Landmarks scene 'ShopFacade' in the archive" in err
+    assert "gave no checked scene and was deleted" in err
+    assert not (root / DOWNLOADS_DIR / "cambridge" / "ShopFacade.zip").exists()
+    assert not (root / ".scrbench-work" / "cambridge" / "ShopFacade").exists()
+    assert not (root / MANIFEST_NAME).exists()
+    _, data = cambridge
+    server.files[url_path("cambridge", "ShopFacade")] = data  # the server fixed
+    assert run_download(root, *args) == 0
+    assert "using the download" not in capsys.readouterr().err
+    assert len(server.requests) == 2
+    assert_cambridge_scene(root / "cambridge" / "ShopFacade", raw, height=108)
+
+
+def test_end_problem_names_each_kind_of_cut(tmp_path, cambridge):
+    raw, data = cambridge
+    tgz = tar_tree([raw.root], tmp_path / "s.tar.gz").read_bytes()
+    tar = gzip.decompress(tgz)
+    cases = {"z.zip": data, "t.tar.gz": tgz, "t.tar": tar, "t.tar.bz2": bz2.compress(tar),
+             "t.tar.xz": lzma.compress(tar)}
+    expected = {"z.zip": "a zip without its end record", "t.tar.gz": "a gzip stream without its end",
+                "t.tar": "no zip, compressed stream or tar end found", "t.tar.bz2": "a bzip2 stream without its end",
+                "t.tar.xz": "a xz stream without its end"}
+    for name, blob in cases.items():
+        (tmp_path / name).write_bytes(blob)
+        assert end_problem(tmp_path / name) is None, name
+        (tmp_path / name).write_bytes(blob[: len(blob) * 2 // 3])
+        assert end_problem(tmp_path / name) == expected[name], name
+    (tmp_path / "two.gz").write_bytes(gzip.compress(b"a" * 1000) + gzip.compress(b"b" * 100_000) + b"\0" * 600)
+    assert end_problem(tmp_path / "two.gz") is None  # every member, then zero padding

@@ -49,6 +49,9 @@ def _size(ctx: click.Context, param: click.Parameter, value: str | None) -> int 
 @click.option("--keep-raw", is_flag=True, help="Keep the unpacked archives (under <data-root>/.scrbench-work).")
 @click.option("--max-unpacked", callback=_size, metavar="SIZE",
               help="Most bytes one archive may unpack, e.g. 64G (default: the dataset's, docs/datasets.md).")
+@click.option("--max-download", callback=_size, metavar="SIZE",
+              help="Most bytes one archive may download, e.g. 40G (default: the dataset's unpack cap, "
+                   "docs/datasets.md).")
 @click.option("--max-ratio", type=click.FloatRange(min=1.0), metavar="N",
               help="Most times a member may inflate its compressed size (default: 100).")
 @click.option("--deadline", type=click.FloatRange(min=0, min_open=True), default=24 * 3600.0, show_default=True,
@@ -59,8 +62,8 @@ def _size(ctx: click.Context, param: click.Parameter, value: str | None) -> int 
 @quiet_option()
 def download(dataset: str | None, scenes: tuple[str, ...], data_root: Path | None, mirror: str | None,
              archives: tuple[Path, ...], from_dir: Path | None, force: bool, height: int, depth: bool,
-             keep_raw: bool, max_unpacked: int | None, max_ratio: float | None, deadline: float, min_rate: int,
-             list_only: bool) -> None:
+             keep_raw: bool, max_unpacked: int | None, max_download: int | None, max_ratio: float | None,
+             deadline: float, min_rate: int, list_only: bool) -> None:
     """Download DATASET (cambridge, 7scenes, 12scenes, indoor6, wayspots) and prepare its scenes."""
 
     if list_only:
@@ -80,6 +83,7 @@ def download(dataset: str | None, scenes: tuple[str, ...], data_root: Path | Non
         keep_raw=keep_raw,
         max_unpacked=max_unpacked,
         max_ratio=max_ratio,
+        max_download=max_download,
         transfer=TransferLimits(deadline=deadline, min_rate=float(min_rate)),
         prepare=PrepareOptions(height=height, depth=depth),
     )

@@ -26,7 +26,9 @@ anything is unpacked.
 
 from __future__ import annotations
 
+import bz2
 import errno
+import lzma
 import os
 import re
 import shutil
@@ -39,7 +41,7 @@ from contextlib import contextmanager, suppress
 from dataclasses import dataclass, field
 from functools import partial
 from pathlib import Path
-from typing import IO
+from typing import IO, Any
 
 from scrbench.errors import DataError
 from scrbench.files import os_cause
@@ -129,6 +131,68 @@ def archive_kind(path: Path) -> str:
     except _CORRUPT:
         pass
     raise DataError(path, "not a zip or tar archive (corrupt or truncated download?)")
+
+
+#: Compressed streams a tar may come in: magic bytes -> a new decompressor that knows where its stream ends.
+_STREAMS: tuple[tuple[bytes, str, Callable[[], Any]], ...] = (
+    (b"\x1f\x8b", "gzip", lambda: zlib.decompressobj(wbits=31)),
+    (b"BZh", "bzip2", lambda: bz2.BZ2Decompressor()),
+    (b"\xfd7zXZ\x00", "xz", lambda: lzma.LZMADecompressor()),
+)
+_TAR_END = 1024  # two zero blocks of 512 bytes close a tar
+_END_CHUNK = 1 << 20
+
+
+def end_problem(path: Path) -> str | None:
+    """Why a file does not reach an archive's end (None: it does), for a download that arrived
+    without a stated length, whose end is only the server closing the connection: a zip without its
+    end-of-central-directory record, a compressed stream without its end-of-stream marker (read to
+    its end, memory bounded by one chunk), a plain tar without its closing zero blocks."""
+    path = Path(path)
+    with open(path, "rb") as fh:
+        head = fh.read(8)
+        if head.startswith(b"PK"):
+            return None if zipfile.is_zipfile(path) else "a zip without its end record"
+        for magic, name, new in _STREAMS:
+            if head.startswith(magic):
+                fh.seek(0)
+                return _stream_end_problem(fh, name, new)
+        fh.seek(0, os.SEEK_END)
+        size = fh.tell()
+        if size >= _TAR_END:
+            fh.seek(size - _TAR_END)
+            if not fh.read(_TAR_END).strip(b"\x00"):
+                return None
+    return "no zip, compressed stream or tar end found"
+
+
+def _stream_end_problem(fh: IO[bytes], name: str, new: Callable[[], Any]) -> str | None:
+    """Decode a compressed stream (every member of a multi-member one) to its end marker, each call
+    inflating at most ``_END_CHUNK`` bytes, so a bomb costs time bounded by the transfer, not memory."""
+    decoder = new()
+    data = b""
+    try:
+        while True:
+            if not data:
+                data = fh.read(_END_CHUNK)
+                if not data:
+                    return f"a {name} stream without its end"
+            decoder.decompress(data, _END_CHUNK)
+            if hasattr(decoder, "unconsumed_tail"):  # zlib keeps what it did not take
+                data = decoder.unconsumed_tail
+            else:  # bz2 and lzma keep it inside: drain it in bounded steps
+                data = b""
+                while not decoder.eof and not decoder.needs_input:
+                    decoder.decompress(b"", _END_CHUNK)
+            if decoder.eof:
+                data = decoder.unused_data + data
+                while not data.strip(b"\x00"):  # the end, or zero padding up to it
+                    data = fh.read(_END_CHUNK)
+                    if not data:
+                        return None
+                decoder = new()  # another member follows
+    except (OSError, EOFError, ValueError, zlib.error, lzma.LZMAError) as exc:
+        return f"a {name} stream that does not decode ({exc})"
 
 
 def unsafe_name(name: str) -> str | None:

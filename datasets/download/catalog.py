@@ -55,6 +55,8 @@ class DatasetSpec:
     supports_depth: bool = False
     #: The most one of its archives may unpack (see ``UNPACK_ESTIMATES``); ``--max-unpacked`` raises it.
     unpack_limits: UnpackLimits = field(default_factory=UnpackLimits)
+    #: The most bytes one of its archives may download (``download_limit``); ``--max-download`` raises it.
+    max_download: int = 32 * GIB
 
 
 # --------------------------------------------------------------------------------------------- sources
@@ -93,6 +95,14 @@ def _limits(dataset: str) -> UnpackLimits:
     return UnpackLimits(max_bytes=int(UNPACK_ESTIMATES[dataset][1]))
 
 
+def download_limit(dataset: str) -> int:
+    """The most bytes one archive of ``dataset`` may download: its unpack cap. The releases' archives
+    hold images that barely compress (PNG, JPEG), so an archive is no larger than what it unpacks to,
+    plus its headers; the unpack cap, about three times the estimated unpacked size, leaves the same
+    room for a wrong estimate. (The releases publish no sizes to take instead.)"""
+    return int(UNPACK_ESTIMATES[dataset][1])
+
+
 def _prepare_cambridge(raw: Path, out: Path, scene: str, opts: PrepareOptions) -> PrepareReport:
     return prepare_cambridge(raw, out, height=opts.height, progress=opts.progress)
 
@@ -125,7 +135,7 @@ def _datasets() -> dict[str, DatasetSpec]:
             license_url="https://www.repository.cam.ac.uk/handle/1810/251342",
             archive=lambda s: Archive(f"{s}.zip", CAMBRIDGE_URL.format(id=CAMBRIDGE_IDS[s], scene=s)),
             folder_names=lambda s: (s, f"Cambridge_{s}"), is_raw=is_cambridge_raw, prepare=_prepare_cambridge,
-            unpack_limits=_limits("cambridge"),
+            unpack_limits=_limits("cambridge"), max_download=download_limit("cambridge"),
         ),
         DatasetSpec(
             name="7scenes", title="Microsoft 7-Scenes", scenes=sevenscenes.SCENES,
@@ -133,14 +143,14 @@ def _datasets() -> dict[str, DatasetSpec]:
             archive=lambda s: Archive(f"{s}.zip", SEVENSCENES_URL.format(scene=s)),
             folder_names=lambda s: (s,), is_raw=is_7scenes_raw, prepare=_prepare_7scenes,
             nested_zips=True, supports_depth=True,
-            unpack_limits=_limits("7scenes"),
+            unpack_limits=_limits("7scenes"), max_download=download_limit("7scenes"),
         ),
         DatasetSpec(
             name="12scenes", title="Stanford 12-Scenes", scenes=twelvescenes.SCENES,
             license_url="http://graphics.stanford.edu/projects/reloc/",
             archive=lambda s: Archive(f"{_building(s)[0]}.zip", TWELVESCENES_URL.format(building=_building(s)[0])),
             folder_names=lambda s: (_building(s)[1], s), is_raw=is_12scenes_raw, prepare=_prepare_12scenes,
-            unpack_limits=_limits("12scenes"),
+            unpack_limits=_limits("12scenes"), max_download=download_limit("12scenes"),
         ),
         DatasetSpec(
             name="indoor6", title="Indoor6", scenes=("scene1", "scene2a", "scene3", "scene4a", "scene5", "scene6"),
@@ -150,14 +160,14 @@ def _datasets() -> dict[str, DatasetSpec]:
             manual=(f"Indoor6 has no direct download link: get the scene zips (scene1.zip, ...) from the Google "
                     f"Drive folder {INDOOR6_DRIVE} (linked from {INDOOR6_PAGE}), then pass them with "
                     "--from DIR or --archive PATH"),
-            unpack_limits=_limits("indoor6"),
+            unpack_limits=_limits("indoor6"), max_download=download_limit("indoor6"),
         ),
         DatasetSpec(
             name="wayspots", title="Niantic Wayspots", scenes=wayspots.SCENES,
             license_url="https://nianticlabs.github.io/ace/wayspots.html",
             archive=lambda s: Archive("wayspots.tar.gz", WAYSPOTS_URL),
             folder_names=lambda s: (f"{wayspots.FOLDER_PREFIX}{s}", s), is_raw=is_ace_layout, prepare=_prepare_wayspots,
-            unpack_limits=_limits("wayspots"),
+            unpack_limits=_limits("wayspots"), max_download=download_limit("wayspots"),
         ),
     ]
     return {spec.name: spec for spec in specs}

@@ -16,6 +16,14 @@ for; a stall is caught by the socket timeout, never longer than the window. Redi
 to http(s) URLs only, and the URL the bytes finally came from is returned, so that a redirect to
 another host is recorded with the scene. A failed write (a full disk) is one line naming the part
 file, and an empty part file is never left behind.
+
+Every transfer is bounded in size too (``TransferLimits.max_bytes``; the pipeline gives each
+dataset's cap): an announced size above it is refused before a byte is written, and a body without
+a stated length stops at it, the chunk that would pass it never written. A body shorter than its
+stated length is incomplete and resumed; a body *without* a stated length ends only when the server
+closes the connection, which a cut connection does too, so the caller's ``complete`` check (for
+archives, ``archives.end_problem``: the archive's end record or end-of-stream marker) decides, and a
+file without its end is resumed like a dropped connection, never renamed as whole.
 """
 
 from __future__ import annotations
@@ -27,11 +35,13 @@ import re
 import time
 import urllib.error
 import urllib.request
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 from urllib.parse import urlsplit, urlunsplit
 
+from scrbench.datasets.download.archives import human_bytes
 from scrbench.errors import DataError, ScrbenchError
 from scrbench.files import atomic_write_text, ensure_folder, os_cause
 from scrbench.progress import progress_bar
@@ -66,16 +76,19 @@ class TransferLimits:
     """How long a download may take. ``deadline``: seconds for the whole download, every connection
     and wait included (None: none). ``min_rate``: bytes per second, averaged over ``rate_window``
     seconds of one connection; a slower connection is dropped and resumed (it counts as a retry).
-    ``timeout``: the longest wait for a connection or for the next bytes (capped by the window)."""
+    ``timeout``: the longest wait for a connection or for the next bytes (capped by the window).
+    ``max_bytes``: the most bytes the downloaded file may hold (None: no cap; ``scrbench download``
+    always gives one, its dataset's)."""
 
     deadline: float | None = 24 * 3600.0
     min_rate: float = 1024.0
     rate_window: float = 60.0
     timeout: float = 60.0
+    max_bytes: int | None = None
 
     def __post_init__(self) -> None:
         if (self.deadline is not None and not self.deadline > 0) or self.min_rate < 0 or not self.rate_window > 0 \
-                or not self.timeout > 0:
+                or not self.timeout > 0 or (self.max_bytes is not None and self.max_bytes <= 0):
             raise ValueError(f"transfer limits must be positive, got {self}")
 
 
@@ -179,12 +192,15 @@ def download(
     retries: int = 5,
     backoff: float = 1.0,
     limits: TransferLimits | None = None,
+    complete: Callable[[Path], str | None] | None = None,
 ) -> Fetched:
     """Download ``url`` to ``dest`` (see the module docstring); a DataError naming the URL on failure.
 
     ``retries`` counts reconnections after a dropped, stalled or too slow connection or a restart;
     the n-th waits ``backoff * (n - 1)`` seconds (the first is immediate). An interrupted download
-    keeps its ``.part`` file (unless empty), so rerunning resumes it.
+    keeps its ``.part`` file (unless empty), so rerunning resumes it. ``complete(part)`` says why a
+    body that came without a stated length is not whole (None: it is); without it such a body is
+    taken as whole.
     """
     dest = Path(dest)
     limits = limits or TransferLimits()
@@ -193,7 +209,7 @@ def download(
     started = time.monotonic()
     deadline_at = None if limits.deadline is None else started + limits.deadline
     try:
-        return _download(url, dest, part, state_path, progress, retries, backoff, limits, deadline_at)
+        return _download(url, dest, part, state_path, progress, retries, backoff, limits, deadline_at, complete)
     except BaseException:
         # A partial download is kept for the next run, an empty one is not.
         if not part.exists() or part.stat().st_size == 0:
@@ -202,7 +218,8 @@ def download(
 
 
 def _download(url: str, dest: Path, part: Path, state_path: Path, progress: bool, retries: int, backoff: float,
-              limits: TransferLimits, deadline_at: float | None) -> Fetched:
+              limits: TransferLimits, deadline_at: float | None,
+              complete: Callable[[Path], str | None] | None) -> Fetched:
     """The loop of ``download`` (which cleans up after it)."""
     state = _load_state(state_path, url)
     if not state:
@@ -298,6 +315,11 @@ def _download(url: str, dest: Path, part: Path, state_path: Path, progress: bool
                                              "file changed or the server is inconsistent")
                     bar.reset(total=announced)
                 total = announced if announced is not None else total
+                cap = limits.max_bytes
+                if cap is not None and total is not None and total > cap:
+                    raise DataError(url, f"the server announces {total} bytes ({human_bytes(total)}), more than "
+                                         f"the {human_bytes(cap)} ({cap} bytes) this download may take "
+                                         "(--max-download raises it); nothing more was downloaded")
                 state = {"url": url, "total": total, "etag": response.headers.get("ETag"),
                          "last_modified": response.headers.get("Last-Modified")}
                 atomic_write_text(state_path, json.dumps(state))
@@ -309,6 +331,7 @@ def _download(url: str, dest: Path, part: Path, state_path: Path, progress: bool
                     fh = open(part, mode)  # noqa: SIM115 - opened apart, so a failure names the part file
                 except OSError as exc:
                     raise write_error(exc) from None
+                received = have  # what the part file holds
                 with fh:  # a failing write (disk full) is no reason to retry
                     while True:
                         try:
@@ -318,6 +341,11 @@ def _download(url: str, dest: Path, part: Path, state_path: Path, progress: bool
                             break
                         if not chunk:
                             break
+                        if cap is not None and received + len(chunk) > cap:  # the passing chunk is not written
+                            raise DataError(url, f"the download would pass the {human_bytes(cap)} ({cap} bytes) "
+                                                 f"it may take (--max-download raises it) after byte {received}, "
+                                                 "with no end announced; the bytes received are kept to resume")
+                        received += len(chunk)
                         try:
                             fh.write(chunk)
                             fh.flush()  # what arrived survives a stall, a drop, a kill
@@ -341,7 +369,14 @@ def _download(url: str, dest: Path, part: Path, state_path: Path, progress: bool
                     retry(dropped)
                     continue
             have = part.stat().st_size if part.exists() else 0
-            if total is None or have == total:
+            if total is None:
+                # no stated length: a close is the end only if the file holds it
+                problem = complete(part) if complete is not None and have else None
+                if problem is None:
+                    break
+                retry(f"connection closed at byte {have} before the archive's end ({problem})")
+                continue
+            if have == total:
                 break
             if have > total:
                 _discard(part, state_path)

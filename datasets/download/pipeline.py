@@ -20,7 +20,8 @@ import dataclasses
 import json
 import os
 import shutil
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -32,6 +33,7 @@ from scrbench.datasets.download.archives import (
     UnpackLimits,
     archive_stem,
     check_archive,
+    end_problem,
     unpack_archive,
 )
 from scrbench.datasets.download.catalog import Archive, DatasetSpec, PrepareOptions, get_dataset, resolve_scenes
@@ -67,6 +69,9 @@ class DownloadOptions:
     #: Seconds one archive's download may take in all, and the slowest rate kept up (bytes/s over
     #: ``TransferLimits.rate_window``); see ``http.TransferLimits``.
     transfer: TransferLimits = field(default_factory=TransferLimits)
+    #: Bytes one archive may download (None: ``transfer.max_bytes``, else the dataset's,
+    #: ``DatasetSpec.max_download``).
+    max_download: int | None = None
 
 
 @dataclass
@@ -131,6 +136,8 @@ class Downloader:
         if options.max_ratio is not None:
             limits = dataclasses.replace(limits, max_ratio=options.max_ratio)
         self.limits: UnpackLimits = limits
+        cap = options.max_download or options.transfer.max_bytes or spec.max_download
+        self.transfer = dataclasses.replace(options.transfer, max_bytes=cap)
         #: Archive file name -> the URL its bytes came from, when a redirect led elsewhere.
         self.redirected: dict[str, str] = {}
 
@@ -173,7 +180,7 @@ class Downloader:
         self.echo(f"{archive.filename}: downloading {url}")
         note.unlink(missing_ok=True)
         fetched = download(url, dest, progress=self.opts.prepare.progress, retries=self.opts.retries,
-                           backoff=self.opts.backoff, limits=self.opts.transfer)
+                           backoff=self.opts.backoff, limits=self.transfer, complete=end_problem)
         notes = [f"resumed an earlier download at byte {fetched.resumed_from}"] if fetched.resumed_from else []
         if fetched.attempts > 1:
             notes.append(f"{fetched.attempts} connections")
@@ -289,25 +296,46 @@ class Downloader:
             outcomes += self._run_archive(archive, group, len(groups))
         return outcomes
 
+    @contextmanager
+    def _unconfirmed(self, key: str, archive: Archive, path: Path, ours: bool) -> Iterator[None]:
+        """Where an archive is unpacked and its scenes prepared and checked: a DataError there (an
+        unpack limit excepted: the archive may be whole) deletes a download of ours that no checksum
+        confirms yet, with its unpacked copy, so that no rerun reuses an archive that never gave a
+        checked scene (a cut or wrong file); a recorded archive or a local one is kept."""
+        try:
+            yield
+        except UnpackLimitError:
+            raise
+        except DataError as exc:
+            if not ours or key in self.manifest.archives or not path.exists():
+                raise
+            path.unlink(missing_ok=True)
+            _redirect_note(path).unlink(missing_ok=True)
+            shutil.rmtree(self.root / WORK_DIR / self.spec.name / archive_stem(archive.filename), ignore_errors=True)
+            raise DataError(exc.source, f"{exc.problem}; the download {path.name} gave no checked scene and was "
+                                        "deleted, rerun to fetch it again") from None
+
     def _run_archive(self, archive: Archive, scenes: list[str], n_needed: int) -> list[SceneOutcome]:
         key = self._archive_label(archive)
         path, source, ours = self.obtain(archive, n_needed)
         digest = self.verify(key, path, ours)
-        unpacked = self.unpack(archive, path, digest)
+        with self._unconfirmed(key, archive, path, ours):
+            unpacked = self.unpack(archive, path, digest)
+            raws = {scene: self.locate(unpacked, scene, archive) for scene in scenes}
         outcomes = []
         for scene in scenes:
-            raw = self.locate(unpacked, scene, archive)
             out = scene_dir(self.root, self.spec, scene)
             if self.opts.force and out.exists():
                 _remove_prepared(out)
-            report = self.spec.prepare(raw, out, scene, self.opts.prepare)
-            result = check_scene(out, progress=self.opts.prepare.progress)
-            if not result.ok:
-                # Mark it unfinished again, so that neither `run` nor a rerun takes it for complete.
-                meta = json.loads((out / METADATA_FILE).read_text())
-                write_scene_metadata(out, {**meta, "incomplete": True})
-                raise DataError(out, f"prepared scene fails `scrbench check` ({len(result.problems)} problems, "
-                                     f"first: {result.problems[0]})")
+            with self._unconfirmed(key, archive, path, ours):
+                report = self.spec.prepare(raws[scene], out, scene, self.opts.prepare)
+                result = check_scene(out, progress=self.opts.prepare.progress)
+                if not result.ok:
+                    # Mark it unfinished again, so that neither `run` nor a rerun takes it for complete.
+                    meta = json.loads((out / METADATA_FILE).read_text())
+                    write_scene_metadata(out, {**meta, "incomplete": True})
+                    raise DataError(out, f"prepared scene fails `scrbench check` ({len(result.problems)} problems, "
+                                         f"first: {result.problems[0]})")
             # The unpacked folder prepare read from is temporary: name the archive instead.
             meta = json.loads((out / METADATA_FILE).read_text())
             write_scene_metadata(out, {**meta, "source": source, "archive": key, **self._redirect(archive)})

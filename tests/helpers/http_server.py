@@ -1,6 +1,6 @@
 """A local HTTP server for the download tests: serves bytes by path, honours Range requests, and has
-switches to misbehave (drop the connection once half-way, announce a wrong size, answer another
-range than asked, ignore Range, stall once after some bytes, drip bytes slowly, redirect). It records
+switches to misbehave (drop the connection once half-way, announce a wrong size or none, answer
+another range than asked, ignore Range, stall once after some bytes, drip bytes slowly, redirect). It records
 every request so tests can see what the client asked. Nothing sleeps past the test: a stall or a
 drip ends when the client goes away or the server closes."""
 
@@ -45,6 +45,8 @@ class ArchiveServer:
     drip: float | None = None
     #: Path -> URL: answer a GET of the path with a 302 to the URL.
     redirects: dict[str, str] = field(default_factory=dict)
+    #: Send no Content-Length: the body ends when the server closes the connection (HTTP/1.0 style).
+    no_length: bool = False
 
     def __enter__(self) -> ArchiveServer:
         server = self
@@ -84,7 +86,10 @@ class ArchiveServer:
                 else:
                     self.send_response(200)
                 body = data[start:]
-                self.send_header("Content-Length", str(len(body) + server.extra_length))
+                if server.no_length:
+                    self.close_connection = True
+                else:
+                    self.send_header("Content-Length", str(len(body) + server.extra_length))
                 self.send_header("Accept-Ranges", "bytes")
                 self.send_header("ETag", etag)
                 self.end_headers()

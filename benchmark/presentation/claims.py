@@ -31,7 +31,6 @@ side's value, and of each scene's bootstrap samples (scenes are independent draw
 from __future__ import annotations
 
 import math
-import sys
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
 from importlib import resources
@@ -60,13 +59,8 @@ from scrbench.benchmark.scoring.bootstrap import (
 )
 from scrbench.benchmark.suites import same_suite
 from scrbench.errors import DataError, ScrbenchError
-from scrbench.files import read_regular_text
+from scrbench.files import parse_toml, read_regular_text
 from scrbench.jsonsafe import figure_value
-
-if sys.version_info >= (3, 11):
-    import tomllib
-else:  # pragma: no cover
-    import tomli as tomllib
 
 KINDS = ("better", "on_par", "best", "insensitive")
 #: Figures a run has once, without per-query values: judged by a bootstrap over seeds alone.
@@ -258,10 +252,7 @@ def load_claims(paths: Iterable[Path | str] | None = None, methods: Iterable[str
             raise
         except OSError as exc:
             raise DataError(path, f"cannot read the claims file: {exc.strerror or exc}") from None
-        try:
-            data = tomllib.loads(text)
-        except tomllib.TOMLDecodeError as exc:
-            raise DataError(path, f"not a TOML claims file: {exc}") from None
+        data = parse_toml(text, path, "not a TOML claims file")  # nested too deeply included: one line
         extra = sorted(set(data) - {"claim"})
         if extra:
             raise DataError(path, f"unknown top-level key(s) {', '.join(extra)}; a claims file holds [[claim]] tables")

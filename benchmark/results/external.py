@@ -410,7 +410,14 @@ class NamePattern:
     each file's name, ``{scene}`` says which scene the file belongs to (one of the scenes given: their
     store name or the dataset's own scene name, ``dataset_scene`` in scene.json, longest first, so
     ``apt1_kitchen_dsac_rgb.txt`` is scene ``apt1_kitchen`` and method ``dsac_rgb``). Any other text
-    is literal; ``*`` matches anything."""
+    is literal; ``*`` matches anything.
+
+    Matched without a regular expression: ``*`` as ``.*`` and ``{method}`` as ``.+`` made a
+    backtracking regex that took minutes on a pattern of many ``*`` and a name it does not match.
+    ``_match`` decides by dynamic programming over (piece of the pattern, position in the name), so
+    the work is at most pieces x (name length + 1) steps whatever the pattern; where several splits
+    fit, the method is the one the regex chose (each wildcard, first to last, as long as the rest
+    still fits). ``steps`` counts the work of the last ``match``."""
 
     def __init__(self, pattern: str):
         self.pattern = pattern
@@ -424,24 +431,79 @@ class NamePattern:
             raise ScrbenchError(f"--method-from {pattern!r}: needs {{method}} once (and {{scene}} at most once)")
         self.has_scene = "scene" in fields
         self._parts = parts
+        self.steps = 0
 
-    def _regex(self, scene: str | None) -> re.Pattern[str]:
-        out = []
+    def _pieces(self, scene: str | None) -> list[tuple[str, str]]:
+        """The pattern for one scene as pieces: ("text", literal), ("any", "") for ``*`` (zero or more
+        characters), ("method", "") for ``{method}`` (one or more); adjacent literals joined."""
+        pieces: list[tuple[str, str]] = []
+
+        def literal(text: str) -> None:
+            if not text:
+                return
+            if pieces and pieces[-1][0] == "text":
+                pieces[-1] = ("text", pieces[-1][1] + text)
+            else:
+                pieces.append(("text", text))
+
         for part in self._parts:
             if part == "{method}":
-                out.append(r"(?P<method>.+)")
+                pieces.append(("method", ""))
             elif part == "{scene}":
-                out.append(re.escape(scene or ""))
+                literal(scene or "")
             else:
-                out.append(".*".join(re.escape(p) for p in part.split("*")))
-        return re.compile("".join(out))
+                for i, text in enumerate(part.split("*")):
+                    if i:
+                        pieces.append(("any", ""))
+                    literal(text)
+        return pieces
+
+    def _match(self, pieces: list[tuple[str, str]], name: str) -> str | None:
+        """The method a whole name gives under ``pieces`` (None: no match)."""
+        n = len(name)
+        # fits[i][k]: pieces[i:] match name[k:] exactly; filled from the last piece back
+        fits: list[list[bool]] = [[False] * (n + 1) for _ in range(len(pieces) + 1)]
+        fits[-1][n] = True
+        for i in range(len(pieces) - 1, -1, -1):
+            kind, text = pieces[i]
+            here, after = fits[i], fits[i + 1]
+            if kind == "text":
+                for k in range(n - len(text) + 1):
+                    here[k] = after[k + len(text)] and name.startswith(text, k)
+            else:  # "any" ends anywhere from k on, "method" from k + 1 on: a running "or" from the right
+                reach = False
+                for k in range(n, -1, -1):
+                    if kind == "any":
+                        reach = reach or after[k]
+                        here[k] = reach
+                    else:
+                        here[k] = reach
+                        reach = reach or after[k]
+            self.steps += n + 1
+        if not fits[0][0]:
+            return None
+        # walk: each wildcard as long as the rest still fits (the regex's greedy choice)
+        k, method = 0, None
+        for i, (kind, text) in enumerate(pieces):
+            if kind == "text":
+                k += len(text)
+                continue
+            end = n
+            while not fits[i + 1][end]:
+                end -= 1
+            self.steps += n - end + 1
+            if kind == "method":
+                method = name[k:end]
+            k = end
+        return method
 
     def match(self, file_name: str, scenes: dict[str, str]) -> tuple[str, str] | None:
         """(scene key, method) for a file name, or None when it does not match. ``scenes`` maps each
         name ``{scene}`` may take to the scene it stands for."""
+        self.steps = 0
         candidates = sorted(scenes, key=len, reverse=True) if self.has_scene else [None]
         for alias in candidates:
-            hit = self._regex(alias).fullmatch(file_name)
-            if hit is not None and hit.group("method"):
-                return (scenes[alias] if alias is not None else ""), hit.group("method")
+            method = self._match(self._pieces(alias), file_name)
+            if method:
+                return (scenes[alias] if alias is not None else ""), method
         return None

@@ -21,7 +21,7 @@ from typing import Any
 import yaml
 
 from scrbench.errors import DataError, ScrbenchError
-from scrbench.files import missing_reason, read_regular_text
+from scrbench.files import missing_reason, parse_toml, read_regular_text
 from scrbench.methods.profiles import get_profile
 from scrbench.names import MAX_NAME, check_label, check_name, has_control, shown
 
@@ -92,11 +92,14 @@ def builtin_suites() -> dict[str, Path]:
 
 def _read(path: Path) -> dict[str, Any]:
     text = read_regular_text(path, MAX_SUITE_BYTES)  # a FIFO, a binary or a huge file: one line
-    try:
-        data = yaml.safe_load(text) if path.suffix in (".yaml", ".yml") else tomllib.loads(text)
-    except (tomllib.TOMLDecodeError, yaml.YAMLError, ValueError, RecursionError) as exc:
-        first = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
-        raise DataError(path, f"malformed suite file: {first}") from None
+    if path.suffix not in (".yaml", ".yml"):
+        data = parse_toml(text, path, "malformed suite file")
+    else:
+        try:
+            data = yaml.safe_load(text)
+        except (yaml.YAMLError, ValueError, RecursionError) as exc:
+            first = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+            raise DataError(path, f"malformed suite file: {first}") from None
     if not isinstance(data, dict):
         raise DataError(path, "suite file must hold a mapping of keys (name, methods, scenes, ...)")
     return data
@@ -205,7 +208,7 @@ def parse_settings(items: Sequence[str], option: str) -> dict[str, Any]:
             raise ScrbenchError(f"{option} {item!r}: expected FIELD=VALUE (for example egfs.tau=0.2)")
         try:
             value = tomllib.loads(f"v = {text.strip()}")["v"]
-        except tomllib.TOMLDecodeError:
+        except (tomllib.TOMLDecodeError, RecursionError):  # nested past the parser's depth: text, refused later
             value = text.strip()
         out[name.strip()] = value
     return out

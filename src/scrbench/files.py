@@ -16,12 +16,18 @@ import io
 import os
 import shutil
 import stat
+import sys
 from collections.abc import Iterator
 from contextlib import contextmanager, suppress
 from pathlib import Path
 from typing import Any, BinaryIO
 
 from scrbench.errors import DataError, ScrbenchError
+
+if sys.version_info >= (3, 11):
+    import tomllib
+else:  # pragma: no cover
+    import tomli as tomllib
 
 #: What an ``OSError``'s errno says to a user, where its own text is vague or long.
 _CAUSES = {
@@ -128,6 +134,22 @@ def read_regular_text(path: str | Path, max_bytes: int | None = None) -> str:
         return data.decode("utf-8-sig")  # a UTF-8 byte-order mark is no part of the text
     except UnicodeDecodeError:
         raise DataError(path, "not a text file (not UTF-8)") from None
+
+
+def parse_toml(text: str, source: str | Path, what: str) -> dict[str, Any]:
+    """The mapping a TOML text holds, or one DataError at ``source``: ``"<what>: <the parser's first
+    line>"``. The one TOML reader of suites and claims files. Why here: ``tomllib`` descends
+    recursively into arrays and inline tables, so a file nested a few hundred levels deep (``a =
+    [[[[...]]]]``) ends in a RecursionError and its traceback, not in a TOMLDecodeError; both are
+    one line here."""
+    try:
+        return tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        first = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+        raise DataError(source, f"{what}: {first}") from None
+    except RecursionError:
+        raise DataError(source, f"{what}: arrays or inline tables nested too deeply for the TOML parser "
+                                "(hundreds of levels)") from None
 
 
 def iter_regular_lines(path: str | Path, *, max_bytes: int, max_line: int, max_lines: int) -> Iterator[str]:

@@ -143,7 +143,8 @@ def parse_toml(text: str, source: str | Path, what: str) -> dict[str, Any]:
     [[[[...]]]]``) ends in a RecursionError and its traceback, not in a TOMLDecodeError; both are
     one line here."""
     try:
-        return tomllib.loads(text)
+        data: dict[str, Any] = tomllib.loads(text)
+        return data
     except tomllib.TOMLDecodeError as exc:
         first = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
         raise DataError(source, f"{what}: {first}") from None

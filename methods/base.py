@@ -24,6 +24,7 @@ from scrbench.datasets.poses import rigid_mask
 from scrbench.datasets.scene import Frame, Scene
 from scrbench.errors import ScrbenchError
 from scrbench.jsonsafe import jsonable
+from scrbench.methods.regime import RegimeFigures, TrainingBudget
 from scrbench.names import shown
 from scrbench.version import __version__
 
@@ -188,6 +189,18 @@ class Method(ABC):
     @abstractmethod
     def localize(self, model: Model, frames: Sequence[Frame]) -> list[Estimate]:
         """One estimate per frame, in order; failures are estimates with ``cam_to_world=None``."""
+
+    def mapping_regime(self, model: Model, scene: Scene) -> RegimeFigures | None:
+        """How far the mapped ``model`` converged on ``scene``'s mapping images (``methods.regime``):
+        the runner calls it after ``map`` (outside the timed mapping) and stores the verdict with the
+        run. None, the default, says the method cannot measure it: the run's regime is unknown (shown
+        as such, never as a pass). An SCR method built on ``ScrMethod`` measures it already."""
+        return None
+
+    def training_budget(self, model: Model) -> TrainingBudget | None:
+        """What training ``model`` cost (epochs, steps per head, heads, presentations per mapping
+        frame; ``methods.regime.TrainingBudget``), stored with the run; None: not reported."""
+        return None
 
     def predict_coordinates(self, model: Model, frame: Frame) -> CoordinateMap:
         """Dense predictions for analyses (semantic error breakdown). Optional: SCR methods provide it."""

@@ -15,6 +15,7 @@ from scrbench.benchmark.commands.options import (
     multi_option,
     store_option,
 )
+from scrbench.benchmark.results.regime import regime_text, run_budget, run_regime
 
 #: The columns ``scrbench runs`` lists (those the store has), in this order.
 _LISTED = ("run_id", "suite", "method", "scene", "seed", "status", "median_t_cm", "median_r_deg",
@@ -94,15 +95,30 @@ def runs(store: Path, suites: tuple[str, ...], methods: tuple[str, ...], scenes:
             table = db.runs(**chosen)
         rows = db.run_rows(**chosen) if chosen else everything  # no filter: the listing already read
     if as_json:
+        extras = list(table["extra"]) if "extra" in table else [{}] * len(table)
         table = table[[c for c in _LISTED if c in table]]
         if "error" in table:  # a done run has no error: a blank cell, not "None"
             table = table.assign(error=table["error"].fillna("").astype(str))
-        emit_json(json.loads(table.to_json(orient="records")))
+        records = json.loads(table.to_json(orient="records"))
+        for record, extra in zip(records, extras, strict=True):
+            regime = run_regime(extra)
+            record.update(regime_ok=regime["ok"], regime=regime, budget=run_budget(extra))
+        emit_json(records)
     elif not rows:
         click.echo("no runs", err=True)
     else:
         from scrbench.benchmark.presentation.text_table import text_table
 
         cols = [c for c in _LISTED if c in rows[0]]  # every row has the same keys
-        shown = [{**r, "error": "" if r.get("error") is None else str(r["error"])} for r in rows]
+        cols[cols.index("status") + 1:cols.index("status") + 1] = ["regime"]
+        cols[cols.index("mapping_s"):cols.index("mapping_s")] = ["budget"]
+        shown = [{**r, "error": "" if r.get("error") is None else str(r["error"]),
+                  "regime": regime_text(run_regime(r.get("extra"))), "budget": _budget_cell(r.get("extra"))}
+                 for r in rows]
         click.echo(text_table(shown, cols, float_format=lambda v: f"{v:.3g}"))
+
+
+def _budget_cell(extra) -> str:
+    """``20ep 580x1``: epochs, steps per head and heads, short enough for the listing's width."""
+    budget = run_budget(extra)
+    return "-" if budget is None else f"{budget['epochs']}ep {budget['steps_per_head']}x{budget['heads']}"

@@ -18,6 +18,7 @@ from scrbench import defaults
 from scrbench.benchmark.commands.options import emit_json, json_option, multi_option, out_option, store_option, wrote
 from scrbench.benchmark.presentation.tables.export import REPORTED_FOLDER, write_kept_store_tables, write_tables
 from scrbench.benchmark.presentation.tables.reference import TABLES
+from scrbench.benchmark.results.regime import OUT_MARK
 from scrbench.benchmark.results.store import ResultStore
 from scrbench.errors import DataError
 
@@ -86,6 +87,22 @@ def tables(store: Path | None, out: Path | None, tables: tuple[str, ...], suites
         _print_tables(payload["suites"])
 
 
+def _table_notes(long_csv: Path) -> list[str]:
+    """The regime and budget notes under a printed table, from its long CSV: a line per row out of
+    regime (the Seeds column's mark), then the table's budget notes."""
+    if not long_csv.is_file():
+        return []
+    long = pd.read_csv(long_csv, keep_default_na=False, dtype=str)
+    if "regime" not in long:
+        return []
+    notes = []
+    for (method, regime), _ in long[long["regime"].str.contains("out of regime")].groupby(["method", "regime"]):
+        notes.append(f"{OUT_MARK} {method}: {regime} (the regime check: docs/profiles.md)")
+    budget = sorted({n for n in long.get("budget_note", pd.Series(dtype=str)) if n})
+    notes += [f"budgets: {n}" for n in budget]
+    return notes
+
+
 def _print_tables(suites: list[dict]) -> None:
     """The tables themselves on stdout (the command's result; the files written went to stderr): each
     wide CSV as printed text, under a ``== suite / table ==`` line."""
@@ -96,6 +113,8 @@ def _print_tables(suites: list[dict]) -> None:
             if path.name.endswith("_wide.csv"):
                 table = pd.read_csv(path, keep_default_na=False, dtype=str)
                 title = f"== {entry['suite'] or 'reported'} / {path.name.removesuffix('_wide.csv')} =="
-                blocks.append(f"{title}\n{table.to_string(index=False)}")
+                notes = _table_notes(path.with_name(path.name.replace("_spread_wide.csv", ".csv")
+                                                    .replace("_wide.csv", ".csv")))
+                blocks.append(f"{title}\n{table.to_string(index=False)}" + "".join(f"\n{n}" for n in notes))
     if blocks:
         click.echo("\n\n".join(blocks))

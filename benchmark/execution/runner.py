@@ -44,6 +44,13 @@ from scrbench.jsonsafe import jsonable
 from scrbench.methods.base import check_estimates
 from scrbench.methods.common.cache import ResultCache
 from scrbench.methods.profiles import get_profile
+from scrbench.methods.regime import (
+    RegimeFigures,
+    TrainingBudget,
+    incomplete_record,
+    query_figures,
+    regime_record,
+)
 from scrbench.methods.registry import available_methods, check_method, create_method
 from scrbench.names import check_label, inside, path_under
 from scrbench.seeds import seed_everything
@@ -310,6 +317,8 @@ class _Outcome:
     error: str | None = None
     traceback: str = ""
     machine: dict | None = None  # perf.calibration.calibrate() at the start, the load at the end
+    regime: dict | None = None   # runs.extra["regime"] (methods.regime), also for a failed run
+    budget: dict | None = None   # runs.extra["budget"], once mapped
 
     @property
     def status(self) -> str:
@@ -317,9 +326,11 @@ class _Outcome:
 
 
 def _attempt(job: Job, planned: _Planned, phase: PhaseCallback) -> _Outcome:
-    """Load, map, localize, score; a method's failure (anything but an interrupt) ends the steps
-    with its one-line reason, keeping what the finished steps produced for the record."""
-    scene = model = mapping_s = model_bytes = None
+    """Load, map, measure the regime, localize, score; a method's failure (anything but an interrupt)
+    ends the steps with its one-line reason, keeping what the finished steps produced for the record
+    (a run that ended before it was scored is not in regime: ``regime.incomplete_record``)."""
+    scene = model = mapping_s = model_bytes = figures = budget = None
+    note = ""
     device = ""
     try:
         phase("load")
@@ -327,6 +338,7 @@ def _attempt(job: Job, planned: _Planned, phase: PhaseCallback) -> _Outcome:
         phase("map")
         model, mapping_s, model_bytes = _map(job, planned.method, scene, planned.workdir)
         device = model.meta.get("device", device)
+        figures, budget, note = _regime_figures(job, planned.method, model, scene)
         phase("localize")
         estimates = _localize(job, planned, model, scene)
         phase("score")
@@ -334,9 +346,37 @@ def _attempt(job: Job, planned: _Planned, phase: PhaseCallback) -> _Outcome:
     except (KeyboardInterrupt, SystemExit):
         raise
     except BaseException as exc:
-        return _Outcome(scene, device, model, mapping_s, model_bytes, error=_describe_failure(exc),
-                        traceback=traceback.format_exc(limit=20))
-    return _Outcome(scene, device, model, mapping_s, model_bytes, results, summary)
+        error = _describe_failure(exc)
+        return _Outcome(scene, device, model, mapping_s, model_bytes, error=error,
+                        traceback=traceback.format_exc(limit=20), budget=budget,
+                        regime=incomplete_record(f"the run failed before it was scored ({error})", figures))
+    query = query_figures(results.inliers, results.errors()[1])
+    return _Outcome(scene, device, model, mapping_s, model_bytes, results, summary, budget=budget,
+                    regime=regime_record(figures, note, query))
+
+
+def _regime_figures(job: Job, method, model, scene) -> tuple[Any, dict | None, str]:
+    """(the method's regime figures or None, its budget as a dict or None, a note), measured after the
+    timed mapping. A hook that raises is the method's failure to report, not the run's: its regime is
+    unknown and the note says why (never a pass)."""
+    note = ""
+    try:
+        figures = method.mapping_regime(model, scene)
+    except Exception as exc:  # a plugin's (or a bug's) failure to measure: recorded, never a pass
+        figures, note = None, f"regime not measured: {_describe_failure(exc)}"
+    if figures is not None and not isinstance(figures, RegimeFigures):
+        figures, note = None, f"regime not measured: mapping_regime returned a {type(figures).__name__}, " \
+                              "not RegimeFigures"
+    if figures is None and not note:
+        note = f"method {job.method!r} reports no regime figures (Method.mapping_regime)"
+    try:
+        budget = method.training_budget(model)
+    except Exception as exc:
+        budget, note = None, "; ".join(n for n in (note, f"budget not recorded: {_describe_failure(exc)}") if n)
+    if budget is not None and not isinstance(budget, TrainingBudget):
+        budget, note = None, "; ".join(n for n in (note, f"budget not recorded: training_budget returned a "
+                                                   f"{type(budget).__name__}, not TrainingBudget") if n)
+    return figures, (jsonable(budget.as_dict()) if budget is not None else None), note
 
 
 def _load(job: Job, workdir: Path):
@@ -403,6 +443,10 @@ def _run_record(job: Job, planned: _Planned, outcome: _Outcome, started: float):
             extra[INDOOR_RECALL_KEY] = job.indoor_recall
     else:
         extra = {"traceback": outcome.traceback}
+    if outcome.regime is not None:
+        extra["regime"] = outcome.regime
+    if outcome.budget is not None:
+        extra["budget"] = outcome.budget
     if outcome.machine:
         extra["machine"] = outcome.machine
     return new_run_record(

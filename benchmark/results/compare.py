@@ -51,6 +51,7 @@ import pandas as pd
 
 from scrbench.benchmark.perf.calibration import calibrations_agree
 from scrbench.benchmark.results.baseline import is_baseline_file, read_baseline
+from scrbench.benchmark.results.regime import pair_line, pair_summary
 from scrbench.benchmark.results.store import ResultStore
 from scrbench.benchmark.scoring.bootstrap import (
     DEFAULT_LEVEL,
@@ -428,6 +429,9 @@ class Comparison:
     rules: list[Rule] = field(default_factory=list)
     level: float = DEFAULT_LEVEL
     n_resamples: int = DEFAULT_RESAMPLES
+    #: Per compared (method, scene): each side's regime and budget, and why the budgets are not
+    #: comparable (``results.regime.pair_summary``); shown beside the figures, never judged.
+    regimes: list[dict] = field(default_factory=list)
 
     @property
     def regressions(self) -> pd.DataFrame:
@@ -462,6 +466,7 @@ class Comparison:
             "n_inconclusive": len(self.inconclusive), "n_compared": len(self.rows), "counts": self.counts(),
             "rows": [{k: figure_value(v) for k, v in row.items()} for row in self.rows.to_dict(orient="records")],
             "rules": [asdict(r) for r in self.rules],
+            "regimes": self.regimes,
         }
 
     def to_json(self) -> str:
@@ -477,7 +482,7 @@ class Comparison:
                  f"- **{failing}**: {self.headline()} ({level} intervals, "
                  f"{self.n_resamples} bootstrap resamples; how to read it: docs/compare.md)", ""]
         if rows.empty:
-            return "\n".join(lines) + "\n"
+            return "\n".join(lines + self._regime_lines()) + "\n"
         header = ["method", "scene", "figure", "base", "new", "change", f"{level} CI", "tolerance", "verdict", "basis"]
         lines.append("| " + " | ".join(header) + " |")
         lines.append("|" + "|".join("---:" if h in ("base", "new", "change", f"{level} CI") else "---"
@@ -492,7 +497,13 @@ class Comparison:
                 _md(r.method), _md(r.scene), _md(r.figure), _num(r.base), _num(r.new), _change(r),
                 _interval(r.ci_low, r.ci_high), _md(r.tolerance), text, _md(r.basis),
             ]) + " |")
-        return "\n".join(lines) + "\n"
+        return "\n".join(lines + self._regime_lines()) + "\n"
+
+    def _regime_lines(self) -> list[str]:
+        """The regime and budget of each compared pair (docs/profiles.md), under the figures."""
+        if not self.regimes:
+            return []
+        return ["", "## Regime and budget", "", *(f"- {_md(pair_line(r))}" for r in self.regimes)]
 
 
 def _md(value: object) -> str:
@@ -594,7 +605,14 @@ def compare_sides(base: Side, new: Side, rules: list[Rule], *, level: float = DE
             rows.append(_row(method, scene, figure, b, n, rule, verdict, basis=basis, ci=ci, seeds=seeds,
                              n_seeds=(len(bv), len(nv))))
     df = pd.DataFrame(rows, columns=COLUMNS)
-    return Comparison(base.label, new.label, df, rules, level, int(n_resamples))
+    regimes = [pair_summary(m, s, _run_records(groups_b[(m, s)]), _run_records(groups_n[(m, s)]))
+               for m, s in sorted(set(groups_b) & set(groups_n))]
+    return Comparison(base.label, new.label, df, rules, level, int(n_resamples), regimes)
+
+
+def _run_records(group: pd.DataFrame) -> list[dict]:
+    """A group's runs as records with their ``extra`` (a baseline file's runs have none: unknown)."""
+    return [{"extra": e} for e in group["extra"]] if "extra" in group else [{} for _ in range(len(group))]
 
 
 def run_calibration(group: pd.DataFrame) -> float | None:

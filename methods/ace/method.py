@@ -12,6 +12,7 @@ from scrbench.datasets.scene import Scene
 from scrbench.methods.ace.config import FAMILY
 from scrbench.methods.base import Model
 from scrbench.methods.common.buffer import fill_buffer
+from scrbench.methods.common.convergence import training_budget
 from scrbench.methods.common.scr_method import ScrConfig, ScrMethod
 from scrbench.methods.common.trainer import HeadTrainer
 from scrbench.methods.device import describe_device
@@ -54,5 +55,7 @@ class AceMethod(ScrMethod):
             "buffer": {"features": len(buffer), "views": buffer.num_views,
                        "bytes_per_feature": buffer.bytes_per_feature(), "seconds": t1 - t0},
             "mapping_frames": len(scene.mapping),
+            "clamp_probes": trainer.clamp_probes,
+            "budget": training_budget(FAMILY, epochs, trainer, len(scene.mapping), buffer.num_views).as_dict(),
         }
         return Model(files=[path], meta=meta, seed=seed)

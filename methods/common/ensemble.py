@@ -22,6 +22,7 @@ from scrbench.datasets.scene import Frame, Scene
 from scrbench.errors import ScrbenchError
 from scrbench.files import atomic_write_text
 from scrbench.methods.base import Estimate, Method, Model
+from scrbench.methods.regime import RegimeFigures, TrainingBudget, combine, combine_budgets
 from scrbench.seeds import derive_seed
 
 #: ACE's call (dataset.py, ``_cluster``): at most 100 iterations or a centre shift below 0.1 (m),
@@ -112,6 +113,36 @@ class EnsembleMethod(Method):
                 meta[key] = members[0]["meta"][key]
         atomic_write_text(workdir / "ensemble.json", json.dumps(meta, indent=1, default=str))
         return Model(files=files, meta=meta, seed=seed)
+
+    def _members(self, model: Model, scene: Scene | None = None) -> list[tuple[Model, Scene | None]]:
+        """Each head's model and (given ``scene``) its cluster's sub-scene, as ``map`` made them."""
+        labels = model.meta.get("clusters") or []
+        out: list[tuple[Model, Scene | None]] = []
+        for k, member in enumerate(model.meta["heads"]):
+            sub_model = Model(files=[Path(f) for f in member["files"]], meta=member["meta"], seed=member["seed"])
+            sub = None
+            if scene is not None:
+                frames = tuple(f for f, label in zip(scene.mapping, labels, strict=True) if label == k)
+                sub = Scene(name=f"{scene.name}#cluster{k}", dataset=scene.dataset, mapping=frames,
+                            queries=scene.queries, metadata=scene.metadata, root=scene.root)
+            out.append((sub_model, sub))
+        return out
+
+    def mapping_regime(self, model: Model, scene: Scene) -> RegimeFigures | None:
+        """Every head's figures on its own cluster's images, combined as the worst of them
+        (``regime.combine``): an ensemble is in regime only when every head is. None when the member
+        method cannot measure its heads."""
+        heads = [self.member.mapping_regime(m, sub) for m, sub in self._members(model, scene) if sub is not None]
+        if not heads or any(h is None for h in heads):
+            return None
+        return combine([h for h in heads if h is not None])
+
+    def training_budget(self, model: Model) -> TrainingBudget | None:
+        """The heads' budgets (``regime.combine_budgets``: heads counted, per-head figures averaged)."""
+        heads = [self.member.training_budget(m) for m, _ in self._members(model)]
+        if not heads or any(h is None for h in heads):
+            return None
+        return combine_budgets([h for h in heads if h is not None])
 
     def localize(self, model: Model, frames: Sequence[Frame]) -> list[Estimate]:
         """Every head localizes every query; per query the estimate with the most inliers wins, and

@@ -21,7 +21,7 @@ from typing import Any, ClassVar, TypeVar, cast
 import numpy as np
 import torch
 
-from scrbench.datasets.scene import Frame
+from scrbench.datasets.scene import Frame, Scene
 from scrbench.defaults import ACE_ENCODER_ENV
 from scrbench.errors import DataError, ScrbenchError
 from scrbench.fingerprints import file_digest
@@ -29,6 +29,7 @@ from scrbench.jsonsafe import jsonable
 from scrbench.methods.base import CoordinateMap, Estimate, Method, Model
 from scrbench.methods.common.backbones import Backbone, create_backbone, resolve_backbone_name
 from scrbench.methods.common.cache import ResultCache
+from scrbench.methods.common.convergence import clamp_figures, mapping_residuals
 from scrbench.methods.common.ensemble import EnsembleMethod
 from scrbench.methods.common.heads import ACE_HEAD_FORMAT, RegressionHead, load_head_file, save_head
 from scrbench.methods.common.images import load_frame_image
@@ -37,6 +38,7 @@ from scrbench.methods.common.pixels import pixel_scale, scaled_px
 from scrbench.methods.common.pose_solver import DEFAULT_BACKEND, PoseSolver
 from scrbench.methods.device import resolve_device
 from scrbench.methods.profiles import Profile, get_profile
+from scrbench.methods.regime import RegimeFigures, TrainingBudget, regime_frames, residual_figures
 from scrbench.seeds import derive_seed
 
 HEAD_FILE = "head.pt"
@@ -218,6 +220,35 @@ class ScrMethod(Method):
         coords, pixels = self.select_cells(head, coords, pixels, trunk)
         result = solver.solve(pixels, coords, K, seed=seed)
         return Estimate(frame.id, result.cam_to_world, result.inliers, time.perf_counter() - start)
+
+    # -- regime and budget -------------------------------------------------------------------------
+    def mapping_regime(self, model: Model, scene: Scene) -> RegimeFigures:
+        """The clamp shares the trainer took (``model.meta["clamp_probes"]``) and the residuals of a
+        few evenly spaced, un-augmented mapping images under their poses, over every cell (before
+        EGFS's confidence selection: the same figure for every method), predicted by the saved head.
+        No cache: the figures must not count as cache hits of the run (docs/performance.md)."""
+        head = cast(CoordinateHead, self.load_model_head(model))
+        backbone = self.backbone()
+        l1s, l2s = [], []
+        chosen = regime_frames(len(scene.mapping))
+        for i in chosen:
+            frame = scene.mapping[i]
+            image, K = load_frame_image(frame, self.profile.image_height)
+            coords, pixels, _ = predict_image(backbone, head, image, self.device)
+            l1, l2 = mapping_residuals(coords, pixels, frame.world_to_cam, K, self.profile)
+            l1s.append(l1)
+            l2s.append(l2)
+        threshold = scaled_px(self.profile, "inlier_threshold_px")
+        figures: dict[str, Any] = {**clamp_figures(model.meta.get("clamp_probes")),
+                                   "inlier_threshold_px": threshold, "mapping_images": len(chosen)}
+        if chosen:
+            figures.update(residual_figures(np.concatenate(l1s), np.concatenate(l2s), threshold, backbone.stride))
+        return RegimeFigures(**figures)
+
+    def training_budget(self, model: Model) -> TrainingBudget | None:
+        """The budget ``map`` recorded in the model's meta (``convergence.training_budget``)."""
+        budget = model.meta.get("budget")
+        return TrainingBudget(**budget) if isinstance(budget, dict) else None
 
     def predict_coordinates(self, model: Model, frame: Frame) -> CoordinateMap:
         """Every cell's prediction (before any cell selection), for the semantic error analysis."""

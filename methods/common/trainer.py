@@ -12,14 +12,17 @@ import contextlib
 import math
 import time
 from collections.abc import Callable
+from typing import Any
 
 import torch
 from torch import Tensor
 
 from scrbench.errors import ScrbenchError
 from scrbench.methods.common.buffer import Batch, TrainingBuffer, gather_batch
-from scrbench.methods.common.losses import ace_loss, ace_terms, reprojection_tau
+from scrbench.methods.common.geometry import reprojection_error
+from scrbench.methods.common.losses import ace_loss, ace_terms, reprojection_tau, validity
 from scrbench.methods.profiles import Profile
+from scrbench.methods.regime import PROBE_ROWS, clamp_share
 from scrbench.progress import progress_bar
 
 #: How often (iterations) the progress bar reads the running loss back from the device.
@@ -80,6 +83,10 @@ class HeadTrainer:
             bf16 = (not cuda) and profile.cpu_bf16 and cpu_has_bf16()
         self.bf16 = bool(bf16) and not cuda
         self.scaler = torch.amp.GradScaler("cuda") if cuda else None
+        #: The regime's clamp shares (``probe_clamp``), taken at mid-training (``mid``: the step that
+        #: reaches half the schedule, across EGFS's rounds too) and after the last step (``end``).
+        self.clamp_probes: dict[str, dict[str, float]] = {}
+        self._mid_iteration = max(1, self.total_iterations // 2)
 
     @property
     def precision(self) -> str:
@@ -128,6 +135,25 @@ class HeadTrainer:
             errors.append(torch.where(valid, clamped, torch.full_like(clamped, tau)))
         return torch.cat(errors) if errors else torch.zeros(0, device=self.device)
 
+    @torch.no_grad()
+    def probe_clamp(self, buffer: TrainingBuffer) -> dict[str, float]:
+        """The share of buffer rows whose prediction is valid and reprojects within the loss's clamp as
+        it is now (``methods.regime.clamp_share``), on every ``len // PROBE_ROWS``-th row: a fixed,
+        deterministic subsample. It reads the head without a gradient and draws no random number, so
+        training goes on exactly as it would have without it."""
+        n = len(buffer)
+        index = torch.arange(0, n, max(1, n // PROBE_ROWS), device=self.device)[:PROBE_ROWS]
+        batch = gather_batch(buffer, index)
+        tau = reprojection_tau(self.iteration / self.clamp_iterations, self.profile)
+        with self._autocast():
+            head: Any = self.head  # ACE's and EGFS's heads: trunk and coordinates; a plugin's: its forward
+            coords = head.coordinates(head.trunk(batch.features)) if hasattr(head, "trunk") else head(batch.features)
+        error, depth = reprojection_error(coords.float(), batch.world_to_cam, batch.K, batch.pixels)
+        valid = validity(error, depth, self.profile)
+        return {"share": clamp_share(error.cpu().numpy(), valid.cpu().numpy(), tau), "tau_px": tau,
+                "valid": float(valid.float().mean().item()), "iteration": float(self.iteration),
+                "rows": float(index.numel())}
+
     def _optimise(self, loss: Tensor) -> bool:
         """Backward and optimiser step; False when the grad scaler skipped the step (its gradients
         overflowed: the scaler then lowers its scale, which is how a skip is seen from outside)."""
@@ -165,6 +191,8 @@ class HeadTrainer:
             for b in range(iters):
                 batch = gather_batch(buffer, perm[b * self.batch_size:(b + 1) * self.batch_size])
                 loss, valid = self.step(batch)
+                if self.iteration == self._mid_iteration and "mid" not in self.clamp_probes:
+                    self.clamp_probes["mid"] = self.probe_clamp(buffer)
                 loss = loss.detach()
                 frac = valid.float().mean()
                 loss_sum += loss
@@ -191,6 +219,7 @@ class HeadTrainer:
             torch.cuda.synchronize(self.device)
         seconds = time.perf_counter() - start
         bar.close()
+        self.clamp_probes["end"] = self.probe_clamp(buffer)  # the last call's is the end of training
         self.head.eval()
         done = max(done, 1)
         return {"loss": loss_sum.item() / done, "final_loss": epoch_loss.item() / max(iters, 1),

@@ -35,6 +35,7 @@ from scrbench.files import atomic_write_bytes, atomic_write_text
 from scrbench.methods.ace.config import FAMILY as ACE_FAMILY
 from scrbench.methods.base import Model
 from scrbench.methods.common.buffer import fill_buffer
+from scrbench.methods.common.convergence import training_budget
 from scrbench.methods.common.heads import ACE_HEAD_FORMAT, RegressionHead
 from scrbench.methods.common.images import load_frame_image, resize_to_height
 from scrbench.methods.common.inference import CoordinateHead, predict_image
@@ -251,6 +252,7 @@ class EgfsMethod(ScrMethod):
             # CPU time next to wall time: on shared cores the ratio of CPU times is the steadier one.
             stats["cpu_seconds"] = time.process_time() - cpu0
             info: dict[str, Any] = {"round": r + 1, "epochs": epochs, "buffer_features": len(buffer),
+                                    "buffer_views": buffer.num_views,
                                     "buffer_seconds": t1 - t0, "train": stats,
                                     "masks_used": masks is not None}
             if cfg.masks and r < len(plan) - 1:
@@ -267,6 +269,9 @@ class EgfsMethod(ScrMethod):
             "train_seconds": sum(r["train"]["seconds"] for r in rounds_meta),
             "mask_seconds": sum(r.get("mask", {}).get("seconds", 0.0) for r in rounds_meta),
             "buffer_seconds": sum(r["buffer_seconds"] for r in rounds_meta),
+            "clamp_probes": trainer.clamp_probes,
+            "budget": training_budget(FAMILY, cfg.total_epochs, trainer, len(frames),
+                                      [r["buffer_views"] for r in rounds_meta]).as_dict(),
         }
         coverage = mask_coverage(rounds_meta)
         if coverage:

@@ -29,6 +29,7 @@ if TYPE_CHECKING:
     from scrbench.methods.common.scr_method import create_scr_method
     from scrbench.methods.common.trainer import HeadTrainer
     from scrbench.methods.profiles import Profile, ProfileField, declare_fields, get_profile
+    from scrbench.methods.regime import RegimeFigures, TrainingBudget
     from scrbench.methods.registry import available_methods, create_method, register_method
 
 _LAZY = {
@@ -43,14 +44,16 @@ _LAZY = {
     "Estimate": "scrbench.methods.base",
     "Method": "scrbench.methods.base",
     "Model": "scrbench.methods.base",
+    "RegimeFigures": "scrbench.methods.regime",
+    "TrainingBudget": "scrbench.methods.regime",
     "available_methods": "scrbench.methods.registry",
     "create_method": "scrbench.methods.registry",
     "register_method": "scrbench.methods.registry",
 }
 
 __all__ = ["AceConfig", "AceMethod", "DataError", "Estimate", "HeadTrainer", "Method", "Model", "Profile",
-           "ProfileField", "ScrbenchError", "__version__", "available_methods", "create_method", "create_scr_method",
-           "declare_fields", "get_profile", "register_method"]
+           "ProfileField", "RegimeFigures", "ScrbenchError", "TrainingBudget", "__version__", "available_methods",
+           "create_method", "create_scr_method", "declare_fields", "get_profile", "register_method"]
 
 
 def __dir__() -> list[str]:

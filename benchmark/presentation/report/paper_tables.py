@@ -12,10 +12,11 @@ import pandas as pd
 
 from scrbench.benchmark.presentation.plots import format_mean_std, mean_std
 from scrbench.benchmark.presentation.report.model import ReportData
-from scrbench.benchmark.presentation.tables.build import REPORTED, WideTable, to_wide
+from scrbench.benchmark.presentation.tables.build import REPORTED, WideTable, regime_footnote, to_wide
 from scrbench.benchmark.presentation.tables.placement import block_style
 from scrbench.benchmark.presentation.tables.reference import AVERAGE, TableSpec, format_value, style_metrics
 from scrbench.benchmark.results.provenance import describe_changes, profile_changes
+from scrbench.benchmark.results.regime import OUT_MARK
 from scrbench.benchmark.scoring.thresholds import get_thresholds
 
 #: The recall every table prints: shown first among a scene table's recalls.
@@ -56,6 +57,8 @@ class HtmlTable:
     n_measured: int
     marks: tuple[str, ...]
     row_header: str = "Method"             # "Scene" where the paper prints scenes as rows
+    #: Under the table: what its regime mark says, and its budget notes (``tables.WideTable``).
+    notes: tuple[str, ...] = ()
 
 
 def _spread(per_metric: list[list[float]], metrics: tuple[str, ...]) -> str:
@@ -102,11 +105,15 @@ def html_table(df: pd.DataFrame, spec: TableSpec, data: ReportData, run_href) ->
         ran_with = ""
         if info is not None:
             changes = runs_changes(data.latest[data.latest["method"].isin(info.run_methods)])
-            ran_with = " · ".join(p for p in (f"{info.seeds} seed(s)" if info.seeds else "", info.note(), changes)
-                                  if p)
-        groups[-1].rows.append(Row(method, row_cells, ran_with))
+            budget = f"budget {info.budget}" if info.budget and info.budget != "-" else ""
+            ran_with = " · ".join(p for p in (f"{info.seeds} seed(s)" if info.seeds else "", info.note(), changes,
+                                              info.regime, budget) if p)
+        label = f"{method} {OUT_MARK}" if info is not None and info.out_of_regime else method
+        groups[-1].rows.append(Row(label, row_cells, ran_with))
+    regime = regime_footnote(wide)
+    notes = ((f"{OUT_MARK} {regime}",) if regime else ()) + tuple(f"Budgets: {n}." for n in wide.budget_notes)
     return HtmlTable(spec.name, spec.caption, header_blocks, [c[1] for c in cells.columns], groups, len(wide.rows),
-                     spec.marks, "Scene" if spec.scenes_as_rows else "Method")
+                     spec.marks, "Scene" if spec.scenes_as_rows else "Method", notes)
 
 
 def _measured_cell(cell: Cell, hit: tuple[str, str, str], block_scenes: dict, spec: TableSpec, data: ReportData,

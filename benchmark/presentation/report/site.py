@@ -78,6 +78,7 @@ from scrbench.benchmark.presentation.tables.export import stored_suites
 from scrbench.benchmark.presentation.tables.reference import TABLES, format_value
 from scrbench.benchmark.results.compare import Side, StoredErrors, derived_key
 from scrbench.benchmark.results.provenance import describe_changes, profile_changes
+from scrbench.benchmark.results.regime import budget_text, figures_text, regime_text, run_budget, run_regime
 from scrbench.benchmark.results.store import ResultStore
 from scrbench.benchmark.scoring.bootstrap import (
     DEFAULT_LEVEL,
@@ -619,7 +620,20 @@ def _run_page(site: _Site, run_id: int, scales: _ErrorScales) -> None:
                cdf=cdf, cdf_alt=(f"Cumulative distributions of the translation and rotation errors of the {len(q)} "
                                  f"queries of run {run_id}; {int((~ok).sum())} failed queries never reach the curve."),
                missing_images=missing_images, siblings=siblings, scene_href=scene_href(run["scene"]),
-               egfs=_egfs_pictures(site, run), coverage=mask_coverage_rows(run))
+               egfs=_egfs_pictures(site, run), coverage=mask_coverage_rows(run), regime=_regime_view(run))
+
+
+def _regime_view(run: pd.Series) -> dict[str, Any]:
+    """The run page's regime section: the verdict, each check with its figure, the query figures
+    shown beside it (not part of it), the note and the budget (``benchmark.results.regime``)."""
+    regime = run_regime(run.get("extra"))
+    checks = []
+    for name, rule in (regime.get("checks") or {}).items():
+        figure = str(rule).split(" ")[0]
+        checks.append({"name": name, "rule": rule, "value": regime.get(figure),
+                       "failed": name in regime["failed"]})
+    return {"verdict": regime_text(regime), "ok": regime["ok"], "note": regime.get("note") or "",
+            "figures": figures_text(regime), "checks": checks, "budget": budget_text(run_budget(run.get("extra")))}
 
 
 def _run_trajectory(site: _Site, run: pd.Series, t_cm: np.ndarray, scales: _ErrorScales) -> dict[str, Any]:

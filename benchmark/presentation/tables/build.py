@@ -72,6 +72,14 @@ from scrbench.benchmark.results.provenance import (
     paper_differences,
     run_provenance,
 )
+from scrbench.benchmark.results.regime import (
+    OUT_MARK,
+    budget_text,
+    group_regime,
+    group_text,
+    run_budget,
+    table_budget_notes,
+)
 from scrbench.benchmark.scoring.bootstrap import seed_spread
 from scrbench.benchmark.scoring.dcre import recall_key
 from scrbench.benchmark.suites import recorded_indoor_recall
@@ -79,7 +87,7 @@ from scrbench.errors import ScrbenchError
 
 SPREAD_COLUMNS = ["n_seeds", "mean", "std", "ci_low", "ci_high"]
 EXTRA_COLUMNS = ["source", "block", "run_method", "scenes", "suite", *SPREAD_COLUMNS, "size_mib", "mapping_min",
-                 "cache_hits", *PROVENANCE_FIELDS]
+                 "cache_hits", *PROVENANCE_FIELDS, "regime", "budget", "budget_note"]
 #: Appended to a mapping time that the suite's cache of per-image results shortened (a run of the row
 #: was served cached backbone features or segmentations): not comparable with a cold one.
 CACHED_TIME_MARK = "*"
@@ -118,6 +126,15 @@ class RowInfo:
     seeds: str = ""
     provenance: dict[str, str] = field(default_factory=dict)
     run_methods: tuple[str, ...] = ()
+    #: The regime of the row's runs (``results.regime.group_text``: "in regime", "out of regime in
+    #: 2/3 runs (clamp_mid)", "regime unknown in 1/3 runs") and their budgets, for footnotes.
+    regime: str = ""
+    budget: str = ""
+
+    @property
+    def out_of_regime(self) -> bool:
+        """Whether any run of the row failed the regime check (the row is marked ``OUT_MARK``)."""
+        return "out of regime" in self.regime
 
     @property
     def differences(self) -> dict[str, str]:
@@ -144,6 +161,9 @@ class WideTable:
     marks: pd.DataFrame
     rows: dict[tuple[str, str], RowInfo] = field(default_factory=dict)
     origins: dict[tuple[tuple[str, str], tuple[str, str]], CellOrigin] = field(default_factory=dict)
+    #: The table's budget footnotes (``results.regime.table_budget_notes``): each schedule's budget,
+    #: an EGFS : ACE ratio that is not the paper's, an override that set one schedule alone.
+    budget_notes: tuple[str, ...] = ()
 
 
 # -- measured rows ---------------------------------------------------------------------------------
@@ -226,7 +246,9 @@ def _measured_long(store, spec: TableSpec, suites: Sequence[str] | None, importe
         if m not in runs.columns:
             runs[m] = np.nan
     runs = runs.reset_index(drop=True)
-    provenance = [run_provenance(r) for r in runs.to_dict("records")]
+    records = runs.to_dict("records")
+    provenance = [run_provenance(r) for r in records]
+    budget_note = "; ".join(table_budget_notes(records))
     paper_blocks = {b.key: b for b in spec.blocks}
     rows: list[dict] = []
     for (source, label, method), grp in runs.groupby(["source", "label", "method"], sort=False):
@@ -241,7 +263,8 @@ def _measured_long(store, spec: TableSpec, suites: Sequence[str] | None, importe
             for p in place(scene, dataset, spec.blocks, gt_source=_gt_source(sg), recall=_indoor_recall(sg)):
                 cells.setdefault(p.block, {})[p.column] = (scene, list(sg.index))
         common = dict(spec=spec, label=label, method=method, source=source, size_mib=size_mib,
-                      mapping_min=mapping_min, cache_hits=hits)
+                      mapping_min=mapping_min, cache_hits=hits, budget_note=budget_note,
+                      **_regime_and_budget(grp))
         for block_key, columns in cells.items():
             style = block_style(block_key, spec.blocks)
             if block_key in paper_blocks:
@@ -287,7 +310,8 @@ def _gt_source(runs: pd.DataFrame) -> str | None:
 
 def _long_row(*, spec: TableSpec, label: str, method: str, source: str, block: str, column: str, metric: str,
               spread: dict, scene: str, runs: pd.DataFrame, provenance: list[dict], size_mib: float,
-              mapping_min: float, cache_hits: int = 0) -> dict:
+              mapping_min: float, cache_hits: int = 0, budget_note: str = "", regime: str = "",
+              budget: str = "") -> dict:
     # the CSV's group column: the dataset block where the paper's table uses it so, else the source
     group = block if spec.group_is_block and not is_measured_block(block) else source
     return {
@@ -300,7 +324,16 @@ def _long_row(*, spec: TableSpec, label: str, method: str, source: str, block: s
         "n_seeds": int(spread["n_seeds"]), "mean": spread["mean"], "std": spread["std"],
         "ci_low": spread["ci_low"], "ci_high": spread["ci_high"], "size_mib": size_mib,
         "mapping_min": mapping_min, "cache_hits": cache_hits, **merge(provenance),
+        "regime": regime, "budget": budget, "budget_note": budget_note,
     }
+
+
+def _regime_and_budget(runs: pd.DataFrame) -> dict[str, str]:
+    """The ``regime`` and ``budget`` texts of a row's runs in the table (``benchmark.results.regime``):
+    every printed number of the row carries them, so each cell's CSV row says it."""
+    extras = list(runs["extra"]) if "extra" in runs else [{}] * len(runs)
+    budgets = sorted({budget_text(run_budget(e)) for e in extras})
+    return {"regime": group_text(group_regime(extras)), "budget": ", ".join(budgets)}
 
 
 def _format_size(mib: float) -> str:
@@ -324,7 +357,7 @@ def _reported_long(spec: TableSpec, reference_dir: Path | str | None) -> pd.Data
     out["value"] = pd.to_numeric(out["value"]).astype(float)
     out["source"] = REPORTED
     out["block"] = out["group"] if spec.group_is_block else spec.blocks[0].key
-    for col in ("run_method", "scenes", "suite", *PROVENANCE_FIELDS):
+    for col in ("run_method", "scenes", "suite", *PROVENANCE_FIELDS, "regime", "budget", "budget_note"):
         out[col] = ""
     for col in ("n_seeds", "mean", "std", "ci_low", "ci_high", "size_mib", "mapping_min", "cache_hits"):
         out[col] = np.nan
@@ -554,8 +587,17 @@ def _row_infos(mea: pd.DataFrame, key_of) -> dict[tuple[str, str], RowInfo]:
         prov = {f: ", ".join(sorted({p for r in records for p in str(r[f]).split(", ")} - {NONE, ""})) or NONE
                 for f in PROVENANCE_FIELDS}
         infos[row] = RowInfo(records[0]["source"], _seed_text(r["n_seeds"] for r in records), prov,
-                             tuple(dict.fromkeys(r["run_method"] for r in records)))
+                             tuple(dict.fromkeys(r["run_method"] for r in records)),
+                             _row_regime(records), ", ".join(sorted({str(r.get("budget") or "-") for r in records})))
     return infos
+
+
+def _row_regime(records: list[dict]) -> str:
+    """A printed row's regime text: its methods' texts (one, unless a row gathers several methods, as a
+    table printed with scenes as rows does), those out of regime or unknown joined."""
+    texts = list(dict.fromkeys(str(r.get("regime") or "") for r in records if r.get("regime")))
+    shown = [t for t in texts if t != "in regime"]
+    return "; ".join(shown) if shown else ("in regime" if texts else "")
 
 
 def to_wide(df: pd.DataFrame, table: str, spread: bool = False) -> WideTable:
@@ -621,10 +663,32 @@ def to_wide(df: pd.DataFrame, table: str, spread: bool = False) -> WideTable:
             cells.loc[row, ("", "Mapping Time")] = first["mapping_time"] or "-"
     infos = _row_infos(mea, lambda r: row_of[(r["source"], r["group"], r["method"], r["run_method"])])
     for row, info in infos.items():
-        cells.loc[row, SEEDS_COLUMN] = info.seeds or "-"
+        cells.loc[row, SEEDS_COLUMN] = _seeds_cell(info)
     if len(mea):
         cells.loc[[r for r in row_index if r not in infos], SEEDS_COLUMN] = ""
-    return WideTable(spec, cells, marks, infos, origins)
+    return WideTable(spec, cells, marks, infos, origins, _budget_notes(mea))
+
+
+def _seeds_cell(info: RowInfo) -> str:
+    """The Seeds cell, with ``OUT_MARK`` where a run of the row is out of regime (the wide CSV's and
+    the terminal's mark; LaTeX and the report mark the row's name and say why below the table)."""
+    return (info.seeds or "-") + (f" {OUT_MARK}" if info.out_of_regime else "")
+
+
+def _budget_notes(mea: pd.DataFrame) -> tuple[str, ...]:
+    """The table's budget footnotes, as its measured rows carry them."""
+    notes = [n for n in mea["budget_note"].dropna().unique() if n] if "budget_note" in mea else []
+    return tuple(part for note in notes for part in str(note).split("; "))
+
+
+def regime_footnote(wide: WideTable) -> str:
+    """What the regime mark of a table's rows says (empty when no row is out of regime): the rows,
+    their failed checks, and where the checks are defined."""
+    rows = [f"{method}: {info.regime}" for (_, method), info in wide.rows.items() if info.out_of_regime]
+    if not rows:
+        return ""
+    return ("out of the method's regime (the head did not converge on its own mapping images by the "
+            "regime check, docs/profiles.md): " + "; ".join(rows) + ".")
 
 
 #: Top header of the method columns in a table printed with scenes as rows.
@@ -687,10 +751,10 @@ def _to_wide_by_scene(df: pd.DataFrame, spec: TableSpec, spread: bool) -> WideTa
             origins[(row, col)] = CellOrigin(source, rm, block, scene, str(grp["scenes"].iloc[0]))
     infos = _row_infos(mea, lambda r: row_of[(r["source"], r["block"], r["scene"])])
     for row, info in infos.items():
-        cells.loc[row, SEEDS_COLUMN] = info.seeds or "-"
+        cells.loc[row, SEEDS_COLUMN] = _seeds_cell(info)
     if len(mea):
         cells.loc[[r for r in row_index if r not in infos], SEEDS_COLUMN] = ""
-    return WideTable(spec, cells, marks, infos, origins)
+    return WideTable(spec, cells, marks, infos, origins, _budget_notes(mea))
 
 
 __all__ = ["CellOrigin", "RowInfo", "WideTable", "block_title", "build_table", "cell_text", "compute_marks",

@@ -19,7 +19,13 @@ import string
 
 import pandas as pd
 
-from scrbench.benchmark.presentation.tables.build import CACHED_TIME_MARK, CACHED_TIME_NOTE, IMPORTED, WideTable
+from scrbench.benchmark.presentation.tables.build import (
+    CACHED_TIME_MARK,
+    CACHED_TIME_NOTE,
+    IMPORTED,
+    WideTable,
+    regime_footnote,
+)
 from scrbench.benchmark.results.provenance import PAPER_PROVENANCE, describe
 from scrbench.names import path_component
 
@@ -29,6 +35,7 @@ PREAMBLE = "".join(f"\\usepackage{{{p}}}\n" for p in PACKAGES)
 _LATEX_SPECIAL = {
     "\\": r"\textbackslash{}", "&": r"\&", "%": r"\%", "$": r"\$", "#": r"\#", "_": r"\_",
     "{": r"\{", "}": r"\}", "~": r"$\sim$", "^": r"\textasciicircum{}", "±": r"$\pm$",
+    "†": r"$\dagger$",
 }
 _MARK_CSS = {"best": "textbf: --rwrap;", "second": "underline: --rwrap;", "": ""}
 
@@ -132,8 +139,10 @@ def to_latex(wide: WideTable, caption: str | None = None, label: str | None = No
     markers, notes = row_notes(wide)
     # the two header levels: block titles over scene names; Size / Mapping Time have no block
     cells.columns = pd.MultiIndex.from_tuples([(escape(a), escape(b)) for a, b in cells.columns])
+    out = {row for row, info in wide.rows.items() if info.out_of_regime}
     cells.index = pd.MultiIndex.from_tuples(
-        [(escape(g), escape(m) + (f"\\textsuperscript{{{markers[(g, m)]}}}" if (g, m) in markers else ""))
+        [(escape(g), escape(m) + (f"\\textsuperscript{{{markers[(g, m)]}}}" if (g, m) in markers else "")
+          + ("\\textsuperscript{\\dag}" if (g, m) in out else ""))
          for g, m in cells.index])
     marks = wide.marks.copy()
     marks.index, marks.columns = cells.index, cells.columns
@@ -167,4 +176,12 @@ def to_latex(wide: WideTable, caption: str | None = None, label: str | None = No
         footnote = ("\\par\\smallskip{\\footnotesize Rows made otherwise than the paper's (" + escape(paper)
                     + "): " + "; ".join(lines) + ".}\n")
         text = text.replace("\\end{table}", footnote + "\\end{table}", 1)
+    regime = regime_footnote(wide)
+    if regime:
+        text = text.replace("\\end{table}", "\\par\\smallskip{\\footnotesize \\dag{} " + escape(regime)
+                            + "}\n\\end{table}", 1)
+    if wide.budget_notes:
+        text = text.replace("\\end{table}", "\\par\\smallskip{\\footnotesize Budgets: "
+                            + escape("; ".join(wide.budget_notes)) + ".}\n\\end{table}", 1)
     return text
+

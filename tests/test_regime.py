@@ -140,6 +140,8 @@ def test_readers_treat_missing_and_malformed_records_as_unknown():
     assert summary == {"out": 1, "unknown": 1, "n": 3, "failed": ["clamp_mid"]}
     assert group_text(summary) == "out of regime in 1/3 runs (clamp_mid); regime unknown in 1/3 runs"
     assert run_budget({"budget": {"epochs": 3}}) is None
+    failed = run_regime({"status": "failed", "extra": {"traceback": "..."}})  # a failed run stored before
+    assert failed["ok"] is False and failed["failed"] == [INCOMPLETE]
 
 
 def _budget(schedule: str, epochs: int, steps: int, heads: int = 1) -> dict:
@@ -177,3 +179,9 @@ def test_regime_frames_are_evenly_spaced_and_deterministic():
     assert regime_frames(3) == [0, 1, 2]
     assert regime_frames(60) == regime_frames(60) == [0, 4, 8, 12, 16, 20, 24, 28, 31, 35, 39, 43, 47, 51, 55, 59]
     assert regime_frames(0) == []
+
+
+def test_the_readers_spell_incomplete_as_the_runner_writes_it():
+    from scrbench.benchmark.results import regime as readers
+
+    assert readers.INCOMPLETE == INCOMPLETE

@@ -95,14 +95,15 @@ def runs(store: Path, suites: tuple[str, ...], methods: tuple[str, ...], scenes:
             table = db.runs(**chosen)
         rows = db.run_rows(**chosen) if chosen else everything  # no filter: the listing already read
     if as_json:
-        extras = list(table["extra"]) if "extra" in table else [{}] * len(table)
+        stored = [{"extra": e, "status": s} for e, s in zip(table["extra"], table["status"], strict=True)] \
+            if "extra" in table else [{}] * len(table)
         table = table[[c for c in _LISTED if c in table]]
         if "error" in table:  # a done run has no error: a blank cell, not "None"
             table = table.assign(error=table["error"].fillna("").astype(str))
         records = json.loads(table.to_json(orient="records"))
-        for record, extra in zip(records, extras, strict=True):
-            regime = run_regime(extra)
-            record.update(regime_ok=regime["ok"], regime=regime, budget=run_budget(extra))
+        for record, run in zip(records, stored, strict=True):
+            regime = run_regime(run)  # a failed run is never in regime
+            record.update(regime_ok=regime["ok"], regime=regime, budget=run_budget(run.get("extra")))
         emit_json(records)
     elif not rows:
         click.echo("no runs", err=True)
@@ -113,7 +114,7 @@ def runs(store: Path, suites: tuple[str, ...], methods: tuple[str, ...], scenes:
         cols[cols.index("status") + 1:cols.index("status") + 1] = ["regime"]
         cols[cols.index("mapping_s"):cols.index("mapping_s")] = ["budget"]
         shown = [{**r, "error": "" if r.get("error") is None else str(r["error"]),
-                  "regime": regime_text(run_regime(r.get("extra"))), "budget": _budget_cell(r.get("extra"))}
+                  "regime": regime_text(run_regime(r)), "budget": _budget_cell(r.get("extra"))}
                  for r in rows]
         click.echo(text_table(shown, cols, float_format=lambda v: f"{v:.3g}"))
 

@@ -26,6 +26,9 @@ RATIO_TOLERANCE = 0.05
 UNKNOWN = "unknown"
 #: The mark of a table row with any run out of regime, and its footnote's opening.
 OUT_MARK = "†"
+#: ``failed`` of a run that ended before its figures were measured (``methods.regime.INCOMPLETE``,
+#: spelt here too: this module must not load the methods, which load NumPy).
+INCOMPLETE = "incomplete"
 #: The fields of a budget a comparison reads.
 BUDGET_FIELDS = ("schedule", "epochs", "steps_per_head", "heads", "presentations_per_frame")
 #: Profile keys that set one training schedule's epochs (the suites' flat names).
@@ -44,9 +47,12 @@ def _extra(run_or_extra: Any) -> dict[str, Any]:
 
 
 def run_regime(run_or_extra: Any) -> dict[str, Any]:
-    """The run's regime record; a missing or malformed one is unknown (``ok`` None) with a note."""
+    """The run's regime record; a missing or malformed one is unknown (``ok`` None) with a note,
+    except for a failed run (a mapping with ``status`` "failed"), which is never in regime."""
     regime = _extra(run_or_extra).get("regime")
     if not isinstance(regime, Mapping) or regime.get("ok") not in (True, False, None):
+        if isinstance(run_or_extra, Mapping) and run_or_extra.get("status") == "failed":
+            return {"ok": False, "failed": [INCOMPLETE], "note": "a failed run: its regime was never measured"}
         return {"ok": None, "failed": [], "note": "no regime recorded (a run stored before the check, or imported)"}
     out = dict(regime)
     out["failed"] = [str(f) for f in out.get("failed") or []]

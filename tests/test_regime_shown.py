@@ -57,9 +57,14 @@ def test_tables_mark_out_of_regime_rows_and_state_budgets(tmp_path):
     assert ace_line.count("\\textsuperscript{\\dag}") == 1 and "$\\dagger$" in ace_line  # name and Seeds
     assert not any("EGFS\\textsuperscript{\\dag}" in line for line in latex.splitlines())
     assert "out of the method's regime" in latex and "Budgets: " in latex
+    with ResultStore(tmp_path / "s.sqlite") as store:  # the room alone feeds Table 2: its one run counts
+        indoor = to_wide(build_table("indoor6", store), "indoor6")
+    assert {m: i.regime for (_, m), i in indoor.rows.items()}["ACE"] == \
+        "out of regime in 1/1 runs (clamp_mid, mapping_median, mapping_inliers)"
     measured_long = df[df["source"] == "measured"]
+    # Table 1 shows the street alone (the room goes to Table 2): the one run of its cells counts
     assert set(measured_long.loc[measured_long["method"] == "ACE", "regime"]) == {
-        "out of regime in 2/2 runs (clamp_mid, mapping_median, mapping_inliers)"}
+        "out of regime in 1/1 runs (clamp_mid, mapping_median, mapping_inliers)"}
 
 
 def test_a_table_of_runs_without_a_regime_marks_nothing_and_says_unknown(tmp_path):
@@ -67,7 +72,7 @@ def test_a_table_of_runs_without_a_regime_marks_nothing_and_says_unknown(tmp_pat
     with ResultStore(tmp_path / "s.sqlite") as store:
         wide = to_wide(build_table("cambridge", store), "cambridge")
     assert not any(info.out_of_regime for info in wide.rows.values())
-    assert all(info.regime == "regime unknown in 2/2 runs" for info in wide.rows.values())
+    assert all(info.regime == "regime unknown in 1/1 runs" for info in wide.rows.values())  # the street
     assert not any("not the paper's" in n for n in wide.budget_notes)  # 20 : 16 is the paper's ratio
     assert "\\dag" not in to_latex(wide)
 

@@ -262,9 +262,10 @@ def _measured_long(store, spec: TableSpec, suites: Sequence[str] | None, importe
         for (scene, dataset), sg in grp.groupby(["scene", "dataset"], sort=True):
             for p in place(scene, dataset, spec.blocks, gt_source=_gt_source(sg), recall=_indoor_recall(sg)):
                 cells.setdefault(p.block, {})[p.column] = (scene, list(sg.index))
+        placed = sorted({i for columns in cells.values() for _, idx in columns.values() for i in idx})
         common = dict(spec=spec, label=label, method=method, source=source, size_mib=size_mib,
                       mapping_min=mapping_min, cache_hits=hits, budget_note=budget_note,
-                      **_regime_and_budget(grp))
+                      **_regime_and_budget(grp.loc[placed]))  # the runs of the scenes this table shows
         for block_key, columns in cells.items():
             style = block_style(block_key, spec.blocks)
             if block_key in paper_blocks:

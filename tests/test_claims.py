@@ -15,6 +15,7 @@ from scrbench.benchmark.cli import main
 from scrbench.benchmark.presentation.claims import (
     KINDS,
     ROW_KEYS,
+    VERDICTS,
     default_claims_path,
     judge_store,
     known_figures,
@@ -324,7 +325,10 @@ def test_each_suites_tables_folder_gets_the_claims_table(tmp_path, judged_store)
     assert len(table) > len(load_claims())  # one line per claim and scope
     first = table[(table["id"] == "t1-egfs-beats-ace-t") & (table["scope"] == "claim")].iloc[0]
     assert first["verdict"] == "holds" and first["ci_high"] < 0 and first["source"].startswith("Table 1")
-    assert set(table["verdict"]) <= {"holds", "contradicted", "inconclusive", "not run"}
+    assert set(table["verdict"]) <= set(VERDICTS)
+    # the ensemble claims are pre-registered descriptive: shown with their numbers, never a verdict
+    shown = set(table.loc[table["verdict"] == "descriptive", "id"])
+    assert "t1-dual-beats-ace-quad-t" in shown and shown <= {c.id for c in load_claims() if c.descriptive}
     tex = (folder / "claims.tex").read_text()
     assert "\\begin{tabular}" in tex and "t1-egfs-beats-ace-t" in tex and "\\textbf{holds}" in tex
 
@@ -352,7 +356,10 @@ def test_scenes_narrow_what_is_judged(tmp_path, judged_store, capsys):
     assert {("egfs-beats-ace", "synthetic_outdoor"), ("egfs-beats-ace", "synthetic_indoor")} <= set(everywhere)
     outdoor = _rows(_judge(tmp_path, judged_store, BETTER, scenes=["synthetic_outdoor"]))
     assert ("egfs-beats-ace", "synthetic_indoor") not in outdoor
-    assert outdoor[("egfs-beats-ace", "synthetic_outdoor")] == everywhere[("egfs-beats-ace", "synthetic_outdoor")]
+    # the same interval and verdict; the family is smaller (one scene's decision), so its adjusted p-value differs
+    one, both = outdoor[("egfs-beats-ace", "synthetic_outdoor")], everywhere[("egfs-beats-ace", "synthetic_outdoor")]
+    assert {**one, "p_adjusted": None} == {**both, "p_adjusted": None}
+    assert one["p_adjusted"] == one["p_value"] < both["p_adjusted"]
     assert "each of 1 scene(s)" in outdoor[("egfs-beats-ace", "claim")]["basis"]
     path = _claims_file(tmp_path, BETTER)
     assert main(["claims", str(path), "--store", str(judged_store), "--scenes", "synthetic_indoor", "--json"]) == 0

@@ -370,3 +370,326 @@ def test_scenes_narrow_what_is_judged(tmp_path, judged_store, capsys):
     assert err.count("\n") == 0 and "no runs of scene(s) nowhere" in err and str(judged_store) in err
     assert main(["claims", str(path), "--store", str(judged_store), "--scenes", "synthetic_indoor"]) == 0
     assert "scenes synthetic_indoor" in capsys.readouterr().out.splitlines()[0]
+
+
+# -- many claims at once: p-values and the family-wise procedure (issue 34 item 6) ------------------------
+
+
+def _store_extra(path, runs, suite="claims"):
+    """``_store`` with each run's ``extra`` and dataset given: (method, scene, seed, noise, size, extra, dataset)."""
+    with ResultStore(path) as store:
+        for method, scene, seed, noise, size, extra, dataset in runs:
+            res = make_results(40, seed=seed, t_noise_m=noise, r_noise_deg=noise * 20, n_failed=0)
+            store.record(make_run(method, scene, seed, suite=suite, dataset=dataset, model_bytes=int(size * 2**20),
+                                  extra=extra), res, summarize(*res.errors(), res.seconds))
+    return path
+
+
+@pytest.fixture(scope="module")
+def marginal_store(tmp_path_factory):
+    """Four scenes where EGFS is a little better than ACE: each interval clears 0 at 95 % with a p-value
+    around 0.02, which one decision survives and four taken together do not under Holm."""
+    runs = [(m, f"outdoor_{s}", seed, noise, 4.0) for s in "abcd" for m, seeds, noise in
+            (("ace", (0, 1, 2), 0.1), ("egfs", (10, 11, 12), 0.088)) for seed in seeds]
+    return _store(tmp_path_factory.mktemp("marginal") / "s.sqlite", runs)
+
+
+def test_each_decision_has_a_p_value_and_holm_withdraws_what_the_family_cannot_carry(tmp_path, marginal_store):
+    claims = load_claims([_claims_file(tmp_path, BETTER)], methods=METHODS)
+    alone = judge_store(marginal_store, claims, n_resamples=2000, procedure="none")
+    holm = judge_store(marginal_store, claims, n_resamples=2000)  # Holm is the default
+    bh = judge_store(marginal_store, claims, n_resamples=2000, procedure="bh")
+    scenes = [f"outdoor_{s}" for s in "abcd"]
+    r_alone, r_holm, r_bh = _rows(alone), _rows(holm), _rows(bh)
+    p = [r_alone[("egfs-beats-ace", s)]["p_value"] for s in scenes]
+    assert all(0.001 < v < 0.05 for v in p) and holm.n_decisions == 4  # each scene of an `each` claim counts
+    for s in scenes:
+        row = r_alone[("egfs-beats-ace", s)]
+        assert row["verdict"] == row["verdict_unadjusted"] == "holds" and row["ci_high"] < 0
+        # the p-value is read off the samples the interval comes from: the same p with and without the procedure
+        assert r_holm[("egfs-beats-ace", s)]["p_value"] == row["p_value"]
+        h = r_holm[("egfs-beats-ace", s)]
+        assert h["verdict"] == "inconclusive" and h["verdict_unadjusted"] == "holds" and h["p_adjusted"] >= 0.05
+        assert "not under holm over the family" in h["basis"]
+        assert r_bh[("egfs-beats-ace", s)]["verdict"] == "holds"  # BH: every one of four at p ~ 0.02 is a discovery
+    ordered = sorted(p)
+    assert min(r_holm[("egfs-beats-ace", s)]["p_adjusted"] for s in scenes) == pytest.approx(min(1, 4 * ordered[0]))
+    assert r_holm[("egfs-beats-ace", "claim")]["verdict"] == "inconclusive"
+    assert r_holm[("egfs-beats-ace", "claim")]["verdict_unadjusted"] == "holds"
+    assert "Holm" in holm.rules() and "4 decisions" in holm.rules() and "claims-rules 2" in holm.rules()
+
+
+def test_the_family_counts_every_judged_decision_and_nothing_else(tmp_path, judged_store):
+    body = BETTER + """
+[[claim]]
+id = "on-average"
+kind = "better"
+a = "egfs"
+b = "ace"
+figure = "median_r_deg"
+over = "average"
+
+[[claim]]
+id = "three-pairs"
+kind = "best"
+a = "egfs"
+others = ["ace", "egfs-dual", "quantile-q0.5"]
+figure = "median_t_cm"
+over = "average"
+
+[[claim]]
+id = "shown-only"
+descriptive = true
+kind = "better"
+a = "egfs-dual"
+b = "ace-quad"
+figure = "median_t_cm"
+"""
+    result = _judge(tmp_path, judged_store, body)
+    rows = _rows(result)
+    # egfs-beats-ace: 2 scenes; on-average: its average only (not its scenes); three-pairs: not run
+    # (quantile-q0.5 ran nowhere); shown-only: descriptive, outside the family
+    assert result.n_decisions == 3
+    assert rows[("on-average", "synthetic_outdoor")]["p_adjusted"] is None
+    average = rows[("on-average", "average")]
+    assert average["p_adjusted"] == pytest.approx(3 * average["p_value"])
+    shown = rows[("shown-only", "synthetic_outdoor")]
+    assert shown["verdict"] == "descriptive" and shown["p_value"] is None and math.isfinite(shown["ci_low"])
+    assert rows[("shown-only", "claim")]["verdict"] == "descriptive"
+    assert "descriptive" not in result.contradicted
+
+
+def test_p_values_agree_with_the_interval_at_their_own_level(tmp_path, judged_store):
+    body = BETTER + BETTER.replace("egfs-beats-ace", "dual-quad").replace('a = "egfs"', 'a = "egfs-dual"') \
+        .replace('b = "ace"', 'b = "ace-quad"')
+    for r in _judge(tmp_path, judged_store, body, procedure="none").to_records():
+        if r["scope"] != "claim":
+            excludes = r["ci_high"] < 0 or r["ci_low"] > 0
+            assert excludes == (r["p_value"] < 0.05), r
+
+
+def test_an_unknown_procedure_is_one_line(tmp_path, judged_store, capsys):
+    from scrbench.errors import ScrbenchError
+
+    with pytest.raises(ScrbenchError, match="unknown multiplicity procedure 'sidak'; known: holm, bh, none"):
+        _judge(tmp_path, judged_store, BETTER, procedure="sidak")
+    path = _claims_file(tmp_path, BETTER)
+    assert main(["claims", str(path), "--store", str(judged_store), "--adjust", "sidak"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.count("\n") == 0 and "--adjust" in err and "sidak" in err
+
+
+# -- claims as the paper words them (issue 34 item 7) ---------------------------------------------------
+
+
+MAGNITUDE = """
+[[claim]]
+id = "egfs-larger"
+text = "EGFS's model is about 0.5 MB larger than ACE's"
+kind = "magnitude"
+a = "egfs"
+b = "ace"
+figure = "size_mib"
+by = {by}
+tolerance = {tol}
+"""
+
+
+def test_a_magnitude_claim_holds_near_its_size_and_is_contradicted_far_from_it(tmp_path, judged_store):
+    # the store's sizes: egfs 4.5, ace 4.0 MiB (a deterministic +0.5 on every seed)
+    near = _rows(_judge(tmp_path, judged_store, MAGNITUDE.format(by=0.5, tol=0.25)))
+    assert near[("egfs-larger", "claim")]["verdict"] == "holds"
+    assert near[("egfs-larger", "synthetic_outdoor")]["diff"] == pytest.approx(0.5)
+    assert "A - B = +0.5 ± 0.25" in near[("egfs-larger", "synthetic_outdoor")]["basis"]
+    # "larger" alone held on any positive difference; "by about 2" is refuted by the same +0.5
+    far = _rows(_judge(tmp_path, judged_store, MAGNITUDE.format(by=2.0, tol=0.5)))
+    assert far[("egfs-larger", "claim")]["verdict"] == "contradicted"
+    relative = _rows(_judge(tmp_path, judged_store, MAGNITUDE.format(by=0.125, tol=0.0625) + "relative = true\n"))
+    assert relative[("egfs-larger", "claim")]["verdict"] == "holds"  # 0.5 of ace's 4.0 is 12.5 %
+    assert "= [0.25, 0.75]" in relative[("egfs-larger", "synthetic_outdoor")]["basis"]
+
+
+NOT_BEATEN = """
+[[claim]]
+id = "egfs-not-beaten"
+kind = "not_beaten"
+a = "egfs"
+others = ["ace-quad", "ace"]
+figure = "median_t_cm"
+over = "average"
+margin = 0.2
+"""
+
+
+def test_not_beaten_holds_on_a_tie_where_best_cannot(tmp_path, judged_store):
+    """egfs and ace-quad ran the same draws: no difference. `best` (beats every other) stays inconclusive on
+    that tie; `not_beaten` (no other is ahead by more than the margin) holds."""
+    rows = _rows(_judge(tmp_path, judged_store, NOT_BEATEN))
+    assert rows[("egfs-not-beaten", "claim")]["verdict"] == "holds"
+    best = _rows(_judge(tmp_path, judged_store, NOT_BEATEN.replace('"not_beaten"', '"best"')
+                        .replace("margin = 0.2\n", "")))
+    assert best[("egfs-not-beaten", "claim")]["verdict"] == "inconclusive"
+    # ace is beaten by everyone: "ace is not beaten" is contradicted
+    beaten = NOT_BEATEN.replace('a = "egfs"', 'a = "ace"').replace('others = ["ace-quad", "ace"]',
+                                                                   'others = ["egfs", "ace-quad"]')
+    assert _rows(_judge(tmp_path, judged_store, beaten))[("egfs-not-beaten", "claim")]["verdict"] == "contradicted"
+
+
+def test_the_each_summary_shows_the_deciding_scene_not_the_first(tmp_path):
+    """Two scenes where EGFS beats ACE, by far on the first (alphabetically) and narrowly on the second: the
+    claim's row repeats the narrow one, the scene closest to failing."""
+    runs = [("ace", "a_far", s, 0.5, 4) for s in range(3)] + [("egfs", "a_far", 10 + s, 0.05, 4) for s in range(3)]
+    runs += [("ace", "b_near", s, 0.1, 4) for s in range(3)] + [("egfs", "b_near", 10 + s, 0.075, 4) for s in range(3)]
+    store = _store(tmp_path / "s.sqlite", runs)
+    rows = _rows(_judge(tmp_path, store, BETTER, procedure="none"))
+    assert rows[("egfs-beats-ace", "a_far")]["verdict"] == rows[("egfs-beats-ace", "b_near")]["verdict"] == "holds"
+    claim = rows[("egfs-beats-ace", "claim")]
+    near = rows[("egfs-beats-ace", "b_near")]
+    assert (claim["ci_low"], claim["ci_high"], claim["diff"]) == (near["ci_low"], near["ci_high"], near["diff"])
+    assert "decided by b_near" in claim["basis"]
+
+
+# -- runs out of their regime, descriptive claims (issue 35) ----------------------------------------------
+
+
+def test_runs_out_of_regime_make_a_claim_unconverged_unless_allowed(tmp_path):
+    failed = {"regime": {"ok": False, "failed": ["inside_clamp_mid"], "note": "underfit"}}
+    unknown = {"regime": {"ok": None, "failed": [], "note": "imported"}}
+    fine = {"regime": {"ok": True, "failed": []}}
+    runs = [("ace", "outdoor_a", s, 0.5, 4, fine, "synthetic") for s in range(2)]
+    runs += [("egfs", "outdoor_a", 10, 0.05, 4, failed, "synthetic"), ("egfs", "outdoor_a", 11, 0.05, 4, fine,
+                                                                        "synthetic")]
+    runs += [("ace", "outdoor_b", s, 0.5, 4, unknown, "synthetic") for s in range(2)]
+    runs += [("egfs", "outdoor_b", 10 + s, 0.05, 4, {}, "synthetic") for s in range(2)]  # no regime key: unknown
+    store = _store_extra(tmp_path / "s.sqlite", runs)
+    result = _judge(tmp_path, store, BETTER)
+    rows = _rows(result)
+    bad = rows[("egfs-beats-ace", "outdoor_a")]
+    assert bad["verdict"] == "unconverged" and "egfs on outdoor_a seed 10 failed inside_clamp_mid" in bad["basis"]
+    assert bad["p_adjusted"] is None and math.isfinite(bad["diff"])  # shown, outside the family
+    assert rows[("egfs-beats-ace", "outdoor_b")]["verdict"] == "holds"
+    assert "regime unknown" in rows[("egfs-beats-ace", "outdoor_b")]["basis"]
+    assert rows[("egfs-beats-ace", "claim")]["verdict"] == "unconverged" and result.n_decisions == 1
+    allowed = _rows(_judge(tmp_path, store, BETTER, allow_unconverged=True))
+    assert allowed[("egfs-beats-ace", "outdoor_a")]["verdict"] == "holds"
+    assert "out of regime, judged (--allow-unconverged)" in allowed[("egfs-beats-ace", "outdoor_a")]["basis"]
+    assert allowed[("egfs-beats-ace", "claim")]["verdict"] == "holds"
+
+
+def test_the_papers_claims_judge_table_4_against_ace_and_preregister_the_unsettleable():
+    claims = {c.id: c for c in load_claims()}
+    against_ace = [c for c in claims.values() if c.source.startswith("Table 4") and "ace" in c.methods]
+    assert {c.id for c in against_ace} >= {"t4-masks-alone-beat-ace-cambridge", "t4-confidence-alone-beats-ace-indoor6",
+                                           "t4-both-beat-every-row-cambridge"}
+    assert "ace" in claims["t4-both-beat-every-row-indoor6"].others
+    descriptive = {c.id for c in claims.values() if c.descriptive}
+    ensembles_or_tau = {c.id for c in claims.values() if c.figure != "size_mib"
+                        and any(m in ("ace-quad", "egfs-dual") or "tau" in m for m in c.methods)}
+    assert descriptive == ensembles_or_tau
+    assert claims["t5-tau10-not-beaten-indoor6"].kind == "not_beaten"
+    size = claims["t1-egfs-larger-than-ace"]
+    assert size.kind == "magnitude" and size.relative and (size.by, size.tolerance) == (0.125, 0.0625)
+    assert all(c.margin in (None, 0.1) for c in claims.values())  # one rule: compare's tolerances
+
+
+# -- rows missing, the ground truth a claim names, hostile text (issue 33 items 4, 9) ----------------------
+
+
+def test_a_claim_on_runs_whose_query_rows_are_gone_says_so(tmp_path):
+    import sqlite3
+
+    runs = [("ace", "outdoor_a", s, 0.5, 4) for s in range(2)] + [("egfs", "outdoor_a", 10 + s, 0.05, 4) for s in
+                                                                 range(2)]
+    store = _store(tmp_path / "s.sqlite", runs)
+    with sqlite3.connect(store) as db:
+        db.execute("DELETE FROM queries WHERE run_id = (SELECT MIN(id) FROM runs WHERE method = 'egfs')")
+    rows = _rows(_judge(tmp_path, store, BETTER))
+    row = rows[("egfs-beats-ace", "outdoor_a")]
+    assert row["verdict"] == "rows missing" and row["ci_low"] is None
+    assert "per-query rows missing from the store for egfs seed 10" in row["basis"] and "0 of 40 rows" in row["basis"]
+    assert rows[("egfs-beats-ace", "claim")]["verdict"] == "rows missing"
+
+
+def test_a_claim_names_the_ground_truth_and_the_output_says_which_scene_was_judged(tmp_path):
+    sfm = {"gt_source": "SfM"}
+    runs = [(m, "stairs-sfm", seed, noise, 4, sfm, "7scenes") for m, noise, seeds in
+            (("ace", 0.5, (0, 1)), ("egfs", 0.05, (10, 11))) for seed in seeds]
+    store = _store_extra(tmp_path / "s.sqlite", runs)
+    named = BETTER.replace('over = "each"', 'over = ["stairs"]')
+    bare = _rows(_judge(tmp_path, store, named))
+    assert bare[("egfs-beats-ace", "stairs")]["verdict"] == "not run"
+    assert "it holds stairs-sfm: name the ground truth" in bare[("egfs-beats-ace", "stairs")]["basis"]
+    rows = _rows(_judge(tmp_path, store, named + 'gt = "sfm"\n'))
+    judged = rows[("egfs-beats-ace", "stairs-sfm")]
+    assert judged["verdict"] == "holds"
+    assert "stairs judged as stored scene stairs-sfm (SfM ground truth)" in judged["basis"]
+    assert rows[("egfs-beats-ace", "claim")]["verdict"] == "holds"
+    # under the other ground truth there is no such scene
+    other = _rows(_judge(tmp_path, store, named + 'gt = "dslam"\n'))
+    assert other[("egfs-beats-ace", "claim")]["verdict"] == "not run"
+
+
+@pytest.mark.parametrize("bad_id", ["egfs\x1b[31m", "egfs\u202ereversed", "egfs\u2066x", "egfs\x00", "two words",
+                                    "egfs\u200bzero-width"])
+def test_claim_ids_refuse_control_ansi_and_bidi_characters(tmp_path, bad_id):
+    escaped = bad_id.encode("unicode_escape").decode().replace("\\x", "\\u00")  # TOML spells them \\uXXXX
+    path = _claims_file(tmp_path, BETTER.replace('id = "egfs-beats-ace"', f'id = "{escaped}"'))
+    with pytest.raises(DataError) as err:
+        load_claims([path], methods=METHODS)
+    message = str(err.value)
+    assert "\n" not in message and "claim #1: id must be" in message and "\x1b" not in message
+
+
+def test_markdown_on_stdout_is_escaped(tmp_path, judged_store, capsys):
+    hostile = BETTER.replace('text = "EGFS beats ACE"',
+                             'text = "<img src=x onerror=alert(1)> | *bold* [a](b) \\u001b[2J \\u202e"')
+    path = _claims_file(tmp_path, hostile)
+    assert main(["claims", str(path), "--store", str(judged_store), "--resamples", "1000"]) == 0
+    out = capsys.readouterr().out
+    import re
+
+    assert not re.search(r"(?<!\\)[<>]", out.split("| claim | scope |")[0].split("| claim | tests |")[1])
+    assert "\\<img src=x onerror=alert(1)\\>" in out and "\\| \\*bold\\* \\[a\\](b)" in out
+    assert "\x1b" not in out and "\u202e" not in out
+    assert "synthetic_outdoor" in out  # an underscore inside a word is left as it is
+
+
+@pytest.mark.parametrize("changes, problem", [
+    ([('over = "each"', 'over = "each"\nmargin = nan')], "margin must be a finite number >= 0, got nan"),
+    ([('kind = "better"', 'kind = "on_par"\nmargin = -0.1')], "margin must be a finite number >= 0, got -0.1"),
+    ([('kind = "better"', 'kind = "magnitude"\nby = 0.5\ntolerance = -1')], "tolerance must be a finite number >= 0"),
+    ([('kind = "better"', 'kind = "magnitude"\nby = nan\ntolerance = 1')], "by must be a finite number, got nan"),
+    ([('kind = "better"', 'kind = "magnitude"\nby = 0.5')], "a magnitude claim needs by"),
+    ([('kind = "better"', 'kind = "better"\ntolerance = 1')], "a better claim takes no tolerance"),
+    ([('kind = "better"', 'kind = "magnitude"\nby = 1\ntolerance = 1\nrelative = true'),
+      ('figure = "median_t_cm"', 'figure = "recall_5cm_5deg_pct"')],
+     "a relative magnitude cannot apply to recall_5cm_5deg_pct"),
+    ([('over = "each"', 'over = "each"\ngt = "colmap"')], "unknown gt 'colmap'; known: sfm, dslam"),
+    ([('over = "each"', 'over = "each"\ndescriptive = "yes"')], "descriptive must be true or false"),
+])
+def test_bad_margins_tolerances_and_kinds_are_one_line(tmp_path, changes, problem):
+    body = BETTER
+    for change in changes:
+        body = body.replace(*change)
+    path = _claims_file(tmp_path, body)
+    with pytest.raises(DataError) as err:
+        load_claims([path], methods=METHODS)
+    message = str(err.value)
+    assert "\n" not in message and str(path) in message and "'egfs-beats-ace'" in message and problem in message
+
+
+# -- what the output names (issue 37 item 6, issue 34 item 12) --------------------------------------------
+
+
+def test_the_output_names_methods_figure_threshold_text_and_rules(tmp_path, judged_store, capsys):
+    body = BETTER.replace('figure = "median_t_cm"', 'figure = "recall_5cm_5deg_pct"')
+    path = _claims_file(tmp_path, body)
+    assert main(["claims", str(path), "--store", str(judged_store), "--resamples", "1000"]) == 0
+    out = capsys.readouterr().out
+    assert "egfs better than ace on recall at 5cm_5deg (queries under 5 cm and 5 deg, %, higher is better)" in out
+    assert "| EGFS beats ACE | test |" in out
+    assert "claims-rules 2 (scrbench " in out and "Holm" in out
+    assert "| verdict (Holm) | unadjusted |" in out
+    assert main(["claims", str(path), "--store", str(judged_store), "--resamples", "1000", "--json"]) == 0
+    rows = json.loads(capsys.readouterr().out)
+    assert all({"verdict_unadjusted", "p_value", "p_adjusted"} <= set(r) for r in rows)

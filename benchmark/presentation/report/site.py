@@ -860,10 +860,17 @@ def _judged_suites(store, suites: Sequence[str] | None) -> list[tuple[str, Any]]
 
 
 def _claims_sections(judged: Sequence[tuple[str, Any]]) -> list[dict[str, Any]]:
+    """Per judged suite: its verdict counts, the rules it was judged by, and one entry per claim (its
+    own row, the claim's words, and its scopes' rows for the collapsible details)."""
     sections = []
     for title, result in judged:
         counts = {k: v for k, v in result.summary_counts().items() if v}
-        sections.append({"title": title, "counts": counts, "rows": result.table().to_dict(orient="records")})
+        claims = []
+        for _, rows in result.table().groupby("id", sort=False):
+            records = rows.to_dict(orient="records")
+            own = next(r for r in records if r["scope"] == "claim")
+            claims.append({**own, "scopes": [r for r in records if r["scope"] != "claim"]})
+        sections.append({"title": title, "counts": counts, "claims": claims, "rules": result.rules()})
     return sections
 
 

@@ -331,6 +331,8 @@ def test_each_suites_tables_folder_gets_the_claims_table(tmp_path, judged_store)
     assert "t1-dual-beats-ace-quad-t" in shown and shown <= {c.id for c in load_claims() if c.descriptive}
     tex = (folder / "claims.tex").read_text()
     assert "\\begin{tabular}" in tex and "t1-egfs-beats-ace-t" in tex and "\\textbf{holds}" in tex
+    assert "& Verdict & Alone &" in tex and "p (adj.)" in tex
+    assert {"verdict_unadjusted", "p_value", "p_adjusted", "tested"} <= set(table.columns)
 
 
 def test_the_report_has_a_claims_page_linked_from_the_overview(tmp_path, judged_store, capsys):

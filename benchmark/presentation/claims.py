@@ -272,9 +272,14 @@ def _names(value: Any, key: str, fail) -> tuple[str, ...]:
     return tuple(value)
 
 
-def _bad_id(cid: Any) -> bool:
-    return (not isinstance(cid, str) or not cid.strip() or len(cid) > 100
-            or any(unicodedata.category(ch) in _BAD_ID_CATEGORIES for ch in cid))
+def _good_id(cid: Any) -> str | None:
+    """``cid`` when it can name a claim (a string of at most 100 characters without spaces or the
+    characters ``_BAD_ID_CATEGORIES`` names), else None."""
+    if not isinstance(cid, str) or not cid.strip() or len(cid) > 100:
+        return None
+    if any(ch.isspace() or unicodedata.category(ch) in _BAD_ID_CATEGORIES for ch in cid):
+        return None
+    return cid
 
 
 def _number(raw: dict, key: str, fail, *, low: float | None = 0.0) -> float | None:
@@ -295,13 +300,13 @@ _NEEDS = {"better": ("a", "b"), "on_par": ("a", "b"), "magnitude": ("a", "b"), "
 def _parse_claim(raw: Any, index: int, path: Path, methods: set[str] | None, figures: set[str]) -> Claim:
     if not isinstance(raw, dict):
         raise DataError(path, f"claim #{index + 1}: a [[claim]] table is expected, got {type(raw).__name__}")
-    cid = raw.get("id")
-    label = f"claim {cid!r}" if not _bad_id(cid) and not any(ch.isspace() for ch in cid) else f"claim #{index + 1}"
+    cid = _good_id(raw.get("id"))
+    label = f"claim {cid!r}" if cid is not None else f"claim #{index + 1}"
 
     def fail(problem: str) -> NoReturn:
         raise DataError(path, f"{label}: {problem}")
 
-    if _bad_id(cid) or any(ch.isspace() for ch in cid):
+    if cid is None:
         fail("id must be a non-empty name without spaces, control, format (bidirectional) or unassigned "
              "characters (at most 100 characters)")
     unknown = sorted(set(raw) - _KEYS)

@@ -94,7 +94,8 @@ def table_label(table: str, suite: str | None = None, variant: str = "") -> str:
 def claims_to_latex(table: pd.DataFrame, caption: str = "The paper's claims, judged on this suite's runs",
                     label: str = "tab:claims") -> str:
     """The claims table (``claims.ClaimResults.table()``): one row per claim and scope, with the values,
-    A - B and its interval, the seeds and the verdict (the basis stays in the CSV: it is a sentence)."""
+    A - B and its interval, the seeds, the verdict under the family-wise procedure, the interval's own
+    verdict ("Alone") and the p-values (the basis stays in the CSV: it is a sentence)."""
     def number(v) -> str:
         if v is None or pd.isna(v):
             return "-"
@@ -104,8 +105,8 @@ def claims_to_latex(table: pd.DataFrame, caption: str = "The paper's claims, jud
     lines = ["% scrbench claims table; needs \\usepackage{booktabs,adjustbox}",
              "\\begin{table}", "\\centering", f"\\caption{{{escape(caption)}: A - B with its 95 \\% interval "
              "(paired bootstrap over queries and seeds).}", f"\\label{{{label}}}",
-             "\\begin{adjustbox}{max width=\\textwidth}", "\\begin{tabular}{lllrrrrl}", "\\toprule",
-             "Claim & Scope & Verdict & A & B & A - B & 95 \\% interval & Seeds \\\\", "\\midrule"]
+             "\\begin{adjustbox}{max width=\\textwidth}", "\\begin{tabular}{llllrrrrrl}", "\\toprule",
+             "Claim & Scope & Verdict & Alone & A & B & A - B & 95 \\% interval & p (adj.) & Seeds \\\\", "\\midrule"]
     previous = None
     for r in table.itertuples(index=False):
         if previous is not None and r.id != previous:
@@ -114,8 +115,13 @@ def claims_to_latex(table: pd.DataFrame, caption: str = "The paper's claims, jud
         if r.scope == "claim":
             verdict = f"\\textbf{{{verdict}}}"
         interval = "-" if pd.isna(r.ci_low) else f"[{number(r.ci_low)}, {number(r.ci_high)}]"
-        lines.append(" & ".join([escape(r.id) if r.id != previous else "", escape(r.scope), verdict,
-                                 number(r.a_value), number(r.b_value), number(r.diff), interval,
+        alone = escape(getattr(r, "verdict_unadjusted", r.verdict))
+        p = number(getattr(r, "p_value", None))
+        p_adj = getattr(r, "p_adjusted", None)
+        if p_adj is not None and not pd.isna(p_adj):
+            p += f" ({number(p_adj)})"
+        lines.append(" & ".join([escape(r.id) if r.id != previous else "", escape(r.scope), verdict, alone,
+                                 number(r.a_value), number(r.b_value), number(r.diff), interval, p,
                                  f"{r.n_seeds_a}/{r.n_seeds_b}"]) + " \\\\")
         previous = r.id
     lines += ["\\bottomrule", "\\end{tabular}", "\\end{adjustbox}", "\\end{table}"]

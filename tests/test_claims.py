@@ -695,3 +695,14 @@ def test_the_output_names_methods_figure_threshold_text_and_rules(tmp_path, judg
     assert main(["claims", str(path), "--store", str(judged_store), "--resamples", "1000", "--json"]) == 0
     rows = json.loads(capsys.readouterr().out)
     assert all({"verdict_unadjusted", "p_value", "p_adjusted"} <= set(r) for r in rows)
+
+
+def test_the_claims_page_shows_a_hostile_text_as_written_without_hidden_characters(tmp_path, judged_store):
+    hostile = BETTER.replace('text = "EGFS beats ACE"', 'text = "<script>alert(1)</script> \\u202eevil \\u001b[2J"')
+    path = _claims_file(tmp_path, hostile)
+    assert main(["claims", str(path), "--store", str(judged_store), "--html", str(tmp_path / "site"),
+                 "--resamples", "1000"]) == 0
+    page = (tmp_path / "site" / "claims.html").read_text()
+    assert "<script>alert(1)" not in page and "&lt;script&gt;alert(1)&lt;/script&gt;" in page
+    assert "\u202e" not in page and "\x1b" not in page and "\ufffdevil" in page
+    assert 'class="claim-text"' in page and "tests: egfs better than ace on median translation error" in page

@@ -1,31 +1,41 @@
 """Findings as data, judged with their spread: "method A beats method B" checked against a suite's runs
 (docs/claims.md).
 
-A claims file (TOML) holds one ``[[claim]]`` table per finding: what it says (``text``), where it comes
-from (``source``), and how to test it: a ``kind`` (``better``, ``on_par``, ``best``, ``insensitive``),
-the methods, a ``figure`` and the scenes it is ``over`` (``each``, ``average`` or a list). The paper's
-findings ship as ``results/reference/claims.toml``. Validation reads every file before anything is
-judged, and a bad claim is one line naming the file, the claim and the problem.
+A claims file (TOML) holds one ``[[claim]]`` table per finding: what it says (``text``, the paper's
+words), where it comes from (``source``), and how to test it: a ``kind`` (``better``, ``on_par``,
+``best``, ``not_beaten``, ``insensitive``, ``magnitude``), the methods, a ``figure`` and the scenes it
+is ``over`` (``each``, ``average`` or a list, optionally under a ground truth ``gt``), and whether it
+is pre-registered ``descriptive``. The paper's findings ship as ``results/reference/claims.toml``.
+Validation reads every file before anything is judged, and a bad claim is one line naming the file,
+the claim and the field.
 
 How a claim is judged on a scene: the difference A - B of the figure (each side the mean over its
 seeds, as the tables print it), with the confidence interval of the bootstrap ``compare`` uses
 (``scoring.bootstrap.query_difference``: queries resampled jointly where both methods ran on the same
-queries, seeds resampled per method). The claim's verdict on that scene:
+queries, seeds resampled per method), read against the claim's line: 0, a ``not_beaten`` claim's
+margin on B's side, a ``magnitude`` claim's band around ``by`` (``Claim.shift`` moves A - B onto the
+verdict rule's line, ``_pair_verdict``). The interval's verdict on that scene:
 
-- ``holds``: the interval lies inside what the claim says (for ``better``: entirely on A's side of 0;
-  for ``on_par``: entirely within the margin, both ways);
-- ``contradicted``: the interval excludes it (``better``: entirely on B's side, or at 0; ``on_par``:
-  entirely beyond the margin);
+- ``holds``: the interval lies inside what the claim says (for ``better``: entirely on A's side of the
+  line; for ``on_par`` / ``magnitude``: entirely within the band);
+- ``contradicted``: the interval excludes it;
 - ``inconclusive``: neither; the basis says how many seeds per method would settle it, as ``compare``
   estimates (``seeds_to_clear``). Two methods tied at one value in every resample (both 0 % recall)
   are inconclusive, not contradicted: the figure cannot separate them on this scene;
-- ``not run``: a method or scene is missing (named).
+- not judged: ``not run`` (a method or scene is missing, named), ``rows missing`` (the runs' per-query
+  rows are gone), ``unconverged`` (a run's regime check failed, unless ``allow_unconverged``),
+  ``descriptive`` (pre-registered: shown, not judged).
 
-``best`` is a ``better`` against each of ``others``, ``insensitive`` an ``on_par`` between every two
-of ``group``: a scope holds when every pair does and is contradicted when any pair is; its row shows
-the pair that decides (named in the basis). The ``average`` scope takes the mean over scenes of each
-side's value, and of each scene's bootstrap samples (scenes are independent draws); a claim ``over``
-``each`` scene (or a list) holds only if every scene holds and is contradicted if any scene is.
+Each judged decision also gets a p-value from the same samples (``scoring.multiplicity``), and the
+verdicts shown are read again under a family-wise procedure (Holm by default) over every judged
+decision of the claims judged together; the interval's own verdict stays beside it.
+
+``best`` and ``not_beaten`` are a ``better`` against each of ``others``, ``insensitive`` an
+``on_par`` between every two of ``group``: a scope holds when every pair does and is contradicted
+when any pair is; its row shows the pair that decides (named in the basis). The ``average`` scope
+takes the mean over scenes of each side's value, and of each scene's bootstrap samples (scenes are
+independent draws); a claim ``over`` ``each`` scene (or a list) holds only if every scene holds and is
+contradicted if any scene is, and its row shows the scene that decides it.
 """
 
 from __future__ import annotations
@@ -1028,6 +1038,13 @@ def escape_md(text: object) -> str:
     bidirectional overrides) replaced by U+FFFD, line breaks by spaces, and the characters that start
     Markdown or HTML (pipes, emphasis, links, tags, entities) escaped, so a name or a sentence from a
     claims file or a store shows as written and cannot break the table or inject markup."""
+    return _MD_UNDERSCORE.sub(r"\\_", _MD_SPECIAL.sub(r"\\\1", visible(text)))
+
+
+def visible(text: object) -> str:
+    """``text`` as it can be shown on one line without hidden effects: line breaks and tabs as spaces,
+    control and format characters (ANSI escapes, the bidirectional overrides and isolates, zero-width
+    characters) as U+FFFD. Markdown escapes it further (``escape_md``); HTML pages escape it as HTML."""
     out = []
     for ch in str(text):
         if ch in "\n\r\t":
@@ -1036,7 +1053,7 @@ def escape_md(text: object) -> str:
             out.append("\ufffd")
         else:
             out.append(ch)
-    return _MD_UNDERSCORE.sub(r"\\_", _MD_SPECIAL.sub(r"\\\1", "".join(out)))
+    return "".join(out)
 
 
 def judge_claims(claims: Sequence[Claim], side, *, level: float = DEFAULT_LEVEL,

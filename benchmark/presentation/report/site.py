@@ -51,7 +51,7 @@ import pandas as pd
 
 from scrbench.benchmark.perf import targets
 from scrbench.benchmark.presentation import plots
-from scrbench.benchmark.presentation.claims import PairSamples, judge_claims, load_claims
+from scrbench.benchmark.presentation.claims import PairSamples, judge_claims, load_claims, visible
 from scrbench.benchmark.presentation.history import (
     COLUMNS,
     DEFAULT_FIGURE,
@@ -867,7 +867,8 @@ def _claims_sections(judged: Sequence[tuple[str, Any]]) -> list[dict[str, Any]]:
         counts = {k: v for k, v in result.summary_counts().items() if v}
         claims = []
         for _, rows in result.table().groupby("id", sort=False):
-            records = rows.to_dict(orient="records")
+            records = [{k: visible(v) if isinstance(v, str) else v for k, v in r.items()}
+                       for r in rows.to_dict(orient="records")]
             own = next(r for r in records if r["scope"] == "claim")
             claims.append({**own, "scopes": [r for r in records if r["scope"] != "claim"]})
         sections.append({"title": title, "counts": counts, "claims": claims, "rules": result.rules()})

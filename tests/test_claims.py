@@ -706,3 +706,15 @@ def test_the_claims_page_shows_a_hostile_text_as_written_without_hidden_characte
     assert "<script>alert(1)" not in page and "&lt;script&gt;alert(1)&lt;/script&gt;" in page
     assert "\u202e" not in page and "\x1b" not in page and "\ufffdevil" in page
     assert 'class="claim-text"' in page and "tests: egfs better than ace on median translation error" in page
+
+
+def test_a_recall_claim_says_when_the_suites_tables_show_another_threshold(tmp_path):
+    demo = {"indoor_recall": "50cm_5deg"}
+    runs = [(m, "synthetic_indoor", seed, noise, 4, demo, "synthetic") for m, noise, seeds in
+            (("ace", 0.5, (0, 1)), ("egfs", 0.05, (10, 11))) for seed in seeds]
+    store = _store_extra(tmp_path / "s.sqlite", runs)
+    recall = BETTER.replace('figure = "median_t_cm"', 'figure = "recall_5cm_5deg_pct"')
+    row = _rows(_judge(tmp_path, store, recall))[("egfs-beats-ace", "synthetic_indoor")]
+    assert "the suite's tables show recall at 50cm_5deg here; this claim is on recall_5cm_5deg_pct" in row["basis"]
+    same = BETTER.replace('figure = "median_t_cm"', 'figure = "recall_50cm_5deg_pct"')
+    assert "tables show" not in _rows(_judge(tmp_path, store, same))[("egfs-beats-ace", "synthetic_indoor")]["basis"]

@@ -72,7 +72,7 @@ from scrbench.benchmark.scoring.bootstrap import (
 )
 from scrbench.benchmark.scoring.multiplicity import PROCEDURES, adjust, holm_floor_ok, p_beyond, p_within
 from scrbench.benchmark.scoring.thresholds import get_thresholds
-from scrbench.benchmark.suites import same_suite
+from scrbench.benchmark.suites import recorded_indoor_recall, same_suite
 from scrbench.errors import DataError, ScrbenchError
 from scrbench.files import read_regular_text
 from scrbench.jsonsafe import figure_value
@@ -728,6 +728,21 @@ def _regime(claim: Claim, scenes: Sequence[str], data: PairSamples) -> tuple[lis
     return failed, unknown
 
 
+def _tables_recall(claim: Claim, scenes: Sequence[str], data: PairSamples) -> str | None:
+    """The recall the suite's tables show on these scenes (``indoor_recall``, recorded with each run)
+    when a recall claim is on another one: the demo's rooms show 50cm/5deg, the paper's claims 5cm/5deg."""
+    if not (claim.figure.startswith("recall_") and claim.figure.endswith("_pct")):
+        return None
+    found = set()
+    for scene in scenes:
+        for method in claim.methods:
+            group = data.groups.get((method, scene))
+            if group is not None and "extra" in group.columns:
+                found |= {recorded_indoor_recall(e) for e in group["extra"]} - {None}
+    others = sorted(r for r in found if f"recall_{r}_pct" != claim.figure)
+    return ", ".join(others) or None
+
+
 def _judge_scope(claim: Claim, scope: str, scenes: Sequence[str], data: PairSamples, *, decides: bool,
                  allow_unconverged: bool, judged_as: str = "") -> _Scope:
     out = _Scope(claim, scope, decides=decides and not claim.descriptive, judged_as=judged_as)
@@ -751,6 +766,9 @@ def _judge_scope(claim: Claim, scope: str, scenes: Sequence[str], data: PairSamp
         out.notes.append(f"out of regime, judged (--allow-unconverged): {len(failed)} run(s), first {failed[0]}")
     elif unknown:
         out.notes.append("regime unknown")
+    shown = _tables_recall(claim, scenes, data)
+    if shown:
+        out.notes.append(f"the suite's tables show recall at {shown} here; this claim is on {claim.figure}")
     if claim.descriptive:
         out.verdict = "descriptive"
         out.basis = "descriptive (pre-registered): shown, not judged"

@@ -733,12 +733,12 @@ def _tables_recall(claim: Claim, scenes: Sequence[str], data: PairSamples) -> st
     when a recall claim is on another one: the demo's rooms show 50cm/5deg, the paper's claims 5cm/5deg."""
     if not (claim.figure.startswith("recall_") and claim.figure.endswith("_pct")):
         return None
-    found = set()
+    found: set[str] = set()
     for scene in scenes:
         for method in claim.methods:
             group = data.groups.get((method, scene))
             if group is not None and "extra" in group.columns:
-                found |= {recorded_indoor_recall(e) for e in group["extra"]} - {None}
+                found |= {r for r in map(recorded_indoor_recall, group["extra"]) if r is not None}
     others = sorted(r for r in found if f"recall_{r}_pct" != claim.figure)
     return ", ".join(others) or None
 
@@ -843,10 +843,10 @@ def _under_gt(scene: str, slugs: set[str], gt: str) -> bool:
     return gt in slugs if slugs else scene.endswith(f"-{gt}")
 
 
-def resolve_scenes(claim: Claim, runs: pd.DataFrame) -> tuple[list[tuple[str, str]], list[str]]:
-    """([(stored scene judged, note)], the scenes the claim names that the runs lack, each with a hint
-    where the store holds the scene under a ground truth the claim did not name). The note says which
-    stored scene stands for a named one (``stairs`` judged as ``stairs-sfm``, under ``gt = "sfm"``)."""
+def judged_scenes(claim: Claim, runs: pd.DataFrame) -> tuple[list[tuple[str, str]], list[tuple[str, str]]]:
+    """([(stored scene judged, note)], [(scene the claim names that the runs lack, how it is missing)]).
+    The note says which stored scene stands for a named one (``stairs`` judged as ``stairs-sfm``, under
+    ``gt = "sfm"``); a missing one names the store's twins under other ground truths."""
     present: dict[str, str] = {}
     for scene, dataset in runs[["scene", "dataset"]].drop_duplicates().itertuples(index=False):
         present.setdefault(str(scene), str(dataset))
@@ -863,7 +863,7 @@ def resolve_scenes(claim: Claim, runs: pd.DataFrame) -> tuple[list[tuple[str, st
                 continue
             twins = [s for s in sorted(present) if s.startswith(f"{name}-") and s[len(name) + 1:] in GROUND_TRUTHS]
             hint = f" (it holds {', '.join(twins)}: name the ground truth with gt = \"...\")" if twins else ""
-            absent.append(f"{name}{hint}" if claim.gt is None else f"{name} under {claim.gt}{hint}")
+            absent.append((name, f"{name}{hint}" if claim.gt is None else f"{name} under {claim.gt}{hint}"))
         return judged, absent
     scenes = sorted(present)
     if claim.dataset is not None:
@@ -875,19 +875,18 @@ def resolve_scenes(claim: Claim, runs: pd.DataFrame) -> tuple[list[tuple[str, st
 
 def claim_scenes(claim: Claim, runs: pd.DataFrame) -> tuple[list[str], list[str]]:
     """(the stored scenes the claim covers, the scenes it names that the runs lack)."""
-    judged, absent = resolve_scenes(claim, runs)
-    return [s for s, _ in judged], absent
+    judged, absent = judged_scenes(claim, runs)
+    return [s for s, _ in judged], [name for name, _ in absent]
 
 
 def _claim_scopes(claim: Claim, data: PairSamples, allow_unconverged: bool) -> list[_Scope]:
     """The scopes of one claim: one per scene, then the average where the claim is over it."""
-    judged, absent = resolve_scenes(claim, data.side.runs)
+    judged, absent = judged_scenes(claim, data.side.runs)
     scenes = [s for s, _ in judged]
     over_each = claim.over != "average"
     scopes = [_judge_scope(claim, scene, [scene], data, decides=over_each, allow_unconverged=allow_unconverged,
                            judged_as=note) for scene, note in judged]
-    scopes += [_Scope(claim, name.split(" ")[0], verdict="not run", basis=f"not run: no runs on scene {name}")
-               for name in absent]
+    scopes += [_Scope(claim, name, verdict="not run", basis=f"not run: no runs on scene {why}") for name, why in absent]
     if not scenes and not absent:
         where = f"standing in for {claim.dataset}" if claim.dataset else "in these runs"
         where += f" under the {claim.gt} ground truth" if claim.gt else ""

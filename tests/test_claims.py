@@ -718,3 +718,25 @@ def test_a_recall_claim_says_when_the_suites_tables_show_another_threshold(tmp_p
     assert "the suite's tables show recall at 50cm_5deg here; this claim is on recall_5cm_5deg_pct" in row["basis"]
     same = BETTER.replace('figure = "median_t_cm"', 'figure = "recall_50cm_5deg_pct"')
     assert "tables show" not in _rows(_judge(tmp_path, store, same))[("egfs-beats-ace", "synthetic_indoor")]["basis"]
+
+
+def test_a_pair_withdrawn_by_holm_does_not_hide_the_seeds_another_pair_needs(tmp_path):
+    """A `best` scope with one pair decisive only at its own level (withdrawn by Holm) and one inconclusive
+    pair: the scope says how many seeds the inconclusive pair needs, and that the other was withdrawn."""
+    runs = [(m, f"outdoor_{s}", seed, noise, 4.0) for s in "abcd" for m, seeds, noise in
+            (("ace", (0, 1, 2), 0.1), ("egfs", (10, 11, 12), 0.088), ("egfs-dual", (20, 21, 22), 0.0875))
+            for seed in seeds]
+    store = _store(tmp_path / "s.sqlite", runs)
+    body = BETTER.replace('kind = "better"', 'kind = "best"').replace('b = "ace"', 'others = ["ace", "egfs-dual"]')
+    alone = _rows(_judge(tmp_path, store, body, procedure="none"))
+    rows = _rows(_judge(tmp_path, store, body))
+    checked = 0
+    for s in "abcd":
+        own, holm = alone[("egfs-beats-ace", f"outdoor_{s}")], rows[("egfs-beats-ace", f"outdoor_{s}")]
+        if own["verdict"] != "inconclusive" or "seeds per method would settle it" not in own["basis"]:
+            continue
+        assert holm["verdict"] == "inconclusive"
+        assert "seeds per method would settle it" in holm["basis"]
+        assert "1 other pair(s) decisive at their own level, not under holm" in holm["basis"]
+        checked += 1
+    assert checked

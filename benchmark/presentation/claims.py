@@ -779,7 +779,7 @@ def _scope_rows(scope: _Scope, alpha: float, procedure: str) -> dict[str, Any]:
     claim = scope.claim
     if not scope.pairs:
         return _row(claim, scope.scope, scope.verdict, basis=scope.basis, unadjusted=scope.verdict)
-    unadjusted, _, _ = _combine(claim, scope.pairs)
+    unadjusted, _, needed_alone = _combine(claim, scope.pairs)
     if scope.decides:
         verdict, r, needed = _combine(claim, [replace(p, verdict=p.adjusted) for p in scope.pairs])
     else:
@@ -800,8 +800,13 @@ def _scope_rows(scope: _Scope, alpha: float, procedure: str) -> dict[str, Any]:
                       f"family (adjusted p = {_p(r.p_adjusted)} >= {alpha:g})")
             needed = None
         else:
+            # the seeds that would settle it are those of the pairs inconclusive at their own level
+            needed = needed_alone
             basis += (f"; about {needed} seeds per method would settle it" if needed is not None
                       else "; more seeds alone would not settle it")
+            withdrawn = sum(p.verdict != p.adjusted for p in scope.pairs) if scope.decides else 0
+            if withdrawn:
+                basis += f"; {withdrawn} other pair(s) decisive at their own level, not under {procedure}"
     if not scope.decides:
         basis += "; not in the family (the claim is over the average)"
     row = _row(claim, scope.scope, verdict, r.a_value, r.b_value, r.diff, r.ci, r.n_seeds,

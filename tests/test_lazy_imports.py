@@ -105,6 +105,25 @@ def test_registry_names_methods_without_their_code():
     assert int(proc.stdout) == len(BUILTIN_METHODS)
 
 
+#: The method families' code: what building or running a method loads, and listing one must not.
+METHOD_CODE = ("scrbench.methods.ace.method", "scrbench.methods.egfs.method", "scrbench.methods.egfs.expanders",
+               "scrbench.methods.common")
+
+
+@pytest.mark.parametrize("command", [["methods"], ["methods", "--json"], ["suites"], ["suites", "--json"]])
+def test_listings_import_no_method_code(command, tmp_path):
+    """``scrbench methods`` and ``suites`` list names, origins, families and the suites' profiles from the
+    catalog and the family packages' field declarations: no PyTorch, OpenCV or SciPy, and no module of a
+    method's code (issue 37: they took 3.4 s idle, importing every method to name it)."""
+    status, modules, err = modules_after(command, tmp_path)
+    assert status == 0, err
+    assert not modules & HEAVY, sorted(modules & HEAVY)
+    loaded = sorted(m for m in modules if m.startswith(METHOD_CODE))
+    assert not loaded, loaded
+    # the family packages were imported (they register the names and declare the profile fields)
+    assert {"scrbench.methods.ace", "scrbench.methods.egfs"} <= modules
+
+
 def test_catalog_is_what_the_modules_register():
     """The catalog names exactly the built-in methods the family modules register, in their order,
     with the family each one's factory builds."""

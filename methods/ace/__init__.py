@@ -1,17 +1,42 @@
-"""ACE and ACE ensembles (registered as ``ace`` and ``ace-quad``: four heads over camera clusters)."""
+"""ACE and ACE ensembles (registered as ``ace`` and ``ace-quad``: four heads over camera clusters).
+
+Importing this package registers the two names and declares ACE's profile fields (``config``), and
+loads nothing else: ``scrbench methods`` and ``scrbench suites`` import it to list names and read
+profiles, and the method's code (PyTorch, OpenCV: seconds) loads when a method is built, or when
+``AceConfig`` / ``AceMethod`` is first read from here.
+"""
 
 from __future__ import annotations
 
-from scrbench.methods.ace.method import AceConfig, AceMethod
-from scrbench.methods.base import Method
-from scrbench.methods.common.scr_method import create_scr_method
-from scrbench.methods.profiles import Profile
+from importlib import import_module
+from typing import TYPE_CHECKING, Any
+
+from scrbench.methods.ace import config as config  # declares ACE's profile fields
 from scrbench.methods.registry import register_method
+
+if TYPE_CHECKING:
+    from scrbench.methods.ace.method import AceConfig, AceMethod
+    from scrbench.methods.base import Method
+    from scrbench.methods.profiles import Profile
+
+_LAZY = {"AceConfig": "scrbench.methods.ace.method", "AceMethod": "scrbench.methods.ace.method"}
+
+
+def __getattr__(name: str) -> Any:
+    if name in _LAZY:
+        value = getattr(import_module(_LAZY[name]), name)
+        globals()[name] = value
+        return value
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 
 def create_ace(profile: str | Profile = "cpu", device: str | None = None, n_heads: int = 1,
                name: str | None = None, **fields) -> Method:
     """ACE with one head, or an ensemble of ``n_heads`` ACE heads over camera clusters."""
+    # lazy: loads torch ~6 s, cv2 ~0.4 s (cold); listing the methods needs neither
+    from scrbench.methods.ace.method import AceConfig, AceMethod
+    from scrbench.methods.common.scr_method import create_scr_method
+
     name = name or ("ace" if n_heads == 1 else f"ace-x{n_heads}")
     return create_scr_method(AceMethod, AceConfig, name, profile, device, n_heads, **fields)
 

@@ -24,24 +24,40 @@ egfs-tau5/15/20          prompt proportion tau = 5 / 15 / 20 %
 The expander is profile data, not a method name: ``sam-onnx`` reads its ONNX files from
 ``SCRBENCH_SAM_ENCODER`` / ``SCRBENCH_SAM_DECODER``; their content hash joins the configuration,
 their paths do not (docs/methods.md).
+
+Importing this package registers the names and declares EGFS's profile fields, and loads nothing
+else (``scrbench methods`` and ``suites`` import it): the method's code (PyTorch, OpenCV) loads when a
+method is built, or when ``EgfsConfig`` / ``EgfsMethod`` is first read from here.
 """
 
 from __future__ import annotations
 
 import os
+from importlib import import_module
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from scrbench.defaults import SAM_DECODER_ENV, SAM_ENCODER_ENV
 from scrbench.fingerprints import files_fingerprint
-from scrbench.methods.base import Method
-from scrbench.methods.common.scr_method import build, make_config
-from scrbench.methods.egfs.config import FAMILY
-from scrbench.methods.egfs.expanders.sam_onnx import PROMPT_MODES as SAM_PROMPT_MODES
-from scrbench.methods.egfs.masks import QUANTILES
-from scrbench.methods.egfs.method import EgfsConfig, EgfsMethod
+from scrbench.methods.catalog import QUANTILES
+from scrbench.methods.egfs.config import FAMILY  # declares EGFS's profile fields
 from scrbench.methods.profiles import Profile, get_profile
 from scrbench.methods.registry import register_method
+
+if TYPE_CHECKING:
+    from scrbench.methods.base import Method
+    from scrbench.methods.egfs.method import EgfsConfig, EgfsMethod
+
+_LAZY = {"EgfsConfig": "scrbench.methods.egfs.method", "EgfsMethod": "scrbench.methods.egfs.method"}
+
+
+def __getattr__(name: str) -> Any:
+    if name in _LAZY:
+        value = getattr(import_module(_LAZY[name]), name)
+        globals()[name] = value
+        return value
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
 
 TAUS = (0.05, 0.15, 0.20)
 
@@ -70,6 +86,9 @@ def _resolve_expander(profile: Profile, fields: dict[str, Any]) -> dict[str, Any
     """The expander fields of an EGFS configuration: the profile's ``mask_expander`` unless the caller
     names one; for ``sam-onnx`` the model files (options, else the environment) and their content
     fingerprint. Missing files are not an error here but in ``EgfsMethod.check`` (while planning)."""
+    # lazy: the expanders load OpenCV and onnxruntime; registering the names needs neither
+    from scrbench.methods.egfs.expanders.sam_onnx import PROMPT_MODES as SAM_PROMPT_MODES
+
     fields.setdefault("expander", profile.of(FAMILY).expander)
     options = dict(fields.get("expander_options") or ())
     if fields["expander"] == "sam-onnx":
@@ -92,6 +111,10 @@ def _resolve_expander(profile: Profile, fields: dict[str, Any]) -> dict[str, Any
 def create_egfs(profile: str | Profile = "cpu", device: str | None = None, name: str = "egfs",
                 n_heads: int = 1, **fields: Any) -> Method:
     """An EGFS method (one head), or an ensemble of ``n_heads`` EGFS heads over camera clusters."""
+    # lazy: loads torch ~6 s, cv2 ~0.4 s (cold); listing the methods needs neither
+    from scrbench.methods.common.scr_method import build, make_config
+    from scrbench.methods.egfs.method import EgfsConfig, EgfsMethod
+
     profile = get_profile(profile)
     fields = _resolve_expander(profile, dict(fields))
     return build(EgfsMethod, name, make_config(EgfsConfig, profile, **fields), device, n_heads)

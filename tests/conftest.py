@@ -59,3 +59,7 @@ def pytest_addoption(parser: pytest.Parser) -> None:
     # tests/benchmarks/test_bench_demo.py: the suite it times (a cut-down suite file proves the code path)
     parser.addoption("--demo-suite", default="demo",
                      help="suite the demo wall-time benchmarks run (default: the embedded demo)")
+    # tests/benchmarks: speed targets are recorded by default and checked only with this (tox -e bench-targets,
+    # bench-full): a speed measured beside other processes is not a test result (docs/performance.md)
+    parser.addoption("--bench-targets", action="store_true", default=False,
+                     help="fail a benchmark whose speed target is missed (default: record and print it)")

@@ -27,6 +27,8 @@ from scrbench.benchmark.perf import (
 from scrbench.benchmark.perf.steps import pose as pose_step
 from scrbench.benchmark.perf.steps import resolve_steps
 from scrbench.benchmark.perf.steps.memory import real_scene
+from scrbench.benchmark.perf.steps.store import COMMANDS as STORE_COMMANDS
+from scrbench.benchmark.perf.targets import Target
 from scrbench.defaults import KITTI_ENV
 from scrbench.errors import ScrbenchError
 from scrbench.methods.common import pose_solver
@@ -103,12 +105,16 @@ def test_cpuinfo_absent_or_without_clock(cpuinfo):
 
 def test_targets_name_what_they_measure():
     assert [t.figure for t in TARGETS] == ["trainer_vs_bare_ratio", "fill_vs_backbone_ratio",
+                                           "fill_vs_batched_backbone_ratio",
                                            "pose_default_vs_ace_cpp_50pct_ratio",
-                                           "pose_default_vs_ace_cpp_20pct_ratio", "score_1m_s", "store_runs_1000_s",
+                                           "pose_default_vs_ace_cpp_20pct_ratio", "score_1m_s",
+                                           "score_vs_reference_ratio", "tables_vs_reference_ratio",
+                                           "mask_vs_reference_ratio", "store_runs_1000_s",
                                            "store_tables_1000_s", "store_history_1000_s", "store_compare_1000_s",
                                            "store_tables_again_1000_s", "store_compare_again_1000_s",
                                            "store_report_1000_s", "store_report_again_1000_s",
-                                           "store_report_1000_site_mib"]
+                                           "store_report_1000_site_mib",
+                                           *(f"store_{c}_growth_exponent" for c in STORE_COMMANDS)]
     assert all(t.measures and "issue" not in t.measures.lower() for t in active_targets())
     rows = {row[0]: row for row in targets({"trainer_vs_bare_ratio": 0.95, "score_1m_s": 0.5,
                                             "pose_default_vs_ace_cpp_50pct_ratio": 1 / 0.7})}
@@ -116,6 +122,50 @@ def test_targets_name_what_they_measure():
     assert rows["score_1m_s"][4] is False  # strictly under 0.5 s
     assert rows["pose_default_vs_ace_cpp_50pct_ratio"][4] is True  # exactly 0.7x ACE's time is met
     assert rows["fill_vs_backbone_ratio"][3:] == (None, None)  # not measured
+
+
+def test_speed_targets_are_recorded_by_default_and_checked_on_demand():
+    """The benchmarks' ``speed_targets``: a missed target is recorded and printed, and fails the test only
+    with ``--bench-targets``; a target whose figure was not measured fails either way."""
+    from helpers.speed import meet_targets
+
+    fast, slow = Target("a_ratio", ">=", 0.8, "a"), Target("b_s", "<", 1.0, "b")
+    figures = {"a_ratio": 0.5, "b_s": 0.2}
+    record: dict = {}
+    assert meet_targets(figures, (fast, slow), enforce=False, record=record) == ["a_ratio = 0.5, target >= 0.8"]
+    assert record["targets"]["a_ratio"] == {"value": 0.5, "op": ">=", "target": 0.8, "met": False}
+    assert record["targets"]["b_s"]["met"] is True
+    with pytest.raises(pytest.fail.Exception, match=r"speed target missed: a_ratio = 0\.5, target >= 0\.8"):
+        meet_targets(figures, (fast, slow), enforce=True)
+    assert meet_targets({"a_ratio": 0.9}, (fast,), enforce=True) == []
+    for enforce in (False, True):
+        with pytest.raises(pytest.fail.Exception, match="not measured: b_s"):
+            meet_targets({"a_ratio": 0.9}, (fast, slow), enforce=enforce)
+
+
+def _tox_commands() -> dict[str, str]:
+    import configparser
+    from pathlib import Path
+
+    tox = configparser.ConfigParser(interpolation=None)
+    tox.read(Path(__file__).resolve().parents[1] / "tox.ini")
+    return {section.removeprefix("testenv:"): tox[section].get("commands", "") for section in tox.sections()}
+
+
+def test_default_tox_records_speed_targets_and_the_benchmark_envs_check_them():
+    """Issue 37: the default ``tox`` (its ``bench`` env) must pass on a busy machine, so it never checks a
+    speed target; ``bench-targets`` and ``bench-full`` do. And no benchmark asserts a speed ratio of its
+    own beside ``speed_targets``."""
+    import re
+    from pathlib import Path
+
+    commands = _tox_commands()
+    assert "--bench-targets" not in commands["bench"]
+    assert "--bench-targets" in commands["bench-targets"] and "--bench-targets" in commands["bench-full"]
+    own = re.compile(r"assert .*(_ratio|_fraction)[\"'\]]* *>= *[0-9.]+|_targets_met\(")
+    for path in (Path(__file__).resolve().parent / "benchmarks").glob("*.py"):
+        found = [line for line in path.read_text().splitlines() if own.search(line)]
+        assert not found, (path.name, found)
 
 
 def test_dsac_targets_only_with_the_dsac_backend(monkeypatch):

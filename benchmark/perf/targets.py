@@ -3,15 +3,21 @@
 ``targets(figures)`` checks them against the figures of one bench run (stored runs included): a
 target whose figure is absent (its step not run, or a smaller size) is "not measured", not missed.
 The pose targets read the in-run estimates of ACE's C++ RANSAC time (see ``steps.pose``).
+
+Who checks them: ``scrbench bench`` (it prints each as met or MISSED) and the on-demand benchmark
+envs (``tox -e bench-targets``, ``tox -e bench-full``: pytest's ``--bench-targets``). The default
+``tox`` runs the same benchmarks and only records these figures: a speed measured beside other
+processes is not a test result (docs/performance.md, "Targets").
 """
 
 from __future__ import annotations
 
 import operator
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 from scrbench.benchmark.perf.steps.pose import ACE_CPP_MEDIAN_CM, DSAC_BACKEND, INLIER_FRACTIONS
+from scrbench.benchmark.perf.steps.store import COMMANDS as STORE_COMMANDS
 
 #: The default pose backend's time as a fraction of ACE's C++ RANSAC time, at most.
 POSE_TARGET_FRACTION = 0.7
@@ -19,6 +25,9 @@ POSE_TARGET_FRACTION = 0.7
 DSAC_TARGET_FRACTION = 1.0
 
 OPS: dict[str, Callable[[float, float], bool]] = {">=": operator.ge, "<=": operator.le, "<": operator.lt}
+#: Largest accepted growth exponent of a store command's CPU seconds in the number of runs: linear (1),
+#: with room for noise (docs/performance.md).
+MAX_STORE_EXPONENT = 1.3
 
 
 @dataclass(frozen=True)
@@ -43,8 +52,17 @@ def _pose_targets(label: str, fraction: float, who: str) -> tuple[Target, ...]:
 TARGETS: tuple[Target, ...] = (
     Target("trainer_vs_bare_ratio", ">=", 0.9, "head trainer speed against a bare PyTorch loop of the same steps"),
     Target("fill_vs_backbone_ratio", ">=", 0.8, "buffer fill speed against the bare backbone, one image at a time"),
+    # measured 0.81 to 0.92 on 2 idle cores, 0.58 in a CI run beside a two-worker suite run (load 5-6): a
+    # guard against the augmentation or the copies growing by half or more
+    Target("fill_vs_batched_backbone_ratio", ">=", 0.4, "buffer fill speed against its own batched forward passes"),
     *_pose_targets("default", POSE_TARGET_FRACTION, "default pose backend"),
     Target("score_1m_s", "<", 0.5, "seconds to score a million estimates"),
+    # speed floors against the calibration matmul (reference CPU seconds / the step's CPU seconds,
+    # interleaved), the seconds targets' stand-ins on a shared machine: each about half the lowest ratio
+    # measured at load 16 and at load 30 (0.18-0.21, 0.021-0.022, 0.031-0.036; docs/performance.md)
+    Target("score_vs_reference_ratio", ">=", 0.09, "scoring speed against the calibration matmul"),
+    Target("tables_vs_reference_ratio", ">=", 0.01, "table export speed against the calibration matmul"),
+    Target("mask_vs_reference_ratio", ">=", 0.015, "EGFS mask step speed against the calibration matmul"),
     # issue 24's figures on a store of 1,000 runs x 2,000 queries (the full size's store step)
     Target("store_runs_1000_s", "<", 0.5, "seconds of `scrbench runs --store F` on a 1,000-run store"),
     *(Target(f"store_{command}_1000_s", "<", 2.0, f"seconds of `scrbench {command}` on a 1,000-run store")
@@ -55,6 +73,9 @@ TARGETS: tuple[Target, ...] = (
     Target("store_report_1000_s", "<", 60.0, "seconds of `scrbench report --html` on a 1,000-run store, new folder"),
     Target("store_report_again_1000_s", "<", 5.0, "seconds of `scrbench report --html` again, unchanged store"),
     Target("store_report_1000_site_mib", "<", 50.0, "MiB of the report site of a 1,000-run store"),
+    *(Target(f"store_{command}_growth_exponent", "<=", MAX_STORE_EXPONENT,
+             f"growth exponent of `scrbench {command}`'s CPU seconds in the store's runs (1: linear)")
+      for command in STORE_COMMANDS),
 )
 
 #: Where the pose solver has DSAC*'s RANSAC: as fast as ACE's C++ RANSAC at an equal or better median error.
@@ -74,6 +95,9 @@ def active_targets() -> tuple[Target, ...]:
     return TARGETS + (DSAC_TARGETS if DSAC_BACKEND in BACKENDS else ())
 
 
-def targets(figures: dict[str, float]) -> list[tuple[str, str, float, float | None, bool | None]]:
-    """(figure, op, target, value, met) per target; value and met None where the figure was not measured."""
-    return [(t.figure, t.op, t.value, figures.get(t.figure), t.met(figures)) for t in active_targets()]
+def targets(figures: dict[str, float], chosen: Sequence[Target] | None = None,
+            ) -> list[tuple[str, str, float, float | None, bool | None]]:
+    """(figure, op, target, value, met) per target of ``chosen`` (None: ``active_targets()``); value and
+    met None where the figure was not measured."""
+    return [(t.figure, t.op, t.value, figures.get(t.figure), t.met(figures))
+            for t in (active_targets() if chosen is None else chosen)]

@@ -1,7 +1,7 @@
 """Speed of ACE's hot paths, each as a ratio to the bare operation measured in the same run.
 
 - trainer and buffer fill: measured once, by the ``trainer`` and ``fill`` steps of
-  ``scrbench.benchmark.perf`` (test_bench_perf.py), where their targets are asserted.
+  ``scrbench.benchmark.perf`` (test_bench_perf.py), where their targets are met.
 - pose solver: every backend on 4800 correspondences (80x60 grid) at 50 % / 20 % inliers.
 Run: ``pytest -m benchmark --benchmark-enable tests/benchmarks/test_bench_ace.py -s``.
 """

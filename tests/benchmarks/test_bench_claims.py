@@ -2,9 +2,9 @@
 a generated store of 5 seeds x 15 methods x 3 scenes (60, 60 and 13 queries, as the ``claims`` suite)
 in under 10 s on 2 cores, reading the store included.
 
-pytest-benchmark reports wall time; the target is asserted on the judgement's CPU time (it runs in one
-thread), the work it does whatever else runs on the shared machine. Quick mode (CI) judges once with
-2000 resamples; ``--bench-full`` takes the best of three.
+pytest-benchmark reports wall time; the target is on the judgement's CPU time (it runs in one thread),
+recorded by default and checked with ``--bench-targets`` (tests/benchmarks/conftest.py). Quick mode (CI)
+judges once with 2000 resamples; ``--bench-full`` takes the best of three.
 """
 
 from __future__ import annotations
@@ -17,11 +17,12 @@ from pathlib import Path
 import pytest
 from helpers.store import make_results, make_run
 
+from scrbench.benchmark.perf.targets import Target
 from scrbench.benchmark.presentation.claims import judge_store, load_claims
 from scrbench.benchmark.results.store import ResultStore
 from scrbench.benchmark.scoring.metrics import summarize
 
-TARGET_S = 10.0
+TARGET = Target("claims_judge_cpu_s", "<", 10.0, "CPU seconds to judge the paper's claims on a claims-suite store")
 METHODS = ["ace", "ace-quad", "egfs", "egfs-dual", *(f"quantile-q0.{k}" for k in range(3, 8)),
            "egfs-nomask-noconf", "egfs-mask-noconf", "egfs-nomask-conf", "egfs-tau5", "egfs-tau15", "egfs-tau20"]
 SCENES = {"synthetic_outdoor": 60, "synthetic_indoor": 60, "kitti_seq1": 13}
@@ -43,7 +44,7 @@ def store(tmp_path_factory):
 
 
 @pytest.mark.benchmark(group="claims")
-def test_judge_the_papers_claims_on_a_suite_sized_store(benchmark, store, request):
+def test_judge_the_papers_claims_on_a_suite_sized_store(benchmark, store, request, speed_targets):
     claims = load_claims()
     assert len(claims) >= 20
 
@@ -70,5 +71,5 @@ def test_judge_the_papers_claims_on_a_suite_sized_store(benchmark, store, reques
     assert (result.rows["verdict"] != "not run").all()  # every claim judged on every scene it covers
     benchmark.extra_info["cpu_s"] = min(cpu)
     print(f"\n{len(claims)} claims on {SEEDS} seeds x {len(METHODS)} methods x {len(SCENES)} scenes: "
-          f"CPU {min(cpu):.2f} s, target < {TARGET_S} s")
-    assert min(cpu) < TARGET_S
+          f"CPU {min(cpu):.2f} s")
+    speed_targets({TARGET.figure: min(cpu)}, TARGET)

@@ -13,7 +13,9 @@ the two measurements behind its defaults (threads per pool worker, the suite cac
   model's meta) with and without the suite cache, interleaved, after one job filled the cache.
 
 These take many minutes: they are ``slow`` as well as ``benchmark`` (``tox -e bench-full``). On a shared
-machine every figure is distorted by the others' load; the ratios, measured within one run, less so.
+machine every figure is distorted by the others' load; the ratios, measured within one run, less so. The
+targets are recorded, and checked with ``--bench-targets`` (``bench-full`` passes it;
+tests/benchmarks/conftest.py); that the jobs ran and the competitors competed is asserted always.
 ``--demo-suite FILE`` runs a smaller suite instead of the demo (to check the code path quickly).
 Run: ``pytest -m benchmark --benchmark-enable tests/benchmarks/test_bench_demo.py -s``.
 """
@@ -31,6 +33,7 @@ import numpy as np
 import pytest
 
 from scrbench.benchmark.execution.cpus import usable_cpus
+from scrbench.benchmark.perf.targets import Target
 
 pytestmark = [pytest.mark.benchmark, pytest.mark.slow]
 REPO = Path(__file__).resolve().parents[2]
@@ -38,6 +41,12 @@ REPO = Path(__file__).resolve().parents[2]
 #: of 91 GFLOP/s, docs/performance.md); the room's tables said nothing at half the training.
 DEMO_TARGET_S = 660.0
 LOAD_RATIO_TARGET = 2.0
+DEMO_WALL = Target("demo_wall_s", "<=", DEMO_TARGET_S, "seconds of the demo on 2 idle cores")
+DEMO_LOADED = Target("demo_loaded_vs_idle", "<=", LOAD_RATIO_TARGET,
+                     "the demo's wall time beside two CPU-bound processes, in idle wall times")
+#: The default threads per worker measured faster: 1 worker x 2 threads takes at least 2 x 1's wall time.
+THREADS = Target("threads_1x2_over_2x1", ">=", 1.0, "1 worker x 2 threads over 2 workers x 1 thread, wall")
+CACHE_SAVING = Target("mask_cache_on_vs_off", "<", 0.8, "mask-making seconds with the suite cache over without")
 #: The idle demo's figures, when its benchmark ran in this session (the load benchmark reuses them).
 _IDLE: dict[str, float] = {}
 
@@ -65,7 +74,7 @@ def _medians(rows: list[dict]) -> dict[str, list]:
     return {f"{r['method']} @ {r['scene']}": [r["median_t_cm"], r["median_r_deg"]] for r in rows}
 
 
-def test_demo_wall_time_on_idle_cores(benchmark, request, tmp_path):
+def test_demo_wall_time_on_idle_cores(benchmark, request, tmp_path, speed_targets):
     suite = request.config.getoption("--demo-suite")
     load_before = _load_average()
     result: dict = {}
@@ -82,7 +91,7 @@ def test_demo_wall_time_on_idle_cores(benchmark, request, tmp_path):
     cache_line = [line for line in result["stderr"].splitlines() if line.startswith("cache: ")]
     print(f"\ndemo ({suite}) on {usable_cpus()} usable CPUs: {wall:.0f} s (target {DEMO_TARGET_S:.0f} s; "
           f"load average {load_before:.1f} before); {cache_line[-1] if cache_line else 'no cache line'}")
-    assert wall <= DEMO_TARGET_S, f"the demo took {wall:.0f} s, target {DEMO_TARGET_S:.0f} s"
+    speed_targets({DEMO_WALL.figure: wall}, DEMO_WALL)
 
 
 def _spinner() -> subprocess.Popen:
@@ -94,7 +103,7 @@ def _cpu_seconds(pid: int) -> float:
     return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
 
 
-def test_demo_under_two_competing_processes(benchmark, request, tmp_path):
+def test_demo_under_two_competing_processes(benchmark, request, tmp_path, speed_targets):
     suite = request.config.getoption("--demo-suite")
     idle = _IDLE["wall"] if _IDLE.get("suite") == suite else _run_demo(tmp_path / "idle", suite)[0]
     spinners = [_spinner(), _spinner()]
@@ -119,7 +128,7 @@ def test_demo_under_two_competing_processes(benchmark, request, tmp_path):
           f"ratio {ratio:.2f} (target <= {LOAD_RATIO_TARGET}); the competitors used {spun[0]:.0f} + {spun[1]:.0f} "
           "CPU s")
     assert min(spun) > 0.25 * wall, "the competing processes did not compete"
-    assert ratio <= LOAD_RATIO_TARGET, f"under load the demo took {ratio:.2f}x its idle time"
+    speed_targets({DEMO_LOADED.figure: ratio}, DEMO_LOADED)
 
 
 # -- the defaults' measurements ------------------------------------------------------------------------------
@@ -143,7 +152,7 @@ def _jobs(folder: Path, scene: Path, methods: tuple[str, ...], seeds: tuple[int,
     return [dataclasses.replace(job, cache=cache) for job in jobs]
 
 
-def test_threads_per_worker(benchmark, outdoor, tmp_path):
+def test_threads_per_worker(benchmark, outdoor, tmp_path, speed_targets):
     """2 workers x 1 thread against 1 worker x 2 threads on the same four jobs (each batch from an empty
     store, so every job runs), in the order A B A B ...; the median of the per-pair ratios."""
     from scrbench.benchmark.execution.executors import POOL_THREADS
@@ -176,11 +185,11 @@ def test_threads_per_worker(benchmark, outdoor, tmp_path):
           + f"; median ratio 1x2 / 2x1 = {ratio:.2f}; mean mapping s per job: "
           + ", ".join(f"{k} {np.mean(v):.1f}" for k, v in per_job.items())
           + f" (load average {_load_average():.1f})")
-    best = 1 if ratio >= 1.0 else 2
-    assert best == POOL_THREADS, f"{best} thread(s) per worker measured faster than the default {POOL_THREADS}"
+    assert POOL_THREADS == 1  # the target below reads "the default, one thread per worker, is the faster"
+    speed_targets({THREADS.figure: ratio}, THREADS)
 
 
-def test_cache_saving_on_mask_making(benchmark, outdoor, tmp_path):
+def test_cache_saving_on_mask_making(benchmark, outdoor, tmp_path, speed_targets):
     """Mask-making seconds (EGFS's ``mask_seconds``: error maps, expansion, refinement) of quick EGFS jobs
     with the cache (filled by one job first) and without it, alternating, in one single-threaded worker."""
     from scrbench.benchmark.execution.pool import LocalPool
@@ -211,4 +220,4 @@ def test_cache_saving_on_mask_making(benchmark, outdoor, tmp_path):
           + f"; median ratio on/off {np.median(ratios):.2f}; mapping s ratio on/off {np.median(map_ratios):.2f}; "
           f"first job filled {rows[0]['cache_misses']} entries (load average {_load_average():.1f})")
     assert all(h > 0 for h in hits) and rows[0]["cache_misses"] > 0
-    assert np.median(ratios) < 0.8, f"the cache saved only {1 - np.median(ratios):.0%} of mask making"
+    speed_targets({CACHE_SAVING.figure: float(np.median(ratios))}, CACHE_SAVING)

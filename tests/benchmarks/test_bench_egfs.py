@@ -1,7 +1,7 @@
 """Cost of EGFS's mask step, against the training it interleaves with (``cpu`` profile).
 
 - segments expansion of one 320 x 240 synthetic image, segmentation not cached: target well under 1 s,
-  checked as a speed floor against the calibration matmul (``SEGMENTS_FLOOR``: CPU seconds, interleaved;
+  met as a speed floor against the calibration matmul (``SEGMENTS_FLOOR``: CPU seconds, interleaved;
   no seconds are asserted, CI runs on a busy machine).
 - mask generation for every mapping image of the synthetic outdoor scene (error maps under the GT
   pose, segments expansion, confidence refinement) vs one round (``egfs_round_epochs`` epochs) of
@@ -22,6 +22,7 @@ import pytest
 import torch
 
 from scrbench.benchmark.perf.calibration import speed_vs_reference
+from scrbench.benchmark.perf.targets import Target
 from scrbench.benchmark.perf.timing import timed
 from scrbench.datasets import synthetic
 from scrbench.datasets.images import load_rgb
@@ -38,7 +39,9 @@ pytestmark = pytest.mark.benchmark
 CPU = get_profile("cpu")
 #: Segments expansion at least this fast against the calibration matmul (reference CPU s / expansion CPU s):
 #: about half the lowest ratio measured at load 16 and at load 30 (0.48-0.53, docs/performance.md).
-SEGMENTS_FLOOR = 0.24
+SEGMENTS_FLOOR = Target("segments_vs_reference_ratio", ">=", 0.24, "segments expansion against the calibration matmul")
+#: Mask generation at most this fraction of one round's training (wall time).
+MASKS_VS_ROUND = Target("masks_vs_round_training", "<=", 0.25, "mask generation as a fraction of a round's training")
 
 
 @pytest.fixture(scope="module")
@@ -50,7 +53,7 @@ def outdoor(tmp_path_factory):
     return load_scene(root)
 
 
-def test_segments_expansion_per_image(benchmark, outdoor):
+def test_segments_expansion_per_image(benchmark, outdoor, speed_targets):
     torch.set_num_threads(2)
     image = load_rgb(outdoor.mapping[len(outdoor.mapping) // 2].image)
     cells = np.stack(np.meshgrid(np.arange(40) * 8 + 4, np.arange(30) * 8 + 4), -1).astype(np.float32)
@@ -67,12 +70,12 @@ def test_segments_expansion_per_image(benchmark, outdoor):
     _, vs_reference = speed_vs_reference(lambda: timed(expand), 5)
     benchmark.extra_info["segments_vs_reference_ratio"] = vs_reference
     print(f"\nsegments expansion at {image.shape[1]}x{image.shape[0]}: mean {benchmark.stats['mean'] * 1e3:.0f} ms, "
-          f"{vs_reference:.2f} x the calibration loop's speed (floor {SEGMENTS_FLOOR})")
-    assert vs_reference >= SEGMENTS_FLOOR
+          f"{vs_reference:.2f} x the calibration loop's speed")
+    speed_targets({SEGMENTS_FLOOR.figure: vs_reference}, SEGMENTS_FLOOR)
 
 
 @pytest.mark.slow  # a full cpu-profile round of training: minutes; `tox -e bench-full` runs it
-def test_mask_generation_vs_round_training(benchmark, outdoor):
+def test_mask_generation_vs_round_training(benchmark, outdoor, speed_targets):
     torch.set_num_threads(2)
     method = create_egfs(CPU)
     frames = outdoor.mapping
@@ -116,5 +119,5 @@ def test_mask_generation_vs_round_training(benchmark, outdoor):
           f"({len(masked)} features)")
     # Wall time is the target's measure; on shared cores (other processes running) the CPU-time ratio
     # is printed next to it because it moves less with the load.
-    assert ratio <= 0.25, f"mask generation is {ratio:.0%} of a round's training (target <= 25 %)"
+    speed_targets({MASKS_VS_ROUND.figure: ratio}, MASKS_VS_ROUND)
 

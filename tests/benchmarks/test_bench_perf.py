@@ -1,7 +1,8 @@
 """The hot paths of ``scrbench.benchmark.perf`` (what ``scrbench bench`` prints), as pytest-benchmark
-tests with the performance targets asserted on within-run ratios (no seconds: a seconds target is
-checked through the step's ratio to the calibration matmul, ``REFERENCE_FLOORS``). Each test runs one registered
-step the way ``run_all`` runs it. Quick size by default, ``--bench-full`` for the full one. Run:
+tests: each runs one registered step the way ``run_all`` runs it, asserts what no load can explain
+(figures present, results right, no speed above the CPU's theoretical peak), and meets the step's
+targets of ``perf.targets`` through ``speed_targets`` (recorded by default, checked with
+``--bench-targets``: tests/benchmarks/conftest.py). Quick size by default, ``--bench-full`` for the full one. Run:
 ``pytest -m benchmark --benchmark-enable tests/benchmarks/test_bench_perf.py -s``
 (``SCRBENCH_BENCH_THREADS=1`` for one torch thread: much faster on a machine loaded by others).
 """
@@ -13,13 +14,15 @@ import os
 import pytest
 import torch
 
-from scrbench.benchmark.perf import BENCH_STEPS, SIZES, BenchSize, active_targets
+from scrbench.benchmark.perf import BENCH_STEPS, SIZES, BenchSize, Target, active_targets
 from scrbench.benchmark.perf.steps.pose import ACE_CPP_MEDIAN_CM, DSAC_BACKEND
 from scrbench.benchmark.perf.timing import set_threads
 from scrbench.methods.common.pose_solver import BACKENDS
 
 pytestmark = pytest.mark.benchmark
 DEVICE = torch.device("cpu")
+#: A measured speed may exceed the nominal-clock theoretical peak by this much (turbo clocks) and no more.
+THEORY_SLACK = 1.2
 
 
 @pytest.fixture(scope="module")
@@ -44,62 +47,52 @@ def _measure(benchmark, step: str, size: BenchSize, workdir=None, figures=None) 
     return figures
 
 
-#: Speed floors against the calibration matmul (``perf.calibration.speed_vs_reference``: reference CPU
-#: seconds / the step's CPU seconds, interleaved), standing in for the seconds targets, which CI does not
-#: assert (a busy machine fails them). Each is about half the lowest ratio measured at load 16 and at load
-#: 30 (two more CPU-bound processes): 0.18-0.21, 0.021-0.022, 0.031-0.036 (docs/performance.md), so
-#: only a real slowdown of the code trips it.
-REFERENCE_FLOORS = {"score_vs_reference_ratio": 0.09, "tables_vs_reference_ratio": 0.01,
-                    "mask_vs_reference_ratio": 0.015}
+def _targets_of(figures: dict[str, float]) -> list[Target]:
+    """The targets of ``perf.targets`` whose figure this step measured (``scrbench bench`` checks the same)."""
+    return [t for t in active_targets() if t.figure in figures]
 
 
-def _targets_met(figures: dict[str, float]) -> None:
-    """Every target whose figure this step measured is met; a seconds target (``*_s``) is printed by
-    ``scrbench bench`` but not asserted here: its reference ratio is (``REFERENCE_FLOORS``)."""
-    missed = [(t.figure, figures[t.figure], t.op, t.value) for t in active_targets()
-              if t.figure in figures and not t.figure.endswith("_s") and not t.met(figures)]
-    missed += [(k, figures[k], ">=", floor) for k, floor in REFERENCE_FLOORS.items()
-               if k in figures and figures[k] < floor]
-    assert not missed, missed
+def _faster_than_theory(figures: dict[str, float], flops: str, theory: str) -> None:
+    """A bound no load can explain: a measured FLOP/s above the CPU's theoretical peak (nominal clock) is a
+    wrong count or a wrong formula, never a busy machine (load only slows a machine down)."""
+    if theory in figures:
+        assert figures[flops] <= THEORY_SLACK * figures[theory], (flops, figures[flops], figures[theory])
 
 
 def test_peak_matmul(benchmark, size):
     figures = _measure(benchmark, "peak", size)
     assert figures["peak_fp32_flops_per_s"] > 0 and figures["peak_bf16_flops_per_s"] > 0
-    if "theory_fp32_flops_per_s" in figures:  # an empirical peak above the theoretical one is a wrong formula
-        assert figures["peak_fp32_flops_per_s"] <= 1.2 * figures["theory_fp32_flops_per_s"]
+    _faster_than_theory(figures, "peak_fp32_flops_per_s", "theory_fp32_flops_per_s")
 
 
 def test_backbone_forward(benchmark, size, peaks):
     figures = _measure(benchmark, "backbones", size, figures=peaks)
-    assert figures["backbone_flops_per_s"] <= 1.2 * peaks["peak_fp32_flops_per_s"]
-    assert 0 < figures["backbone_peak_fraction"] <= 1.2
+    assert figures["backbone_peak_fraction"] > 0
+    _faster_than_theory({**peaks, **figures}, "backbone_flops_per_s", "theory_fp32_flops_per_s")
 
 
-def test_fill_vs_backbone(benchmark, size, tmp_path):
+def test_fill_vs_backbone(benchmark, size, tmp_path, speed_targets):
     figures = _measure(benchmark, "fill", size, tmp_path)
-    assert "fill_vs_backbone_ratio" in figures
-    _targets_met(figures)  # against one image per forward, as ACE fills
-    # what the fill adds to its own batched forward passes (measured 0.81 to 0.92 on 2 idle cores, 0.58 in a
-    # CI run beside a two-worker suite run, load 5-6: docs/performance.md): a guard against the augmentation
-    # or the copies growing by half or more, below the loaded figure
-    assert figures["fill_vs_batched_backbone_ratio"] >= 0.4
+    assert figures["fill_vs_backbone_ratio"] > 0 and figures["fill_vs_batched_backbone_ratio"] > 0
+    # against one image per forward (as ACE fills), and against the fill's own batched forward passes
+    speed_targets(figures, *_targets_of(figures))
 
 
-def test_trainer_vs_bare(benchmark, size, peaks):
+def test_trainer_vs_bare(benchmark, size, peaks, speed_targets):
     figures = _measure(benchmark, "trainer", size, figures=peaks)
-    assert 0 < figures["trainer_peak_fraction"] <= 1.2
-    assert "trainer_vs_bare_ratio" in figures
-    _targets_met(figures)
+    assert figures["trainer_peak_fraction"] > 0 and figures["trainer_vs_bare_ratio"] > 0
+    if "trainer_theory_fraction" in figures:
+        assert figures["trainer_theory_fraction"] <= THEORY_SLACK
+    speed_targets(figures, *_targets_of(figures))
 
 
-def test_mask_generation(benchmark, size, tmp_path):
+def test_mask_generation(benchmark, size, tmp_path, speed_targets):
     figures = _measure(benchmark, "masks", size, tmp_path)
-    assert "mask_vs_reference_ratio" in figures and figures["mask_image_s"] > 0
-    _targets_met(figures)
+    assert figures["mask_image_s"] > 0
+    speed_targets(figures, *_targets_of(figures))
 
 
-def test_pose_solver(benchmark, size):
+def test_pose_solver(benchmark, size, speed_targets):
     figures = _measure(benchmark, "pose", size)
     for backend in BACKENDS:  # every backend of the pose solver is measured
         assert f"pose_{backend}_50pct_ms" in figures and f"pose_{backend}_20pct_ms" in figures, backend
@@ -107,23 +100,22 @@ def test_pose_solver(benchmark, size):
         if key.endswith("_median_cm"):
             assert value <= ACE_CPP_MEDIAN_CM, key
     # the default backend <= 0.7 x ACE's C++ RANSAC time; DSAC*'s RANSAC, where present, <= 1.0 x at an
-    # equal or better median error: every pose target is measured, and met
-    pose_targets = [t.figure for t in active_targets() if t.figure.startswith("pose_")]
+    # equal or better median error: every pose target is measured
+    pose_targets = [t for t in active_targets() if t.figure.startswith("pose_")]
     assert len(pose_targets) == (6 if DSAC_BACKEND in BACKENDS else 2)
-    assert all(key in figures for key in pose_targets), pose_targets
-    _targets_met(figures)
+    speed_targets(figures, *pose_targets)
 
 
-def test_scoring_1m(benchmark, size):
+def test_scoring_1m(benchmark, size, speed_targets):
     figures = _measure(benchmark, "scoring", size)
     assert "score_1m_s" in figures and "score_vs_reference_ratio" in figures
-    _targets_met(figures)
+    speed_targets(figures, *_targets_of(figures))
 
 
-def test_table_export(benchmark, size, tmp_path):
+def test_table_export(benchmark, size, tmp_path, speed_targets):
     figures = _measure(benchmark, "tables", size, tmp_path)
     assert "tables_vs_reference_ratio" in figures
-    _targets_met(figures)
+    speed_targets(figures, *_targets_of(figures))
 
 
 def test_memory(benchmark, size, tmp_path):

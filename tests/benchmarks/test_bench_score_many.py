@@ -1,8 +1,9 @@
 """Speed of `scrbench score` on a dataset's published estimates: the 42 files of one ground truth's
 7-Scenes estimates (7 scenes x 6 methods, 17,000 queries per method) in one call; target < 30 s on 2
 cores, start-up included (docs/performance.md). Quick size: a tenth of the queries (1,700 per method);
-``--bench-full`` for the full size. What is asserted is a ratio measured in this process: one call over
-a scene's six files costs well under six one-file calls (the scene is read and fingerprinted once)."""
+``--bench-full`` for the full size. The target met here is a ratio measured in this process: one call
+over a scene's six files costs well under six one-file calls (the scene is read and fingerprinted once);
+recorded by default, checked with ``--bench-targets`` (tests/benchmarks/conftest.py)."""
 
 from __future__ import annotations
 
@@ -12,9 +13,11 @@ import pytest
 
 from scrbench.benchmark.cli import main
 from scrbench.benchmark.perf.fixtures import SEVEN_SCENES_QUERIES, published_estimates
+from scrbench.benchmark.perf.targets import Target
 
 pytestmark = pytest.mark.benchmark
 TARGET_S = 30.0
+ONE_CALL = Target("score_one_call_vs_six_calls", "<", 0.75, "one call over six files, in six one-file calls' time")
 
 
 @pytest.fixture(scope="module")
@@ -32,7 +35,7 @@ def _score(args: list[str]) -> float:
     return time.perf_counter() - t0
 
 
-def test_score_42_files_in_one_call(benchmark, published, capsys):
+def test_score_42_files_in_one_call(benchmark, published, capsys, speed_targets):
     root, scenes, estimates, queries = published
     args = [a for s in scenes for a in ("--scene", str(s))]
     args += ["--poses", str(estimates), "--method-from", "{scene}_{method}.txt", "--store", str(root / "all.sqlite"),
@@ -53,4 +56,4 @@ def test_score_42_files_in_one_call(benchmark, published, capsys):
     capsys.readouterr()
     benchmark.extra_info.update({"one_call_s": many, "six_calls_s": single})
     print(f"  chess, 6 files: one call {many:.2f} s, six calls {single:.2f} s (ratio {many / single:.2f})")
-    assert many < 0.75 * single
+    speed_targets({ONE_CALL.figure: many / single}, ONE_CALL)

@@ -32,6 +32,10 @@ class BenchSize:
                                       # 1024-matmul takes 2-10 ms: three of them fit in one slow moment)
     rss_epochs: int | None = None     # epochs of the peak-RSS mapping (None: the profile's; the peak
                                       # comes from the buffer and the model, not from the epoch count)
+    rss_buffer: int | None = None     # buffer features of the peak-RSS mapping (None: the profile's)
+    rss_threads: int | None = None    # torch threads of the peak-RSS mapping (None: the bench's); the
+                                      # peak does not depend on them, its wall time does: 2 threads on 2
+                                      # busy cores wait at every barrier (the quick step ran > 9 min at load 7)
     store_runs: tuple[int, ...] = ()  # run counts N of the synthetic stores of the ``store`` step
     store_queries: int = 0            # queries per run M of those stores
 
@@ -42,10 +46,11 @@ SIZES: dict[str, BenchSize] = {
                        pose_queries=1, score_n=10_000, matmul_n=256, rss_profile="quick", rss_scene="none",
                        backbone_sizes=(("xfeat", 48, 64), ("ace", 48, 64)), trainer_batch=256,
                        store_runs=(2, 4), store_queries=20),
-    # under 2 minutes on 2 cores: small but stable enough for ratios
+    # about 1.5 minutes on 2 idle cores, a few on busy ones (docs/performance.md): small but stable
+    # enough for ratios
     "quick": BenchSize("quick", repeats=3, backbone_images=2, fill_views=32, trainer_steps=5, masks_images=2,
                        pose_queries=5, score_n=1_000_000, matmul_n=1024, rss_profile="quick",
-                       rss_scene="planar", rss_epochs=1, trainer_rounds=24,
+                       rss_scene="planar", rss_epochs=1, rss_buffer=16_384, rss_threads=1, trainer_rounds=24,
                        peak_seconds=1.0, store_runs=(10, 40), store_queries=500),
     "full": BenchSize("full", repeats=5, backbone_images=10, fill_views=30, trainer_steps=30, masks_images=6,
                       pose_queries=20, score_n=1_000_000, matmul_n=2048, rss_profile="cpu", rss_scene="kitti",

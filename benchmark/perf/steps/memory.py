@@ -69,7 +69,9 @@ def bench_memory(size: BenchSize, device: torch.device, workdir: Path,
 
     notes = {} if notes is None else notes
     out = buffer_figures()
-    epochs = f", epochs cut to {size.rss_epochs}" if size.rss_epochs else ""
+    cuts = (f", epochs cut to {size.rss_epochs}" if size.rss_epochs else "") + (
+        f", buffer cut to {size.rss_buffer:,} features" if size.rss_buffer else "") + (
+        f", {size.rss_threads} thread(s)" if size.rss_threads else "")
     if size.rss_scene == "none":
         notes["rss"] = f"not measured ({size.name} size)"
         return out
@@ -77,11 +79,13 @@ def bench_memory(size: BenchSize, device: torch.device, workdir: Path,
     work = workdir / "rss"
     work.mkdir(parents=True, exist_ok=True)
     args = ["--work", str(work), "--profile", size.rss_profile, "--device", str(device),
-            "--threads", str(torch.get_num_threads())]
+            "--threads", str(size.rss_threads or torch.get_num_threads())]
     if scene is not None:
         args += ["--scene", str(scene)]
     if size.rss_epochs:
         args += ["--epochs", str(size.rss_epochs)]
+    if size.rss_buffer:
+        args += ["--buffer-size", str(size.rss_buffer)]
     before = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss
     proc = subprocess.run([sys.executable, "-m", rss_child.__name__, *args], capture_output=True, text=True,
                           env={**os.environ, "TQDM_DISABLE": "1"})
@@ -103,7 +107,7 @@ def bench_memory(size: BenchSize, device: torch.device, workdir: Path,
     out["mapping_frames"] = float(result["frames"])
     what = (f"{result['scene']} ({scene})" if scene is not None
             else f"the generated planar scene ({int(result['frames'])} mapping frames, 320x240; not a real scene)")
-    notes["rss"] = f"ACE, {size.rss_profile} profile{epochs}, {what}" + (f"; {fallback}" if fallback else "")
+    notes["rss"] = f"ACE, {size.rss_profile} profile{cuts}, {what}" + (f"; {fallback}" if fallback else "")
     notes["rss_scene"] = (f"{result['scene']} ({int(result['frames'])} mapping frames, profile {size.rss_profile}"
                           f"{f', {size.rss_epochs} epochs' if size.rss_epochs else ''})")
     return out

@@ -1,4 +1,5 @@
-"""The head trainer against a bare PyTorch loop doing the same optimisation steps."""
+"""The head trainer against a bare PyTorch loop doing the same optimisation steps, and against the
+step's matrix products alone (``perf.matmuls``): GEMM efficiency and everything else, apart."""
 
 from __future__ import annotations
 
@@ -16,28 +17,33 @@ if TYPE_CHECKING:
     from scrbench.benchmark.perf.sizes import BenchSize
 
 
-def head_macs_per_sample(head: torch.nn.Module) -> int:
-    """Multiply-accumulates of one row through the head: the sum of its Linear layers' in x out."""
-    # lazy: loads torch ~6 s (cold); not every user of this module needs it
-    import torch
-
-    return sum(m.in_features * m.out_features for m in head.modules() if isinstance(m, torch.nn.Linear))
+#: The profile whose head and batch the step trains: the demo's (a 128-wide head, batch 2048), the
+#: regime issue's budget (about 3,840 steps of it for one converged ACE head on a CPU).
+TRAINER_PROFILE = "quick"
 
 
 def bench_trainer(size: BenchSize, device: torch.device, peaks: dict[str, float] | None = None) -> dict[str, float]:
     """HeadTrainer.train_epochs against a bare loop (same head, batch size, loss, backward, AdamW
-    step, precision; one pre-gathered batch, fixed tau, no schedule, no bookkeeping). The cpu
-    profile's head (width 256) on xfeat's 64-dim features. With ``peaks`` (the peak step's
-    figures), the trainer's FLOP/s as a fraction of the measured and theoretical peak."""
+    step, precision; one pre-gathered batch, fixed tau, no schedule, no bookkeeping) and against the
+    step's matrix products alone (``perf.matmuls``: the same forward and backward GEMMs, recorded from
+    one real step, replayed on fresh tensors), interleaved. ``TRAINER_PROFILE``'s head on xfeat's
+    64-dim features, in the precision the trainer picks (bf16 where the CPU has the units).
+
+    FLOPs are the step's GEMMs as recorded (forward, and the backward's weight and input gradients:
+    none for the first layers' inputs). With ``peaks`` (the peak step's figures): the trainer's and the
+    GEMMs' FLOP/s against the measured square-matmul peak of that precision, so the report says how far
+    the step's shapes are from the peak (``trainer_gemm_peak_fraction``) and how much of the step is
+    not GEMM (``trainer_gemm_share``: GEMM seconds / trainer seconds)."""
     # lazy: loads torch ~6 s, cv2 ~0.4 s (cold); not every user of this module needs it
     import torch
 
+    from scrbench.benchmark.perf.matmuls import matmul_flops, record_matmuls, replay_loop
     from scrbench.methods.common.buffer import gather_batch
     from scrbench.methods.common.heads import RegressionHead
     from scrbench.methods.common.losses import ace_loss
     from scrbench.methods.common.trainer import HeadTrainer
 
-    profile = get_profile("cpu")
+    profile = get_profile(TRAINER_PROFILE)
     dim, batch_size, steps = 64, size.trainer_batch or profile.batch_size, size.trainer_steps
     profile = profile.replace(batch_size=batch_size)
     buffer = synthetic_buffer(batch_size * steps, dim, device)
@@ -50,15 +56,17 @@ def bench_trainer(size: BenchSize, device: torch.device, peaks: dict[str, float]
     precision = HeadTrainer(make(), profile, 1, len(buffer), device).precision
     use_bf16 = precision == "bf16"
 
+    def autocast() -> torch.autocast:
+        return torch.autocast(device.type, dtype=torch.bfloat16 if use_bf16 else torch.float16,
+                              enabled=use_bf16 or precision == "fp16")
+
     def bare() -> float:
         head = make()
         opt = torch.optim.AdamW(head.parameters(), lr=1e-4, weight_decay=profile.weight_decay)
-        ctx = (torch.autocast(device.type, dtype=torch.bfloat16 if use_bf16 else torch.float16,
-                              enabled=use_bf16 or precision == "fp16"))
         scaler = torch.amp.GradScaler("cuda") if precision == "fp16" else None
         start = time.perf_counter()
         for _ in range(steps):
-            with ctx:
+            with autocast():
                 loss, _ = ace_loss(head(batch.features), batch, 10.0, profile)
             opt.zero_grad(set_to_none=True)
             if scaler is not None:
@@ -78,20 +86,33 @@ def bench_trainer(size: BenchSize, device: torch.device, peaks: dict[str, float]
             raise RuntimeError(f"trainer ran {stats['iterations']} iterations, expected {steps}")
         return stats["seconds"]
 
+    def one_step() -> None:
+        head = make()
+        with autocast():
+            loss, _ = ace_loss(head(batch.features), batch, 10.0, profile)
+        loss.backward()
+
+    calls = record_matmuls(one_step)
+    flops_per_it = matmul_flops(calls)
     # The median of many short rounds' ratios: single 5-step rounds range 0.73-1.45 on 2 idle cores;
     # 24 of them gave 0.96-0.98 in three runs, where 5 gave 0.92-0.94 (target 0.9).
-    rounds = interleaved_rounds({"bare": bare, "trainer": trainer}, size.trainer_rounds)
+    rounds = interleaved_rounds({"bare": bare, "trainer": trainer, "gemm": replay_loop(calls, device, steps)},
+                                size.trainer_rounds)
     trainer_ips, bare_ips = steps / min(rounds["trainer"]), steps / min(rounds["bare"])
-    train_flops_per_it = 3 * 2 * head_macs_per_sample(make()) * batch_size  # forward 2*MACs, training 3x
+    gemm_ips = steps / min(rounds["gemm"])
     out = {"trainer_it_per_s": trainer_ips, "trainer_bare_it_per_s": bare_ips,
            "trainer_vs_bare_ratio": median_speed_ratio(rounds, "trainer", "bare"),
-           "trainer_gflop_per_it": train_flops_per_it / 1e9,
-           "trainer_flops_per_s": trainer_ips * train_flops_per_it}
+           "trainer_gflop_per_it": flops_per_it / 1e9, "trainer_flops_per_s": trainer_ips * flops_per_it,
+           "trainer_gemm_it_per_s": gemm_ips, "trainer_gemm_flops_per_s": gemm_ips * flops_per_it,
+           "trainer_gemm_share": median_speed_ratio(rounds, "trainer", "gemm"),
+           "trainer_gemm_calls_per_it": float(len(calls)), "trainer_batch": float(batch_size),
+           "trainer_head_width": float(profile.head_width)}
     if peaks:
         key = "bf16" if use_bf16 else "fp32"
         peak = peaks.get(f"peak_{key}_flops_per_s")
         if peak:
             out["trainer_peak_fraction"] = out["trainer_flops_per_s"] / peak
+            out["trainer_gemm_peak_fraction"] = out["trainer_gemm_flops_per_s"] / peak
         theory = peaks.get(f"theory_{key}_flops_per_s")
         if theory:
             out["trainer_theory_fraction"] = out["trainer_flops_per_s"] / theory
@@ -99,5 +120,6 @@ def bench_trainer(size: BenchSize, device: torch.device, peaks: dict[str, float]
     return out
 
 
-STEP = BenchStep("trainer", bench_trainer, "HeadTrainer iterations/s against a bare PyTorch loop of the same steps",
+STEP = BenchStep("trainer", bench_trainer, "HeadTrainer iterations/s against a bare PyTorch loop of the same steps "
+                 "and against the step's GEMMs alone",
                  reads_peaks=True)

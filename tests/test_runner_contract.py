@@ -18,7 +18,7 @@ from scrbench.version import __version__
 
 ROW_KEYS = {"suite", "method", "scene", "seed", "status", "median_t_cm", "median_r_deg", "recall_5cm_5deg_pct",
             "localized_pct", "run_id", "mapping_s", "size_mib", "error", "scene_fingerprint", "cache_hits",
-            "cache_misses"}
+            "cache_misses", "core_seconds"}
 
 
 def test_a_job_sends_back_a_typed_result_and_records_host_version_and_harness(tmp_path):

@@ -27,6 +27,7 @@ from scrbench.benchmark.execution.runner import plan_jobs, stops_suite
 from scrbench.benchmark.perf.calibration import calibrate, load_average
 from scrbench.benchmark.presentation.figures import collect, write_figures
 from scrbench.benchmark.suites import load_suite, parse_seeds, parse_settings, with_overrides
+from scrbench.core_seconds import split_line, suite_split
 from scrbench.files import ensure_folder
 
 
@@ -120,6 +121,7 @@ def run_suite(suite_name: str | Path, scenes=(), methods=(), profile=None, seeds
     rows = execute(jobs, executor=executor, workers=workers, folder=out / "slurm", slurm=slurm,
                    desc=f"suite {suite.name}")
     _echo_cache(rows, out / "cache")
+    _echo_core_seconds(rows)
     if any(stops_suite(r) for r in rows):
         no_report = True  # the store refused a write: report the job rows, not a half-true report
         click.echo("not writing the tables and the report: the results store refused a write", err=True)
@@ -164,6 +166,13 @@ def _echo_cache(rows: list[dict], folder: Path) -> None:
         hits = sum(r["cache_hits"] for r in counted)
         misses = sum(r["cache_misses"] or 0 for r in counted)
         click.echo(f"cache: {hits} hits, {misses} misses over {len(counted)} job(s) ({folder})", err=True)
+
+
+def _echo_core_seconds(rows: list[dict]) -> None:
+    """One line: the core-seconds of the jobs that ran, split by phase (``scrbench.core_seconds``)."""
+    splits = [r["core_seconds"] for r in rows if r.get("core_seconds")]
+    if splits:
+        click.echo(split_line(suite_split(splits), len(splits)), err=True)
 
 
 def _fmt(value, spec: str) -> str:

@@ -28,6 +28,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from scrbench import core_seconds
 from scrbench.benchmark.execution.scenes import resolve_scene
 from scrbench.benchmark.perf.calibration import calibrate, load_average
 from scrbench.benchmark.results.provenance import cache_hits
@@ -200,6 +201,8 @@ class JobResult:
     #: The store refused the write: the suite stops (``stops_suite``); ``store_cause`` says why.
     store_failed: bool = False
     store_cause: str | None = None
+    #: CPU seconds per phase of the job (``scrbench.core_seconds``), when it ran here.
+    core_seconds: dict[str, float] | None = None
 
     @classmethod
     def of(cls, job: Job, status: str, summary: dict | None = None, **fields: Any) -> JobResult:
@@ -212,7 +215,7 @@ class JobResult:
         ``store_cause``) only when they say something, and no infinity (a median over mostly-failed
         queries is null)."""
         row = dataclasses.asdict(self)
-        for key in ("note", "store_cause"):
+        for key in ("note", "store_cause", "core_seconds"):
             if row[key] is None:
                 del row[key]
         if not self.store_failed:
@@ -256,12 +259,17 @@ def _run_job(job: Job, phase: PhaseCallback | None = None) -> JobResult:
     if isinstance(planned, JobResult):  # cached
         return planned
     started = time.time()
-    # the machine's speed and load as the job starts (before seeding: its matmul draws random numbers),
-    # what compare reads the job's times against (benchmark/perf/calibration.py)
-    machine = calibrate()
-    planned.method.use_cache(planned.cache)
-    outcome = _attempt(job, planned, phase)
-    outcome = dataclasses.replace(outcome, machine={**machine, "load_average_end": load_average()})
+    account = core_seconds.open_account()  # the job's CPU time per phase (runs.extra["core_seconds"])
+    try:
+        # the machine's speed and load as the job starts (before seeding: its matmul draws random numbers),
+        # what compare reads the job's times against (benchmark/perf/calibration.py)
+        machine = calibrate()
+        planned.method.use_cache(planned.cache)
+        outcome = _attempt(job, planned, phase)
+        outcome = dataclasses.replace(outcome, machine={**machine, "load_average_end": load_average()},
+                                      core_seconds=account.split())
+    finally:
+        core_seconds.close_account()
     phase("record")
     return _record(job, planned, outcome, started)
 
@@ -310,6 +318,7 @@ class _Outcome:
     error: str | None = None
     traceback: str = ""
     machine: dict | None = None  # perf.calibration.calibrate() at the start, the load at the end
+    core_seconds: dict | None = None  # scrbench.core_seconds: the job's CPU seconds per phase
 
     @property
     def status(self) -> str:
@@ -368,8 +377,9 @@ def _localize(job: Job, planned: _Planned, model, scene) -> list:
     bad field fails this job, naming the method and the field, before it can fail the store's write."""
 
     fault_point("runner:localize")
-    estimates = check_estimates(job.method, planned.method.localize(model, scene.queries),
-                                [f.id for f in scene.queries])
+    with core_seconds.phase("localize"):
+        estimates = planned.method.localize(model, scene.queries)
+    estimates = check_estimates(job.method, estimates, [f.id for f in scene.queries])
     if planned.degraded is not None:
         estimates = planned.degraded.estimates(estimates, stack_poses(scene.queries))
     return estimates
@@ -405,6 +415,8 @@ def _run_record(job: Job, planned: _Planned, outcome: _Outcome, started: float):
         extra = {"traceback": outcome.traceback}
     if outcome.machine:
         extra["machine"] = outcome.machine
+    if outcome.core_seconds:
+        extra["core_seconds"] = outcome.core_seconds
     return new_run_record(
         suite=job.suite, method=job.method, family=method.family,
         config={**method.describe(), "provenance": jsonable(provenance)}, config_hash=planned.config_hash,
@@ -436,7 +448,7 @@ def _record(job: Job, planned: _Planned, outcome: _Outcome, started: float) -> J
                         mapping_s=outcome.mapping_s,
                         size_mib=None if outcome.model_bytes is None else outcome.model_bytes / 2**20,
                         error=record.error, scene_fingerprint=planned.fingerprint, cache_hits=counts.get("hits"),
-                        cache_misses=counts.get("misses"), note=planned.note)
+                        cache_misses=counts.get("misses"), note=planned.note, core_seconds=outcome.core_seconds)
 
 
 def job_cache(job: Job):

@@ -26,6 +26,7 @@ import numpy as np
 import torch
 from torch import Tensor
 
+from scrbench.core_seconds import timed_phase
 from scrbench.datasets.scene import Frame
 from scrbench.methods.common.backbones import Backbone, cell_centers
 from scrbench.methods.common.images import load_frame_image
@@ -243,6 +244,7 @@ def _plan_views(images: Sequence[tuple[np.ndarray, np.ndarray]], frame_masks: Ma
         yield batch
 
 
+@timed_phase("fill")
 def fill_buffer(frames: Sequence[Frame], backbone: Backbone, profile: Profile, device: torch.device | str,
                 seed: int, masks: Mapping[int, np.ndarray] | None = None, progress: bool = True,
                 images: Sequence[tuple[np.ndarray, np.ndarray]] | None = None) -> TrainingBuffer:

@@ -16,6 +16,7 @@ from collections.abc import Callable
 import torch
 from torch import Tensor
 
+from scrbench.core_seconds import timed_phase
 from scrbench.errors import ScrbenchError
 from scrbench.methods.common.buffer import Batch, TrainingBuffer, gather_batch
 from scrbench.methods.common.losses import ace_loss, ace_terms, reprojection_tau
@@ -142,6 +143,7 @@ class HeadTrainer:
         self.scaler.update()
         return self.scaler.get_scale() >= scale
 
+    @timed_phase("train")
     def train_epochs(self, buffer: TrainingBuffer, epochs: int, progress: bool = True) -> dict:
         """Train ``epochs`` epochs; returns the mean loss (and the last epoch's), valid fraction,
         iterations, seconds, it_per_s and the precision used."""

@@ -27,6 +27,7 @@ import cv2
 import numpy as np
 import torch
 
+from scrbench.core_seconds import timed_phase
 from scrbench.datasets.images import load_labels, load_rgb
 from scrbench.datasets.scene import Frame, Scene
 from scrbench.defaults import SAM_DECODER_ENV, SAM_ENCODER_ENV
@@ -308,6 +309,7 @@ class EgfsMethod(ScrMethod):
             timings[key] = timings.get(key, 0.0) + dt
         return ImageMasks(errors, prompts, expanded, refined, confidence)
 
+    @timed_phase("masks")
     def mask_round(self, frames: Sequence[Frame], images: Sequence[tuple[np.ndarray, np.ndarray]],
                    head: torch.nn.Module, picture: int | None = None, record: list[ImageMasks] | None = None,
                    progress: bool = False) -> tuple[dict[int, np.ndarray] | None, dict[str, Any]]:

@@ -34,7 +34,8 @@ from scrbench.errors import ScrbenchError
 from scrbench.methods.common import pose_solver
 
 #: The built-in steps in run order: stored bench runs name their figures after these.
-BUILTIN_STEPS = ["peak", "backbones", "fill", "trainer", "masks", "pose", "scoring", "tables", "store", "memory"]
+BUILTIN_STEPS = ["peak", "backbones", "fill", "trainer", "masks", "pose", "localize", "scoring", "tables", "store",
+                 "memory"]
 
 
 def test_builtin_steps_in_run_order():
@@ -122,6 +123,22 @@ def test_targets_name_what_they_measure():
     assert rows["score_1m_s"][4] is False  # strictly under 0.5 s
     assert rows["pose_default_vs_ace_cpp_50pct_ratio"][4] is True  # exactly 0.7x ACE's time is met
     assert rows["fill_vs_backbone_ratio"][3:] == (None, None)  # not measured
+
+
+def test_bench_takes_one_thread_on_a_machine_busier_than_its_cores(monkeypatch):
+    """Issue 37: on 2 busy cores, 2 torch threads wait at every barrier (the quick size ran past 9 minutes):
+    with no --threads, a load above the usable cores means 1 thread, and a note says so."""
+    from scrbench.benchmark.perf import runner
+
+    monkeypatch.setattr(runner, "usable_cpus", lambda: 2)
+    monkeypatch.setattr(runner, "load_average", lambda: 7.5)
+    threads, note = runner.busy_threads(None)
+    assert threads == 1 and note is not None and "load average 7.5 > 2 usable cores" in note
+    assert runner.busy_threads(2) == (2, None)  # the user's choice stands
+    monkeypatch.setattr(runner, "load_average", lambda: 1.5)
+    assert runner.busy_threads(None) == (None, None)
+    monkeypatch.setattr(runner, "load_average", lambda: None)  # no load average on this OS
+    assert runner.busy_threads(None) == (None, None)
 
 
 def test_speed_targets_are_recorded_by_default_and_checked_on_demand():

@@ -9,6 +9,8 @@ from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING
 
+from scrbench.benchmark.execution.cpus import usable_cpus
+from scrbench.benchmark.perf.calibration import load_average
 from scrbench.benchmark.perf.machine import machine_info
 from scrbench.benchmark.perf.sizes import BenchSize, get_size
 from scrbench.benchmark.perf.steps import resolve_steps
@@ -41,11 +43,26 @@ def load_note(info: dict[str, object]) -> str | None:
     return None
 
 
+def busy_threads(threads: int | None) -> tuple[int | None, str | None]:
+    """The torch threads to run with: ``threads`` when given; else 1 when the load average already
+    exceeds the usable cores (and a note saying so), else None (the usable cores). Measured: at load 16
+    on 2 cores a smoke fill took 48 s on 2 threads (each small op waits at a barrier for a thread the
+    scheduler parked), and the quick size's memory step ran past 9 minutes at load 7."""
+    if threads is not None:
+        return threads, None
+    load, cores = load_average(), usable_cpus()
+    if load is None or cores < 2 or load <= cores:
+        return None, None
+    return 1, (f"load average {load:.1f} > {cores} usable cores at the start: measured on 1 torch thread "
+               "(--threads N to choose)")
+
+
 def run_all(size: BenchSize | str, device: torch.device | str | None = None,
             progress: Callable[[str], None] | None = None, steps: Sequence[str] | None = None,
             threads: int | None = None) -> BenchResult:
     """The registered steps (``steps``: only these, None: all), in run order, each in a scratch
-    folder of its own; unknown step names fail before anything runs. Each step's wall time is
+    folder of its own; unknown step names fail before anything runs. ``threads`` None: the usable
+    cores, or 1 on a machine already busier than its cores (``busy_threads``). Each step's wall time is
     ``step_<name>_seconds`` ("_seconds", not "_s": compare leaves it unjudged, since a step's wall
     time tracks the machine's load)."""
     # lazy: loads torch ~6 s (cold); not every user of this module needs it
@@ -56,9 +73,12 @@ def run_all(size: BenchSize | str, device: torch.device | str | None = None,
     size = get_size(size) if isinstance(size, str) else size
     chosen = resolve_steps(steps)
     dev = torch.device(resolve_device(None if device is None else str(device)))
+    notes: dict[str, str] = {}
+    threads, chosen_note = busy_threads(threads)
+    if chosen_note:
+        notes["threads"] = chosen_note
     info = machine_info(dev, threads)
     figures: dict[str, float] = {}
-    notes: dict[str, str] = {}
     with tempfile.TemporaryDirectory(prefix="scrbench-bench-") as tmp:
         for step in chosen:
             if progress:

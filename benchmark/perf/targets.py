@@ -74,7 +74,8 @@ TARGETS: tuple[Target, ...] = (
     Target("store_report_again_1000_s", "<", 5.0, "seconds of `scrbench report --html` again, unchanged store"),
     Target("store_report_1000_site_mib", "<", 50.0, "MiB of the report site of a 1,000-run store"),
     *(Target(f"store_{command}_growth_exponent", "<=", MAX_STORE_EXPONENT,
-             f"growth exponent of `scrbench {command}`'s CPU seconds in the store's runs (1: linear)")
+             f"growth exponent in the store's runs of the CPU seconds of `scrbench {command.removesuffix('_again')}`"
+             + (" again" if command.endswith("_again") else "") + " (1: linear)")
       for command in STORE_COMMANDS),
 )
 

@@ -4,7 +4,7 @@ tests: each runs one registered step the way ``run_all`` runs it, asserts what n
 targets of ``perf.targets`` through ``speed_targets`` (recorded by default, checked with
 ``--bench-targets``: tests/benchmarks/conftest.py). Quick size by default, ``--bench-full`` for the full one. Run:
 ``pytest -m benchmark --benchmark-enable tests/benchmarks/test_bench_perf.py -s``
-(``SCRBENCH_BENCH_THREADS=1`` for one torch thread: much faster on a machine loaded by others).
+(``SCRBENCH_BENCH_THREADS=N`` for N torch threads; by default the usable cores, one on a machine busier than them).
 """
 
 from __future__ import annotations
@@ -15,6 +15,7 @@ import pytest
 import torch
 
 from scrbench.benchmark.perf import BENCH_STEPS, SIZES, BenchSize, Target, active_targets
+from scrbench.benchmark.perf.runner import busy_threads
 from scrbench.benchmark.perf.steps.pose import ACE_CPP_MEDIAN_CM, DSAC_BACKEND
 from scrbench.benchmark.perf.timing import set_threads
 from scrbench.methods.common.pose_solver import BACKENDS
@@ -27,7 +28,8 @@ THEORY_SLACK = 1.2
 
 @pytest.fixture(scope="module")
 def size(request) -> BenchSize:
-    set_threads(int(os.environ.get("SCRBENCH_BENCH_THREADS", "0")) or None)
+    # as ``scrbench bench``: one thread where the machine is already busier than its cores (busy_threads)
+    set_threads(busy_threads(int(os.environ.get("SCRBENCH_BENCH_THREADS", "0")) or None)[0])
     return SIZES["full" if request.config.getoption("--bench-full") else "quick"]
 
 
@@ -123,3 +125,10 @@ def test_memory(benchmark, size, tmp_path):
     assert figures["buffer_bytes_per_feature_ace"] == 2 * 512 + 8 + 8
     assert figures["paper_buffer_of_24gb_fraction"] < 1.0
     assert figures["mapping_peak_rss_mib"] > 0
+
+
+def test_localization_against_its_parts(benchmark, size, tmp_path):
+    figures = _measure(benchmark, "localize", size, tmp_path)
+    for part in ("query", "backbone", "head", "solver"):
+        assert figures[f"localize_{part}_ms"] > 0, part
+    assert figures["localize_vs_parts_ratio"] > 0 and figures["localize_other_ms"] >= 0

@@ -6,6 +6,7 @@ from __future__ import annotations
 from scrbench.benchmark.perf.steps import (
     backbones,
     fill,
+    localize,
     masks,
     memory,
     peak,
@@ -17,5 +18,5 @@ from scrbench.benchmark.perf.steps import (
     trainer,
 )
 
-for _module in (peak, backbones, fill, trainer, masks, pose, scoring, tables, store, memory):
+for _module in (peak, backbones, fill, trainer, masks, pose, localize, scoring, tables, store, memory):
     register_step(_module.STEP)

@@ -69,7 +69,7 @@ def record_matmuls(work: Callable[[], object]) -> list[MatmulCall]:
             super().__init__()
             self.calls: list[MatmulCall] = []
 
-        def __torch_dispatch__(self, func, types, args=(), kwargs=None):  # type: ignore[no-untyped-def]
+        def __torch_dispatch__(self, func, types, args=(), kwargs=None):
             kwargs = kwargs or {}
             if func in ops:
                 self.calls.append(MatmulCall(func, tuple(spec(a) for a in args),

@@ -13,10 +13,13 @@ from scrbench.benchmark.perf.timing import interleaved_best, sync
 from scrbench.methods.profiles import get_profile
 
 if TYPE_CHECKING:
+    from collections.abc import Callable
+
     import torch
 
     from scrbench.benchmark.perf.sizes import BenchSize
     from scrbench.methods.ace.method import AceMethod
+    from scrbench.methods.common.inference import CoordinateHead
 
 #: The profile the queries are localized under: the demo's (its image height, head and pose solver).
 LOCALIZE_PROFILE = "quick"
@@ -41,7 +44,8 @@ def bench_localize(size: BenchSize, device: torch.device, workdir: Path) -> dict
     profile = get_profile(LOCALIZE_PROFILE).replace(epochs=1, buffer_size=8192)
     method = cast("AceMethod", create_method("ace", profile, str(device)))
     model = method.map(scene, workdir / "model", seed=0, progress=False)
-    head, solver, backbone = method.load_model_head(model), method.pose_solver(), method.backbone()
+    head = cast("CoordinateHead", method.load_model_head(model))
+    solver, backbone = method.pose_solver(), method.backbone()
     frames = list(scene.queries)
     seeds = [derive_seed(model.seed, "localize", f.id) for f in frames]
     images = [load_frame_image(f, profile.image_height) for f in frames]
@@ -52,7 +56,7 @@ def bench_localize(size: BenchSize, device: torch.device, workdir: Path) -> dict
         coords = [head.coordinates(head.trunk(r)).float().cpu().numpy() for r in rows]
     pixels = [cell_centers(f.shape[1], f.shape[2], backbone.stride).reshape(-1, 2) for f in features]
 
-    def timed_loop(work):  # type: ignore[no-untyped-def]
+    def timed_loop(work: Callable[[], object]) -> Callable[[], float]:
         def run() -> float:
             start = time.perf_counter()
             with torch.no_grad():

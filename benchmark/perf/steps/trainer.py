@@ -6,6 +6,7 @@ from __future__ import annotations
 import time
 from typing import TYPE_CHECKING
 
+from scrbench.benchmark.perf.calibration import matmul_loop
 from scrbench.benchmark.perf.fixtures import synthetic_buffer
 from scrbench.benchmark.perf.steps.base import BenchStep
 from scrbench.benchmark.perf.timing import interleaved_rounds, median_speed_ratio, sync
@@ -30,10 +31,11 @@ def bench_trainer(size: BenchSize, device: torch.device, peaks: dict[str, float]
     64-dim features, in the precision the trainer picks (bf16 where the CPU has the units).
 
     FLOPs are the step's GEMMs as recorded (forward, and the backward's weight and input gradients:
-    none for the first layers' inputs). With ``peaks`` (the peak step's figures): the trainer's and the
-    GEMMs' FLOP/s against the measured square-matmul peak of that precision, so the report says how far
-    the step's shapes are from the peak (``trainer_gemm_peak_fraction``) and how much of the step is
-    not GEMM (``trainer_gemm_share``: GEMM seconds / trainer seconds)."""
+    none for the first layers' inputs). The peak step's square matmul (``size.matmul_n``, the training
+    precision) runs in the same rounds, so the trainer's and the GEMMs' FLOP/s are fractions of a peak
+    that met the same load: how far the step's shapes are from the peak (``trainer_gemm_peak_fraction``)
+    and how much of the step is not GEMM (``trainer_gemm_share``: GEMM seconds / trainer seconds).
+    With ``peaks`` (the peak step's figures), the fraction of the theoretical peak too."""
     # lazy: loads torch ~6 s, cv2 ~0.4 s (cold); not every user of this module needs it
     import torch
 
@@ -96,8 +98,14 @@ def bench_trainer(size: BenchSize, device: torch.device, peaks: dict[str, float]
     flops_per_it = matmul_flops(calls)
     # The median of many short rounds' ratios: single 5-step rounds range 0.73-1.45 on 2 idle cores;
     # 24 of them gave 0.96-0.98 in three runs, where 5 gave 0.92-0.94 (target 0.9).
-    rounds = interleaved_rounds({"bare": bare, "trainer": trainer, "gemm": replay_loop(calls, device, steps)},
-                                size.trainer_rounds)
+    # the square matmul of the peak step in the training precision, of about the rounds' FLOPs, in the same
+    # rounds: the peak fractions are then ratios of loops that met the same load (a peak measured
+    # minutes earlier on a busy machine can sit below the step's own GEMMs)
+    dtype = torch.bfloat16 if use_bf16 else torch.float32
+    square, reps = matmul_loop(size.matmul_n, device, dtype, flops=flops_per_it * steps)
+    rounds = interleaved_rounds({"bare": bare, "trainer": trainer, "gemm": replay_loop(calls, device, steps),
+                                 "peak": square}, size.trainer_rounds)
+    square_flops = 2 * size.matmul_n**3 * reps
     trainer_ips, bare_ips = steps / min(rounds["trainer"]), steps / min(rounds["bare"])
     gemm_ips = steps / min(rounds["gemm"])
     out = {"trainer_it_per_s": trainer_ips, "trainer_bare_it_per_s": bare_ips,
@@ -106,13 +114,14 @@ def bench_trainer(size: BenchSize, device: torch.device, peaks: dict[str, float]
            "trainer_gemm_it_per_s": gemm_ips, "trainer_gemm_flops_per_s": gemm_ips * flops_per_it,
            "trainer_gemm_share": median_speed_ratio(rounds, "trainer", "gemm"),
            "trainer_gemm_calls_per_it": float(len(calls)), "trainer_batch": float(batch_size),
-           "trainer_head_width": float(profile.head_width)}
+           "trainer_head_width": float(profile.head_width),
+           "trainer_square_flops_per_s": square_flops / min(rounds["peak"]),
+           # per round: (the loop's FLOP/s) / (the square matmul's FLOP/s), the median over rounds
+           "trainer_peak_fraction": median_speed_ratio(rounds, "trainer", "peak") * flops_per_it * steps / square_flops,
+           "trainer_gemm_peak_fraction": median_speed_ratio(rounds, "gemm", "peak") * flops_per_it * steps
+           / square_flops}
     if peaks:
         key = "bf16" if use_bf16 else "fp32"
-        peak = peaks.get(f"peak_{key}_flops_per_s")
-        if peak:
-            out["trainer_peak_fraction"] = out["trainer_flops_per_s"] / peak
-            out["trainer_gemm_peak_fraction"] = out["trainer_gemm_flops_per_s"] / peak
         theory = peaks.get(f"theory_{key}_flops_per_s")
         if theory:
             out["trainer_theory_fraction"] = out["trainer_flops_per_s"] / theory

@@ -48,10 +48,13 @@ SIZES: dict[str, BenchSize] = {
                        store_runs=(2, 4), store_queries=20),
     # about 1.5 minutes on 2 idle cores, a few on busy ones (docs/performance.md): small but stable
     # enough for ratios
-    "quick": BenchSize("quick", repeats=3, backbone_images=2, fill_views=32, trainer_steps=5, masks_images=2,
+    # (the step that costs most on busy cores sets each cut: the ACE encoder at 640x480 is 58 GFLOP an
+    # image, so the backbones run at 320x240 only; the fill times 16 views; 12 trainer rounds)
+    "quick": BenchSize("quick", repeats=3, backbone_images=2, fill_views=16, trainer_steps=5, masks_images=2,
                        pose_queries=5, score_n=1_000_000, matmul_n=1024, rss_profile="quick",
-                       rss_scene="planar", rss_epochs=1, rss_buffer=16_384, rss_threads=1, trainer_rounds=24,
-                       peak_seconds=1.0, store_runs=(10, 40), store_queries=500),
+                       rss_scene="planar", rss_epochs=1, rss_buffer=16_384, rss_threads=1, trainer_rounds=12,
+                       peak_seconds=1.0, store_runs=(10, 40), store_queries=500,
+                       backbone_sizes=(("xfeat", 240, 320), ("ace", 240, 320))),
     "full": BenchSize("full", repeats=5, backbone_images=10, fill_views=30, trainer_steps=30, masks_images=6,
                       pose_queries=20, score_n=1_000_000, matmul_n=2048, rss_profile="cpu", rss_scene="kitti",
                       rss_epochs=2, trainer_rounds=12, peak_seconds=2.0, store_runs=(10, 100, 1000),

@@ -105,7 +105,7 @@ def test_cpuinfo_absent_or_without_clock(cpuinfo):
 
 
 def test_targets_name_what_they_measure():
-    assert [t.figure for t in TARGETS] == ["trainer_vs_bare_ratio", "fill_vs_backbone_ratio",
+    assert [t.figure for t in TARGETS] == ["trainer_vs_bare_ratio", "trainer_peak_fraction", "fill_vs_backbone_ratio",
                                            "fill_vs_batched_backbone_ratio",
                                            "pose_default_vs_ace_cpp_50pct_ratio",
                                            "pose_default_vs_ace_cpp_20pct_ratio", "score_1m_s",
@@ -119,7 +119,7 @@ def test_targets_name_what_they_measure():
     assert all(t.measures and "issue" not in t.measures.lower() for t in active_targets())
     rows = {row[0]: row for row in targets({"trainer_vs_bare_ratio": 0.95, "score_1m_s": 0.5,
                                             "pose_default_vs_ace_cpp_50pct_ratio": 1 / 0.7})}
-    assert rows["trainer_vs_bare_ratio"] == ("trainer_vs_bare_ratio", ">=", 0.9, 0.95, True)
+    assert rows["trainer_vs_bare_ratio"] == ("trainer_vs_bare_ratio", ">=", 0.95, 0.95, True)
     assert rows["score_1m_s"][4] is False  # strictly under 0.5 s
     assert rows["pose_default_vs_ace_cpp_50pct_ratio"][4] is True  # exactly 0.7x ACE's time is met
     assert rows["fill_vs_backbone_ratio"][3:] == (None, None)  # not measured

@@ -49,7 +49,8 @@ def _record(store_path: Path, result, started: float, finished: float) -> int:
 
 
 @click.command()
-@click.option("--quick", is_flag=True, help="The CI size: under 2 minutes on 2 cores.")
+@click.option("--quick", is_flag=True, help="The CI size: a few minutes on 2 cores, busy ones included "
+              "(docs/performance.md).")
 @click.option("--size", type=click.Choice(list(SIZES)), default=None,
               help="Explicit size (smoke: seconds, for tests; default full, or quick with --quick).")
 @json_option("Print one JSON object instead of the table.")

@@ -46,8 +46,8 @@ SIZES: dict[str, BenchSize] = {
                        pose_queries=1, score_n=10_000, matmul_n=256, rss_profile="quick", rss_scene="none",
                        backbone_sizes=(("xfeat", 48, 64), ("ace", 48, 64)), trainer_batch=256,
                        store_runs=(2, 4), store_queries=20),
-    # about 1.5 minutes on 2 idle cores, a few on busy ones (docs/performance.md): small but stable
-    # enough for ratios
+    # a few minutes on 2 cores, busy ones included (5 min 9 s at load 10; docs/performance.md): small but
+    # stable enough for ratios
     # (the step that costs most on busy cores sets each cut: the ACE encoder at 640x480 is 58 GFLOP an
     # image, so the backbones run at 320x240 only; the fill times 16 views; 12 trainer rounds)
     "quick": BenchSize("quick", repeats=3, backbone_images=2, fill_views=16, trainer_steps=5, masks_images=2,

@@ -97,7 +97,7 @@ def bench_trainer(size: BenchSize, device: torch.device, peaks: dict[str, float]
     calls = record_matmuls(one_step)
     flops_per_it = matmul_flops(calls)
     # The median of many short rounds' ratios: single 5-step rounds range 0.73-1.45 on 2 idle cores;
-    # 24 of them gave 0.96-0.98 in three runs, where 5 gave 0.92-0.94 (target 0.9).
+    # 24 of them gave 0.96-0.98 in three runs, where 5 gave 0.92-0.94 (the cpu head; quick and full run 12 now).
     # the square matmul of the peak step in the training precision, of about the rounds' FLOPs, in the same
     # rounds: the peak fractions are then ratios of loops that met the same load (a peak measured
     # minutes earlier on a busy machine can sit below the step's own GEMMs)

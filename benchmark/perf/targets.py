@@ -53,7 +53,8 @@ TARGETS: tuple[Target, ...] = (
     # issue 36: the trainer at >= 0.95x the bare loop and >= 70 % of the measured matmul peak of its precision
     Target("trainer_vs_bare_ratio", ">=", 0.95, "head trainer speed against a bare PyTorch loop of the same steps"),
     Target("trainer_peak_fraction", ">=", 0.7, "head trainer FLOP/s against the square matmul of its precision"),
-    Target("fill_vs_backbone_ratio", ">=", 0.8, "buffer fill speed against the bare backbone, one image at a time"),
+    # issue 36: the fill at >= 0.9x the bare backbone forward over the same images
+    Target("fill_vs_backbone_ratio", ">=", 0.9, "buffer fill speed against the bare backbone, one image at a time"),
     # measured 0.81 to 0.92 on 2 idle cores, 0.58 in a CI run beside a two-worker suite run (load 5-6): a
     # guard against the augmentation or the copies growing by half or more
     Target("fill_vs_batched_backbone_ratio", ">=", 0.4, "buffer fill speed against its own batched forward passes"),

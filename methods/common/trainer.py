@@ -17,6 +17,7 @@ from typing import Any
 import torch
 from torch import Tensor
 
+from scrbench.core_seconds import timed_phase
 from scrbench.errors import ScrbenchError
 from scrbench.methods.common.buffer import Batch, TrainingBuffer, gather_batch
 from scrbench.methods.common.geometry import reprojection_error
@@ -168,6 +169,7 @@ class HeadTrainer:
         self.scaler.update()
         return self.scaler.get_scale() >= scale
 
+    @timed_phase("train")
     def train_epochs(self, buffer: TrainingBuffer, epochs: int, progress: bool = True) -> dict:
         """Train ``epochs`` epochs; returns the mean loss (and the last epoch's), valid fraction,
         iterations, seconds, it_per_s and the precision used."""

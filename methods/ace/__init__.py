@@ -8,9 +8,9 @@ profiles, and the method's code (PyTorch, OpenCV: seconds) loads when a method i
 
 from __future__ import annotations
 
-from importlib import import_module
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING
 
+from scrbench.lazy import lazy_exports
 from scrbench.methods.ace import config as config  # declares ACE's profile fields
 from scrbench.methods.registry import register_method
 
@@ -22,12 +22,7 @@ if TYPE_CHECKING:
 _LAZY = {"AceConfig": "scrbench.methods.ace.method", "AceMethod": "scrbench.methods.ace.method"}
 
 
-def __getattr__(name: str) -> Any:
-    if name in _LAZY:
-        value = getattr(import_module(_LAZY[name]), name)
-        globals()[name] = value
-        return value
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+__getattr__ = lazy_exports(__name__, _LAZY)
 
 
 def create_ace(profile: str | Profile = "cpu", device: str | None = None, n_heads: int = 1,

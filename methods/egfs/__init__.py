@@ -33,12 +33,12 @@ method is built, or when ``EgfsConfig`` / ``EgfsMethod`` is first read from here
 from __future__ import annotations
 
 import os
-from importlib import import_module
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from scrbench.defaults import SAM_DECODER_ENV, SAM_ENCODER_ENV
 from scrbench.fingerprints import files_fingerprint
+from scrbench.lazy import lazy_exports
 from scrbench.methods.catalog import QUANTILES
 from scrbench.methods.egfs.config import FAMILY  # declares EGFS's profile fields
 from scrbench.methods.profiles import Profile, get_profile
@@ -51,12 +51,7 @@ if TYPE_CHECKING:
 _LAZY = {"EgfsConfig": "scrbench.methods.egfs.method", "EgfsMethod": "scrbench.methods.egfs.method"}
 
 
-def __getattr__(name: str) -> Any:
-    if name in _LAZY:
-        value = getattr(import_module(_LAZY[name]), name)
-        globals()[name] = value
-        return value
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+__getattr__ = lazy_exports(__name__, _LAZY)
 
 
 TAUS = (0.05, 0.15, 0.20)

@@ -17,10 +17,10 @@ without an import cycle.
 
 from __future__ import annotations
 
-from importlib import import_module
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING
 
 from scrbench.errors import DataError, ScrbenchError
+from scrbench.lazy import lazy_exports
 from scrbench.version import __version__
 
 if TYPE_CHECKING:
@@ -61,9 +61,4 @@ def __dir__() -> list[str]:
     return sorted(set(globals()) | set(__all__))
 
 
-def __getattr__(name: str) -> Any:
-    if name in _LAZY:
-        value = getattr(import_module(_LAZY[name]), name)
-        globals()[name] = value
-        return value
-    raise AttributeError(f"module 'scrbench' has no attribute {name!r}")
+__getattr__ = lazy_exports(__name__, _LAZY)

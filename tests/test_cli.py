@@ -94,8 +94,41 @@ def test_overridden_methods_run_under_their_own_suite_name(toys, data_root, tmp_
         runs = db.runs()
     assert set(runs["suite"]) == {name, "cli-check", "indoor-only"}
     assert set(runs.loc[runs["suite"] == name, "method"]) == {"nearest-cli-b"}
-    assert set(runs.loc[runs["suite"] == "indoor-only", "scene"]) == {"synthetic_indoor_seed2"}
+    assert set(runs.loc[runs["suite"] == "indoor-only", "scene"]) == {"synthetic_indoor_seed2_n12x4_64x48px"}
     assert main([*args, "--methods", "nearest-cli", "--name", "bad/name"]) == 2
+
+
+def test_another_profile_drops_the_overrides_tuned_for_the_suites_own(toys, data_root, tmp_path, capsys):
+    """Issue 37 item 7: a suite's [profile_overrides] belong to its profile; `--profile` drops them
+    (keeping those the suite lists in overrides_for_every_profile), and the line before the run names
+    every override it applies and each it dropped."""
+    suite = _suite(tmp_path, data_root, methods=("nearest-cli",),
+                   extra="[profile_overrides]\nepochs = 40\nrepro_tau_max = 100.0\n").read_text()
+    suite = suite.replace('profile = "cpu"', 'profile = "quick"')
+    plain = tmp_path / "plain.toml"
+    plain.write_text(suite)
+    store = tmp_path / "s.sqlite"
+    assert main(["run", "--suite", str(plain), "--store", str(store), "--no-report", "--profile", "cpu"]) == 0
+    err = capsys.readouterr().err
+    assert ("profile cpu, overrides: none (dropped suite cli-check's overrides tuned for quick: epochs=40, "
+            "repro_tau_max=100.0;") in err, err
+    with ResultStore(store) as db:
+        assert set(db.runs()["profile"]) == {"cpu"}  # the profile as it is, not cpu+custom
+    kept = tmp_path / "kept.toml"
+    kept.write_text(suite.replace("[profile_overrides]", 'overrides_for_every_profile = ["repro_tau_max"]\n'
+                                                         "[profile_overrides]"))
+    assert main(["run", "--suite", str(kept), "--store", str(store), "--no-report", "--profile", "cpu",
+                 "--set", "batch_size=256"]) == 0
+    err = capsys.readouterr().err
+    assert ("profile cpu, overrides: batch_size=256, repro_tau_max=100.0 (dropped suite cli-check's overrides "
+            "tuned for quick: epochs=40;") in err, err
+    assert main(["run", "--suite", str(kept), "--store", str(store), "--no-report"]) == 0  # its own profile
+    assert "profile quick, overrides: epochs=40, repro_tau_max=100.0\n" in capsys.readouterr().err
+    bad = tmp_path / "bad.toml"
+    bad.write_text(suite.replace("[profile_overrides]", 'overrides_for_every_profile = ["seeds"]\n'
+                                                        "[profile_overrides]"))
+    assert main(["run", "--suite", str(bad), "--store", str(store), "--no-report"]) == 2
+    assert "'overrides_for_every_profile' names seeds" in capsys.readouterr().err
 
 
 def test_seeds_keep_the_suite_name(toys, data_root, tmp_path, capsys):
@@ -151,17 +184,17 @@ def test_scene_specs_map_to_the_names_the_store_shows(data_root, tmp_path, capsy
 
     assert stored_scene_name("synthetic:indoor") == "synthetic_indoor"
     assert stored_scene_name("synthetic:indoor:3") == "synthetic_indoor_seed3"
-    assert stored_scene_name(str(data_root / "synth" / "outdoor")) == "synthetic_outdoor_seed1"
-    assert stored_scene_name("synth/indoor", data_root) == "synthetic_indoor_seed2"
+    assert stored_scene_name(str(data_root / "synth" / "outdoor")) == "synthetic_outdoor_seed1_n12x4_64x48px"
+    assert stored_scene_name("synth/indoor", data_root) == "synthetic_indoor_seed2_n12x4_64x48px"
     assert stored_scene_name("KingsCollege") == "KingsCollege"
     store = tmp_path / "s.sqlite"
     with ResultStore(store) as db:
-        for scene in ("synthetic_indoor", "synthetic_indoor_seed2", "KingsCollege"):
+        for scene in ("synthetic_indoor", "synthetic_indoor_seed2_n12x4_64x48px", "KingsCollege"):
             res = make_results(n=5)
             db.record(make_run(scene=scene), res, summarize(*res.errors(), res.seconds))
     for spec, expected in (("synthetic:indoor", ["synthetic_indoor"]),
-                           ("synth/indoor", ["synthetic_indoor_seed2"]),
-                           (str(data_root / "synth" / "indoor"), ["synthetic_indoor_seed2"]),
+                           ("synth/indoor", ["synthetic_indoor_seed2_n12x4_64x48px"]),
+                           (str(data_root / "synth" / "indoor"), ["synthetic_indoor_seed2_n12x4_64x48px"]),
                            ("KingsCollege,synthetic:indoor", ["synthetic_indoor", "KingsCollege"])):
         assert main(["runs", "--store", str(store), "--scene", spec, "--data-root", str(data_root), "--json"]) == 0
         assert sorted(r["scene"] for r in json.loads(capsys.readouterr().out)) == sorted(expected), spec
@@ -183,7 +216,29 @@ def test_scene_specs_map_to_the_names_the_store_shows(data_root, tmp_path, capsy
     assert main(["score", "--scene", "synth/indoor", "--data-root", str(data_root), "--poses", str(poses),
                  "--store", str(store), "--json"]) == 0
     out = json.loads(capsys.readouterr().out)
-    assert out["scene"] == "synthetic_indoor_seed2" and out["median_t_cm"] == pytest.approx(0.0, abs=1e-6)
+    assert out["scene"] == "synthetic_indoor_seed2_n12x4_64x48px" and out["median_t_cm"] == pytest.approx(0.0, abs=1e-6)
+
+
+def test_a_generated_scene_is_named_after_its_content(tmp_path, capsys):
+    """Issue 37 item 5: another frame count (a spec's options, `synth --frames`) is another scene
+    and gets another name; the demo's default scenes keep theirs; many other changes a fingerprint."""
+    from scrbench.benchmark.execution.scenes import stored_scene_name
+    from scrbench.datasets.synthetic import SyntheticConfig, synthetic_scene_name
+
+    assert stored_scene_name("synthetic:indoor:0:n_mapping=24,n_query=12") == "synthetic_indoor_n24x12"
+    assert stored_scene_name("synthetic:indoor:0:n_mapping=24") == "synthetic_indoor_n24x20"
+    assert stored_scene_name("synthetic:outdoor:3:width=160,height=120") == "synthetic_outdoor_seed3_160x120px"
+    assert synthetic_scene_name("indoor", 0, SyntheticConfig()) == "synthetic_indoor"
+    other = synthetic_scene_name("indoor", 0, SyntheticConfig(n_posters=3))
+    assert re.fullmatch(r"synthetic_indoor_c[0-9a-f]{8}", other)
+    assert other != synthetic_scene_name("indoor", 0, SyntheticConfig(n_posters=4))
+    assert main(["synth", "indoor", str(tmp_path / "room"), "--frames", "3", "2", "--width", "32", "--height",
+                 "24", "--json", "--quiet"]) == 0
+    made = json.loads(capsys.readouterr().out)
+    assert made["name"] == "synthetic_indoor_n3x2_32x24px"
+    from scrbench.datasets.ace_layout import read_scene_metadata
+
+    assert read_scene_metadata(tmp_path / "room")["name"] == made["name"]
 
 
 @pytest.mark.slow

@@ -61,7 +61,8 @@ def test_tiny_gate_passes_a_rerun_and_other_draws_and_fails_a_degradation(tmp_pa
     monkeypatch.setenv(FAULT_ENV, "degrade:error=3")
     assert main(["baseline", "check", *common]) == 1
     out, err = capsys.readouterr()
-    assert "gate FAILED" in err and "| ace | synthetic_indoor | median_t_cm |" in out and "**regressed**" in out
+    assert "gate FAILED" in err and "**regressed**" in out
+    assert "| ace | synthetic_indoor_n8x16_64x48px | median_t_cm |" in out
 
 
 # -- the ci suite against its committed baseline ------------------------------------------------------------

@@ -625,8 +625,10 @@ def test_a_changed_scene_is_not_served_from_the_cache(change, toy_registered, sc
     assert status == 0 and again["status"] == "done", again
     assert again["run_id"] != row["run_id"] and again["scene_fingerprint"] != row["scene_fingerprint"]
     assert again["note"].startswith(f"scene changed since its cached run {row['run_id']}"), again["note"]
+    # another content is another scene: stored apart, so no table row mixes the two (issue 37 item 5)
+    assert again["scene"] == f"{row['scene']}-{again['scene_fingerprint'][:8]}", again
     status, (cached,), _ = _main_rows(capsys, *common)
-    assert cached["status"] == "cached" and cached["run_id"] == again["run_id"]
+    assert cached["status"] == "cached" and cached["run_id"] == again["run_id"] and cached["scene"] == again["scene"]
     from scrbench.benchmark.results.store import ResultStore
 
     with ResultStore(store) as db:

@@ -67,7 +67,7 @@ def test_layout_is_complete(scenes, kind):
             assert sorted(p.stem for p in (root / split / sub).glob(f"*.{ext}")) == frames(root, split)
             assert len(list((root / split / sub).iterdir())) == n
     meta = json.loads((root / "scene.json").read_text())
-    assert meta["name"] == f"synthetic_{kind}" and meta["dataset"] == "synthetic" and meta["kind"] == kind
+    assert meta["name"] == f"synthetic_{kind}_n12x6_96x72px" and meta["dataset"] == "synthetic" and meta["kind"] == kind
     assert meta["metric"] is True and meta["gt_source"] == "synthetic" and meta["seed"] == 0
     assert meta["config"] == SMALL.to_json() and meta["generator_version"]
     stem = frames(root, "train")[0]
@@ -431,7 +431,7 @@ def test_scrbench_synth_writes_a_scene_the_ace_reader_reads(tmp_path, capsys):
     assert capsys.readouterr().err.strip().count("\n") == 0  # one line
     scene = ace_layout.read_ace_scene(out)
     assert len(scene.mapping) == 4 and len(scene.queries) == 2
-    assert scene.name == "synthetic_outdoor_seed3" and scene.dataset == "synthetic"  # seed 0: synthetic_outdoor
+    assert scene.name == "synthetic_outdoor_seed3_n4x2_64x48px" and scene.dataset == "synthetic"  # the changes named
     assert scene.metadata["metric"] is True and scene.metadata["gt_source"] == "synthetic"
     assert all(f.depth is not None and f.labels is not None for f in scene.frames)
     np.testing.assert_allclose(scene.mapping[1].cam_to_world, np.loadtxt(out / "train/poses/frame_000001.txt"))

@@ -26,7 +26,15 @@ from scrbench.benchmark.execution.executors import execute
 from scrbench.benchmark.execution.runner import plan_jobs, stops_suite
 from scrbench.benchmark.perf.calibration import calibrate, load_average
 from scrbench.benchmark.presentation.figures import collect, write_figures
-from scrbench.benchmark.suites import load_suite, parse_seeds, parse_settings, with_overrides
+from scrbench.benchmark.suites import (
+    Suite,
+    dropped_overrides,
+    load_suite,
+    overrides_text,
+    parse_seeds,
+    parse_settings,
+    with_overrides,
+)
 from scrbench.files import ensure_folder
 
 
@@ -109,6 +117,9 @@ def run_suite(suite_name: str | Path, scenes=(), methods=(), profile=None, seeds
         jobs = [dataclasses.replace(job, suite=suite.name) for job in jobs]
         click.echo(f"suite {base.name} with changes: runs are stored as suite {suite.name!r} ({suite.description})",
                    err=True)
+    click.echo(profile_line(base, suite), err=True)
+    for note in dict.fromkeys(job.scene_note for job in jobs if job.scene_note):
+        click.echo(note, err=True)
     if no_cache:
         jobs = [dataclasses.replace(job, cache=False) for job in jobs]
     if cold_times:
@@ -141,6 +152,19 @@ def run_suite(suite_name: str | Path, scenes=(), methods=(), profile=None, seeds
         click.echo(f"wrote {path}", err=True)
     click.echo(machine_line(wall_s, machine), err=True)
     return rows
+
+
+def profile_line(base: Suite, suite: Suite) -> str:
+    """The line before a run that names its profile and every override it applies (the suite's and the
+    command line's), and the suite's overrides it dropped because ``--profile`` chose another profile
+    than the one they were tuned for: ``profile cpu, overrides: none (dropped suite demo's overrides
+    tuned for quick: epochs=40, ...)``."""
+    line = f"profile {suite.profile}, overrides: {overrides_text(suite.profile_overrides)}"
+    dropped = dropped_overrides(base, suite)
+    if dropped:
+        line += (f" (dropped suite {base.name}'s overrides tuned for {base.profile}: {overrides_text(dropped)}; "
+                 "a suite keeps them under another profile by listing them in overrides_for_every_profile)")
+    return line
 
 
 def machine_line(wall_s: float, machine: dict) -> str:

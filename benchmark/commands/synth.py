@@ -41,10 +41,10 @@ def synth(kind: str, out: Path, seed: int, frames: tuple[int, int] | None, width
     generate_scene(kind, out, seed=seed, config=cfg)
     seconds = time.perf_counter() - start
     if as_json:
-        emit_json({"path": str(out), "name": synthetic_scene_name(kind, seed), "kind": kind, "seed": seed,
+        emit_json({"path": str(out), "name": synthetic_scene_name(kind, seed, cfg), "kind": kind, "seed": seed,
                    "mapping": cfg.n_mapping, "query": cfg.n_query, "width": cfg.width, "height": cfg.height,
                    "reused": reused, "seconds": None if reused else seconds})
         return
     took = "reused" if reused else f"{seconds:.1f} s"
-    click.echo(f"{out}: synthetic {kind} scene {synthetic_scene_name(kind, seed)}, seed {seed}, {cfg.n_mapping} "
+    click.echo(f"{out}: synthetic {kind} scene {synthetic_scene_name(kind, seed, cfg)}, seed {seed}, {cfg.n_mapping} "
                f"mapping + {cfg.n_query} query frames, {cfg.width}x{cfg.height} px ({took})", err=True)

@@ -70,6 +70,9 @@ class Job:
     cold: bool = False
     scene_fingerprint: str = ""  # of the scene's content when planned ("": computed when the job runs)
     indoor_recall: str = ""  # the suite's ``indoor_recall``, recorded with the run for its tables
+    #: Why the scene is stored under another name than its own (``scene_name_in_store``): its content
+    #: differs from the runs the store holds under that name.
+    scene_note: str = ""
 
     @property
     def label(self) -> str:
@@ -115,12 +118,38 @@ def plan_jobs(suite: Suite, store: str | Path, workdir: str | Path, data_root: s
     for name in suite.methods:
         check_method(create_method(name, profile=profile, device=device))
     cache = Path(workdir) / "scenes"
-    scenes = _plan_scenes(suite, data_root, cache)
+    scenes = [(spec, path, *scene_name_in_store(store, name, fingerprint), fingerprint)
+              for spec, path, name, fingerprint in _plan_scenes(suite, data_root, cache)]
     return [Job(suite=suite.name, method=m, scene_spec=spec, scene_path=str(path), scene_name=name, seed=seed,
                 profile=suite.profile, store=str(store), workdir=str(workdir), device=device,
                 profile_overrides=overrides, scene_fingerprint=fingerprint, cold=profile.cold_mapping_times,
-                indoor_recall=suite.indoor_recall)
-            for spec, path, name, fingerprint in scenes for m in suite.methods for seed in suite.seeds]
+                indoor_recall=suite.indoor_recall, scene_note=note)
+            for spec, path, name, note, fingerprint in scenes for m in suite.methods for seed in suite.seeds]
+
+
+def scene_name_in_store(store: str | Path, name: str, fingerprint: str) -> tuple[str, str]:
+    """(the name a scene's runs are stored under, why it is not the scene's own name or ""). A name in
+    the store stands for one content: when the store holds done runs under ``name`` and none of them
+    ran on this content (fingerprint), this content is another scene and is named apart,
+    ``<name>-<8 hex of its fingerprint>``, so the tables, ``compare`` and ``claims`` never put two
+    scenes in one row (a scene edited in place included: its earlier runs stay under the plain name).
+    The same content gets the same name again, so its runs are found on the next run."""
+    # lazy: loads pandas ~1.3 s (cold); not every user of this module needs it
+    from scrbench.benchmark.results.store import ResultStore
+
+    if not fingerprint or not Path(store).is_file():
+        return name, ""
+    with ResultStore(store, readonly=True) as db:
+        stored = db.runs(scene=name, status="done")
+    if stored.empty:
+        return name, ""
+    known = {str(f) for f in stored["scene_fingerprint"] if f}
+    if not known or fingerprint in known:  # runs from before fingerprints: the name is not contested
+        return name, ""
+    apart = check_label("scene", f"{name}-{fingerprint[:8]}")
+    latest = stored.sort_values("run_id").iloc[-1]
+    return apart, (f"scene changed since its cached run {int(latest['run_id'])} (the store's runs of {name!r} ran "
+                   f"on other content): stored as scene {apart!r}")
 
 
 def _plan_scenes(suite: Suite, data_root: str | Path | None, cache: Path) -> list[tuple[str, Path, str, str]]:
@@ -292,7 +321,7 @@ def _plan_attempt(job: Job, fingerprint: str) -> _Planned | JobResult:
         cached_id, note = _cache_lookup(store, job, config_hash, fingerprint)
         if cached_id is not None:
             return _cached_result(store, job, cached_id)
-    return _Planned(method, config_hash, fingerprint, degraded, job_cache(job), note,
+    return _Planned(method, config_hash, fingerprint, degraded, job_cache(job), job.scene_note or note,
                     model_dir(job, config_hash, fingerprint))
 
 

@@ -129,14 +129,17 @@ def resolve_scene(spec: str | Path, root: str | Path | None, cache_dir: Path) ->
 
 def stored_scene_name(spec: str, root: str | Path | None = None) -> str:
     """The name runs of ``spec`` are stored under, found without generating or reading images:
-    ``synthetic:indoor`` -> ``synthetic_indoor``, a scene folder -> its ``scene.json`` name (or folder
+    ``synthetic:indoor`` -> ``synthetic_indoor`` (``synthetic:indoor:0:n_mapping=24,n_query=12`` ->
+    ``synthetic_indoor_n24x12``: the name carries the changes), a scene folder -> its ``scene.json`` name (or folder
     name), anything else -> itself (already a stored name)."""
     synthetic = parse_synthetic(spec)
     if synthetic is not None:
         # lazy: loads cv2 ~0.4 s (cold); not every user of this module needs it
         from scrbench.datasets.synthetic import synthetic_scene_name
 
-        return synthetic_scene_name(*synthetic[:2])
+        kind, seed, options = synthetic
+        config = _synthetic_config(spec, options)[0] if options else None
+        return synthetic_scene_name(kind, seed, config)
     folders = [Path(spec).expanduser(), data_root(root) / spec]
     kitti = kitti_path() if spec.startswith("kitti:") else None
     if kitti is not None:

@@ -32,7 +32,7 @@ else:  # pragma: no cover
 
 KNOWN_TABLES = ("cambridge", "indoor6", "error_mask", "ablation", "prompts")
 _KEYS = {"name", "description", "tables", "profile", "seeds", "methods", "scenes", "slurm", "profile_overrides",
-         "indoor_recall"}
+         "indoor_recall", "overrides_for_every_profile"}
 #: Where a run records its suite's ``indoor_recall`` (``extra``): the tables read it from the runs, so
 #: a store's tables need no suite file, and runs that differ in it never share a block (a row whose
 #: runs disagree shows the paper's 5cm/5deg, which every run has).
@@ -66,6 +66,9 @@ class Suite:
     #: standing in for Indoor6; "" is the paper's 5cm/5deg. A scene whose recall lies at 0 or 100 %
     #: at the suite's budget tells no method from another (docs/tables.md).
     indoor_recall: str = ""
+    #: The fields of ``profile_overrides`` that hold for every profile (``overrides_for_every_profile``):
+    #: ``--profile`` keeps these and drops the others, which were tuned for the suite's own profile.
+    every_profile: tuple[str, ...] = ()
 
 
 def suite_key(name: str) -> str:
@@ -238,9 +241,25 @@ def parse_suite(data: dict[str, Any], path: Path) -> Suite:
     scenes = _scene_specs(_str_list(data, "scenes", path), path)
     slurm = _slurm(data.get("slurm", {}), path)
     overrides = _overrides(data.get("profile_overrides", {}), profile, path)
+    every_profile = _str_list(data, "overrides_for_every_profile", path, required=False)
+    stray = [k for k in every_profile if k not in overrides]
+    if stray:
+        raise DataError(path, f"'overrides_for_every_profile' names {', '.join(stray)}, which "
+                              "[profile_overrides] does not set")
     return Suite(name=name, methods=methods, scenes=scenes, profile=profile, seeds=seeds, tables=tables,
                  description=description, slurm=slurm, profile_overrides=overrides, source=str(path),
-                 indoor_recall=_recall(data.get("indoor_recall", ""), path))
+                 indoor_recall=_recall(data.get("indoor_recall", ""), path), every_profile=every_profile)
+
+
+def dropped_overrides(base: Suite, suite: Suite) -> dict[str, Any]:
+    """The fields of ``base``'s ``[profile_overrides]`` that ``suite`` (``base`` with the command line's
+    changes) no longer applies: those tuned for ``base``'s profile, after ``--profile`` chose another."""
+    return {k: v for k, v in base.profile_overrides.items() if k not in suite.profile_overrides}
+
+
+def overrides_text(overrides: dict[str, Any]) -> str:
+    """``epochs=40, repro_tau_max=100.0`` (sorted), or ``none``: how a line names overrides."""
+    return ", ".join(f"{k}={v}" for k, v in sorted(overrides.items())) or "none"
 
 
 def _recall(value: object, path: Path) -> str:
@@ -294,12 +313,15 @@ def with_overrides(suite: Suite, *, scenes: tuple[str, ...] = (), methods: tuple
         changes["scenes"] = tuple(scenes)
     if methods and tuple(methods) != suite.methods:
         changes["methods"] = tuple(methods)
+    kept = suite.profile_overrides
     if profile and profile != suite.profile:
         changes["profile"] = profile
-    if profile_overrides:
-        merged = {**suite.profile_overrides, **profile_overrides}
-        if merged != suite.profile_overrides:
-            changes["profile_overrides"] = merged
+        # the suite's overrides were tuned for its own profile: only those it says hold for every
+        # profile go along (the demo's 40 epochs are twice quick's, not cpu's 100)
+        kept = {k: v for k, v in suite.profile_overrides.items() if k in suite.every_profile}
+    merged = {**kept, **(profile_overrides or {})}
+    if merged != suite.profile_overrides:
+        changes["profile_overrides"] = merged
     renamed = dict(changes)
     if seeds is not None:
         changes["seeds"] = tuple(seeds)
@@ -311,6 +333,7 @@ def with_overrides(suite: Suite, *, scenes: tuple[str, ...] = (), methods: tuple
                           sort_keys=True, default=str)
         changes["name"] = f"{suite.name}{CUSTOM_MARK}{hashlib.sha256(text.encode()).hexdigest()[:6]}"
     if "name" in changes and changes["name"] != suite.name:
-        said = "; ".join(f"{k}={','.join(v) if isinstance(v, tuple) else v}" for k, v in renamed.items())
+        said = "; ".join(f"overrides {overrides_text(v)}" if isinstance(v, dict) else
+                         f"{k}={','.join(v) if isinstance(v, tuple) else v}" for k, v in renamed.items())
         changes["description"] = f"{suite.name} with {said}" if said else suite.description
     return replace(suite, **changes) if changes else suite

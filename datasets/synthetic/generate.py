@@ -14,6 +14,8 @@ renamed into place at the end, so an interrupted run never leaves a half-written
 
 from __future__ import annotations
 
+import dataclasses
+import hashlib
 import json
 import os
 import shutil
@@ -51,16 +53,49 @@ def build(kind: str, seed: int, cfg: SyntheticConfig) -> tuple[SceneModel, list[
     return model, mapping, queries
 
 
-def synthetic_scene_name(kind: str, seed: int = 0) -> str:
-    """The scene's name (what the store records): ``synthetic_<kind>`` for seed 0, the scenes the
-    built-in suites use, ``synthetic_<kind>_seed<N>`` for another seed, so two seeds' scenes never
-    share a name in the store."""
-    return f"synthetic_{kind}" if int(seed) == 0 else f"synthetic_{kind}_seed{int(seed)}"
+#: Fields a generated scene's name spells out when they differ from the default (the frame counts,
+#: the image size, the focal length): what a user changes most (``scrbench synth --frames``, a spec's
+#: ``n_mapping=24``); every other changed field goes into a short fingerprint of the changes.
+_SPELLED = ("n_mapping", "n_query", "width", "height", "focal")
+
+
+def _number(value: float | int) -> str:
+    """A number as a name part: ``24``, ``250.5`` -> ``250p5`` (no dot in a name)."""
+    text = f"{value:g}" if isinstance(value, float) else str(int(value))
+    return text.replace(".", "p").replace("-", "m")
+
+
+def synthetic_scene_name(kind: str, seed: int = 0, config: SyntheticConfig | None = None) -> str:
+    """The scene's name (what the store records), which identifies its content: ``synthetic_<kind>``
+    for seed 0 and the default configuration (the scenes of the demo), ``_seed<N>`` for another seed,
+    and, for another configuration, its changes: ``_n<mapping>x<query>`` for other frame counts,
+    ``_<width>x<height>px`` for another image size, ``_f<focal>`` for another focal length, and
+    ``_c<8 hex>`` (a hash of the changes) for any other field. So a 24+12-frame room
+    (``synthetic_indoor_n24x12``) never shares a row of the tables with the 60+20-frame one."""
+    name = f"synthetic_{kind}" if int(seed) == 0 else f"synthetic_{kind}_seed{int(seed)}"
+    if config is None:
+        return name
+    default = SyntheticConfig()
+    changed = {f.name: getattr(config, f.name) for f in dataclasses.fields(SyntheticConfig)
+               if getattr(config, f.name) != getattr(default, f.name)}
+    if "n_mapping" in changed or "n_query" in changed:
+        name += f"_n{config.n_mapping}x{config.n_query}"
+    if "width" in changed or "height" in changed:
+        name += f"_{config.width}x{config.height}px"
+    if "focal" in changed:
+        name += f"_f{_number(config.focal_px)}"
+    rest = {k: v for k, v in changed.items() if k not in _SPELLED}
+    if rest:
+        values = config.to_json()
+        text = json.dumps({k: values[k] for k in rest}, sort_keys=True)
+        name += f"_c{hashlib.sha256(text.encode()).hexdigest()[:8]}"
+    return name
 
 
 def expected_metadata(kind: str, seed: int, cfg: SyntheticConfig) -> dict[str, Any]:
-    return {"name": synthetic_scene_name(kind, seed), "dataset": "synthetic", "metric": True, "gt_source": "synthetic",
-            "kind": kind, "seed": int(seed), "generator_version": GENERATOR_VERSION, "config": cfg.to_json()}
+    return {"name": synthetic_scene_name(kind, seed, cfg), "dataset": "synthetic", "metric": True,
+            "gt_source": "synthetic", "kind": kind, "seed": int(seed), "generator_version": GENERATOR_VERSION,
+            "config": cfg.to_json()}
 
 
 def is_complete(out: Path, kind: str, seed: int, cfg: SyntheticConfig) -> bool:

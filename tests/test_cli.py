@@ -131,6 +131,91 @@ def test_another_profile_drops_the_overrides_tuned_for_the_suites_own(toys, data
     assert "'overrides_for_every_profile' names seeds" in capsys.readouterr().err
 
 
+def test_a_subset_reuses_the_stored_runs_of_its_parent_suite(toys, data_root, tmp_path, capsys):
+    """Issue 37 item 8: `run --methods X` trains nothing the store holds already (same method,
+    configuration hash, scene content, seed and code): each such run is recorded in the subset's suite
+    as reused, naming the run it came from; the next run finds it cached."""
+    suite = _suite(tmp_path, data_root)
+    store = tmp_path / "s.sqlite"
+    args = ["run", "--suite", str(suite), "--store", str(store), "--no-report", "--json"]
+    assert main(args) == 0
+    parent = {(r["method"], r["scene"]): r for r in json.loads(capsys.readouterr().out)}
+    assert main([*args, "--methods", "nearest-cli"]) == 0
+    rows = json.loads(capsys.readouterr().out)
+    assert {r["status"] for r in rows} == {"reused"} and len(rows) == 2, rows
+    with ResultStore(store) as db:
+        runs = db.runs(status="done").set_index("run_id")
+    for row in rows:
+        origin = parent[(row["method"], row["scene"])]
+        assert row["suite"].startswith("cli-check+custom-") and row["run_id"] != origin["run_id"]
+        assert row["note"].startswith(f"reused run {origin['run_id']} of suite 'cli-check'"), row
+        copy, first = runs.loc[row["run_id"]], runs.loc[origin["run_id"]]
+        assert copy["extra"]["reused_from"] == {"run_id": origin["run_id"], "suite": "cli-check"}
+        assert copy["median_t_cm"] == first["median_t_cm"] and copy["mapping_s"] == first["mapping_s"]
+        assert copy["config_hash"] == first["config_hash"] and copy["scene_fingerprint"] == first["scene_fingerprint"]
+    with ResultStore(store) as db:
+        assert len(db.queries(rows[0]["run_id"])) == len(db.queries(parent[(rows[0]["method"],
+                                                                             rows[0]["scene"])]["run_id"]))
+    assert main([*args, "--methods", "nearest-cli"]) == 0
+    assert {r["status"] for r in json.loads(capsys.readouterr().out)} == {"cached"}
+
+
+def test_a_run_writes_only_the_tables_its_methods_feed(toys, data_root, tmp_path, capsys):
+    """Issue 37 item 8: `--name <the suite> --methods X` rewrites the tables X has a row in, not the
+    suite's others."""
+    from scrbench.benchmark.presentation.tables.rows import TABLE_ROWS, register_table_row
+
+    register_table_row("prompts", "nearest-cli-b", "tau=10")  # a method of the prompts table only
+    try:
+        suite = _suite(tmp_path, data_root, extra="").read_text().replace(
+            'tables = ["cambridge", "indoor6"]', 'tables = ["cambridge", "indoor6", "prompts"]')
+        path = tmp_path / "three.toml"
+        path.write_text(suite)
+        store = tmp_path / "s.sqlite"
+        assert main(["run", "--suite", str(path), "--store", str(store)]) == 0
+        folder = tmp_path / "s" / "tables" / "cli-check"
+        assert (folder / "prompts.csv").is_file() and (folder / "cambridge.csv").is_file()
+        for table in folder.iterdir():
+            table.unlink()
+        capsys.readouterr()
+        assert main(["run", "--suite", str(path), "--store", str(store), "--name", "cli-check",
+                     "--methods", "nearest-cli"]) == 0
+        assert sorted(p.name for p in folder.iterdir()) == [
+            "cambridge.csv", "cambridge.tex", "cambridge_wide.csv", "indoor6.csv", "indoor6.tex", "indoor6_wide.csv"]
+    finally:
+        TABLE_ROWS["prompts"].unregister("nearest-cli-b")
+    capsys.readouterr()
+
+
+def test_tables_and_report_take_methods_and_scenes(toys, data_root, tmp_path, capsys):
+    """Issue 37 item 8: `tables --methods/--scenes` and `report --methods/--scenes` show only those
+    rows and scenes; an unknown name is one line naming what the store holds."""
+    suite = _suite(tmp_path, data_root)
+    store = tmp_path / "s.sqlite"
+    assert main(["run", "--suite", str(suite), "--store", str(store), "--no-report"]) == 0
+    capsys.readouterr()
+    assert main(["tables", "--store", str(store), "--methods", "nearest-cli-b", "--json"]) == 0
+    written = json.loads(capsys.readouterr().out)["suites"][0]["written"]
+    long = next(Path(p) for p in written if p.endswith("cambridge.csv"))
+    import pandas as pd
+
+    measured = pd.read_csv(long).query("source == 'measured'")
+    assert set(measured["method"]) == {"nearest-cli-b"}
+    assert main(["tables", "--store", str(store), "--scenes", str(data_root / "synth" / "indoor"), "--json"]) == 0
+    written = json.loads(capsys.readouterr().out)["suites"][0]["written"]
+    assert not any(p.endswith("cambridge.csv") for p in written)  # the indoor scene stands in for Indoor6 only
+    assert main(["tables", "--store", str(store), "--methods", "nosuch"]) == 2
+    err = capsys.readouterr().err
+    assert "no done run of method nosuch (the store holds: nearest-cli, nearest-cli-b)" in err
+    html = tmp_path / "html"
+    assert main(["report", "--store", str(store), "--html", str(html), "--methods", "nearest-cli"]) == 0
+    capsys.readouterr()
+    page = (html / "table-cambridge.html") if (html / "table-cambridge.html").is_file() else next(
+        html.glob("*cambridge*.html"))
+    text = page.read_text()
+    assert "nearest-cli-b" not in text and "nearest-cli" in text
+
+
 def test_seeds_keep_the_suite_name(toys, data_root, tmp_path, capsys):
     suite = _suite(tmp_path, data_root, methods=("nearest-cli",))
     assert main(["run", "--suite", str(suite), "--store", str(tmp_path / "s.sqlite"), "--seeds", "2",

@@ -177,3 +177,37 @@ def wrote(paths, as_json: bool = False) -> None:
         return
     for path in paths:
         click.echo(f"wrote {path}", err=True)
+
+
+def selection_options() -> OptionDecorator:
+    """``--methods`` and ``--scenes`` of the commands that show stored runs (``tables``, ``report``):
+    only those methods' rows and those scenes."""
+
+    def decorate(f: FC) -> FC:
+        f = multi_option("--scenes", "scenes", metavar="SCENE",
+                         help="Only these scenes (stored names or scene specs: synthetic:indoor, a folder, ...)")(f)
+        return multi_option("--methods", "methods", metavar="METHOD",
+                            help="Only these methods' rows (averages, marks and times over the rows shown)")(f)
+
+    return decorate
+
+
+def run_selection(db, methods: tuple[str, ...], scenes: tuple[str, ...]):
+    """The ``tables.build.RunSelection`` of ``--methods`` and ``--scenes`` on the open store ``db``:
+    scene specs mapped to the names the store shows (``execution.scenes.stored_scene_names``); a
+    method or scene the store holds no run of is an error naming the ones it holds."""
+    # lazy: loads pandas ~1.3 s (cold); not every command that uses this module needs it
+    from scrbench.benchmark.execution.scenes import stored_scene_names
+    from scrbench.benchmark.presentation.tables.build import RunSelection
+
+    if not methods and not scenes:
+        return RunSelection()
+    runs = db.runs(status="done")
+    stored = {"method": sorted(set(runs["method"])), "scene": sorted(set(runs["scene"]))}
+    names = stored_scene_names(scenes, known=stored["scene"]) if scenes else []
+    for kind, asked in (("method", methods), ("scene", names)):
+        unknown = [n for n in asked if n not in stored[kind]]
+        if unknown:
+            raise DataError(Path(db.path), f"no done run of {kind} {', '.join(unknown)} "
+                                           f"(the store holds: {', '.join(stored[kind]) or 'none'})")
+    return RunSelection(tuple(methods), tuple(names))

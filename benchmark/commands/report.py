@@ -8,7 +8,16 @@ from pathlib import Path
 import click
 
 from scrbench import defaults
-from scrbench.benchmark.commands.options import emit_json, existing_store, json_option, out_option, store_option, wrote
+from scrbench.benchmark.commands.options import (
+    emit_json,
+    existing_store,
+    json_option,
+    out_option,
+    run_selection,
+    selection_options,
+    store_option,
+    wrote,
+)
 from scrbench.benchmark.suites import suite_key
 from scrbench.errors import ScrbenchError
 
@@ -22,9 +31,10 @@ from scrbench.errors import ScrbenchError
 @click.option("--show-paths", is_flag=True,
               help="Show absolute paths (store, scenes, poses files) and host names in the HTML (hidden by default: "
                    "a report is made to be shared).")
+@selection_options()
 @json_option()
 def report(target: str | None, store: Path | None, out: Path | None, html: str | None, as_json: bool,
-           show_paths: bool) -> None:
+           show_paths: bool, methods: tuple[str, ...], scenes: tuple[str, ...]) -> None:
     """With --html: a static site of the store (only suite TARGET's runs, if given; a run id TARGET
     prints its page). Without: TARGET is a run id (plots of that run) or a suite name (its tables and
     plots), as CSV, LaTeX and PNG files under --out."""
@@ -34,6 +44,8 @@ def report(target: str | None, store: Path | None, out: Path | None, html: str |
 
     store = existing_store(store)
     out = defaults.out_dir(out, store)
+    with ResultStore(store) as db:
+        selection = run_selection(db, methods, scenes)
     if target is not None:
         with ResultStore(store) as db:
             if target.isdigit() and db.runs(run_id=int(target)).empty:
@@ -46,7 +58,7 @@ def report(target: str | None, store: Path | None, out: Path | None, html: str |
     if html is not None:
         folder = Path(html) if html else out / "report"
         suites = [target] if target is not None and not target.isdigit() else None
-        index = write_html_report(store, folder, suites=suites, show_paths=show_paths)
+        index = write_html_report(store, folder, suites=suites, show_paths=show_paths, selection=selection)
         page = folder / f"run-{int(target)}.html" if target is not None and target.isdigit() else index
         if not page.is_file():
             raise ScrbenchError(f"run {target} has no page in the report (only latest and failed runs get one); "
@@ -58,7 +70,10 @@ def report(target: str | None, store: Path | None, out: Path | None, html: str |
         return
     if target is None:
         raise click.UsageError("give a run id or a suite name, or --html for the whole store")
-    written = write_run_report(store, int(target), out) if target.isdigit() else write_suite_report(store, target, out)
+    if target.isdigit() and selection:
+        raise click.UsageError("--methods and --scenes choose among a suite's runs, not within one run")
+    written = write_run_report(store, int(target), out) if target.isdigit() else write_suite_report(
+        store, target, out, selection=selection)
     if as_json:
         emit_json({"written": [str(p) for p in written]})
     else:

@@ -27,6 +27,7 @@ from scrbench.benchmark.execution.runner import plan_jobs, stops_suite
 from scrbench.benchmark.perf.calibration import calibrate, load_average
 from scrbench.benchmark.presentation.figures import collect, write_figures
 from scrbench.benchmark.suites import (
+    KNOWN_TABLES,
     Suite,
     dropped_overrides,
     load_suite,
@@ -138,7 +139,9 @@ def run_suite(suite_name: str | Path, scenes=(), methods=(), profile=None, seeds
         # lazy: loads matplotlib ~1.9 s, pandas ~1.3 s, jinja2 ~0.2 s (cold); not every user of this module needs it
         from scrbench.benchmark.presentation.report import write_html_report, write_suite_report
 
-        written = write_suite_report(store, suite, out, plots=False)  # the plots are in the HTML report
+        # only the tables the run's methods have a row in (`--name demo --methods ace` rewrites no prompts table)
+        written = write_suite_report(store, suite, out, tables=fed_tables(suite),
+                                     plots=False)  # the plots are in the HTML report
         for path in written:
             click.echo(f"wrote {path}", err=True)
         click.echo(f"wrote {write_html_report(store, out / 'report')}", err=True)
@@ -152,6 +155,16 @@ def run_suite(suite_name: str | Path, scenes=(), methods=(), profile=None, seeds
         click.echo(f"wrote {path}", err=True)
     click.echo(machine_line(wall_s, machine), err=True)
     return rows
+
+
+def fed_tables(suite: Suite) -> tuple[str, ...]:
+    """The suite's tables (all five when it names none) that one of its methods has a row in: what a
+    run of it changes (``tables.rows.row_label``)."""
+    # lazy: the tables package loads pandas ~1.3 s (cold); not every user of this module needs it
+    from scrbench.benchmark.presentation.tables.rows import row_label
+
+    wanted = suite.tables or KNOWN_TABLES
+    return tuple(t for t in wanted if any(row_label(t, m) is not None for m in suite.methods))
 
 
 def profile_line(base: Suite, suite: Suite) -> str:

@@ -15,7 +15,16 @@ import click
 import pandas as pd
 
 from scrbench import defaults
-from scrbench.benchmark.commands.options import emit_json, json_option, multi_option, out_option, store_option, wrote
+from scrbench.benchmark.commands.options import (
+    emit_json,
+    json_option,
+    multi_option,
+    out_option,
+    run_selection,
+    selection_options,
+    store_option,
+    wrote,
+)
 from scrbench.benchmark.presentation.tables.export import REPORTED_FOLDER, write_kept_store_tables, write_tables
 from scrbench.benchmark.presentation.tables.reference import TABLES
 from scrbench.benchmark.results.store import ResultStore
@@ -41,12 +50,14 @@ def _table_name(value: str) -> str:
 @multi_option("--figure", "figures", choices=["dcre"], metavar="FIGURE",
               help="Optional figures in the recall cells of the runs that have them: dcre (the DCRE recall after "
                    "the pose recall, 'pose/DCRE')")
+@selection_options()
 @click.option("--no-cached-times", is_flag=True,
               help="Leave out (print -) the mapping times that the suite's cache of per-image results shortened "
                    "(marked * otherwise); `scrbench run --cold-times` measures them cold.")
 @json_option()
 def tables(store: Path | None, out: Path | None, tables: tuple[str, ...], suites: tuple[str, ...], imported: bool,
-           spread: bool, no_reference: bool, figures: tuple[str, ...], no_cached_times: bool, as_json: bool) -> None:
+           spread: bool, no_reference: bool, figures: tuple[str, ...], methods: tuple[str, ...],
+           scenes: tuple[str, ...], no_cached_times: bool, as_json: bool) -> None:
     """Write the paper's tables (CSV + LaTeX) per suite of the store, joined with results/reference."""
 
     if store is not None and not store.is_file():
@@ -65,9 +76,10 @@ def tables(store: Path | None, out: Path | None, tables: tuple[str, ...], suites
                                   "written": [str(p) for p in written]})
     else:
         with ResultStore(path) as db:
+            selection = run_selection(db, methods, scenes)
             results = write_kept_store_tables(root, db, suites=list(suites) or None, tables=list(tables) or None,
                                               imported=imported, spread=spread, include_reference=not no_reference,
-                                              figures=figures, cached_times=not no_cached_times)
+                                              figures=figures, cached_times=not no_cached_times, selection=selection)
         if not results:
             click.echo(f"{path}: no scored runs (run `scrbench run` first); nothing to write", err=True)
         for r in results:

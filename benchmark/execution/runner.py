@@ -30,6 +30,7 @@ from typing import Any
 
 from scrbench.benchmark.execution.scenes import resolve_scene
 from scrbench.benchmark.perf.calibration import calibrate, load_average
+from scrbench.benchmark.results.harness import harness_info, run_harness
 from scrbench.benchmark.results.provenance import cache_hits
 from scrbench.benchmark.scoring.records import QueryResults
 from scrbench.benchmark.suites import INDOOR_RECALL_KEY, Suite
@@ -47,6 +48,7 @@ from scrbench.methods.profiles import get_profile
 from scrbench.methods.registry import available_methods, check_method, create_method
 from scrbench.names import check_label, inside, path_under
 from scrbench.seeds import seed_everything
+from scrbench.version import __version__
 
 PhaseCallback = Callable[[str], None]
 
@@ -321,6 +323,9 @@ def _plan_attempt(job: Job, fingerprint: str) -> _Planned | JobResult:
         cached_id, note = _cache_lookup(store, job, config_hash, fingerprint)
         if cached_id is not None:
             return _cached_result(store, job, cached_id)
+        origin = reusable_run(store, job, config_hash, fingerprint) if degraded is None else None
+    if origin is not None:
+        return _reuse(job, origin)
     return _Planned(method, config_hash, fingerprint, degraded, job_cache(job), job.scene_note or note,
                     model_dir(job, config_hash, fingerprint))
 
@@ -534,6 +539,64 @@ def _describe_failure(exc: BaseException) -> str:
         # torch's CPU allocator raises a plain RuntimeError ("[enforce fail at alloc_cpu.cpp] ...")
         return f"out of memory: {text[0]}"
     return f"{name}: {text[0]}" if text else name
+
+
+#: Where a run copied from another suite's run records its origin (``extra``): ``{"run_id", "suite"}``.
+REUSED_KEY = "reused_from"
+#: The stored run's columns that are not a record field or a figure of its summary (``ResultStore.runs``).
+_DERIVED_COLUMNS = {"run_id", "size_mib", "mapping_min"}
+
+
+def reusable_run(store, job: Job, config_hash: str, fingerprint: str) -> dict[str, Any] | None:
+    """A done run of another suite that answers this job: the same method, configuration hash, scene
+    (name and content), seed and code (version, commit and dirty flag of the harness), latest first;
+    None when there is none. A subset of a suite (``--methods X``) so reuses the runs its parent
+    suite holds instead of training them again. A cold job reuses no run the cache shortened."""
+    runs = store.runs(method=job.method, config_hash=config_hash, scene=job.scene_name, seed=job.seed,
+                      status="done")
+    here = {"version": __version__, **{k: v for k, v in harness_info().items() if k != "version"}}
+    for row in reversed(runs.to_dict(orient="records")):
+        extra = row["extra"] if isinstance(row["extra"], dict) else {}
+        if (row["suite"] == job.suite or row["scene_fingerprint"] != fingerprint or row["family"] == "external"
+                or row["code_version"] != __version__ or run_harness(extra) != here
+                or (job.cold and cache_hits(extra))):
+            continue
+        return row
+    return None
+
+
+def _reuse(job: Job, origin: dict[str, Any]) -> JobResult:
+    """Record ``origin`` (a done run of another suite, ``reusable_run``) in the job's suite as it ran:
+    its figures, queries and times, with its origin in ``extra["reused_from"]``, so the suite's tables,
+    compare and claims find it under the suite like any of its runs and the report says where it came
+    from."""
+    # lazy: loads pandas ~1.3 s (cold); not every user of this module needs it
+    from scrbench.benchmark.results.store import ResultStore, RunRecord, StoreError
+
+    source = int(origin["run_id"])
+    names = {f.name for f in dataclasses.fields(RunRecord)}
+    fields = {name: origin[name] for name in names if name in origin}
+    kept = origin["extra"] if isinstance(origin["extra"], dict) else {}
+    # a copy of a copy names the run that ran
+    extra = {**kept, REUSED_KEY: kept.get(REUSED_KEY) or {"run_id": source, "suite": str(origin["suite"])}}
+    summary = {k: v for k, v in origin.items() if k not in names | _DERIVED_COLUMNS and isinstance(v, (int, float))
+               and not isinstance(v, bool) and not (isinstance(v, float) and math.isnan(v))}
+    record = RunRecord(**{**fields, "suite": job.suite, "extra": extra, "seed": int(origin["seed"]),
+                          "model_bytes": None if origin["model_bytes"] is None or (
+                              isinstance(origin["model_bytes"], float) and math.isnan(origin["model_bytes"]))
+                          else int(origin["model_bytes"]),
+                          "mapping_s": None if origin["mapping_s"] is None or math.isnan(origin["mapping_s"])
+                          else float(origin["mapping_s"])})
+    try:
+        with ResultStore(job.store) as store:
+            run_id = store.record(record, store.query_results(source), summary)
+    except StoreError as exc:
+        return _store_failure(job, exc, None)
+    return JobResult.of(job, "reused", summary, run_id=run_id, mapping_s=record.mapping_s,
+                        size_mib=None if record.model_bytes is None else record.model_bytes / 2**20,
+                        scene_fingerprint=record.scene_fingerprint,
+                        note=f"reused run {source} of suite {origin['suite']!r} (same method, configuration, scene, "
+                             "seed and code)")
 
 
 def _cached_result(store, job: Job, run_id: int) -> JobResult:

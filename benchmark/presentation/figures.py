@@ -67,7 +67,7 @@ def collect(rows: Sequence[dict], suite, wall_s: float, argv: Sequence[str] | No
     medians: dict[str, dict[str, dict[str, Any]]] = {}
     grouped: dict[tuple[str, str], list[dict]] = {}
     for r in rows:
-        if r.get("status") in ("done", "cached"):
+        if r.get("status") in ("done", "cached", "reused"):
             grouped.setdefault((r["method"], r["scene"]), []).append(r)
     for (method, scene), rs in sorted(grouped.items()):
         entry: dict[str, Any] = {"n_seeds": len(rs)}

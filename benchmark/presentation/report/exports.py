@@ -13,7 +13,7 @@ from scrbench.names import path_under
 
 
 def write_suite_report(store_path: Path, suite: Suite | str, out: Path, tables: tuple[str, ...] | None = None,
-                       plots: bool = True) -> list[Path]:
+                       plots: bool = True, selection=None) -> list[Path]:
     """``out/tables/<suite>/`` (CSV + LaTeX of the suite's tables that it has a measured row in, its rows
     beside the reported ones) and, with ``plots``, ``out/plots/<suite>/`` (cumulative error curves per
     scene, a trajectory per latest run and seed)."""
@@ -26,7 +26,7 @@ def write_suite_report(store_path: Path, suite: Suite | str, out: Path, tables: 
     wanted = list(tables or (suite.tables if isinstance(suite, Suite) and suite.tables else KNOWN_TABLES))
     with ResultStore(store_path) as store:
         written = write_tables(path_under(out / "tables", shown_suite_name(name)), store, tables=wanted, suites=[name],
-                               measured_only_tables=True)
+                               measured_only_tables=True, selection=selection)
         if plots:
             written += write_scene_plots(store, path_under(out / "plots", name), suites=[name])
     return written

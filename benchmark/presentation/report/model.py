@@ -67,6 +67,7 @@ class ReportData:
     bench: pd.DataFrame         # latest stored `scrbench bench` figures per host
     suites: list[str] | None
     store: Any = None           # the open ResultStore the rows are read from (None: no per-query rows)
+    selection: Any = None       # tables.build.RunSelection: only these methods and scenes (None: all)
     _queries: dict[int, pd.DataFrame] = field(default_factory=dict)
     _by_key: dict[tuple[str, str], pd.DataFrame] | None = None
     _by_id: dict[int, pd.Series] | None = None
@@ -151,10 +152,11 @@ _KEPT_RUNS = 128
 _EMPTY_QUERIES = pd.DataFrame(columns=["frame_id", "t_err_m", "r_err_deg", "inliers", "seconds"])
 
 
-def load_report_data(store, suites: Sequence[str] | None = None) -> ReportData:
-    """The runs the report shows from an open ``ResultStore`` (optionally only some suites' runs;
-    the ``bench`` suite's figures are always included); per-query rows are read from ``store`` on
-    demand, so it must stay open while the report renders."""
+def load_report_data(store, suites: Sequence[str] | None = None, selection=None) -> ReportData:
+    """The runs the report shows from an open ``ResultStore`` (optionally only some suites' runs, and
+    only the methods and scenes of ``selection``, a ``tables.build.RunSelection``; the ``bench``
+    suite's figures are always included); per-query rows are read from ``store`` on demand, so it
+    must stay open while the report renders."""
     wanted = list(suites) if suites else None
     runs = store.runs(suite=wanted)
     # the latest run per key *within each suite*: a suite's run is not superseded by another suite's
@@ -162,6 +164,9 @@ def load_report_data(store, suites: Sequence[str] | None = None) -> ReportData:
     latest = pd.concat([store.latest_runs(scored=True, suite=[s]) for s in done_suites] or [store.latest_runs(
         scored=True, suite=wanted)], ignore_index=True)
     bench = store.latest_runs(suite="bench", method="bench")
+    if selection:
+        runs = selection.apply(runs).reset_index(drop=True)
+        latest = selection.apply(latest).reset_index(drop=True)
     if wanted and "bench" not in wanted:
         runs = pd.concat([runs, store.runs(suite="bench")], ignore_index=True)
-    return ReportData(Path(store.path), runs, latest, bench, wanted, store=store)
+    return ReportData(Path(store.path), runs, latest, bench, wanted, store=store, selection=selection or None)

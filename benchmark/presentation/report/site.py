@@ -290,7 +290,7 @@ def _tables_fingerprint() -> str:
 
 
 def write_html_report(store_path: Path | str, out: Path | str, suites: Sequence[str] | None = None,
-                      title: str = "scrbench report", show_paths: bool = False) -> Path:
+                      title: str = "scrbench report", show_paths: bool = False, selection=None) -> Path:
     """Render the report of everything the store holds (or only ``suites``' runs) into ``out``;
     returns the path of ``index.html``. Without ``show_paths`` no page shows an absolute path or a
     host name (``report/privacy.py``)."""
@@ -300,7 +300,7 @@ def write_html_report(store_path: Path | str, out: Path | str, suites: Sequence[
         raise ScrbenchError(f"{store_path}: results database not found")
     out = Path(out)
     with ResultStore(store_path) as store:
-        data = load_report_data(store, suites)
+        data = load_report_data(store, suites, selection)
         if out.is_dir() and any(out.iterdir()) and not (out / MANIFEST).is_file():
             # a folder of other files, not a report: rendered into, as it always was (never swapped away)
             return _render_store(out, data, title, show_paths)
@@ -342,9 +342,11 @@ def _render_store(out: Path, data: ReportData, title: str, show_paths: bool) -> 
         # one table per suite (the reported rows alone where no suite has a row): suites never mix;
         # the optional figures too: a run scored with DCRE shows it beside its recall
         per_suite: list[tuple[str | None, pd.DataFrame]] = [
-            (suite, build_table(name, data.store, suites=[suite], figures=("dcre",))) for suite in data.suite_names]
+            (suite, build_table(name, data.store, suites=[suite], figures=("dcre",), selection=data.selection))
+            for suite in data.suite_names]
         per_suite = [(suite, df) for suite, df in per_suite if (df["source"] != REPORTED).any()] or [
-            (None, build_table(name, data.store, suites=list(data.suites) if data.suites else None, figures=("dcre",)))]
+            (None, build_table(name, data.store, suites=list(data.suites) if data.suites else None, figures=("dcre",),
+                               selection=data.selection))]
         sections = [{"suite": suite, "table": html_table(df, TABLES[name], data.for_suite(suite) if suite else data,
                                                          run_href)} for suite, df in per_suite]
         site.write(table_href(name), "table.html", key=key, title=f"Table: {name}", table=sections[0]["table"],

@@ -156,10 +156,39 @@ def is_imported(runs: pd.DataFrame) -> pd.Series:
     return runs["family"] == IMPORTED_FAMILY
 
 
-def table_runs(store, suites: Sequence[str] | None, imported: bool = False) -> pd.DataFrame:
+@dataclass(frozen=True)
+class RunSelection:
+    """The methods and scenes (stored names) a table or report shows: ``--methods`` and ``--scenes`` of
+    ``scrbench tables`` and ``report``; empty: all of them. Every figure shown (an Average, a mark, a
+    mapping time) is then over the runs selected, as if the store held only those."""
+
+    methods: tuple[str, ...] = ()
+    scenes: tuple[str, ...] = ()
+
+    def __bool__(self) -> bool:
+        return bool(self.methods or self.scenes)
+
+    def apply(self, runs: pd.DataFrame) -> pd.DataFrame:
+        """The rows of ``runs`` (a frame with ``method`` and ``scene`` columns) it selects."""
+        keep = pd.Series(True, index=runs.index)
+        if self.methods and "method" in runs:
+            keep &= runs["method"].isin(self.methods)
+        if self.scenes and "scene" in runs:
+            keep &= runs["scene"].isin(self.scenes)
+        return runs[keep]
+
+    def to_json(self) -> dict[str, list[str]]:
+        return {"methods": list(self.methods), "scenes": list(self.scenes)}
+
+
+def table_runs(store, suites: Sequence[str] | None, imported: bool = False,
+               selection: RunSelection | None = None) -> pd.DataFrame:
     """The runs a table reads: the latest done scored run per (method, scene, seed) of ``suites``
     (stored names; None: every suite), measured runs and imported ones chosen apart, so an imported
-    file never replaces a measured run of the same method name. ``source`` says which each is."""
+    file never replaces a measured run of the same method name. ``source`` says which each is.
+    ``selection``: only its methods and scenes."""
+    if selection:
+        return selection.apply(table_runs(store, suites, imported)).reset_index(drop=True)
     wanted = list(suites) if suites else None
     families = store.runs(suite=wanted, status="done")["family"].unique().tolist()
     parts = []
@@ -209,9 +238,9 @@ def cell_metrics(style: str, present: Iterable[str] = ()) -> tuple[str, ...]:
 
 def _measured_long(store, spec: TableSpec, suites: Sequence[str] | None, imported: bool,
                    figures: Sequence[str] = (), cached_times: bool = True,
-                   runs: pd.DataFrame | None = None) -> pd.DataFrame:
+                   runs: pd.DataFrame | None = None, selection: RunSelection | None = None) -> pd.DataFrame:
     """The measured rows of ``spec`` (``runs``: the ``table_runs`` of these arguments, when read already)."""
-    runs = table_runs(store, suites, imported) if runs is None else runs
+    runs = table_runs(store, suites, imported, selection) if runs is None else runs
     if runs.empty:
         return pd.DataFrame(columns=LONG_COLUMNS)
     runs = runs.assign(label=[row_label(spec.name, m) for m in runs["method"]])
@@ -421,6 +450,7 @@ def build_table(
     figures: Sequence[str] = (),
     cached_times: bool = True,
     separation: Callable[..., bool] | None = None,
+    selection: RunSelection | None = None,
 ) -> pd.DataFrame:
     """The long table (see the module docstring): reported rows from results/reference (unless
     ``include_reference`` is False), then measured rows from ``store`` (a ``ResultStore``; None for
@@ -430,7 +460,7 @@ def build_table(
     suite's cache shortened is marked ``CACHED_TIME_MARK``; with ``cached_times`` False it is left
     out ("-"). ``separation``: the ``table_separation`` of the same store, suites and ``imported``,
     shared by the tables of one suite so that each pair of rows is resampled once for all of them
-    (None: one of this table's own)."""
+    (None: one of this table's own). ``selection``: only its methods and scenes (``RunSelection``)."""
     unknown = sorted(set(figures) - set(OPTIONAL_FIGURES))
     if unknown:
         raise ScrbenchError(f"unknown table figure(s) {', '.join(unknown)}; known: {', '.join(OPTIONAL_FIGURES)}")
@@ -441,26 +471,28 @@ def build_table(
     if store is not None:
         # a suite's separation holds its table_runs: read once for every table of the suite, not per table
         known = getattr(separation, "runs", None)
-        parts.append(_measured_long(store, spec, suites, imported, figures, cached_times, runs=known))
+        parts.append(_measured_long(store, spec, suites, imported, figures, cached_times, runs=known,
+                                    selection=selection))
     parts = [p for p in parts if not p.empty]
     if not parts:
         return pd.DataFrame(columns=LONG_COLUMNS)
     df = pd.concat(parts, ignore_index=True) if len(parts) > 1 else parts[0].reset_index(drop=True)
     separated = None
     if store is not None and (df["source"] != REPORTED).any():
-        separated = separation or table_separation(store, suites, imported)
+        separated = separation or table_separation(store, suites, imported, selection)
     df["mark"] = compute_marks(df, spec, separated)
     return df[LONG_COLUMNS]
 
 
-def table_separation(store, suites: Sequence[str] | None, imported: bool = False):
+def table_separation(store, suites: Sequence[str] | None, imported: bool = False,
+                     selection: RunSelection | None = None):
     """What decides the measured marks of the tables of ``suites`` (``claims.Separation`` over their
     ``table_runs``): its bootstrap samples are drawn on first use and kept, so one per suite serves
     every table of it (and its claims table, ``Separation.pair_samples``)."""
     # here, not at the top: claims imports tables.placement, and loading the tables package loads this module
     from scrbench.benchmark.presentation.claims import Separation
 
-    return Separation(store, table_runs(store, suites, imported))
+    return Separation(store, table_runs(store, suites, imported, selection))
 
 
 def _number(value, digits: int = 3) -> str:

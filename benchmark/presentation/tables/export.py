@@ -21,6 +21,7 @@ from typing import Any
 from scrbench.benchmark.presentation.tables.build import (
     IMPORTED_FAMILY,
     MEASURED,
+    RunSelection,
     build_table,
     long_to_csv_frame,
     measured_rows,
@@ -55,6 +56,7 @@ def write_tables(
     figures: Sequence[str] = (),
     separation=None,
     texts: dict[Path, str] | None = None,
+    selection: RunSelection | None = None,
 ) -> list[Path]:
     """Write ``<table>.csv`` (long, numbers as printed), ``<table>_wide.csv`` (as printed) and
     ``<table>.tex`` for each table; returns the paths written. ``measured_only_tables`` skips the
@@ -77,7 +79,7 @@ def write_tables(
     for name in [table_name(t) for t in (tables or list(TABLES))]:
         df = build_table(name, store, suites=suites, include_reference=include_reference,
                          reference_dir=reference_dir, imported=imported, figures=figures,
-                         cached_times=cached_times, separation=separation)
+                         cached_times=cached_times, separation=separation, selection=selection)
         if df.empty or (measured_only_tables and measured_rows(df).empty):
             continue
         ensure_folder(out, "tables folder")
@@ -139,6 +141,7 @@ def write_store_tables(
     cached_times: bool = True,
     figures: Sequence[str] = (),
     texts: dict[Path, str] | None = None,
+    selection: RunSelection | None = None,
 ) -> list[SuiteTables]:
     """Per suite (every suite of the store when ``suites`` is None), its tables in
     ``<out_dir>/<suite>/``: each of ``tables`` (default: all) that the suite has a measured row in.
@@ -153,18 +156,18 @@ def write_store_tables(
     results = []
     for key, members in by_name.items():
         folder = path_under(out, key)  # a suite named ../x or /tmp/x gets a folder of its own, inside
-        separation = table_separation(store, members, imported)
+        separation = table_separation(store, members, imported, selection)
         written = write_tables(folder, store, tables=tables, suites=members, include_reference=include_reference,
                                reference_dir=reference_dir, imported=imported, spread=spread,
                                measured_only_tables=True, figures=figures, cached_times=cached_times,
-                               separation=separation, texts=texts)
+                               separation=separation, texts=texts, selection=selection)
         left_out = 0
         if not imported:
             runs = store.latest_runs(scored=True, suite=members, family=IMPORTED_FAMILY)
             left_out = len(runs)
         if tables is None or "claims" in tables:
             written += write_claims_table(folder, store, members, label=table_label(CLAIMS_TABLE, key),
-                                          separation=separation, texts=texts)
+                                          separation=separation, texts=texts, selection=selection)
         results.append(SuiteTables(key, folder, written, left_out))
     return results
 
@@ -187,6 +190,7 @@ def write_kept_store_tables(
     include_reference: bool = True,
     cached_times: bool = True,
     figures: Sequence[str] = (),
+    selection: RunSelection | None = None,
 ) -> list[SuiteTables]:
     """``write_store_tables`` (what ``scrbench tables`` writes), with the files kept in the store's
     ``derived`` table: a second call on an unchanged store writes the kept files, the same bytes,
@@ -205,13 +209,16 @@ def write_kept_store_tables(
                "tables": None if tables is None else list(tables),
                "imported": bool(imported), "spread": bool(spread), "include_reference": bool(include_reference),
                "cached_times": bool(cached_times), "figures": list(figures)}
+    if selection:  # (an entry of the whole store keeps its key of before)
+        options["selection"] = selection.to_json()
     prefix, key = _kept_key(store, options)
     kept = store.derived(key)
     results = _write_kept(Path(out_dir), kept) if kept is not None else None
     if results is not None:
         return results
     texts: dict[Path, str] = {}
-    results = write_store_tables(out_dir, store, texts=texts, **options)
+    written_options = {k: v for k, v in options.items() if k != "selection"}
+    results = write_store_tables(out_dir, store, texts=texts, selection=selection, **written_options)
     entry = {"format": KEPT_FORMAT, "suites": [
         {"suite": r.suite, "imported_left_out": r.imported_left_out,
          "files": [[p.name, texts[p]] for p in r.written]} for r in results]}
@@ -257,7 +264,8 @@ CLAIMS_TABLE = "claims"
 
 
 def write_claims_table(folder: Path | str, store, suites: Sequence[str], label: str = "tab:claims",
-                       separation=None, texts: dict[Path, str] | None = None) -> list[Path]:
+                       separation=None, texts: dict[Path, str] | None = None,
+                       selection: RunSelection | None = None) -> list[Path]:
     """``claims.csv`` (one line per claim and scope: the claim's words, methods, figure, values, A - B,
     its interval, the verdict and its basis) and ``claims.tex`` of the paper's claims judged on the
     measured runs of ``suites`` (docs/claims.md); nothing when no claim could be judged there (every
@@ -269,6 +277,8 @@ def write_claims_table(folder: Path | str, store, suites: Sequence[str], label: 
 
     runs = store.latest_runs(scored=True, suite=list(suites))
     runs = runs[runs["family"] != IMPORTED_FAMILY].reset_index(drop=True)
+    if selection:  # `tables --methods/--scenes`: the claims over the runs shown
+        runs = selection.apply(runs).reset_index(drop=True)
     if runs.empty:
         return []
     samples = None

@@ -216,6 +216,32 @@ def test_tables_and_report_take_methods_and_scenes(toys, data_root, tmp_path, ca
     assert "nearest-cli-b" not in text and "nearest-cli" in text
 
 
+def test_the_summary_after_a_run_shows_each_tables_recall(toys, data_root, tmp_path, capsys):
+    """Issue 37 item 6: the lines after a run show, per scene, the recall its tables show (the suite's
+    indoor_recall for the indoor stand-in, 5cm/5deg elsewhere) and name the threshold."""
+    suite = _suite(tmp_path, data_root, methods=("nearest-cli",), extra='indoor_recall = "50cm_5deg"\n')
+    assert main(["run", "--suite", str(suite), "--store", str(tmp_path / "s.sqlite"), "--no-report"]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    assert "recall %" in lines[0] and "5cm5d" not in lines[0]
+    indoor = next(line for line in lines if "synthetic_indoor" in line)
+    outdoor = next(line for line in lines if "synthetic_outdoor" in line)
+    assert "50cm/5deg" in indoor and "5cm/5deg" in outdoor and "50cm" not in outdoor
+
+
+def test_tables_print_no_pandas_index_columns(toys, data_root, tmp_path, capsys):
+    """Issue 37 item 10: the tables on stdout carry their block and scene headers, not `Unnamed: 0`."""
+    suite = _suite(tmp_path, data_root)
+    store = tmp_path / "s.sqlite"
+    assert main(["run", "--suite", str(suite), "--store", str(store), "--no-report"]) == 0
+    capsys.readouterr()
+    assert main(["tables", "--store", str(store), "--table", "cambridge"]) == 0
+    out = capsys.readouterr().out
+    assert "Unnamed" not in out and "Cambridge Landmarks" in out and "Mapping Time" in out
+    header = out.splitlines()[2]
+    assert header.split()[:3] == ["Size", "Mapping", "Time"]
+    assert any(line.startswith("Measured") and "nearest-cli" in line for line in out.splitlines())
+
+
 def test_seeds_keep_the_suite_name(toys, data_root, tmp_path, capsys):
     suite = _suite(tmp_path, data_root, methods=("nearest-cli",))
     assert main(["run", "--suite", str(suite), "--store", str(tmp_path / "s.sqlite"), "--seeds", "2",

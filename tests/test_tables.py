@@ -454,6 +454,44 @@ def test_mapping_times_a_cache_shortened_are_marked_or_left_out(tmp_path):
     assert "shortened by the suite's cache" not in to_latex(to_wide(cold, "cambridge"))
 
 
+def test_the_cold_times_option_prints_as_two_hyphens_in_latex(tmp_path):
+    """Issue 37 item 10: LaTeX sets `--` as an en dash; the footnote names `--cold-times` as typed."""
+    with ResultStore(tmp_path / "s.sqlite") as store:
+        _record(store, "egfs", "synthetic_outdoor", extra={"cache": {"hits": 120, "misses": 0}})
+        tex = to_latex(to_wide(build_table("cambridge", store, include_reference=False), "cambridge"))
+    assert "\\texttt{scrbench run -{}-cold-times}" in tex and " --cold" not in tex
+
+
+def test_a_tables_mapping_time_is_over_the_scenes_it_shows(tmp_path):
+    """Issue 37 item 6: Table 1 shows the outdoor stand-in only, so its mapping time (and size) is the
+    outdoor runs' mean, not a mean with the indoor scene it does not show; Table 4 shows both."""
+    with ResultStore(tmp_path / "s.sqlite") as store:
+        _record(store, "egfs", "synthetic_outdoor", mapping_s=60.0)
+        _record(store, "egfs", "synthetic_indoor", mapping_s=600.0)
+        cambridge = build_table("cambridge", store, include_reference=False)
+        ablation = build_table("ablation", store, include_reference=False)
+    assert set(cambridge["mapping_time"]) == {"1.0 min"}
+    assert set(cambridge["mapping_min"]) == {1.0}
+    assert set(ablation["mapping_min"]) == {5.5}  # (no time printed in Table 4: both scenes shown)
+
+
+def test_each_table_states_the_machine_state_of_its_times(tmp_path):
+    """Issue 37 item 6: a measured row's times carry the calibration and load they were measured at
+    (long CSV), and the LaTeX says them under the table."""
+    with ResultStore(tmp_path / "s.sqlite") as store:
+        for method, gflops, load in (("ace", 91.0, 1.2), ("egfs", 85.0, 3.4)):
+            _record(store, method, "synthetic_outdoor", extra={"machine": {
+                "calibration_gflops": gflops, "load_average": load, "load_average_end": load - 0.5}})
+        long = build_table("cambridge", store, include_reference=False)
+    rows = long.drop_duplicates("method").set_index("method")
+    assert rows["calibration_gflops"].to_dict() == {"ACE": 91.0, "EGFS": 85.0}
+    assert rows["load_average"].to_dict() == {"ACE": 1.2, "EGFS": 3.4}
+    wide = to_wide(long, "cambridge")
+    assert wide.times == ("mapping times measured at a calibration of 85-91 GFLOP/s (single-thread fp32 matmul) "
+                          "and a load average of at most 3.4")
+    assert "Mapping times measured at a calibration of 85-91 GFLOP/s" in to_latex(wide)
+
+
 CAMBRIDGE_SCENES_PRINTED = ("King's College", "Great Court", "Old Hospital", "Shop Facade", "St Mary's Church")
 
 

@@ -148,7 +148,7 @@ def run_suite(suite_name: str | Path, scenes=(), methods=(), profile=None, seeds
     if as_json:
         click.echo(json.dumps(rows, indent=None, default=str))
     else:
-        _print_rows(rows)
+        _print_rows(rows, table_recalls(store, rows, suite) if store.is_file() else {})
     wall_s = time.perf_counter() - started
     if record_figures is not None:
         path = write_figures(record_figures, collect(rows, suite, wall_s, machine=machine))
@@ -207,14 +207,45 @@ def _fmt(value, spec: str) -> str:
     return "-" if value is None else format(value, spec)
 
 
-def _print_rows(rows: list[dict]) -> None:
+def table_recalls(store: Path, rows: list[dict], suite: Suite) -> dict[int, tuple[str, float | None]]:
+    """Per stored run of ``rows``: the recall its suite's tables show for its scene (the suite's
+    ``indoor_recall`` for a scene standing in for Indoor6, the paper's 5cm/5deg otherwise) as
+    (threshold as printed, ``50cm/5deg``, its value in %), so the summary after a run reads as its
+    tables do (docs/tables.md, "Which recall an indoor stand-in shows")."""
+    # lazy: loads pandas ~1.3 s (cold); not every user of this module needs it
+    from scrbench.benchmark.presentation.tables.placement import stand_in
+    from scrbench.benchmark.results.store import ResultStore
+    from scrbench.benchmark.scoring.thresholds import THRESHOLDS
+
+    ids = [int(r["run_id"]) for r in rows if r.get("run_id") is not None]
+    if not ids:
+        return {}
+    with ResultStore(store, readonly=True) as db:
+        runs = db.runs(run_id=ids)
+    out: dict[int, tuple[str, float | None]] = {}
+    for run in runs.to_dict(orient="records"):
+        indoor = stand_in(str(run["scene"]), str(run["dataset"])) == ("indoor6",)
+        threshold = THRESHOLDS.get(suite.indoor_recall if indoor and suite.indoor_recall else "5cm_5deg")
+        value = run.get(threshold.column)
+        shown = f"{threshold.t_m * 100:g}cm/{threshold.r_deg:g}deg" if threshold.t_m < 1 else \
+            f"{threshold.t_m:g}m/{threshold.r_deg:g}deg"
+        out[int(run["run_id"])] = (shown, None if value is None or value != value else float(value))
+    return out
+
+
+def _print_rows(rows: list[dict], recalls: dict[int, tuple[str, float | None]] | None = None) -> None:
+    """The summary after a run, one line per job: its medians, the recall its tables show for its
+    scene and at which threshold (``table_recalls``; 5cm/5deg where the run is not stored), its
+    mapping time and size."""
+    recalls = recalls or {}
     header = f"{'method':<20} {'scene':<22} {'seed':>4} {'status':<7} {'t cm':>8} {'r deg':>7} " \
-             f"{'5cm5d %':>7} {'map s':>7} {'MiB':>6}"
+             f"{'recall %':>8} {'at':<10} {'map s':>7} {'MiB':>6}"
     click.echo(header)
     for r in rows:
+        at, recall = recalls.get(r.get("run_id") or -1, ("5cm/5deg", r.get("recall_5cm_5deg_pct")))
         click.echo(f"{r['method']:<20} {r['scene']:<22} {r['seed']:>4} {r['status']:<7} "
                    f"{_fmt(r.get('median_t_cm'), '.1f'):>8} {_fmt(r.get('median_r_deg'), '.2f'):>7} "
-                   f"{_fmt(r.get('recall_5cm_5deg_pct'), '.1f'):>7} {_fmt(r.get('mapping_s'), '.1f'):>7} "
+                   f"{_fmt(recall, '.1f'):>8} {at:<10} {_fmt(r.get('mapping_s'), '.1f'):>7} "
                    f"{_fmt(r.get('size_mib'), '.2f'):>6}")
         if r.get("error"):
             click.echo(f"    {'failed' if r['status'] == 'failed' else 'not run'}: {r['error']}")

@@ -100,14 +100,54 @@ def tables(store: Path | None, out: Path | None, tables: tuple[str, ...], suites
 
 def _print_tables(suites: list[dict]) -> None:
     """The tables themselves on stdout (the command's result; the files written went to stderr): each
-    wide CSV as printed text, under a ``== suite / table ==`` line."""
+    wide CSV as printed text, under a ``== suite / table ==`` line, its two header rows (block, scene)
+    and its row labels (group, method) as columns of their own, no index of pandas'; below it the
+    machine state its measured mapping times were taken at (``build.times_note``)."""
+    # lazy: the tables package loads pandas' machinery; only printing needs this function
+    from scrbench.benchmark.presentation.tables.build import times_note
 
     blocks = []
     for entry in suites:
         for path in map(Path, entry["written"]):
             if path.name.endswith("_wide.csv"):
-                table = pd.read_csv(path, keep_default_na=False, dtype=str)
+                table = pd.read_csv(path, header=[0, 1], index_col=[0, 1], keep_default_na=False, dtype=str)
                 title = f"== {entry['suite'] or 'reported'} / {path.name.removesuffix('_wide.csv')} =="
-                blocks.append(f"{title}\n{table.to_string(index=False)}")
+                text = f"{title}\n{printed_wide(table)}"
+                long = path.with_name(path.name.replace("_spread_wide.csv", ".csv").replace("_wide.csv", ".csv"))
+                timed = any(str(b) == "Mapping Time" for _, b in table.columns)
+                note = times_note(pd.read_csv(long)) if timed and long.is_file() else ""
+                blocks.append(text + (f"\n{note[:1].upper()}{note[1:]}." if note else ""))
     if blocks:
         click.echo("\n\n".join(blocks))
+
+
+def printed_wide(table: pd.DataFrame) -> str:
+    """A wide table read back from its CSV (two header rows, two index columns) as plain text: the
+    block titles over the scene names, the group and method as the first two columns; empty header
+    cells stay empty (pandas names them ``Unnamed: ...`` when it reads them)."""
+
+    def clean(name: object) -> str:
+        return "" if str(name).startswith("Unnamed:") else str(name)
+
+    flat = table.reset_index()
+    flat.columns = pd.MultiIndex.from_tuples(
+        [("", clean(b)) if i < 2 else (clean(a), clean(b)) for i, (a, b) in enumerate(flat.columns)])
+    header = [flat.columns.get_level_values(0), flat.columns.get_level_values(1)]
+    rows = [list(map(str, r)) for r in flat.itertuples(index=False)]
+    widths = [max(len(line[i]) for line in (header[1], *rows)) for i in range(len(flat.columns))]
+    blocks: dict[str, list[int]] = {}
+    for i, title in enumerate(header[0]):
+        if title:
+            blocks.setdefault(title, []).append(i)
+    for title, columns in blocks.items():  # a block at least as wide as its title (its last column widened)
+        span = sum(widths[i] for i in columns) + 2 * (len(columns) - 1)
+        widths[columns[-1]] += max(0, len(title) - span)
+    lines = ["  ".join(cell.ljust(w) for cell, w in zip(line, widths, strict=True)).rstrip()
+             for line in (list(header[1]), *rows)]
+    # a block's title starts over its first column and runs on over its scenes
+    top, at = "", 0
+    for i, title in enumerate(header[0]):
+        if title and (i == 0 or title != header[0][i - 1]):
+            top = top.ljust(at) + title
+        at += widths[i] + 2
+    return "\n".join([top.rstrip(), *lines]) if top.strip() else "\n".join(lines)

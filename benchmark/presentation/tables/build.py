@@ -79,7 +79,7 @@ from scrbench.errors import ScrbenchError
 
 SPREAD_COLUMNS = ["n_seeds", "mean", "std", "ci_low", "ci_high"]
 EXTRA_COLUMNS = ["source", "block", "run_method", "scenes", "suite", *SPREAD_COLUMNS, "size_mib", "mapping_min",
-                 "cache_hits", *PROVENANCE_FIELDS]
+                 "cache_hits", "calibration_gflops", "load_average", *PROVENANCE_FIELDS]
 #: Appended to a mapping time that the suite's cache of per-image results shortened (a run of the row
 #: was served cached backbone features or segmentations): not comparable with a cold one.
 CACHED_TIME_MARK = "*"
@@ -144,6 +144,8 @@ class WideTable:
     marks: pd.DataFrame
     rows: dict[tuple[str, str], RowInfo] = field(default_factory=dict)
     origins: dict[tuple[tuple[str, str], tuple[str, str]], CellOrigin] = field(default_factory=dict)
+    #: The machine state of the measured mapping times (``times_note``); "" for none.
+    times: str = ""
 
 
 # -- measured rows ---------------------------------------------------------------------------------
@@ -259,18 +261,20 @@ def _measured_long(store, spec: TableSpec, suites: Sequence[str] | None, importe
     paper_blocks = {b.key: b for b in spec.blocks}
     rows: list[dict] = []
     for (source, label, method), grp in runs.groupby(["source", "label", "method"], sort=False):
-        size_mib, mapping_min = grp["size_mib"].mean(), grp["mapping_min"].mean()
-        hits = sum(cache_hits(e) for e in grp["extra"]) if "extra" in grp else 0
-        if hits and not cached_times:
-            mapping_min = math.nan  # shortened by the cache: printed "-" (rerun cold: docs/tables.md)
         spread = _spread_of(grp, metrics)
         # block key -> column label -> (stored scene, run indices)
         cells: dict[str, dict[str, tuple[str, list[int]]]] = {}
         for (scene, dataset), sg in grp.groupby(["scene", "dataset"], sort=True):
             for p in place(scene, dataset, spec.blocks, gt_source=_gt_source(sg), recall=_indoor_recall(sg)):
                 cells.setdefault(p.block, {})[p.column] = (scene, list(sg.index))
+        # size and mapping time over the runs of the scenes this table shows, not the method's others
+        shown_runs = grp.loc[sorted({i for columns in cells.values() for _, idx in columns.values() for i in idx})]
+        size_mib, mapping_min = shown_runs["size_mib"].mean(), shown_runs["mapping_min"].mean()
+        hits = sum(cache_hits(e) for e in shown_runs["extra"]) if "extra" in shown_runs else 0
+        if hits and not cached_times:
+            mapping_min = math.nan  # shortened by the cache: printed "-" (rerun cold: docs/tables.md)
         common = dict(spec=spec, label=label, method=method, source=source, size_mib=size_mib,
-                      mapping_min=mapping_min, cache_hits=hits)
+                      mapping_min=mapping_min, cache_hits=hits, **times_machine(shown_runs))
         for block_key, columns in cells.items():
             style = block_style(block_key, spec.blocks)
             if block_key in paper_blocks:
@@ -301,6 +305,41 @@ def _measured_long(store, spec: TableSpec, suites: Sequence[str] | None, importe
     return pd.DataFrame(rows, columns=LONG_COLUMNS)
 
 
+def times_machine(runs: pd.DataFrame) -> dict[str, float]:
+    """The machine state the runs' mapping times were measured at (``extra["machine"]``, written by
+    the runner from ``perf.calibration.calibrate``): ``calibration_gflops``, the lowest single-thread
+    calibration among them, and ``load_average``, the highest load average at a job's start or end
+    (NaN where no run recorded it). A time is read against these (docs/tables.md, "Mapping times")."""
+    gflops, loads = [], []
+    for extra in runs.get("extra", ()):
+        machine = extra.get("machine") if isinstance(extra, dict) else None
+        if not isinstance(machine, dict):
+            continue
+        if isinstance(machine.get("calibration_gflops"), (int, float)):
+            gflops.append(float(machine["calibration_gflops"]))
+        loads += [float(machine[k]) for k in ("load_average", "load_average_end")
+                  if isinstance(machine.get(k), (int, float))]
+    return {"calibration_gflops": min(gflops) if gflops else math.nan,
+            "load_average": max(loads) if loads else math.nan}
+
+
+def times_note(df: pd.DataFrame) -> str:
+    """One sentence stating the machine state of a long table's measured mapping times: ``mapping
+    times measured at a calibration of 85-91 GFLOP/s (single-thread fp32 matmul) and a load average
+    of at most 3.4``; "" where no measured row recorded one."""
+    rows = df[df["source"] != REPORTED] if "source" in df else df.iloc[0:0]
+    parts = []
+    gflops = rows["calibration_gflops"].dropna() if "calibration_gflops" in rows else pd.Series(dtype=float)
+    loads = rows["load_average"].dropna() if "load_average" in rows else pd.Series(dtype=float)
+    if len(gflops):
+        low, high = gflops.min(), gflops.max()
+        span = f"{low:.0f}" if round(low) == round(high) else f"{low:.0f}-{high:.0f}"
+        parts.append(f"a calibration of {span} GFLOP/s (single-thread fp32 matmul)")
+    if len(loads):
+        parts.append(f"a load average of at most {loads.max():.1f}")
+    return ("mapping times measured at " + " and ".join(parts)) if parts else ""
+
+
 def _indoor_recall(runs: pd.DataFrame) -> str | None:
     """The recall a scene's runs asked an Indoor6 stand-in block to show (their suite's
     ``indoor_recall``, recorded with each run), when they agree on one; None: the paper's 5cm/5deg."""
@@ -316,7 +355,8 @@ def _gt_source(runs: pd.DataFrame) -> str | None:
 
 def _long_row(*, spec: TableSpec, label: str, method: str, source: str, block: str, column: str, metric: str,
               spread: dict, scene: str, runs: pd.DataFrame, provenance: list[dict], size_mib: float,
-              mapping_min: float, cache_hits: int = 0) -> dict:
+              mapping_min: float, cache_hits: int = 0, calibration_gflops: float = math.nan,
+              load_average: float = math.nan) -> dict:
     # the CSV's group column: the dataset block where the paper's table uses it so, else the source
     group = block if spec.group_is_block and not is_measured_block(block) else source
     return {
@@ -328,7 +368,8 @@ def _long_row(*, spec: TableSpec, label: str, method: str, source: str, block: s
         "run_method": method, "scenes": scene, "suite": ", ".join(sorted(set(runs["suite"]))),
         "n_seeds": int(spread["n_seeds"]), "mean": spread["mean"], "std": spread["std"],
         "ci_low": spread["ci_low"], "ci_high": spread["ci_high"], "size_mib": size_mib,
-        "mapping_min": mapping_min, "cache_hits": cache_hits, **merge(provenance),
+        "mapping_min": mapping_min, "cache_hits": cache_hits, "calibration_gflops": calibration_gflops,
+        "load_average": load_average, **merge(provenance),
     }
 
 
@@ -355,7 +396,8 @@ def _reported_long(spec: TableSpec, reference_dir: Path | str | None) -> pd.Data
     out["block"] = out["group"] if spec.group_is_block else spec.blocks[0].key
     for col in ("run_method", "scenes", "suite", *PROVENANCE_FIELDS):
         out[col] = ""
-    for col in ("n_seeds", "mean", "std", "ci_low", "ci_high", "size_mib", "mapping_min", "cache_hits"):
+    for col in ("n_seeds", "mean", "std", "ci_low", "ci_high", "size_mib", "mapping_min", "cache_hits",
+                "calibration_gflops", "load_average"):
         out[col] = np.nan
     out["mark"] = ""  # recomputed below from the numbers; the CSV's marks are what the tests check it against
     return out[LONG_COLUMNS]
@@ -508,6 +550,8 @@ def long_to_csv_frame(df: pd.DataFrame) -> pd.DataFrame:
         out[col] = [("" if pd.isna(v) else f"{float(v):.6g}") for v in out[col]]
     for col in ("size_mib", "mapping_min"):
         out[col] = [_number(v) for v in out[col]]
+    for col, digits in (("calibration_gflops", 1), ("load_average", 2)):
+        out[col] = [_number(v, digits) for v in out[col]]
     out["n_seeds"] = [("" if pd.isna(v) else str(int(v))) for v in out["n_seeds"]]
     out["cache_hits"] = [("" if pd.isna(v) else str(int(v))) for v in out["cache_hits"]]
     return out
@@ -656,7 +700,7 @@ def to_wide(df: pd.DataFrame, table: str, spread: bool = False) -> WideTable:
         cells.loc[row, SEEDS_COLUMN] = info.seeds or "-"
     if len(mea):
         cells.loc[[r for r in row_index if r not in infos], SEEDS_COLUMN] = ""
-    return WideTable(spec, cells, marks, infos, origins)
+    return WideTable(spec, cells, marks, infos, origins, times_note(df) if spec.show_size_time else "")
 
 
 #: Top header of the method columns in a table printed with scenes as rows.
@@ -722,7 +766,7 @@ def _to_wide_by_scene(df: pd.DataFrame, spec: TableSpec, spread: bool) -> WideTa
         cells.loc[row, SEEDS_COLUMN] = info.seeds or "-"
     if len(mea):
         cells.loc[[r for r in row_index if r not in infos], SEEDS_COLUMN] = ""
-    return WideTable(spec, cells, marks, infos, origins)
+    return WideTable(spec, cells, marks, infos, origins, times_note(df) if spec.show_size_time else "")
 
 
 __all__ = ["CellOrigin", "RowInfo", "WideTable", "block_title", "build_table", "cell_text", "compute_marks",

@@ -34,7 +34,12 @@ _MARK_CSS = {"best": "textbf: --rwrap;", "second": "underline: --rwrap;", "": ""
 
 
 def escape(text: str) -> str:
-    return "".join(_LATEX_SPECIAL.get(ch, ch) for ch in str(text))
+    """``text`` as LaTeX prints it literally: its special characters escaped, a `code span` in
+    typewriter type, and every ``--`` kept as two hyphens (``-{}-``: LaTeX would set an en dash, so
+    ``--cold-times`` would read as "–cold-times")."""
+    out = "".join(_LATEX_SPECIAL.get(ch, ch) for ch in str(text))
+    out = re.sub(r"`([^`]+)`", r"\\texttt{\1}", out)
+    return re.sub(r"-(?=-)", "-{}", out)
 
 
 def _cell(text: str) -> str:
@@ -161,6 +166,9 @@ def to_latex(wide: WideTable, caption: str | None = None, label: str | None = No
     if spec.show_size_time and any(str(v).endswith(CACHED_TIME_MARK) for v in wide.cells[("", "Mapping Time")]):
         text = text.replace("\\end{table}", "\\par\\smallskip{\\footnotesize " + CACHED_TIME_MARK + " "
                             + escape(CACHED_TIME_NOTE) + "}\n\\end{table}", 1)
+    if wide.times:  # the machine state the measured times were taken at: what they are read against
+        text = text.replace("\\end{table}", "\\par\\smallskip{\\footnotesize "
+                            + escape(wide.times[:1].upper() + wide.times[1:]) + ".}\n\\end{table}", 1)
     if notes:
         paper = describe(PAPER_PROVENANCE, tuple(PAPER_PROVENANCE))
         lines = [f"\\textsuperscript{{{letter}}} {escape(note)}" for letter, note in notes.items()]

@@ -242,6 +242,31 @@ def test_tables_print_no_pandas_index_columns(toys, data_root, tmp_path, capsys)
     assert any(line.startswith("Measured") and "nearest-cli" in line for line in out.splitlines())
 
 
+def test_a_run_with_set_says_its_suite_name_and_the_gate_finds_it(toys, data_root, tmp_path, capsys):
+    """Issue 37 item 10: `--set` stores the runs under another suite name and says so, with how to read
+    them; `baseline check --store` names the renamed suite the store holds and reads it with
+    `--stored-suite`."""
+    suite = _suite(tmp_path, data_root, methods=("nearest-cli",))
+    assert main(["run", "--suite", str(suite), "--store", str(tmp_path / "a.sqlite"), "--no-report",
+                 "--set", "epochs=3"]) == 0
+    err = capsys.readouterr().err
+    name = re.search(r"runs are stored as suite '([^']+)'", err).group(1)
+    assert name.startswith("cli-check+custom-") and "overrides epochs=3" in err
+    assert f"--stored-suite {name}" in err
+    store = tmp_path / "gate.sqlite"
+    with ResultStore(store) as db:
+        for method in ("ace", "egfs"):
+            res = make_results(n=5)
+            db.record(make_run(method=method, scene="synthetic_indoor_n40x40", suite="ci+custom-abc123"), res,
+                      summarize(*res.errors(), res.seconds))
+    assert main(["baseline", "check", "--store", str(store)]) == 2
+    err = capsys.readouterr().err
+    assert "no done runs of suite 'ci'; it holds ci+custom-abc123" in err and "--stored-suite ci+custom-abc123" in err
+    status = main(["baseline", "check", "--store", str(store), "--stored-suite", "ci+custom-abc123"])
+    out, err = capsys.readouterr()
+    assert status in (0, 1) and "no done runs" not in err and "| ace | synthetic_indoor_n40x40 |" in out
+
+
 def test_seeds_keep_the_suite_name(toys, data_root, tmp_path, capsys):
     suite = _suite(tmp_path, data_root, methods=("nearest-cli",))
     assert main(["run", "--suite", str(suite), "--store", str(tmp_path / "s.sqlite"), "--seeds", "2",

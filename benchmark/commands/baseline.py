@@ -23,7 +23,7 @@ from scrbench.benchmark.commands.options import data_root_option, exit_with, jso
 from scrbench.benchmark.execution.executors import execute
 from scrbench.benchmark.execution.runner import plan_jobs
 from scrbench.benchmark.execution.scenes import scene_available
-from scrbench.benchmark.suites import load_suite
+from scrbench.benchmark.suites import CUSTOM_MARK, load_suite
 from scrbench.errors import ScrbenchError
 from scrbench.version import __version__
 
@@ -162,10 +162,13 @@ def update(reason: str, allow_absent: bool, suite_name: str, baseline_file: Path
 @json_option("Print the comparison as one JSON object.")
 @click.option("--html", type=click.Path(file_okay=False, path_type=Path), default=None,
               help="Also write OUT/compare.html.")
+@click.option("--stored-suite", default=None, metavar="NAME",
+              help="With --store: the name the suite's runs are stored under there (default: the suite's own; "
+                   "a run with --set, --profile, ... stores them as <suite>+custom-<hash>, which `run` prints).")
 @_common
 def check(seed_offset: int, methods: tuple[str, ...], confidence: float, as_json: bool, html: Path | None,
-          suite_name: str, baseline_file: Path | None, store: Path | None, keep: Path | None, workers: int,
-          data_root: Path | None) -> None:
+          stored_suite: str | None, suite_name: str, baseline_file: Path | None, store: Path | None,
+          keep: Path | None, workers: int, data_root: Path | None) -> None:
     """The regression gate: run the suite afresh and compare it with its baseline; exit 1 on a regression."""
     # lazy: loads pandas ~1.3 s (cold); not every user of this module needs it
     from scrbench.benchmark.results.baseline import baseline_path
@@ -183,10 +186,14 @@ def check(seed_offset: int, methods: tuple[str, ...], confidence: float, as_json
                                 methods=tuple(m for m in suite.methods if not methods or m in methods))
     base = load_baseline_side(path, suite=suite.name, methods=list(suite.methods))
     _check_baseline_covers(path, base, suite)
+    if stored_suite and store is None:
+        raise click.UsageError("--stored-suite names the suite's runs in a given --store")
+    given = store is not None
     with tempfile.TemporaryDirectory(prefix="scrbench-gate-") as tmp:
         store, absent = _suite_store(suite, store, keep or Path(tmp), data_root, workers)
         with ResultStore(store) as db:
-            new = load_side(db, suite=suite.name, methods=list(suite.methods))
+            stored = _stored_suite(db, suite.name, stored_suite) if given else suite.name
+            new = load_side(db, suite=stored, methods=list(suite.methods))
     if absent:  # the baseline's rows of scenes that did not run here are not judged
         ran = set(new.runs["scene"]) | {scene for _, scene in new.failed}
         left_out = sorted(set(base.runs["scene"]) - ran)
@@ -210,6 +217,20 @@ def check(seed_offset: int, methods: tuple[str, ...], confidence: float, as_json
         verdict = "FAILED" if result.regressed else "passed"
     click.echo(f"gate {verdict} against {path}: {result.headline()}", err=True)
     exit_with(1 if result.regressed or short else 0)
+
+
+def _stored_suite(db, name: str, given: str | None) -> str:
+    """The suite name to read from a given ``--store``: ``given`` or ``name``, which the store must
+    hold; else one line naming the store's suites of that name with changes (``<name>+custom-<hash>``,
+    what ``scrbench run --set ...`` stores) and how to read one."""
+    wanted = given or name
+    held = sorted(set(db.runs(status="done")["suite"]))
+    if wanted in held:
+        return wanted
+    variants = [s for s in held if s.startswith(f"{name}{CUSTOM_MARK}")]
+    hint = (f"; it holds {', '.join(variants)} (a run of suite {name} with changes): pass --stored-suite "
+            f"{variants[0]}" if variants else f"; it holds: {', '.join(held) or 'none'}")
+    raise ScrbenchError(f"{db.path}: no done runs of suite {wanted!r}{hint}")
 
 
 def _compared_pairs(result) -> set[tuple[str, str]]:

@@ -116,8 +116,9 @@ def run_suite(suite_name: str | Path, scenes=(), methods=(), profile=None, seeds
     jobs = plan_jobs(dataclasses.replace(suite, name=base.name), store, out, data_root=data_root, device=device)
     if suite.name != base.name:
         jobs = [dataclasses.replace(job, suite=suite.name) for job in jobs]
-        click.echo(f"suite {base.name} with changes: runs are stored as suite {suite.name!r} ({suite.description})",
-                   err=True)
+        click.echo(f"suite {base.name} with changes: runs are stored as suite {suite.name!r} ({suite.description}); "
+                   f"read them with --suite {suite.name} (tables, claims; baseline check --store F --stored-suite "
+                   f"{suite.name})", err=True)
     click.echo(profile_line(base, suite), err=True)
     for note in dict.fromkeys(job.scene_note for job in jobs if job.scene_note):
         click.echo(note, err=True)

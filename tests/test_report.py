@@ -27,7 +27,7 @@ from helpers.toy import registered_toys
 from scrbench.benchmark.cli import main
 from scrbench.benchmark.presentation import plots
 from scrbench.benchmark.presentation.report import write_compare_html, write_html_report
-from scrbench.benchmark.presentation.report.site import mask_coverage_rows
+from scrbench.benchmark.presentation.report.site import COMPARE_DETAIL_COLUMNS, mask_coverage_rows
 from scrbench.benchmark.results.compare import compare_stores
 from scrbench.benchmark.results.store import ResultStore
 from scrbench.benchmark.scoring.metrics import summarize
@@ -316,8 +316,12 @@ def test_compare_page_renders_every_column_and_highlights_regressions(tmp_path, 
     result = compare_stores(base, new)
     page_path = write_compare_html(result, tmp_path / "cmp")
     html = page_path.read_text()
-    for column in result.rows.columns:
-        assert f">{column}</th>" in html
+    for column in result.rows.columns:  # a column, or a fact in each row's collapsible details (where it has one)
+        if column not in COMPARE_DETAIL_COLUMNS:
+            assert f">{column}</th>" in html, column
+        elif not (result.rows[column].isna() | result.rows[column].astype(str).isin(["", "-"])).all():
+            assert f"<dt>{column}</dt>" in html, column
+    assert "<dt>basis</dt>" in html and ">basis</th>" not in html
     verdict = "verdict" if "verdict" in result.rows.columns else "status"
     n_bad = int(result.rows[verdict].isin(["regressed", "missing", "failed"]).sum())
     n_regressed = int((result.rows[verdict] == "regressed").sum())
@@ -327,6 +331,22 @@ def test_compare_page_renders_every_column_and_highlights_regressions(tmp_path, 
     assert main(["compare", str(base), str(new), "--html", str(tmp_path / "cli")]) == 1
     assert f"wrote {tmp_path / 'cli' / 'compare.html'}" in capsys.readouterr().err
     assert (tmp_path / "cli" / "compare.html").is_file()
+
+
+def test_the_compare_page_names_no_host_but_the_label_given(tmp_path, capsys):
+    """Issue 37 item 9: a comparison's basis names the host its times ran on ("same host (testhost)");
+    the page, made to be shared, shows no host name, and the label the user chose where one is given."""
+    base, new = _compare_fixture(tmp_path)
+    result = compare_stores(base, new)
+    assert result.rows["basis"].str.contains("same host (testhost)", regex=False).any()
+    html = write_compare_html(result, tmp_path / "plain").read_text()
+    assert "testhost" not in html and "same host, machine state unknown" in html
+    assert str(tmp_path) not in html  # the stores' absolute paths neither
+    assert main(["compare", str(base), str(new), "--html", str(tmp_path / "labelled"), "--host-label",
+                 "lab-box"]) == 1
+    capsys.readouterr()
+    html = (tmp_path / "labelled" / "compare.html").read_text()
+    assert "testhost" not in html and "same host (lab-box)" in html and "<dt>machine</dt><dd>lab-box</dd>" in html
 
 
 @pytest.fixture

@@ -319,6 +319,29 @@ def test_key_columns_are_visible_at_1280x800_without_scrolling_the_page(driver, 
         driver.set_window_size(WIDTH, HEIGHT)
 
 
+def test_paper_tables_and_the_compare_page_fit_1280_px_without_scrolling(driver, site):
+    """Issue 37 item 9: at a 1,280 px window the paper-table pages (their measured blocks) and the compare
+    page (its basis, in each row's collapsible details) fit their box: nothing to scroll sideways, no
+    column clipped; a row's details open on a click."""
+    driver.set_window_size(1280, 800)
+    try:
+        for name in ["compare.html", *sorted(p.name for p in site.glob("table-*.html"))]:
+            _open(driver, site / name)
+            boxes = driver.execute_script(
+                "return Array.from(document.querySelectorAll('div.scroll')).map(b => "
+                "[b.firstElementChild.id, b.clientWidth, b.scrollWidth]);")
+            assert boxes, name
+            for table, shown, needed in boxes:
+                assert needed <= shown, f"{name}: table {table} needs {needed} px, its box is {shown} px"
+        _open(driver, site / "compare.html")
+        opened = driver.execute_script(
+            "const d = document.querySelector('td.details details'); d.querySelector('summary').click();"
+            "return [d.open, d.textContent.includes('basis')];")
+        assert opened == [True, True]
+    finally:
+        driver.set_window_size(WIDTH, HEIGHT)
+
+
 @pytest.fixture(scope="module")
 def paged_site(tmp_path_factory) -> Path:
     """A report of 8 runs whose run list shows 3 rows a page."""

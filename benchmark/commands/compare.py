@@ -42,10 +42,14 @@ from scrbench.benchmark.commands.options import bootstrap_options, exit_with, js
 @json_option("Print one JSON object instead of markdown.")
 @click.option("--html", "html", type=click.Path(file_okay=False, path_type=Path), default=None,
               help="Also write OUT/compare.html (regressions highlighted); OUT may be a report folder.")
+@click.option("--host-label", default=None, metavar="LABEL",
+              help="A name for the machine the page shows where a time's basis names it (default: none; the page "
+                   "never shows the host name, being made to be shared).")
 def compare(base: str, new: str, store: Path | None, suite: str | None, methods: tuple[str, ...],
             confidence: float, resamples: int, bootstrap_seed: int, tol_median: float, tol_t_cm: float,
             tol_r_deg: float, tol_recall_pct: float, tol_time_ratio: float, tol_size_ratio: float,
-            no_timing: bool, changes_only: bool, as_json: bool, html: Path | None) -> None:
+            no_timing: bool, changes_only: bool, as_json: bool, html: Path | None,
+            host_label: str | None) -> None:
     """Compare two stores or runs; exit 1 on regressions."""
     # lazy: loads pandas ~1.3 s (cold); not every user of this module needs it
     from scrbench.benchmark.results.compare import compare_in_store, compare_stores, default_rules
@@ -63,6 +67,6 @@ def compare(base: str, new: str, store: Path | None, suite: str | None, methods:
         # lazy: loads matplotlib ~1.9 s, pandas ~1.3 s, jinja2 ~0.2 s (cold); not every user of this module needs it
         from scrbench.benchmark.presentation.report import write_compare_html
 
-        click.echo(f"wrote {write_compare_html(result, html)}", err=True)
+        click.echo(f"wrote {write_compare_html(result, html, host_label=host_label)}", err=True)
     click.echo(result.to_json() if as_json else result.to_markdown(only_changes=changes_only).rstrip("\n"))
     exit_with(1 if result.regressed else 0)

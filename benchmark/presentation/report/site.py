@@ -36,6 +36,7 @@ import json
 import math
 import multiprocessing
 import os
+import re
 import sys
 import time
 import zipfile
@@ -890,30 +891,61 @@ def write_claims_html(result, out: Path | str, title: str = "scrbench claims") -
     return path
 
 
-def write_compare_html(comparison, out: Path | str, title: str = "scrbench compare") -> Path:
+#: Columns of a comparison that the compare page folds into each row's collapsible "details" cell, so
+#: the page fits a 1,280 px window: the rule's settings, the basis of the verdict (a sentence), the seed
+#: counts and notes. Every other column (those a later comparison adds included) stays a column.
+COMPARE_DETAIL_COLUMNS = ("kind", "tolerance", "allowed", "basis", "seeds_needed", "n_seeds_base", "n_seeds_new",
+                          "note")
+#: A host name inside a comparison's text ("same host (vm)", "different hosts (a vs b)").
+_HOSTS_IN_TEXT = re.compile(r"\b(same host|different hosts) \([^)]*\)")
+
+
+def shown_hosts(text: str, host_label: str | None) -> str:
+    """``text`` with the host names a comparison's basis names replaced: by ``host_label`` (the label
+    the user chose for the machine, ``compare --host-label``) where it names one host, by nothing
+    otherwise (default), so a page meant to be shared names no machine."""
+    def label(match: re.Match) -> str:
+        return f"same host ({host_label})" if host_label and match.group(1) == "same host" else match.group(1)
+
+    return _HOSTS_IN_TEXT.sub(label, text)
+
+
+def write_compare_html(comparison, out: Path | str, title: str = "scrbench compare", host_label: str | None = None,
+                       show_paths: bool = False) -> Path:
     """``out/compare.html`` (and the site's assets) for a ``compare.Comparison``: every column of its
-    ``rows``, each row classed by its verdict (regressions highlighted); returns the page's path."""
+    ``rows``, each row classed by its verdict (regressions highlighted), the long ones
+    (``COMPARE_DETAIL_COLUMNS``) in a collapsible cell; returns the page's path. No host name is shown
+    (``host_label`` stands for the machine where given), nor an absolute path unless ``show_paths``."""
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     rows: pd.DataFrame = comparison.rows
     verdict = _verdict_column(rows)
-    columns = list(rows.columns)
+    details = [c for c in rows.columns if c in COMPARE_DETAIL_COLUMNS]
+    columns = [c for c in rows.columns if c not in details] + (["details"] if details else [])
+
+    def text(value) -> str:
+        shown = shown_hosts(_number(value), host_label)
+        return shown if show_paths else hide_paths(shown)
+
     body = []
     for rec in rows.to_dict(orient="records"):
         value = str(rec.get(verdict, "")) if verdict else ""
+        facts = [(c, text(rec[c])) for c in details if text(rec[c]) not in ("", "-")]
         body.append({"verdict": value, "bad": value in BAD_VERDICTS,
-                     "cells": [{"text": _number(rec[c]), "sort": _sort_value(rec[c]),
+                     "cells": [{"text": text(rec[c]), "sort": _sort_value(rec[c]),
                                 "numeric": isinstance(rec[c], (int, float, np.integer, np.floating))
-                                and not isinstance(rec[c], bool)} for c in columns]})
+                                and not isinstance(rec[c], bool)} for c in columns if c != "details"],
+                     "details": facts, "summary": dict(facts).get("basis", "")})
     counts = rows[verdict].value_counts().to_dict() if verdict and len(rows) else {}
     rules = [dataclasses.asdict(r) if dataclasses.is_dataclass(r) and not isinstance(r, type) else {"rule": str(r)}
              for r in getattr(comparison, "rules", [])]
-    site = _Site(out, None, title)
+    site = _Site(out, None, title, show_paths)
     site.nav["compare"] = True
     site.nav["report"] = (out / "index.html").is_file()
-    path = site.write("compare.html", "compare.html", title="Compare", base=str(getattr(comparison, "base", "")),
-                      new=str(getattr(comparison, "new", "")), columns=columns, body=body, verdict=verdict,
+    side = (lambda label: label) if show_paths else hide_paths
+    path = site.write("compare.html", "compare.html", title="Compare", base=side(str(getattr(comparison, "base", ""))),
+                      new=side(str(getattr(comparison, "new", ""))), columns=columns, body=body, verdict=verdict,
                       counts=counts, regressed=bool(getattr(comparison, "regressed", False)), rules=rules,
-                      bad_verdicts=BAD_VERDICTS)
+                      bad_verdicts=BAD_VERDICTS, host_label=host_label or "")
     site.copy_assets()
     return path

@@ -38,6 +38,22 @@ def test_readme_figures_are_the_recorded_ones():
             assert entry["n_seeds"] >= 1 and entry["median_t_cm"] is not None
 
 
+def test_the_paragraph_under_the_figures_says_when_they_reverse_the_paper(capsys):
+    """Issue 37 item 11: where the recorded demo figures put EGFS behind ACE on every generated scene
+    (the reverse of the paper's headline: EGFS ahead on Cambridge and Indoor6), the paragraph under them
+    says so, says why (heads out of regime) and where a run's regime is read; where they do not, it
+    does not claim it."""
+    medians = load_figures(FIGURES)["medians"]
+    scenes = sorted(medians["ace"])
+    trails = all(medians["egfs"][s]["median_t_cm"] > medians["ace"][s]["median_t_cm"] for s in scenes)
+    text = README.read_text()
+    paragraph = text[text.index(BLOCK_END):].split("\n\n")[1]
+    words = " ".join(paragraph.split())
+    assert ("reverse the paper's headline" in words) == trails
+    assert ("EGFS trails ACE on both generated scenes" in words) == trails
+    assert "out of regime" in words and "the regime columns of `scrbench runs`" in words
+
+
 def test_the_figure_names_the_machines_calibration():
     figures = load_figures(FIGURES)
     with_calibration = {**figures, "calibration_gflops": 61.4, "load_avg_1min_at_start": 0.5}

@@ -239,12 +239,13 @@ def _print_rows(rows: list[dict], recalls: dict[int, tuple[str, float | None]] |
     scene and at which threshold (``table_recalls``; 5cm/5deg where the run is not stored), its
     mapping time and size."""
     recalls = recalls or {}
-    header = f"{'method':<20} {'scene':<22} {'seed':>4} {'status':<7} {'t cm':>8} {'r deg':>7} " \
+    wide = max([22, *(len(str(r["scene"])) for r in rows)])  # a scene's name may carry its fields
+    header = f"{'method':<20} {'scene':<{wide}} {'seed':>4} {'status':<7} {'t cm':>8} {'r deg':>7} " \
              f"{'recall %':>8} {'at':<10} {'map s':>7} {'MiB':>6}"
     click.echo(header)
     for r in rows:
         at, recall = recalls.get(r.get("run_id") or -1, ("5cm/5deg", r.get("recall_5cm_5deg_pct")))
-        click.echo(f"{r['method']:<20} {r['scene']:<22} {r['seed']:>4} {r['status']:<7} "
+        click.echo(f"{r['method']:<20} {r['scene']:<{wide}} {r['seed']:>4} {r['status']:<7} "
                    f"{_fmt(r.get('median_t_cm'), '.1f'):>8} {_fmt(r.get('median_r_deg'), '.2f'):>7} "
                    f"{_fmt(recall, '.1f'):>8} {at:<10} {_fmt(r.get('mapping_s'), '.1f'):>7} "
                    f"{_fmt(r.get('size_mib'), '.2f'):>6}")

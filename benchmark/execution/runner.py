@@ -579,6 +579,9 @@ def _reuse(job: Job, origin: dict[str, Any]) -> JobResult:
     kept = origin["extra"] if isinstance(origin["extra"], dict) else {}
     # a copy of a copy names the run that ran
     extra = {**kept, REUSED_KEY: kept.get(REUSED_KEY) or {"run_id": source, "suite": str(origin["suite"])}}
+    extra.pop(INDOOR_RECALL_KEY, None)  # the recall its tables show is this suite's choice, not the origin's
+    if job.indoor_recall:
+        extra[INDOOR_RECALL_KEY] = job.indoor_recall
     summary = {k: v for k, v in origin.items() if k not in names | _DERIVED_COLUMNS and isinstance(v, (int, float))
                and not isinstance(v, bool) and not (isinstance(v, float) and math.isnan(v))}
     record = RunRecord(**{**fields, "suite": job.suite, "extra": extra, "seed": int(origin["seed"]),

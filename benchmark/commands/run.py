@@ -119,14 +119,14 @@ def run_suite(suite_name: str | Path, scenes=(), methods=(), profile=None, seeds
         click.echo(f"suite {base.name} with changes: runs are stored as suite {suite.name!r} ({suite.description}); "
                    f"read them with --suite {suite.name} (tables, claims; baseline check --store F --stored-suite "
                    f"{suite.name})", err=True)
-    click.echo(profile_line(base, suite), err=True)
-    for note in dict.fromkeys(job.scene_note for job in jobs if job.scene_note):
-        click.echo(note, err=True)
     if no_cache:
         jobs = [dataclasses.replace(job, cache=False) for job in jobs]
     if cold_times:
         jobs = [dataclasses.replace(job, cold=True) for job in jobs]
     open_for_writing(store)  # created here once the suite is sound, not by racing workers
+    click.echo(profile_line(base, suite), err=True)
+    for note in dict.fromkeys(job.scene_note for job in jobs if job.scene_note):
+        click.echo(note, err=True)
     slurm = dict(suite.slurm)
     slurm.update({k: v for k, v in (("partition", slurm_partition), ("gpus", slurm_gpus),
                                      ("time_min", slurm_time)) if v is not None})

@@ -349,6 +349,20 @@ def test_the_compare_page_names_no_host_but_the_label_given(tmp_path, capsys):
     assert "testhost" not in html and "same host (lab-box)" in html and "<dt>machine</dt><dd>lab-box</dd>" in html
 
 
+def test_a_paper_table_page_states_the_machine_state_of_its_times(tmp_path):
+    """Issue 37 item 6: the table page says the calibration and load its measured times were taken at."""
+    store = tmp_path / "s.sqlite"
+    with ResultStore(store) as db:
+        res = make_results(n=12)
+        db.record(make_run(method="ace", scene="synthetic_outdoor", extra={"machine": {
+            "calibration_gflops": 88.0, "load_average": 1.5, "load_average_end": 2.5}}), res,
+            summarize(*res.errors(), res.seconds))
+    write_html_report(store, tmp_path / "site")
+    page = (tmp_path / "site" / "table-cambridge.html").read_text()
+    assert "Mapping times measured at a calibration of 88 GFLOP/s (single-thread fp32 matmul) and a load " \
+           "average of at most 2.5." in page
+
+
 @pytest.fixture
 def nearest_pose():
     with registered_toys("nearest-pose-report", origin="test:report") as names:

@@ -74,7 +74,7 @@ from scrbench.benchmark.presentation.report.model import (
 )
 from scrbench.benchmark.presentation.report.paper_tables import html_table, recall_title, scene_rows
 from scrbench.benchmark.presentation.report.privacy import alias_hosts, hide_paths, host_aliases
-from scrbench.benchmark.presentation.tables.build import IMPORTED_FAMILY, REPORTED, build_table
+from scrbench.benchmark.presentation.tables.build import IMPORTED_FAMILY, REPORTED, build_table, times_note
 from scrbench.benchmark.presentation.tables.export import stored_suites
 from scrbench.benchmark.presentation.tables.reference import TABLES, format_value
 from scrbench.benchmark.results.compare import Side, StoredErrors, derived_key
@@ -349,7 +349,8 @@ def _render_store(out: Path, data: ReportData, title: str, show_paths: bool) -> 
             (None, build_table(name, data.store, suites=list(data.suites) if data.suites else None, figures=("dcre",),
                                selection=data.selection))]
         sections = [{"suite": suite, "table": html_table(df, TABLES[name], data.for_suite(suite) if suite else data,
-                                                         run_href)} for suite, df in per_suite]
+                                                         run_href),
+                     "times": times_note(df) if TABLES[name].show_size_time else ""} for suite, df in per_suite]
         site.write(table_href(name), "table.html", key=key, title=f"Table: {name}", table=sections[0]["table"],
                    sections=sections)
     _bench_page(site)

@@ -44,8 +44,10 @@ def report(target: str | None, store: Path | None, out: Path | None, html: str |
 
     store = existing_store(store)
     out = defaults.out_dir(out, store)
-    with ResultStore(store) as db:
-        selection = run_selection(db, methods, scenes)
+    selection = None
+    if methods or scenes:
+        with ResultStore(store) as db:
+            selection = run_selection(db, methods, scenes)
     if target is not None:
         with ResultStore(store) as db:
             if target.isdigit() and db.runs(run_id=int(target)).empty:

@@ -94,8 +94,177 @@ def test_overridden_methods_run_under_their_own_suite_name(toys, data_root, tmp_
         runs = db.runs()
     assert set(runs["suite"]) == {name, "cli-check", "indoor-only"}
     assert set(runs.loc[runs["suite"] == name, "method"]) == {"nearest-cli-b"}
-    assert set(runs.loc[runs["suite"] == "indoor-only", "scene"]) == {"synthetic_indoor_seed2"}
+    assert set(runs.loc[runs["suite"] == "indoor-only", "scene"]) == {"synthetic_indoor_seed2_n12x4_64x48px"}
     assert main([*args, "--methods", "nearest-cli", "--name", "bad/name"]) == 2
+
+
+def test_another_profile_drops_the_overrides_tuned_for_the_suites_own(toys, data_root, tmp_path, capsys):
+    """Issue 37 item 7: a suite's [profile_overrides] belong to its profile; `--profile` drops them
+    (keeping those the suite lists in overrides_for_every_profile), and the line before the run names
+    every override it applies and each it dropped."""
+    suite = _suite(tmp_path, data_root, methods=("nearest-cli",),
+                   extra="[profile_overrides]\nepochs = 40\nrepro_tau_max = 100.0\n").read_text()
+    suite = suite.replace('profile = "cpu"', 'profile = "quick"')
+    plain = tmp_path / "plain.toml"
+    plain.write_text(suite)
+    store = tmp_path / "s.sqlite"
+    assert main(["run", "--suite", str(plain), "--store", str(store), "--no-report", "--profile", "cpu"]) == 0
+    err = capsys.readouterr().err
+    assert ("profile cpu, overrides: none (dropped suite cli-check's overrides tuned for quick: epochs=40, "
+            "repro_tau_max=100.0;") in err, err
+    with ResultStore(store) as db:
+        assert set(db.runs()["profile"]) == {"cpu"}  # the profile as it is, not cpu+custom
+    kept = tmp_path / "kept.toml"
+    kept.write_text(suite.replace("[profile_overrides]", 'overrides_for_every_profile = ["repro_tau_max"]\n'
+                                                         "[profile_overrides]"))
+    assert main(["run", "--suite", str(kept), "--store", str(store), "--no-report", "--profile", "cpu",
+                 "--set", "batch_size=256"]) == 0
+    err = capsys.readouterr().err
+    assert ("profile cpu, overrides: batch_size=256, repro_tau_max=100.0 (dropped suite cli-check's overrides "
+            "tuned for quick: epochs=40;") in err, err
+    assert main(["run", "--suite", str(kept), "--store", str(store), "--no-report"]) == 0  # its own profile
+    assert "profile quick, overrides: epochs=40, repro_tau_max=100.0\n" in capsys.readouterr().err
+    bad = tmp_path / "bad.toml"
+    bad.write_text(suite.replace("[profile_overrides]", 'overrides_for_every_profile = ["seeds"]\n'
+                                                        "[profile_overrides]"))
+    assert main(["run", "--suite", str(bad), "--store", str(store), "--no-report"]) == 2
+    assert "'overrides_for_every_profile' names seeds" in capsys.readouterr().err
+
+
+def test_a_subset_reuses_the_stored_runs_of_its_parent_suite(toys, data_root, tmp_path, capsys):
+    """Issue 37 item 8: `run --methods X` trains nothing the store holds already (same method,
+    configuration hash, scene content, seed and code): each such run is recorded in the subset's suite
+    as reused, naming the run it came from; the next run finds it cached."""
+    suite = _suite(tmp_path, data_root)
+    store = tmp_path / "s.sqlite"
+    args = ["run", "--suite", str(suite), "--store", str(store), "--no-report", "--json"]
+    assert main(args) == 0
+    parent = {(r["method"], r["scene"]): r for r in json.loads(capsys.readouterr().out)}
+    assert main([*args, "--methods", "nearest-cli"]) == 0
+    rows = json.loads(capsys.readouterr().out)
+    assert {r["status"] for r in rows} == {"reused"} and len(rows) == 2, rows
+    with ResultStore(store) as db:
+        runs = db.runs(status="done").set_index("run_id")
+    for row in rows:
+        origin = parent[(row["method"], row["scene"])]
+        assert row["suite"].startswith("cli-check+custom-") and row["run_id"] != origin["run_id"]
+        assert row["note"].startswith(f"reused run {origin['run_id']} of suite 'cli-check'"), row
+        copy, first = runs.loc[row["run_id"]], runs.loc[origin["run_id"]]
+        assert copy["extra"]["reused_from"] == {"run_id": origin["run_id"], "suite": "cli-check"}
+        assert copy["median_t_cm"] == first["median_t_cm"] and copy["mapping_s"] == first["mapping_s"]
+        assert copy["config_hash"] == first["config_hash"] and copy["scene_fingerprint"] == first["scene_fingerprint"]
+    with ResultStore(store) as db:
+        assert len(db.queries(rows[0]["run_id"])) == len(db.queries(parent[(rows[0]["method"],
+                                                                             rows[0]["scene"])]["run_id"]))
+    assert main([*args, "--methods", "nearest-cli"]) == 0
+    assert {r["status"] for r in json.loads(capsys.readouterr().out)} == {"cached"}
+
+
+def test_a_run_writes_only_the_tables_its_methods_feed(toys, data_root, tmp_path, capsys):
+    """Issue 37 item 8: `--name <the suite> --methods X` rewrites the tables X has a row in, not the
+    suite's others."""
+    from scrbench.benchmark.presentation.tables.rows import TABLE_ROWS, register_table_row
+
+    register_table_row("prompts", "nearest-cli-b", "tau=10")  # a method of the prompts table only
+    try:
+        suite = _suite(tmp_path, data_root, extra="").read_text().replace(
+            'tables = ["cambridge", "indoor6"]', 'tables = ["cambridge", "indoor6", "prompts"]')
+        path = tmp_path / "three.toml"
+        path.write_text(suite)
+        store = tmp_path / "s.sqlite"
+        assert main(["run", "--suite", str(path), "--store", str(store)]) == 0
+        folder = tmp_path / "s" / "tables" / "cli-check"
+        assert (folder / "prompts.csv").is_file() and (folder / "cambridge.csv").is_file()
+        for table in folder.iterdir():
+            table.unlink()
+        capsys.readouterr()
+        assert main(["run", "--suite", str(path), "--store", str(store), "--name", "cli-check",
+                     "--methods", "nearest-cli"]) == 0
+        assert sorted(p.name for p in folder.iterdir()) == [
+            "cambridge.csv", "cambridge.tex", "cambridge_wide.csv", "indoor6.csv", "indoor6.tex", "indoor6_wide.csv"]
+    finally:
+        TABLE_ROWS["prompts"].unregister("nearest-cli-b")
+    capsys.readouterr()
+
+
+def test_tables_and_report_take_methods_and_scenes(toys, data_root, tmp_path, capsys):
+    """Issue 37 item 8: `tables --methods/--scenes` and `report --methods/--scenes` show only those
+    rows and scenes; an unknown name is one line naming what the store holds."""
+    suite = _suite(tmp_path, data_root)
+    store = tmp_path / "s.sqlite"
+    assert main(["run", "--suite", str(suite), "--store", str(store), "--no-report"]) == 0
+    capsys.readouterr()
+    assert main(["tables", "--store", str(store), "--methods", "nearest-cli-b", "--json"]) == 0
+    written = json.loads(capsys.readouterr().out)["suites"][0]["written"]
+    long = next(Path(p) for p in written if p.endswith("cambridge.csv"))
+    import pandas as pd
+
+    measured = pd.read_csv(long).query("source == 'measured'")
+    assert set(measured["method"]) == {"nearest-cli-b"}
+    assert main(["tables", "--store", str(store), "--scenes", str(data_root / "synth" / "indoor"), "--json"]) == 0
+    written = json.loads(capsys.readouterr().out)["suites"][0]["written"]
+    assert not any(p.endswith("cambridge.csv") for p in written)  # the indoor scene stands in for Indoor6 only
+    assert main(["tables", "--store", str(store), "--methods", "nosuch"]) == 2
+    err = capsys.readouterr().err
+    assert "no done run of method nosuch (the store holds: nearest-cli, nearest-cli-b)" in err
+    html = tmp_path / "html"
+    assert main(["report", "--store", str(store), "--html", str(html), "--methods", "nearest-cli"]) == 0
+    capsys.readouterr()
+    page = (html / "table-cambridge.html") if (html / "table-cambridge.html").is_file() else next(
+        html.glob("*cambridge*.html"))
+    text = page.read_text()
+    assert "nearest-cli-b" not in text and "nearest-cli" in text
+
+
+def test_the_summary_after_a_run_shows_each_tables_recall(toys, data_root, tmp_path, capsys):
+    """Issue 37 item 6: the lines after a run show, per scene, the recall its tables show (the suite's
+    indoor_recall for the indoor stand-in, 5cm/5deg elsewhere) and name the threshold."""
+    suite = _suite(tmp_path, data_root, methods=("nearest-cli",), extra='indoor_recall = "50cm_5deg"\n')
+    assert main(["run", "--suite", str(suite), "--store", str(tmp_path / "s.sqlite"), "--no-report"]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    assert "recall %" in lines[0] and "5cm5d" not in lines[0]
+    indoor = next(line for line in lines if "synthetic_indoor" in line)
+    outdoor = next(line for line in lines if "synthetic_outdoor" in line)
+    assert "50cm/5deg" in indoor and "5cm/5deg" in outdoor and "50cm" not in outdoor
+
+
+def test_tables_print_no_pandas_index_columns(toys, data_root, tmp_path, capsys):
+    """Issue 37 item 10: the tables on stdout carry their block and scene headers, not `Unnamed: 0`."""
+    suite = _suite(tmp_path, data_root)
+    store = tmp_path / "s.sqlite"
+    assert main(["run", "--suite", str(suite), "--store", str(store), "--no-report"]) == 0
+    capsys.readouterr()
+    assert main(["tables", "--store", str(store), "--table", "cambridge"]) == 0
+    out = capsys.readouterr().out
+    assert "Unnamed" not in out and "Cambridge Landmarks" in out and "Mapping Time" in out
+    header = out.splitlines()[2]
+    assert header.split()[:3] == ["Size", "Mapping", "Time"]
+    assert any(line.startswith("Measured") and "nearest-cli" in line for line in out.splitlines())
+
+
+def test_a_run_with_set_says_its_suite_name_and_the_gate_finds_it(toys, data_root, tmp_path, capsys):
+    """Issue 37 item 10: `--set` stores the runs under another suite name and says so, with how to read
+    them; `baseline check --store` names the renamed suite the store holds and reads it with
+    `--stored-suite`."""
+    suite = _suite(tmp_path, data_root, methods=("nearest-cli",))
+    assert main(["run", "--suite", str(suite), "--store", str(tmp_path / "a.sqlite"), "--no-report",
+                 "--set", "epochs=3"]) == 0
+    err = capsys.readouterr().err
+    name = re.search(r"runs are stored as suite '([^']+)'", err).group(1)
+    assert name.startswith("cli-check+custom-") and "overrides epochs=3" in err
+    assert f"--stored-suite {name}" in err
+    store = tmp_path / "gate.sqlite"
+    with ResultStore(store) as db:
+        for method in ("ace", "egfs"):
+            res = make_results(n=5)
+            db.record(make_run(method=method, scene="synthetic_indoor_n40x40", suite="ci+custom-abc123"), res,
+                      summarize(*res.errors(), res.seconds))
+    assert main(["baseline", "check", "--store", str(store)]) == 2
+    err = capsys.readouterr().err
+    assert "no done runs of suite 'ci'; it holds ci+custom-abc123" in err and "--stored-suite ci+custom-abc123" in err
+    status = main(["baseline", "check", "--store", str(store), "--stored-suite", "ci+custom-abc123"])
+    out, err = capsys.readouterr()
+    assert status in (0, 1) and "no done runs" not in err and "| ace | synthetic_indoor_n40x40 |" in out
 
 
 def test_seeds_keep_the_suite_name(toys, data_root, tmp_path, capsys):
@@ -151,17 +320,17 @@ def test_scene_specs_map_to_the_names_the_store_shows(data_root, tmp_path, capsy
 
     assert stored_scene_name("synthetic:indoor") == "synthetic_indoor"
     assert stored_scene_name("synthetic:indoor:3") == "synthetic_indoor_seed3"
-    assert stored_scene_name(str(data_root / "synth" / "outdoor")) == "synthetic_outdoor_seed1"
-    assert stored_scene_name("synth/indoor", data_root) == "synthetic_indoor_seed2"
+    assert stored_scene_name(str(data_root / "synth" / "outdoor")) == "synthetic_outdoor_seed1_n12x4_64x48px"
+    assert stored_scene_name("synth/indoor", data_root) == "synthetic_indoor_seed2_n12x4_64x48px"
     assert stored_scene_name("KingsCollege") == "KingsCollege"
     store = tmp_path / "s.sqlite"
     with ResultStore(store) as db:
-        for scene in ("synthetic_indoor", "synthetic_indoor_seed2", "KingsCollege"):
+        for scene in ("synthetic_indoor", "synthetic_indoor_seed2_n12x4_64x48px", "KingsCollege"):
             res = make_results(n=5)
             db.record(make_run(scene=scene), res, summarize(*res.errors(), res.seconds))
     for spec, expected in (("synthetic:indoor", ["synthetic_indoor"]),
-                           ("synth/indoor", ["synthetic_indoor_seed2"]),
-                           (str(data_root / "synth" / "indoor"), ["synthetic_indoor_seed2"]),
+                           ("synth/indoor", ["synthetic_indoor_seed2_n12x4_64x48px"]),
+                           (str(data_root / "synth" / "indoor"), ["synthetic_indoor_seed2_n12x4_64x48px"]),
                            ("KingsCollege,synthetic:indoor", ["synthetic_indoor", "KingsCollege"])):
         assert main(["runs", "--store", str(store), "--scene", spec, "--data-root", str(data_root), "--json"]) == 0
         assert sorted(r["scene"] for r in json.loads(capsys.readouterr().out)) == sorted(expected), spec
@@ -183,7 +352,29 @@ def test_scene_specs_map_to_the_names_the_store_shows(data_root, tmp_path, capsy
     assert main(["score", "--scene", "synth/indoor", "--data-root", str(data_root), "--poses", str(poses),
                  "--store", str(store), "--json"]) == 0
     out = json.loads(capsys.readouterr().out)
-    assert out["scene"] == "synthetic_indoor_seed2" and out["median_t_cm"] == pytest.approx(0.0, abs=1e-6)
+    assert out["scene"] == "synthetic_indoor_seed2_n12x4_64x48px" and out["median_t_cm"] == pytest.approx(0.0, abs=1e-6)
+
+
+def test_a_generated_scene_is_named_after_its_content(tmp_path, capsys):
+    """Issue 37 item 5: another frame count (a spec's options, `synth --frames`) is another scene
+    and gets another name; the demo's default scenes keep theirs; many other changes a fingerprint."""
+    from scrbench.benchmark.execution.scenes import stored_scene_name
+    from scrbench.datasets.synthetic import SyntheticConfig, synthetic_scene_name
+
+    assert stored_scene_name("synthetic:indoor:0:n_mapping=24,n_query=12") == "synthetic_indoor_n24x12"
+    assert stored_scene_name("synthetic:indoor:0:n_mapping=24") == "synthetic_indoor_n24x20"
+    assert stored_scene_name("synthetic:outdoor:3:width=160,height=120") == "synthetic_outdoor_seed3_160x120px"
+    assert synthetic_scene_name("indoor", 0, SyntheticConfig()) == "synthetic_indoor"
+    other = synthetic_scene_name("indoor", 0, SyntheticConfig(n_posters=3))
+    assert re.fullmatch(r"synthetic_indoor_c[0-9a-f]{8}", other)
+    assert other != synthetic_scene_name("indoor", 0, SyntheticConfig(n_posters=4))
+    assert main(["synth", "indoor", str(tmp_path / "room"), "--frames", "3", "2", "--width", "32", "--height",
+                 "24", "--json", "--quiet"]) == 0
+    made = json.loads(capsys.readouterr().out)
+    assert made["name"] == "synthetic_indoor_n3x2_32x24px"
+    from scrbench.datasets.ace_layout import read_scene_metadata
+
+    assert read_scene_metadata(tmp_path / "room")["name"] == made["name"]
 
 
 @pytest.mark.slow

@@ -26,7 +26,16 @@ from scrbench.benchmark.execution.executors import execute
 from scrbench.benchmark.execution.runner import plan_jobs, stops_suite
 from scrbench.benchmark.perf.calibration import calibrate, load_average
 from scrbench.benchmark.presentation.figures import collect, write_figures
-from scrbench.benchmark.suites import load_suite, parse_seeds, parse_settings, with_overrides
+from scrbench.benchmark.suites import (
+    KNOWN_TABLES,
+    Suite,
+    dropped_overrides,
+    load_suite,
+    overrides_text,
+    parse_seeds,
+    parse_settings,
+    with_overrides,
+)
 from scrbench.core_seconds import split_line, suite_split
 from scrbench.files import ensure_folder
 
@@ -108,13 +117,17 @@ def run_suite(suite_name: str | Path, scenes=(), methods=(), profile=None, seeds
     jobs = plan_jobs(dataclasses.replace(suite, name=base.name), store, out, data_root=data_root, device=device)
     if suite.name != base.name:
         jobs = [dataclasses.replace(job, suite=suite.name) for job in jobs]
-        click.echo(f"suite {base.name} with changes: runs are stored as suite {suite.name!r} ({suite.description})",
-                   err=True)
+        click.echo(f"suite {base.name} with changes: runs are stored as suite {suite.name!r} ({suite.description}); "
+                   f"read them with --suite {suite.name} (tables, claims; baseline check --store F --stored-suite "
+                   f"{suite.name})", err=True)
     if no_cache:
         jobs = [dataclasses.replace(job, cache=False) for job in jobs]
     if cold_times:
         jobs = [dataclasses.replace(job, cold=True) for job in jobs]
     open_for_writing(store)  # created here once the suite is sound, not by racing workers
+    click.echo(profile_line(base, suite), err=True)
+    for note in dict.fromkeys(job.scene_note for job in jobs if job.scene_note):
+        click.echo(note, err=True)
     slurm = dict(suite.slurm)
     slurm.update({k: v for k, v in (("partition", slurm_partition), ("gpus", slurm_gpus),
                                      ("time_min", slurm_time)) if v is not None})
@@ -129,20 +142,45 @@ def run_suite(suite_name: str | Path, scenes=(), methods=(), profile=None, seeds
         # lazy: loads matplotlib ~1.9 s, pandas ~1.3 s, jinja2 ~0.2 s (cold); not every user of this module needs it
         from scrbench.benchmark.presentation.report import write_html_report, write_suite_report
 
-        written = write_suite_report(store, suite, out, plots=False)  # the plots are in the HTML report
+        # only the tables the run's methods have a row in (`--name demo --methods ace` rewrites no prompts table)
+        written = write_suite_report(store, suite, out, tables=fed_tables(suite),
+                                     plots=False)  # the plots are in the HTML report
         for path in written:
             click.echo(f"wrote {path}", err=True)
         click.echo(f"wrote {write_html_report(store, out / 'report')}", err=True)
     if as_json:
         click.echo(json.dumps(rows, indent=None, default=str))
     else:
-        _print_rows(rows)
+        _print_rows(rows, table_recalls(store, rows, suite) if store.is_file() else {})
     wall_s = time.perf_counter() - started
     if record_figures is not None:
         path = write_figures(record_figures, collect(rows, suite, wall_s, machine=machine))
         click.echo(f"wrote {path}", err=True)
     click.echo(machine_line(wall_s, machine), err=True)
     return rows
+
+
+def fed_tables(suite: Suite) -> tuple[str, ...]:
+    """The suite's tables (all five when it names none) that one of its methods has a row in: what a
+    run of it changes (``tables.rows.row_label``)."""
+    # lazy: the tables package loads pandas ~1.3 s (cold); not every user of this module needs it
+    from scrbench.benchmark.presentation.tables.rows import row_label
+
+    wanted = suite.tables or KNOWN_TABLES
+    return tuple(t for t in wanted if any(row_label(t, m) is not None for m in suite.methods))
+
+
+def profile_line(base: Suite, suite: Suite) -> str:
+    """The line before a run that names its profile and every override it applies (the suite's and the
+    command line's), and the suite's overrides it dropped because ``--profile`` chose another profile
+    than the one they were tuned for: ``profile cpu, overrides: none (dropped suite demo's overrides
+    tuned for quick: epochs=40, ...)``."""
+    line = f"profile {suite.profile}, overrides: {overrides_text(suite.profile_overrides)}"
+    dropped = dropped_overrides(base, suite)
+    if dropped:
+        line += (f" (dropped suite {base.name}'s overrides tuned for {base.profile}: {overrides_text(dropped)}; "
+                 "a suite keeps them under another profile by listing them in overrides_for_every_profile)")
+    return line
 
 
 def machine_line(wall_s: float, machine: dict) -> str:
@@ -179,14 +217,46 @@ def _fmt(value, spec: str) -> str:
     return "-" if value is None else format(value, spec)
 
 
-def _print_rows(rows: list[dict]) -> None:
-    header = f"{'method':<20} {'scene':<22} {'seed':>4} {'status':<7} {'t cm':>8} {'r deg':>7} " \
-             f"{'5cm5d %':>7} {'map s':>7} {'MiB':>6}"
+def table_recalls(store: Path, rows: list[dict], suite: Suite) -> dict[int, tuple[str, float | None]]:
+    """Per stored run of ``rows``: the recall its suite's tables show for its scene (the suite's
+    ``indoor_recall`` for a scene standing in for Indoor6, the paper's 5cm/5deg otherwise) as
+    (threshold as printed, ``50cm/5deg``, its value in %), so the summary after a run reads as its
+    tables do (docs/tables.md, "Which recall an indoor stand-in shows")."""
+    # lazy: loads pandas ~1.3 s (cold); not every user of this module needs it
+    from scrbench.benchmark.presentation.tables.placement import stand_in
+    from scrbench.benchmark.results.store import ResultStore
+    from scrbench.benchmark.scoring.thresholds import THRESHOLDS
+
+    ids = [int(r["run_id"]) for r in rows if r.get("run_id") is not None]
+    if not ids:
+        return {}
+    with ResultStore(store, readonly=True) as db:
+        runs = db.runs(run_id=ids)
+    out: dict[int, tuple[str, float | None]] = {}
+    for run in runs.to_dict(orient="records"):
+        indoor = stand_in(str(run["scene"]), str(run["dataset"])) == ("indoor6",)
+        threshold = THRESHOLDS.get(suite.indoor_recall if indoor and suite.indoor_recall else "5cm_5deg")
+        value = run.get(threshold.column)
+        shown = f"{threshold.t_m * 100:g}cm/{threshold.r_deg:g}deg" if threshold.t_m < 1 else \
+            f"{threshold.t_m:g}m/{threshold.r_deg:g}deg"
+        out[int(run["run_id"])] = (shown, None if value is None or value != value else float(value))
+    return out
+
+
+def _print_rows(rows: list[dict], recalls: dict[int, tuple[str, float | None]] | None = None) -> None:
+    """The summary after a run, one line per job: its medians, the recall its tables show for its
+    scene and at which threshold (``table_recalls``; 5cm/5deg where the run is not stored), its
+    mapping time and size."""
+    recalls = recalls or {}
+    wide = max([22, *(len(str(r["scene"])) for r in rows)])  # a scene's name may carry its fields
+    header = f"{'method':<20} {'scene':<{wide}} {'seed':>4} {'status':<7} {'t cm':>8} {'r deg':>7} " \
+             f"{'recall %':>8} {'at':<10} {'map s':>7} {'MiB':>6}"
     click.echo(header)
     for r in rows:
-        click.echo(f"{r['method']:<20} {r['scene']:<22} {r['seed']:>4} {r['status']:<7} "
+        at, recall = recalls.get(r.get("run_id") or -1, ("5cm/5deg", r.get("recall_5cm_5deg_pct")))
+        click.echo(f"{r['method']:<20} {r['scene']:<{wide}} {r['seed']:>4} {r['status']:<7} "
                    f"{_fmt(r.get('median_t_cm'), '.1f'):>8} {_fmt(r.get('median_r_deg'), '.2f'):>7} "
-                   f"{_fmt(r.get('recall_5cm_5deg_pct'), '.1f'):>7} {_fmt(r.get('mapping_s'), '.1f'):>7} "
+                   f"{_fmt(recall, '.1f'):>8} {at:<10} {_fmt(r.get('mapping_s'), '.1f'):>7} "
                    f"{_fmt(r.get('size_mib'), '.2f'):>6}")
         if r.get("error"):
             click.echo(f"    {'failed' if r['status'] == 'failed' else 'not run'}: {r['error']}")

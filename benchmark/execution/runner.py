@@ -31,6 +31,7 @@ from typing import Any
 from scrbench import core_seconds
 from scrbench.benchmark.execution.scenes import resolve_scene
 from scrbench.benchmark.perf.calibration import calibrate, load_average
+from scrbench.benchmark.results.harness import harness_info, run_harness
 from scrbench.benchmark.results.provenance import cache_hits
 from scrbench.benchmark.scoring.records import QueryResults
 from scrbench.benchmark.suites import INDOOR_RECALL_KEY, Suite
@@ -55,6 +56,7 @@ from scrbench.methods.regime import (
 from scrbench.methods.registry import available_methods, check_method, create_method
 from scrbench.names import check_label, inside, path_under
 from scrbench.seeds import seed_everything
+from scrbench.version import __version__
 
 PhaseCallback = Callable[[str], None]
 
@@ -78,6 +80,9 @@ class Job:
     cold: bool = False
     scene_fingerprint: str = ""  # of the scene's content when planned ("": computed when the job runs)
     indoor_recall: str = ""  # the suite's ``indoor_recall``, recorded with the run for its tables
+    #: Why the scene is stored under another name than its own (``scene_name_in_store``): its content
+    #: differs from the runs the store holds under that name.
+    scene_note: str = ""
 
     @property
     def label(self) -> str:
@@ -123,12 +128,38 @@ def plan_jobs(suite: Suite, store: str | Path, workdir: str | Path, data_root: s
     for name in suite.methods:
         check_method(create_method(name, profile=profile, device=device))
     cache = Path(workdir) / "scenes"
-    scenes = _plan_scenes(suite, data_root, cache)
+    scenes = [(spec, path, *scene_name_in_store(store, name, fingerprint), fingerprint)
+              for spec, path, name, fingerprint in _plan_scenes(suite, data_root, cache)]
     return [Job(suite=suite.name, method=m, scene_spec=spec, scene_path=str(path), scene_name=name, seed=seed,
                 profile=suite.profile, store=str(store), workdir=str(workdir), device=device,
                 profile_overrides=overrides, scene_fingerprint=fingerprint, cold=profile.cold_mapping_times,
-                indoor_recall=suite.indoor_recall)
-            for spec, path, name, fingerprint in scenes for m in suite.methods for seed in suite.seeds]
+                indoor_recall=suite.indoor_recall, scene_note=note)
+            for spec, path, name, note, fingerprint in scenes for m in suite.methods for seed in suite.seeds]
+
+
+def scene_name_in_store(store: str | Path, name: str, fingerprint: str) -> tuple[str, str]:
+    """(the name a scene's runs are stored under, why it is not the scene's own name or ""). A name in
+    the store stands for one content: when the store holds done runs under ``name`` and none of them
+    ran on this content (fingerprint), this content is another scene and is named apart,
+    ``<name>-<8 hex of its fingerprint>``, so the tables, ``compare`` and ``claims`` never put two
+    scenes in one row (a scene edited in place included: its earlier runs stay under the plain name).
+    The same content gets the same name again, so its runs are found on the next run."""
+    # lazy: loads pandas ~1.3 s (cold); not every user of this module needs it
+    from scrbench.benchmark.results.store import ResultStore
+
+    if not fingerprint or not Path(store).is_file():
+        return name, ""
+    with ResultStore(store, readonly=True) as db:
+        stored = db.runs(scene=name, status="done")
+    if stored.empty:
+        return name, ""
+    known = {str(f) for f in stored["scene_fingerprint"] if f}
+    if not known or fingerprint in known:  # runs from before fingerprints: the name is not contested
+        return name, ""
+    apart = check_label("scene", f"{name}-{fingerprint[:8]}")
+    latest = stored.sort_values("run_id").iloc[-1]
+    return apart, (f"scene changed since its cached run {int(latest['run_id'])} (the store's runs of {name!r} ran "
+                   f"on other content): stored as scene {apart!r}")
 
 
 def _plan_scenes(suite: Suite, data_root: str | Path | None, cache: Path) -> list[tuple[str, Path, str, str]]:
@@ -307,7 +338,10 @@ def _plan_attempt(job: Job, fingerprint: str) -> _Planned | JobResult:
         cached_id, note = _cache_lookup(store, job, config_hash, fingerprint)
         if cached_id is not None:
             return _cached_result(store, job, cached_id)
-    return _Planned(method, config_hash, fingerprint, degraded, job_cache(job), note,
+        origin = reusable_run(store, job, config_hash, fingerprint) if degraded is None else None
+    if origin is not None:
+        return _reuse(job, origin)
+    return _Planned(method, config_hash, fingerprint, degraded, job_cache(job), job.scene_note or note,
                     model_dir(job, config_hash, fingerprint))
 
 
@@ -561,6 +595,67 @@ def _describe_failure(exc: BaseException) -> str:
         # torch's CPU allocator raises a plain RuntimeError ("[enforce fail at alloc_cpu.cpp] ...")
         return f"out of memory: {text[0]}"
     return f"{name}: {text[0]}" if text else name
+
+
+#: Where a run copied from another suite's run records its origin (``extra``): ``{"run_id", "suite"}``.
+REUSED_KEY = "reused_from"
+#: The stored run's columns that are not a record field or a figure of its summary (``ResultStore.runs``).
+_DERIVED_COLUMNS = {"run_id", "size_mib", "mapping_min"}
+
+
+def reusable_run(store, job: Job, config_hash: str, fingerprint: str) -> dict[str, Any] | None:
+    """A done run of another suite that answers this job: the same method, configuration hash, scene
+    (name and content), seed and code (version, commit and dirty flag of the harness), latest first;
+    None when there is none. A subset of a suite (``--methods X``) so reuses the runs its parent
+    suite holds instead of training them again. A cold job reuses no run the cache shortened."""
+    runs = store.runs(method=job.method, config_hash=config_hash, scene=job.scene_name, seed=job.seed,
+                      status="done")
+    here = {"version": __version__, **{k: v for k, v in harness_info().items() if k != "version"}}
+    for row in reversed(runs.to_dict(orient="records")):
+        extra = row["extra"] if isinstance(row["extra"], dict) else {}
+        if (row["suite"] == job.suite or row["scene_fingerprint"] != fingerprint or row["family"] == "external"
+                or row["code_version"] != __version__ or run_harness(extra) != here
+                or (job.cold and cache_hits(extra))):
+            continue
+        return row
+    return None
+
+
+def _reuse(job: Job, origin: dict[str, Any]) -> JobResult:
+    """Record ``origin`` (a done run of another suite, ``reusable_run``) in the job's suite as it ran:
+    its figures, queries and times, with its origin in ``extra["reused_from"]``, so the suite's tables,
+    compare and claims find it under the suite like any of its runs and the report says where it came
+    from."""
+    # lazy: loads pandas ~1.3 s (cold); not every user of this module needs it
+    from scrbench.benchmark.results.store import ResultStore, RunRecord, StoreError
+
+    source = int(origin["run_id"])
+    names = {f.name for f in dataclasses.fields(RunRecord)}
+    fields = {name: origin[name] for name in names if name in origin}
+    kept = origin["extra"] if isinstance(origin["extra"], dict) else {}
+    # a copy of a copy names the run that ran
+    extra = {**kept, REUSED_KEY: kept.get(REUSED_KEY) or {"run_id": source, "suite": str(origin["suite"])}}
+    extra.pop(INDOOR_RECALL_KEY, None)  # the recall its tables show is this suite's choice, not the origin's
+    if job.indoor_recall:
+        extra[INDOOR_RECALL_KEY] = job.indoor_recall
+    summary = {k: v for k, v in origin.items() if k not in names | _DERIVED_COLUMNS and isinstance(v, (int, float))
+               and not isinstance(v, bool) and not (isinstance(v, float) and math.isnan(v))}
+    record = RunRecord(**{**fields, "suite": job.suite, "extra": extra, "seed": int(origin["seed"]),
+                          "model_bytes": None if origin["model_bytes"] is None or (
+                              isinstance(origin["model_bytes"], float) and math.isnan(origin["model_bytes"]))
+                          else int(origin["model_bytes"]),
+                          "mapping_s": None if origin["mapping_s"] is None or math.isnan(origin["mapping_s"])
+                          else float(origin["mapping_s"])})
+    try:
+        with ResultStore(job.store) as store:
+            run_id = store.record(record, store.query_results(source), summary)
+    except StoreError as exc:
+        return _store_failure(job, exc, None)
+    return JobResult.of(job, "reused", summary, run_id=run_id, mapping_s=record.mapping_s,
+                        size_mib=None if record.model_bytes is None else record.model_bytes / 2**20,
+                        scene_fingerprint=record.scene_fingerprint,
+                        note=f"reused run {source} of suite {origin['suite']!r} (same method, configuration, scene, "
+                             "seed and code)")
 
 
 def _cached_result(store, job: Job, run_id: int) -> JobResult:

@@ -87,7 +87,8 @@ from scrbench.errors import ScrbenchError
 
 SPREAD_COLUMNS = ["n_seeds", "mean", "std", "ci_low", "ci_high"]
 EXTRA_COLUMNS = ["source", "block", "run_method", "scenes", "suite", *SPREAD_COLUMNS, "size_mib", "mapping_min",
-                 "cache_hits", *PROVENANCE_FIELDS, "regime", "budget", "budget_note"]
+                 "cache_hits", "calibration_gflops", "load_average", *PROVENANCE_FIELDS, "regime", "budget",
+                 "budget_note"]
 #: Appended to a mapping time that the suite's cache of per-image results shortened (a run of the row
 #: was served cached backbone features or segmentations): not comparable with a cold one.
 CACHED_TIME_MARK = "*"
@@ -164,6 +165,8 @@ class WideTable:
     #: The table's budget footnotes (``results.regime.table_budget_notes``): each schedule's budget,
     #: an EGFS : ACE ratio that is not the paper's, an override that set one schedule alone.
     budget_notes: tuple[str, ...] = ()
+    #: The machine state of the measured mapping times (``times_note``); "" for none.
+    times: str = ""
 
 
 # -- measured rows ---------------------------------------------------------------------------------
@@ -176,10 +179,39 @@ def is_imported(runs: pd.DataFrame) -> pd.Series:
     return runs["family"] == IMPORTED_FAMILY
 
 
-def table_runs(store, suites: Sequence[str] | None, imported: bool = False) -> pd.DataFrame:
+@dataclass(frozen=True)
+class RunSelection:
+    """The methods and scenes (stored names) a table or report shows: ``--methods`` and ``--scenes`` of
+    ``scrbench tables`` and ``report``; empty: all of them. Every figure shown (an Average, a mark, a
+    mapping time) is then over the runs selected, as if the store held only those."""
+
+    methods: tuple[str, ...] = ()
+    scenes: tuple[str, ...] = ()
+
+    def __bool__(self) -> bool:
+        return bool(self.methods or self.scenes)
+
+    def apply(self, runs: pd.DataFrame) -> pd.DataFrame:
+        """The rows of ``runs`` (a frame with ``method`` and ``scene`` columns) it selects."""
+        keep = pd.Series(True, index=runs.index)
+        if self.methods and "method" in runs:
+            keep &= runs["method"].isin(self.methods)
+        if self.scenes and "scene" in runs:
+            keep &= runs["scene"].isin(self.scenes)
+        return runs[keep]
+
+    def to_json(self) -> dict[str, list[str]]:
+        return {"methods": list(self.methods), "scenes": list(self.scenes)}
+
+
+def table_runs(store, suites: Sequence[str] | None, imported: bool = False,
+               selection: RunSelection | None = None) -> pd.DataFrame:
     """The runs a table reads: the latest done scored run per (method, scene, seed) of ``suites``
     (stored names; None: every suite), measured runs and imported ones chosen apart, so an imported
-    file never replaces a measured run of the same method name. ``source`` says which each is."""
+    file never replaces a measured run of the same method name. ``source`` says which each is.
+    ``selection``: only its methods and scenes."""
+    if selection:
+        return selection.apply(table_runs(store, suites, imported)).reset_index(drop=True)
     wanted = list(suites) if suites else None
     families = store.runs(suite=wanted, status="done")["family"].unique().tolist()
     parts = []
@@ -229,9 +261,9 @@ def cell_metrics(style: str, present: Iterable[str] = ()) -> tuple[str, ...]:
 
 def _measured_long(store, spec: TableSpec, suites: Sequence[str] | None, imported: bool,
                    figures: Sequence[str] = (), cached_times: bool = True,
-                   runs: pd.DataFrame | None = None) -> pd.DataFrame:
+                   runs: pd.DataFrame | None = None, selection: RunSelection | None = None) -> pd.DataFrame:
     """The measured rows of ``spec`` (``runs``: the ``table_runs`` of these arguments, when read already)."""
-    runs = table_runs(store, suites, imported) if runs is None else runs
+    runs = table_runs(store, suites, imported, selection) if runs is None else runs
     if runs.empty:
         return pd.DataFrame(columns=LONG_COLUMNS)
     runs = runs.assign(label=[row_label(spec.name, m) for m in runs["method"]])
@@ -252,20 +284,21 @@ def _measured_long(store, spec: TableSpec, suites: Sequence[str] | None, importe
     paper_blocks = {b.key: b for b in spec.blocks}
     rows: list[dict] = []
     for (source, label, method), grp in runs.groupby(["source", "label", "method"], sort=False):
-        size_mib, mapping_min = grp["size_mib"].mean(), grp["mapping_min"].mean()
-        hits = sum(cache_hits(e) for e in grp["extra"]) if "extra" in grp else 0
-        if hits and not cached_times:
-            mapping_min = math.nan  # shortened by the cache: printed "-" (rerun cold: docs/tables.md)
         spread = _spread_of(grp, metrics)
         # block key -> column label -> (stored scene, run indices)
         cells: dict[str, dict[str, tuple[str, list[int]]]] = {}
         for (scene, dataset), sg in grp.groupby(["scene", "dataset"], sort=True):
             for p in place(scene, dataset, spec.blocks, gt_source=_gt_source(sg), recall=_indoor_recall(sg)):
                 cells.setdefault(p.block, {})[p.column] = (scene, list(sg.index))
-        placed = sorted({i for columns in cells.values() for _, idx in columns.values() for i in idx})
+        # size and mapping time over the runs of the scenes this table shows, not the method's others
+        shown_runs = grp.loc[sorted({i for columns in cells.values() for _, idx in columns.values() for i in idx})]
+        size_mib, mapping_min = shown_runs["size_mib"].mean(), shown_runs["mapping_min"].mean()
+        hits = sum(cache_hits(e) for e in shown_runs["extra"]) if "extra" in shown_runs else 0
+        if hits and not cached_times:
+            mapping_min = math.nan  # shortened by the cache: printed "-" (rerun cold: docs/tables.md)
         common = dict(spec=spec, label=label, method=method, source=source, size_mib=size_mib,
                       mapping_min=mapping_min, cache_hits=hits, budget_note=budget_note,
-                      **_regime_and_budget(grp.loc[placed]))  # the runs of the scenes this table shows
+                      **_regime_and_budget(shown_runs), **times_machine(shown_runs))
         for block_key, columns in cells.items():
             style = block_style(block_key, spec.blocks)
             if block_key in paper_blocks:
@@ -296,6 +329,41 @@ def _measured_long(store, spec: TableSpec, suites: Sequence[str] | None, importe
     return pd.DataFrame(rows, columns=LONG_COLUMNS)
 
 
+def times_machine(runs: pd.DataFrame) -> dict[str, float]:
+    """The machine state the runs' mapping times were measured at (``extra["machine"]``, written by
+    the runner from ``perf.calibration.calibrate``): ``calibration_gflops``, the lowest single-thread
+    calibration among them, and ``load_average``, the highest load average at a job's start or end
+    (NaN where no run recorded it). A time is read against these (docs/tables.md, "Mapping times")."""
+    gflops, loads = [], []
+    for extra in runs.get("extra", ()):
+        machine = extra.get("machine") if isinstance(extra, dict) else None
+        if not isinstance(machine, dict):
+            continue
+        if isinstance(machine.get("calibration_gflops"), (int, float)):
+            gflops.append(float(machine["calibration_gflops"]))
+        loads += [float(machine[k]) for k in ("load_average", "load_average_end")
+                  if isinstance(machine.get(k), (int, float))]
+    return {"calibration_gflops": min(gflops) if gflops else math.nan,
+            "load_average": max(loads) if loads else math.nan}
+
+
+def times_note(df: pd.DataFrame) -> str:
+    """One sentence stating the machine state of a long table's measured mapping times: ``mapping
+    times measured at a calibration of 85-91 GFLOP/s (single-thread fp32 matmul) and a load average
+    of at most 3.4``; "" where no measured row recorded one."""
+    rows = df[df["source"] != REPORTED] if "source" in df else df.iloc[0:0]
+    parts = []
+    gflops = rows["calibration_gflops"].dropna() if "calibration_gflops" in rows else pd.Series(dtype=float)
+    loads = rows["load_average"].dropna() if "load_average" in rows else pd.Series(dtype=float)
+    if len(gflops):
+        low, high = gflops.min(), gflops.max()
+        span = f"{low:.0f}" if round(low) == round(high) else f"{low:.0f}-{high:.0f}"
+        parts.append(f"a calibration of {span} GFLOP/s (single-thread fp32 matmul)")
+    if len(loads):
+        parts.append(f"a load average of at most {loads.max():.1f}")
+    return ("mapping times measured at " + " and ".join(parts)) if parts else ""
+
+
 def _indoor_recall(runs: pd.DataFrame) -> str | None:
     """The recall a scene's runs asked an Indoor6 stand-in block to show (their suite's
     ``indoor_recall``, recorded with each run), when they agree on one; None: the paper's 5cm/5deg."""
@@ -312,7 +380,7 @@ def _gt_source(runs: pd.DataFrame) -> str | None:
 def _long_row(*, spec: TableSpec, label: str, method: str, source: str, block: str, column: str, metric: str,
               spread: dict, scene: str, runs: pd.DataFrame, provenance: list[dict], size_mib: float,
               mapping_min: float, cache_hits: int = 0, budget_note: str = "", regime: str = "",
-              budget: str = "") -> dict:
+              budget: str = "", calibration_gflops: float = math.nan, load_average: float = math.nan) -> dict:
     # the CSV's group column: the dataset block where the paper's table uses it so, else the source
     group = block if spec.group_is_block and not is_measured_block(block) else source
     return {
@@ -324,7 +392,8 @@ def _long_row(*, spec: TableSpec, label: str, method: str, source: str, block: s
         "run_method": method, "scenes": scene, "suite": ", ".join(sorted(set(runs["suite"]))),
         "n_seeds": int(spread["n_seeds"]), "mean": spread["mean"], "std": spread["std"],
         "ci_low": spread["ci_low"], "ci_high": spread["ci_high"], "size_mib": size_mib,
-        "mapping_min": mapping_min, "cache_hits": cache_hits, **merge(provenance),
+        "mapping_min": mapping_min, "cache_hits": cache_hits, "calibration_gflops": calibration_gflops,
+        "load_average": load_average, **merge(provenance),
         "regime": regime, "budget": budget, "budget_note": budget_note,
     }
 
@@ -360,7 +429,8 @@ def _reported_long(spec: TableSpec, reference_dir: Path | str | None) -> pd.Data
     out["block"] = out["group"] if spec.group_is_block else spec.blocks[0].key
     for col in ("run_method", "scenes", "suite", *PROVENANCE_FIELDS, "regime", "budget", "budget_note"):
         out[col] = ""
-    for col in ("n_seeds", "mean", "std", "ci_low", "ci_high", "size_mib", "mapping_min", "cache_hits"):
+    for col in ("n_seeds", "mean", "std", "ci_low", "ci_high", "size_mib", "mapping_min", "cache_hits",
+                "calibration_gflops", "load_average"):
         out[col] = np.nan
     out["mark"] = ""  # recomputed below from the numbers; the CSV's marks are what the tests check it against
     return out[LONG_COLUMNS]
@@ -455,6 +525,7 @@ def build_table(
     figures: Sequence[str] = (),
     cached_times: bool = True,
     separation: Callable[..., bool] | None = None,
+    selection: RunSelection | None = None,
 ) -> pd.DataFrame:
     """The long table (see the module docstring): reported rows from results/reference (unless
     ``include_reference`` is False), then measured rows from ``store`` (a ``ResultStore``; None for
@@ -464,7 +535,7 @@ def build_table(
     suite's cache shortened is marked ``CACHED_TIME_MARK``; with ``cached_times`` False it is left
     out ("-"). ``separation``: the ``table_separation`` of the same store, suites and ``imported``,
     shared by the tables of one suite so that each pair of rows is resampled once for all of them
-    (None: one of this table's own)."""
+    (None: one of this table's own). ``selection``: only its methods and scenes (``RunSelection``)."""
     unknown = sorted(set(figures) - set(OPTIONAL_FIGURES))
     if unknown:
         raise ScrbenchError(f"unknown table figure(s) {', '.join(unknown)}; known: {', '.join(OPTIONAL_FIGURES)}")
@@ -475,26 +546,28 @@ def build_table(
     if store is not None:
         # a suite's separation holds its table_runs: read once for every table of the suite, not per table
         known = getattr(separation, "runs", None)
-        parts.append(_measured_long(store, spec, suites, imported, figures, cached_times, runs=known))
+        parts.append(_measured_long(store, spec, suites, imported, figures, cached_times, runs=known,
+                                    selection=selection))
     parts = [p for p in parts if not p.empty]
     if not parts:
         return pd.DataFrame(columns=LONG_COLUMNS)
     df = pd.concat(parts, ignore_index=True) if len(parts) > 1 else parts[0].reset_index(drop=True)
     separated = None
     if store is not None and (df["source"] != REPORTED).any():
-        separated = separation or table_separation(store, suites, imported)
+        separated = separation or table_separation(store, suites, imported, selection)
     df["mark"] = compute_marks(df, spec, separated)
     return df[LONG_COLUMNS]
 
 
-def table_separation(store, suites: Sequence[str] | None, imported: bool = False):
+def table_separation(store, suites: Sequence[str] | None, imported: bool = False,
+                     selection: RunSelection | None = None):
     """What decides the measured marks of the tables of ``suites`` (``claims.Separation`` over their
     ``table_runs``): its bootstrap samples are drawn on first use and kept, so one per suite serves
     every table of it (and its claims table, ``Separation.pair_samples``)."""
     # here, not at the top: claims imports tables.placement, and loading the tables package loads this module
     from scrbench.benchmark.presentation.claims import Separation
 
-    return Separation(store, table_runs(store, suites, imported))
+    return Separation(store, table_runs(store, suites, imported, selection))
 
 
 def _number(value, digits: int = 3) -> str:
@@ -510,6 +583,8 @@ def long_to_csv_frame(df: pd.DataFrame) -> pd.DataFrame:
         out[col] = [("" if pd.isna(v) else f"{float(v):.6g}") for v in out[col]]
     for col in ("size_mib", "mapping_min"):
         out[col] = [_number(v) for v in out[col]]
+    for col, digits in (("calibration_gflops", 1), ("load_average", 2)):
+        out[col] = [_number(v, digits) for v in out[col]]
     out["n_seeds"] = [("" if pd.isna(v) else str(int(v))) for v in out["n_seeds"]]
     out["cache_hits"] = [("" if pd.isna(v) else str(int(v))) for v in out["cache_hits"]]
     return out
@@ -667,7 +742,8 @@ def to_wide(df: pd.DataFrame, table: str, spread: bool = False) -> WideTable:
         cells.loc[row, SEEDS_COLUMN] = _seeds_cell(info)
     if len(mea):
         cells.loc[[r for r in row_index if r not in infos], SEEDS_COLUMN] = ""
-    return WideTable(spec, cells, marks, infos, origins, _budget_notes(mea))
+    return WideTable(spec, cells, marks, infos, origins, budget_notes=_budget_notes(mea),
+                     times=times_note(df) if spec.show_size_time else "")
 
 
 def _seeds_cell(info: RowInfo) -> str:
@@ -755,7 +831,8 @@ def _to_wide_by_scene(df: pd.DataFrame, spec: TableSpec, spread: bool) -> WideTa
         cells.loc[row, SEEDS_COLUMN] = _seeds_cell(info)
     if len(mea):
         cells.loc[[r for r in row_index if r not in infos], SEEDS_COLUMN] = ""
-    return WideTable(spec, cells, marks, infos, origins, _budget_notes(mea))
+    return WideTable(spec, cells, marks, infos, origins, budget_notes=_budget_notes(mea),
+                     times=times_note(df) if spec.show_size_time else "")
 
 
 __all__ = ["CellOrigin", "RowInfo", "WideTable", "block_title", "build_table", "cell_text", "compute_marks",

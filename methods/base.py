@@ -141,6 +141,10 @@ class Method(ABC):
     """
 
     family: ClassVar[str] = "generic"
+    #: True only for an oracle (``methods.reference``'s ``nearest-camera``): the runner then calls
+    #: ``localize_with_truth(model, frames, truth)`` with the queries' true camera-to-world poses as an
+    #: argument of their own, instead of ``localize``. Every other method must not read a query's pose.
+    reads_query_truth: ClassVar[bool] = False
 
     def __init__(self, name: str, config: Any, device: str | None = None):
         self.name = name

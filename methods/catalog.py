@@ -20,6 +20,11 @@ TAU_PERCENTS = (5, 15, 20)
 
 ACE_MODULE = "scrbench.methods.ace"
 EGFS_MODULE = "scrbench.methods.egfs"
+REFERENCE_MODULE = "scrbench.methods.reference"
+#: The family of the reference rows (``methods.reference``): training-free answers that say what a
+#: score is worth. Tables and the report mark their rows and never rank them; read it from a run's
+#: ``family`` (stored with every run) or from ``is_reference`` for a built-in name.
+REFERENCE_FAMILY = "reference"
 #: The entry-point group of method plugins (a plugin's module may declare profile fields too).
 ENTRY_POINT_GROUP = "scrbench.methods"
 
@@ -43,7 +48,18 @@ BUILTIN_METHODS: dict[str, BuiltinMethod] = {
     "egfs-nomask-conf": BuiltinMethod("egfs", EGFS_MODULE),
     "egfs-nomask-noconf": BuiltinMethod("egfs", EGFS_MODULE),
     **{f"egfs-tau{t}": BuiltinMethod("egfs", EGFS_MODULE) for t in TAU_PERCENTS},
+    "retrieval": BuiltinMethod(REFERENCE_FAMILY, REFERENCE_MODULE),
+    "nearest-camera": BuiltinMethod(REFERENCE_FAMILY, REFERENCE_MODULE),
 }
+
+#: The built-in reference methods, in the order their rows are printed.
+REFERENCE_METHODS = tuple(name for name, entry in BUILTIN_METHODS.items() if entry.family == REFERENCE_FAMILY)
+
+
+def is_reference(method: str, family: str | None = None) -> bool:
+    """Whether a run of ``method`` (recorded with ``family``, when known) is a reference row: its
+    family says so, or it is a built-in reference name."""
+    return family == REFERENCE_FAMILY or (family in (None, "") and method in REFERENCE_METHODS)
 
 
 def builtin_modules() -> dict[str, str]:

@@ -4,6 +4,7 @@ which proves that the written poses, K and depth agree."""
 
 from __future__ import annotations
 
+import itertools
 import json
 import math
 from pathlib import Path
@@ -405,15 +406,59 @@ def test_ray_caster_depth_is_z_depth_along_the_optical_axis():
     assert np.all(cast([wall], K, behind, 64, 48).index == -1)
 
 
+def _path_distance(point: np.ndarray, centres: np.ndarray) -> float:
+    """Distance from a point to the polyline through ``centres``, by dense sampling of its segments
+    (independent of the generator's own projection)."""
+    t = np.linspace(0.0, 1.0, 201)[:, None]
+    dense = np.concatenate([a + t * (b - a) for a, b in itertools.pairwise(centres)])
+    return float(np.linalg.norm(dense - point, axis=1).min())
+
+
 @pytest.mark.parametrize("kind", KINDS)
-def test_queries_are_near_but_not_on_mapping_frames(scenes, kind):
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_queries_walk_off_the_mapping_path(kind, seed):
+    """The default scenes' queries are a later walk of their own: every query centre lies 0.5-1.5 m
+    from the mapping path (each walk's polyline, checked by dense sampling, so also between two
+    mapping frames), at least 0.5 m from every mapping camera, at other heights and headings than
+    the mapping camera each is nearest."""
+    cfg = SyntheticConfig()
+    _, mapping, queries = gen.build(kind, seed, cfg)
+    centres = np.stack([s.cam_to_world[:3, 3] for s in mapping])
+    half = len(mapping) - len(mapping) // 2
+    walks = [centres[:half], centres[half:]]
+    q = np.stack([s.cam_to_world[:3, 3] for s in queries])
+    off = np.array([min(_path_distance(c, w) for w in walks) for c in q])
+    assert off.min() >= 0.5 - 1e-3 and off.max() <= 1.5 + 1e-3, off
+    nearest = np.linalg.norm(q[:, None] - centres[None], axis=2).min(1)
+    assert nearest.min() >= 0.5 and np.median(nearest) > 0.7, nearest
+    near = np.linalg.norm(q[:, None] - centres[None], axis=2).argmin(1)
+    heights = np.abs(q[:, 2] - centres[near, 2])
+    assert np.median(heights) > 0.12, heights  # not at the height of the mapping camera they are nearest
+    # headings differ from the nearest mapping camera's by more than a between-frames jitter
+    R = np.stack([s.cam_to_world[:3, :3] for s in mapping])
+    angles = []
+    for shot in queries:
+        i = int(np.argmin(np.linalg.norm(centres - shot.cam_to_world[:3, 3], axis=1)))
+        cos = (np.trace(R[i].T @ shot.cam_to_world[:3, :3]) - 1) / 2
+        angles.append(math.degrees(math.acos(np.clip(cos, -1, 1))))
+    assert np.median(angles) > 5.0, angles
+
+
+@pytest.mark.parametrize("kind", KINDS)
+def test_written_queries_keep_their_distance_from_the_mapping_frames(scenes, kind):
+    """On the written files of a small scene: no query pose sits on or right beside a mapping pose."""
     root = scenes[kind]
     mapping = np.stack([load(root, "train", s)["pose"] for s in frames(root, "train")])
-    spacing = np.median(np.linalg.norm(np.diff(mapping[:, :3, 3], axis=0), axis=1))
     for s in frames(root, "test"):
         q = load(root, "test", s)["pose"]
-        dist = np.linalg.norm(mapping[:, :3, 3] - q[:3, 3], axis=1)
-        assert 0.02 < dist.min() < spacing + 0.5
+        assert np.linalg.norm(mapping[:, :3, 3] - q[:3, 3], axis=1).min() >= 0.5
+
+
+def test_query_walk_that_cannot_be_placed_is_a_one_line_error():
+    with pytest.raises(ScrbenchError, match="query_off_path_m"):
+        SyntheticConfig(query_off_path_m=(1.0, 0.5))
+    with pytest.raises(ScrbenchError, match=r"no place for query 0 within 40\.0-41\.0 m"):
+        gen.build("indoor", 0, SyntheticConfig(n_mapping=4, n_query=2, query_off_path_m=(40.0, 41.0)))
 
 
 # --------------------------------------------------------------------------- command line and reader

@@ -364,12 +364,18 @@ def _map(job: Job, method, scene, workdir: Path):
 
 def _localize(job: Job, planned: _Planned, model, scene) -> list:
     """The estimates of the scene's queries, one per query in their order (a deliberate
-    degradation, ``faults``, applied). Checked where they leave the method (``check_estimates``): a
-    bad field fails this job, naming the method and the field, before it can fail the store's write."""
+    degradation, ``faults``, applied). Only a method that declares ``reads_query_truth`` (the
+    ``nearest-camera`` oracle) is handed the queries' true poses, as an argument of their own.
+    Checked where they leave the method (``check_estimates``): a bad field fails this job, naming the
+    method and the field, before it can fail the store's write."""
 
     fault_point("runner:localize")
-    estimates = check_estimates(job.method, planned.method.localize(model, scene.queries),
-                                [f.id for f in scene.queries])
+    method = planned.method
+    if method.reads_query_truth:  # an oracle reference (methods.reference): the truth as an argument of its own
+        raw = method.localize_with_truth(model, scene.queries, stack_poses(scene.queries))
+    else:
+        raw = method.localize(model, scene.queries)
+    estimates = check_estimates(job.method, raw, [f.id for f in scene.queries])
     if planned.degraded is not None:
         estimates = planned.degraded.estimates(estimates, stack_poses(scene.queries))
     return estimates

@@ -16,7 +16,9 @@ from typing import Any
 from scrbench.errors import ScrbenchError
 
 #: Bump when a change to the generator changes the files it writes (cached scenes are then redone).
-GENERATOR_VERSION = "3"
+#: 4: the queries are a later walk of their own, 0.5-1.5 m off the mapping path, at other heights and
+#: headings (they were between mapping frames, at most 25 cm off): the scenes of version 3 and 4 differ.
+GENERATOR_VERSION = "4"
 
 KINDS = ("outdoor", "indoor")
 
@@ -33,8 +35,10 @@ class SyntheticConfig:
     n_mapping: int = 60
     n_query: int = 20
     frame_interval_s: float = 1.0       # time between frames; moving objects advance with it
-    query_offset_m: float = 0.25        # largest position offset of a query from the mapping path
-    query_rotation_deg: float = 6.0     # largest extra yaw/pitch of a query
+    # the query walk: every query centre lies this far (metres, least and most) from the mapping path
+    # (the polyline through the mapping centres of each walk), as a later visit of a real place would
+    query_off_path_m: tuple[float, float] = (0.5, 1.5)
+    query_rotation_deg: float = 8.0     # largest extra yaw/pitch jitter of a query on top of its walk's heading
     # outdoor street
     street_length: float = 30.0         # along x; buildings continue 6 m beyond both ends
     street_width: float = 14.0          # facade to facade (before setbacks)
@@ -66,6 +70,10 @@ class SyntheticConfig:
                 f"synthetic scenes need at least one mapping and one query frame, "
                 f"got {self.n_mapping} and {self.n_query}"
             )
+        lo, hi = self.query_off_path_m
+        if not 0.0 <= lo < hi:
+            raise ScrbenchError(f"query_off_path_m must be two distances 0 <= least < most, "
+                                f"got {self.query_off_path_m}")
         if self.focal is not None and self.focal <= 0:
             raise ScrbenchError(f"focal length must be positive, got {self.focal}")
         if self.street_length <= 0 or self.street_width <= 2 * self.sidewalk_width + 2:

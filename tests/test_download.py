@@ -554,7 +554,8 @@ def test_suites_name_the_scenes_download_makes(dataset):
     suite = load_suite(dataset)
     assert sorted(suite.scenes) == sorted(f"{dataset}/{s}" for s in get_dataset(dataset).scenes)
     if dataset in ("7scenes", "12scenes"):
-        assert suite.tables == () and suite.methods == ("ace", "retrieval", "nearest-camera") and suite.profile == "paper"
+        assert suite.tables == () and suite.profile == "paper"
+        assert suite.methods == ("ace", "retrieval", "nearest-camera")
 
 
 def test_whole_partial_file_is_completed_without_refetching(server, tmp_path):

@@ -667,3 +667,35 @@ def test_a_suites_indoor_recall_is_a_known_threshold(tmp_path):
         with pytest.raises(DataError, match=r"s\.toml.*'indoor_recall' must name a recall threshold"):
             parse_suite({**data, "indoor_recall": bad}, tmp_path / "s.toml")
     assert load_suite("ci").indoor_recall == ""  # the gate's suite keeps the paper's figure
+
+
+def test_reference_rows_are_in_every_table_marked_and_never_ranked(tmp_path):
+    """The reference rows (retrieval, nearest-camera) land in every table, after the methods, with
+    their marker and footnote; they are never marked best or second, even where they are the
+    smallest numbers, and they change no method's mark (ACE stays best, EGFS second among methods)."""
+    from scrbench.benchmark.presentation.tables.build import reference_note
+    from scrbench.benchmark.presentation.tables.rows import REFERENCE_LABELS, REFERENCE_MARK
+
+    methods = {"ace": 0.02, "egfs": 0.2, "egfs-nomask-noconf": 0.3, "egfs-tau5": 0.3, "quantile-q0.5": 0.3,
+               "retrieval": 0.001, "nearest-camera": 0.0005}
+    with ResultStore(tmp_path / "s.sqlite") as store:
+        for method, noise in methods.items():
+            for scene in ("synthetic_outdoor", "synthetic_indoor"):
+                family = "reference" if method in REFERENCE_LABELS else method.split("-")[0]
+                _record(store, method, scene, t_noise=noise, n_failed=0, family=family)
+        for table in TABLES:
+            df = build_table(table, store, include_reference=False)
+            wide = to_wide(df, table)
+            refs = df[df["run_method"].isin(list(REFERENCE_LABELS))]
+            assert set(refs["method"]) == set(REFERENCE_LABELS.values()), table
+            assert (refs["mark"] == "").all(), table
+            labels = [label for label in (wide.cells.columns.get_level_values(1) if TABLES[table].scenes_as_rows
+                                          else wide.cells.index.get_level_values(1))]
+            assert labels[-2:] == list(REFERENCE_LABELS.values()), (table, labels)  # last, in their order
+            assert all(label.endswith(REFERENCE_MARK) for label in labels[-2:])
+            assert reference_note(wide).startswith(f"{REFERENCE_MARK} Reference rows, never ranked"), table
+            tex = to_latex(wide)
+            assert "Retrieval\\textsuperscript{\\dag}" in tex and "\\textsuperscript{\\dag} Reference rows" in tex
+        df = build_table("cambridge", store, include_reference=False)
+    ace = df[(df["run_method"] == "ace") & (df["metric"] == "median_t_cm")]
+    assert set(ace["mark"]) == {"best"}  # the references, far smaller, do not take it from ACE

@@ -12,7 +12,7 @@ import pandas as pd
 
 from scrbench.benchmark.presentation.plots import format_mean_std, mean_std
 from scrbench.benchmark.presentation.report.model import ReportData
-from scrbench.benchmark.presentation.tables.build import REPORTED, WideTable, to_wide
+from scrbench.benchmark.presentation.tables.build import REPORTED, WideTable, reference_note, to_wide
 from scrbench.benchmark.presentation.tables.placement import block_style
 from scrbench.benchmark.presentation.tables.reference import AVERAGE, TableSpec, format_value, style_metrics
 from scrbench.benchmark.results.provenance import describe_changes, profile_changes
@@ -56,6 +56,7 @@ class HtmlTable:
     n_measured: int
     marks: tuple[str, ...]
     row_header: str = "Method"             # "Scene" where the paper prints scenes as rows
+    reference_note: str = ""               # the reference rows' footnote, where the table shows them
 
 
 def _spread(per_metric: list[list[float]], metrics: tuple[str, ...]) -> str:
@@ -106,7 +107,7 @@ def html_table(df: pd.DataFrame, spec: TableSpec, data: ReportData, run_href) ->
                                   if p)
         groups[-1].rows.append(Row(method, row_cells, ran_with))
     return HtmlTable(spec.name, spec.caption, header_blocks, [c[1] for c in cells.columns], groups, len(wide.rows),
-                     spec.marks, "Scene" if spec.scenes_as_rows else "Method")
+                     spec.marks, "Scene" if spec.scenes_as_rows else "Method", reference_note(wide))
 
 
 def _measured_cell(cell: Cell, hit: tuple[str, str, str], block_scenes: dict, spec: TableSpec, data: ReportData,

@@ -62,7 +62,13 @@ from scrbench.benchmark.presentation.tables.reference import (
     round_printed,
     style_metrics,
 )
-from scrbench.benchmark.presentation.tables.rows import row_label, table_methods
+from scrbench.benchmark.presentation.tables.rows import (
+    REFERENCE_NOTES,
+    is_reference_method,
+    reference_footnote,
+    row_label,
+    table_methods,
+)
 from scrbench.benchmark.results.provenance import (
     NONE,
     PROVENANCE_FIELDS,
@@ -120,6 +126,11 @@ class RowInfo:
     run_methods: tuple[str, ...] = ()
 
     @property
+    def reference(self) -> bool:
+        """A reference row (``rows.REFERENCE_LABELS``): marked, footnoted, never ranked."""
+        return self.source == MEASURED and bool(self.run_methods) and all(map(is_reference_method, self.run_methods))
+
+    @property
     def differences(self) -> dict[str, str]:
         """Provenance fields that are not the paper's (``benchmark.results.provenance.PAPER_PROVENANCE``)."""
         return paper_differences(self.provenance) if self.source != REPORTED else {}
@@ -128,6 +139,9 @@ class RowInfo:
         """One line saying what made the row, for footnotes and the report."""
         if self.source == IMPORTED:
             return "imported poses (scrbench score)"
+        if self.reference:
+            what = "; ".join(REFERENCE_NOTES[m] for m in self.run_methods)
+            return f"reference row, never ranked: {what}; " + describe(self.provenance)
         return describe(self.provenance)
 
 
@@ -347,8 +361,15 @@ def _row_scenes(df: pd.DataFrame) -> dict[tuple[str, str, str], list[str]]:
     return {key: sorted(set(grp["scenes"])) for key, grp in per_scene.groupby(["source", "block", "_row"])}
 
 
+def reference_rows(df: pd.DataFrame) -> pd.Series:
+    """The long table's numbers of the reference rows (measured runs of ``rows.REFERENCE_LABELS``'
+    methods; an imported file of the same name is no reference)."""
+    return (df["source"] == MEASURED) & df["run_method"].map(is_reference_method).astype(bool)
+
+
 def compute_marks(df: pd.DataFrame, spec: TableSpec, separated: Callable[..., bool] | None = None) -> pd.Series:
-    """best / second per printed number (see the module docstring for the rule). ``separated(source, a,
+    """best / second per printed number (see the module docstring for the rule; the reference rows
+    get none and are no one's rival). ``separated(source, a,
     b, scenes, metric)``: whether method ``a`` beats ``b`` on the stored ``scenes`` by its interval
     (``claims.Separation``); given, a measured (or imported) row gets a mark only where it is separated
     so from every row of the next printed value, judged on the cell's first metric (translation for
@@ -356,7 +377,7 @@ def compute_marks(df: pd.DataFrame, spec: TableSpec, separated: Callable[..., bo
     marks = pd.Series("", index=df.index, dtype=object)
     df = df.assign(_row=_row_keys(df, spec))
     scenes_of = _row_scenes(df) if separated is not None else {}
-    ranked = df["source"] != REPORTED
+    ranked = (df["source"] != REPORTED) & ~reference_rows(df)  # a reference row is never ranked
     if spec.ranked_groups is None:
         ranked |= df["source"] == REPORTED
     else:
@@ -497,7 +518,9 @@ def _measured_labels(df: pd.DataFrame, table: str) -> dict[tuple[str, str], str]
 
 def _measured_order(table: str, pairs: Iterable[tuple[str, str]]) -> list[tuple[str, str]]:
     known = table_methods(table)
-    return sorted(pairs, key=lambda p: (known.index(p[1]) if p[1] in known else len(known), p[1]))
+    # the table's rows in its order, then other methods (plugins) by name, then the reference rows
+    return sorted(pairs, key=lambda p: (is_reference_method(p[1]), known.index(p[1]) if p[1] in known else len(known),
+                                        p[1]))
 
 
 def _seed_text(counts: Iterable[float]) -> str:
@@ -627,6 +650,14 @@ def to_wide(df: pd.DataFrame, table: str, spread: bool = False) -> WideTable:
     return WideTable(spec, cells, marks, infos, origins)
 
 
+def reference_note(wide: WideTable) -> str:
+    """The footnote of the reference rows (or columns) a printed table shows ("" for none): their
+    marker, what each is, and that they are never ranked."""
+    methods = {o.run_method for o in wide.origins.values()
+               if o.source == MEASURED and is_reference_method(o.run_method)}
+    return reference_footnote(methods) if methods else ""
+
+
 #: Top header of the method columns in a table printed with scenes as rows.
 METHOD_COLUMNS_TITLE = "Masks"
 
@@ -694,4 +725,5 @@ def _to_wide_by_scene(df: pd.DataFrame, spec: TableSpec, spread: bool) -> WideTa
 
 
 __all__ = ["CellOrigin", "RowInfo", "WideTable", "block_title", "build_table", "cell_text", "compute_marks",
-           "long_to_csv_frame", "measured_rows", "table_runs", "table_separation", "to_wide"]
+           "long_to_csv_frame", "measured_rows", "reference_note", "reference_rows", "table_runs", "table_separation",
+           "to_wide"]

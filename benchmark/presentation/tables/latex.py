@@ -19,7 +19,14 @@ import string
 
 import pandas as pd
 
-from scrbench.benchmark.presentation.tables.build import CACHED_TIME_MARK, CACHED_TIME_NOTE, IMPORTED, WideTable
+from scrbench.benchmark.presentation.tables.build import (
+    CACHED_TIME_MARK,
+    CACHED_TIME_NOTE,
+    IMPORTED,
+    WideTable,
+    reference_note,
+)
+from scrbench.benchmark.presentation.tables.rows import REFERENCE_MARK
 from scrbench.benchmark.results.provenance import PAPER_PROVENANCE, describe
 from scrbench.names import path_component
 
@@ -29,6 +36,7 @@ PREAMBLE = "".join(f"\\usepackage{{{p}}}\n" for p in PACKAGES)
 _LATEX_SPECIAL = {
     "\\": r"\textbackslash{}", "&": r"\&", "%": r"\%", "$": r"\$", "#": r"\#", "_": r"\_",
     "{": r"\{", "}": r"\}", "~": r"$\sim$", "^": r"\textasciicircum{}", "±": r"$\pm$",
+    REFERENCE_MARK: r"\textsuperscript{\dag}",
 }
 _MARK_CSS = {"best": "textbf: --rwrap;", "second": "underline: --rwrap;", "": ""}
 
@@ -57,8 +65,8 @@ def row_notes(wide: WideTable) -> tuple[dict[tuple[str, str], str], dict[str, st
     letters = _letters()
     for row in wide.cells.index:
         info = wide.rows.get(tuple(row))
-        if info is None or not (info.differences or info.source == IMPORTED):
-            continue
+        if info is None or info.reference or not (info.differences or info.source == IMPORTED):
+            continue  # a reference row has its own marker and footnote (``build.reference_note``)
         text = info.note()
         if text not in by_text:
             by_text[text] = next(letters)
@@ -161,6 +169,10 @@ def to_latex(wide: WideTable, caption: str | None = None, label: str | None = No
     if spec.show_size_time and any(str(v).endswith(CACHED_TIME_MARK) for v in wide.cells[("", "Mapping Time")]):
         text = text.replace("\\end{table}", "\\par\\smallskip{\\footnotesize " + CACHED_TIME_MARK + " "
                             + escape(CACHED_TIME_NOTE) + "}\n\\end{table}", 1)
+    reference = reference_note(wide)
+    if reference:
+        text = text.replace("\\end{table}", "\\par\\smallskip{\\footnotesize " + escape(reference) + ".}\n\\end{table}",
+                            1)
     if notes:
         paper = describe(PAPER_PROVENANCE, tuple(PAPER_PROVENANCE))
         lines = [f"\\textsuperscript{{{letter}}} {escape(note)}" for letter, note in notes.items()]

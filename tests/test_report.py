@@ -427,3 +427,36 @@ def test_numbers_keep_their_decimals(tmp_path):
     page = (site / f"run-{int(run['run_id'])}.html").read_text()
     recall = re.search(r'<th scope="row">recall_5cm_5deg_pct</th><td class="num">([^<]+)</td>', page).group(1)
     assert recall == f"{run['recall_5cm_5deg_pct']:.1f}"
+
+
+def test_a_run_page_shows_its_error_beside_the_reference_rows_of_its_scene(tmp_path):
+    """A method's run page sets its medians beside the retrieval and nearest-camera runs of the same
+    scene and suite, linked, with the references' footnote; a scene without reference runs gets no
+    such section."""
+    from scrbench.benchmark.scoring.bootstrap import summarize_with_ci
+
+    store = build_report_store(tmp_path, methods=("ace",), scenes=("synthetic-outdoor", "synthetic-indoor"),
+                               n_queries=12, two_seeds=(), failed=False, bench=False)
+    ids = {}
+    with ResultStore(store) as db:
+        for method, noise in (("retrieval", 0.4), ("nearest-camera", 0.3)):
+            res = make_results(n=12, seed=len(method), t_noise_m=noise, n_failed=0)
+            summary = summarize_with_ci(*res.errors(), n_resamples=1000)
+            ids[method] = db.record(make_run(method=method, scene="synthetic-outdoor", family="reference"), res,
+                                    summary)
+            ids[method + "_t"] = summary["median_t_cm"]
+        runs = db.latest_runs(scored=True)
+    site = write_html_report(store, tmp_path / "site").parent
+    ace = runs[(runs["method"] == "ace") & (runs["scene"] == "synthetic-outdoor")].iloc[0]
+    page = (site / f"run-{int(ace['run_id'])}.html").read_text()
+    body = page[page.index('id="h-references"'):]
+    body = body[:body.index("</section>")]
+    assert "this run (ace)" in body and "Reference rows, never ranked" in body
+    for method, label in (("retrieval", "Retrieval†"), ("nearest-camera", "Nearest camera (oracle)†")):
+        link = rf'<a href="run-{ids[method]}.html">{re.escape(label)}</a>'
+        row = re.search(link + r'.*?<td class="num">([^<]+)</td>', body)
+        assert row and row.group(1) == f"{ids[method + '_t']:.0f}", (method, body[:800])
+    indoor = runs[(runs["method"] == "ace") & (runs["scene"] == "synthetic-indoor")].iloc[0]
+    assert 'id="h-references"' not in (site / f"run-{int(indoor['run_id'])}.html").read_text()
+    retrieval_page = (site / f"run-{ids['retrieval']}.html").read_text()
+    assert "this run (retrieval)" in retrieval_page and f'run-{ids["nearest-camera"]}.html' in retrieval_page

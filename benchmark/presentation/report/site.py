@@ -76,6 +76,7 @@ from scrbench.benchmark.presentation.report.privacy import alias_hosts, hide_pat
 from scrbench.benchmark.presentation.tables.build import IMPORTED_FAMILY, REPORTED, build_table
 from scrbench.benchmark.presentation.tables.export import stored_suites
 from scrbench.benchmark.presentation.tables.reference import TABLES, format_value
+from scrbench.benchmark.presentation.tables.rows import REFERENCE_FOOTNOTE, REFERENCE_LABELS, REFERENCE_NOTES
 from scrbench.benchmark.results.compare import Side, StoredErrors, derived_key
 from scrbench.benchmark.results.provenance import describe_changes, profile_changes
 from scrbench.benchmark.results.store import ResultStore
@@ -586,9 +587,11 @@ def _run_page(site: _Site, run_id: int, scales: _ErrorScales) -> None:
                 for s, r in zip(*(data.for_suite(run["suite"]).seed_runs(run["method"], run["scene"])[c]
                                   for c in ("seed", "run_id")),
                                 strict=True)]
+    references = reference_comparison(data, run)
     # the scene's colour scale too: a run that widens it redraws every trajectory of the scene
     page_key = content_key("run-page", _template_fingerprint(), run_id, run["finished_at"], run["scene_path"],
-                           siblings, site.nav_signature(), _file_states(run, data.store_path), scales[run["scene"]])
+                           siblings, site.nav_signature(), _file_states(run, data.store_path), scales[run["scene"]],
+                           [r["href"] for r in references])
     if site.reuse(run_href(run_id), page_key):
         return
     site.begin_page()
@@ -619,7 +622,33 @@ def _run_page(site: _Site, run_id: int, scales: _ErrorScales) -> None:
                cdf=cdf, cdf_alt=(f"Cumulative distributions of the translation and rotation errors of the {len(q)} "
                                  f"queries of run {run_id}; {int((~ok).sum())} failed queries never reach the curve."),
                missing_images=missing_images, siblings=siblings, scene_href=scene_href(run["scene"]),
-               egfs=_egfs_pictures(site, run), coverage=mask_coverage_rows(run))
+               egfs=_egfs_pictures(site, run), coverage=mask_coverage_rows(run), references=references,
+               reference_footnote=REFERENCE_FOOTNOTE)
+
+
+#: The figures a run page sets beside its scene's reference rows.
+REFERENCE_FIGURES = ("median_t_cm", "median_r_deg", "recall_5cm_5deg_pct")
+
+
+def reference_comparison(data: ReportData, run: pd.Series) -> list[dict[str, Any]]:
+    """The run's median errors beside the reference rows of its scene (``rows.REFERENCE_LABELS``: the
+    latest runs of ``retrieval`` and ``nearest-camera`` on the same scene in the same suite, the run's
+    seed where it ran, else the lowest), each with its run page; [] where no reference ran there. The
+    run itself comes first; a reference run lists the other reference."""
+    suite = data.for_suite(run["suite"])
+    rows = [{"label": f"this run ({run['method']})", "href": None, "note": "",
+             **{k: summary_figures(run).get(k) for k in REFERENCE_FIGURES}}]
+    for method, label in REFERENCE_LABELS.items():
+        if method == run["method"]:
+            continue
+        refs = suite.seed_runs(method, run["scene"])
+        if refs.empty:
+            continue
+        same = refs[refs["seed"] == run["seed"]]
+        ref = (same if len(same) else refs).iloc[0]
+        rows.append({"label": label, "href": run_href(int(ref["run_id"])), "note": REFERENCE_NOTES[method],
+                     **{k: summary_figures(ref).get(k) for k in REFERENCE_FIGURES}})
+    return rows if len(rows) > 1 else []
 
 
 def _run_trajectory(site: _Site, run: pd.Series, t_cm: np.ndarray, scales: _ErrorScales) -> dict[str, Any]:

@@ -24,7 +24,7 @@ import time
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, ClassVar
+from typing import Any, ClassVar, cast
 
 import numpy as np
 
@@ -78,7 +78,7 @@ class ReferenceMethod(Method):
     def _save(self, workdir: Path, **arrays: np.ndarray) -> Path:
         Path(workdir).mkdir(parents=True, exist_ok=True)
         path = Path(workdir) / MODEL_FILE
-        np.savez(path, **arrays)
+        np.savez(path, **cast("dict[str, Any]", arrays))  # numpy's stubs type **kwds as its own keywords
         return path
 
     @staticmethod

@@ -223,3 +223,17 @@ def test_power_on_known_answers(tmp_path):
     spread = seed_spread_table(side)
     assert set(spread["figure"]) == {"median_t_cm", "median_r_deg"} and (spread["n_seeds"] == 8).all()
     assert ((spread["cv"] > 0) & (spread["cv"] < 1)).all()
+
+
+def test_a_run_without_a_backbone_is_written_with_null(tmp_path):
+    """A method without a backbone (the reference rows) is stored with backbone NULL, read back as
+    NaN: the baseline writes null there, not a NaN that its strict JSON refuses."""
+    with ResultStore(tmp_path / "s.sqlite") as store:
+        res = results_with_errors(np.full(5, 0.3), np.full(5, 2.0), seed=0)
+        store.record(make_run(method="retrieval", scene="room", family="reference", backbone=None), res,
+                     summarize_with_ci(*res.errors(), res.seconds, n_resamples=1000))
+        doc = baseline_document(store, Suite(name="demo", methods=("retrieval",), scenes=("room",), seeds=(0,)),
+                                reason="reference rows")
+    path = write_baseline(doc, tmp_path / "b.json")
+    (run,) = read_baseline(path).document["runs"]
+    assert run["method"] == "retrieval" and run["backbone"] is None

@@ -70,6 +70,10 @@ def _unnumber(value: Any) -> float:
     return float(value)
 
 
+def _is_nan(value: Any) -> bool:
+    return isinstance(value, float) and math.isnan(value)
+
+
 def _error(value: float) -> float | None:
     return None if not math.isfinite(value) else float(value)
 
@@ -95,7 +99,9 @@ def baseline_document(store, suite, *, reason: str, absent: list[str] | None = N
         q = store.queries(int(run["run_id"])).sort_values("frame_id", kind="stable")
         summary = {k.removeprefix("summary_"): _number(v) for k, v in run.items()
                    if k not in skip and isinstance(v, (int, float)) and not isinstance(v, bool) and not pd.isna(v)}
-        record = {k: run.get(k) for k in RUN_FIELDS}  # method, scene, seed first: a line reads as its run
+        # method, scene, seed first: a line reads as its run; a field the run has none of (the backbone of a
+        # method without one, stored NULL, read back as NaN) is null, not a NaN that JSON cannot hold
+        record = {k: None if _is_nan(run.get(k)) else run.get(k) for k in RUN_FIELDS}
         for k in ("started_at", "finished_at", "mapping_s"):
             record[k] = _number(record[k])
         record["model_bytes"] = None if pd.isna(record["model_bytes"]) else int(record["model_bytes"])

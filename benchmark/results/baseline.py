@@ -99,13 +99,14 @@ def baseline_document(store, suite, *, reason: str, absent: list[str] | None = N
         q = store.queries(int(run["run_id"])).sort_values("frame_id", kind="stable")
         summary = {k.removeprefix("summary_"): _number(v) for k, v in run.items()
                    if k not in skip and isinstance(v, (int, float)) and not isinstance(v, bool) and not pd.isna(v)}
-        # method, scene, seed first: a line reads as its run; a field the run has none of (the backbone of a
-        # method without one, stored NULL, read back as NaN) is null, not a NaN that JSON cannot hold
-        record = {k: None if _is_nan(run.get(k)) else run.get(k) for k in RUN_FIELDS}
+        record = {k: run.get(k) for k in RUN_FIELDS}  # method, scene, seed first: a line reads as its run
         for k in ("started_at", "finished_at", "mapping_s"):
             record[k] = _number(record[k])
         record["model_bytes"] = None if pd.isna(record["model_bytes"]) else int(record["model_bytes"])
         record["seed"] = int(record["seed"])
+        # a text field the run has none of (the backbone of a method without one: stored NULL, read back as
+        # NaN) is null, not a NaN that the strict JSON cannot hold
+        record.update({k: None for k, v in record.items() if _is_nan(v)})
         record["harness"] = run_harness(run.get("extra"))
         record["summary"] = summary
         record["queries"] = {"frame_id": [str(f) for f in q["frame_id"]],

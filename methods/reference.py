@@ -1,10 +1,11 @@
 """Reference rows: two training-free answers that say what a localization score is worth.
 
 ``retrieval`` answers each query with the pose of the mapping image that looks most like it (a
-global descriptor, no learning); ``nearest-camera`` answers with the mapping pose whose camera
-centre is nearest the query's *true* centre, an oracle that any method answering with a mapping pose
-can at best reach. A scene where retrieval already scores as well as SCR, or where the oracle's error
-is below SCR's, cannot show what SCR adds; on real data SCR is an order of magnitude below both.
+pooled descriptor of the frozen XFeat backbone, no learning); ``nearest-camera`` answers with the
+mapping pose whose camera centre is nearest the query's *true* centre, an oracle that any method
+answering with a mapping pose can at best reach. A scene where retrieval already scores as well as
+SCR, or where the oracle's error is below SCR's, cannot show what SCR adds; on real data SCR is an
+order of magnitude below both.
 
 They are references, never methods: their family is ``REFERENCE_FAMILY`` (``methods.catalog``), which
 the tables and the report read to mark their rows and keep them out of every ranking. They go through
@@ -28,7 +29,6 @@ from typing import Any, ClassVar, cast
 
 import numpy as np
 
-from scrbench.datasets.images import load_gray
 from scrbench.datasets.scene import Frame, Scene, stack_poses
 from scrbench.errors import ScrbenchError
 from scrbench.methods.base import Estimate, Method, Model
@@ -42,22 +42,26 @@ MODEL_FILE = "reference.npz"
 
 @dataclass(frozen=True)
 class RetrievalConfig:
-    """The global descriptor of ``retrieval``: the grayscale image shrunk to a ``width`` x ``height``
-    thumbnail (area averaging, so it is also a low-pass filter), less its mean, divided by its norm.
-    Two descriptors' dot product is then the normalised cross-correlation of the thumbnails, blind to a
-    global gain and offset (the generated room's query split is darker and tinted).
+    """The global descriptor of ``retrieval``: XFeat's dense descriptors (the ``xfeat`` backbone, whose
+    weights ship with scrbench, frozen) of the grayscale image at ``height`` pixels, averaged over a
+    ``grid`` of ``columns x rows`` cells of the image, concatenated and L2-normalised. Two descriptors'
+    dot product is their cosine similarity; the pooled features are what the image shows where,
+    coarsely, and XFeat's instance normalisation makes them blind to a global gain.
 
-    *Why this descriptor:* it is the simplest that works on the generated scenes (a trained global
-    descriptor such as NetVLAD needs weights that cannot be downloaded here, and pooled XFeat features
-    would tie the reference to one backbone of the SCR methods it is meant to judge); on real data it
-    is a weak DenseVLAD-style stand-in, which is what a reference row should be."""
+    *Why this descriptor:* it is the simplest that works on the generated scenes (docs/methods.md has
+    the measurement). A normalised 32 x 24 grayscale thumbnail, simpler still, picked views of the
+    room that face elsewhere (median rotation error 88 deg against 13.5 deg) and was further off in
+    the street (8.8 m against 6.7 m); a trained global descriptor (NetVLAD and the like) needs weights
+    that cannot be downloaded here."""
 
-    width: int = 32
-    height: int = 24
+    backbone: str = "xfeat"
+    height: int = 240
+    grid: tuple[int, int] = (4, 3)
 
     def __post_init__(self) -> None:
-        if self.width < 2 or self.height < 2:
-            raise ScrbenchError(f"retrieval thumbnail must be at least 2x2 pixels, got {self.width}x{self.height}")
+        if self.height < 32 or min(self.grid) < 1:
+            raise ScrbenchError(f"retrieval descriptor: height must be >= 32 px and the grid at least 1x1, "
+                                f"got {self.height} px and {self.grid}")
 
 
 @dataclass(frozen=True)
@@ -90,30 +94,47 @@ class ReferenceMethod(Method):
         return {"device": "cpu", "reference": self.kind, "reads_query_truth": self.reads_query_truth}
 
 
-def thumbnail_descriptor(image: np.ndarray, width: int, height: int) -> np.ndarray:
-    """The zero-mean, unit-norm ``width`` x ``height`` thumbnail of a grayscale image, flattened
-    (float32); a flat image (no contrast) gives zeros, which match nothing better than anything else."""
-    # lazy: loads cv2 ~0.4 s (cold); not every user of this module needs it
-    import cv2
+def pooled_descriptor(features: Any, grid: tuple[int, int]) -> np.ndarray:
+    """A dense feature map (C x h x w tensor) averaged over ``grid`` (columns, rows) cells, flattened
+    and L2-normalised (float32); a map of zeros stays zeros, which matches nothing better than anything."""
+    # lazy: loads torch ~6 s (cold); not every user of this module needs it
+    import torch
 
-    small = cv2.resize(image, (width, height), interpolation=cv2.INTER_AREA).astype(np.float64).ravel()
-    small -= small.mean()
-    norm = float(np.linalg.norm(small))
-    return (small / norm if norm > 1e-9 else np.zeros_like(small)).astype(np.float32)
+    pooled = torch.nn.functional.adaptive_avg_pool2d(features, (grid[1], grid[0])).flatten().double().numpy()
+    norm = float(np.linalg.norm(pooled))
+    return (pooled / norm if norm > 1e-12 else pooled).astype(np.float32)
 
 
 class RetrievalMethod(ReferenceMethod):
-    """The pose of the mapping image with the most similar thumbnail (``RetrievalConfig``)."""
+    """The pose of the mapping image with the most similar global descriptor (``RetrievalConfig``)."""
 
-    kind = "retrieval: pose of the most similar mapping image (normalised grayscale thumbnail, no training)"
+    kind = "retrieval: pose of the most similar mapping image (pooled XFeat descriptor, no training)"
+
+    def __init__(self, name: str, config: Any, device: str | None = None):
+        super().__init__(name, config, device)
+        self._backbone: Any = None
 
     def _describe(self, frames: Sequence[Frame]) -> np.ndarray:
+        # lazy: loads torch ~6 s (cold); not every user of this module needs it
+        import torch
+
+        from scrbench.methods.common.backbones import create_backbone
+        from scrbench.methods.common.images import load_frame_image
+
         cfg: RetrievalConfig = self.config
-        return np.stack([thumbnail_descriptor(load_gray(f.image), cfg.width, cfg.height) for f in frames])
+        if self._backbone is None:
+            self._backbone = create_backbone(cfg.backbone, device="cpu")
+        out = []
+        with torch.no_grad():
+            for frame in frames:
+                image, _ = load_frame_image(frame, cfg.height)
+                features = self._backbone(torch.from_numpy(image).float()[None, None] / 255.0)[0]
+                out.append(pooled_descriptor(features, cfg.grid))
+        return np.stack(out)
 
     def map(self, scene: Scene, workdir: Path, seed: int = 0) -> Model:
         path = self._save(workdir, descriptors=self._describe(scene.mapping), cam_to_world=stack_poses(scene.mapping))
-        return Model([path], self._meta(), seed)
+        return Model([path], {**self._meta(), "backbone": self.config.backbone}, seed)
 
     def localize(self, model: Model, frames: Sequence[Frame]) -> list[Estimate]:
         stored = self._load(model)
@@ -177,4 +198,4 @@ register_method("retrieval", _retrieval)
 register_method("nearest-camera", _nearest_camera)
 
 __all__ = ["NearestCameraMethod", "ReferenceMethod", "RetrievalConfig", "RetrievalMethod", "nearest_index",
-           "thumbnail_descriptor"]
+           "pooled_descriptor"]

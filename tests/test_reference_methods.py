@@ -18,7 +18,7 @@ from scrbench.datasets.loader import load_scene
 from scrbench.datasets.scene import Scene, stack_poses
 from scrbench.errors import ScrbenchError
 from scrbench.methods.catalog import REFERENCE_FAMILY, REFERENCE_METHODS, is_reference
-from scrbench.methods.reference import nearest_index, thumbnail_descriptor
+from scrbench.methods.reference import nearest_index, pooled_descriptor
 from scrbench.methods.registry import create_method
 
 CFG = synthetic.SyntheticConfig(width=96, height=72, n_mapping=10, n_query=4)
@@ -41,14 +41,16 @@ def test_the_references_are_built_in_and_marked_by_their_family():
     assert not is_reference("ace", "ace") and not is_reference("retrieval", "external")  # an imported file
 
 
-def test_thumbnail_descriptor_is_blind_to_gain_and_offset():
-    rng = np.random.default_rng(0)
-    image = (rng.random((72, 96)) * 200).astype(np.uint8)
-    darker = np.clip(image.astype(float) * 0.7 + 10, 0, 255).astype(np.uint8)
-    a, b = thumbnail_descriptor(image, 32, 24), thumbnail_descriptor(darker, 32, 24)
-    assert a.shape == (32 * 24,) and abs(float(np.linalg.norm(a)) - 1) < 1e-5
-    assert float(a @ b) > 0.99
-    assert not thumbnail_descriptor(np.full((72, 96), 9, np.uint8), 32, 24).any()  # flat: matches nothing
+def test_pooled_descriptor_averages_cells_and_is_unit_length():
+    import torch
+
+    features = torch.zeros(2, 6, 8)
+    features[0, :, :4] = 1.0  # the left half's first channel
+    features[1, :, 4:] = 3.0  # the right half's second channel
+    d = pooled_descriptor(features, (2, 1))
+    assert d.shape == (4,) and abs(float(np.linalg.norm(d)) - 1) < 1e-6
+    np.testing.assert_allclose(d, np.array([1.0, 0.0, 0.0, 3.0]) / np.sqrt(10), rtol=1e-6)
+    assert not pooled_descriptor(torch.zeros(2, 6, 8), (4, 3)).any()  # nothing: matches nothing
 
 
 def test_retrieval_answers_with_the_pose_of_the_image_it_was_shown(scene_root, tmp_path):
@@ -71,7 +73,7 @@ def test_retrieval_answers_with_the_pose_of_the_image_it_was_shown(scene_root, t
     assert [e.frame_id for e in estimates] == ["q0", "q1", "q2"]
     for est, frame in zip(estimates, picked, strict=True):
         np.testing.assert_array_equal(est.cam_to_world, frame.cam_to_world)
-    assert model.size_bytes() > 0 and model.meta["reads_query_truth"] is False
+    assert model.size_bytes() > 0 and model.meta["reads_query_truth"] is False and model.meta["backbone"] == "xfeat"
 
 
 def test_nearest_camera_reads_the_truth_only_as_its_own_argument(scene_root, tmp_path):

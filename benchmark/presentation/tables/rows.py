@@ -21,7 +21,7 @@ REFERENCE_LABELS = {"retrieval": f"Retrieval{REFERENCE_MARK}",
                     "nearest-camera": f"Nearest camera (oracle){REFERENCE_MARK}"}
 #: What each reference row is, for the tables' footnote and the report.
 REFERENCE_NOTES = {
-    "retrieval": "the pose of the most similar mapping image (normalised grayscale thumbnail), no training",
+    "retrieval": "the pose of the most similar mapping image (pooled XFeat descriptor), no training",
     "nearest-camera": "an oracle: the mapping pose nearest the true query pose (it reads the ground truth)",
 }
 REFERENCE_FOOTNOTE = (f"{REFERENCE_MARK} Reference rows, never ranked: they learn nothing and say what a score is "

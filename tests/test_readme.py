@@ -129,3 +129,16 @@ def test_every_command_line_in_the_readme_exists():
 ])
 def test_the_readme_check_catches_stale_advice(line, problem):
     assert any(problem in p for p in _check(line))
+
+
+def test_the_figures_block_puts_the_reference_rows_last_with_their_marker():
+    figures = load_figures(FIGURES)
+    entry = {"median_t_cm": 90.0, "median_r_deg": 2.0, "n_seeds": 1}
+    scenes = {s for per in figures["medians"].values() for s in per}
+    medians = {**figures["medians"], "nearest-camera": dict.fromkeys(scenes, entry),
+               "retrieval": dict.fromkeys(scenes, entry)}
+    text = render({**figures, "medians": medians})
+    rows = [line.split(" | ")[0].lstrip("| ") for line in text.splitlines() if line.startswith("| ")][2:]
+    assert rows[-2:] == ["Retrieval†", "Nearest camera (oracle)†"]
+    assert "† Reference rows, never ranked" in text
+    assert "Reference rows" not in render(figures)  # the recorded run had none

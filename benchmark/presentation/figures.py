@@ -25,6 +25,7 @@ from typing import Any
 
 from scrbench.benchmark.execution.cpus import affinity_cpus
 from scrbench.benchmark.perf.machine import cpu_model
+from scrbench.benchmark.presentation.tables.rows import REFERENCE_LABELS, reference_footnote
 from scrbench.errors import DataError
 from scrbench.files import atomic_write_text, ensure_folder
 from scrbench.version import __version__
@@ -144,7 +145,9 @@ def render(figures: dict[str, Any]) -> str:
     """The README's block (between ``BLOCK_START`` and ``BLOCK_END``) for ``figures``."""
     medians = figures["medians"]
     scenes = _scene_order({s for per in medians.values() for s in per})
-    methods = [m for m in README_METHODS if m in medians] + sorted(set(medians) - set(README_METHODS))
+    others = sorted(set(medians) - set(README_METHODS) - set(REFERENCE_LABELS))
+    references = [m for m in REFERENCE_LABELS if m in medians]  # last, marked, as in the tables
+    methods = [m for m in README_METHODS if m in medians] + others + references
     fresh = figures["jobs"] - figures["jobs_cached"]
     lines = [
         f"`{figures['command']}` (suite `{figures['suite']}`, profile `{figures['profile']}`, "
@@ -159,8 +162,10 @@ def render(figures: dict[str, Any]) -> str:
         "| --- |" + " --- |" * len(scenes),
     ]
     for m in methods:
-        label = README_METHODS.get(m, m)
+        label = README_METHODS.get(m) or REFERENCE_LABELS.get(m, m)
         lines.append(f"| {label} | " + " | ".join(_pair(medians[m].get(s)) for s in scenes) + " |")
+    if references:
+        lines += ["", reference_footnote(references) + "."]
     return "\n".join(lines)
 
 

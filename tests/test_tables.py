@@ -699,3 +699,13 @@ def test_reference_rows_are_in_every_table_marked_and_never_ranked(tmp_path):
         df = build_table("cambridge", store, include_reference=False)
     ace = df[(df["run_method"] == "ace") & (df["metric"] == "median_t_cm")]
     assert set(ace["mark"]) == {"best"}  # the references, far smaller, do not take it from ACE
+
+
+def test_reference_rows_alone_do_not_make_a_suites_table(tmp_path):
+    """A suite writes the tables a method of it has a row in: the reference rows, which every table
+    has, do not add the ablation, error-mask and prompt tables to a suite of ACE alone."""
+    with ResultStore(tmp_path / "s.sqlite") as store:
+        for method in ("ace", "retrieval", "nearest-camera"):
+            _record(store, method, "synthetic_outdoor", family="reference" if method != "ace" else "ace")
+        written = write_tables(tmp_path / "out", store, suites=["demo"], measured_only_tables=True)
+    assert sorted({p.name.split(".")[0].removesuffix("_wide") for p in written}) == ["cambridge"]

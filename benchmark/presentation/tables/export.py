@@ -24,6 +24,7 @@ from scrbench.benchmark.presentation.tables.build import (
     build_table,
     long_to_csv_frame,
     measured_rows,
+    reference_rows,
     table_separation,
     to_wide,
 )
@@ -58,8 +59,9 @@ def write_tables(
 ) -> list[Path]:
     """Write ``<table>.csv`` (long, numbers as printed), ``<table>_wide.csv`` (as printed) and
     ``<table>.tex`` for each table; returns the paths written. ``measured_only_tables`` skips the
-    tables without a measured row; ``spread`` prints ``± std`` (or the interval) in the wide and LaTeX
-    forms (the long CSV always has the spread columns), into files of their own (``<table>_spread*``).
+    tables without a measured row of a method (the reference rows alone do not count); ``spread``
+    prints ``± std`` (or the interval) in the wide and LaTeX forms (the long CSV always has the
+    spread columns), into files of their own (``<table>_spread*``).
     Each file is written atomically: a full disk leaves the previous file (or none), never an empty or
     truncated table. LaTeX labels name the suite (``tab:<suite>-<table>``): the one shown name of
     ``suites``, ``reported`` without a store. ``separation``: the suite's ``table_separation`` (made
@@ -78,7 +80,7 @@ def write_tables(
         df = build_table(name, store, suites=suites, include_reference=include_reference,
                          reference_dir=reference_dir, imported=imported, figures=figures,
                          cached_times=cached_times, separation=separation)
-        if df.empty or (measured_only_tables and measured_rows(df).empty):
+        if df.empty or (measured_only_tables and not _has_method_rows(df)):
             continue
         ensure_folder(out, "tables folder")
         written.append(_write(out / f"{name}.csv", long_to_csv_frame(df).to_csv(index=False), texts))
@@ -86,6 +88,13 @@ def write_tables(
         written += [_write(out / f"{name}{stem}_wide.csv", wide.cells.to_csv(), texts),
                     _write(out / f"{name}{stem}.tex", to_latex(wide, label=table_label(name, suite, variant)), texts)]
     return written
+
+
+def _has_method_rows(df) -> bool:
+    """Whether a long table has a measured (or imported) row of a method: the reference rows alone,
+    which every table has, do not make a suite's table."""
+    measured = measured_rows(df)
+    return not measured[~reference_rows(measured)].empty
 
 
 def _write(path: Path, text: str, texts: dict[Path, str] | None) -> Path:

@@ -139,6 +139,6 @@ def test_the_figures_block_puts_the_reference_rows_last_with_their_marker():
                "retrieval": dict.fromkeys(scenes, entry)}
     text = render({**figures, "medians": medians})
     rows = [line.split(" | ")[0].lstrip("| ") for line in text.splitlines() if line.startswith("| ")][2:]
-    assert rows[-2:] == ["Retrieval†", "Nearest camera (oracle)†"]
-    assert "† Reference rows, never ranked" in text
+    assert rows[-2:] == ["Retrieval‡", "Nearest camera (oracle)‡"]
+    assert "‡ Reference rows, never ranked" in text
     assert "Reference rows" not in render(figures)  # the recorded run had none

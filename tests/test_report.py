@@ -452,7 +452,7 @@ def test_a_run_page_shows_its_error_beside_the_reference_rows_of_its_scene(tmp_p
     body = page[page.index('id="h-references"'):]
     body = body[:body.index("</section>")]
     assert "this run (ace)" in body and "Reference rows, never ranked" in body
-    for method, label in (("retrieval", "Retrieval†"), ("nearest-camera", "Nearest camera (oracle)†")):
+    for method, label in (("retrieval", "Retrieval‡"), ("nearest-camera", "Nearest camera (oracle)‡")):
         link = rf'<a href="run-{ids[method]}.html">{re.escape(label)}</a>'
         row = re.search(link + r'.*?<td class="num">([^<]+)</td>', body)
         assert row and row.group(1) == f"{ids[method + '_t']:.0f}", (method, body[:800])

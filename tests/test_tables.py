@@ -695,7 +695,7 @@ def test_reference_rows_are_in_every_table_marked_and_never_ranked(tmp_path):
             assert all(label.endswith(REFERENCE_MARK) for label in labels[-2:])
             assert reference_note(wide).startswith(f"{REFERENCE_MARK} Reference rows, never ranked"), table
             tex = to_latex(wide)
-            assert "Retrieval\\textsuperscript{\\dag}" in tex and "\\textsuperscript{\\dag} Reference rows" in tex
+            assert "Retrieval$^\\ddagger$" in tex and "$^\\ddagger$ Reference rows" in tex
         df = build_table("cambridge", store, include_reference=False)
     ace = df[(df["run_method"] == "ace") & (df["metric"] == "median_t_cm")]
     assert set(ace["mark"]) == {"best"}  # the references, far smaller, do not take it from ACE

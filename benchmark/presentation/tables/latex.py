@@ -36,7 +36,7 @@ PREAMBLE = "".join(f"\\usepackage{{{p}}}\n" for p in PACKAGES)
 _LATEX_SPECIAL = {
     "\\": r"\textbackslash{}", "&": r"\&", "%": r"\%", "$": r"\$", "#": r"\#", "_": r"\_",
     "{": r"\{", "}": r"\}", "~": r"$\sim$", "^": r"\textasciicircum{}", "±": r"$\pm$",
-    REFERENCE_MARK: r"\textsuperscript{\dag}",
+    REFERENCE_MARK: r"$^\ddagger$",
 }
 _MARK_CSS = {"best": "textbf: --rwrap;", "second": "underline: --rwrap;", "": ""}
 

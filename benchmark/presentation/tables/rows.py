@@ -14,8 +14,9 @@ from scrbench.errors import ScrbenchError
 from scrbench.methods.catalog import QUANTILES, REFERENCE_METHODS
 from scrbench.registry import Registry, caller_origin
 
-#: The marker every reference row's label carries (and its footnote starts with).
-REFERENCE_MARK = "†"
+#: The marker every reference row's label carries (and its footnote starts with); not the regime mark's
+#: dagger (``results.regime.OUT_MARK``).
+REFERENCE_MARK = "‡"
 #: The reference rows (``methods.reference``): a row in every table, after the paper's.
 REFERENCE_LABELS = {"retrieval": f"Retrieval{REFERENCE_MARK}",
                     "nearest-camera": f"Nearest camera (oracle){REFERENCE_MARK}"}

@@ -70,6 +70,10 @@ def _unnumber(value: Any) -> float:
     return float(value)
 
 
+def _is_nan(value: Any) -> bool:
+    return isinstance(value, float) and math.isnan(value)
+
+
 def _error(value: float) -> float | None:
     return None if not math.isfinite(value) else float(value)
 
@@ -100,6 +104,9 @@ def baseline_document(store, suite, *, reason: str, absent: list[str] | None = N
             record[k] = _number(record[k])
         record["model_bytes"] = None if pd.isna(record["model_bytes"]) else int(record["model_bytes"])
         record["seed"] = int(record["seed"])
+        # a text field the run has none of (the backbone of a method without one: stored NULL, read back as
+        # NaN) is null, not a NaN that the strict JSON cannot hold
+        record.update({k: None for k, v in record.items() if _is_nan(v)})
         record["harness"] = run_harness(run.get("extra"))
         record["summary"] = summary
         record["queries"] = {"frame_id": [str(f) for f in q["frame_id"]],

@@ -12,7 +12,7 @@ import pandas as pd
 
 from scrbench.benchmark.presentation.plots import format_mean_std, mean_std
 from scrbench.benchmark.presentation.report.model import ReportData
-from scrbench.benchmark.presentation.tables.build import REPORTED, WideTable, regime_footnote, to_wide
+from scrbench.benchmark.presentation.tables.build import REPORTED, WideTable, reference_note, regime_footnote, to_wide
 from scrbench.benchmark.presentation.tables.placement import block_style
 from scrbench.benchmark.presentation.tables.reference import AVERAGE, TableSpec, format_value, style_metrics
 from scrbench.benchmark.results.provenance import describe_changes, profile_changes
@@ -59,6 +59,7 @@ class HtmlTable:
     row_header: str = "Method"             # "Scene" where the paper prints scenes as rows
     #: Under the table: what its regime mark says, and its budget notes (``tables.WideTable``).
     notes: tuple[str, ...] = ()
+    reference_note: str = ""               # the reference rows' footnote, where the table shows them
 
 
 def _spread(per_metric: list[list[float]], metrics: tuple[str, ...]) -> str:
@@ -113,7 +114,7 @@ def html_table(df: pd.DataFrame, spec: TableSpec, data: ReportData, run_href) ->
     regime = regime_footnote(wide)
     notes = ((f"{OUT_MARK} {regime}",) if regime else ()) + tuple(f"Budgets: {n}." for n in wide.budget_notes)
     return HtmlTable(spec.name, spec.caption, header_blocks, [c[1] for c in cells.columns], groups, len(wide.rows),
-                     spec.marks, "Scene" if spec.scenes_as_rows else "Method", notes)
+                     spec.marks, "Scene" if spec.scenes_as_rows else "Method", notes, reference_note(wide))
 
 
 def _measured_cell(cell: Cell, hit: tuple[str, str, str], block_scenes: dict, spec: TableSpec, data: ReportData,

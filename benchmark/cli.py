@@ -46,6 +46,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "gpu-check": ("gpu_check:gpu_check", "The paper profile on one card: map and localize with ace and egfs, what it "
                                          "cost."),
     "semantic": ("semantic:semantic", "Reprojection error and inlier ratio per semantic label."),
+    "migrate": ("migrate:migrate", "Migrate a results database to this version's schema, keeping a backup."),
 }
 
 

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import hashlib
+import json
 import multiprocessing as mp
 import shutil
 import sqlite3
@@ -567,3 +568,130 @@ def test_a_truncated_large_store_is_corrupt_on_opening(tmp_path, monkeypatch):
     path.write_bytes(data[: len(data) // 2])
     with pytest.raises(StoreError, match=r"large\.sqlite: results database is corrupt \(truncated: "):
         ResultStore(path)
+
+
+# -- issue 37 item 3: commands that only read never migrate; `scrbench migrate` -----------------------------
+
+
+def _store_state(path) -> tuple[str, str, list]:
+    """What a reader must leave as it found: the file's bytes, its schema version and its runs."""
+    raw = sqlite3.connect(f"file:{path}?mode=ro", uri=True)
+    try:
+        version = raw.execute("SELECT value FROM meta WHERE key = 'schema_version'").fetchone()[0]
+        runs = raw.execute("SELECT * FROM runs ORDER BY id").fetchall()
+    finally:
+        raw.close()
+    return _digest(path), version, runs
+
+
+def _wal_version_2_store(path) -> int:
+    """A version-2 store in WAL mode, as scrbench's writers leave one."""
+    run_id = _version_2_store(path)
+    raw = sqlite3.connect(path)
+    raw.execute("PRAGMA journal_mode = WAL")
+    raw.close()
+    return run_id
+
+
+#: Every command that only reads a store, as argv (``{s}``: the store, ``{o}``: a folder for outputs).
+_READ_COMMANDS = {
+    "runs": ["runs", "--store", "{s}"],
+    "tables": ["tables", "--store", "{s}", "--out", "{o}"],
+    "compare": ["compare", "{s}", "{s}"],
+    "claims": ["claims", "--store", "{s}", "--suite", "old"],
+    "history": ["history", "--store", "{s}", "--figure", "n_queries"],
+    "export": ["export", "{o}/q.csv", "--store", "{s}"],
+    "report": ["report", "old", "--store", "{s}", "--out", "{o}"],
+    "report --html": ["report", "--html", "--store", "{s}", "--out", "{o}"],
+}
+
+
+@pytest.mark.parametrize("journal", ["delete", "wal"])
+@pytest.mark.parametrize("command", sorted(_READ_COMMANDS))
+def test_a_command_that_only_reads_leaves_an_older_store_as_it_is(command, journal, tmp_path, capsys):
+    from scrbench.benchmark.cli import main
+
+    store = tmp_path / "v2.sqlite"
+    (_wal_version_2_store if journal == "wal" else _version_2_store)(store)
+    before = _store_state(store)
+    argv = [a.format(s=store, o=tmp_path / "out") for a in _READ_COMMANDS[command]]
+    status = main(argv)
+    err = capsys.readouterr().err
+    assert status in (0, 2) and "Traceback" not in err, err
+    if status == 2:  # a command that cannot read this store as it is says how to migrate it
+        assert f"scrbench migrate {store}" in err, err
+    assert _store_state(store) == before
+    assert "migrated" not in err
+
+
+def test_a_reader_keeps_derived_results_in_a_store_of_todays_schema_only(tmp_path, capsys):
+    from scrbench.benchmark.cli import main
+
+    old = tmp_path / "v4.sqlite"
+    _version_4_store(old)
+    current = tmp_path / "v5.sqlite"
+    shutil.copyfile(old, current)
+    with ResultStore(current) as db:  # migrated by a writer
+        assert db.migrated_from == 4
+    for store in (old, current):
+        assert main(["tables", "--store", str(store), "--out", str(tmp_path / store.stem)]) == 0
+    with ResultStore(current, readonly=True) as db:
+        assert db._conn.execute("SELECT COUNT(*) FROM derived").fetchone()[0] > 0  # the cache is kept
+    assert _schema_version(old) == "4"  # computed without keeping
+
+
+def test_a_writer_migrates_and_says_so_on_stderr(tmp_path, capsys):
+    from scrbench.benchmark.results.store import open_for_writing
+
+    store = tmp_path / "v2.sqlite"
+    _version_2_store(store)
+    open_for_writing(store)  # what `scrbench run` does before it trains anything
+    err = capsys.readouterr().err
+    assert f"{store}: migrated the results database from schema version 2 to {SCHEMA_VERSION}" in err
+    assert "dcre_mean_px" in err and len(err.strip().splitlines()) == 1
+    assert _schema_version(store) == str(SCHEMA_VERSION)
+    open_for_writing(store)  # a current store: nothing said
+    assert capsys.readouterr().err == ""
+
+
+def test_migrate_keeps_a_backup_and_says_what_changed(tmp_path, capsys):
+    from scrbench.benchmark.cli import main
+
+    store = tmp_path / "v2.sqlite"
+    run_id = _wal_version_2_store(store)
+    before = _copy_with_rows(store, tmp_path / "rows.sqlite")
+    assert main(["migrate", str(store)]) == 0
+    err = capsys.readouterr().err
+    backup = tmp_path / "v2.sqlite.schema2.bak"
+    assert f"migrated from schema version 2 to {SCHEMA_VERSION}" in err and str(backup) in err
+    assert "dcre_mean_px" in err and "derived table" in err
+    assert _schema_version(store) == str(SCHEMA_VERSION) and _schema_version(backup) == "2"
+    for path in (store, backup):  # every row in both
+        raw = sqlite3.connect(path)
+        try:
+            assert raw.execute("SELECT * FROM runs ORDER BY 1").fetchall()[0][:3] == before["runs"][0][:3]
+            assert len(raw.execute("SELECT * FROM queries WHERE run_id = ?", (run_id,)).fetchall()) == 2
+        finally:
+            raw.close()
+    # a second call has nothing to do; a second backup never overwrites the first
+    assert main(["migrate", str(store), "--json"]) == 0
+    assert json.loads(capsys.readouterr().out)["backup"] is None
+    other = tmp_path / "other.sqlite"
+    _version_4_store(other)
+    (tmp_path / "other.sqlite.schema4.bak").write_text("not mine")
+    assert main(["migrate", str(other)]) == 0
+    assert (tmp_path / "other.sqlite.schema4.bak").read_text() == "not mine"
+    assert _schema_version(tmp_path / "other.sqlite.schema4.1.bak") == "4"
+
+
+def test_migrate_refuses_what_is_no_store_in_one_line(tmp_path, capsys):
+    from scrbench.benchmark.cli import main
+
+    missing = tmp_path / "none.sqlite"
+    assert main(["migrate", str(missing)]) == 2
+    assert capsys.readouterr().err.strip() == f"error: {missing}: results database not found"
+    assert not missing.exists()
+    text = tmp_path / "t.sqlite"
+    text.write_text("hello")
+    assert main(["migrate", str(text)]) == 2
+    assert "not a SQLite database" in capsys.readouterr().err and text.read_text() == "hello"

@@ -147,7 +147,7 @@ def export(out: Path, suite: str | None, run_id: int | None, methods: tuple[str,
     fmt = _format_of(out, fmt)
     if fmt == "parquet" and importlib.util.find_spec("pyarrow") is None:
         raise ScrbenchError("parquet export needs pyarrow: pip install scrbench[parquet]")
-    with ResultStore(path) as db:
+    with ResultStore(path, migrate=False) as db:
         if suite is not None:  # either spelling (error-mask, error_mask) of a stored suite
             suite = next((s for s in sorted(set(db.runs()["suite"])) if suite_key(s) == suite_key(suite)), suite)
         n_rows, n_runs = export_queries(db, out, fmt, suite=suite, run_id=run_id, methods=list(methods) or None)

@@ -29,7 +29,7 @@ def history(methods: tuple[str, ...], scenes: tuple[str, ...], figure: str, suit
     from scrbench.benchmark.presentation.history import history_figure, history_markdown, history_points, history_table
     from scrbench.benchmark.results.store import ResultStore
 
-    with ResultStore(existing_store(store)) as db:
+    with ResultStore(existing_store(store), migrate=False) as db:
         if scenes:  # specs as every command takes them, matched to the names the store shows
             scenes = tuple(stored_scene_names(scenes, known=set(db.runs()["scene"])))
         table = history_table(db, figure, methods=list(methods) or None, scenes=list(scenes) or None, suite=suite)

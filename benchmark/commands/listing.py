@@ -76,7 +76,7 @@ def runs(store: Path, suites: tuple[str, ...], methods: tuple[str, ...], scenes:
     from scrbench.benchmark.results.store import ResultStore
 
     store = existing_store(store)
-    with ResultStore(store) as db:
+    with ResultStore(store, migrate=False) as db:
         everything = db.run_rows()
         filters: dict = {"status": status, "method": list(methods) or None}
         if suites:

@@ -35,7 +35,7 @@ def report(target: str | None, store: Path | None, out: Path | None, html: str |
     store = existing_store(store)
     out = defaults.out_dir(out, store)
     if target is not None:
-        with ResultStore(store) as db:
+        with ResultStore(store, migrate=False) as db:
             if target.isdigit() and db.runs(run_id=int(target)).empty:
                 raise ScrbenchError(f"{store}: no run with id {target}")
             if not target.isdigit():

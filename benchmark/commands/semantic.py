@@ -75,7 +75,7 @@ def semantic(method_name: str | None, scene_spec: str | None, suite: str | None,
     from scrbench.benchmark.results.store import ResultStore
 
     path = existing_store(store)
-    with ResultStore(path) as db:
+    with ResultStore(path, migrate=False) as db:
         run = _pick_run(db, method_name, scene_spec, suite, seed, run_id, data_root)
     table, folder = analyse_run(run, defaults.out_dir(out, path), threshold, device)
     written = [folder / BREAKDOWN_CSV, folder / BREAKDOWN_PNG]

@@ -64,7 +64,7 @@ def tables(store: Path | None, out: Path | None, tables: tuple[str, ...], suites
         payload["suites"].append({"suite": None, "folder": str(root / REPORTED_FOLDER),
                                   "written": [str(p) for p in written]})
     else:
-        with ResultStore(path) as db:
+        with ResultStore(path, migrate=False) as db:
             results = write_kept_store_tables(root, db, suites=list(suites) or None, tables=list(tables) or None,
                                               imported=imported, spread=spread, include_reference=not no_reference,
                                               figures=figures, cached_times=not no_cached_times)

@@ -700,7 +700,7 @@ def judge_store(store_path: Path | str, claims: Sequence[Claim], suite: str | No
 
     if not Path(store_path).is_file():
         raise ScrbenchError(f"{store_path}: results database not found")
-    with ResultStore(store_path) as store:
+    with ResultStore(store_path, migrate=False) as store:
         chosen = suite_of_store(store, suite)
         side = load_side(store, suite=chosen, scenes=list(scenes) if scenes else None, lazy=True)
         samples = PairSamples(side, level=level, n_resamples=n_resamples, seed=seed, store=store)

@@ -359,8 +359,8 @@ def load_path_side(path: Path | str, *, suite: str | None = None, methods: list[
     if not Path(path).is_file():
         raise ScrbenchError(f"{path}: results database not found")
     if stack is not None:
-        return load_side(stack.enter_context(ResultStore(path)), suite=suite, methods=methods, lazy=True)
-    with ResultStore(path) as store:
+        return load_side(stack.enter_context(ResultStore(path, migrate=False)), suite=suite, methods=methods, lazy=True)
+    with ResultStore(path, migrate=False) as store:
         return load_side(store, suite=suite, methods=methods)
 
 
@@ -660,7 +660,7 @@ def compare_in_store(store_path: Path | str, base: str, new: str, rules: list[Ru
 
     if not Path(store_path).is_file():
         raise ScrbenchError(f"{store_path}: results database not found")
-    with ResultStore(store_path) as db:
+    with ResultStore(store_path, migrate=False) as db:
         sides = [load_side(db, run_id=int(spec), lazy=True) if spec.isdigit()
                  else load_side(db, suite=spec, methods=methods, lazy=True) for spec in (base, new)]
         return compare_sides(sides[0], sides[1], rules or default_rules(), level=level, n_resamples=n_resamples,

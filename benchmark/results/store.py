@@ -56,7 +56,9 @@ corrupt), the schema version, and SQLite's ``quick_check``: of the whole file up
 
 Opening a file that is not a SQLite database, is corrupt, is some other program's database, or has
 a newer schema version raises ``StoreError`` naming the file, without writing to it. An older schema
-is migrated in place, in one transaction, on the first writable open.
+is migrated in place, in one transaction, on the first writable open that allows it (``migrate``: the
+commands that record runs, and ``migrate_store``, which keeps a backup); the commands that only read
+open it with ``migrate=False`` and read it as it is, read-only (``open_for_reading``).
 
 A store that cannot be written (its file or folder is read-only) opens read-only: every reading
 works (WAL needs a writable folder for its shared-memory file, so such a store is opened
@@ -161,6 +163,13 @@ _MIGRATIONS: dict[int, tuple[str, ...]] = {
         "CREATE INDEX IF NOT EXISTS runs_scene ON runs (scene, seed)"),
     # results derived from runs (bootstrap samples), kept by a content key (``derived``)
     4: ("CREATE TABLE IF NOT EXISTS derived (key TEXT PRIMARY KEY, value BLOB NOT NULL, created_at REAL NOT NULL)",),
+}
+#: What each migration changes, said by ``scrbench migrate`` and by a writing command that migrates.
+MIGRATION_NOTES: dict[int, str] = {
+    1: "runs gain scene_fingerprint (done runs unique per scene content)",
+    2: "queries gain dcre_mean_px and dcre_max_px (NULL for the runs stored before)",
+    3: "runs gain indexes by (method, scene, seed) and (scene, seed)",
+    4: "a derived table (kept bootstrap samples, a cache)",
 }
 #: How long a best-effort write of a derived result waits for another writer's lock, in ms (the
 #: result is only a cache: a reader never queues behind a runner for it).
@@ -400,19 +409,100 @@ def open_for_writing(path: Path | str) -> None:
                              "its runs there (give another --store)", "read-only")
 
 
+def migration_changes(version: int) -> list[str]:
+    """What migrating a store of schema ``version`` to today's changes, one phrase per step."""
+    return [MIGRATION_NOTES[step] for step in range(version, SCHEMA_VERSION)]
+
+
+def open_for_reading(path: Path | str) -> ResultStore:
+    """The store as a command that only reads opens it (``runs``, ``tables``, ``compare``, ``claims``,
+    ``history``, ``export``, ``report``, ...): never created, never migrated (an older schema is
+    read as it is, read-only, and keeps no derived results), writable only for the derived cache
+    when its schema is today's."""
+    return ResultStore(path, migrate=False)
+
+
+@dataclass(frozen=True)
+class Migration:
+    """What ``migrate_store`` did: the versions, the backup it kept (None: nothing to migrate), and
+    the changes (``MIGRATION_NOTES``)."""
+
+    path: Path
+    from_version: int
+    to_version: int
+    backup: Path | None
+    changes: tuple[str, ...]
+
+
+def _backup_path(path: Path, version: int) -> Path:
+    """A name beside ``path`` that no file holds: ``F.schema<version>.bak``, then ``.1.bak``, ..."""
+    for n in itertools.count():
+        candidate = path.with_name(f"{path.name}.schema{version}{'' if n == 0 else f'.{n}'}.bak")
+        if not os.path.lexists(candidate):
+            return candidate
+    raise AssertionError("unreachable")  # pragma: no cover
+
+
+def migrate_store(path: Path | str) -> Migration:
+    """Migrate the store at ``path`` to today's schema, after copying it whole (its WAL's runs
+    included, through SQLite's backup API) to a backup beside it; a store already of today's
+    schema is left alone. Refused with one line (``StoreError``) when the store cannot be read or
+    written (nothing changed then)."""
+    path = Path(path)
+    with open_for_reading(path) as old:
+        version = old._version
+        if version == SCHEMA_VERSION:
+            return Migration(path, version, version, None, ())
+        if not _writable(path):
+            raise StoreError(f"{path}: results database {_CAUSE_TEXT['read-only']}; cannot migrate it", "read-only")
+        backup = _backup_path(path, version)
+        partial = backup.with_name(backup.name + ".partial")
+        try:
+            copy = sqlite3.connect(partial)
+            try:
+                old._conn.backup(copy)
+            finally:
+                copy.close()
+            os.replace(partial, backup)
+        except (sqlite3.Error, OSError) as exc:
+            with suppress(OSError):
+                partial.unlink()
+            raise old._error(exc, f"cannot write the backup {backup.name}") from None
+    with ResultStore(path, announce=False) as store:
+        if store.migrated_from is None and store._version != SCHEMA_VERSION:  # pragma: no cover - guarded above
+            raise StoreError(f"{path}: results database was not migrated")
+    return Migration(path, version, SCHEMA_VERSION, backup, tuple(migration_changes(version)))
+
+
 class ResultStore:
     """Create or open a results database. Use as a context manager, or call ``close``.
 
     ``readonly``: True opens for reading only (never creates, migrates or writes); None (default)
-    does so by itself when the existing file or its folder is not writable."""
+    does so by itself when the existing file or its folder is not writable.
 
-    def __init__(self, path: Path | str, readonly: bool | None = None):
+    ``migrate``: whether an older schema is migrated in place (what a command that records runs
+    needs; said on stderr unless ``announce`` is False). False opens an older store read-only, to be
+    read as it is: the store of a team sharing it across versions stays readable by the version that
+    wrote it (``open_for_reading``, what the commands that only read use). A store of today's schema
+    opens writable either way, so a reader may still keep derived results in it."""
+
+    def __init__(self, path: Path | str, readonly: bool | None = None, *, migrate: bool = True,
+                 announce: bool = True):
         self.path = Path(path)
         self._db: sqlite3.Connection | None = None
         self._derived_trimmed = False
-        self._check_existing()
+        self._announce = announce
+        #: The schema version this open migrated the store from (None: it did not migrate it).
+        self.migrated_from: int | None = None
+        version = self._check_existing()
         if readonly is None:
             readonly = self.path.exists() and not _writable(self.path)
+        if not migrate and version is None:
+            raise StoreError(f"{self.path}: results database not found")
+        if not migrate and version == 0:  # a reader never writes a schema into a file that holds none
+            raise StoreError(f"{self.path}: empty file, not a results database (`scrbench run --store FILE` makes one)")
+        if not migrate and version is not None and 0 < version < SCHEMA_VERSION:
+            readonly = True  # read as it is: a reader never changes the schema another version wrote
         self.readonly = bool(readonly)
         if self.readonly and not self.path.is_file():
             raise StoreError(f"{self.path}: results database not found")
@@ -465,10 +555,11 @@ class ResultStore:
             return StoreError(f"{self.path}: {doing}: {detail}")
         return StoreError(f"{self.path}: results database {_CAUSE_TEXT[cause]}; {doing} ({detail})", cause)
 
-    def _check_existing(self) -> None:
-        """Validate an existing file read-only, so that a wrong file is reported, never modified."""
+    def _check_existing(self) -> int | None:
+        """Validate an existing file read-only, so that a wrong file is reported, never modified; its
+        schema version (0: an empty database; None: no file)."""
         if not self.path.exists():
-            return
+            return None
         if self.path.is_dir():
             raise StoreError(f"{self.path}: is a directory, not a results database")
         if not self.path.is_file():
@@ -481,7 +572,7 @@ class ResultStore:
             raise StoreError(f"{self.path}: cannot read the results database ({exc.strerror or exc})",
                              failure_cause(exc)) from None
         if not head:
-            return  # an empty file is an empty database
+            return 0  # an empty file is an empty database
         if head != _SQLITE_MAGIC:
             raise StoreError(f"{self.path}: not a SQLite database (not a scrbench results store)")
         self._check_length(header)
@@ -492,7 +583,7 @@ class ResultStore:
         try:
             tables = {r[0] for r in db.execute("SELECT name FROM sqlite_master WHERE type = 'table'")}
             if not tables:
-                return
+                return 0
             if "meta" not in tables or "runs" not in tables:
                 raise StoreError(f"{self.path}: SQLite database without scrbench tables (not a results store)")
             row = db.execute("SELECT value FROM meta WHERE key = 'schema_version'").fetchone()
@@ -505,6 +596,7 @@ class ResultStore:
                     f"scrbench's {SCHEMA_VERSION}; upgrade scrbench to read it"
                 )
             self._check_pages(db, tables)
+            return version
         except sqlite3.Error as exc:
             raise self._error(exc, "cannot read results database") from None
         except ValueError:
@@ -567,7 +659,12 @@ class ResultStore:
                         db.execute(statement)
                 db.execute("UPDATE meta SET value = ? WHERE key = 'schema_version'", (str(SCHEMA_VERSION),))
                 db.execute("INSERT OR REPLACE INTO meta (key, value) VALUES ('migrated_at', ?)", (str(time.time()),))
+                self.migrated_from = version
         self._version = SCHEMA_VERSION
+        if self.migrated_from is not None and self._announce:
+            print(f"{self.path}: migrated the results database from schema version {self.migrated_from} to "
+                  f"{SCHEMA_VERSION} ({'; '.join(migration_changes(self.migrated_from))}); scrbench versions "
+                  "before that schema can no longer read it", file=sys.stderr)
 
     @property
     def _conn(self) -> sqlite3.Connection:

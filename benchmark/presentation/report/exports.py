@@ -24,7 +24,7 @@ def write_suite_report(store_path: Path, suite: Suite | str, out: Path, tables: 
 
     name = suite.name if isinstance(suite, Suite) else suite
     wanted = list(tables or (suite.tables if isinstance(suite, Suite) and suite.tables else KNOWN_TABLES))
-    with ResultStore(store_path) as store:
+    with ResultStore(store_path, migrate=False) as store:
         written = write_tables(path_under(out / "tables", shown_suite_name(name)), store, tables=wanted, suites=[name],
                                measured_only_tables=True)
         if plots:
@@ -43,7 +43,7 @@ def write_run_report(store_path: Path, run_id: int, out: Path) -> list[Path]:
     )
     from scrbench.benchmark.results.store import ResultStore
 
-    with ResultStore(store_path) as store:
+    with ResultStore(store_path, migrate=False) as store:
         run = store.run(run_id)
         folder = out / "plots" / f"run{run_id}"
         return [plot_trajectory(store, run_id, folder / trajectory_filename(run["method"], run["scene"], run["seed"])),

@@ -299,7 +299,7 @@ def write_html_report(store_path: Path | str, out: Path | str, suites: Sequence[
     if not store_path.is_file():
         raise ScrbenchError(f"{store_path}: results database not found")
     out = Path(out)
-    with ResultStore(store_path) as store:
+    with ResultStore(store_path, migrate=False) as store:
         data = load_report_data(store, suites)
         if out.is_dir() and any(out.iterdir()) and not (out / MANIFEST).is_file():
             # a folder of other files, not a report: rendered into, as it always was (never swapped away)

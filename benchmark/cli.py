@@ -18,7 +18,7 @@ import click
 from scrbench.benchmark.execution.signals import SIGINT_STATUS, interrupted_status
 from scrbench.defaults import QUIET_ENV
 from scrbench.errors import ScrbenchError, one_line
-from scrbench.files import os_cause
+from scrbench.files import command_inputs, os_cause
 from scrbench.progress import set_quiet
 from scrbench.version import __version__
 
@@ -96,7 +96,8 @@ def main(argv: list[str] | None = None) -> int:
     quiet = os.environ.get(QUIET_ENV)  # --quiet sets it for this call (and its workers) only
     try:
         # Not in standalone mode, click returns the code of `exit_with` (commands/options.py) instead of raising it.
-        status = cli.main(args=argv, prog_name="scrbench", standalone_mode=False)
+        with command_inputs():  # no output of the command may be written over what it reads
+            status = cli.main(args=argv, prog_name="scrbench", standalone_mode=False)
     except ScrbenchError as exc:
         if debug:
             raise

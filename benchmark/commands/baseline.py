@@ -25,6 +25,7 @@ from scrbench.benchmark.execution.runner import plan_jobs
 from scrbench.benchmark.execution.scenes import scene_available
 from scrbench.benchmark.suites import load_suite
 from scrbench.errors import ScrbenchError
+from scrbench.files import check_output
 from scrbench.version import __version__
 
 DEFAULT_SUITE = "ci"
@@ -142,10 +143,11 @@ def update(reason: str, allow_absent: bool, suite_name: str, baseline_file: Path
 
     suite = load_suite(suite_name)
     out = baseline_file or baseline_path(suite.name)
+    check_output(out, [store] if store is not None else [])  # before anything runs: never over the store
     previous = read_baseline(out).document if is_baseline_file(out) else None
     with tempfile.TemporaryDirectory(prefix="scrbench-baseline-") as tmp:
         store, absent = _suite_store(suite, store, keep or Path(tmp), data_root, workers, allow_absent=allow_absent)
-        with ResultStore(store) as db:
+        with ResultStore(store, migrate=False) as db:
             document = baseline_document(db, suite, reason=reason, absent=absent, previous=previous)
     write_baseline(document, out)
     click.echo(f"baseline: {out} ({len(document['runs'])} runs of suite {suite.name}; reason: {reason})")

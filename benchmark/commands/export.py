@@ -21,7 +21,7 @@ from scrbench import defaults
 from scrbench.benchmark.commands.options import emit_json, json_option, multi_option, store_option
 from scrbench.benchmark.suites import suite_key
 from scrbench.errors import ScrbenchError
-from scrbench.files import atomic_stream
+from scrbench.files import atomic_stream, check_output
 
 FORMATS = ("csv", "parquet")
 #: ``dcre_mean_px`` / ``dcre_max_px``: the DCRE of runs scored with ``scrbench score --dcre`` (empty elsewhere).
@@ -144,6 +144,7 @@ def export(out: Path, suite: str | None, run_id: int | None, methods: tuple[str,
     path = store or defaults.store_path()
     if not path.is_file():
         raise ScrbenchError(f"{path}: results database not found")
+    check_output(out, [path])  # before reading: never over the store, a FIFO or a device
     fmt = _format_of(out, fmt)
     if fmt == "parquet" and importlib.util.find_spec("pyarrow") is None:
         raise ScrbenchError("parquet export needs pyarrow: pip install scrbench[parquet]")

@@ -9,7 +9,7 @@ import click
 
 from scrbench.benchmark.commands.options import emit_json, existing_store, json_option, multi_option, store_option
 from scrbench.benchmark.execution.scenes import stored_scene_names
-from scrbench.files import save_figure
+from scrbench.files import check_output, save_figure
 
 
 @click.command()
@@ -29,7 +29,10 @@ def history(methods: tuple[str, ...], scenes: tuple[str, ...], figure: str, suit
     from scrbench.benchmark.presentation.history import history_figure, history_markdown, history_points, history_table
     from scrbench.benchmark.results.store import ResultStore
 
-    with ResultStore(existing_store(store), migrate=False) as db:
+    path = existing_store(store)
+    if out is not None:
+        check_output(out, [path])  # before reading: never over the store, a FIFO or a device
+    with ResultStore(path, migrate=False) as db:
         if scenes:  # specs as every command takes them, matched to the names the store shows
             scenes = tuple(stored_scene_names(scenes, known=set(db.runs()["scene"])))
         table = history_table(db, figure, methods=list(methods) or None, scenes=list(scenes) or None, suite=suite)

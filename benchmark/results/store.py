@@ -88,6 +88,7 @@ from typing import TYPE_CHECKING, Any, TypeVar
 from scrbench.benchmark.results.harness import EXTRA_KEY, harness_info
 from scrbench.errors import ScrbenchError
 from scrbench.faults import fault_point
+from scrbench.files import note_input
 from scrbench.version import __version__
 
 if TYPE_CHECKING:
@@ -494,6 +495,8 @@ class ResultStore:
         self._announce = announce
         #: The schema version this open migrated the store from (None: it did not migrate it).
         self.migrated_from: int | None = None
+        for suffix in ("", "-wal", "-shm"):  # no output of the running command may replace them
+            note_input(f"{self.path}{suffix}")
         version = self._check_existing()
         if readonly is None:
             readonly = self.path.exists() and not _writable(self.path)

@@ -16,6 +16,7 @@ import io
 import os
 import shutil
 import stat
+import tempfile
 from collections.abc import Iterator
 from contextlib import contextmanager, suppress
 from pathlib import Path
@@ -159,6 +160,88 @@ def iter_regular_lines(path: str | Path, *, max_bytes: int, max_line: int, max_l
                 raise DataError(path, "not a text file") from None
 
 
+# --------------------------------------------------------------------------------------------- outputs
+
+#: The files the running command reads (its store, ...), while ``command_inputs`` is active: an output
+#: that is one of them, by any name (a link, a hard link), is refused (``check_output``). None: no
+#: command is running (a library call), nothing is noted and only the inputs a caller names count.
+_INPUTS: list[set[str]] = []
+
+
+@contextmanager
+def command_inputs() -> Iterator[None]:
+    """The scope of one command (``cli.main``): inputs noted inside it (``note_input``) are checked
+    against every output written inside it, then forgotten."""
+    _INPUTS.append(set())
+    try:
+        yield
+    finally:
+        _INPUTS.pop()
+
+
+def note_input(path: str | Path) -> None:
+    """Say that the running command reads ``path`` (a results store notes itself when it opens), so
+    no output of that command may be written over it."""
+    if _INPUTS:
+        _INPUTS[-1].add(os.fspath(path))
+
+
+def _same_file(a: os.stat_result, path: str | Path) -> bool:
+    try:
+        b = os.stat(path)
+    except OSError:
+        return False
+    return (a.st_dev, a.st_ino) == (b.st_dev, b.st_ino)
+
+
+def check_output(path: str | Path, inputs: tuple[str | Path, ...] | list[str | Path] = ()) -> bool:
+    """Refuse, with one line, an output ``path`` that would destroy what is there: an input of the
+    command (``inputs``, and what the running command noted, ``note_input``; the same file also
+    through a symbolic or hard link) or an existing file that is not a regular one (a FIFO, a
+    socket, a block device, a folder), which renaming a temporary file over it would replace.
+    Returns True for a character device (``/dev/null``, a terminal): it is written into, never
+    replaced; False for a regular file or a new one."""
+    path = Path(path)
+    try:
+        st = os.stat(path)
+    except FileNotFoundError:
+        return False  # a new file (or a link to nothing, replaced as a link)
+    except OSError as exc:
+        raise DataError(path, f"cannot write file ({missing_reason(path, os_cause(exc))})") from None
+    if stat.S_ISCHR(st.st_mode):
+        return True
+    if stat.S_ISDIR(st.st_mode):
+        raise DataError(path, "is a directory, not a file: give a file name to write the output to")
+    if not stat.S_ISREG(st.st_mode):
+        raise DataError(path, "is not a regular file (a pipe, socket or block device): refusing to replace it "
+                              "with the output")
+    for source in [*inputs, *(_INPUTS[-1] if _INPUTS else ())]:
+        if _same_file(st, source):
+            shown = "" if os.path.abspath(source) == os.path.abspath(path) else f" ({source})"
+            raise DataError(path, f"is an input of this command{shown}: writing the output there would destroy "
+                                  "it; choose another output file")
+    return False
+
+
+def _write_into_device(path: Path, data: bytes | BinaryIO) -> None:
+    """Write ``data`` into the character device ``path`` (opened without creating or truncating, and
+    checked to be one after opening), never renaming anything over it."""
+    try:
+        fd = os.open(path, os.O_WRONLY | getattr(os, "O_NOCTTY", 0) | getattr(os, "O_CLOEXEC", 0))
+    except OSError as exc:
+        raise DataError(path, f"cannot write file ({os_cause(exc)})") from None
+    with os.fdopen(fd, "wb") as fh:
+        if not stat.S_ISCHR(os.fstat(fd).st_mode):  # swapped since it was checked
+            raise DataError(path, "changed while it was being written: not a character device any more")
+        try:
+            if isinstance(data, bytes):
+                fh.write(data)
+            else:
+                shutil.copyfileobj(data, fh)
+        except OSError as exc:
+            raise DataError(path, f"cannot write file ({os_cause(exc)})") from None
+
+
 # --------------------------------------------------------------------------------------------- writing
 
 
@@ -183,6 +266,9 @@ def atomic_write_bytes(path: str | Path, data: bytes) -> None:
     """Write to a hidden temporary file, then rename: a reader never sees a partial file, and a
     failed write (a full disk) leaves the previous file, or none, never a truncated one."""
     path = Path(path)
+    if check_output(path):
+        _write_into_device(path, data)
+        return
     ensure_folder(path.parent, "folder")
     tmp = _tmp_path(path)
     try:
@@ -202,6 +288,13 @@ def atomic_output(path: str | Path) -> Iterator[Path]:
     ends without an error (the folder is removed either way). The same name matters: ``torch.save``
     names its archive's records after the file, so the bytes are those of a save to ``path``."""
     path = Path(path)
+    device = check_output(path)
+    if device:  # written beside the device's folder would need it writable: a temporary folder instead
+        with tempfile.TemporaryDirectory(prefix="scrbench-out-") as scratch:
+            yield Path(scratch) / path.name
+            with open(Path(scratch) / path.name, "rb") as fh:
+                _write_into_device(path, fh)
+        return
     ensure_folder(path.parent, "folder")
     folder = path.with_name(f".{path.name}.tmp{os.getpid()}.d")
     try:

@@ -210,6 +210,7 @@ def test_scenes_rendered_in_worker_processes_give_the_same_site(tmp_path, monkey
         return real(method)
 
     monkeypatch.setattr(site.multiprocessing, "get_context", counted)
+    monkeypatch.setattr(site, "usable_cpus", lambda: 2)  # two workers, also on a machine of one CPU
     monkeypatch.setenv("SCRBENCH_REPORT_WORKERS", "2")
     parallel = write_html_report(store.path, tmp_path / "parallel").parent
     assert forks == ["fork"]
@@ -222,11 +223,16 @@ def test_scenes_rendered_in_worker_processes_give_the_same_site(tmp_path, monkey
 
 
 def test_worker_count_follows_the_override_and_refuses_nonsense(monkeypatch):
+    monkeypatch.setattr(site, "usable_cpus", lambda: 4)
     monkeypatch.setenv("SCRBENCH_REPORT_WORKERS", "3")
     assert site.render_workers(5) == 3
     monkeypatch.setenv("SCRBENCH_REPORT_WORKERS", "many")
     with pytest.raises(ScrbenchError, match="SCRBENCH_REPORT_WORKERS='many': not a number"):
         site.render_workers(5)
+    for beyond in ("5", "61", "0", "-2"):  # more processes than CPUs, or none (issue 33 item 5)
+        monkeypatch.setenv("SCRBENCH_REPORT_WORKERS", beyond)
+        with pytest.raises(ScrbenchError, match=rf"SCRBENCH_REPORT_WORKERS='{beyond}': must be 1\.\.4"):
+            site.render_workers(5)
     monkeypatch.delenv("SCRBENCH_REPORT_WORKERS")
     assert site.render_workers(site.PARALLEL_MIN_RUNS - 1) == 1
 

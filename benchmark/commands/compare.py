@@ -16,7 +16,20 @@ from pathlib import Path
 
 import click
 
-from scrbench.benchmark.commands.options import bootstrap_options, exit_with, json_option, multi_option, store_option
+from scrbench.benchmark.commands.options import (
+    FiniteFloatRange,
+    bootstrap_options,
+    exit_with,
+    json_option,
+    multi_option,
+    run_id_spec,
+    store_option,
+)
+
+#: A tolerance: a finite number >= 0 (``inf`` would pass every regression, ``nan`` judge nothing).
+_TOLERANCE = FiniteFloatRange(min=0)
+#: A ratio tolerance: a finite factor >= 1.
+_RATIO = FiniteFloatRange(min=1)
 
 
 @click.command()
@@ -26,17 +39,17 @@ from scrbench.benchmark.commands.options import bootstrap_options, exit_with, js
 @click.option("--suite", default=None, help="Two-store mode: only this suite's runs on both sides.")
 @multi_option("--method", "methods", metavar="METHOD", help="Only these methods")
 @bootstrap_options("the difference's confidence interval", "(method, scene)")
-@click.option("--tol-median", type=float, default=0.10, show_default=True,
+@click.option("--tol-median", type=_TOLERANCE, default=0.10, show_default=True,
               help="Medians (t and r): allowed change as a fraction of BASE's median.")
-@click.option("--tol-t-cm", type=float, default=0.1, show_default=True,
+@click.option("--tol-t-cm", type=_TOLERANCE, default=0.1, show_default=True,
               help="Median translation: the tolerance is never below this many cm.")
-@click.option("--tol-r-deg", type=float, default=0.02, show_default=True,
+@click.option("--tol-r-deg", type=_TOLERANCE, default=0.02, show_default=True,
               help="Median rotation: the tolerance is never below this many degrees.")
-@click.option("--tol-recall-pct", type=float, default=2.0, show_default=True,
+@click.option("--tol-recall-pct", type=_TOLERANCE, default=2.0, show_default=True,
               help="Recalls and localized share: percentage points.")
-@click.option("--tol-time-ratio", type=float, default=1.5, show_default=True,
+@click.option("--tol-time-ratio", type=_RATIO, default=1.5, show_default=True,
               help="Times and throughputs (same host only) and within-run ratios: allowed factor.")
-@click.option("--tol-size-ratio", type=float, default=1.01, show_default=True, help="Model size factor.")
+@click.option("--tol-size-ratio", type=_RATIO, default=1.01, show_default=True, help="Model size factor.")
 @click.option("--no-timing", is_flag=True, help="Show times and ratios but do not judge them.")
 @click.option("--changes-only", is_flag=True, help="Markdown: list only rows that are not ok (or unjudged).")
 @json_option("Print one JSON object instead of markdown.")
@@ -50,6 +63,8 @@ def compare(base: str, new: str, store: Path | None, suite: str | None, methods:
     # lazy: loads pandas ~1.3 s (cold); not every user of this module needs it
     from scrbench.benchmark.results.compare import compare_in_store, compare_stores, default_rules
 
+    if store is not None:  # two run ids or suites of one store: an id SQLite cannot hold is refused here
+        base, new = run_id_spec(base, "BASE run id"), run_id_spec(new, "NEW run id")
     rules = default_rules(tol_median=tol_median, tol_t_cm=tol_t_cm, tol_r_deg=tol_r_deg,
                           tol_recall_pct=tol_recall_pct, tol_time_ratio=tol_time_ratio,
                           tol_size_ratio=tol_size_ratio, timing=not no_timing)

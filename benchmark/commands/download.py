@@ -10,7 +10,7 @@ from pathlib import Path
 
 import click
 
-from scrbench.benchmark.commands.options import multi_option, quiet_option
+from scrbench.benchmark.commands.options import FiniteFloatRange, multi_option, quiet_option
 from scrbench.datasets.download import DATASET_NAMES, DownloadOptions, download_dataset, get_dataset
 from scrbench.datasets.download.archives import parse_size
 from scrbench.datasets.download.catalog import PrepareOptions
@@ -51,7 +51,7 @@ def _size(ctx: click.Context, param: click.Parameter, value: str | None) -> int 
               help="Most bytes one archive may unpack, e.g. 64G (default: the dataset's, docs/datasets.md).")
 @click.option("--max-ratio", type=click.FloatRange(min=1.0), metavar="N",
               help="Most times a member may inflate its compressed size (default: 100).")
-@click.option("--deadline", type=click.FloatRange(min=0, min_open=True), default=24 * 3600.0, show_default=True,
+@click.option("--deadline", type=FiniteFloatRange(min=0, min_open=True), default=24 * 3600.0, show_default=True,
               metavar="SECONDS", help="Most seconds one archive's download may take, all retries included.")
 @click.option("--min-rate", callback=_size, default="1K", show_default=True, metavar="BYTES",
               help="Slowest rate kept up, bytes/s over 60 s (e.g. 10K); a slower connection is resumed anew.")

@@ -18,7 +18,7 @@ import click
 import numpy as np
 
 from scrbench import defaults
-from scrbench.benchmark.commands.options import emit_json, json_option, multi_option, store_option
+from scrbench.benchmark.commands.options import RUN_ID, emit_json, json_option, multi_option, store_option
 from scrbench.benchmark.suites import suite_key
 from scrbench.errors import ScrbenchError
 from scrbench.files import atomic_stream, check_output
@@ -129,7 +129,7 @@ def export_queries(store, out: Path, fmt: str, *, suite: str | None = None, run_
 @click.command()
 @click.argument("out", type=click.Path(path_type=Path))
 @click.option("--suite", default=None, help="Only this suite's runs (default: every suite).")
-@click.option("--run", "run_id", type=int, default=None, help="Only this run (by id).")
+@click.option("--run", "run_id", type=RUN_ID, default=None, help="Only this run (by id).")
 @multi_option("--method", "methods", metavar="METHOD", help="Only these methods")
 @store_option()
 @click.option("--format", "fmt", type=click.Choice(FORMATS), default=None,

@@ -5,6 +5,7 @@ are read when the command runs, not when the module is imported)."""
 from __future__ import annotations
 
 import json
+import math
 import re
 from collections.abc import Callable
 from pathlib import Path
@@ -20,6 +21,38 @@ from scrbench.progress import set_quiet
 
 #: What ``click.option(...)`` returns: a decorator that adds the option to a command function.
 OptionDecorator = Callable[[FC], FC]
+
+#: The largest integer SQLite stores (a run's id, a seed that is bound into a query).
+INT64_MAX = 2**63 - 1
+#: The most bootstrap resamples an option takes: 50 times the default. Time grows with them, and so
+#: does each kept distribution (resamples x figures x 8 bytes per pair); beyond this a command would
+#: run for hours or end in a MemoryError rather than give a steadier interval.
+MAX_RESAMPLES = 100_000
+#: A stored run's id, as SQLite can look it up (``AUTOINCREMENT`` ids start at 1).
+RUN_ID = click.IntRange(1, INT64_MAX)
+#: A seed of the bootstrap's random stream (NumPy's ``SeedSequence`` takes non-negative integers).
+BOOTSTRAP_SEED = click.IntRange(0, INT64_MAX)
+
+
+class FiniteFloatRange(click.FloatRange):
+    """A ``FloatRange`` that refuses ``nan`` and ``inf`` (click's accepts both: ``nan`` passes every
+    comparison, and ``--tol-median inf`` would pass any regression)."""
+
+    name = "finite float range"
+
+    def convert(self, value: Any, param: click.Parameter | None, ctx: click.Context | None) -> Any:
+        number = super().convert(value, param, ctx)
+        if not math.isfinite(number):
+            self.fail(f"{value!r} is not a finite number", param, ctx)
+        return number
+
+
+def run_id_spec(spec: str, what: str = "run id") -> str:
+    """A positional argument that may be a run id (all digits): refused with one line when the id is
+    beyond what SQLite stores, so a lookup never ends in an overflow traceback; returned unchanged."""
+    if spec.isdigit() and not 1 <= int(spec) <= INT64_MAX:
+        raise click.BadParameter(f"{what} {spec} is out of range (1..{INT64_MAX})")
+    return spec
 
 
 def exit_with(code: int) -> None:
@@ -44,9 +77,10 @@ def bootstrap_options(confidence_of: str, resamples_per: str) -> OptionDecorator
         for option in reversed((
             click.option("--confidence", type=click.FloatRange(0.5, 1.0, min_open=False, max_open=True), default=0.95,
                          show_default=True, help=f"Level of {confidence_of}."),
-            click.option("--resamples", type=click.IntRange(min=MIN_RESAMPLES), default=DEFAULT_RESAMPLES,
-                         show_default=True, help=f"Bootstrap resamples per {resamples_per}."),
-            click.option("--bootstrap-seed", type=int, default=DEFAULT_SEED, show_default=True,
+            click.option("--resamples", type=click.IntRange(min=MIN_RESAMPLES, max=MAX_RESAMPLES),
+                         default=DEFAULT_RESAMPLES, show_default=True,
+                         help=f"Bootstrap resamples per {resamples_per} ({MIN_RESAMPLES}..{MAX_RESAMPLES})."),
+            click.option("--bootstrap-seed", type=BOOTSTRAP_SEED, default=DEFAULT_SEED, show_default=True,
                          help="Seed of the bootstrap (the same seed gives the same intervals)."),
         )):
             f = option(f)

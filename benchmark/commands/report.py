@@ -8,7 +8,15 @@ from pathlib import Path
 import click
 
 from scrbench import defaults
-from scrbench.benchmark.commands.options import emit_json, existing_store, json_option, out_option, store_option, wrote
+from scrbench.benchmark.commands.options import (
+    emit_json,
+    existing_store,
+    json_option,
+    out_option,
+    run_id_spec,
+    store_option,
+    wrote,
+)
 from scrbench.benchmark.suites import suite_key
 from scrbench.errors import ScrbenchError
 
@@ -35,6 +43,7 @@ def report(target: str | None, store: Path | None, out: Path | None, html: str |
     store = existing_store(store)
     out = defaults.out_dir(out, store)
     if target is not None:
+        run_id_spec(target)
         with ResultStore(store, migrate=False) as db:
             if target.isdigit() and db.runs(run_id=int(target)).empty:
                 raise ScrbenchError(f"{store}: no run with id {target}")

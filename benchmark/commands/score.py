@@ -122,7 +122,7 @@ def score(scene_specs: tuple[str, ...], poses_paths: tuple[Path, ...], method_fr
           method: str | None, suite: str, store: Path | None, data_root: Path | None, no_store: bool,
           allow_empty: bool, with_dcre: bool, dcre_threshold: float, dcre_stride: int, as_json: bool) -> None:
     """Score and store poses estimated elsewhere (stored as imported runs: the tables show them only on
-    request, as rows of their own). Exit status: the number of files that failed."""
+    request, as rows of their own). Exit status: the number of files that failed, at most 125 (as `run`)."""
 
     # names typed here (or read off file names) follow the one rule of `run --name` and of plugins
     check_name("suite", suite)
@@ -192,7 +192,7 @@ def score(scene_specs: tuple[str, ...], poses_paths: tuple[Path, ...], method_fr
             db.close()
     _show(results, failures, suite, store, as_json, single=pattern is None)
     if failures:
-        exit_with(len(failures))
+        exit_with(min(len(failures), 125))  # as `run`: 126 and above mean other things to a shell
 
 
 def _show(results, failures, suite: str, store: Path | None, as_json: bool, single: bool) -> None:

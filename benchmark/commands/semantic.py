@@ -9,6 +9,7 @@ import click
 
 from scrbench import defaults
 from scrbench.benchmark.commands.options import (
+    RUN_ID,
     data_root_option,
     device_option,
     emit_json,
@@ -57,7 +58,7 @@ def _pick_run(db, method: str | None, scene: str | None, suite: str | None, seed
                    "root).")
 @click.option("--suite", default=None, help="Only runs of this suite (default: the latest run of any suite).")
 @click.option("--seed", type=int, default=None, help="Only the run of this seed (default: the latest run).")
-@click.option("--run", "run_id", type=int, default=None, help="The stored run (by id) instead of --method/--scene.")
+@click.option("--run", "run_id", type=RUN_ID, default=None, help="The stored run (by id) instead of --method/--scene.")
 @store_option()
 @out_option("Folder the run's models are under (its models/)")
 @data_root_option()

@@ -194,6 +194,8 @@ class Side:
         for rid in (int(r) for r in group["run_id"]):
             key = f"errors:{rid}"
             kept = self.store.derived(key) if self.store is not None else None
+            if kept is not None and not _DIGEST.fullmatch(kept):  # not what this writes: computed again
+                kept = None
             if kept is None:
                 errors = self.errors.get(rid)
                 if errors is None:
@@ -203,6 +205,10 @@ class Side:
                     self.store.store_derived(key, kept)
             out.append(kept.decode())
         return out
+
+
+#: What ``errors_digest`` gives, as kept in ``derived``: 64 lower-case hex digits.
+_DIGEST = re.compile(rb"[0-9a-f]{64}")
 
 
 def errors_digest(errors: pd.DataFrame) -> str:

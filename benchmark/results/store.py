@@ -316,6 +316,65 @@ def _finite_or_none(x: Any) -> float | None:
     return None if math.isnan(x) else x
 
 
+#: What each column of ``runs`` holds: (Python types sqlite3 returns for it, whether NULL is allowed);
+#: config and extra are also JSON objects. A column not named here (a later version's) is not checked.
+_RUN_COLUMNS: dict[str, tuple[tuple[type, ...], bool]] = {
+    **dict.fromkeys(("run_id", "seed"), ((int,), False)),
+    **dict.fromkeys(("suite", "method", "family", "config", "config_hash", "scene", "dataset", "profile",
+                     "code_version", "device", "host", "status", "extra", "scene_fingerprint"), ((str,), False)),
+    **dict.fromkeys(("backbone", "error", "scene_path"), ((str,), True)),
+    **dict.fromkeys(("started_at", "finished_at"), ((int, float), False)),
+    "mapping_s": ((int, float), True),
+    "model_bytes": ((int,), True),
+}
+_NUMBER_OR_NULL = frozenset({float, int, type(None)})
+#: What sqlite3 may return for each column of ``queries`` (``ResultStore._check_query_columns``).
+_QUERY_KINDS: dict[str, frozenset[type]] = {
+    "frame_id": frozenset({str}), "est_c2w": frozenset({bytes, type(None)}), "gt_c2w": frozenset({bytes, type(None)}),
+    "t_err_m": _NUMBER_OR_NULL, "r_err_deg": _NUMBER_OR_NULL, "inliers": frozenset({int}),
+    "seconds": frozenset({float, int}), "dcre_mean_px": _NUMBER_OR_NULL, "dcre_max_px": _NUMBER_OR_NULL,
+}
+#: The longest stored value a warning shows (its start).
+_SHOWN_CHARS = 40
+
+
+def _sql_kind(value: Any) -> str:
+    """The SQLite storage class of a value sqlite3 returned: what a message says a column holds."""
+    return {type(None): "NULL", int: "INTEGER", float: "REAL", str: "TEXT", bytes: "BLOB"}.get(type(value), "a value")
+
+
+def _shown(value: Any) -> str:
+    """A stored value for a one-line message: its repr (control characters escaped), cut short."""
+    text = repr(value)
+    return text if len(text) <= _SHOWN_CHARS else text[:_SHOWN_CHARS] + "..."
+
+
+def _is_number(value: Any, nullable: bool) -> bool:
+    return (value is None and nullable) or (isinstance(value, (int, float)) and not isinstance(value, bool))
+
+
+def _run_row_problem(row: dict[str, Any], parse_json: bool) -> str | None:
+    """What is wrong with a ``runs`` row as sqlite3 returned it (None: nothing); with ``parse_json``
+    its config and extra are replaced by the dicts they hold."""
+    for column, (kinds, nullable) in _RUN_COLUMNS.items():
+        value = row.get(column)
+        if column not in row or (value is None and nullable):
+            continue
+        if not isinstance(value, kinds):
+            wanted = "a number" if float in kinds else ("an integer" if int in kinds else "text")
+            return f"column {column} holds {_sql_kind(value)} {_shown(value)}, not {wanted}"
+    for column in ("config", "extra"):
+        try:
+            parsed = json.loads(row[column])
+        except (ValueError, RecursionError) as exc:
+            return f"column {column} is not JSON ({str(exc).splitlines()[0][:80]})"
+        if not isinstance(parsed, dict):
+            return f"column {column} holds JSON {type(parsed).__name__}, not an object"
+        if parse_json:
+            row[column] = parsed
+    return None
+
+
 def _writable(path: Path) -> bool:
     """Whether this process may write ``path`` (a file: it and its folder, for the WAL files)."""
     folder = path if path.is_dir() else path.parent
@@ -493,6 +552,7 @@ class ResultStore:
         self._db: sqlite3.Connection | None = None
         self._derived_trimmed = False
         self._announce = announce
+        self._warned: set[Any] = set()
         #: The schema version this open migrated the store from (None: it did not migrate it).
         self.migrated_from: int | None = None
         for suffix in ("", "-wal", "-shm"):  # no output of the running command may replace them
@@ -843,28 +903,14 @@ class ResultStore:
 
         Filters are equality on ``run_id``, ``suite``, ``method``, ``family``, ``scene``, ``dataset``, ``status``,
         ``config_hash``, ``seed``, ``profile``; a list or tuple value means "any of these". Adds
-        ``size_mib`` (model bytes / 2**20) and ``mapping_min``.
+        ``size_mib`` (model bytes / 2**20) and ``mapping_min``. A run whose row does not hold what its
+        columns must (written by another program or a damaged file) is left out, said once on stderr
+        (``_checked_runs``).
         """
         import pandas as pd
 
-        where, params = _run_where(filters)
-        sql = "SELECT * FROM runs" + where + " ORDER BY id"
-        runs = pd.read_sql_query(sql, self._conn, params=params)
-        runs = runs.rename(columns={"id": "run_id"})
-        if "scene_fingerprint" not in runs.columns:  # a version-1 store opened read-only (not migrated)
-            runs["scene_fingerprint"] = ""
-        runs["config"] = runs["config"].map(json.loads)
-        runs["extra"] = runs["extra"].map(json.loads)
-        if len(runs):
-            summ = pd.read_sql_query(
-                "SELECT s.run_id, s.key, s.value FROM summaries s JOIN runs ON runs.id = s.run_id" + where,
-                self._conn, params=params)
-            if len(summ):
-                wide = summ.pivot(index="run_id", columns="key", values="value").astype(float)
-                wide.columns.name = None
-                clash = [c for c in wide.columns if c in runs.columns]
-                wide = wide.rename(columns={c: f"summary_{c}" for c in clash})
-                runs = runs.merge(wide, left_on="run_id", right_index=True, how="left")
+        names, rows = self._checked_runs(filters, parse_json=True)
+        runs = pd.DataFrame(rows) if rows else pd.DataFrame(columns=names)
         runs["size_mib"] = runs["model_bytes"].astype(float) / 2**20
         runs["mapping_min"] = runs["mapping_s"].astype(float) / 60.0
         return runs
@@ -875,7 +921,15 @@ class ResultStore:
         then the summary keys (a float; NaN where the run lacks the key; ``summary_`` before a key
         that is also a column's name), in ``run_id`` order. What ``runs`` holds, without its
         derived columns (``size_mib``, ``mapping_min``), for ``scrbench runs`` to list a store
-        without importing pandas."""
+        without importing pandas; a bad run is left out as there."""
+        return self._checked_runs(filters, parse_json=False)[1]
+
+    def _checked_runs(self, filters: dict[str, Any], parse_json: bool) -> tuple[list[str], list[dict[str, Any]]]:
+        """(the column names, the rows) of the runs ``filters`` select, each row checked where it is
+        read: a run whose columns hold what no scrbench writes (text in a number's column, a BLOB
+        for a name, config or extra that is not a JSON object, a summary that is no number) is left
+        out with one warning line naming the run and the column, so the other runs are still
+        listed. ``parse_json``: config and extra as dicts (else their JSON text, checked)."""
         where, params = _run_where(filters)
         with self._reading("cannot read the runs"):
             cur = self._conn.execute("SELECT * FROM runs" + where + " ORDER BY id", params)
@@ -884,16 +938,36 @@ class ResultStore:
             summaries = self._conn.execute(
                 "SELECT s.run_id, s.key, s.value FROM summaries s JOIN runs ON runs.id = s.run_id" + where,
                 params).fetchall() if rows else []
+        if "scene_fingerprint" not in names:  # a version-1 store opened read-only (not migrated)
+            names.append("scene_fingerprint")
+        bad: dict[Any, str] = {}
         for row in rows:
-            row.setdefault("scene_fingerprint", "")  # a version-1 store opened read-only (not migrated)
+            row.setdefault("scene_fingerprint", "")
+            problem = _run_row_problem(row, parse_json)
+            if problem is not None:
+                bad[row["run_id"]] = problem
+        for run_id, key, value in summaries:
+            if run_id not in bad and (not isinstance(key, str) or not _is_number(value, nullable=True)):
+                bad[run_id] = f"summary {_shown(key)} holds {_sql_kind(value)} {_shown(value)}, not a number"
+        for run_id, problem in bad.items():
+            self._warn_once(("run", run_id), f"run {_shown(run_id)}: {problem}; the run is left out")
+        rows = [row for row in rows if row["run_id"] not in bad]
+        summaries = [s for s in summaries if s[0] not in bad]
         keys = sorted({key for _, key, _ in summaries})
-        columns = {key: f"summary_{key}" if key in rows[0] else key for key in keys} if rows else {}
+        columns = {key: f"summary_{key}" if key in names else key for key in keys}
         by_id = {row["run_id"]: row for row in rows}
         for row in rows:
             row.update(dict.fromkeys(columns.values(), math.nan))
         for run_id, key, value in summaries:
             by_id[run_id][columns[key]] = math.nan if value is None else float(value)
-        return rows
+        return names + list(columns.values()), rows
+
+    def _warn_once(self, what: Any, message: str) -> None:
+        """One ``warning:`` line on stderr per problem and open store (a command reads its runs
+        several times)."""
+        if what not in self._warned:
+            self._warned.add(what)
+            print(f"warning: {self.path}: {message}", file=sys.stderr)
 
     def latest_runs(self, *, scored: bool = False, **filters: Any) -> pd.DataFrame:
         """The latest done run per (method, scene, seed) among the runs ``filters`` select (as
@@ -924,6 +998,7 @@ class ResultStore:
                 f"SELECT {', '.join(columns + dcre)} FROM queries WHERE run_id = ? ORDER BY idx",
                 (int(run_id),),
             ).fetchall()
+            self._check_query_columns(run_id, columns + list(_DCRE_COLUMNS), rows)
             df = pd.DataFrame(rows, columns=columns + list(_DCRE_COLUMNS))
             df["est_c2w"] = df["est_c2w"].map(_blob_pose)
             df["gt_c2w"] = df["gt_c2w"].map(_blob_pose)
@@ -932,6 +1007,25 @@ class ResultStore:
         for col in _DCRE_COLUMNS:
             df[col] = df[col].astype(float)
         return df
+
+    def _check_query_columns(self, run_id: int, columns: list[str], rows: list[tuple]) -> None:
+        """Refuse, in one line naming the run, the query and the column, a query row holding what
+        no scrbench writes (a BLOB frame id, text in a number's column), which would otherwise end
+        in a conversion's traceback or be shown as it is. The types of a column are compared as a
+        set (a 2,000-query run costs tens of microseconds per column)."""
+        if not rows:
+            return
+        for column, values in zip(columns, zip(*rows, strict=True), strict=True):
+            allowed = _QUERY_KINDS[column]
+            if set(map(type, values)) <= allowed:
+                continue
+            n, value = next((n, v) for n, v in enumerate(values) if type(v) not in allowed)
+            frame = rows[n][0] if columns[0] == "frame_id" and isinstance(rows[n][0], str) else None
+            where = f"query {n}" + ("" if frame is None else f" ({_shown(frame)})")
+            wanted = "text" if str in allowed else "a pose (BLOB)" if bytes in allowed else "a number"
+            raise StoreError(f"{self.path}: run {run_id}, {where}: column {column} holds {_sql_kind(value)} "
+                             f"{_shown(value)}, not {wanted} (the store was written by another program or "
+                             "is damaged)")
 
     def query_errors(self, run_id: int, dcre: bool = False) -> pd.DataFrame:
         """A run's per-query rows without the poses (frame_id, t_err_m, r_err_deg with inf when
@@ -951,6 +1045,7 @@ class ResultStore:
             return df.astype({c: float for c in ("t_err_m", "r_err_deg", *extra)})
         # column arrays built directly (NULL reads as NaN), 5x faster than a frame of row tuples:
         # the paired bootstrap reads every run of a 1,000-run store this way
+        self._check_query_columns(run_id, columns + extra, rows)
         frames, t, r, inliers, seconds, *more = zip(*rows, strict=True)
         t_m, r_deg = np.array(t, dtype=np.float64), np.array(r, dtype=np.float64)
         return pd.DataFrame({"frame_id": list(frames), "t_err_m": np.where(np.isnan(t_m), np.inf, t_m),
@@ -967,6 +1062,7 @@ class ResultStore:
         with self._reading(f"cannot read the queries of run {run_id}"):
             rows = self._conn.execute("SELECT frame_id, gt_c2w FROM queries WHERE run_id = ? ORDER BY idx",
                                       (int(run_id),)).fetchall()
+            self._check_query_columns(run_id, ["frame_id", "gt_c2w"], rows)
             frames = [str(r[0]) for r in rows]
             blobs = [r[1] for r in rows]
             lengths = {None if b is None else len(b) for b in blobs}
@@ -989,12 +1085,16 @@ class ResultStore:
 
     def derived(self, key: str) -> bytes | None:
         """The derived result stored under ``key`` (module docstring), or None (never stored; a store
-        of schema version 4 or older opened read-only has no such table)."""
+        of schema version 4 or older opened read-only has no such table; or an entry that is no
+        blob, or larger than ``DERIVED_MAX_BYTES``: another program's, ignored, so that its caller
+        computes the value again and keeps it in its place). SQLite checks the type and the length
+        before any byte is read."""
         if self._version < 5:
             return None
         with self._reading("cannot read a derived result"):
-            row = self._conn.execute("SELECT value FROM derived WHERE key = ?", (key,)).fetchone()
-        return None if row is None else bytes(row[0])
+            row = self._conn.execute("SELECT CASE WHEN typeof(value) = 'blob' AND length(value) <= ? THEN value END "
+                                     "FROM derived WHERE key = ?", (DERIVED_MAX_BYTES, key)).fetchone()
+        return None if row is None or row[0] is None else bytes(row[0])
 
     def store_derived(self, key: str, value: bytes, replaces: str | None = None) -> bool:
         """Keep ``value`` under ``key``, best effort: False, with nothing written, when the store is

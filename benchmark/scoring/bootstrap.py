@@ -510,11 +510,12 @@ class RunDifference:
             head, _, body = data.partition(b"\n")
             meta = json.loads(head)
             shape = tuple(int(n) for n in meta["shape"])
-            if len(shape) != 2 or shape[1] != len(meta["names"]) or len(body) != 8 * shape[0] * shape[1]:
+            if (len(shape) != 2 or min(shape) < 1 or shape[1] != len(meta["names"])
+                    or len(body) != 8 * shape[0] * shape[1]):
                 return None
             samples = np.frombuffer(body, dtype="<f8").reshape(shape).astype(np.float64)
             return cls([str(n) for n in meta["names"]], samples, bool(meta["paired"]), str(meta["basis"]))
-        except (ValueError, KeyError, TypeError):
+        except (ValueError, KeyError, TypeError, RecursionError):  # RecursionError: JSON nested too deep
             return None
 
 

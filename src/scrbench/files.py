@@ -357,22 +357,23 @@ def _mirror(source: Path, target: Path) -> None:
     """``target`` made to hold every file of ``source`` under the same names, as hard links where the
     file system has them (copies elsewhere): the staging folder of ``atomic_folder`` starts as the
     previous version, so incremental writers find what they keep. Writers replace files by rename
-    (this module), so a linked file is never changed in place under the previous version."""
-    for folder, dirs, files in os.walk(source):
+    (this module), so a linked file is never changed in place under the previous version. Symbolic
+    links are not carried over, to files or to folders: the new version's writers would follow them
+    (write into, or delete from, what a link at ``data/`` points at), so nothing outside the folder
+    is ever changed through one; what they point at is left as it is. Only regular files and folders
+    are mirrored (a FIFO or a device inside is left behind too)."""
+    for folder, dirs, files in os.walk(source):  # os.walk lists a link to a folder without entering it
         rel = Path(folder).relative_to(source)
         (target / rel).mkdir(parents=True, exist_ok=True)
         for name in files:
             src, dst = Path(folder) / name, target / rel / name
-            if src.is_symlink():
-                os.symlink(os.readlink(src), dst)
+            if not stat.S_ISREG(os.lstat(src).st_mode):
                 continue
             try:
                 os.link(src, dst)
             except OSError:
                 shutil.copy2(src, dst)
-        for name in [d for d in dirs if (Path(folder) / d).is_symlink()]:
-            os.symlink(os.readlink(Path(folder) / name), target / rel / name)  # the link, not what it points at
-            dirs.remove(name)
+        dirs[:] = [d for d in dirs if not (Path(folder) / d).is_symlink()]
 
 
 @contextmanager

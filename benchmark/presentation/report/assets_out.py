@@ -13,14 +13,15 @@ import importlib.util
 import json
 from collections.abc import Callable
 from functools import cache
-from pathlib import Path
+from pathlib import Path, PureWindowsPath
 from typing import Any
 
 import numpy as np
 
 from scrbench.datasets.ace_layout import QUERY_SPLIT, frame_images
+from scrbench.errors import ScrbenchError
 from scrbench.files import atomic_write_bytes, atomic_write_text, ensure_folder, save_figure
-from scrbench.names import file_name
+from scrbench.names import file_name, inside
 
 THUMB_WIDTH = 160
 JPEG_QUALITY = 82
@@ -93,6 +94,7 @@ class SiteFiles:
     def _claim(self, rel: str, make: Callable[[Path], object]) -> str:
         path = self.root / rel
         if path not in self.used:
+            inside(self.root, path)  # a link in the site (``thumbs/`` to elsewhere) is never written through
             if path.is_file() and path.stat().st_size > 0:
                 self.reused += 1
             else:
@@ -135,7 +137,7 @@ class SiteFiles:
         keep = self.used | (keep or set())
         removed = 0
         for path in self.previous - keep:
-            if path.is_file():
+            if path.is_file() and _within(self.root, path):  # never deleted through a link out of the site
                 path.unlink()
                 removed += 1
         listed = sorted(str(p.relative_to(self.root)) for p in keep if p.is_relative_to(self.root))
@@ -144,16 +146,36 @@ class SiteFiles:
         return removed
 
 
+def _within(root: Path, path: Path) -> bool:
+    """Whether ``path`` resolves inside ``root`` (``scrbench.names.inside`` as a test)."""
+    try:
+        inside(root, path)
+    except ScrbenchError:
+        return False
+    return True
+
+
 def _inside(rel: object) -> bool:
     """Whether a path the manifest lists stays inside the site (a hostile manifest names no others)."""
     return isinstance(rel, str) and ".." not in Path(rel).parts and not Path(rel).is_absolute()
 
 
+def _plain_frame_id(frame_id: object) -> bool:
+    """Whether a stored frame id names a file inside its scene's image folder: text, not absolute,
+    no ``..`` part, no NUL (a store written elsewhere may hold ``../../secret``, whose "thumbnail"
+    would publish an image from outside the scene)."""
+    if not isinstance(frame_id, str) or not frame_id or "\x00" in frame_id:
+        return False
+    parts = frame_id.replace("\\", "/").split("/")
+    return not frame_id.startswith(("/", "\\")) and ".." not in parts and not PureWindowsPath(frame_id).drive
+
+
 def query_image(scene_path: str | None, frame_id: str) -> Path | None:
     """The image of query ``frame_id`` of the scene at ``scene_path`` (the ACE layout's one reader
-    of its folder names, ``datasets.ace_layout.frame_images``), or None."""
+    of its folder names, ``datasets.ace_layout.frame_images``), or None; None too for a frame id
+    that would name a file outside the scene (``_plain_frame_id``)."""
 
-    if not scene_path:
+    if not scene_path or not _plain_frame_id(frame_id):
         return None
     images = frame_images(scene_path, QUERY_SPLIT, frame_id)
     return images[0] if images else None

@@ -49,6 +49,7 @@ import matplotlib
 import numpy as np
 import pandas as pd
 
+from scrbench.benchmark.execution.cpus import usable_cpus
 from scrbench.benchmark.perf import targets
 from scrbench.benchmark.presentation import plots
 from scrbench.benchmark.presentation.claims import PairSamples, judge_claims, load_claims
@@ -90,7 +91,7 @@ from scrbench.benchmark.scoring.bootstrap import (
 )
 from scrbench.errors import ScrbenchError
 from scrbench.files import atomic_folder, atomic_write_bytes, atomic_write_text
-from scrbench.names import file_name, path_component
+from scrbench.names import file_name, inside, path_component
 from scrbench.version import __version__
 
 HERE = Path(__file__).resolve().parent
@@ -248,6 +249,7 @@ class _Site:
         if not self.show_paths:  # a shared report names no folder of the machine (report/privacy.py)
             html = hide_paths(html)
         path = self.out / name
+        inside(self.out, path)  # never through a link out of the site
         atomic_write_text(path, html)
         self.pages.append(path)
         if key is not None:
@@ -257,6 +259,7 @@ class _Site:
     def copy_assets(self) -> None:
         folder = self.out / "assets"
         for name in ASSETS:
+            inside(self.out, folder / name)  # ``assets/`` a link to elsewhere: refused, never written through
             atomic_write_bytes(folder / name, (HERE / "assets" / name).read_bytes())
             self.assets.append(folder / name)
 
@@ -368,10 +371,15 @@ def render_workers(n_runs: int) -> int:
     the loaded data without pickling it), else 1. ``SCRBENCH_REPORT_WORKERS`` overrides it."""
     override = os.environ.get("SCRBENCH_REPORT_WORKERS", "").strip()
     if override:
+        cpus = usable_cpus()
         try:
-            return max(1, int(override))
+            workers = int(override)
         except ValueError:
             raise ScrbenchError(f"SCRBENCH_REPORT_WORKERS={override!r}: not a number of processes") from None
+        if not 1 <= workers <= cpus:  # more would only share the same CPUs, and fork that many copies
+            raise ScrbenchError(f"SCRBENCH_REPORT_WORKERS={override!r}: must be 1..{cpus} (this machine's usable "
+                                "CPUs)")
+        return workers
     if not sys.platform.startswith("linux") or n_runs < PARALLEL_MIN_RUNS:
         return 1
     return max(1, min(MAX_WORKERS, len(os.sched_getaffinity(0))))
@@ -470,7 +478,7 @@ def _kept_range(kept: bytes | None) -> list[float] | None:
     nothing usable is kept (never kept, or not what ``_ErrorScales`` writes: recomputed)."""
     try:
         value = json.loads(kept) if kept is not None else None
-    except ValueError:
+    except (ValueError, RecursionError):  # RecursionError: JSON nested too deep
         return None
     if value == [] or (isinstance(value, list) and len(value) == 2 and all(
             isinstance(v, float) and math.isfinite(v) for v in value) and value[0] <= value[1]):

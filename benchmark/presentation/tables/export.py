@@ -171,6 +171,10 @@ def write_store_tables(
 
 #: The version of what ``write_kept_store_tables`` keeps (a change makes every kept entry miss).
 KEPT_FORMAT = 1
+#: The most bytes a kept entry may inflate to (its tables' text: kilobytes for a suite, a few MB for
+#: a store of 1,000 runs): an entry that inflates further is not one this wrote (a zlib bomb) and is
+#: ignored after this many bytes, never inflated whole.
+KEPT_MAX_BYTES = 64 * 2**20
 #: The libraries whose versions can change a table's bytes (pandas' CSV writer and its strings,
 #: NumPy's numbers and random streams): part of a kept entry's key.
 _TABLE_LIBRARIES = ("numpy", "pandas", "pyarrow")
@@ -234,10 +238,14 @@ def _write_kept(out: Path, kept: bytes) -> list[SuiteTables] | None:
     """Write the files of a kept entry (``write_kept_store_tables``) under ``out`` as
     ``write_store_tables`` wrote them; None, with nothing written, when the entry is not one."""
     try:
-        entry = json.loads(zlib.decompress(kept).decode("utf-8"))
+        inflate = zlib.decompressobj()
+        text = inflate.decompress(kept, KEPT_MAX_BYTES)
+        if inflate.unconsumed_tail or not inflate.eof:  # larger than any entry this writes, or cut short
+            return None
+        entry = json.loads(text.decode("utf-8"))
         suites = [(str(s["suite"]), int(s["imported_left_out"]), [(str(n), str(t)) for n, t in s["files"]])
                   for s in entry["suites"]] if entry["format"] == KEPT_FORMAT else None
-    except (zlib.error, UnicodeDecodeError, ValueError, KeyError, TypeError):
+    except (zlib.error, UnicodeDecodeError, ValueError, KeyError, TypeError, RecursionError):
         return None
     if suites is None or not all(is_path_component(name) and name.endswith((".csv", ".tex"))
                                  for _, _, files in suites for name, _ in files):

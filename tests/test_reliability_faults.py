@@ -1019,6 +1019,33 @@ HOSTILE_OK = textwrap.dedent('''
 
     def create_config_raising(profile, device=None):
         return ConfigRaises("config", {})
+
+
+    class DictBackbone(Plain):
+        def map(self, scene, workdir, seed=0):
+            return Model([], {"backbone": {"name": "resnet", "layers": 50}})
+
+
+    class ExitsMapping(Plain):
+        def map(self, scene, workdir, seed=0):
+            sys.exit(5)
+
+
+    class ExitsLocalizing(Plain):
+        def localize(self, model, frames):
+            sys.exit("gave up")
+
+
+    def create_dict_backbone(profile, device=None):
+        return DictBackbone("dict-backbone", {})
+
+
+    def create_exits_mapping(profile, device=None):
+        return ExitsMapping("exits-mapping", {})
+
+
+    def create_exits_localizing(profile, device=None):
+        return ExitsLocalizing("exits-localizing", {})
 ''')
 
 HOSTILE_MODULES = {
@@ -1051,6 +1078,9 @@ HOSTILE_ENTRY_POINTS = {
     "check-raises": "hostile_ok:create_check_raising",
     "config-raises": "hostile_ok:create_config_raising",
     "fine": "hostile_ok:create_plain",
+    "dict-backbone": "hostile_ok:create_dict_backbone",
+    "exits-mapping": "hostile_ok:create_exits_mapping",
+    "exits-localizing": "hostile_ok:create_exits_localizing",
 }
 #: plugins refused while loading -> what their one warning line says
 REFUSED = {
@@ -1106,6 +1136,35 @@ def test_a_plugin_failing_while_planning_is_one_line(method, hostile_env, scene,
     assert out.returncode == 2 and len(errors) == 1, out.stderr
     assert re.search(PLANNING_FAILURES[method], errors[0]), errors[0]
     assert "Traceback" not in out.stderr and not (tmp_path / "db.sqlite").exists()
+
+
+#: plugins that fail one job while it runs (issue 33 item 8) -> the job's one-line error
+JOB_FAILURES = {
+    "dict-backbone": r"method dict-backbone: its model's meta\['backbone'\] is a dict, not text",
+    "exits-mapping": r"the method called sys\.exit\(5\)",
+    "exits-localizing": r"the method called sys\.exit\('gave up'\)",
+}
+
+
+def test_a_plugin_failing_inside_its_job_fails_that_job_only(hostile_env, scene, tmp_path):
+    """A model whose meta gives a dict as its backbone (the store cannot hold it), and a plugin that
+    calls sys.exit while it maps or localizes: each is that job's failure, stored with its reason;
+    the suite goes on, the good plugin's run is stored, and the exit status counts the failures."""
+    suite = _suite(tmp_path, [scene], methods=(*JOB_FAILURES, "fine"), seeds=1)
+    out = run_cli(_run_args(suite, tmp_path)[3:], tmp_path, hostile_env, timeout=300)
+    assert out.returncode == len(JOB_FAILURES), out.stderr
+    assert "Traceback" not in out.stderr and "refused a write" not in out.stderr, out.stderr
+    rows = {r["method"]: r for r in json.loads(out.stdout)}
+    assert rows["fine"]["status"] == "done"
+    db = sqlite3.connect(tmp_path / "db.sqlite")
+    try:
+        stored = {m: (status, error) for m, status, error in db.execute("SELECT method, status, error FROM runs")}
+    finally:
+        db.close()
+    assert stored["fine"][0] == "done"
+    for method, pattern in JOB_FAILURES.items():
+        assert rows[method]["status"] == "failed" and re.search(pattern, rows[method]["error"]), rows[method]
+        assert stored[method][0] == "failed" and re.search(pattern, stored[method][1]), stored[method]
 
 
 def test_a_built_in_name_stays_built_in_and_runs(hostile_env, scene, tmp_path):

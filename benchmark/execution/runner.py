@@ -331,9 +331,9 @@ def _attempt(job: Job, planned: _Planned, phase: PhaseCallback) -> _Outcome:
         estimates = _localize(job, planned, model, scene)
         phase("score")
         results, summary = _score(scene, estimates)
-    except (KeyboardInterrupt, SystemExit):
+    except KeyboardInterrupt:  # Ctrl-C and SIGTERM (``signals.Terminated``) stop the suite
         raise
-    except BaseException as exc:
+    except BaseException as exc:  # a method's sys.exit included: that job's failure, not the suite's end
         return _Outcome(scene, device, model, mapping_s, model_bytes, error=_describe_failure(exc),
                         traceback=traceback.format_exc(limit=20))
     return _Outcome(scene, device, model, mapping_s, model_bytes, results, summary)
@@ -359,7 +359,27 @@ def _map(job: Job, method, scene, workdir: Path):
     t0 = time.perf_counter()
     model = method.map(scene, workdir, seed=job.seed)
     mapping_s = time.perf_counter() - t0
+    _check_model_meta(job, model)
     return model, mapping_s, model.size_bytes()
+
+
+#: The keys of a model's ``meta`` that the run's record stores as text columns (``runs.backbone``,
+#: ``runs.device``): anything else there is the method's error, not a write the store refuses.
+_TEXT_META = ("backbone", "device")
+
+
+def _check_model_meta(job: Job, model) -> None:
+    """Refuse, as this job's failure, a model whose ``meta`` the run's record cannot hold: not a
+    dict, or a backbone or device that is not text (a plugin's dict as its backbone would otherwise
+    fail the store's write, which stops the whole suite)."""
+    meta = getattr(model, "meta", None)
+    if not isinstance(meta, dict):
+        raise ScrbenchError(f"method {job.method}: its model's meta is a {type(meta).__name__}, not a dict")
+    for key in _TEXT_META:
+        value = meta.get(key)
+        if value is not None and not isinstance(value, str):
+            raise ScrbenchError(f"method {job.method}: its model's meta[{key!r}] is a {type(value).__name__}, "
+                                "not text")
 
 
 def _localize(job: Job, planned: _Planned, model, scene) -> list:
@@ -498,6 +518,8 @@ def _store_failure(job: Job, exc: BaseException, kept: Path | None) -> JobResult
 
 def _describe_failure(exc: BaseException) -> str:
     name = type(exc).__name__
+    if isinstance(exc, SystemExit):
+        return f"the method called sys.exit({exc.code!r})"
     text = str(exc).strip().splitlines()
     if name == "OutOfMemoryError" or isinstance(exc, MemoryError):
         return f"out of memory: {exc}".strip()

@@ -327,7 +327,7 @@ _RUN_COLUMNS: dict[str, tuple[tuple[type, ...], bool]] = {
     "mapping_s": ((int, float), True),
     "model_bytes": ((int,), True),
 }
-_NUMBER_OR_NULL = frozenset({float, int, type(None)})
+_NUMBER_OR_NULL: frozenset[type] = frozenset({float, int, type(None)})
 #: What sqlite3 may return for each column of ``queries`` (``ResultStore._check_query_columns``).
 _QUERY_KINDS: dict[str, frozenset[type]] = {
     "frame_id": frozenset({str}), "est_c2w": frozenset({bytes, type(None)}), "gt_c2w": frozenset({bytes, type(None)}),

@@ -695,3 +695,16 @@ def test_migrate_refuses_what_is_no_store_in_one_line(tmp_path, capsys):
     text.write_text("hello")
     assert main(["migrate", str(text)]) == 2
     assert "not a SQLite database" in capsys.readouterr().err and text.read_text() == "hello"
+
+
+def test_a_reader_that_needs_a_newer_schema_says_to_migrate(tmp_path):
+    store = tmp_path / "v2.sqlite"
+    _version_2_store(store)
+    with ResultStore(store, migrate=False) as db:
+        assert db.readonly
+        with pytest.raises(StoreError) as caught, db._reading("reading the DCRE"):
+            db._conn.execute("SELECT dcre_mean_px FROM queries").fetchall()  # a column version 3 added
+    text = str(caught.value)
+    assert f"schema version 2, older than this scrbench's {SCHEMA_VERSION}" in text
+    assert f"run `scrbench migrate {store}`" in text and "\n" not in text
+    assert _schema_version(store) == "2"

@@ -187,7 +187,7 @@ def check(seed_offset: int, methods: tuple[str, ...], confidence: float, as_json
     _check_baseline_covers(path, base, suite)
     with tempfile.TemporaryDirectory(prefix="scrbench-gate-") as tmp:
         store, absent = _suite_store(suite, store, keep or Path(tmp), data_root, workers)
-        with ResultStore(store) as db:
+        with ResultStore(store, migrate=False) as db:
             new = load_side(db, suite=suite.name, methods=list(suite.methods))
     if absent:  # the baseline's rows of scenes that did not run here are not judged
         ran = set(new.runs["scene"]) | {scene for _, scene in new.failed}

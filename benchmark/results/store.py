@@ -614,6 +614,12 @@ class ResultStore:
         if cause in ("I/O error", "cannot open") and _disk_full(self.path.parent):
             cause = "disk full"  # SQLite says "disk I/O error" when it cannot even create its WAL files
         detail = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+        version = getattr(self, "_version", SCHEMA_VERSION)
+        if version < SCHEMA_VERSION and ("no such column" in detail or "no such table" in detail):
+            # an older store read as it is, by a reader that needs what a migration adds
+            return StoreError(f"{self.path}: results database has schema version {version}, older than this "
+                              f"scrbench's {SCHEMA_VERSION}, and {doing} needs the newer one: run `scrbench migrate "
+                              f"{self.path}` (it keeps a backup; older scrbench versions cannot read the result)")
         if cause is None:
             return StoreError(f"{self.path}: {doing}: {detail}")
         return StoreError(f"{self.path}: results database {_CAUSE_TEXT[cause]}; {doing} ({detail})", cause)

@@ -708,3 +708,11 @@ def test_a_reader_that_needs_a_newer_schema_says_to_migrate(tmp_path):
     assert f"schema version 2, older than this scrbench's {SCHEMA_VERSION}" in text
     assert f"run `scrbench migrate {store}`" in text and "\n" not in text
     assert _schema_version(store) == "2"
+
+
+def test_every_migration_says_what_it_changes():
+    """`scrbench migrate` and a writer that migrates list each step's change: a new migration adds
+    its sentence to ``MIGRATION_NOTES``."""
+    from scrbench.benchmark.results.store import _MIGRATIONS, MIGRATION_NOTES
+
+    assert set(MIGRATION_NOTES) == set(_MIGRATIONS) == set(range(1, SCHEMA_VERSION))

@@ -471,7 +471,7 @@ def open_for_writing(path: Path | str) -> None:
 
 def migration_changes(version: int) -> list[str]:
     """What migrating a store of schema ``version`` to today's changes, one phrase per step."""
-    return [MIGRATION_NOTES[step] for step in range(version, SCHEMA_VERSION)]
+    return [MIGRATION_NOTES.get(step, f"schema step {step} -> {step + 1}") for step in range(version, SCHEMA_VERSION)]
 
 
 def open_for_reading(path: Path | str) -> ResultStore:

@@ -18,10 +18,10 @@ import click
 import numpy as np
 
 from scrbench import defaults
-from scrbench.benchmark.commands.options import emit_json, json_option, multi_option, store_option
+from scrbench.benchmark.commands.options import RUN_ID, emit_json, json_option, multi_option, store_option
 from scrbench.benchmark.suites import suite_key
 from scrbench.errors import ScrbenchError
-from scrbench.files import atomic_stream
+from scrbench.files import atomic_stream, check_output
 
 FORMATS = ("csv", "parquet")
 #: ``dcre_mean_px`` / ``dcre_max_px``: the DCRE of runs scored with ``scrbench score --dcre`` (empty elsewhere).
@@ -129,7 +129,7 @@ def export_queries(store, out: Path, fmt: str, *, suite: str | None = None, run_
 @click.command()
 @click.argument("out", type=click.Path(path_type=Path))
 @click.option("--suite", default=None, help="Only this suite's runs (default: every suite).")
-@click.option("--run", "run_id", type=int, default=None, help="Only this run (by id).")
+@click.option("--run", "run_id", type=RUN_ID, default=None, help="Only this run (by id).")
 @multi_option("--method", "methods", metavar="METHOD", help="Only these methods")
 @store_option()
 @click.option("--format", "fmt", type=click.Choice(FORMATS), default=None,
@@ -144,10 +144,11 @@ def export(out: Path, suite: str | None, run_id: int | None, methods: tuple[str,
     path = store or defaults.store_path()
     if not path.is_file():
         raise ScrbenchError(f"{path}: results database not found")
+    check_output(out, [path])  # before reading: never over the store, a FIFO or a device
     fmt = _format_of(out, fmt)
     if fmt == "parquet" and importlib.util.find_spec("pyarrow") is None:
         raise ScrbenchError("parquet export needs pyarrow: pip install scrbench[parquet]")
-    with ResultStore(path) as db:
+    with ResultStore(path, migrate=False) as db:
         if suite is not None:  # either spelling (error-mask, error_mask) of a stored suite
             suite = next((s for s in sorted(set(db.runs()["suite"])) if suite_key(s) == suite_key(suite)), suite)
         n_rows, n_runs = export_queries(db, out, fmt, suite=suite, run_id=run_id, methods=list(methods) or None)

@@ -13,6 +13,7 @@ from scrbench.benchmark.commands.options import (
     existing_store,
     json_option,
     out_option,
+    run_id_spec,
     run_selection,
     selection_options,
     store_option,
@@ -46,10 +47,11 @@ def report(target: str | None, store: Path | None, out: Path | None, html: str |
     out = defaults.out_dir(out, store)
     selection = None
     if methods or scenes:
-        with ResultStore(store) as db:
+        with ResultStore(store, migrate=False) as db:
             selection = run_selection(db, methods, scenes)
     if target is not None:
-        with ResultStore(store) as db:
+        run_id_spec(target)
+        with ResultStore(store, migrate=False) as db:
             if target.isdigit() and db.runs(run_id=int(target)).empty:
                 raise ScrbenchError(f"{store}: no run with id {target}")
             if not target.isdigit():

@@ -9,6 +9,7 @@ import click
 
 from scrbench import defaults
 from scrbench.benchmark.commands.options import (
+    RUN_ID,
     data_root_option,
     device_option,
     emit_json,
@@ -57,7 +58,7 @@ def _pick_run(db, method: str | None, scene: str | None, suite: str | None, seed
                    "root).")
 @click.option("--suite", default=None, help="Only runs of this suite (default: the latest run of any suite).")
 @click.option("--seed", type=int, default=None, help="Only the run of this seed (default: the latest run).")
-@click.option("--run", "run_id", type=int, default=None, help="The stored run (by id) instead of --method/--scene.")
+@click.option("--run", "run_id", type=RUN_ID, default=None, help="The stored run (by id) instead of --method/--scene.")
 @store_option()
 @out_option("Folder the run's models are under (its models/)")
 @data_root_option()
@@ -75,7 +76,7 @@ def semantic(method_name: str | None, scene_spec: str | None, suite: str | None,
     from scrbench.benchmark.results.store import ResultStore
 
     path = existing_store(store)
-    with ResultStore(path) as db:
+    with ResultStore(path, migrate=False) as db:
         run = _pick_run(db, method_name, scene_spec, suite, seed, run_id, data_root)
     table, folder = analyse_run(run, defaults.out_dir(out, path), threshold, device)
     written = [folder / BREAKDOWN_CSV, folder / BREAKDOWN_PNG]

@@ -56,7 +56,9 @@ corrupt), the schema version, and SQLite's ``quick_check``: of the whole file up
 
 Opening a file that is not a SQLite database, is corrupt, is some other program's database, or has
 a newer schema version raises ``StoreError`` naming the file, without writing to it. An older schema
-is migrated in place, in one transaction, on the first writable open.
+is migrated in place, in one transaction, on the first writable open that allows it (``migrate``: the
+commands that record runs, and ``migrate_store``, which keeps a backup); the commands that only read
+open it with ``migrate=False`` and read it as it is, read-only (``open_for_reading``).
 
 A store that cannot be written (its file or folder is read-only) opens read-only: every reading
 works (WAL needs a writable folder for its shared-memory file, so such a store is opened
@@ -86,6 +88,7 @@ from typing import TYPE_CHECKING, Any, TypeVar
 from scrbench.benchmark.results.harness import EXTRA_KEY, harness_info
 from scrbench.errors import ScrbenchError
 from scrbench.faults import fault_point
+from scrbench.files import note_input
 from scrbench.version import __version__
 
 if TYPE_CHECKING:
@@ -161,6 +164,13 @@ _MIGRATIONS: dict[int, tuple[str, ...]] = {
         "CREATE INDEX IF NOT EXISTS runs_scene ON runs (scene, seed)"),
     # results derived from runs (bootstrap samples), kept by a content key (``derived``)
     4: ("CREATE TABLE IF NOT EXISTS derived (key TEXT PRIMARY KEY, value BLOB NOT NULL, created_at REAL NOT NULL)",),
+}
+#: What each migration changes, said by ``scrbench migrate`` and by a writing command that migrates.
+MIGRATION_NOTES: dict[int, str] = {
+    1: "runs gain scene_fingerprint (done runs unique per scene content)",
+    2: "queries gain dcre_mean_px and dcre_max_px (NULL for the runs stored before)",
+    3: "runs gain indexes by (method, scene, seed) and (scene, seed)",
+    4: "a derived table (kept bootstrap samples, a cache)",
 }
 #: How long a best-effort write of a derived result waits for another writer's lock, in ms (the
 #: result is only a cache: a reader never queues behind a runner for it).
@@ -306,6 +316,65 @@ def _finite_or_none(x: Any) -> float | None:
     return None if math.isnan(x) else x
 
 
+#: What each column of ``runs`` holds: (Python types sqlite3 returns for it, whether NULL is allowed);
+#: config and extra are also JSON objects. A column not named here (a later version's) is not checked.
+_RUN_COLUMNS: dict[str, tuple[tuple[type, ...], bool]] = {
+    **dict.fromkeys(("run_id", "seed"), ((int,), False)),
+    **dict.fromkeys(("suite", "method", "family", "config", "config_hash", "scene", "dataset", "profile",
+                     "code_version", "device", "host", "status", "extra", "scene_fingerprint"), ((str,), False)),
+    **dict.fromkeys(("backbone", "error", "scene_path"), ((str,), True)),
+    **dict.fromkeys(("started_at", "finished_at"), ((int, float), False)),
+    "mapping_s": ((int, float), True),
+    "model_bytes": ((int,), True),
+}
+_NUMBER_OR_NULL: frozenset[type] = frozenset({float, int, type(None)})
+#: What sqlite3 may return for each column of ``queries`` (``ResultStore._check_query_columns``).
+_QUERY_KINDS: dict[str, frozenset[type]] = {
+    "frame_id": frozenset({str}), "est_c2w": frozenset({bytes, type(None)}), "gt_c2w": frozenset({bytes, type(None)}),
+    "t_err_m": _NUMBER_OR_NULL, "r_err_deg": _NUMBER_OR_NULL, "inliers": frozenset({int}),
+    "seconds": frozenset({float, int}), "dcre_mean_px": _NUMBER_OR_NULL, "dcre_max_px": _NUMBER_OR_NULL,
+}
+#: The longest stored value a warning shows (its start).
+_SHOWN_CHARS = 40
+
+
+def _sql_kind(value: Any) -> str:
+    """The SQLite storage class of a value sqlite3 returned: what a message says a column holds."""
+    return {type(None): "NULL", int: "INTEGER", float: "REAL", str: "TEXT", bytes: "BLOB"}.get(type(value), "a value")
+
+
+def _shown(value: Any) -> str:
+    """A stored value for a one-line message: its repr (control characters escaped), cut short."""
+    text = repr(value)
+    return text if len(text) <= _SHOWN_CHARS else text[:_SHOWN_CHARS] + "..."
+
+
+def _is_number(value: Any, nullable: bool) -> bool:
+    return (value is None and nullable) or (isinstance(value, (int, float)) and not isinstance(value, bool))
+
+
+def _run_row_problem(row: dict[str, Any], parse_json: bool) -> str | None:
+    """What is wrong with a ``runs`` row as sqlite3 returned it (None: nothing); with ``parse_json``
+    its config and extra are replaced by the dicts they hold."""
+    for column, (kinds, nullable) in _RUN_COLUMNS.items():
+        value = row.get(column)
+        if column not in row or (value is None and nullable):
+            continue
+        if not isinstance(value, kinds):
+            wanted = "a number" if float in kinds else ("an integer" if int in kinds else "text")
+            return f"column {column} holds {_sql_kind(value)} {_shown(value)}, not {wanted}"
+    for column in ("config", "extra"):
+        try:
+            parsed = json.loads(row[column])
+        except (ValueError, RecursionError) as exc:
+            return f"column {column} is not JSON ({str(exc).splitlines()[0][:80]})"
+        if not isinstance(parsed, dict):
+            return f"column {column} holds JSON {type(parsed).__name__}, not an object"
+        if parse_json:
+            row[column] = parsed
+    return None
+
+
 def _writable(path: Path) -> bool:
     """Whether this process may write ``path`` (a file: it and its folder, for the WAL files)."""
     folder = path if path.is_dir() else path.parent
@@ -400,19 +469,103 @@ def open_for_writing(path: Path | str) -> None:
                              "its runs there (give another --store)", "read-only")
 
 
+def migration_changes(version: int) -> list[str]:
+    """What migrating a store of schema ``version`` to today's changes, one phrase per step."""
+    return [MIGRATION_NOTES.get(step, f"schema step {step} -> {step + 1}") for step in range(version, SCHEMA_VERSION)]
+
+
+def open_for_reading(path: Path | str) -> ResultStore:
+    """The store as a command that only reads opens it (``runs``, ``tables``, ``compare``, ``claims``,
+    ``history``, ``export``, ``report``, ...): never created, never migrated (an older schema is
+    read as it is, read-only, and keeps no derived results), writable only for the derived cache
+    when its schema is today's."""
+    return ResultStore(path, migrate=False)
+
+
+@dataclass(frozen=True)
+class Migration:
+    """What ``migrate_store`` did: the versions, the backup it kept (None: nothing to migrate), and
+    the changes (``MIGRATION_NOTES``)."""
+
+    path: Path
+    from_version: int
+    to_version: int
+    backup: Path | None
+    changes: tuple[str, ...]
+
+
+def _backup_path(path: Path, version: int) -> Path:
+    """A name beside ``path`` that no file holds: ``F.schema<version>.bak``, then ``.1.bak``, ..."""
+    for n in itertools.count():
+        candidate = path.with_name(f"{path.name}.schema{version}{'' if n == 0 else f'.{n}'}.bak")
+        if not os.path.lexists(candidate):
+            return candidate
+    raise AssertionError("unreachable")  # pragma: no cover
+
+
+def migrate_store(path: Path | str) -> Migration:
+    """Migrate the store at ``path`` to today's schema, after copying it whole (its WAL's runs
+    included, through SQLite's backup API) to a backup beside it; a store already of today's
+    schema is left alone. Refused with one line (``StoreError``) when the store cannot be read or
+    written (nothing changed then)."""
+    path = Path(path)
+    with open_for_reading(path) as old:
+        version = old._version
+        if version == SCHEMA_VERSION:
+            return Migration(path, version, version, None, ())
+        if not _writable(path):
+            raise StoreError(f"{path}: results database {_CAUSE_TEXT['read-only']}; cannot migrate it", "read-only")
+        backup = _backup_path(path, version)
+        partial = backup.with_name(backup.name + ".partial")
+        try:
+            copy = sqlite3.connect(partial)
+            try:
+                old._conn.backup(copy)
+            finally:
+                copy.close()
+            os.replace(partial, backup)
+        except (sqlite3.Error, OSError) as exc:
+            with suppress(OSError):
+                partial.unlink()
+            raise old._error(exc, f"cannot write the backup {backup.name}") from None
+    with ResultStore(path, announce=False) as store:
+        if store.migrated_from is None and store._version != SCHEMA_VERSION:  # pragma: no cover - guarded above
+            raise StoreError(f"{path}: results database was not migrated")
+    return Migration(path, version, SCHEMA_VERSION, backup, tuple(migration_changes(version)))
+
+
 class ResultStore:
     """Create or open a results database. Use as a context manager, or call ``close``.
 
     ``readonly``: True opens for reading only (never creates, migrates or writes); None (default)
-    does so by itself when the existing file or its folder is not writable."""
+    does so by itself when the existing file or its folder is not writable.
 
-    def __init__(self, path: Path | str, readonly: bool | None = None):
+    ``migrate``: whether an older schema is migrated in place (what a command that records runs
+    needs; said on stderr unless ``announce`` is False). False opens an older store read-only, to be
+    read as it is: the store of a team sharing it across versions stays readable by the version that
+    wrote it (``open_for_reading``, what the commands that only read use). A store of today's schema
+    opens writable either way, so a reader may still keep derived results in it."""
+
+    def __init__(self, path: Path | str, readonly: bool | None = None, *, migrate: bool = True,
+                 announce: bool = True):
         self.path = Path(path)
         self._db: sqlite3.Connection | None = None
         self._derived_trimmed = False
-        self._check_existing()
+        self._announce = announce
+        self._warned: set[Any] = set()
+        #: The schema version this open migrated the store from (None: it did not migrate it).
+        self.migrated_from: int | None = None
+        for suffix in ("", "-wal", "-shm"):  # no output of the running command may replace them
+            note_input(f"{self.path}{suffix}")
+        version = self._check_existing()
         if readonly is None:
             readonly = self.path.exists() and not _writable(self.path)
+        if not migrate and version is None:
+            raise StoreError(f"{self.path}: results database not found")
+        if not migrate and version == 0:  # a reader never writes a schema into a file that holds none
+            raise StoreError(f"{self.path}: empty file, not a results database (`scrbench run --store FILE` makes one)")
+        if not migrate and version is not None and 0 < version < SCHEMA_VERSION:
+            readonly = True  # read as it is: a reader never changes the schema another version wrote
         self.readonly = bool(readonly)
         if self.readonly and not self.path.is_file():
             raise StoreError(f"{self.path}: results database not found")
@@ -461,14 +614,21 @@ class ResultStore:
         if cause in ("I/O error", "cannot open") and _disk_full(self.path.parent):
             cause = "disk full"  # SQLite says "disk I/O error" when it cannot even create its WAL files
         detail = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+        version = getattr(self, "_version", SCHEMA_VERSION)
+        if version < SCHEMA_VERSION and ("no such column" in detail or "no such table" in detail):
+            # an older store read as it is, by a reader that needs what a migration adds
+            return StoreError(f"{self.path}: results database has schema version {version}, older than this "
+                              f"scrbench's {SCHEMA_VERSION}, and {doing} needs the newer one: run `scrbench migrate "
+                              f"{self.path}` (it keeps a backup; older scrbench versions cannot read the result)")
         if cause is None:
             return StoreError(f"{self.path}: {doing}: {detail}")
         return StoreError(f"{self.path}: results database {_CAUSE_TEXT[cause]}; {doing} ({detail})", cause)
 
-    def _check_existing(self) -> None:
-        """Validate an existing file read-only, so that a wrong file is reported, never modified."""
+    def _check_existing(self) -> int | None:
+        """Validate an existing file read-only, so that a wrong file is reported, never modified; its
+        schema version (0: an empty database; None: no file)."""
         if not self.path.exists():
-            return
+            return None
         if self.path.is_dir():
             raise StoreError(f"{self.path}: is a directory, not a results database")
         if not self.path.is_file():
@@ -481,7 +641,7 @@ class ResultStore:
             raise StoreError(f"{self.path}: cannot read the results database ({exc.strerror or exc})",
                              failure_cause(exc)) from None
         if not head:
-            return  # an empty file is an empty database
+            return 0  # an empty file is an empty database
         if head != _SQLITE_MAGIC:
             raise StoreError(f"{self.path}: not a SQLite database (not a scrbench results store)")
         self._check_length(header)
@@ -492,7 +652,7 @@ class ResultStore:
         try:
             tables = {r[0] for r in db.execute("SELECT name FROM sqlite_master WHERE type = 'table'")}
             if not tables:
-                return
+                return 0
             if "meta" not in tables or "runs" not in tables:
                 raise StoreError(f"{self.path}: SQLite database without scrbench tables (not a results store)")
             row = db.execute("SELECT value FROM meta WHERE key = 'schema_version'").fetchone()
@@ -505,6 +665,7 @@ class ResultStore:
                     f"scrbench's {SCHEMA_VERSION}; upgrade scrbench to read it"
                 )
             self._check_pages(db, tables)
+            return version
         except sqlite3.Error as exc:
             raise self._error(exc, "cannot read results database") from None
         except ValueError:
@@ -567,7 +728,12 @@ class ResultStore:
                         db.execute(statement)
                 db.execute("UPDATE meta SET value = ? WHERE key = 'schema_version'", (str(SCHEMA_VERSION),))
                 db.execute("INSERT OR REPLACE INTO meta (key, value) VALUES ('migrated_at', ?)", (str(time.time()),))
+                self.migrated_from = version
         self._version = SCHEMA_VERSION
+        if self.migrated_from is not None and self._announce:
+            print(f"{self.path}: migrated the results database from schema version {self.migrated_from} to "
+                  f"{SCHEMA_VERSION} ({'; '.join(migration_changes(self.migrated_from))}); scrbench versions "
+                  "before that schema can no longer read it", file=sys.stderr)
 
     @property
     def _conn(self) -> sqlite3.Connection:
@@ -743,28 +909,14 @@ class ResultStore:
 
         Filters are equality on ``run_id``, ``suite``, ``method``, ``family``, ``scene``, ``dataset``, ``status``,
         ``config_hash``, ``seed``, ``profile``; a list or tuple value means "any of these". Adds
-        ``size_mib`` (model bytes / 2**20) and ``mapping_min``.
+        ``size_mib`` (model bytes / 2**20) and ``mapping_min``. A run whose row does not hold what its
+        columns must (written by another program or a damaged file) is left out, said once on stderr
+        (``_checked_runs``).
         """
         import pandas as pd
 
-        where, params = _run_where(filters)
-        sql = "SELECT * FROM runs" + where + " ORDER BY id"
-        runs = pd.read_sql_query(sql, self._conn, params=params)
-        runs = runs.rename(columns={"id": "run_id"})
-        if "scene_fingerprint" not in runs.columns:  # a version-1 store opened read-only (not migrated)
-            runs["scene_fingerprint"] = ""
-        runs["config"] = runs["config"].map(json.loads)
-        runs["extra"] = runs["extra"].map(json.loads)
-        if len(runs):
-            summ = pd.read_sql_query(
-                "SELECT s.run_id, s.key, s.value FROM summaries s JOIN runs ON runs.id = s.run_id" + where,
-                self._conn, params=params)
-            if len(summ):
-                wide = summ.pivot(index="run_id", columns="key", values="value").astype(float)
-                wide.columns.name = None
-                clash = [c for c in wide.columns if c in runs.columns]
-                wide = wide.rename(columns={c: f"summary_{c}" for c in clash})
-                runs = runs.merge(wide, left_on="run_id", right_index=True, how="left")
+        names, rows = self._checked_runs(filters, parse_json=True)
+        runs = pd.DataFrame(rows) if rows else pd.DataFrame(columns=names)
         runs["size_mib"] = runs["model_bytes"].astype(float) / 2**20
         runs["mapping_min"] = runs["mapping_s"].astype(float) / 60.0
         return runs
@@ -775,7 +927,15 @@ class ResultStore:
         then the summary keys (a float; NaN where the run lacks the key; ``summary_`` before a key
         that is also a column's name), in ``run_id`` order. What ``runs`` holds, without its
         derived columns (``size_mib``, ``mapping_min``), for ``scrbench runs`` to list a store
-        without importing pandas."""
+        without importing pandas; a bad run is left out as there."""
+        return self._checked_runs(filters, parse_json=False)[1]
+
+    def _checked_runs(self, filters: dict[str, Any], parse_json: bool) -> tuple[list[str], list[dict[str, Any]]]:
+        """(the column names, the rows) of the runs ``filters`` select, each row checked where it is
+        read: a run whose columns hold what no scrbench writes (text in a number's column, a BLOB
+        for a name, config or extra that is not a JSON object, a summary that is no number) is left
+        out with one warning line naming the run and the column, so the other runs are still
+        listed. ``parse_json``: config and extra as dicts (else their JSON text, checked)."""
         where, params = _run_where(filters)
         with self._reading("cannot read the runs"):
             cur = self._conn.execute("SELECT * FROM runs" + where + " ORDER BY id", params)
@@ -784,16 +944,36 @@ class ResultStore:
             summaries = self._conn.execute(
                 "SELECT s.run_id, s.key, s.value FROM summaries s JOIN runs ON runs.id = s.run_id" + where,
                 params).fetchall() if rows else []
+        if "scene_fingerprint" not in names:  # a version-1 store opened read-only (not migrated)
+            names.append("scene_fingerprint")
+        bad: dict[Any, str] = {}
         for row in rows:
-            row.setdefault("scene_fingerprint", "")  # a version-1 store opened read-only (not migrated)
+            row.setdefault("scene_fingerprint", "")
+            problem = _run_row_problem(row, parse_json)
+            if problem is not None:
+                bad[row["run_id"]] = problem
+        for run_id, key, value in summaries:
+            if run_id not in bad and (not isinstance(key, str) or not _is_number(value, nullable=True)):
+                bad[run_id] = f"summary {_shown(key)} holds {_sql_kind(value)} {_shown(value)}, not a number"
+        for run_id, problem in bad.items():
+            self._warn_once(("run", run_id), f"run {_shown(run_id)}: {problem}; the run is left out")
+        rows = [row for row in rows if row["run_id"] not in bad]
+        summaries = [s for s in summaries if s[0] not in bad]
         keys = sorted({key for _, key, _ in summaries})
-        columns = {key: f"summary_{key}" if key in rows[0] else key for key in keys} if rows else {}
+        columns = {key: f"summary_{key}" if key in names else key for key in keys}
         by_id = {row["run_id"]: row for row in rows}
         for row in rows:
             row.update(dict.fromkeys(columns.values(), math.nan))
         for run_id, key, value in summaries:
             by_id[run_id][columns[key]] = math.nan if value is None else float(value)
-        return rows
+        return names + list(columns.values()), rows
+
+    def _warn_once(self, what: Any, message: str) -> None:
+        """One ``warning:`` line on stderr per problem and open store (a command reads its runs
+        several times)."""
+        if what not in self._warned:
+            self._warned.add(what)
+            print(f"warning: {self.path}: {message}", file=sys.stderr)
 
     def latest_runs(self, *, scored: bool = False, **filters: Any) -> pd.DataFrame:
         """The latest done run per (method, scene, seed) among the runs ``filters`` select (as
@@ -824,6 +1004,7 @@ class ResultStore:
                 f"SELECT {', '.join(columns + dcre)} FROM queries WHERE run_id = ? ORDER BY idx",
                 (int(run_id),),
             ).fetchall()
+            self._check_query_columns(run_id, columns + list(_DCRE_COLUMNS), list(zip(*rows, strict=True)))
             df = pd.DataFrame(rows, columns=columns + list(_DCRE_COLUMNS))
             df["est_c2w"] = df["est_c2w"].map(_blob_pose)
             df["gt_c2w"] = df["gt_c2w"].map(_blob_pose)
@@ -832,6 +1013,27 @@ class ResultStore:
         for col in _DCRE_COLUMNS:
             df[col] = df[col].astype(float)
         return df
+
+    def _check_query_columns(self, run_id: int, columns: list[str], values_of: list[tuple] | tuple) -> None:
+        """Refuse, in one line naming the run, the query and the column, a query row holding what
+        no scrbench writes (a BLOB frame id, text in a number's column), which would otherwise end
+        in a conversion's traceback or be shown as it is. ``values_of``: each column's values (the
+        rows transposed, as the readers hold them). The types of a column are compared as a set: 2 ms
+        for the five columns of a 2,000-query run, 8 % of ``query_errors`` (measured at load 7)."""
+        if not values_of:  # no rows
+            return
+        for column, values in zip(columns, values_of, strict=True):
+            allowed = _QUERY_KINDS[column]
+            if set(map(type, values)) <= allowed:
+                continue
+            n, value = next((n, v) for n, v in enumerate(values) if type(v) not in allowed)
+            frames = values_of[0] if columns[0] == "frame_id" else ()
+            frame = frames[n] if frames and isinstance(frames[n], str) else None
+            where = f"query {n}" + ("" if frame is None else f" ({_shown(frame)})")
+            wanted = "text" if str in allowed else "a pose (BLOB)" if bytes in allowed else "a number"
+            raise StoreError(f"{self.path}: run {run_id}, {where}: column {column} holds {_sql_kind(value)} "
+                             f"{_shown(value)}, not {wanted} (the store was written by another program or "
+                             "is damaged)")
 
     def query_errors(self, run_id: int, dcre: bool = False) -> pd.DataFrame:
         """A run's per-query rows without the poses (frame_id, t_err_m, r_err_deg with inf when
@@ -851,7 +1053,9 @@ class ResultStore:
             return df.astype({c: float for c in ("t_err_m", "r_err_deg", *extra)})
         # column arrays built directly (NULL reads as NaN), 5x faster than a frame of row tuples:
         # the paired bootstrap reads every run of a 1,000-run store this way
-        frames, t, r, inliers, seconds, *more = zip(*rows, strict=True)
+        values_of = list(zip(*rows, strict=True))
+        self._check_query_columns(run_id, columns + extra, values_of)
+        frames, t, r, inliers, seconds, *more = values_of
         t_m, r_deg = np.array(t, dtype=np.float64), np.array(r, dtype=np.float64)
         return pd.DataFrame({"frame_id": list(frames), "t_err_m": np.where(np.isnan(t_m), np.inf, t_m),
                              "r_err_deg": np.where(np.isnan(r_deg), np.inf, r_deg),
@@ -867,6 +1071,7 @@ class ResultStore:
         with self._reading(f"cannot read the queries of run {run_id}"):
             rows = self._conn.execute("SELECT frame_id, gt_c2w FROM queries WHERE run_id = ? ORDER BY idx",
                                       (int(run_id),)).fetchall()
+            self._check_query_columns(run_id, ["frame_id", "gt_c2w"], list(zip(*rows, strict=True)))
             frames = [str(r[0]) for r in rows]
             blobs = [r[1] for r in rows]
             lengths = {None if b is None else len(b) for b in blobs}
@@ -889,12 +1094,16 @@ class ResultStore:
 
     def derived(self, key: str) -> bytes | None:
         """The derived result stored under ``key`` (module docstring), or None (never stored; a store
-        of schema version 4 or older opened read-only has no such table)."""
+        of schema version 4 or older opened read-only has no such table; or an entry that is no
+        blob, or larger than ``DERIVED_MAX_BYTES``: another program's, ignored, so that its caller
+        computes the value again and keeps it in its place). SQLite checks the type and the length
+        before any byte is read."""
         if self._version < 5:
             return None
         with self._reading("cannot read a derived result"):
-            row = self._conn.execute("SELECT value FROM derived WHERE key = ?", (key,)).fetchone()
-        return None if row is None else bytes(row[0])
+            row = self._conn.execute("SELECT CASE WHEN typeof(value) = 'blob' AND length(value) <= ? THEN value END "
+                                     "FROM derived WHERE key = ?", (DERIVED_MAX_BYTES, key)).fetchone()
+        return None if row is None or row[0] is None else bytes(row[0])
 
     def store_derived(self, key: str, value: bytes, replaces: str | None = None) -> bool:
         """Keep ``value`` under ``key``, best effort: False, with nothing written, when the store is

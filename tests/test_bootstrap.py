@@ -16,8 +16,10 @@ from scipy import stats
 
 from scrbench.benchmark.results.store import ResultStore
 from scrbench.benchmark.scoring.bootstrap import (
+    BLOCK_KEY,
     LEVEL_KEY,
     RESAMPLES_KEY,
+    UNITS_KEY,
     RunErrors,
     accuracy_figures,
     bootstrap_figures,
@@ -29,6 +31,7 @@ from scrbench.benchmark.scoring.bootstrap import (
     summarize_with_ci,
 )
 from scrbench.benchmark.scoring.metrics import summarize
+from scrbench.benchmark.scoring.resampling import plan
 from scrbench.benchmark.scoring.thresholds import get_thresholds
 from scrbench.errors import ScrbenchError
 
@@ -84,7 +87,7 @@ def test_summary_intervals_are_flat_keys_around_the_figures():
     plain = summarize(*res.errors(), res.seconds)
     assert {k: summary[k] for k in plain} == plain
     added = set(summary) - set(plain)
-    assert added == {k for name in NAMES for k in ci_keys(name)} | {LEVEL_KEY, RESAMPLES_KEY}
+    assert added == {k for name in NAMES for k in ci_keys(name)} | {LEVEL_KEY, RESAMPLES_KEY, BLOCK_KEY, UNITS_KEY}
     assert all(is_interval_key(k) for k in added) and not any(is_interval_key(k) for k in plain)
     assert summary[LEVEL_KEY] == 0.95 and summary[RESAMPLES_KEY] == 1000
     for name in NAMES:
@@ -119,7 +122,9 @@ def test_median_interval_matches_the_exact_bootstrap_distribution():
     j-th smallest value when at least n//2 + 1 of the n draws fall among the j smallest."""
     n = 101
     t = np.sort(np.random.default_rng(4).exponential(size=n))
-    samples = bootstrap_figures(t, np.zeros(n), n_resamples=20000, seed=5)[1][:, 0] / 100.0
+    # single frames (block length 1): the sorted errors in frame order would otherwise read as one
+    # strongly autocorrelated sequence and be drawn in blocks
+    samples = bootstrap_figures(t, np.zeros(n), n_resamples=20000, seed=5, resampling=plan(None, n))[1][:, 0] / 100.0
     lo, hi = percentile_interval(samples[:, None], 0.9)
     cdf = stats.binom.sf(n // 2, n, np.arange(1, n + 1) / n)  # P(median* <= t[j])
     want_lo, want_hi = int(np.argmax(cdf >= 0.05)), int(np.argmax(cdf >= 0.95))

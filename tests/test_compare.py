@@ -173,7 +173,9 @@ def test_twice_the_error_is_found_with_three_seeds_where_one_seed_is_inconclusiv
     row1 = one.rows[one.rows["figure"] == "median_t_cm"].iloc[0]
     assert row3["verdict"] == "regressed" and row3["n_seeds_base"] == row3["n_seeds_new"] == 3
     assert row1["verdict"] == "inconclusive"
-    assert row1["seeds_needed"] >= 2 and "seeds/side would settle it" in one.to_markdown()
+    # one seed per side measured no seed spread: the row never asks for seeds, it names the queries
+    assert pd.isna(row1["seeds_needed"]) and "queries would settle it" in row1["settle"]
+    assert "seeds/side would settle it" not in one.to_markdown()
     assert "seed-to-seed variance not covered" in row1["basis"]
     assert row3["ci_high"] - row3["ci_low"] < row1["ci_high"] - row1["ci_low"]
 
@@ -242,8 +244,12 @@ def test_identical_rerun_passes(base, tmp_path, capsys):
     assert main(["compare", str(base), str(tmp_path / "copy.sqlite"), "--json"]) == 0
     result = json.loads(capsys.readouterr().out)
     assert result["regressed"] is False and result["n_regressions"] == 0 and result["confidence"] == 0.95
-    assert {r["verdict"] for r in result["rows"]} == {"ok"}
+    # the same runs: every accuracy figure "identical" (seeds paired, zero width), the rest ok
+    verdicts = {r["figure"]: r["verdict"] for r in result["rows"]}
+    assert {verdicts[f] for f in ACCURACY if f in verdicts} == {"identical"}
+    assert set(verdicts.values()) == {"identical", "ok"} and result["status"] == "pass"
     row = next(r for r in result["rows"] if r["figure"] == "median_t_cm")
+    assert row["ci_low"] == row["ci_high"] == 0.0 and "(same seed)" in row["basis"]
     assert {"method", "scene", "figure", "base", "new", "delta", "ci_low", "ci_high", "verdict"} <= set(row)
 
 
@@ -316,11 +322,12 @@ def test_times_are_judged_only_where_the_machine_ran_at_the_same_speed(tmp_path)
     timed = rows[rows["figure"] == "mapping_s"]
     assert set(timed["verdict"]) == {"info"}
     assert set(timed["basis"]) == {"not judged: machine state differed (60 GFLOP/s vs 27 GFLOP/s)"}
-    assert set(rows.loc[rows["figure"] == "median_t_cm", "verdict"]) == {"ok"}  # accuracy still judged
+    assert set(rows.loc[rows["figure"] == "median_t_cm", "verdict"]) == {"identical"}  # accuracy still judged
     result = compare_stores(idle, alike)
     timed = result.rows[result.rows["figure"] == "mapping_s"]
     assert set(timed["verdict"]) == {"regressed"} and result.regressed
-    assert set(timed["basis"]) == {"same host (testhost), calibrations agreed (60 GFLOP/s vs 44 GFLOP/s)"}
+    (basis,) = set(timed["basis"])
+    assert basis.startswith("same host (testhost), calibrations agreed (60 GFLOP/s vs 44 GFLOP/s); NEW's time scaled")
 
 
 def test_times_from_another_host_are_not_judged(base, tmp_path):

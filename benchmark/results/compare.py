@@ -57,10 +57,14 @@ from scrbench.benchmark.scoring.bootstrap import (
     DEFAULT_RESAMPLES,
     DEFAULT_SEED,
     RunDifference,
+    Settle,
     accuracy_figures,
+    at_bound,
     is_interval_key,
+    newcombe_interval,
     query_difference,
     seeds_to_clear,
+    settle,
     stream_seed,
 )
 from scrbench.errors import ScrbenchError
@@ -73,10 +77,13 @@ NOT_FIGURES = {"run_id", "seed", "started_at", "finished_at", "model_bytes", "ma
 #: Verdicts that make ``scrbench compare`` exit 1.
 FAILING = ("regressed", "missing", "failed")
 #: The order the headline counts verdicts in: what fails first, then what needs a look, then the rest.
-VERDICT_ORDER = ("regressed", "missing", "failed", "inconclusive", "improved", "added", "ok", "info")
+VERDICT_ORDER = ("regressed", "missing", "failed", "inconclusive", "improved", "added", "ok", "identical", "info")
+#: Loads (1-minute load average per core, at the runs' start) further apart than this make two runs'
+#: times "not comparable": on a loaded machine a run's time says how busy the machine was.
+LOAD_BAND = 1.0
 #: Columns of ``Comparison.rows``.
 COLUMNS = ["method", "scene", "figure", "base", "new", "delta", "ratio", "ci_low", "ci_high", "kind", "tolerance",
-           "allowed", "verdict", "basis", "seeds_needed", "n_seeds_base", "n_seeds_new", "note"]
+           "allowed", "verdict", "basis", "seeds_needed", "n_seeds_base", "n_seeds_new", "note", "settle"]
 
 
 @dataclass(frozen=True)
@@ -217,6 +224,7 @@ def errors_digest(errors: pd.DataFrame) -> str:
 #: The modules whose code makes bootstrap samples from stored runs: their sources are part of a
 #: kept result's key (``derived_key``), so a change to any of them computes the results again.
 _DERIVED_CODE = ("scrbench.benchmark.scoring.bootstrap", "scrbench.benchmark.scoring.metrics",
+                 "scrbench.benchmark.scoring.resampling", "scrbench.datasets.sequences",
                  "scrbench.benchmark.scoring.thresholds", "scrbench.benchmark.results.compare",
                  "scrbench.benchmark.results.store")
 
@@ -237,7 +245,8 @@ def derived_key(kind: str, *parts: Any) -> str:
 
 
 def derived_difference(base: Side, new: Side, gb: pd.DataFrame, gn: pd.DataFrame, *, level: float,
-                       n_resamples: int, seed: Sequence[int], same_scene: bool) -> RunDifference | None:
+                       n_resamples: int, seed: Sequence[int], same_scene: bool,
+                       pair_seeds: bool = False) -> RunDifference | None:
     """``query_difference`` of two groups of runs (None when a run lacks per-query errors), read
     from a side's store when kept there (NEW's first, then BASE's; keyed by the runs' content,
     ``errors_digest``, so two stores, or a store and its copy, share it), else computed and kept in
@@ -249,7 +258,7 @@ def derived_difference(base: Side, new: Side, gb: pd.DataFrame, gn: pd.DataFrame
         if db is None or dn is None:
             return None
         key = derived_key("compare", db, dn, float(level), int(n_resamples), [int(x) for x in seed],
-                          bool(same_scene))
+                          bool(same_scene), bool(pair_seeds))
         for store in stores:
             kept = store.derived(key)
             diff = RunDifference.from_bytes(kept) if kept is not None else None
@@ -258,7 +267,8 @@ def derived_difference(base: Side, new: Side, gb: pd.DataFrame, gn: pd.DataFrame
     eb, en = base.errors_of(gb), new.errors_of(gn)
     if eb is None or en is None:
         return None
-    diff = query_difference(eb, en, level=level, n_resamples=n_resamples, seed=list(seed), same_scene=same_scene)
+    diff = query_difference(eb, en, level=level, n_resamples=n_resamples, seed=list(seed), same_scene=same_scene,
+                            pair_seeds=pair_seeds)
     if key is not None:
         stores[0].store_derived(key, diff.to_bytes())
     return diff
@@ -397,7 +407,7 @@ def judge(base: float, new: float, rule: Rule | None, ci: tuple[float, float] | 
         return "regressed"
     if -worse > allowed and hi < 0:
         return "improved"
-    return "inconclusive" if hi > allowed else "ok"
+    return "inconclusive" if hi >= allowed else "ok"  # ok only where the interval strictly excludes the tolerance
 
 
 def seeds_to_settle(base: float, new: float, rule: Rule, ci: tuple[float, float], n_seeds: int) -> int | None:
@@ -454,12 +464,29 @@ class Comparison:
         parts = ", ".join(f"{n} {v}" for v, n in counts.items()) or "nothing compared"
         return f"{parts} in {len(self.rows)} comparisons"
 
+    @property
+    def status(self) -> str:
+        """``FAIL`` (a row regressed, or is missing or failed), ``inconclusive: N rows (figures)`` (none
+        failed but N gated rows could not be settled: not a pass), or ``pass``."""
+        if self.regressed:
+            return "FAIL"
+        rows = self.inconclusive
+        if not rows.empty:
+            figures = ", ".join(dict.fromkeys(str(f) for f in rows["figure"]))
+            return f"inconclusive: {len(rows)} row{'s' if len(rows) != 1 else ''} ({figures} too wide)"
+        return "pass"
+
+    def exit_status(self, fail_inconclusive: bool = False) -> int:
+        """1 on a regression (or on an inconclusive row with ``fail_inconclusive``), else 0."""
+        return 1 if self.regressed or (fail_inconclusive and not self.inconclusive.empty) else 0
+
     def to_dict(self) -> dict:
 
         return {
             "base": self.base, "new": self.new, "confidence": self.level, "resamples": self.n_resamples,
             "regressed": self.regressed, "n_regressions": len(self.regressions),
             "n_inconclusive": len(self.inconclusive), "n_compared": len(self.rows), "counts": self.counts(),
+            "status": self.status,
             "rows": [{k: figure_value(v) for k, v in row.items()} for row in self.rows.to_dict(orient="records")],
             "rules": [asdict(r) for r in self.rules],
         }
@@ -472,9 +499,8 @@ class Comparison:
         if only_changes:
             rows = rows[~rows["verdict"].isin(["ok", "info"])]
         level = f"{100 * self.level:g}%"
-        failing = "FAIL" if self.regressed else "pass"
         lines = ["# scrbench compare", "", f"- base: {_md(self.base)}", f"- new: {_md(self.new)}",
-                 f"- **{failing}**: {self.headline()} ({level} intervals, "
+                 f"- **{self.status}**: {self.headline()} ({level} intervals, "
                  f"{self.n_resamples} bootstrap resamples; how to read it: docs/compare.md)", ""]
         if rows.empty:
             return "\n".join(lines) + "\n"
@@ -484,8 +510,8 @@ class Comparison:
                                     for h in header) + "|")
         for r in rows.itertuples(index=False):
             text = f"**{r.verdict}**" if r.verdict in FAILING else r.verdict
-            if r.verdict == "inconclusive" and r.seeds_needed is not None and not pd.isna(r.seeds_needed):
-                text += f" (~{int(r.seeds_needed)} seeds/side would settle it)"
+            if r.verdict == "inconclusive" and r.settle:
+                text += f" ({_md(r.settle)})"
             if r.note:
                 text += f" ({_md(r.note)})"
             lines.append("| " + " | ".join([
@@ -537,7 +563,7 @@ def compare_sides(base: Side, new: Side, rules: list[Rule], *, level: float = DE
         raise ScrbenchError(f"--confidence must lie strictly between 0 and 1, got {level}")
     groups_b, groups_n = base.groups(), new.groups()
     failed_n = dict(new.failed)
-    same_scene = True
+    same_scene = same_method = True
     if pair:
         if len(groups_b) != 1 or len(groups_n) != 1:
             raise ScrbenchError("comparing two runs needs one done run on each side")
@@ -545,7 +571,7 @@ def compare_sides(base: Side, new: Side, rules: list[Rule], *, level: float = DE
         (method_b, scene_b), (method_n, scene_n) = kb, kn
         key = (method_b if method_b == method_n else f"{method_b}->{method_n}",
                scene_b if scene_b == scene_n else f"{scene_b}->{scene_n}")
-        same_scene = kb[1] == kn[1]
+        same_scene, same_method = kb[1] == kn[1], method_b == method_n
         groups_b, groups_n = {key: gb}, {key: gn}
     figures = [f for f in base.figures() if f in set(new.figures())]
     accuracy = set(accuracy_figures())
@@ -563,13 +589,20 @@ def compare_sides(base: Side, new: Side, rules: list[Rule], *, level: float = DE
             continue
         gb, gn = groups_b[key], groups_n[key]
         intervals, boot_basis = ({}, "")
+        seeds_b, seeds_n = [int(x) for x in gb["seed"]], [int(x) for x in gn["seed"]]
+        # the same method with the same seeds on both sides: seed i means one model on both (item of
+        # docs/compare.md, "Seeds paired"); two methods, or other seeds, stay unpaired
+        pair_seeds = same_method and seeds_b == seeds_n
         diff = derived_difference(base, new, gb, gn, level=level, n_resamples=n_resamples,
-                                  seed=stream_seed(seed, method, scene), same_scene=same_scene)
+                                  seed=stream_seed(seed, method, scene), same_scene=same_scene, pair_seeds=pair_seeds)
         if diff is not None:
             intervals, boot_basis = diff.intervals(level), diff.basis
         hosts_b, hosts_n = set(gb["host"]), set(gn["host"])
         same_host = len(hosts_b) == 1 and hosts_b == hosts_n
         calibration = (run_calibration(gb), run_calibration(gn))
+        loads = (run_load(gb), run_load(gn))
+        kinds = (machine_kind(gb), machine_kind(gn))
+        other_kind = kinds[0] is not None and kinds[1] is not None and kinds[0] != kinds[1]
         for figure in figures:
             bv, nv = gb[figure].dropna(), gn[figure].dropna()
             if bv.empty or nv.empty:
@@ -577,22 +610,36 @@ def compare_sides(base: Side, new: Side, rules: list[Rule], *, level: float = DE
             b, n = float(bv.mean()), float(nv.mean())
             rule = rule_for(figure, rules)
             ci = intervals.get(figure)
+            note, settled = "", Settle()
             if rule is None:
                 verdict, basis = "info", "not judged: no rule"
             elif rule.per_host and not same_host:
                 verdict = "info"
                 basis = f"not judged: different hosts ({', '.join(sorted(hosts_b))} vs {', '.join(sorted(hosts_n))})"
+            elif rule.per_host and loads_differ(*loads):
+                verdict = "info"
+                basis = f"not comparable (load {_load(loads[0])} vs {_load(loads[1])} per core)"
             elif rule.per_host and calibrations_agree(*calibration) is False:
                 verdict = "info"
                 basis = f"not judged: machine state differed ({_gflops(calibration[0])} vs {_gflops(calibration[1])})"
+            elif rule.per_host and calibrations_agree(*calibration):
+                scale = float(calibration[1]) / float(calibration[0])  # NEW's time at BASE's machine speed
+                scaled = n * scale if figure.endswith("_s") else n / scale
+                verdict = judge(b, scaled, rule)
+                basis = (f"{_basis(figure, rule, ci, boot_basis, accuracy, hosts_b, calibration)}; NEW's time scaled "
+                         f"by the calibrations (x{scale:.3g}: {_num(scaled)})")
+            elif diff is not None and ci is not None and rule.kind != "ratio" and figure in diff.names:
+                verdict, ci, note = _judge_interval(figure, b, n, rule, ci, diff, level)
+                basis = boot_basis
+                if other_kind:
+                    basis += f"; other machine kind ({kinds[0]} vs {kinds[1]}): identical results not expected"
+                if verdict == "inconclusive" and not diff.too_few and not note:
+                    settled = settle_of(b, n, rule, ci, diff, figure, level)
             else:
                 verdict = judge(b, n, rule, ci if rule.kind != "ratio" else None)
                 basis = _basis(figure, rule, ci, boot_basis, accuracy, hosts_b, calibration)
-            seeds = None
-            if verdict == "inconclusive" and ci is not None and rule is not None:
-                seeds = seeds_to_settle(b, n, rule, ci, min(len(bv), len(nv)))
-            rows.append(_row(method, scene, figure, b, n, rule, verdict, basis=basis, ci=ci, seeds=seeds,
-                             n_seeds=(len(bv), len(nv))))
+            rows.append(_row(method, scene, figure, b, n, rule, verdict, basis=basis, ci=ci, seeds=settled.seeds,
+                             n_seeds=(len(bv), len(nv)), note=note, settle=settled.text()))
     df = pd.DataFrame(rows, columns=COLUMNS)
     return Comparison(base.label, new.label, df, rules, level, int(n_resamples))
 
@@ -605,6 +652,90 @@ def run_calibration(group: pd.DataFrame) -> float | None:
     found = [e.get("machine", {}).get("calibration_gflops") for e in group["extra"] if isinstance(e, dict)]
     found = [float(v) for v in found if v]
     return float(np.median(found)) if found else None
+
+
+def run_load(group: pd.DataFrame) -> float | None:
+    """The median 1-minute load average per core that the runs of a group recorded at their start
+    (``extra["machine"]``: ``load_average``, and the machine kind's ``cores`` where recorded, else
+    the raw load); None where none did."""
+    if "extra" not in group:
+        return None
+    found = []
+    for e in group["extra"]:
+        machine = e.get("machine", {}) if isinstance(e, dict) else {}
+        load = machine.get("load_average")
+        if load is None:
+            continue
+        cores = (machine.get("kind") or {}).get("cores") or 1
+        found.append(float(load) / max(int(cores), 1))
+    return float(np.median(found)) if found else None
+
+
+def loads_differ(a: float | None, b: float | None, band: float = LOAD_BAND) -> bool:
+    """Whether two recorded loads (per core) are further apart than ``band`` (False when unknown)."""
+    return a is not None and b is not None and abs(a - b) > band
+
+
+def _load(value: float | None) -> str:
+    return "unknown" if value is None else f"{value:.3g}"
+
+
+def machine_kind(group: pd.DataFrame) -> str | None:
+    """What decides the numerics of a group's runs (``extra["machine"]["kind"]``: CPU model, ISA
+    flags, bf16 path, threads, torch, device; ``perf.machine.machine_kind``), as one line; None where a
+    run recorded none (older runs), and the kinds joined when the runs differ."""
+    if "extra" not in group:
+        return None
+    kinds = []
+    for e in group["extra"]:
+        kind = (e.get("machine", {}) if isinstance(e, dict) else {}).get("kind")
+        if not kind:
+            return None
+        kinds.append(describe_kind(kind))
+    return " + ".join(sorted(set(kinds))) if kinds else None
+
+
+def describe_kind(kind: Mapping[str, Any]) -> str:
+    """A machine kind in one line: ``AMD EPYC 9B14 avx2,avx512_bf16 bf16 1 thread torch 2.13.0 cpu``."""
+    isa = ",".join(kind.get("isa") or []) or "no AVX2"
+    threads = kind.get("threads")
+    return (f"{kind.get('cpu', '?')} {isa} {'bf16' if kind.get('bf16') else 'fp32'} "
+            f"{threads} thread{'s' if threads != 1 else ''} torch {kind.get('torch', '?')} {kind.get('device', '?')}")
+
+
+def _judge_interval(figure: str, base: float, new: float, rule: Rule, ci: tuple[float, float], diff: RunDifference,
+                    level: float) -> tuple[str, tuple[float, float], str]:
+    """(verdict, interval, note) of an accuracy figure from its bootstrap: ``identical`` where seeds
+    were paired and every resample is 0; inconclusive with "too few blocks" where the queries hold
+    too few blocks to resample; a share at 0 or 100 % judged on Newcombe's score interval (its
+    effective count: the resampling units), inconclusive "floor" / "ceiling" unless that decides."""
+    if diff.identical(figure) and base == new:
+        return "identical", (0.0, 0.0), ""
+    if diff.too_few:
+        return "inconclusive", ci, "too few blocks"
+    bound = at_bound(figure, base, new)
+    if bound is not None:
+        units = max(diff.n_units, 1)
+        score = newcombe_interval(new, base, units, units, level)
+        verdict = judge(base, new, rule, score)
+        note = f"{bound}: Newcombe score interval over {units} blocks"
+        return (verdict if verdict != "inconclusive" else "inconclusive"), score, note
+    return judge(base, new, rule, ci), ci, ""
+
+
+def settle_of(base: float, new: float, rule: Rule, ci: tuple[float, float], diff: RunDifference, figure: str,
+              level: float) -> Settle:
+    """What would settle an inconclusive row (``bootstrap.settle``: seeds scale only the seed part)."""
+    sign = 1.0 if rule.better == "lower" else -1.0
+    worse = sign * (new - base)
+    lo, hi = sorted((sign * ci[0], sign * ci[1]))
+    allowed = rule.allowed(base)
+    if worse > allowed:
+        half, room = worse - lo, worse
+    else:
+        half, room = hi - worse, allowed - worse
+    q_sd, s_sd = diff.parts(figure)
+    return settle(half, room, q_sd, s_sd, diff.n_seeds, diff.n_queries, level)
 
 
 def _gflops(value: float | None) -> str:
@@ -628,7 +759,7 @@ def _basis(figure: str, rule: Rule, ci, boot_basis: str, accuracy: set[str], hos
 
 
 def _row(method, scene, figure, base=np.nan, new=np.nan, rule: Rule | None = None, verdict="ok", *, basis="",
-         note="", ci=None, seeds=None, n_seeds=(0, 0)) -> dict:
+         note="", ci=None, seeds=None, n_seeds=(0, 0), settle="") -> dict:
     delta = new - base if not (math.isinf(base) and math.isinf(new) and base == new) else 0.0
     ratio = new / base if base not in (0.0,) and math.isfinite(base) else np.nan
     return {"method": method, "scene": scene, "figure": figure, "base": base, "new": new, "delta": delta,
@@ -636,7 +767,7 @@ def _row(method, scene, figure, base=np.nan, new=np.nan, rule: Rule | None = Non
             "kind": rule.kind if rule else "", "tolerance": rule.describe() if rule else "",
             "allowed": rule.allowed(base) if rule and rule.kind != "ratio" else np.nan, "verdict": verdict,
             "basis": basis, "seeds_needed": seeds, "n_seeds_base": n_seeds[0], "n_seeds_new": n_seeds[1],
-            "note": note}
+            "note": note, "settle": settle}
 
 
 def compare_stores(base_path: Path | str, new_path: Path | str, rules: list[Rule] | None = None,

@@ -46,6 +46,12 @@ def _split_counts(n: int) -> tuple[int, int]:
     return n - n // 2, n // 2
 
 
+def query_walk_counts(n_query: int) -> tuple[int, int]:
+    """How many of a generated scene's ``n_query`` queries lie on walk 1 (the first, in frame order)
+    and on walk 2: the queries' two recording sequences (``datasets/sequences.py``)."""
+    return _split_counts(n_query)
+
+
 def outdoor(rng: Rng, cfg: SyntheticConfig) -> tuple[list[Shot], list[Shot]]:
     """Walk along one sidewalk looking across the street (the view swinging +-35 deg up and down the
     street), then back along the other; queries scattered along both walks."""
@@ -96,7 +102,7 @@ def _walks(rng: Rng, cfg: SyntheticConfig, at) -> tuple[list[Shot], list[Shot]]:
             k += 1
     queries: list[Shot] = []
     t0 = (cfg.n_mapping + 600) * dt  # a later visit: people and cars are elsewhere
-    q_counts = _split_counts(cfg.n_query)
+    q_counts = query_walk_counts(cfg.n_query)
     j = 0
     for side, nq in zip((1, -1), q_counts, strict=True):
         n = counts[0] if side == 1 else counts[1]

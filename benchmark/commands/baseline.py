@@ -162,8 +162,11 @@ def update(reason: str, allow_absent: bool, suite_name: str, baseline_file: Path
 @json_option("Print the comparison as one JSON object.")
 @click.option("--html", type=click.Path(file_okay=False, path_type=Path), default=None,
               help="Also write OUT/compare.html.")
+@click.option("--fail-inconclusive", is_flag=True,
+              help="Fail the gate (exit 1) also when a judged row is inconclusive (default: exit 0, said on stderr).")
 @_common
 def check(seed_offset: int, methods: tuple[str, ...], confidence: float, as_json: bool, html: Path | None,
+          fail_inconclusive: bool,
           suite_name: str, baseline_file: Path | None, store: Path | None, keep: Path | None, workers: int,
           data_root: Path | None) -> None:
     """The regression gate: run the suite afresh and compare it with its baseline; exit 1 on a regression."""
@@ -206,10 +209,14 @@ def check(seed_offset: int, methods: tuple[str, ...], confidence: float, as_json
     short = len(compared) < expected  # a gate that compared less than its suite passes nothing
     if short:
         verdict = f"FAILED: compared {len(compared)} of the suite's {expected} (method, scene) pairs"
+    elif result.regressed:
+        verdict = "FAILED"
+    elif not result.inconclusive.empty:  # not a pass: the data could not settle these rows
+        verdict = ("FAILED (--fail-inconclusive), " if fail_inconclusive else "") + result.status
     else:
-        verdict = "FAILED" if result.regressed else "passed"
+        verdict = "passed"
     click.echo(f"gate {verdict} against {path}: {result.headline()}", err=True)
-    exit_with(1 if result.regressed or short else 0)
+    exit_with(1 if short else result.exit_status(fail_inconclusive))
 
 
 def _compared_pairs(result) -> set[tuple[str, str]]:

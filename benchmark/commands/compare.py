@@ -6,8 +6,8 @@
 
 Accuracy figures are judged by a bootstrap interval of the difference and a tolerance, so noise is
 not a regression (how to read the verdicts: docs/compare.md). Exit status 1 when anything regressed
-(or a method/scene of BASE is missing or failed in NEW), 0 otherwise; markdown on stdout, or one JSON
-object with ``--json``.
+(or a method/scene of BASE is missing or failed in NEW), and with ``--fail-inconclusive`` also when a
+judged row is inconclusive; 0 otherwise; markdown on stdout, or one JSON object with ``--json``.
 """
 
 from __future__ import annotations
@@ -39,13 +39,15 @@ from scrbench.benchmark.commands.options import bootstrap_options, exit_with, js
 @click.option("--tol-size-ratio", type=float, default=1.01, show_default=True, help="Model size factor.")
 @click.option("--no-timing", is_flag=True, help="Show times and ratios but do not judge them.")
 @click.option("--changes-only", is_flag=True, help="Markdown: list only rows that are not ok (or unjudged).")
+@click.option("--fail-inconclusive", is_flag=True,
+              help="Exit 1 also when a judged row is inconclusive (default: exit 0; the headline says it).")
 @json_option("Print one JSON object instead of markdown.")
 @click.option("--html", "html", type=click.Path(file_okay=False, path_type=Path), default=None,
               help="Also write OUT/compare.html (regressions highlighted); OUT may be a report folder.")
 def compare(base: str, new: str, store: Path | None, suite: str | None, methods: tuple[str, ...],
             confidence: float, resamples: int, bootstrap_seed: int, tol_median: float, tol_t_cm: float,
             tol_r_deg: float, tol_recall_pct: float, tol_time_ratio: float, tol_size_ratio: float,
-            no_timing: bool, changes_only: bool, as_json: bool, html: Path | None) -> None:
+            no_timing: bool, changes_only: bool, fail_inconclusive: bool, as_json: bool, html: Path | None) -> None:
     """Compare two stores or runs; exit 1 on regressions."""
     # lazy: loads pandas ~1.3 s (cold); not every user of this module needs it
     from scrbench.benchmark.results.compare import compare_in_store, compare_stores, default_rules
@@ -65,4 +67,4 @@ def compare(base: str, new: str, store: Path | None, suite: str | None, methods:
 
         click.echo(f"wrote {write_compare_html(result, html)}", err=True)
     click.echo(result.to_json() if as_json else result.to_markdown(only_changes=changes_only).rstrip("\n"))
-    exit_with(1 if result.regressed else 0)
+    exit_with(result.exit_status(fail_inconclusive))

@@ -30,6 +30,7 @@ from typing import Any
 
 from scrbench.benchmark.execution.scenes import resolve_scene
 from scrbench.benchmark.perf.calibration import calibrate, load_average
+from scrbench.benchmark.perf.machine import machine_kind
 from scrbench.benchmark.results.provenance import cache_hits
 from scrbench.benchmark.scoring.records import QueryResults
 from scrbench.benchmark.suites import INDOOR_RECALL_KEY, Suite
@@ -261,7 +262,8 @@ def _run_job(job: Job, phase: PhaseCallback | None = None) -> JobResult:
     machine = calibrate()
     planned.method.use_cache(planned.cache)
     outcome = _attempt(job, planned, phase)
-    outcome = dataclasses.replace(outcome, machine={**machine, "load_average_end": load_average()})
+    outcome = dataclasses.replace(outcome, machine={**machine, "load_average_end": load_average(),
+                                                    "kind": machine_kind(outcome.device, _profile(job).cpu_bf16)})
     phase("record")
     return _record(job, planned, outcome, started)
 
@@ -381,7 +383,7 @@ def _score(scene, estimates: list):
     from scrbench.benchmark.scoring.bootstrap import summarize_with_ci
 
     results = QueryResults.from_estimates([f.id for f in scene.queries], stack_poses(scene.queries), estimates)
-    return results, summarize_with_ci(*results.errors(), query_seconds=results.seconds)
+    return results, summarize_with_ci(*results.errors(), query_seconds=results.seconds, frame_ids=results.frame_ids)
 
 
 def _run_record(job: Job, planned: _Planned, outcome: _Outcome, started: float):

@@ -94,3 +94,25 @@ def machine_info(device: torch.device, threads: int | None = None) -> dict[str, 
     with contextlib.suppress(OSError):
         info["load_avg_1min"] = os.getloadavg()[0]
     return info
+
+
+#: The CPU flags that decide which kernels torch runs, and so the last bits of a trained model.
+NUMERICS_FLAGS = ("avx2", "avx512f", "avx512_bf16", "amx_bf16", "amx_tile")
+
+
+def machine_kind(device: object = "cpu", bf16_wanted: bool = True) -> dict[str, object]:
+    """What decides a run's numerics (``runs.extra["machine"]["kind"]``; compare's "identical" is
+    expected only between runs of one kind): the CPU model, the flags of ``NUMERICS_FLAGS`` it has,
+    whether training took the bf16 path (a profile that asks for it, ``bf16_wanted``, on a CPU with
+    bf16 matrix units and a CPU device), torch's thread count and version, the device, and the cores
+    (the load average is read per core). Cheap: no calibration, torch already loaded by the run."""
+    # lazy: loads torch ~6 s (cold); not every user of this module needs it
+    import torch
+
+    from scrbench.methods.common.trainer import cpu_has_bf16
+
+    flags = cpu_flags()
+    on_cpu = str(device).startswith("cpu")
+    return {"cpu": cpu_model(), "isa": [f for f in NUMERICS_FLAGS if f in flags],
+            "bf16": bool(on_cpu and bf16_wanted and cpu_has_bf16()), "threads": int(torch.get_num_threads()),
+            "torch": str(torch.__version__), "device": str(device), "cores": os.cpu_count() or 1}

@@ -52,6 +52,8 @@ from scrbench.benchmark.scoring.bootstrap import (
     ONE_SEED_NOTE,
     RunDifference,
     accuracy_figures,
+    at_bound,
+    newcombe_interval,
     percentile_interval,
     query_difference,
     seed_difference_samples,
@@ -299,32 +301,54 @@ class PairResult:
 
 
 def _pair_verdict(claim: Claim, a_value: float, b_value: float, diff: float,
-                  ci: tuple[float, float], n_seeds: int) -> tuple[str, int | None, float, str]:
-    """(verdict, seeds that would settle it, advantage, note) of one pair from its interval."""
+                  ci: tuple[float, float], n_seeds: int, *, units: int | None = None, too_few: bool = False,
+                  level: float = DEFAULT_LEVEL) -> tuple[str, int | None, float, str]:
+    """(verdict, seeds that would settle it, advantage, note) of one pair from its interval of A - B.
+
+    The rules keep their level (docs/claims.md): ``holds`` and ``contradicted`` only where the
+    interval strictly excludes the line (an end that only touches it decides nothing); a share at 0
+    or 100 % on either side (where the percentile bootstrap pins an end, whatever the rates) is
+    judged on Newcombe's score interval over ``units`` effective trials (the resampling units of the
+    scene's queries), and is inconclusive, "floor" / "ceiling", where ``units`` is not known or that
+    interval does not decide; ``too_few`` (too few blocks to resample) is inconclusive. A one-seed
+    pair is never told that more seeds would settle it (its seed spread is unmeasured)."""
     sign = 1.0 if higher_is_better(claim.figure) else -1.0
     adv = sign * diff  # > 0: A is better
+    if too_few:
+        return "inconclusive", None, adv, "too few blocks to resample"
+    if claim.pair_kind == "better" and tuple(ci) == (0.0, 0.0) and a_value == b_value:
+        return "inconclusive", None, adv, (f"a tie ({_fmt(a_value)} on both sides, the interval a point at 0): "
+                                           "the figure cannot separate them here")
+    note = ""
+    bound = at_bound(claim.figure, a_value, b_value)
+    if bound is not None:
+        if not units:
+            return "inconclusive", None, adv, f"{bound}: a share at {'0' if bound == 'floor' else '100'} %"
+        ci = newcombe_interval(a_value, b_value, units, units, level)
+        note = f"{bound}: Newcombe score interval over {units} blocks"
     lo, hi = sorted((sign * ci[0], sign * ci[1]))
+
+    def seeds(half: float, room: float) -> int | None:
+        return seeds_to_clear(half, room, n_seeds) if n_seeds > 1 else None
+
     if claim.pair_kind == "better":
         if lo > 0:
-            return "holds", None, adv, ""
-        if lo == hi == 0.0 and a_value == b_value:
-            return "inconclusive", None, adv, (f"a tie ({_fmt(a_value)} in every resample): the figure cannot "
-                                               "separate them here")
-        if hi <= 0:
-            return "contradicted", None, adv, ""
+            return "holds", None, adv, note
+        if hi < 0:
+            return "contradicted", None, adv, note
         if adv > 0:
-            return "inconclusive", seeds_to_clear(adv - lo, adv, n_seeds), adv, ""
-        return "inconclusive", seeds_to_clear(hi - adv, -adv, n_seeds), adv, ""
+            return "inconclusive", seeds(adv - lo, adv), adv, note
+        return "inconclusive", seeds(hi - adv, -adv), adv, note
     m = claim.allowed(a_value, b_value)
-    if -m <= lo and hi <= m:
-        return "holds", None, m - max(abs(lo), abs(hi)), ""
+    if -m < lo and hi < m:
+        return "holds", None, m - max(abs(lo), abs(hi)), note
     if lo > m or hi < -m:
-        return "contradicted", None, m - abs(adv), ""
+        return "contradicted", None, m - abs(adv), note
     if abs(adv) <= m:
         half = max(hi - adv, adv - lo)
-        return "inconclusive", seeds_to_clear(half, m - abs(adv), n_seeds), m - abs(adv), ""
+        return "inconclusive", seeds(half, m - abs(adv)), m - abs(adv), note
     half = adv - lo if adv > m else hi - adv
-    return "inconclusive", seeds_to_clear(half, abs(adv) - m, n_seeds), m - abs(adv), ""
+    return "inconclusive", seeds(half, abs(adv) - m), m - abs(adv), note
 
 
 def _fmt(v: float | None) -> str:
@@ -437,6 +461,9 @@ def _samples_key(base_runs: Sequence[int], new_runs: Sequence[int], level: float
 
 
 def _interval(samples: np.ndarray, level: float) -> tuple[float, float]:
+    """The percentile interval of the samples of A - B (``bootstrap.percentile_interval``), its
+    non-finite samples (a median over mostly failed queries on one side) kept: they are order
+    statistics, so an infinite end says the data cannot bound it."""
     lo, hi = percentile_interval(samples[:, None], level)
     return float(lo[0]), float(hi[0])
 

@@ -70,6 +70,13 @@ def _unnumber(value: Any) -> float:
     return float(value)
 
 
+def _machine_kind(extra: Any) -> dict[str, Any] | None:
+    """The machine kind a run recorded (``extra["machine"]["kind"]``, ``perf.machine.machine_kind``)."""
+    machine = extra.get("machine") if isinstance(extra, dict) else None
+    kind = machine.get("kind") if isinstance(machine, dict) else None
+    return kind if isinstance(kind, dict) else None
+
+
 def _error(value: float) -> float | None:
     return None if not math.isfinite(value) else float(value)
 
@@ -101,6 +108,9 @@ def baseline_document(store, suite, *, reason: str, absent: list[str] | None = N
         record["model_bytes"] = None if pd.isna(record["model_bytes"]) else int(record["model_bytes"])
         record["seed"] = int(record["seed"])
         record["harness"] = run_harness(run.get("extra"))
+        kind = _machine_kind(run.get("extra"))
+        if kind:
+            record["machine_kind"] = kind  # compare says "other machine kind" against a run of another
         record["summary"] = summary
         record["queries"] = {"frame_id": [str(f) for f in q["frame_id"]],
                              "t_err_m": [_error(x) for x in q["t_err_m"].astype(float)],
@@ -219,7 +229,8 @@ def read_baseline(path: Path | str) -> Baseline:
             row = {k: run.get(k) for k in RUN_FIELDS}
             row.update(run_id=run_id, status="done", suite=run.get("suite") or suite, seed=int(run["seed"]),
                        method=str(run["method"]), scene=str(run["scene"]),
-                       extra={"harness": run.get("harness") or {}})
+                       extra={"harness": run.get("harness") or {},
+                              **({"machine": {"kind": run["machine_kind"]}} if run.get("machine_kind") else {})})
             row.update({k: _unnumber(v) for k, v in run["summary"].items()})
             rows.append(row)
     except (KeyError, TypeError, ValueError) as exc:

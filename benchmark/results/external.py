@@ -356,7 +356,7 @@ def score_poses(scene: Scene, poses: Path | str, fmt: str = "auto", allow_empty:
                                "which every query failed")
     results, missing = match_poses(scene, table, indexes)
     t, r = results.errors()
-    summary = summarize_with_ci(t, r, results.seconds)
+    summary = summarize_with_ci(t, r, results.seconds, frame_ids=results.frame_ids)
     if dcre is not None:
         mean, top, widths = scene_dcre(scene, results, dcre.stride, where=poses)
         results = dataclasses.replace(results, dcre_mean_px=mean, dcre_max_px=top)

@@ -12,7 +12,7 @@ stored: the id a run's queries table already holds says it):
 - Cambridge ``seq2_frame00011`` (``datasets/cambridge.py``): sequence ``seq2``;
 - generated scenes ``frame_000040`` (``datasets/synthetic``): the queries lie on the two walks of
   the trajectory, the first ``n - n // 2`` on walk 1 and the rest on walk 2
-  (``synthetic.trajectories.query_walk_counts``);
+  (``query_walk_counts``);
 - 12-Scenes ``frame-000000`` (its test split is the first sequence of the recording), KITTI
   ``000002`` (a prepared KITTI scene is one drive) and Indoor6 ``image-000001`` (the release does
   not say which session a test image is from): one sequence.
@@ -30,7 +30,13 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from scrbench.datasets.synthetic.trajectories import query_walk_counts
+
+def query_walk_counts(n_query: int) -> tuple[int, int]:
+    """How many of a generated scene's ``n_query`` queries lie on walk 1 (the first, in frame order)
+    and on walk 2 (``synthetic.trajectories`` places them so): the queries' two sequences. Here, not
+    in the generator, so that reading a frame's sequence does not load the renderer."""
+    return n_query - n_query // 2, n_query // 2
+
 
 _SEVEN = re.compile(r"^(seq-\d+)-frame-(\d+)$")
 _CAMBRIDGE = re.compile(r"^(seq\d+)_\D*(\d+)$")
@@ -98,7 +104,7 @@ def frame_sequences(frame_ids: Sequence[str] | np.ndarray) -> FrameSequences:
         matches = [pattern.match(f) for f in ids]
         if all(matches):
             position = np.array([int(m.group(1)) for m in matches if m], dtype=np.int64)
-            return FrameSequences(empty, position, f"one {what} sequence", True)
+            return FrameSequences(empty, position, f"one sequence ({what} naming)", True)
     numbers = [_LAST_NUMBER.search(f) for f in ids]
     position = (np.array([int(m.group(1)) for m in numbers if m], dtype=np.int64) if all(numbers)
                 else np.arange(n, dtype=np.int64))

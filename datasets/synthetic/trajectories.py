@@ -12,6 +12,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from scrbench.datasets.sequences import query_walk_counts
 from scrbench.datasets.synthetic.config import SyntheticConfig
 
 Rng = np.random.Generator
@@ -46,10 +47,6 @@ def _split_counts(n: int) -> tuple[int, int]:
     return n - n // 2, n // 2
 
 
-def query_walk_counts(n_query: int) -> tuple[int, int]:
-    """How many of a generated scene's ``n_query`` queries lie on walk 1 (the first, in frame order)
-    and on walk 2: the queries' two recording sequences (``datasets/sequences.py``)."""
-    return _split_counts(n_query)
 
 
 def outdoor(rng: Rng, cfg: SyntheticConfig) -> tuple[list[Shot], list[Shot]]:

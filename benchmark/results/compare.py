@@ -623,7 +623,7 @@ def compare_sides(base: Side, new: Side, rules: list[Rule], *, level: float = DE
                 verdict = "info"
                 basis = f"not judged: machine state differed ({_gflops(calibration[0])} vs {_gflops(calibration[1])})"
             elif rule.per_host and calibrations_agree(*calibration):
-                scale = float(calibration[1]) / float(calibration[0])  # NEW's time at BASE's machine speed
+                scale = float(calibration[1] or 1.0) / float(calibration[0] or 1.0)  # NEW's time at BASE's speed
                 scaled = n * scale if figure.endswith("_s") else n / scale
                 verdict = judge(b, scaled, rule)
                 basis = (f"{_basis(figure, rule, ci, boot_basis, accuracy, hosts_b, calibration)}; NEW's time scaled "

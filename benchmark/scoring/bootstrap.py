@@ -750,7 +750,7 @@ def _same_errors(a: pd.DataFrame, b: pd.DataFrame) -> bool:
                for c in ("t_err_m", "r_err_deg"))
 
 
-def welch_interval(base: Sequence[float], new: Sequence[float], level: float = DEFAULT_LEVEL
+def welch_interval(base: Sequence[float] | np.ndarray, new: Sequence[float] | np.ndarray, level: float = DEFAULT_LEVEL
                    ) -> tuple[float, float, float, int | None]:
     """(mean(NEW) - mean(BASE), low, high, degrees of freedom) of Welch's t interval, for a figure a
     run has once (a time, a size). The Welch-Satterthwaite degrees of freedom are rounded down (a

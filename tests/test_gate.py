@@ -49,13 +49,23 @@ def test_tiny_gate_passes_a_rerun_and_other_draws_and_fails_a_degradation(tmp_pa
 
     # the same code rerun on this machine: the baseline's numbers exactly
     assert main(["baseline", "check", "--json", *common]) == 0
-    result = json.loads(capsys.readouterr().out)
+    captured = capsys.readouterr()
+    result = json.loads(captured.out)
     judged = [r for r in result["rows"] if r["verdict"] != "info"]
     assert judged and all(r["delta"] == 0 for r in judged), [r for r in judged if r["delta"] != 0]
+    # seeds paired with the baseline's: every accuracy row identical, zero width; the gate passes
+    accuracy = [r for r in judged if r["figure"].startswith(("median_", "recall_", "localized"))]
+    assert accuracy and {r["verdict"] for r in accuracy} == {"identical"} and result["status"] == "pass"
+    assert "gate passed" in captured.err
 
-    # another set of random draws of the same code
+    # another set of random draws of the same code: not a failure; what the data cannot settle is
+    # said in the headline (not "passed"), and fails the gate only with --fail-inconclusive
     assert main(["baseline", "check", "--seed-offset", "50", *common]) == 0
-    assert "gate passed" in capsys.readouterr().err
+    err = capsys.readouterr().err
+    assert "gate FAILED" not in err and ("gate passed" in err or "gate inconclusive: " in err)
+    if "gate inconclusive: " in err:
+        assert main(["baseline", "check", "--seed-offset", "50", "--fail-inconclusive", *common]) == 1
+        assert "gate FAILED (--fail-inconclusive), inconclusive: " in capsys.readouterr().err
 
     # every error three times larger
     monkeypatch.setenv(FAULT_ENV, "degrade:error=3")

@@ -119,7 +119,7 @@ RECALL = "recall_5cm_5deg_pct"
 
 
 def _floor_rate(reps: int, *, seed: int, p: float = 0.01, n: int = 60, seeds: int = 5,
-                p_a: float | None = None) -> dict[str, float]:
+                p_a: float | None = None, with_units: bool = True) -> dict[str, float]:
     """Two methods with the same true recall ``p`` near the 0 % floor (60 queries x 5 seeds, the
     issue's case; ``p_a``: A's, where it differs): how often the claim "A beats B" comes out holds or
     contradicted."""
@@ -141,7 +141,8 @@ def _floor_rate(reps: int, *, seed: int, p: float = 0.01, n: int = 60, seeds: in
         a_value = float(np.mean([summarize(*x)[RECALL] for x in a]))
         b_value = float(np.mean([summarize(*x)[RECALL] for x in b]))
         verdict, *_ = _pair_verdict(claim, a_value, b_value, a_value - b_value, (float(lo[0]), float(hi[0])), seeds,
-                                    units=min(h.n_units for h in diff.resampling), too_few=diff.too_few)
+                                    units=min(h.n_units for h in diff.resampling) if with_units else None,
+                                    too_few=diff.too_few)
         out[verdict] += 1
     return {k: v / reps for k, v in out.items()}
 
@@ -151,13 +152,17 @@ def test_recalls_at_the_floor_are_rarely_decided():
     19-23 % of the time (the issue); strict exclusion and the score interval keep it rare."""
     rates = _floor_rate(FAST, seed=4)
     assert rates["holds"] + rates["contradicted"] <= BOUND
+    # the tables' marks give no unit count: the trials are read from the other side's spread
+    rates = _floor_rate(FAST, seed=4, with_units=False)
+    assert rates["holds"] + rates["contradicted"] <= BOUND
 
 
 def test_a_clear_difference_off_the_floor_still_holds():
     """Power at the floor: a method at 0 % against one at 20 % (60 queries x 5 seeds) is decided,
     on the score interval, in most scenes."""
-    rates = _floor_rate(40, seed=5, p=0.0, p_a=0.2)
-    assert rates["holds"] >= 0.8 and rates["contradicted"] == 0
+    for with_units in (True, False):
+        rates = _floor_rate(40, seed=5, p=0.0, p_a=0.2, with_units=with_units)
+        assert rates["holds"] >= 0.8 and rates["contradicted"] == 0
 
 
 def test_zero_of_n_against_one_of_n_is_not_contradicted():

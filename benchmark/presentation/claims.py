@@ -37,6 +37,7 @@ from dataclasses import dataclass, field
 from importlib import resources
 from itertools import combinations
 from pathlib import Path
+from statistics import NormalDist
 from typing import Any, NoReturn
 
 import numpy as np
@@ -322,10 +323,11 @@ def _pair_verdict(claim: Claim, a_value: float, b_value: float, diff: float,
     note = ""
     bound = at_bound(claim.figure, a_value, b_value)
     if bound is not None:
-        if not units:
+        trials = float(units) if units else _trials_from_spread(a_value, b_value, ci, level)
+        if not trials:
             return "inconclusive", None, adv, f"{bound}: a share at {'0' if bound == 'floor' else '100'} %"
-        ci = newcombe_interval(a_value, b_value, units, units, level)
-        note = f"{bound}: Newcombe score interval over {units} blocks"
+        ci = newcombe_interval(a_value, b_value, trials, trials, level)
+        note = f"{bound}: Newcombe score interval over {trials:.0f} effective trials"
     lo, hi = sorted((sign * ci[0], sign * ci[1]))
 
     def seeds(half: float, room: float) -> int | None:
@@ -349,6 +351,20 @@ def _pair_verdict(claim: Claim, a_value: float, b_value: float, diff: float,
         return "inconclusive", seeds(half, m - abs(adv)), m - abs(adv), note
     half = adv - lo if adv > m else hi - adv
     return "inconclusive", seeds(half, abs(adv) - m), m - abs(adv), note
+
+
+def _trials_from_spread(a_value: float, b_value: float, ci: tuple[float, float], level: float) -> float | None:
+    """The effective number of independent trials behind a pair's shares when one side sits at a
+    floor or ceiling (its bootstrap spread is 0): read from the spread of the other side, which the
+    interval then holds alone (``p (1 - p) / sd^2``, the design effect of blocks and seeds included).
+    None where that side is at a bound too, or the interval has no width."""
+    other = b_value if at_bound("x_pct", a_value) else a_value
+    p = other / 100.0
+    z = NormalDist().inv_cdf(1.0 - (1.0 - level) / 2.0)
+    sd = (ci[1] - ci[0]) / (2.0 * z) / 100.0
+    if not (0.0 < p < 1.0 and sd > 0 and math.isfinite(sd)):
+        return None
+    return p * (1.0 - p) / sd**2
 
 
 def _fmt(v: float | None) -> str:

@@ -196,9 +196,9 @@ def test_times_over_few_seeds_keep_the_level(n_seeds):
 # -- stores --------------------------------------------------------------------------------------------
 
 
-def _store(path, *, load: float = 1.0, calibration: float = 60.0, seeds=(0, 1, 2)):
+def _store(path, *, load: float = 1.0, calibration: float = 60.0, seeds=(0, 1, 2), cpu: str = "test cpu"):
     extra = {"machine": {"calibration_gflops": calibration, "load_average": load,
-                         "kind": {"cpu": "test cpu", "isa": ["avx2"], "bf16": False, "threads": 1,
+                         "kind": {"cpu": cpu, "isa": ["avx2"], "bf16": False, "threads": 1,
                                   "torch": "2.x", "device": "cpu", "cores": 2}}}
     with ResultStore(path) as store:
         for method in ("ace", "egfs"):
@@ -230,6 +230,23 @@ def test_one_store_under_another_load_is_not_a_timing_verdict(tmp_path):
     assert set(timed["verdict"]) == {"info"}
     assert set(timed["basis"]) == {"not comparable (load 0.75 vs 5.45 per core)"}
     assert set(rows.loc[rows["figure"] == "median_t_cm", "verdict"]) == {"identical"}
+
+
+def test_another_machine_kind_is_named_in_the_basis(tmp_path):
+    _store(tmp_path / "a.sqlite")
+    _store(tmp_path / "b.sqlite", cpu="other cpu")
+    rows = compare_stores(tmp_path / "a.sqlite", tmp_path / "b.sqlite").rows
+    median = rows[rows["figure"] == "median_t_cm"]
+    assert all("other machine kind (test cpu avx2 fp32 1 thread torch 2.x cpu vs other cpu" in b
+               for b in median["basis"])
+
+
+def test_the_machine_kind_names_what_decides_the_numerics():
+    from scrbench.benchmark.perf.machine import NUMERICS_FLAGS, machine_kind
+
+    kind = machine_kind("cpu", bf16_wanted=False)
+    assert {"cpu", "isa", "bf16", "threads", "torch", "device", "cores"} <= set(kind)
+    assert set(kind["isa"]) <= set(NUMERICS_FLAGS) and kind["bf16"] is False and kind["device"] == "cpu"
 
 
 # -- full size (tox -e slow) -----------------------------------------------------------------------------

@@ -140,17 +140,22 @@ class Resampling:
             for i, run in enumerate(self.runs):
                 out[run] = mult[i]
             return out
-        parts = []
-        for run in self.runs:
-            length = run.size
-            block = min(self.block, length)
-            k = -(-length // block)
-            starts = rng.integers(0, length, size=(size, k))
-            pos = ((starts[:, :, None] + np.arange(block)) % length).reshape(size, k * block)[:, :length]
-            parts.append(run[pos])
-        idx = np.concatenate(parts, axis=1).astype(np.int64)  # (size, n): query indices, one resample per row
-        flat = idx * size + np.arange(size, dtype=np.int64)[:, None]
-        out = np.bincount(flat.ravel(), minlength=size * (self.n + 1)).reshape(self.n + 1, size).astype(dtype)
+        idx = np.empty((size, self.n), dtype=np.int64)  # query indices, one resample per row
+        if len(self.runs) == 1 and self.block == 1:  # single frames of one sequence: a plain draw
+            idx[:] = self.runs[0][rng.integers(0, self.n, size=(size, self.n))]
+        else:
+            at = 0
+            for run in self.runs:
+                length = run.size
+                block = min(self.block, length)
+                k = -(-length // block)
+                starts = rng.integers(0, length, size=(size, k, 1))
+                pos = run.take(starts + np.arange(block), mode="wrap")  # circular: wraps at the sequence's end
+                idx[:, at: at + length] = pos.reshape(size, k * block)[:, :length]
+                at += length
+        idx *= size
+        idx += np.arange(size, dtype=np.int64)[:, None]
+        out = np.bincount(idx.ravel(), minlength=size * (self.n + 1)).reshape(self.n + 1, size).astype(dtype)
         return out
 
 

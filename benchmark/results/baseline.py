@@ -74,6 +74,13 @@ def _is_nan(value: Any) -> bool:
     return isinstance(value, float) and math.isnan(value)
 
 
+def _machine_kind(extra: Any) -> dict[str, Any] | None:
+    """The machine kind a run recorded (``extra["machine"]["kind"]``, ``perf.machine.machine_kind``)."""
+    machine = extra.get("machine") if isinstance(extra, dict) else None
+    kind = machine.get("kind") if isinstance(machine, dict) else None
+    return kind if isinstance(kind, dict) else None
+
+
 def _error(value: float) -> float | None:
     return None if not math.isfinite(value) else float(value)
 
@@ -108,6 +115,9 @@ def baseline_document(store, suite, *, reason: str, absent: list[str] | None = N
         # NaN) is null, not a NaN that the strict JSON cannot hold
         record.update({k: None for k, v in record.items() if _is_nan(v)})
         record["harness"] = run_harness(run.get("extra"))
+        kind = _machine_kind(run.get("extra"))
+        if kind:
+            record["machine_kind"] = kind  # compare says "other machine kind" against a run of another
         record["summary"] = summary
         record["queries"] = {"frame_id": [str(f) for f in q["frame_id"]],
                              "t_err_m": [_error(x) for x in q["t_err_m"].astype(float)],
@@ -226,7 +236,8 @@ def read_baseline(path: Path | str) -> Baseline:
             row = {k: run.get(k) for k in RUN_FIELDS}
             row.update(run_id=run_id, status="done", suite=run.get("suite") or suite, seed=int(run["seed"]),
                        method=str(run["method"]), scene=str(run["scene"]),
-                       extra={"harness": run.get("harness") or {}})
+                       extra={"harness": run.get("harness") or {},
+                              **({"machine": {"kind": run["machine_kind"]}} if run.get("machine_kind") else {})})
             row.update({k: _unnumber(v) for k, v in run["summary"].items()})
             rows.append(row)
     except (KeyError, TypeError, ValueError) as exc:

@@ -16,6 +16,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from scrbench.datasets.sequences import query_walk_counts
 from scrbench.datasets.synthetic.config import SyntheticConfig
 from scrbench.errors import ScrbenchError
 
@@ -164,7 +165,7 @@ def _walks(rng: Rng, cfg: SyntheticConfig, at: MappingAt, query_at: QueryAt) -> 
     queries: list[Shot] = []
     t0 = (cfg.n_mapping + 600) * dt  # a later visit: people and cars are elsewhere
     j = 0
-    for side, nq in zip((1, -1), _split_counts(cfg.n_query), strict=True):
+    for side, nq in zip((1, -1), query_walk_counts(cfg.n_query), strict=True):  # the queries' two sequences
         for q in range(nq):
             u = (q + float(rng.uniform(0.2, 0.8))) / nq
             for attempt in range(PLACEMENT_TRIES):

@@ -189,12 +189,13 @@ class Registry(Generic[T]):
         return self._origin[name]
 
     def names(self) -> list[str]:
+        """The built-ins in the catalog's order (``lazy``), then the rest as registered: the order a
+        listing shows does not depend on which module some earlier code happened to import first."""
         self.load()
-        return list(self._items)
+        return [n for n in self.lazy if n in self._items] + [n for n in self._items if n not in self.lazy]
 
     def items(self) -> list[tuple[str, T]]:
-        self.load()
-        return list(self._items.items())
+        return [(name, self._items[name]) for name in self.names()]
 
     def origins(self) -> dict[str, str]:
         """name -> origin, sorted by name."""

@@ -390,9 +390,10 @@ def _store_extra(path, runs, suite="claims"):
 @pytest.fixture(scope="module")
 def marginal_store(tmp_path_factory):
     """Four scenes where EGFS is a little better than ACE: each interval clears 0 at 95 % with a p-value
-    around 0.02, which one decision survives and four taken together do not under Holm."""
+    of 0.017-0.039 (the dependence-aware resampling's, measured), which one decision survives and four
+    taken together do not under Holm."""
     runs = [(m, f"outdoor_{s}", seed, noise, 4.0) for s in "abcd" for m, seeds, noise in
-            (("ace", (0, 1, 2), 0.1), ("egfs", (10, 11, 12), 0.088)) for seed in seeds]
+            (("ace", (0, 1, 2), 0.1), ("egfs", (10, 11, 12), 0.089)) for seed in seeds]
     return _store(tmp_path_factory.mktemp("marginal") / "s.sqlite", runs)
 
 
@@ -740,3 +741,22 @@ def test_a_pair_withdrawn_by_holm_does_not_hide_the_seeds_another_pair_needs(tmp
         assert "1 other pair(s) decisive at their own level, not under holm" in holm["basis"]
         checked += 1
     assert checked
+
+
+def test_a_pair_on_too_few_blocks_is_inconclusive_whatever_its_interval(tmp_path):
+    """Eight queries are too few resampling units (docs/scoring.md, "Intervals on video"): the claims'
+    verdict rule gets the pair's units from its resampling and says "too few blocks", however far apart
+    the two methods' errors lie; with 40 queries the same gap holds."""
+    def store(n, name):
+        with ResultStore(tmp_path / name) as db:
+            for method, noise in (("egfs", 0.01), ("ace", 1.0)):
+                for seed in range(3):
+                    res = make_results(n, seed=seed, t_noise_m=noise, r_noise_deg=noise * 20, n_failed=0)
+                    db.record(make_run(method, "synthetic_outdoor", seed, suite="claims", dataset="synthetic"),
+                              res, summarize(*res.errors(), res.seconds))
+        return tmp_path / name
+
+    few = _rows(_judge(tmp_path, store(8, "few.sqlite"), BETTER))[("egfs-beats-ace", "synthetic_outdoor")]
+    assert few["verdict"] == "inconclusive" and "too few blocks" in few["basis"]
+    many = _rows(_judge(tmp_path, store(40, "many.sqlite"), BETTER))[("egfs-beats-ace", "synthetic_outdoor")]
+    assert many["verdict"] == "holds"

@@ -595,6 +595,17 @@ class PairSamples:
         column = diff.samples[:, diff.names.index(figure)]
         return (column if a == first else -column), diff.basis  # diff is FIRST - SECOND
 
+    def units(self, a: str, b: str, scene: str, figure: str) -> tuple[int | None, bool]:
+        """(the resampling units of the pair's queries on ``scene``, too few of them to resample) of a
+        pair ``samples`` drew: what the verdict rule's floor interval counts as trials; (None, False)
+        for a figure of whole runs (drawn over seeds, no queries)."""
+        if figure in RUN_FIGURES:
+            return None, False
+        diff, ok = self._query.get((*sorted((a, b)), scene, figure), (None, False))
+        if not ok or diff is None:
+            return None, False
+        return (int(diff.n_units) or None), bool(diff.too_few)
+
 
     def _query_difference(self, first: str, second: str, scene: str, figure: str) -> tuple[Any, bool]:
         """(FIRST - SECOND's ``RunDifference`` of ``figure`` on ``scene``, True), or (None, False)
@@ -656,6 +667,7 @@ def _judge_pair(claim: Claim, a: str, b: str, scenes: Sequence[str], data: PairS
     """One pair over ``scenes`` (one scene, or the scenes of an average); a string naming what is
     missing when it cannot be judged."""
     values_a, values_b, parts, bases, seeds = [], [], [], [], []
+    units: list[tuple[int | None, bool]] = []
     for scene in scenes:
         for method in (a, b):
             if (method, scene) not in data.groups:
@@ -672,6 +684,7 @@ def _judge_pair(claim: Claim, a: str, b: str, scenes: Sequence[str], data: PairS
         parts.append(drawn[0])
         bases.append(drawn[1])
         seeds.append((len(va), len(vb)))
+        units.append(data.units(a, b, scene, claim.figure))
     a_value, b_value = _mean(values_a), _mean(values_b)
     with np.errstate(invalid="ignore"):
         samples = np.mean(np.stack(parts), axis=0)
@@ -682,8 +695,13 @@ def _judge_pair(claim: Claim, a: str, b: str, scenes: Sequence[str], data: PairS
     # the verdict rule reads A - B measured from the claim's line (0, or a magnitude's centre, or a
     # not-beaten claim's margin); the row shows A - B itself
     shift = claim.shift(a_value, b_value)
+    # the floor rule's trials: every scene's resampling units (an average is over all of them); too few
+    # blocks in any scene leaves the pair undecided
+    counts = [u for u, _ in units]
+    trials = sum(c for c in counts if c is not None) if all(c is not None for c in counts) else None
     verdict, needed, adv, note = _pair_verdict(claim, a_value, b_value, diff - shift, (ci[0] - shift, ci[1] - shift),
-                                               min(n_seeds))
+                                               min(n_seeds), units=trials, too_few=any(f for _, f in units),
+                                               level=data.level)
     basis = bases[0] if len(bases) == 1 else f"mean over {len(scenes)} scenes of each scene's {bases[0]}"
     if note:
         basis += f"; {note}"

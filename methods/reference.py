@@ -21,6 +21,7 @@ says so, and every run of it records ``reads_query_truth`` in its model's metada
 
 from __future__ import annotations
 
+import io
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -31,6 +32,7 @@ import numpy as np
 
 from scrbench.datasets.scene import Frame, Scene, stack_poses
 from scrbench.errors import ScrbenchError
+from scrbench.files import atomic_write_bytes
 from scrbench.methods.base import Estimate, Method, Model
 from scrbench.methods.catalog import REFERENCE_FAMILY
 from scrbench.methods.profiles import Profile
@@ -80,9 +82,10 @@ class ReferenceMethod(Method):
     kind: ClassVar[str] = ""
 
     def _save(self, workdir: Path, **arrays: np.ndarray) -> Path:
-        Path(workdir).mkdir(parents=True, exist_ok=True)
         path = Path(workdir) / MODEL_FILE
-        np.savez(path, **cast("dict[str, Any]", arrays))  # numpy's stubs type **kwds as its own keywords
+        buffer = io.BytesIO()
+        np.savez(buffer, **cast("dict[str, Any]", arrays))  # numpy's stubs type **kwds as its own keywords
+        atomic_write_bytes(path, buffer.getvalue())  # a model file is whole or absent (scrbench.files)
         return path
 
     @staticmethod

@@ -87,6 +87,13 @@ PINNED = {
     'quantile-q0.7/paper': 'dc8d2cb2f317eaad',
     'quantile-q0.7/cpu': 'c6f164a25472986c',
     'quantile-q0.7/quick': 'fec1131fb05a2736',
+    # the training-free reference rows (methods/reference.py): one identity under every profile
+    'retrieval/paper': '5fc31ccdfa473f32',
+    'retrieval/cpu': '5fc31ccdfa473f32',
+    'retrieval/quick': '5fc31ccdfa473f32',
+    'nearest-camera/paper': '0971a7730d63ee89',
+    'nearest-camera/cpu': '0971a7730d63ee89',
+    'nearest-camera/quick': '0971a7730d63ee89',
 }
 
 #: "<method>/<profile>:<overrides>" (flat field names, as suites and docs write them)

@@ -63,11 +63,19 @@ def test_many_columns_and_random_values_as_pandas_prints_them():
 
 def _pandas_listing(store) -> str:
     """What ``scrbench runs`` printed before it read plain rows (its pandas code, kept as the reference)."""
+    from scrbench.benchmark.commands.listing import _budget_cell
+    from scrbench.benchmark.results.regime import regime_text, run_regime
+
     with ResultStore(store) as db:
         table = db.runs()
-    cols = [c for c in ("run_id", "suite", "method", "scene", "seed", "status", "median_t_cm", "median_r_deg",
-                        "recall_5cm_5deg_pct", "mapping_s", "model_bytes", "profile", "backbone", "device",
-                        "code_version", "error") if c in table]
+    # the regime and budget columns as the listing reads them (benchmark/results/regime.py)
+    table = table.assign(
+        regime=[regime_text(run_regime({"extra": e, "status": s}))
+                for e, s in zip(table["extra"], table["status"], strict=True)],
+        budget=[_budget_cell(e) for e in table["extra"]])
+    cols = [c for c in ("run_id", "suite", "method", "scene", "seed", "status", "regime", "median_t_cm",
+                        "median_r_deg", "recall_5cm_5deg_pct", "budget", "mapping_s", "model_bytes", "profile",
+                        "backbone", "device", "code_version", "error") if c in table]
     table = table[cols]
     table = table.assign(error=table["error"].fillna("").astype(str))
     return table.to_string(index=False, float_format=FMT) + "\n"

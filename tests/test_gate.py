@@ -33,7 +33,9 @@ def _tiny_suite(tmp_path: Path, seeds: int = 2) -> Path:
 def test_tiny_gate_passes_a_rerun_and_other_draws_and_fails_a_degradation(tmp_path, monkeypatch, capsys):
     monkeypatch.delenv(FAULT_ENV, raising=False)
     monkeypatch.setenv(KITTI_ENV, str(tmp_path / "no-kitti-here"))
-    suite = _tiny_suite(tmp_path)
+    # 5 seeds: seeds pair with the baseline's, and the interval of a paired difference carries the seed
+    # spread with its t factor; on 2 or 3 seeds a threefold error is inconclusive (measured: [-83, +292] cm)
+    suite = _tiny_suite(tmp_path, seeds=5)
     baseline = tmp_path / "baselines" / "tinygate.json"
     common = ["--suite", str(suite), "--file", str(baseline), "--jobs", "1"]
 
@@ -44,7 +46,7 @@ def test_tiny_gate_passes_a_rerun_and_other_draws_and_fails_a_degradation(tmp_pa
     captured = capsys.readouterr()
     assert "scene kitti:seq1 is not present here" in captured.err and "reason: first" in captured.out
     doc = json.loads(baseline.read_text())
-    assert doc["absent_scenes"] == ["kitti:seq1"] and len(doc["runs"]) == 2
+    assert doc["absent_scenes"] == ["kitti:seq1"] and len(doc["runs"]) == 5
     assert all(r["harness"]["version"] for r in doc["runs"])
 
     # the same code rerun on this machine: the baseline's numbers exactly

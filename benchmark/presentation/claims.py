@@ -601,7 +601,8 @@ class PairSamples:
         for a figure of whole runs (drawn over seeds, no queries)."""
         if figure in RUN_FIGURES:
             return None, False
-        diff, ok = self._query.get((*sorted((a, b)), scene, figure), (None, False))
+        first, second = sorted((a, b))
+        diff, ok = self._query.get((first, second, scene, figure), (None, False))
         if not ok or diff is None:
             return None, False
         return (int(diff.n_units) or None), bool(diff.too_few)

@@ -7,6 +7,7 @@ import json
 import re
 import shutil
 import subprocess
+import zlib
 from pathlib import Path
 
 import numpy as np
@@ -146,7 +147,10 @@ def test_rounding_is_half_up_as_printed():
 
 
 def _record(store, method, scene, dataset="synthetic", seed=0, t_noise=0.05, n_failed=2, suite="demo", **kw):
-    res = make_results(n=41, seed=hash((method, scene, seed)) % 1000, t_noise_m=t_noise, n_failed=n_failed)
+    # the draws' seed from the names by a fixed hash: Python's hash() of a tuple of strings changes with
+    # PYTHONHASHSEED, and so did these tables' numbers (two tests failed under some hash seeds)
+    draws = zlib.crc32(f"{method}\0{scene}\0{seed}".encode()) % 1000
+    res = make_results(n=41, seed=draws, t_noise_m=t_noise, n_failed=n_failed)
     run = make_run(method=method, scene=scene, dataset=dataset, seed=seed, suite=suite, **kw)
     summary = summarize_with_ci(*res.errors(), res.seconds, n_resamples=1000)
     store.record(run, res, summary)

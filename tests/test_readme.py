@@ -157,4 +157,5 @@ def test_the_figures_block_puts_the_reference_rows_last_with_their_marker():
     rows = [line.split(" | ")[0].lstrip("| ") for line in text.splitlines() if line.startswith("| ")][2:]
     assert rows[-2:] == ["Retrieval‡", "Nearest camera (oracle)‡"]
     assert "‡ Reference rows, never ranked" in text
-    assert "Reference rows" not in render(figures)  # the recorded run had none
+    without = {m: v for m, v in figures["medians"].items() if m not in ("retrieval", "nearest-camera")}
+    assert "Reference rows" not in render({**figures, "medians": without})  # a run without them: no footnote
